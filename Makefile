@@ -1,0 +1,27 @@
+# The README's two commands: `make demo` and `make test`. Each creates .venv/ when it is missing.
+PYTHON ?= python3.11
+VENV := .venv
+VPY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+PACKAGES := src/gaze_msgs_py src/gaze_sim src/gaze_control
+
+# Discovery stays on this machine unless the caller chose otherwise.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+
+.PHONY: demo test bench clean
+
+$(STAMP): requirements.txt $(foreach p,$(PACKAGES),$(p)/setup.py)
+	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	$(VPY) -m pip install --quiet --upgrade pip
+	$(VPY) -m pip install --quiet -r requirements.txt
+	$(VPY) -m pip install --quiet --no-deps $(foreach p,$(PACKAGES),-e $(p))
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VPY) -m gaze_control.demo --params config/head_3c.yaml
+
+test: $(STAMP)
+	$(VPY) -m pytest -q test
+
+clean:
+	rm -rf $(VENV) build install log

@@ -1,0 +1,31 @@
+# Reference plant "5c" (paper-notes.md): pan from the notes' table; tilt values are ours
+# (same motor and gear, less inertia about the pitch axis, gravity as its unbalance torque,
+# held at rest by the gear's Coulomb friction when unpowered).
+# Later files given to gaze-bringup override earlier ones.
+gaze_sim:
+  ros__parameters:
+    sample_time: 0.001
+    pan:
+      inertia: 0.045
+      viscous_friction: 0.07
+      spring: 0.2
+      coulomb_friction: 0.20
+      unbalance_torque: 0.20
+      torque_constant: 0.51
+      max_current: 10.0
+      encoder_counts: 131072
+      position_noise: 0.0
+      lower_limit: -1.5708
+      upper_limit: 1.5708
+    tilt:
+      inertia: 0.025
+      viscous_friction: 0.05
+      spring: 0.05
+      coulomb_friction: 0.20
+      unbalance_torque: 0.18
+      torque_constant: 0.51
+      max_current: 10.0
+      encoder_counts: 131072
+      position_noise: 0.0
+      lower_limit: -0.7854
+      upper_limit: 0.7854

@@ -1,0 +1,1 @@
+"""Estimators, hybrid adaptive controller, bring-up and experiments for the gaze head."""

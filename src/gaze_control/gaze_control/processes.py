@@ -1,0 +1,76 @@
+"""Child processes of the suite: their command lines, environment, supervision and stopping."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+# The ROS wheels re-exec Python with these set; a child must bootstrap its own environment.
+_WHEELS_MARKER = "_ROS_WHEELS_BOOTSTRAP_COMPLETE"
+
+
+def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The environment for a child process of ours.
+
+    Under the ROS wheels, LD_LIBRARY_PATH was extended by the bootstrapper for this venv: the
+    child gets it back without this venv's entries and without the marker, so it bootstraps
+    itself (also from another environment). On a stock ROS install nothing changes. Discovery
+    stays on this machine unless the user chose otherwise.
+    """
+    env = dict(os.environ if base is None else base)
+    if env.pop(_WHEELS_MARKER, None) is not None:
+        prefix = str(Path(sys.prefix).resolve())
+        kept = [part for part in env.get("LD_LIBRARY_PATH", "").split(os.pathsep)
+                if part and not str(Path(part).resolve()).startswith(prefix)]
+        if kept:
+            env["LD_LIBRARY_PATH"] = os.pathsep.join(kept)
+        else:
+            env.pop("LD_LIBRARY_PATH", None)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return env
+
+
+@dataclass
+class Child:
+    name: str
+    process: subprocess.Popen[bytes]
+
+    @property
+    def running(self) -> bool:
+        return self.process.poll() is None
+
+
+def start_child(name: str, argv: Sequence[str], env: Mapping[str, str] | None = None) -> Child:
+    # Its own process group: a Ctrl-C on the terminal reaches the supervisor only, which then
+    # stops the children in order (so the driver zeroes its current last).
+    process = subprocess.Popen(list(argv), env=child_environment(env), start_new_session=True)
+    return Child(name, process)
+
+
+def stop_children(children: Sequence[Child], timeout: float = 10.0) -> dict[str, int]:
+    """SIGINT to each (last first), then SIGTERM, then SIGKILL; their exit codes."""
+    for child in reversed(children):
+        if child.running:
+            child.process.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        for child in children:
+            remaining = max(0.0, deadline - time.monotonic())
+            try:
+                child.process.wait(timeout=remaining)
+            except subprocess.TimeoutExpired:
+                child.process.send_signal(sig)
+        deadline = time.monotonic() + 2.0
+    for child in children:
+        child.process.wait()
+    return {child.name: child.process.returncode for child in children}
+
+
+def first_exited(children: Sequence[Child]) -> Child | None:
+    return next((child for child in children if not child.running), None)

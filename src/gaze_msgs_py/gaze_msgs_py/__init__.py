@@ -1,0 +1,1 @@
+"""Wire contract of the gaze head: topic names, message types, QoS, conversions and validation."""

@@ -1,0 +1,307 @@
+"""The wire contract of the gaze head: topic names, message types, QoS, joints, conversions.
+
+Standard message types only, so a stock ROS 2 Jazzy install can publish, echo and record every
+topic. Every node of the suite builds and reads its messages here; validation of what comes in
+from outside (gaze targets, commands) lives here too, and its errors name the field and the
+allowed range.
+
+Stamps tie the loop together: joint_states of sample k carry t_k; every message computed from
+that sample (state estimate, parameter estimates, current command) carries the same t_k. The
+simulator's lockstep mode matches commands to ticks by it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, Header, Int8MultiArray, MultiArrayDimension, MultiArrayLayout
+
+from gaze_msgs_py.errors import InvalidMessage
+
+NAMESPACE = "/head"
+JOINTS: tuple[str, ...] = ("pan", "tilt")
+
+JOINT_STATES = f"{NAMESPACE}/joint_states"
+CURRENT_COMMAND = f"{NAMESPACE}/current_command"
+GAZE_TARGET = f"{NAMESPACE}/gaze_target"
+STATE_ESTIMATE = f"{NAMESPACE}/state_estimate"
+PARAMETER_ESTIMATES = f"{NAMESPACE}/parameter_estimates"
+CONTROLLER_MODE = f"{NAMESPACE}/controller_mode"
+CLOCK = "/clock"
+DIAGNOSTICS = "/diagnostics"
+
+# The loop's topics keep their last samples for late joiners (transient local): a node that
+# matches after the lockstep simulator published a tick still receives it, so start-up order
+# never stalls or changes a run. Publishing on them by hand needs
+# `--qos-durability transient_local`.
+LOOP_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+# Targets come from anyone (`ros2 topic pub` defaults included): a volatile reader matches them all.
+TARGET_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+TOPIC_TYPES = {
+    JOINT_STATES: JointState,
+    CURRENT_COMMAND: JointState,
+    GAZE_TARGET: JointState,
+    STATE_ESTIMATE: JointState,
+    PARAMETER_ESTIMATES: Float64MultiArray,
+    CONTROLLER_MODE: Int8MultiArray,
+    CLOCK: Clock,
+    DIAGNOSTICS: DiagnosticArray,
+}
+
+MODE_STATE_SPACE = 0  # pursuit
+MODE_SLIDING = 1  # saccade
+
+
+# --- time -------------------------------------------------------------------------------------
+
+def stamp_from_ns(nanoseconds: int) -> Time:
+    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def clock_message(nanoseconds: int) -> Clock:
+    return Clock(clock=stamp_from_ns(nanoseconds))
+
+
+# --- validation helpers ----------------------------------------------------------------------
+
+def _check_names(names: Sequence[str], allowed: Sequence[str], topic: str) -> None:
+    unknown = [name for name in names if name not in allowed]
+    if unknown:
+        raise InvalidMessage(f"{topic}: name has unknown joint(s) {unknown}; allowed: {list(allowed)}")
+    if len(set(names)) != len(names):
+        raise InvalidMessage(f"{topic}: name lists a joint twice: {list(names)}")
+
+
+def _check_array(values: Sequence[float], field: str, count: int, topic: str, *, optional: bool) -> list[float]:
+    values = [float(v) for v in values]
+    if optional and not values:
+        return [0.0] * count
+    if len(values) != count:
+        expected = f"{count} (one per name)" + (" or 0" if optional else "")
+        raise InvalidMessage(f"{topic}: {field} has {len(values)} entries, expected {expected}")
+    for name_index, value in enumerate(values):
+        if not math.isfinite(value):
+            raise InvalidMessage(f"{topic}: {field}[{name_index}] is {value}; allowed: a finite number")
+    return values
+
+
+# --- joint states (driver -> estimators) -------------------------------------------------------
+
+@dataclass(frozen=True)
+class JointSample:
+    """One joint of one sample: the measured position and the current applied up to it."""
+
+    position: float  # [rad]
+    applied_current: float  # [A], over the interval ending at this sample
+
+
+def joint_states_message(stamp_ns: int, samples: Mapping[str, JointSample]) -> JointState:
+    names = list(samples)
+    return JointState(
+        header=_header(stamp_ns),
+        name=names,
+        position=[samples[n].position for n in names],
+        effort=[samples[n].applied_current for n in names],
+    )
+
+
+def parse_joint_states(msg: JointState) -> dict[str, JointSample]:
+    _check_names(msg.name, JOINTS, JOINT_STATES)
+    count = len(msg.name)
+    positions = _check_array(msg.position, "position", count, JOINT_STATES, optional=False)
+    efforts = _check_array(msg.effort, "effort", count, JOINT_STATES, optional=False)
+    return {n: JointSample(p, e) for n, p, e in zip(msg.name, positions, efforts)}
+
+
+# --- current command (controller -> driver) -----------------------------------------------------
+
+def current_command_message(stamp_ns: int, currents: Mapping[str, float]) -> JointState:
+    names = list(currents)
+    return JointState(header=_header(stamp_ns), name=names, effort=[float(currents[n]) for n in names])
+
+
+def parse_current_command(msg: JointState) -> dict[str, float]:
+    _check_names(msg.name, JOINTS, CURRENT_COMMAND)
+    efforts = _check_array(msg.effort, "effort", len(msg.name), CURRENT_COMMAND, optional=False)
+    return dict(zip(msg.name, efforts))
+
+
+# --- gaze target (user -> controller) ---------------------------------------------------------
+
+@dataclass(frozen=True)
+class GazeTarget:
+    position: float  # [rad]
+    rate: float = 0.0  # [rad/s]
+
+
+def gaze_target_message(targets: Mapping[str, GazeTarget], stamp_ns: int = 0) -> JointState:
+    names = list(targets)
+    return JointState(
+        header=_header(stamp_ns),
+        name=names,
+        position=[targets[n].position for n in names],
+        velocity=[targets[n].rate for n in names],
+    )
+
+
+def parse_gaze_target(
+    msg: JointState, limits: Mapping[str, tuple[float, float]], *, clamp: bool = False
+) -> tuple[dict[str, GazeTarget], list[str]]:
+    """Targets by joint (any subset, any order), and warnings about clamped positions.
+
+    A position beyond the joint's limits is refused, or with `clamp` moved onto the limit (and
+    reported in the warnings). Everything else that breaks the contract raises InvalidMessage.
+    """
+    _check_names(msg.name, list(limits), GAZE_TARGET)
+    count = len(msg.name)
+    if count == 0:
+        raise InvalidMessage(f"{GAZE_TARGET}: name is empty; allowed joints: {list(limits)}")
+    positions = _check_array(msg.position, "position", count, GAZE_TARGET, optional=False)
+    rates = _check_array(msg.velocity, "velocity", count, GAZE_TARGET, optional=True)
+    targets: dict[str, GazeTarget] = {}
+    warnings: list[str] = []
+    for index, (name, position, rate) in enumerate(zip(msg.name, positions, rates)):
+        lower, upper = limits[name]
+        if not lower <= position <= upper:
+            allowed = f"[{lower:.4f}, {upper:.4f}] rad for joint {name}"
+            if not clamp:
+                raise InvalidMessage(f"{GAZE_TARGET}: position[{index}] = {position:.4f} rad is outside {allowed}")
+            clamped = min(max(position, lower), upper)
+            warnings.append(f"{GAZE_TARGET}: position[{index}] = {position:.4f} rad is outside {allowed}; "
+                            f"clamped to {clamped:.4f}")
+            position = clamped
+        targets[name] = GazeTarget(position, rate)
+    return targets, warnings
+
+
+class TargetBook:
+    """The last valid gaze target of each joint: a refused message changes nothing."""
+
+    def __init__(self, limits: Mapping[str, tuple[float, float]], initial: Mapping[str, GazeTarget],
+                 *, clamp: bool = False) -> None:
+        self._limits = dict(limits)
+        self._clamp = clamp
+        self.targets: dict[str, GazeTarget] = dict(initial)
+
+    def update(self, msg: JointState) -> list[str]:
+        """Take the message's targets (InvalidMessage if it is refused); return its warnings."""
+        targets, warnings = parse_gaze_target(msg, self._limits, clamp=self._clamp)
+        self.targets.update(targets)
+        return warnings
+
+
+# --- state estimate (state estimator -> controller) ---------------------------------------------
+
+@dataclass(frozen=True)
+class JointEstimate:
+    position: float  # [rad]
+    velocity: float  # [rad/s]
+    disturbance_torque: float  # tau_d [N m]
+
+
+def state_estimate_message(stamp_ns: int, estimates: Mapping[str, JointEstimate]) -> JointState:
+    names = list(estimates)
+    return JointState(
+        header=_header(stamp_ns),
+        name=names,
+        position=[estimates[n].position for n in names],
+        velocity=[estimates[n].velocity for n in names],
+        effort=[estimates[n].disturbance_torque for n in names],
+    )
+
+
+def parse_state_estimate(msg: JointState) -> dict[str, JointEstimate]:
+    _check_names(msg.name, JOINTS, STATE_ESTIMATE)
+    count = len(msg.name)
+    positions = _check_array(msg.position, "position", count, STATE_ESTIMATE, optional=False)
+    velocities = _check_array(msg.velocity, "velocity", count, STATE_ESTIMATE, optional=False)
+    torques = _check_array(msg.effort, "effort", count, STATE_ESTIMATE, optional=False)
+    return {n: JointEstimate(p, v, t) for n, p, v, t in zip(msg.name, positions, velocities, torques)}
+
+
+# --- parameter estimates (parameter estimator -> state estimator, controller) -------------------
+
+PARAMETERS: tuple[str, ...] = ("inertia", "viscous_friction", "spring", "coulomb_friction", "unbalance_torque")
+
+
+def parameter_estimates_message(estimates: Mapping[str, Sequence[float]]) -> Float64MultiArray:
+    """All joints of the contract, in JOINTS order, each with PARAMETERS in order."""
+    missing = [joint for joint in JOINTS if joint not in estimates]
+    if missing:
+        raise InvalidMessage(f"{PARAMETER_ESTIMATES}: estimates missing for joint(s) {missing}")
+    data = [float(v) for joint in JOINTS for v in estimates[joint]]
+    width = len(PARAMETERS)
+    if len(data) != width * len(JOINTS):
+        raise InvalidMessage(f"{PARAMETER_ESTIMATES}: each joint has {width} parameters {list(PARAMETERS)}")
+    layout = MultiArrayLayout(
+        dim=[
+            MultiArrayDimension(label="joint", size=len(JOINTS), stride=len(data)),
+            MultiArrayDimension(label="parameter", size=width, stride=width),
+        ]
+    )
+    return Float64MultiArray(layout=layout, data=data)
+
+
+def parse_parameter_estimates(msg: Float64MultiArray) -> dict[str, tuple[float, ...]]:
+    width = len(PARAMETERS)
+    dims = [(d.label, d.size) for d in msg.layout.dim]
+    if dims != [("joint", len(JOINTS)), ("parameter", width)]:
+        raise InvalidMessage(
+            f"{PARAMETER_ESTIMATES}: layout.dim is {dims}, expected [('joint', {len(JOINTS)}), ('parameter', {width})]"
+        )
+    data = _check_array(msg.data, "data", width * len(JOINTS), PARAMETER_ESTIMATES, optional=False)
+    return {joint: tuple(data[i * width:(i + 1) * width]) for i, joint in enumerate(JOINTS)}
+
+
+# --- controller mode ---------------------------------------------------------------------------
+
+def controller_mode_message(modes: Mapping[str, int]) -> Int8MultiArray:
+    """Per joint in JOINTS order: MODE_STATE_SPACE (0) or MODE_SLIDING (1)."""
+    layout = MultiArrayLayout(dim=[MultiArrayDimension(label="joint", size=len(JOINTS), stride=len(JOINTS))])
+    return Int8MultiArray(layout=layout, data=[int(modes[joint]) for joint in JOINTS])
+
+
+# --- diagnostics -------------------------------------------------------------------------------
+
+def diagnostic_status(
+    name: str, level: bytes, message: str, values: Mapping[str, object], hardware_id: str = "gaze_head"
+) -> DiagnosticStatus:
+    return DiagnosticStatus(
+        level=level,
+        name=name,
+        message=message,
+        hardware_id=hardware_id,
+        values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],
+    )
+
+
+def diagnostic_array(stamp_ns: int, statuses: Sequence[DiagnosticStatus]) -> DiagnosticArray:
+    return DiagnosticArray(header=_header(stamp_ns), status=list(statuses))
+
+
+def _header(stamp_ns: int) -> Header:
+    return Header(stamp=stamp_from_ns(stamp_ns))

@@ -1,0 +1,153 @@
+"""One parameter schema per node: names, types, units, ranges, descriptions and validation.
+
+A node lists its parameters as `ParameterSpec`s and calls `declare_schema`; from then on rclpy
+refuses a value that breaks a spec (at start-up from YAML, and on `ros2 param set`) with a reason
+that names the parameter and its allowed range, and the node's own `apply` callback sees only
+valid values. The specs are plain data, so tests and the README table read them too.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Union
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from gaze_msgs_py.errors import ParameterValueError
+
+Value = Union[bool, int, float, str]
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One parameter: its default fixes the type (float parameters also accept integers)."""
+
+    name: str
+    default: Value
+    description: str
+    unit: str = ""
+    minimum: float | None = None  # inclusive
+    maximum: float | None = None  # inclusive
+    choices: tuple[str, ...] = ()
+    read_only: bool = False
+
+    def allowed(self) -> str:
+        if self.choices:
+            return "one of " + ", ".join(self.choices)
+        unit = f" {self.unit}" if self.unit else ""
+        if self.minimum is not None and self.maximum is not None:
+            return f"[{self.minimum:g}, {self.maximum:g}]{unit}"
+        if self.minimum is not None:
+            return f">= {self.minimum:g}{unit}"
+        if self.maximum is not None:
+            return f"<= {self.maximum:g}{unit}"
+        return f"any {type(self.default).__name__}"
+
+    def check(self, value: object) -> Value:
+        """The value converted to the spec's type, or ParameterValueError naming field and range."""
+        kind = type(self.default)
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if type(value) is not kind:
+            raise ParameterValueError(
+                f"{self.name}: expected a {kind.__name__}, got {value!r} ({type(value).__name__})"
+            )
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ParameterValueError(f"{self.name}: {value} is not finite; allowed {self.allowed()}")
+        if self.choices and value not in self.choices:
+            raise ParameterValueError(f"{self.name}: {value!r} is not {self.allowed()}")
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            too_low = self.minimum is not None and value < self.minimum
+            too_high = self.maximum is not None and value > self.maximum
+            if too_low or too_high:
+                raise ParameterValueError(f"{self.name}: {value:g} is outside the allowed range {self.allowed()}")
+        return value
+
+    def descriptor(self) -> ParameterDescriptor:
+        unit = f" [{self.unit}]" if self.unit else ""
+        descriptor = ParameterDescriptor(
+            name=self.name,
+            description=f"{self.description}{unit}; allowed {self.allowed()}",
+            read_only=self.read_only,
+            dynamic_typing=isinstance(self.default, float),  # so that `1` is accepted for 1.0
+        )
+        if self.minimum is not None and self.maximum is not None:
+            if isinstance(self.default, float):
+                descriptor.floating_point_range = [
+                    FloatingPointRange(from_value=float(self.minimum), to_value=float(self.maximum), step=0.0)
+                ]
+            elif isinstance(self.default, int) and not isinstance(self.default, bool):
+                descriptor.integer_range = [
+                    IntegerRange(from_value=int(self.minimum), to_value=int(self.maximum), step=1)
+                ]
+        return descriptor
+
+
+def per_joint(joints: Iterable[str], specs: Iterable[ParameterSpec]) -> list[ParameterSpec]:
+    """The specs repeated under each joint's prefix (`pan.inertia`, `tilt.inertia`, ...)."""
+    specs = list(specs)
+    return [replace(spec, name=f"{joint}.{spec.name}") for joint in joints for spec in specs]
+
+
+def schema_defaults(schema: Sequence[ParameterSpec]) -> dict[str, Value]:
+    return {spec.name: spec.default for spec in schema}
+
+
+def check_values(schema: Sequence[ParameterSpec], values: Mapping[str, object]) -> dict[str, Value]:
+    """Validate a whole set of values (e.g. read from YAML) against the schema."""
+    by_name = {spec.name: spec for spec in schema}
+    unknown = sorted(set(values) - set(by_name))
+    if unknown:
+        raise ParameterValueError(f"unknown parameter(s) {', '.join(unknown)}; known: {', '.join(sorted(by_name))}")
+    merged = schema_defaults(schema)
+    merged.update({name: by_name[name].check(value) for name, value in values.items()})
+    return merged
+
+
+CrossCheck = Callable[[Mapping[str, Value]], None]
+Apply = Callable[[Mapping[str, Value], set[str]], None]
+
+
+def declare_schema(
+    node: Node, schema: Sequence[ParameterSpec], apply: Apply, cross_check: CrossCheck | None = None
+) -> dict[str, Value]:
+    """Declare every spec on `node`, validate the start-up values, and keep validating changes.
+
+    `cross_check(values)` raises ParameterValueError where a rule spans parameters (e.g.
+    eps_upper > eps_lower). `apply(values, changed_names)` runs after every accepted change,
+    with the full, valid set. Returns the start-up values (ParameterValueError if any is bad).
+    """
+    by_name = {spec.name: spec for spec in schema}
+    for spec in schema:
+        node.declare_parameter(spec.name, spec.default, spec.descriptor())
+    values = {spec.name: spec.check(node.get_parameter(spec.name).value) for spec in schema}
+    if cross_check is not None:
+        cross_check(values)
+    current = dict(values)
+
+    def on_set(parameters: list[Parameter]) -> SetParametersResult:
+        proposed = dict(current)
+        try:
+            for parameter in parameters:
+                if parameter.name in by_name:
+                    proposed[parameter.name] = by_name[parameter.name].check(parameter.value)
+            if cross_check is not None:
+                cross_check(proposed)
+        except ParameterValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def post_set(parameters: list[Parameter]) -> None:
+        changed = {p.name for p in parameters if p.name in by_name}
+        for name in changed:
+            current[name] = by_name[name].check(node.get_parameter(name).value)
+        if changed:
+            apply(dict(current), changed)
+
+    node.add_on_set_parameters_callback(on_set)
+    node.add_post_set_parameters_callback(post_set)
+    return values

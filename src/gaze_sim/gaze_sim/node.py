@@ -1,0 +1,225 @@
+"""Node `gaze_sim`: the simulated motor/encoder driver of both joints, and the sim clock.
+
+Per tick k (t_k = k T) it publishes /clock and /head/joint_states (measured positions, and the
+current applied over the interval up to t_k), then applies the commands over (t_k, t_k+1] after
+the actuation delay. Lockstep: the tick advances when the command stamped t_k arrives, so a run
+is deterministic and as fast as the loop allows. Real time: a wall-clock timer advances it with
+whatever command is latest, and counts ticks whose command came late.
+
+Safety, whatever the controller does: current saturation, a command timeout (0 A), position
+limits (current pushing further out is cut), 0 A on shutdown.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from gaze_msgs_py import contract
+from gaze_msgs_py.contract import JOINTS
+from gaze_msgs_py.errors import InvalidMessage
+from gaze_msgs_py.parameters import Value, declare_schema
+from gaze_msgs_py.runtime import run_nodes
+from gaze_sim.axis import SimulatedAxis
+from gaze_sim.schema import NODE_NAME, SCHEMA, axis_config, cross_check
+
+
+@dataclass
+class _Command:
+    current: float  # [A]
+    received_tick: int  # the tick at which it arrived, for the timeout
+
+
+class GazeSim(Node):
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        values = declare_schema(self, SCHEMA, self._apply_parameters, cross_check)
+        self._values = values
+        self._sample_ns = round(float(values["sample_time"]) * 1e9)
+        self._lockstep = bool(values["lockstep"])
+        self._axes = {
+            joint: SimulatedAxis(
+                axis_config(values, joint),
+                sample_time=self._sample_ns * 1e-9,
+                delay_samples=int(values["actuation_delay"]),
+                seed=int(values["seed"]) + index,
+                position=float(values[f"{joint}.initial_position"]),
+                substeps=int(values["substeps"]),
+            )
+            for index, joint in enumerate(JOINTS)
+        }
+        self._commands = {joint: _Command(0.0, 0) for joint in JOINTS}
+        self._tick = 0
+        self._answered_tick = -1  # the latest tick whose command arrived
+        self._late_ticks = 0
+        self._refused_commands = 0
+        self._timed_out: set[str] = set()
+        self._stopped = False
+        self._last_advance_wall = time.monotonic()
+        self._wall_start = time.monotonic()
+
+        self._clock_pub = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS)
+        self._state_pub = self.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS)
+        if self._lockstep:
+            self.create_timer(float(values["stall_warning"]), self._check_stall)
+        else:
+            self.create_timer(self._sample_ns * 1e-9, self._advance)
+        self._publish_sample()
+
+    # --- time ---------------------------------------------------------------------------------
+
+    @property
+    def tick(self) -> int:
+        return self._tick
+
+    @property
+    def now_ns(self) -> int:
+        return self._tick * self._sample_ns
+
+    @property
+    def axes(self) -> Mapping[str, SimulatedAxis]:
+        return self._axes
+
+    @property
+    def late_ticks(self) -> int:
+        return self._late_ticks
+
+    # --- commands -----------------------------------------------------------------------------
+
+    def _on_command(self, msg: JointState) -> None:
+        if self._stopped:
+            return
+        try:
+            currents = contract.parse_current_command(msg)
+        except InvalidMessage as error:
+            self._refused_commands += 1
+            self.get_logger().warning(f"command refused, the joints keep their last command: {error}")
+            return
+        stamp = contract.stamp_to_ns(msg.header.stamp)
+        if self._lockstep and stamp != self.now_ns:
+            return  # a repeat of an older tick's command, or one from outside the loop
+        for joint, current in currents.items():
+            self._commands[joint] = _Command(current, self._tick)
+        if stamp == self.now_ns:
+            self._answered_tick = self._tick
+        if self._lockstep:
+            self._advance()
+
+    def _due_current(self, joint: str) -> float:
+        command = self._commands[joint]
+        age = (self._tick - command.received_tick) * self._sample_ns * 1e-9
+        if age > float(self._values["command_timeout"]):
+            if joint not in self._timed_out:
+                self._timed_out.add(joint)
+                self.get_logger().warning(f"{joint}: no fresh command for {age:.3f} s, current set to 0 A")
+                self._publish_diagnostics()
+            return 0.0
+        self._timed_out.discard(joint)
+        return command.current
+
+    # --- the tick -----------------------------------------------------------------------------
+
+    def _advance(self) -> None:
+        if self._stopped:
+            return
+        if self._answered_tick != self._tick:
+            self._late_ticks += 1
+        for joint, axis in self._axes.items():
+            axis.advance(self._due_current(joint))
+        self._tick += 1
+        self._last_advance_wall = time.monotonic()
+        self._publish_sample()
+        diagnostics_every = max(1, round(float(self._values["diagnostics_period"]) * 1e9 / self._sample_ns))
+        if self._tick % diagnostics_every == 0:
+            self._publish_diagnostics()
+
+    def _publish_sample(self) -> None:
+        stamp = self.now_ns
+        samples = {
+            joint: contract.JointSample(axis.measure(), axis.applied_current) for joint, axis in self._axes.items()
+        }
+        self._clock_pub.publish(contract.clock_message(stamp))
+        self._state_pub.publish(contract.joint_states_message(stamp, samples))
+
+    def _check_stall(self) -> None:
+        waited = time.monotonic() - self._last_advance_wall
+        if not self._stopped and waited >= float(self._values["stall_warning"]):
+            self._publish_diagnostics(stalled_for=waited)
+
+    # --- parameters and diagnostics -------------------------------------------------------------
+
+    def _apply_parameters(self, values: Mapping[str, Value], changed: set[str]) -> None:
+        self._values = dict(values)
+        for joint, axis in self._axes.items():
+            if any(name.startswith(f"{joint}.") for name in changed):
+                axis.reconfigure(axis_config(values, joint))
+                self.get_logger().info(f"{joint}: plant parameters changed at tick {self._tick}")
+
+    def _publish_diagnostics(self, stalled_for: float = 0.0) -> None:
+        statuses = [self._joint_status(joint, axis) for joint, axis in self._axes.items()]
+        statuses.append(self._driver_status(stalled_for))
+        self._diag_pub.publish(contract.diagnostic_array(self.now_ns, statuses))
+
+    def _joint_status(self, joint: str, axis: SimulatedAxis) -> DiagnosticStatus:
+        if self._stopped:
+            level, message = DiagnosticStatus.OK, "stopped, 0 A"
+        elif joint in self._timed_out:
+            level, message = DiagnosticStatus.ERROR, "command timeout, 0 A"
+        elif axis.limit_active:
+            level, message = DiagnosticStatus.WARN, "at a position limit, current cut"
+        elif axis.saturated:
+            level, message = DiagnosticStatus.OK, "current saturated"
+        else:
+            level, message = DiagnosticStatus.OK, "ok"
+        values = {
+            "applied_current": f"{axis.applied_current:.4f}",
+            "command_timeout": joint in self._timed_out,
+            "limit_active": axis.limit_active,
+            "saturated": axis.saturated,
+        }
+        return contract.diagnostic_status(f"{NODE_NAME}: {joint}", level, message, values)
+
+    def _driver_status(self, stalled_for: float) -> DiagnosticStatus:
+        wall = max(time.monotonic() - self._wall_start, 1e-9)
+        values = {
+            "mode": "lockstep" if self._lockstep else "real time",
+            "tick": self._tick,
+            "ticks_per_second": f"{self._tick / wall:.1f}",
+            "late_ticks": self._late_ticks,
+            "late_rate": f"{self._late_ticks / max(self._tick, 1):.5f}",
+            "refused_commands": self._refused_commands,
+        }
+        if stalled_for:
+            level = DiagnosticStatus.WARN
+            message = f"waiting {stalled_for:.1f} s for the current command of tick {self._tick}"
+        else:
+            level, message = DiagnosticStatus.OK, "running"
+        return contract.diagnostic_status(f"{NODE_NAME}: driver", level, message, values)
+
+    def stop(self) -> None:
+        """Zero current from now on: nothing queued or received later acts any more."""
+        if self._stopped:
+            return
+        for joint, axis in self._axes.items():
+            axis.clear_pending()
+            self._commands[joint] = _Command(0.0, self._tick)
+        self._stopped = True
+        self._publish_diagnostics()
+        self.get_logger().info(f"stopped at tick {self._tick}: current 0 A on every joint")
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run_nodes([GazeSim], args=args, description=__doc__.splitlines()[0]))
+
+
+if __name__ == "__main__":
+    main()

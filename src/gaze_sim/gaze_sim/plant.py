@@ -1,0 +1,139 @@
+"""One axis of the head: the plant of eq. (5), integrated accurately within each sample.
+
+    J * phi_dd = k_m * I - d * phi_d - c * phi - tau_c * sgn(phi_d) - tau_u * cos(phi) - tau_ext   (5)
+
+Coulomb friction sticks: an axis at rest stays at rest while the other torques stay within
+[-tau_c, tau_c]. Motion is integrated with RK4 sub-steps; a sub-step in which the velocity
+changes sign is cut at the zero crossing (found by bisection), where the stick condition is
+evaluated again. ROS-free: numpy is not even needed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+# A velocity this small after a zero crossing counts as rest.
+_REST_VELOCITY = 1e-12
+_BISECTION_STEPS = 40
+
+
+@dataclass(frozen=True)
+class PlantParameters:
+    """True physical parameters of one axis (load side, SI units)."""
+
+    inertia: float  # J [kg m^2]
+    viscous_friction: float  # d [N m s/rad]
+    spring: float  # c [N m/rad]
+    coulomb_friction: float  # tau_c [N m]
+    unbalance_torque: float  # tau_u [N m]
+    torque_constant: float  # k_m [N m/A]
+    external_torque: float = 0.0  # tau_ext [N m], an unmodelled disturbance (test input)
+
+    def __post_init__(self) -> None:
+        for name, value in vars(self).items():
+            if not math.isfinite(value):
+                raise ValueError(f"plant parameter {name} must be finite, got {value}")
+        if self.inertia <= 0.0:
+            raise ValueError(f"plant parameter inertia must be > 0 kg m^2, got {self.inertia}")
+        for name in ("viscous_friction", "spring", "coulomb_friction"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"plant parameter {name} must be >= 0, got {getattr(self, name)}")
+
+    def with_changes(self, **changes: float) -> PlantParameters:
+        return replace(self, **changes)
+
+
+def driving_torque(p: PlantParameters, position: float, current: float) -> float:
+    """All torques of (5) but the velocity-dependent ones: k_m I - c phi - tau_u cos(phi) - tau_ext."""
+    return (
+        p.torque_constant * current
+        - p.spring * position
+        - p.unbalance_torque * math.cos(position)
+        - p.external_torque
+    )
+
+
+def _acceleration(p: PlantParameters, position: float, velocity: float, current: float, direction: float) -> float:
+    # While moving, sgn(phi_d) is held at `direction` for the whole sub-step: the step is cut
+    # where the velocity crosses zero, so the sign never changes inside one.
+    torque = driving_torque(p, position, current) - p.viscous_friction * velocity - p.coulomb_friction * direction
+    return torque / p.inertia
+
+
+def _rk4(
+    p: PlantParameters, position: float, velocity: float, current: float, direction: float, h: float
+) -> tuple[float, float]:
+    k1x, k1v = velocity, _acceleration(p, position, velocity, current, direction)
+    k2x = velocity + 0.5 * h * k1v
+    k2v = _acceleration(p, position + 0.5 * h * k1x, k2x, current, direction)
+    k3x = velocity + 0.5 * h * k2v
+    k3v = _acceleration(p, position + 0.5 * h * k2x, k3x, current, direction)
+    k4x = velocity + h * k3v
+    k4v = _acceleration(p, position + h * k3x, k4x, current, direction)
+    return (
+        position + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x),
+        velocity + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v),
+    )
+
+
+class AxisPlant:
+    """State (position, velocity) of one axis and its integration under a held current."""
+
+    def __init__(
+        self, parameters: PlantParameters, *, position: float = 0.0, velocity: float = 0.0, substeps: int = 4
+    ) -> None:
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        self.parameters = parameters
+        self.position = float(position)
+        self.velocity = float(velocity)
+        self.substeps = substeps
+
+    @property
+    def stuck(self) -> bool:
+        return self.velocity == 0.0
+
+    def step(self, current: float, duration: float) -> None:
+        """Advance by `duration` [s] with `current` [A] held constant (zero-order hold)."""
+        h = duration / self.substeps
+        for _ in range(self.substeps):
+            remaining = h
+            # A sub-step can hold several events (stop, stick, break away); each cuts it.
+            for _ in range(4):
+                remaining = self._advance(current, remaining)
+                if remaining <= 0.0:
+                    break
+
+    def _advance(self, current: float, h: float) -> float:
+        """Integrate up to h seconds; return the part of h left after a velocity zero crossing."""
+        p = self.parameters
+        if self.velocity == 0.0:
+            torque = driving_torque(p, self.position, current)
+            if abs(torque) <= p.coulomb_friction:
+                return 0.0  # sticking: static friction balances the rest for this whole sub-step
+            direction = math.copysign(1.0, torque)
+        else:
+            direction = math.copysign(1.0, self.velocity)
+        position, velocity = _rk4(p, self.position, self.velocity, current, direction, h)
+        if velocity * direction > 0.0:
+            self.position, self.velocity = position, velocity
+            return 0.0
+        crossing = self._zero_crossing(current, direction, h)
+        self.position, _ = _rk4(p, self.position, self.velocity, current, direction, crossing)
+        self.velocity = 0.0
+        return h - crossing
+
+    def _zero_crossing(self, current: float, direction: float, h: float) -> float:
+        """Time within (0, h] at which the velocity reaches zero, by bisection on the RK4 step."""
+        p = self.parameters
+        low, high = 0.0, h
+        for _ in range(_BISECTION_STEPS):
+            middle = 0.5 * (low + high)
+            _, velocity = _rk4(p, self.position, self.velocity, current, direction, middle)
+            if velocity * direction > _REST_VELOCITY:
+                low = middle
+            else:
+                high = middle
+        return high
+

@@ -1,0 +1,107 @@
+"""Parameters of the simulated driver `gaze_sim`: the one schema (names, units, ranges, text)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import yaml
+
+from gaze_msgs_py.contract import JOINTS
+from gaze_msgs_py.errors import ParameterValueError
+from gaze_msgs_py.parameters import ParameterSpec, Value, check_values, per_joint
+from gaze_sim.axis import AxisConfig
+from gaze_sim.plant import PlantParameters
+
+NODE_NAME = "gaze_sim"
+
+GLOBAL = [
+    ParameterSpec("sample_time", 0.001, "sample time T of the driver", "s", 1e-4, 0.1, read_only=True),
+    ParameterSpec("lockstep", False, "advance a tick only when its command arrived (deterministic)", read_only=True),
+    ParameterSpec("actuation_delay", 1, "samples between a command's sample and the interval it acts on",
+                  "samples", 0, 10, read_only=True),
+    ParameterSpec("command_timeout", 0.05, "a joint without a fresh command this long gets 0 A", "s", 0.001, 10.0),
+    ParameterSpec("diagnostics_period", 0.5, "sim time between diagnostics", "s", 0.001, 60.0),
+    ParameterSpec("stall_warning", 2.0, "lockstep: wall time without the awaited command before a warning",
+                  "s", 0.01, 3600.0),
+    ParameterSpec("substeps", 4, "RK4 sub-steps per sample", "", 1, 100, read_only=True),
+    ParameterSpec("seed", 0, "seed of the position noise", "", 0, 2**31 - 1, read_only=True),
+]
+
+AXIS = [
+    ParameterSpec("inertia", 0.026, "J, inertia about the axis (load side)", "kg m^2", 1e-6, 10.0),
+    ParameterSpec("viscous_friction", 0.05, "d, viscous friction coefficient", "N m s/rad", 0.0, 100.0),
+    ParameterSpec("spring", 0.2, "c, torsion-spring constant of the cables", "N m/rad", 0.0, 100.0),
+    ParameterSpec("coulomb_friction", 0.15, "tau_c, Coulomb friction torque", "N m", 0.0, 100.0),
+    ParameterSpec("unbalance_torque", 0.1, "tau_u, unbalance torque amplitude (times cos(phi))", "N m",
+                  -100.0, 100.0),
+    ParameterSpec("external_torque", 0.0, "tau_ext, an unmodelled external torque (test input)", "N m",
+                  -100.0, 100.0),
+    ParameterSpec("torque_constant", 0.51, "k_m, motor torque constant (load side)", "N m/A", 1e-6, 100.0),
+    ParameterSpec("max_current", 10.0, "I_max, current saturation", "A", 0.0, 1000.0),
+    ParameterSpec("encoder_counts", 131072, "encoder counts per revolution", "counts", 4, 2**30),
+    ParameterSpec("position_noise", 0.0, "measurement noise std, before quantisation", "rad", 0.0, 0.1),
+    ParameterSpec("lower_limit", -1.5708, "lower position limit", "rad", -6.3, 6.3),
+    ParameterSpec("upper_limit", 1.5708, "upper position limit", "rad", -6.3, 6.3),
+    ParameterSpec("initial_position", 0.0, "position at start-up", "rad", -6.3, 6.3, read_only=True),
+]
+
+SCHEMA = GLOBAL + per_joint(JOINTS, AXIS)
+
+PLANT_FIELDS = ("inertia", "viscous_friction", "spring", "coulomb_friction", "unbalance_torque",
+                "external_torque", "torque_constant")
+
+
+def cross_check(values: Mapping[str, Value]) -> None:
+    for joint in JOINTS:
+        lower, upper = values[f"{joint}.lower_limit"], values[f"{joint}.upper_limit"]
+        if not lower < upper:
+            raise ParameterValueError(f"{joint}.lower_limit ({lower}) must be below {joint}.upper_limit ({upper})")
+        initial = values[f"{joint}.initial_position"]
+        if not lower <= initial <= upper:
+            raise ParameterValueError(f"{joint}.initial_position {initial} is outside [{lower}, {upper}] rad")
+
+
+def axis_config(values: Mapping[str, Value], joint: str) -> AxisConfig:
+    plant = PlantParameters(**{name: float(values[f"{joint}.{name}"]) for name in PLANT_FIELDS})
+    return AxisConfig(
+        plant=plant,
+        max_current=float(values[f"{joint}.max_current"]),
+        encoder_counts=int(values[f"{joint}.encoder_counts"]),
+        position_noise=float(values[f"{joint}.position_noise"]),
+        lower_limit=float(values[f"{joint}.lower_limit"]),
+        upper_limit=float(values[f"{joint}.upper_limit"]),
+    )
+
+
+def _flatten(tree: Mapping[str, object], prefix: str = "") -> dict[str, object]:
+    flat: dict[str, object] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(_flatten(value, f"{name}."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def load_values(*param_files: Path | str) -> dict[str, Value]:
+    """The simulator's parameters from ROS 2 YAML parameter files (later files override earlier).
+
+    ROS-free, for tests and reports that need the true plant (e.g. its minimum saccade time).
+    """
+    values: dict[str, object] = {}
+    for path in param_files:
+        document = yaml.safe_load(Path(path).read_text()) or {}
+        for node_key in ("/**", NODE_NAME, f"/{NODE_NAME}"):
+            section = document.get(node_key, {}).get("ros__parameters", {})
+            values.update(_flatten(section))
+    values.pop("use_sim_time", None)
+    checked = check_values(SCHEMA, values)
+    cross_check(checked)
+    return checked
+
+
+def load_axis_configs(*param_files: Path | str) -> dict[str, AxisConfig]:
+    values = load_values(*param_files)
+    return {joint: axis_config(values, joint) for joint in JOINTS}

@@ -1,0 +1,61 @@
+"""Shared test fixtures: a private ROS domain and Context per test, spinning until a condition.
+
+Each test claims a ROS_DOMAIN_ID nobody else on this machine holds (an flock on a file per
+domain, released when the test ends), so concurrent test runs never hear each other.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / "config"
+_LOCK_DIR = Path(os.environ.get("GAZE_DOMAIN_LOCKS", "/tmp/gaze_head_domain_locks"))
+# 0 is everybody's default; ids above 101 are spread over so many ports that some clash.
+_DOMAINS = range(1, 101)
+
+
+@pytest.fixture
+def domain_id() -> Iterator[int]:
+    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    start = os.getpid() % len(_DOMAINS)
+    for offset in range(len(_DOMAINS)):
+        candidate = _DOMAINS[(start + offset) % len(_DOMAINS)]
+        handle = open(_LOCK_DIR / f"{candidate}.lock", "w")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.close()
+            continue
+        try:
+            yield candidate
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            handle.close()
+        return
+    pytest.fail("no free ROS_DOMAIN_ID in 1..100: too many test runs at once")
+
+
+@pytest.fixture
+def ros_context(domain_id: int):  # noqa: ANN201 - rclpy Context
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    yield context
+    rclpy.try_shutdown(context=context)
+
+
+@pytest.fixture
+def child_env(domain_id: int) -> dict[str, str]:
+    """The environment for a child process that must share this test's domain."""
+    return {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+

@@ -1,0 +1,159 @@
+"""The simulated driver over real DDS: lockstep determinism, safety, run-time parameters."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from rclpy.parameter import Parameter
+from rcl_interfaces.srv import SetParameters
+
+from conftest import CONFIG
+from gaze_msgs_py.runtime import make_executor
+from gaze_sim.node import GazeSim
+from rostest_helpers import Commander, spin_until
+
+PARAMS = ["--ros-args", "--params-file", str(CONFIG / "head_3c.yaml")]
+
+
+def bring_up(context, policy, *, executor: str = "events", **overrides):  # noqa: ANN001, ANN201
+    sim = GazeSim(context=context, cli_args=PARAMS,
+                  parameter_overrides=[Parameter(k.replace("__", "."), value=v) for k, v in overrides.items()])
+    commander = Commander(context, policy)
+    spinner = make_executor(executor, context)
+    spinner.add_node(sim)
+    spinner.add_node(commander.node)
+    return sim, commander, spinner
+
+
+def tear_down(sim, commander, spinner) -> None:  # noqa: ANN001
+    spinner.shutdown()
+    commander.node.destroy_node()
+    sim.destroy_node()
+
+
+def bang_bang(t: float, samples: dict) -> dict:
+    """Switching feedback between +-0.2 rad: many current sign changes, a repeatable path."""
+    target = 0.2 if (t % 0.2) < 0.1 else -0.2
+    return {joint: (5.0 if s.position < target else -5.0) for joint, s in samples.items()}
+
+
+def run_lockstep(context, ticks: int, executor: str):  # noqa: ANN001, ANN201
+    sim, commander, spinner = bring_up(context, bang_bang, executor=executor, lockstep=True,
+                                       pan__position_noise=2e-4, tilt__position_noise=2e-4, seed=11)
+    try:
+        spin_until(spinner, lambda: sim.tick >= ticks)
+        return commander.trace()[:ticks]
+    finally:
+        tear_down(sim, commander, spinner)
+
+
+@pytest.mark.parametrize("executor", ["single", "events"])
+def test_lockstep_runs_are_bit_identical(domain_id: int, executor: str) -> None:
+    import rclpy
+    from rclpy.context import Context
+
+    traces = []
+    for _ in range(2):
+        context = Context()
+        rclpy.init(context=context, domain_id=domain_id)
+        try:
+            traces.append(run_lockstep(context, 400, executor))
+        finally:
+            rclpy.try_shutdown(context=context)
+    first, second = traces
+    assert [stamp for stamp, _, _ in first] == [k * 1_000_000 for k in range(400)]
+    assert first == second
+    currents = [effort[0] for _, _, effort in first]
+    assert sum(1 for a, b in zip(currents, currents[1:]) if a * b < 0) >= 4  # it really switched
+
+
+def test_a_joint_without_fresh_commands_gets_zero_current_and_a_diagnostic(ros_context) -> None:  # noqa: ANN001
+    def pan_only_after_100_ms(t: float, samples: dict) -> dict:
+        return {"pan": 1.0} if t >= 0.1 else {"pan": 1.0, "tilt": 1.0}
+
+    sim, commander, spinner = bring_up(ros_context, pan_only_after_100_ms, lockstep=True)
+    try:
+        spin_until(spinner, lambda: sim.tick >= 300)
+        spin_until(spinner, lambda: "command timeout, 0 A" in commander.status_messages("gaze_sim: tilt"))
+        efforts = {stamp // 1_000_000: effort for stamp, _, effort in commander.trace()}
+        assert efforts[120] == (1.0, 1.0)  # the last tilt command still acts within the timeout
+        assert efforts[160] == (1.0, 0.0) and efforts[299] == (1.0, 0.0)
+    finally:
+        tear_down(sim, commander, spinner)
+
+
+def test_current_pushing_beyond_a_limit_is_cut(ros_context) -> None:  # noqa: ANN001
+    sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 4.0, "tilt": 0.0}, lockstep=True,
+                                       pan__upper_limit=0.2)
+    try:
+        spin_until(spinner, lambda: commander.samples and commander.samples[-1][1]["pan"].position >= 0.2)
+        reached = sim.tick
+        spin_until(spinner, lambda: sim.tick >= reached + 3)
+        assert commander.samples[-1][1]["pan"].applied_current == 0.0
+        assert sim.axes["pan"].limit_active
+    finally:
+        tear_down(sim, commander, spinner)
+
+
+def test_a_camera_swap_by_parameter_acts_from_the_next_tick(ros_context) -> None:  # noqa: ANN001
+    sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 2.0, "tilt": 0.0}, lockstep=True)
+    client = commander.node.create_client(SetParameters, "/gaze_sim/set_parameters")
+    try:
+        spin_until(spinner, lambda: sim.tick >= 50 and client.service_is_ready())
+        request = SetParameters.Request(parameters=[Parameter("pan.inertia", value=0.045).to_parameter_msg()])
+        future = client.call_async(request)  # what `ros2 param set /gaze_sim pan.inertia 0.045` sends
+        spin_until(spinner, future.done)
+        assert future.result().results[0].successful
+        assert sim.axes["pan"].config.plant.inertia == 0.045
+        swap_tick = sim.tick
+        spin_until(spinner, lambda: sim.tick >= swap_tick + 20)
+        true_velocity = sim.axes["pan"].velocity
+        # After the swap the acceleration is that of the new inertia (friction and spring included).
+        p = sim.axes["pan"].config.plant
+        expected = (p.torque_constant * 2.0 - p.coulomb_friction - p.viscous_friction * true_velocity
+                    - p.spring * sim.axes["pan"].position - p.unbalance_torque * math.cos(sim.axes["pan"].position))
+        before = true_velocity
+        spin_until(spinner, lambda: sim.tick >= swap_tick + 21)
+        assert (sim.axes["pan"].velocity - before) / 1e-3 == pytest.approx(expected / 0.045, rel=1e-2)
+    finally:
+        tear_down(sim, commander, spinner)
+
+
+def test_out_of_range_parameters_are_refused_with_the_allowed_range(ros_context) -> None:  # noqa: ANN001
+    sim, commander, spinner = bring_up(ros_context, lambda t, s: {}, lockstep=True)
+    try:
+        result = sim.set_parameters([Parameter("pan.inertia", value=-1.0)])[0]
+        assert not result.successful and "pan.inertia" in result.reason and "1e-06" in result.reason
+        result = sim.set_parameters([Parameter("tilt.lower_limit", value=1.0)])[0]
+        assert not result.successful and "must be below tilt.upper_limit" in result.reason
+        assert sim.axes["pan"].config.plant.inertia == 0.026
+    finally:
+        tear_down(sim, commander, spinner)
+
+
+def test_a_bad_command_is_refused_and_the_joint_keeps_its_last_command(ros_context) -> None:  # noqa: ANN001
+    def nan_after_20_ms(t: float, samples: dict) -> dict:
+        return {"pan": math.nan if t >= 0.02 else 1.5, "tilt": 0.0}
+
+    sim, commander, spinner = bring_up(ros_context, nan_after_20_ms, lockstep=False, command_timeout=5.0)
+    try:
+        spin_until(spinner, lambda: sim.tick >= 60)
+        efforts = [effort[0] for stamp, _, effort in commander.trace() if stamp >= 30_000_000]
+        assert efforts and all(e == 1.5 for e in efforts)
+    finally:
+        tear_down(sim, commander, spinner)
+
+
+def test_real_time_mode_ticks_on_the_wall_clock_and_times_out_a_silent_controller(ros_context) -> None:  # noqa: ANN001
+    sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 1.0, "tilt": -1.0}, lockstep=False)
+    try:
+        spin_until(spinner, lambda: sim.tick >= 300)
+        assert any(effort == (1.0, -1.0) for _, _, effort in commander.trace())
+        commander.answering = False
+        spin_until(spinner, lambda: "command timeout, 0 A" in commander.status_messages("gaze_sim: pan"))
+        silent_from = sim.tick
+        spin_until(spinner, lambda: sim.tick >= silent_from + 5)
+        assert commander.samples[-1][1]["pan"].applied_current == 0.0
+    finally:
+        tear_down(sim, commander, spinner)

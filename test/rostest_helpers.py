@@ -1,0 +1,57 @@
+"""Helpers for the integration tests (importable: test/ is on pytest's pythonpath)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import pytest
+
+
+def spin_until(executor, condition: Callable[[], bool], timeout: float = 20.0) -> None:  # noqa: ANN001
+    """Spin until `condition()` holds; fail (never hang) when `timeout` wall seconds pass first."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            pytest.fail(f"condition not reached within {timeout} s")
+        executor.spin_once(timeout_sec=0.05)
+
+
+class Commander:
+    """A stand-in controller: answers every joint_states sample with `policy(t, samples)`.
+
+    It records every sample (stamp, positions, applied currents) and every diagnostic status.
+    """
+
+    def __init__(self, context, policy) -> None:  # noqa: ANN001
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.node import Node
+        from sensor_msgs.msg import JointState
+
+        from gaze_msgs_py import contract
+
+        self.node = Node("commander", context=context)
+        self.policy = policy
+        self.answering = True
+        self.samples: list[tuple[int, dict]] = []
+        self.statuses: list = []
+        self._contract = contract
+        self._pub = self.node.create_publisher(JointState, contract.CURRENT_COMMAND, contract.LOOP_QOS)
+        self.node.create_subscription(JointState, contract.JOINT_STATES, self._on_sample, contract.LOOP_QOS)
+        self.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS,
+                                      lambda msg: self.statuses.extend(msg.status), contract.DIAGNOSTICS_QOS)
+
+    def _on_sample(self, msg) -> None:  # noqa: ANN001
+        stamp = self._contract.stamp_to_ns(msg.header.stamp)
+        samples = self._contract.parse_joint_states(msg)
+        self.samples.append((stamp, samples))
+        if self.answering:
+            currents = self.policy(stamp * 1e-9, samples)
+            self._pub.publish(self._contract.current_command_message(stamp, currents))
+
+    def trace(self) -> list[tuple[int, tuple[float, ...], tuple[float, ...]]]:
+        return [(stamp, tuple(s.position for s in samples.values()), tuple(s.applied_current for s in samples.values()))
+                for stamp, samples in self.samples]
+
+    def status_messages(self, name: str) -> list[str]:
+        return [status.message for status in self.statuses if status.name == name]

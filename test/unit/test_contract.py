@@ -1,0 +1,88 @@
+"""The wire contract: conversions round-trip, bad input is refused with the field and range."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from gaze_control.model import PARAMETER_NAMES
+from gaze_msgs_py import contract
+from gaze_msgs_py.contract import GazeTarget, TargetBook
+from gaze_msgs_py.errors import InvalidMessage
+
+LIMITS = {"pan": (-1.5, 1.5), "tilt": (-0.7, 0.7)}
+
+
+def target(names: list[str], position: list[float], velocity: list[float] | None = None) -> JointState:
+    return JointState(name=names, position=position, velocity=velocity or [])
+
+
+def test_a_target_takes_any_subset_in_any_order_and_rate_is_optional() -> None:
+    targets, warnings = contract.parse_gaze_target(target(["tilt", "pan"], [0.1, -0.2], [0.5, 1.0]), LIMITS)
+    assert targets == {"tilt": GazeTarget(0.1, 0.5), "pan": GazeTarget(-0.2, 1.0)} and not warnings
+    targets, _ = contract.parse_gaze_target(target(["tilt"], [0.3]), LIMITS)
+    assert targets == {"tilt": GazeTarget(0.3, 0.0)}
+
+
+@pytest.mark.parametrize(
+    "msg, expected",
+    [
+        (target(["roll"], [0.0]), r"unknown joint\(s\) \['roll'\]; allowed: \['pan', 'tilt'\]"),
+        (target(["pan", "tilt"], [0.0]), r"position has 1 entries, expected 2 \(one per name\)"),
+        (target(["pan"], [0.0], [1.0, 2.0]), r"velocity has 2 entries, expected 1 \(one per name\) or 0"),
+        (target(["pan"], [math.nan]), r"position\[0\] is nan; allowed: a finite number"),
+        (target(["pan"], [0.0], [math.inf]), r"velocity\[0\] is inf; allowed: a finite number"),
+        (target(["tilt"], [0.9]), r"position\[0\] = 0.9000 rad is outside \[-0.7000, 0.7000\] rad for joint tilt"),
+        (target(["pan", "pan"], [0.0, 0.1]), r"lists a joint twice"),
+        (target([], []), r"name is empty"),
+    ],
+)
+def test_bad_targets_are_refused_naming_the_field_and_range(msg: JointState, expected: str) -> None:
+    with pytest.raises(InvalidMessage, match=expected):
+        contract.parse_gaze_target(msg, LIMITS)
+
+
+def test_target_book_keeps_the_last_valid_target_when_a_message_is_refused() -> None:
+    book = TargetBook(LIMITS, {"pan": GazeTarget(0.0), "tilt": GazeTarget(0.0)})
+    book.update(target(["pan"], [0.5], [0.1]))
+    with pytest.raises(InvalidMessage):
+        book.update(target(["pan", "tilt"], [0.2, math.nan]))
+    assert book.targets == {"pan": GazeTarget(0.5, 0.1), "tilt": GazeTarget(0.0)}
+
+
+def test_clamping_moves_an_out_of_range_target_onto_the_limit_with_a_warning() -> None:
+    book = TargetBook(LIMITS, {}, clamp=True)
+    warnings = book.update(target(["pan"], [2.0]))
+    assert book.targets["pan"] == GazeTarget(1.5) and "clamped to 1.5000" in warnings[0]
+
+
+def test_joint_states_and_commands_round_trip_with_their_stamp() -> None:
+    samples = {"pan": contract.JointSample(0.25, 1.5), "tilt": contract.JointSample(-0.1, 0.0)}
+    msg = contract.joint_states_message(1_234_000_000, samples)
+    assert contract.stamp_to_ns(msg.header.stamp) == 1_234_000_000
+    assert contract.parse_joint_states(msg) == samples
+    command = contract.current_command_message(5_000_000, {"tilt": -2.0})
+    assert contract.parse_current_command(command) == {"tilt": -2.0}
+    with pytest.raises(InvalidMessage, match=r"effort\[0\] is nan"):
+        contract.parse_current_command(contract.current_command_message(0, {"pan": math.nan}))
+
+
+def test_parameter_estimates_round_trip_with_labelled_layout() -> None:
+    estimates = {"pan": (0.026, 0.05, 0.2, 0.15, 0.1), "tilt": (0.015, 0.04, 0.05, 0.15, 0.12)}
+    msg = contract.parameter_estimates_message(estimates)
+    assert [d.label for d in msg.layout.dim] == ["joint", "parameter"]
+    assert contract.parse_parameter_estimates(msg) == estimates
+    with pytest.raises(InvalidMessage, match="layout.dim"):
+        contract.parse_parameter_estimates(Float64MultiArray(data=[1.0] * 10))
+
+
+def test_the_wire_order_of_parameters_is_the_models() -> None:
+    assert contract.PARAMETERS == PARAMETER_NAMES
+
+
+def test_controller_mode_is_one_int_per_joint_in_contract_order() -> None:
+    msg = contract.controller_mode_message({"tilt": contract.MODE_SLIDING, "pan": contract.MODE_STATE_SPACE})
+    assert list(msg.data) == [0, 1] and msg.layout.dim[0].label == "joint"
