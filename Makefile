@@ -25,3 +25,6 @@ test: $(STAMP)
 
 clean:
 	rm -rf $(VENV) build install log
+
+bench: $(STAMP)
+	$(VPY) -m gaze_control.bench_loop --params config/head_3c.yaml

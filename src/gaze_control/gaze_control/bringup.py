@@ -92,7 +92,7 @@ def _interrupt(signum: int, frame: object) -> None:
 def supervise(suite: Suite) -> int:
     signal.signal(signal.SIGTERM, _interrupt)
     suite.start()
-    names = ", ".join(child.name for child in suite.children)
+    names = ", ".join(f"{child.name} (pid {child.process.pid})" for child in suite.children)
     print(f"gaze-bringup: started {names} ({'lockstep' if suite.lockstep else 'real time'})", flush=True)
     status = 0
     try:

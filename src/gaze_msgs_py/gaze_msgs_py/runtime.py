@@ -25,7 +25,9 @@ from rclpy.utilities import remove_ros_args
 from gaze_msgs_py.errors import GazeError
 
 EXECUTORS: dict[str, Callable[..., Executor]] = {"single": SingleThreadedExecutor, "events": EventsExecutor}
-DEFAULT_EXECUTOR = "single"
+# Measured here (bench_loop): lockstep in one process 10k ticks/s (events) vs 2.4k (single);
+# real time at 1 kHz across processes 0.16 % late commands (events) vs 11.6 % (single).
+DEFAULT_EXECUTOR = "events"
 
 NodeFactory = Callable[..., Node]
 
@@ -43,8 +45,14 @@ def stop_node(node: Node) -> None:
         stop()
 
 
-def _raise_interrupt(signum: int, frame: FrameType | None) -> None:
-    raise KeyboardInterrupt
+class _StopRequest:
+    """Set by SIGINT/SIGTERM; the spin loop checks it (raising inside a callback would be lost)."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.requested = True
 
 
 def parse_runtime_args(args: Sequence[str] | None, description: str) -> tuple[argparse.Namespace, list[str]]:
@@ -61,8 +69,9 @@ def run_nodes(factories: Sequence[NodeFactory], args: Sequence[str] | None = Non
     """Build the nodes, spin them on one executor until Ctrl-C/SIGTERM, stop them cleanly."""
     options, full = parse_runtime_args(args, description)
     rclpy.init(args=full, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _raise_interrupt)
-    signal.signal(signal.SIGTERM, _raise_interrupt)
+    stop = _StopRequest()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
     nodes: list[Node] = []
     executor = make_executor(options.executor)
     status = 0
@@ -70,7 +79,10 @@ def run_nodes(factories: Sequence[NodeFactory], args: Sequence[str] | None = Non
         for factory in factories:
             nodes.append(factory())
             executor.add_node(nodes[-1])
-        executor.spin()
+        # spin_once in a Python loop, not spin(): the events executor's spin() stays in C++ and
+        # would never return to look at the stop request.
+        while not stop.requested and executor.context.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (GazeError, InvalidParameterValueException, InvalidParameterTypeException) as error:

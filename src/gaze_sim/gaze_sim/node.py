@@ -131,7 +131,7 @@ class GazeSim(Node):
     def _advance(self) -> None:
         if self._stopped:
             return
-        if self._answered_tick != self._tick:
+        if 0 <= self._answered_tick != self._tick:  # late once a controller has answered at all
             self._late_ticks += 1
         for joint, axis in self._axes.items():
             axis.advance(self._due_current(joint))

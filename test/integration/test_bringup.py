@@ -1,0 +1,97 @@
+"""`gaze-bringup` over real processes: start, serve the loop, stop cleanly, report a dead child."""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import CONFIG
+from gaze_msgs_py.runtime import make_executor
+from rostest_helpers import Commander, spin_until
+
+
+def start_bringup(tmp_path: Path, env: dict[str, str], *extra: str) -> tuple[subprocess.Popen, Path]:
+    log = tmp_path / "bringup.log"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "gaze_control.bringup", "--params", str(CONFIG / "head_3c.yaml"), *extra],
+        stdout=log.open("w"), stderr=subprocess.STDOUT, env=env,
+    )
+    return process, log
+
+
+def wait_for_text(log: Path, pattern: str, process: subprocess.Popen, timeout: float = 20.0) -> re.Match:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        match = re.search(pattern, log.read_text())
+        if match:
+            return match
+        if process.poll() is not None and not re.search(pattern, log.read_text()):
+            pytest.fail(f"bring-up exited ({process.returncode}) before printing {pattern!r}:\n{log.read_text()}")
+        time.sleep(0.05)
+    pytest.fail(f"{pattern!r} not printed within {timeout} s:\n{log.read_text()}")
+
+
+def serve_ticks(context, ticks: int) -> Commander:  # noqa: ANN001
+    commander = Commander(context, lambda t, samples: {joint: 0.5 for joint in samples})
+    spinner = make_executor("events", context)
+    spinner.add_node(commander.node)
+    try:
+        spin_until(spinner, lambda: len({stamp for stamp, _ in commander.samples}) >= ticks)
+    finally:
+        spinner.shutdown()
+    return commander
+
+
+@pytest.mark.parametrize("mode", [["--lockstep"], ["--lockstep", "--in-process"]])
+def test_bringup_serves_the_loop_and_stops_cleanly_on_ctrl_c(ros_context, child_env, tmp_path, mode) -> None:  # noqa: ANN001
+    process, log = start_bringup(tmp_path, child_env, *mode)
+    try:
+        commander = serve_ticks(ros_context, 200)
+        stamps = [stamp for stamp, _ in commander.samples]
+        assert sorted(set(stamps))[:200] == [k * 1_000_000 for k in range(200)]
+        commander.node.destroy_node()
+    finally:
+        process.send_signal(signal.SIGINT)
+        assert process.wait(timeout=20) == 0, log.read_text()
+    text = log.read_text()
+    assert "current 0 A on every joint" in text
+    if "--in-process" not in mode:
+        assert "stopped gaze_sim (0)" in text
+
+
+def test_a_dead_child_is_reported_with_its_exit_code_and_the_rest_stopped(child_env, tmp_path) -> None:  # noqa: ANN001
+    process, log = start_bringup(tmp_path, child_env)
+    pid = int(wait_for_text(log, r"gaze_sim \(pid (\d+)\)", process).group(1))
+    import os
+
+    os.kill(pid, signal.SIGKILL)
+    assert process.wait(timeout=20) == 1
+    assert "gaze_sim exited with code -9" in log.read_text()
+
+
+def test_a_bad_parameter_file_stops_the_suite_with_a_clear_error(child_env, tmp_path) -> None:  # noqa: ANN001
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("gaze_sim:\n  ros__parameters:\n    pan:\n      inertia: -1.0\n")
+    log = tmp_path / "bringup.log"
+    process = subprocess.run(
+        [sys.executable, "-m", "gaze_control.bringup", "--params", str(CONFIG / "head_3c.yaml"), "--params", str(bad)],
+        stdout=log.open("w"), stderr=subprocess.STDOUT, env=child_env, timeout=30,
+    )
+    text = log.read_text()
+    assert process.returncode == 1
+    assert "pan.inertia" in text and "gaze_sim exited with code 2" in text
+    assert "Traceback" not in text
+
+
+def test_a_missing_parameter_file_is_refused_before_anything_starts(child_env, tmp_path) -> None:  # noqa: ANN001
+    result = subprocess.run(
+        [sys.executable, "-m", "gaze_control.bringup", "--params", str(tmp_path / "none.yaml")],
+        capture_output=True, text=True, env=child_env, timeout=30,
+    )
+    assert result.returncode == 2 and "none.yaml: no such file" in result.stderr
