@@ -7,6 +7,7 @@ domain, released when the test ends), so concurrent test runs never hear each ot
 from __future__ import annotations
 
 import fcntl
+import itertools
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -20,12 +21,14 @@ CONFIG = REPO / "config"
 _LOCK_DIR = Path(os.environ.get("GAZE_DOMAIN_LOCKS", "/tmp/gaze_head_domain_locks"))
 # 0 is everybody's default; ids above 101 are spread over so many ports that some clash.
 _DOMAINS = range(1, 101)
+_TESTS_SEEN = itertools.count()
 
 
 @pytest.fixture
 def domain_id() -> Iterator[int]:
     _LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    start = os.getpid() % len(_DOMAINS)
+    # Consecutive tests take different domains: nothing left of one test reaches the next.
+    start = (os.getpid() + next(_TESTS_SEEN)) % len(_DOMAINS)
     for offset in range(len(_DOMAINS)):
         candidate = _DOMAINS[(start + offset) % len(_DOMAINS)]
         handle = open(_LOCK_DIR / f"{candidate}.lock", "w")

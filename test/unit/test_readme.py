@@ -1,14 +1,12 @@
-"""The README documents every parameter of every node schema."""
+"""The README's parameter tables are those the schemas generate."""
 
 from __future__ import annotations
 
 from conftest import REPO
-from gaze_sim.schema import AXIS, GLOBAL
+from gaze_control.parameter_table import NODE_SCHEMAS, table
 
 
-def test_every_simulator_parameter_is_in_the_readme_table() -> None:
+def test_every_node_schema_table_is_in_the_readme() -> None:
     readme = (REPO / "README.md").read_text()
-    for spec in GLOBAL:
-        assert f"| `{spec.name}` |" in readme
-    for spec in AXIS:
-        assert f"| `<joint>.{spec.name}` |" in readme
+    for node, schema in NODE_SCHEMAS.items():
+        assert table(schema) in readme, f"README table of {node} is stale: run python -m gaze_control.parameter_table"

@@ -29,6 +29,7 @@ class NodeEntry:
     module: str  # runs alone as `python -m module`
     factory: str  # the Node class in that module
     uses_sim_time: bool = True
+    has_lockstep: bool = True  # the node waits for its inputs of each sample in lockstep
 
     def load(self) -> NodeFactory:
         return getattr(importlib.import_module(self.module), self.factory)
@@ -37,6 +38,9 @@ class NodeEntry:
 # In start order: the driver first (it owns the clock), so it also stops last.
 SUITE: tuple[NodeEntry, ...] = (
     NodeEntry("gaze_sim", "gaze_sim.node", "GazeSim", uses_sim_time=False),
+    NodeEntry("parameter_estimator", "gaze_control.parameter_estimator_node", "ParameterEstimatorNode",
+              has_lockstep=False),
+    NodeEntry("state_estimator", "gaze_control.state_estimator_node", "StateEstimatorNode"),
 )
 
 
@@ -46,7 +50,7 @@ def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool) -> l
         arguments += ["--params-file", str(path)]
     if entry.uses_sim_time:
         arguments += ["-p", "use_sim_time:=true"]
-    if entry.name == "gaze_sim" and lockstep:
+    if entry.has_lockstep and lockstep:
         arguments += ["-p", "lockstep:=true"]
     return arguments
 

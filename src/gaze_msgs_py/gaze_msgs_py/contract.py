@@ -96,14 +96,16 @@ def _check_names(names: Sequence[str], allowed: Sequence[str], topic: str) -> No
         raise InvalidMessage(f"{topic}: name lists a joint twice: {list(names)}")
 
 
-def _check_array(values: Sequence[float], field: str, count: int, topic: str, *, optional: bool) -> list[float]:
+def _check_array(
+    values: Sequence[float], field: str, count: int, topic: str, *, optional: bool, finite: bool = True
+) -> list[float]:
     values = [float(v) for v in values]
     if optional and not values:
         return [0.0] * count
     if len(values) != count:
         expected = f"{count} (one per name)" + (" or 0" if optional else "")
         raise InvalidMessage(f"{topic}: {field} has {len(values)} entries, expected {expected}")
-    for name_index, value in enumerate(values):
+    for name_index, value in enumerate(values if finite else ()):
         if not math.isfinite(value):
             raise InvalidMessage(f"{topic}: {field}[{name_index}] is {value}; allowed: a finite number")
     return values
@@ -130,10 +132,11 @@ def joint_states_message(stamp_ns: int, samples: Mapping[str, JointSample]) -> J
 
 
 def parse_joint_states(msg: JointState) -> dict[str, JointSample]:
+    """The sample's joints; values may be NaN/inf (an encoder fault): the estimators bridge them."""
     _check_names(msg.name, JOINTS, JOINT_STATES)
     count = len(msg.name)
-    positions = _check_array(msg.position, "position", count, JOINT_STATES, optional=False)
-    efforts = _check_array(msg.effort, "effort", count, JOINT_STATES, optional=False)
+    positions = _check_array(msg.position, "position", count, JOINT_STATES, optional=False, finite=False)
+    efforts = _check_array(msg.effort, "effort", count, JOINT_STATES, optional=False, finite=False)
     return {n: JointSample(p, e) for n, p, e in zip(msg.name, positions, efforts)}
 
 

@@ -1,0 +1,226 @@
+"""Parameter and state estimators as nodes over real DDS, in the lockstep simulator."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from conftest import CONFIG
+from gaze_control.parameter_estimator_node import ParameterEstimatorNode
+from gaze_control.state_estimator_node import StateEstimatorNode
+from gaze_msgs_py import contract
+from gaze_msgs_py.contract import JOINTS
+from gaze_msgs_py.runtime import make_executor
+from gaze_sim.node import GazeSim
+from gaze_sim.schema import load_axis_configs
+from rostest_helpers import Commander, spin_until
+
+SATURATION_TORQUE = 0.51 * 10.0  # k_m I_max of both reference plants
+
+
+def args(plant: str) -> list[str]:
+    return ["--ros-args", "--params-file", str(CONFIG / "suite.yaml"),
+            "--params-file", str(CONFIG / f"head_{plant}.yaml")]
+
+
+def guesses_off(plant: str) -> list[Parameter]:
+    """Initial guesses a factor 2 off in J and 50 % off in the others."""
+    overrides = []
+    for joint, config in load_axis_configs(CONFIG / f"head_{plant}.yaml").items():
+        p = config.plant
+        truth = {"inertia": 2.0 * p.inertia, "viscous_friction": 1.5 * p.viscous_friction,
+                 "spring": 1.5 * p.spring, "coulomb_friction": 1.5 * p.coulomb_friction,
+                 "unbalance_torque": 1.5 * p.unbalance_torque}
+        overrides += [Parameter(f"{joint}.initial.{name}", value=value) for name, value in truth.items()]
+    return overrides
+
+
+def saccades(t: float, states: dict) -> dict:
+    """Full-current switching between +-0.4 rad: the square-wave currents of saccades."""
+    target = 0.4 if (t % 0.4) < 0.2 else -0.4
+    return {joint: (10.0 if s.position < target else -10.0) for joint, s in states.items()}
+
+
+class Loop:
+    """Simulator + estimators + a commander in one executor, closed as the real loop is.
+
+    The commander answers the state estimate of sample k (not the joint states), so each tick
+    waits for the whole estimation chain, as the controller will. At that moment the simulator
+    still stands at tick k: its true state and the estimators' models are those of sample k.
+    """
+
+    def __init__(self, context, plant: str, policy, *, parameter_estimator: bool = True) -> None:  # noqa: ANN001
+        self.sim = GazeSim(context=context, cli_args=args(plant), parameter_overrides=[Parameter("lockstep", value=True)])
+        self.nodes: list = [self.sim]
+        self.parameter_estimator = None
+        if parameter_estimator:
+            self.parameter_estimator = ParameterEstimatorNode(context=context, cli_args=args(plant),
+                                                              parameter_overrides=guesses_off(plant))
+            self.nodes.append(self.parameter_estimator)
+        self.nodes.append(StateEstimatorNode(context=context, cli_args=args(plant),
+                                             parameter_overrides=[Parameter("lockstep", value=True),
+                                                                  *guesses_off(plant)]))
+        self.policy = policy
+        self.commander = Commander(context, policy)
+        self.commander.answering = False
+        self.truth: dict[int, dict[str, tuple[float, float]]] = {}
+        self.models: dict[int, dict[str, tuple[float, ...]]] = {}
+        self.states: dict[int, dict[str, contract.JointEstimate]] = {}
+        node = self.commander.node
+        self._command_pub = node.create_publisher(JointState, contract.CURRENT_COMMAND, contract.LOOP_QOS)
+        node.create_subscription(JointState, contract.STATE_ESTIMATE, self._on_state, contract.LOOP_QOS)
+        self.executor = make_executor("events", context)
+        for n in [*self.nodes, node]:
+            self.executor.add_node(n)
+
+    def _on_state(self, msg: JointState) -> None:
+        stamp = contract.stamp_to_ns(msg.header.stamp)
+        k = round(stamp / 1e6)
+        self.states[k] = contract.parse_state_estimate(msg)
+        self.truth[k] = {j: (a.position, a.velocity) for j, a in self.sim.axes.items()}
+        if self.parameter_estimator is not None:
+            self.models[k] = {j: m.as_tuple() for j, m in self.parameter_estimator.models.items()}
+        self._command_pub.publish(contract.current_command_message(stamp, self.policy(stamp * 1e-9, self.states[k])))
+
+    def run_until(self, seconds: float) -> None:
+        last = round(seconds * 1000) - 1
+        spin_until(self.executor, lambda: last in self.states, timeout=60.0)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        for n in [*self.nodes, self.commander.node]:
+            n.destroy_node()
+
+
+def torque_errors(estimate: tuple[float, ...], joint: str, plant: str) -> tuple[float, float, float]:
+    p = load_axis_configs(CONFIG / f"head_{plant}.yaml")[joint].plant
+    inertia, d, c, tau_c, tau_u = estimate
+    speeds = np.linspace(0.5, 5.0, 50)
+    angles = np.radians(np.linspace(-30.0, 30.0, 61))
+    friction = np.max(np.abs((tau_c - p.coulomb_friction) + (d - p.viscous_friction) * speeds))
+    position = np.max(np.abs((c - p.spring) * angles + (tau_u - p.unbalance_torque) * np.cos(angles)))
+    return abs(inertia / p.inertia - 1.0), friction / SATURATION_TORQUE, position / SATURATION_TORQUE
+
+
+@pytest.mark.parametrize("plant", ["3c", "5c"])
+def test_estimates_converge_within_5_s_and_the_kalman_velocity_tracks(ros_context, plant: str) -> None:  # noqa: ANN001
+    loop = Loop(ros_context, plant, saccades)
+    try:
+        loop.run_until(5.0)
+        final = loop.models[4999]
+        for joint in JOINTS:
+            inertia_error, friction_error, position_error = torque_errors(final[joint], joint, plant)
+            assert inertia_error <= 0.03, (joint, final[joint])
+            assert friction_error <= 0.02, (joint, final[joint])
+            assert position_error <= 0.02, (joint, final[joint])
+        # Kalman velocity during the saccades of the last 2 s (after convergence)
+        for joint in JOINTS:
+            ticks = [k for k in range(3000, 5000) if k in loop.states and abs(loop.truth[k][joint][1]) > 0.05]
+            true_v = np.array([loop.truth[k][joint][1] for k in ticks])
+            est_v = np.array([loop.states[k][joint].velocity for k in ticks])
+            relative_rms = math.sqrt(np.mean((est_v - true_v) ** 2)) / math.sqrt(np.mean(true_v ** 2))
+            assert len(ticks) > 1000 and relative_rms <= 0.02, (joint, relative_rms)
+    finally:
+        loop.close()
+
+
+def test_a_camera_swap_is_tracked_again_within_3_s(ros_context) -> None:  # noqa: ANN001
+    loop = Loop(ros_context, "3c", saccades)
+    five_c = load_axis_configs(CONFIG / "head_5c.yaml")["pan"].plant
+    try:
+        loop.run_until(4.0)
+        assert abs(loop.models[3999]["pan"][0] / 0.026 - 1.0) <= 0.03
+        swap = [Parameter(f"pan.{name}", value=getattr(five_c, name)) for name in
+                ("inertia", "viscous_friction", "spring", "coulomb_friction", "unbalance_torque")]
+        assert all(r.successful for r in loop.sim.set_parameters(swap))
+        swap_tick = loop.sim.tick  # the swap acts over the interval after this tick
+        loop.run_until(swap_tick / 1000 + 3.0)
+        inertia_after = loop.models[swap_tick + 3000 - 1]["pan"][0]
+        assert abs(inertia_after / five_c.inertia - 1.0) <= 0.03, inertia_after
+    finally:
+        loop.close()
+
+
+def test_the_disturbance_estimate_follows_a_step_of_external_torque(ros_context) -> None:  # noqa: ANN001
+    """With the true model as estimates (published in order, as the parameter estimator would)."""
+    plant = load_axis_configs(CONFIG / "head_3c.yaml")
+    true_model = {j: (c.plant.inertia, c.plant.viscous_friction, c.plant.spring, c.plant.coulomb_friction,
+                      c.plant.unbalance_torque) for j, c in plant.items()}
+
+    def slow_motion(t: float, states: dict) -> dict:
+        """A speed loop at 0.5 rad/s: the axis keeps moving, so sgn in (9) is known."""
+        return {"pan": 0.6 + 5.0 * (0.5 - states["pan"].velocity), "tilt": 0.0}
+
+    loop = Loop(ros_context, "3c", slow_motion, parameter_estimator=False)
+    publisher = loop.commander.node.create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES,
+                                                     contract.LOOP_QOS)
+    # In the parameter estimator's place: one message per sample, in order.
+    loop.commander.node.create_subscription(
+        JointState, contract.JOINT_STATES,
+        lambda msg: publisher.publish(contract.parameter_estimates_message(true_model)), contract.LOOP_QOS)
+    try:
+        loop.run_until(0.3)
+        assert all(r.successful for r in loop.sim.set_parameters([Parameter("pan.external_torque", value=0.3)]))
+        step = loop.sim.tick
+        loop.run_until(step / 1000 + 0.45)
+        before = np.mean([loop.states[k]["pan"].disturbance_torque for k in range(step - 100, step)])
+        after = np.mean([loop.states[k]["pan"].disturbance_torque for k in range(step + 150, step + 400)])
+        assert abs(before) < 0.03 and after == pytest.approx(0.3, abs=0.03), (before, after)
+    finally:
+        loop.close()
+
+
+def test_bad_samples_give_no_nan_and_no_jump_and_a_diagnostic(ros_context) -> None:  # noqa: ANN001
+    estimator_args = args("3c")
+    pe = ParameterEstimatorNode(context=ros_context, cli_args=estimator_args)
+    se = StateEstimatorNode(context=ros_context, cli_args=estimator_args)  # real time: no lockstep wait
+    feeder = Commander(ros_context, lambda t, s: {})
+    feeder.answering = False
+    states: list[tuple[int, dict]] = []
+    estimates: list[dict] = []
+    node = feeder.node
+    node.create_subscription(JointState, contract.STATE_ESTIMATE,
+                             lambda m: states.append((contract.stamp_to_ns(m.header.stamp),
+                                                      contract.parse_state_estimate(m))), contract.LOOP_QOS)
+    node.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES,
+                             lambda m: estimates.append(contract.parse_parameter_estimates(m)), contract.LOOP_QOS)
+    publisher = node.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
+    executor = make_executor("events", ros_context)
+    for n in (pe, se, node):
+        executor.add_node(n)
+
+    def position(k: int) -> float:
+        return 0.3 * math.sin(2.0 * math.pi * k / 400.0)
+
+    ticks = [k for k in range(400) if not 200 <= k < 250]  # a gap of 50 samples
+    try:
+        spin_until(executor, lambda: publisher.get_subscription_count() >= 3)
+        for k in ticks:
+            sample_position = math.nan if k == 100 else position(k)
+            msg = contract.joint_states_message(k * 1_000_000, {
+                "pan": contract.JointSample(sample_position, 1.0), "tilt": contract.JointSample(0.0, 0.0)})
+            publisher.publish(msg)
+            if k == 150:
+                publisher.publish(msg)  # a repeated stamp
+            spin_until(executor, lambda: len(states) >= ticks.index(k) + 1)
+        executor.spin_once(timeout_sec=0.1)
+        assert [stamp // 1_000_000 for stamp, _ in states] == ticks
+        pan = [s["pan"] for _, s in states]
+        assert all(math.isfinite(v) for e in pan for v in (e.position, e.velocity, e.disturbance_torque))
+        steps = [abs(b.position - a.position) for a, b in zip(pan, pan[1:])]
+        largest_true_step = max(abs(position(k + 1) - position(k)) for k in range(399))
+        assert max(steps) < 55 * largest_true_step  # across the gap, the filter bridged it smoothly
+        assert all(math.isfinite(v) for e in estimates for joint in e.values() for v in joint)
+        messages = feeder.status_messages("state_estimator: input")
+        assert any("missing_position" in m for m in messages)
+        assert any("repeated or out of order" in m for m in messages)
+        assert any(m == "sample not used: invalid_input" for m in feeder.status_messages("parameter_estimator: pan"))
+    finally:
+        executor.shutdown()
+        for n in (pe, se, node):
+            n.destroy_node()

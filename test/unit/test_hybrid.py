@@ -1,0 +1,396 @@
+"""Hybrid controller: acceptance in closed loop against the simulated axis, switching, safety, API.
+
+Closed loops run the SimulatedAxis of gaze_sim (one sample of actuation delay, 17-bit encoder) on
+the 3c and 5c pan plants, with either the true states and parameters ("true") or the Kalman
+filter's states from the measured positions and parameters off by about 1 % ("kalman", standing
+in for converged RLS estimates). Settled: within +-0.05 deg of the target and staying there.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from itertools import pairwise
+
+import pytest
+
+from gaze_control.hybrid import (
+    ActiveLaw,
+    AxisState,
+    ControlMode,
+    ControlOutput,
+    ControllerConfigError,
+    HybridConfig,
+    HybridController,
+    SaccadeSwitch,
+    StateLike,
+    Target,
+    predict_state,
+)
+from gaze_control.kalman import KalmanConfig, KalmanFilter
+from gaze_control.minimum_time import minimum_time
+from gaze_control.model import AxisModel
+from gaze_sim.axis import AxisConfig, SimulatedAxis
+from gaze_sim.plant import PlantParameters
+
+SAMPLE_TIME = 1e-3
+MAX_CURRENT = 10.0
+TORQUE_CONSTANT = 0.51
+SETTLE_BAND = math.radians(0.05)
+PLANTS = {
+    "3c": PlantParameters(0.026, 0.05, 0.20, 0.15, 0.10, TORQUE_CONSTANT),
+    "5c": PlantParameters(0.045, 0.07, 0.20, 0.20, 0.20, TORQUE_CONSTANT),
+}
+# "Converged" estimates: each parameter off by about 1 %, in mixed directions.
+ESTIMATE_ERRORS = (1.01, 0.99, 1.01, 0.99, 1.01)
+STATE_SOURCES = ["true", "kalman"]
+
+Reference = Callable[[int], Target]
+
+
+def true_model(plant: PlantParameters) -> AxisModel:
+    return AxisModel(
+        plant.inertia, plant.viscous_friction, plant.spring, plant.coulomb_friction, plant.unbalance_torque
+    )
+
+
+@dataclass
+class Trace:
+    positions: list[float]  # true position at t_{k+1}, after the command of sample k was queued
+    outputs: list[ControlOutput]
+
+    @property
+    def modes(self) -> list[ActiveLaw]:
+        return [o.mode for o in self.outputs]
+
+
+def run_loop(
+    plant_name: str, reference: Reference, samples: int, *, start: float, states: str = "true",
+    config: HybridConfig | None = None, external_torque: float = 0.0,
+) -> Trace:
+    plant = PLANTS[plant_name].with_changes(external_torque=external_torque)
+    controller = HybridController(config or HybridConfig())
+    axis = SimulatedAxis(
+        AxisConfig(plant, MAX_CURRENT, 2**17, 0.0, -1.5708, 1.5708),
+        sample_time=SAMPLE_TIME, delay_samples=controller.config.delay_samples, position=start,
+    )
+    if states == "true":
+        model = true_model(plant)
+    else:
+        model = AxisModel(*(v * e for v, e in zip(true_model(plant).as_tuple(), ESTIMATE_ERRORS, strict=True)))
+    # An external torque is unmodelled either way: no parameter of the model holds it.
+    observe = _state_source(states, axis, model)
+    previous = [0.0] * controller.config.delay_samples
+    trace = Trace([], [])
+    for k in range(samples):
+        output = controller.step(
+            reference(k), observe(k), model,
+            torque_constant=TORQUE_CONSTANT, max_current=MAX_CURRENT, previous_commands=previous,
+        )
+        previous = [*previous[1:], output.current] if previous else []
+        axis.advance(output.current)
+        trace.positions.append(axis.position)
+        trace.outputs.append(output)
+    return trace
+
+
+def _state_source(states: str, axis: SimulatedAxis, model: AxisModel) -> Callable[[int], StateLike]:
+    """Per sample k: the true state, or the Kalman estimate from phi_k and the current applied before."""
+    if states == "true":
+        return lambda k: AxisState(axis.position, axis.velocity)
+    kalman = KalmanFilter(KalmanConfig(torque_constant=TORQUE_CONSTANT), sample_time=SAMPLE_TIME)
+    return lambda k: kalman.step(k, axis.measure(), axis.applied_current, model)
+
+
+@dataclass(frozen=True)
+class SaccadeResult:
+    settle_time: float  # [s] from the sample that saw the new target
+    minimum_time: float  # [s] of the true plant
+    overshoot: float  # [rad] beyond the target, in the direction of the move
+    sign_switches_until_settled: int  # of the commanded current
+    sign_switches: int  # of the commanded current over the whole run after the step
+
+
+def saccade(plant_name: str, start: float, goal: float, *, states: str = "true",
+            config: HybridConfig | None = None, external_torque: float = 0.0,
+            hold: int = 100, after: int = 500) -> SaccadeResult:
+    """Hold `start` for `hold` samples, then step the target to `goal`."""
+    trace = run_loop(
+        plant_name, lambda k: Target(start if k < hold else goal), hold + after,
+        start=start, states=states, config=config, external_torque=external_torque,
+    )
+    errors = [p - goal for p in trace.positions[hold:]]
+    direction = math.copysign(1.0, goal - start)
+    outside = [i for i, e in enumerate(errors) if abs(e) > SETTLE_BAND]
+    # errors[i] is the position (i + 1) samples after the step
+    settle_time = (outside[-1] + 2) * SAMPLE_TIME if outside else SAMPLE_TIME
+    currents = [o.current for o in trace.outputs[hold:]]
+    return SaccadeResult(
+        settle_time=settle_time,
+        minimum_time=minimum_time(
+            true_model(PLANTS[plant_name]), TORQUE_CONSTANT, MAX_CURRENT, start, goal, external_torque=external_torque
+        ),
+        overshoot=max(0.0, max(e * direction for e in errors)),
+        sign_switches_until_settled=sign_switches(currents[: round(settle_time / SAMPLE_TIME)]),
+        sign_switches=sign_switches(currents),
+    )
+
+
+def sign_switches(currents: list[float]) -> int:
+    nonzero = [c for c in currents if c != 0.0]
+    return sum(1 for a, b in pairwise(nonzero) if (a > 0.0) != (b > 0.0))
+
+
+def mode_changes(modes: list[ActiveLaw]) -> list[tuple[int, ActiveLaw]]:
+    return [(k, b) for k, (a, b) in enumerate(pairwise(modes), start=1) if a != b]
+
+
+# ---------------------------------------------------------------- acceptance in closed loop
+
+
+@pytest.mark.parametrize("states", STATE_SOURCES)
+@pytest.mark.parametrize("plant", sorted(PLANTS))
+@pytest.mark.parametrize("amplitude_deg", [10, 20, 30])
+@pytest.mark.parametrize("direction", [1, -1], ids=["up", "down"])
+def test_saccades_are_fast_and_clean(states: str, plant: str, amplitude_deg: float, direction: int) -> None:
+    amplitude = math.radians(amplitude_deg)
+    result = saccade(plant, -direction * amplitude, direction * amplitude, states=states)
+    assert result.overshoot <= SETTLE_BAND
+    assert result.settle_time <= 1.15 * result.minimum_time
+    assert result.sign_switches_until_settled == 1  # accelerate, brake: no chattering
+
+
+@pytest.mark.parametrize("plant", sorted(PLANTS))
+@pytest.mark.parametrize("external_torque", [0.5, -0.5])
+def test_an_unmodelled_torque_is_taken_up_by_the_disturbance_estimate(plant: str, external_torque: float) -> None:
+    """A tenth of the motor's torque that no parameter explains: tau_d_hat of the Kalman filter."""
+    amplitude = math.radians(30.0)
+    result = saccade(plant, amplitude, -amplitude, states="kalman", external_torque=external_torque)
+    assert result.overshoot <= SETTLE_BAND
+    assert result.settle_time <= 1.15 * result.minimum_time
+
+
+@pytest.mark.parametrize("plant", sorted(PLANTS))
+@pytest.mark.parametrize("delay_samples", [0, 3])
+def test_the_prediction_covers_other_actuation_delays(plant: str, delay_samples: int) -> None:
+    amplitude = math.radians(20.0)
+    result = saccade(plant, -amplitude, amplitude, config=HybridConfig(delay_samples=delay_samples))
+    assert result.overshoot <= SETTLE_BAND
+    assert result.settle_time <= (1.15 * result.minimum_time) + delay_samples * SAMPLE_TIME
+
+
+@pytest.mark.parametrize("states", STATE_SOURCES)
+@pytest.mark.parametrize("plant", sorted(PLANTS))
+def test_smooth_pursuit_of_a_sine_stays_in_state_space_control(states: str, plant: str) -> None:
+    amplitude, omega = math.radians(20.0), 2.0 * math.pi * 0.5
+
+    def sine(k: int) -> Target:
+        t = k * SAMPLE_TIME
+        return Target(amplitude * math.sin(omega * t), amplitude * omega * math.cos(omega * t))
+
+    samples = 4000
+    trace = run_loop(plant, sine, samples, start=0.0, states=states)
+    # positions[k] is at t_{k+1}: compare with the target there.
+    errors = [trace.positions[k] - sine(k + 1).position for k in range(2000, samples - 1)]
+    rms = math.sqrt(sum(e * e for e in errors) / len(errors))
+    assert rms <= SETTLE_BAND
+    assert ActiveLaw.SACCADE not in trace.modes
+
+
+@pytest.mark.parametrize("states", STATE_SOURCES)
+@pytest.mark.parametrize("plant", sorted(PLANTS))
+def test_a_sawtooth_gives_one_saccade_per_jump_and_pursuit_on_the_ramps(states: str, plant: str) -> None:
+    rate, low, period = math.radians(20.0), math.radians(-10.0), 1000  # ramps of 20 deg/s, jumps of 20 deg
+
+    def sawtooth(k: int) -> Target:
+        return Target(low + rate * (k % period) * SAMPLE_TIME, rate)
+
+    trace = run_loop(plant, sawtooth, 3500, start=low, states=states)
+    changes = mode_changes(trace.modes)
+    for jump in (1000, 2000, 3000):
+        near = [(k, mode) for k, mode in changes if jump <= k < jump + period]
+        assert [mode for _, mode in near] == [ActiveLaw.SACCADE, ActiveLaw.PURSUIT]
+        assert near[0][0] == jump and near[1][0] - jump < 200
+    ramp_errors = [
+        abs(trace.positions[k] - sawtooth(k + 1).position)
+        for k in range(3500 - 1) if 300 <= k % period < 990
+    ]
+    assert max(ramp_errors) <= SETTLE_BAND
+
+
+@pytest.mark.parametrize("mode", [ControlMode.PAPER, ControlMode.STATE_SPACE, ControlMode.SLIDING_MODE])
+def test_the_paper_laws_stay_bounded_near_the_target(mode: ControlMode) -> None:
+    """Kept for comparison, not tuned to pass the acceptance: they must only stay near the goal."""
+    goal = math.radians(10.0)
+    trace = run_loop("3c", lambda k: Target(goal), 700, start=-goal, config=HybridConfig(control_mode=mode))
+    assert max(abs(p - goal) for p in trace.positions[-100:]) < math.radians(0.5)
+    assert all(abs(o.current) <= MAX_CURRENT for o in trace.outputs)
+
+
+# ---------------------------------------------------------------- modes, switch and prediction
+
+
+def test_the_hysteresis_switches_on_above_eps_u_and_off_below_eps_l() -> None:
+    switch = SaccadeSwitch(saccade_threshold=0.02, pursuit_threshold=0.005)
+    assert [switch.update(e) for e in (0.01, 0.03, 0.01, 0.006, 0.004, 0.01)] == [
+        False, True, True, True, False, False,
+    ]
+
+
+def test_with_a_handover_speed_the_saccade_ends_only_once_the_axis_is_slow() -> None:
+    switch = SaccadeSwitch(saccade_threshold=0.02, pursuit_threshold=0.005, handover_speed=0.1)
+    assert switch.update(0.03)
+    assert switch.update(0.001, relative_speed=0.5)
+    assert not switch.update(0.001, relative_speed=0.05)
+
+
+@pytest.mark.parametrize(
+    "mode, expected",
+    [(ControlMode.STATE_SPACE, ActiveLaw.PURSUIT), (ControlMode.SLIDING_MODE, ActiveLaw.SACCADE)],
+)
+def test_single_law_modes_never_switch(mode: ControlMode, expected: ActiveLaw) -> None:
+    controller = HybridController(HybridConfig(control_mode=mode))
+    for target in (0.0, 0.5, 0.0):
+        assert step(controller, Target(target)).mode is expected
+
+
+def test_prediction_follows_the_commands_over_the_delay() -> None:
+    """Frictionless double integrator: exact kinematics under the held currents."""
+    model = AxisModel(0.02, 0.0, 0.0, 0.0, 0.0)
+    predicted = predict_state(AxisState(0.1, 2.0), model, 0.5, [4.0, -2.0], 1e-3)
+    a1, a2 = 0.5 * 4.0 / 0.02, 0.5 * -2.0 / 0.02
+    velocity = 2.0 + (a1 + a2) * 1e-3
+    position = 0.1 + 2.0 * 2e-3 + a1 * (0.5e-6 + 1e-6) + a2 * 0.5e-6
+    assert (predicted.position, predicted.velocity) == pytest.approx((position, velocity))
+
+
+def test_prediction_keeps_an_axis_at_rest_within_stiction() -> None:
+    model = AxisModel(0.02, 0.05, 0.0, 0.15, 0.0)
+    assert predict_state(AxisState(0.1, 0.0), model, 0.5, [0.2], 1e-3) == AxisState(0.1, 0.0)
+
+
+def test_hybrid_uses_the_commands_in_flight_and_the_paper_law_does_not() -> None:
+    state, target = AxisState(0.0, 0.0), Target(0.0001)
+    hybrid = [step(HybridController(), target, state, previous=[c]).current for c in (-1.0, 1.0)]
+    paper = [
+        step(HybridController(HybridConfig(control_mode=ControlMode.PAPER)), target, state, previous=[c]).current
+        for c in (-1.0, 1.0)
+    ]
+    assert hybrid[0] != hybrid[1] and paper[0] == paper[1]
+
+
+# ---------------------------------------------------------------- safety: saturation, no NaN
+
+
+AT_REST = AxisState(0.0, 0.0)
+
+
+def step(
+    controller: HybridController, target: Target, state: AxisState = AT_REST,
+    model: AxisModel | None = None, *, previous: list[float] | None = None, max_current: float = MAX_CURRENT,
+    torque_constant: float = TORQUE_CONSTANT,
+) -> ControlOutput:
+    return controller.step(
+        target, state, model or true_model(PLANTS["3c"]), torque_constant=torque_constant,
+        max_current=max_current, previous_commands=[0.0] if previous is None else previous,
+    )
+
+
+@pytest.mark.parametrize(
+    "mode, asks_for_more",
+    [(ControlMode.HYBRID, True), (ControlMode.STATE_SPACE, True), (ControlMode.PAPER, False),
+     (ControlMode.SLIDING_MODE, False)],
+)
+def test_every_output_is_saturated(mode: ControlMode, asks_for_more: bool) -> None:
+    """The literal (22) is the bang -I_max sgn(s) itself; the other laws ask for more and are cut."""
+    controller = HybridController(HybridConfig(control_mode=mode))
+    output = step(controller, Target(0.8), AxisState(0.0, -3.0), max_current=2.0)
+    assert output.current == 2.0 and output.saturated is asks_for_more
+
+
+@pytest.mark.parametrize(
+    "target, state, model, torque_constant",
+    [
+        (Target(math.nan), AxisState(0.0, 0.0), None, TORQUE_CONSTANT),
+        (Target(0.1, math.inf), AxisState(0.0, 0.0), None, TORQUE_CONSTANT),
+        (Target(0.1), AxisState(math.nan, 0.0), None, TORQUE_CONSTANT),
+        (Target(0.1), AxisState(0.0, 0.0, math.nan), None, TORQUE_CONSTANT),
+        (Target(0.1), AxisState(0.0, 0.0), AxisModel(math.nan, 0.0, 0.0, 0.0, 0.0), TORQUE_CONSTANT),
+        (Target(0.1), AxisState(0.0, 0.0), AxisModel(-0.02, 0.0, 0.0, 0.0, 0.0), TORQUE_CONSTANT),
+        (Target(0.1), AxisState(0.0, 0.0), None, math.nan),
+        (Target(0.1), AxisState(1e300, 1e300), None, TORQUE_CONSTANT),
+    ],
+    ids=["nan-target", "inf-rate", "nan-position", "nan-disturbance", "nan-inertia", "negative-inertia",
+         "nan-torque-constant", "overflowing-state"],
+)
+@pytest.mark.parametrize("mode", list(ControlMode))
+def test_unusable_inputs_give_the_safe_zero_and_say_so(
+    mode: ControlMode, target: Target, state: AxisState, model: AxisModel | None, torque_constant: float
+) -> None:
+    output = step(HybridController(HybridConfig(control_mode=mode)), target, state, model,
+                  torque_constant=torque_constant)
+    assert output.current == 0.0 and output.fallback
+    assert all(math.isfinite(v) for v in (output.current, output.sliding_variable, output.alpha))
+
+
+def test_an_unusable_model_after_a_usable_one_reuses_the_last_usable_one() -> None:
+    controller = HybridController()
+    good = step(controller, Target(0.0001), AxisState(0.0, 0.0))
+    again = step(controller, Target(0.0001), AxisState(0.0, 0.0), AxisModel(0.0, 0.0, 0.0, 0.0, 0.0))
+    assert again.stale_model and not again.fallback and again.current == good.current
+
+
+def test_negative_friction_estimates_are_not_fed_forward() -> None:
+    negative = AxisModel(0.026, -0.5, 0.2, -0.3, 0.1)
+    floored = AxisModel(0.026, 0.0, 0.2, 0.0, 0.1)
+    state, target = AxisState(0.0, 0.3), Target(0.0002, 0.3)
+    assert step(HybridController(), target, state, negative).current == step(
+        HybridController(), target, state, floored
+    ).current
+
+
+def test_a_clamped_alpha_is_reported() -> None:
+    huge_unbalance = AxisModel(0.026, 0.05, 0.2, 0.15, 8.0)
+    output = step(HybridController(), Target(-0.5), AxisState(0.0, 0.0), huge_unbalance)
+    assert output.alpha_clamped and output.alpha > 0.0 and output.mode is ActiveLaw.SACCADE
+
+
+def test_a_wrong_number_of_commands_in_flight_is_refused() -> None:
+    with pytest.raises(ValueError, match="previous_commands must hold delay_samples=1 currents, got 2"):
+        step(HybridController(), Target(0.0), previous=[0.0, 0.0])
+
+
+# ---------------------------------------------------------------- configuration
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"sample_time": 0.0}, r"sample_time must be in \(0.0, 1.0\], got 0.0"),
+        ({"delay_samples": -1}, r"delay_samples must be in \[0, 10\], got -1"),
+        ({"delay_samples": 1.5}, r"delay_samples must be an integer in \[0, 10\], got 1.5"),
+        ({"switching_safety_factor": 1.0}, r"switching_safety_factor must be in \(0.0, 1.0\), got 1.0"),
+        ({"damping": 1.0}, r"damping must be in \(1.0, 10.0\], got 1.0"),
+        ({"inner_inertia_scale": math.nan}, r"inner_inertia_scale must be a finite number in .*, got nan"),
+        ({"pursuit_threshold": 0.03, "saccade_threshold": 0.02}, r"pursuit_threshold must be < saccade_threshold"),
+        ({"control_mode": "fuzzy"}, r"control_mode must be one of hybrid, paper, .*, got 'fuzzy'"),
+    ],
+)
+def test_bad_configuration_is_refused_naming_field_value_and_range(changes: dict[str, object], message: str) -> None:
+    with pytest.raises(ControllerConfigError, match=message):
+        HybridConfig(**changes)  # type: ignore[arg-type]
+
+
+def test_control_mode_is_accepted_by_its_name() -> None:
+    assert HybridConfig(control_mode="paper").control_mode is ControlMode.PAPER  # type: ignore[arg-type]
+
+
+def test_the_core_imports_no_ros() -> None:
+    code = (
+        "import sys, gaze_control.hybrid, gaze_control.minimum_time; "
+        "assert not any(m.startswith('rclpy') for m in sys.modules), 'rclpy imported'"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -1,0 +1,249 @@
+"""The Kalman filter of (13)-(16) against the simulated axis (1-sample delay, 17-bit encoder)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from conftest import CONFIG
+from gaze_control.kalman import (
+    KalmanConfig,
+    KalmanFilter,
+    KalmanStatus,
+    StateEstimate,
+    discrete_model,
+    feedforward_current,
+)
+from gaze_control.model import AxisModel
+from gaze_control.parameter_estimation import ParameterEstimator, ParameterEstimatorConfig
+from gaze_control.rls import ParameterBounds, RlsConfig
+from gaze_msgs_py.errors import ParameterValueError
+from gaze_sim.axis import AxisConfig, SimulatedAxis
+from gaze_sim.schema import load_axis_configs
+
+SAMPLE_TIME = 1e-3
+PLANTS = ["3c", "5c"]
+AMPLITUDES = np.radians([8.0, 16.0, 25.0, 12.0, 20.0])
+DWELL = 0.3  # [s] per target
+
+
+def pan_axis(plant: str) -> AxisConfig:
+    return load_axis_configs(CONFIG / f"head_{plant}.yaml")["pan"]
+
+
+def true_model(config: AxisConfig) -> AxisModel:
+    p = config.plant
+    return AxisModel(p.inertia, p.viscous_friction, p.spring, p.coulomb_friction, p.unbalance_torque)
+
+
+def new_filter(config: AxisConfig) -> KalmanFilter:
+    return KalmanFilter(KalmanConfig(torque_constant=config.plant.torque_constant), sample_time=SAMPLE_TIME)
+
+
+def saccade_command(axis: SimulatedAxis, time: float) -> float:
+    """Bang-bang saccades between +-A on the true state (switching curve at 60 % of full braking)."""
+    n = int(time / DWELL)
+    target = AMPLITUDES[n % len(AMPLITUDES)] * (1.0 if n % 2 else -1.0)
+    plant, max_current = axis.config.plant, axis.config.max_current
+    alpha = 0.6 * 2.0 * plant.torque_constant * max_current / plant.inertia
+    s = alpha * (axis.position - target) + abs(axis.velocity) * axis.velocity
+    return -max_current * max(-1.0, min(1.0, s / (alpha * math.radians(0.2))))
+
+
+@dataclass(frozen=True)
+class Record:
+    index: int
+    estimate: StateEstimate
+    position: float  # true [rad]
+    velocity: float  # true [rad/s]
+
+
+Sample = tuple[int, float, float]  # index, measured position, applied current
+
+
+def run(
+    config: AxisConfig,
+    seconds: float,
+    *,
+    model: Callable[[Sample], AxisModel] | None = None,
+    external_torque_from: tuple[float, float] | None = None,
+    fault: Callable[[Sample], list[Sample]] = lambda sample: [sample],
+) -> list[Record]:
+    """Simulate; `model` gives the filter its model per sample (default: the truth); `fault`
+    turns a driver sample into what reaches the filter; external_torque_from = (time, torque)."""
+    axis = SimulatedAxis(config, sample_time=SAMPLE_TIME, delay_samples=1)
+    kalman, records, applied = new_filter(config), [], 0.0
+    for k in range(round(seconds / SAMPLE_TIME)):
+        if external_torque_from is not None and k == round(external_torque_from[0] / SAMPLE_TIME):
+            pushed = config.plant.with_changes(external_torque=external_torque_from[1])
+            axis.reconfigure(config.with_changes(plant=pushed))
+        driver_sample = (k, axis.measure(), applied)
+        current_model = true_model(config) if model is None else model(driver_sample)
+        for sample in fault(driver_sample):
+            records.append(Record(k, kalman.step(*sample, current_model), axis.position, axis.velocity))
+        applied = axis.advance(saccade_command(axis, k * SAMPLE_TIME))
+    return records
+
+
+def relative_velocity_error(records: list[Record]) -> float:
+    """RMS velocity error over the saccades (|phi_dot| >= 0.1 rad/s), relative to their RMS speed."""
+    moving = [(r.estimate.velocity, r.velocity) for r in records if abs(r.velocity) >= 0.1]
+    error = np.array([estimate - truth for estimate, truth in moving])
+    speed = np.array([truth for _, truth in moving])
+    return float(np.sqrt(np.mean(error**2)) / np.sqrt(np.mean(speed**2)))
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+def test_velocity_is_within_2_percent_rms_during_saccades(plant: str) -> None:
+    records = run(pan_axis(plant), 3.0)
+    assert all(r.estimate.status is KalmanStatus.CORRECTED for r in records[1:])
+    assert relative_velocity_error([r for r in records if r.index >= 100]) <= 0.02
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+def test_velocity_is_within_2_percent_rms_with_estimated_parameters(plant: str) -> None:
+    config = pan_axis(plant)
+    truth = true_model(config).as_tuple()
+    bounds = ParameterBounds(lower=AxisModel(0.005, 0.0, 0.0, 0.0, -2.0), upper=AxisModel(0.2, 1.0, 2.0, 2.0, 2.0))
+    estimator = ParameterEstimator(
+        ParameterEstimatorConfig(
+            initial_model=AxisModel(2.0 * truth[0], *(1.5 * v for v in truth[1:])),
+            rls=RlsConfig(torque_constant=config.plant.torque_constant, bounds=bounds),
+        ),
+        sample_time=SAMPLE_TIME,
+    )
+    records = run(config, 3.0, model=lambda sample: estimator.update(*sample).model)
+    assert relative_velocity_error([r for r in records if r.index >= 1000]) <= 0.02
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+@pytest.mark.parametrize("torque", [0.5, -1.0])
+def test_disturbance_estimate_follows_a_step_of_external_torque(plant: str, torque: float) -> None:
+    records = run(pan_axis(plant), 1.6, external_torque_from=(1.0, torque))
+    before = [r.estimate.disturbance_torque for r in records if 500 <= r.index < 1000]
+    after = [(r.index - 1000, r.estimate.disturbance_torque - torque) for r in records if r.index >= 1000]
+    assert np.median(np.abs(before)) < 0.02
+    reached = next(samples for samples, error in after if abs(error) < 0.1 * abs(torque))
+    assert reached * SAMPLE_TIME <= 0.1
+    assert np.median([abs(error) for samples, error in after if samples >= 150]) <= 0.05 * abs(torque)
+    assert relative_velocity_error(records[100:]) <= 0.02
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+def test_nan_repeated_outlier_and_gap_give_no_nan_and_no_jump(plant: str) -> None:
+    gap = range(1205, 1255)  # 50 samples lost during a saccade
+
+    def fault(sample: Sample) -> list[Sample]:
+        index, position, current = sample
+        if index == 700:
+            return [(index, math.nan, current)]
+        if index == 800:
+            return [sample, sample]
+        if index == 900:
+            return [(index, position + math.radians(2.0), current)]
+        return [] if index in gap else [sample]
+
+    records = run(pan_axis(plant), 1.5, fault=fault)
+    for r in records:
+        values = (r.estimate.position, r.estimate.velocity, r.estimate.disturbance_torque)
+        assert all(math.isfinite(v) for v in values)
+    by_index: dict[int, list[Record]] = {}
+    for r in records:
+        by_index.setdefault(r.index, []).append(r)
+    assert by_index[700][0].estimate.status is KalmanStatus.MISSING_POSITION
+    first, again = by_index[800]
+    assert again.estimate.status is KalmanStatus.REPEATED_SAMPLE
+    assert (again.estimate.position, again.estimate.velocity) == (first.estimate.position, first.estimate.velocity)
+    outlier = by_index[900][0]
+    assert outlier.estimate.gated
+    assert abs(outlier.estimate.position - outlier.position) < math.radians(0.01)
+    resumed = by_index[gap.stop][0]
+    assert resumed.estimate.predictions == len(gap) + 1
+    # Position is right at once; the velocity after the second sample (a current switch inside
+    # the gap cannot be seen in one position).
+    assert abs(resumed.estimate.position - resumed.position) < math.radians(0.01)
+    for r in records:
+        if 600 <= r.index < gap.start or gap.stop + 2 <= r.index < gap.stop + 50:
+            assert abs(r.estimate.position - r.position) < math.radians(0.01)
+            assert abs(r.estimate.velocity - r.velocity) < 0.1
+
+
+def test_invalid_model_or_current_falls_back_to_the_last_valid_one() -> None:
+    config = pan_axis("3c")
+    model = true_model(config)
+    kalman = new_filter(config)
+    kalman.step(0, 0.0, 0.0, model)
+    kalman.step(1, 0.0, 1.0, model)
+    broken = AxisModel(math.nan, 0.05, 0.2, 0.15, 0.1)
+    estimate = kalman.step(2, 0.0, 1.0, broken)
+    assert estimate.invalid_model and estimate.status is KalmanStatus.CORRECTED
+    estimate = kalman.step(3, 0.0, math.inf, model)
+    assert estimate.invalid_current and not estimate.invalid_model
+    assert all(math.isfinite(v) for v in (estimate.position, estimate.velocity, estimate.disturbance_torque))
+
+
+def test_start_waits_for_a_valid_position_and_model() -> None:
+    config = pan_axis("3c")
+    kalman = new_filter(config)
+    assert kalman.step(0, 0.1, 0.0, AxisModel(-1.0, 0.0, 0.0, 0.0, 0.0)).status is KalmanStatus.UNINITIALIZED
+    estimate = kalman.step(1, math.nan, 0.0, true_model(config))
+    assert estimate.status is KalmanStatus.UNINITIALIZED and estimate.position == 0.0
+    estimate = kalman.step(2, 0.1, 0.0, true_model(config))
+    assert estimate.status is KalmanStatus.INITIALIZED and estimate.position == 0.1
+
+
+def test_a_gap_longer_than_allowed_restarts_at_the_measurement() -> None:
+    config = pan_axis("3c")
+    kalman = KalmanFilter(KalmanConfig(torque_constant=0.51, max_gap_samples=100), sample_time=SAMPLE_TIME)
+    kalman.step(0, 0.0, 5.0, true_model(config))
+    estimate = kalman.step(102, 0.3, 0.0, true_model(config))
+    assert estimate.status is KalmanStatus.INITIALIZED
+    assert (estimate.position, estimate.velocity) == (0.3, 0.0)
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+def test_discretisation_matches_the_zero_order_hold_to_third_order(plant: str) -> None:
+    model, t = true_model(pan_axis(plant)), SAMPLE_TIME
+    j = model.inertia
+    f = np.array(
+        [[0, 1, 0, 0], [-model.spring / j, -model.viscous_friction / j, -1 / j, 0], [0, 0, 0, 1], [0, 0, 0, 0]]
+    )
+    augmented = np.zeros((5, 5))
+    augmented[:4, :4], augmented[1, 4] = f, 0.51 / j
+    exact = expm(augmented * t)
+    a, b = discrete_model(model, torque_constant=0.51, sample_time=t)
+    assert np.max(np.abs(a - exact[:4, :4])) < 1e-6
+    assert np.max(np.abs(b - exact[:4, 4]) / np.max(np.abs(exact[:4, 4]))) < 1e-5
+
+
+def test_feedforward_is_9_with_no_coulomb_term_near_rest() -> None:
+    model = AxisModel(0.026, 0.05, 0.2, 0.15, 0.1)
+    moving = feedforward_current(model, position=0.3, velocity=-2.0, torque_constant=0.51, speed_threshold=0.05)
+    assert moving == pytest.approx((-0.15 + 0.1 * math.cos(0.3)) / 0.51)
+    resting = feedforward_current(model, position=0.3, velocity=0.01, torque_constant=0.51, speed_threshold=0.05)
+    assert resting == pytest.approx(0.1 * math.cos(0.3) / 0.51)
+
+
+@pytest.mark.parametrize(
+    ("changes", "field"),
+    [
+        ({"torque_constant": 0.0}, "torque_constant"),
+        ({"measurement_noise": -1.0}, "measurement_noise"),
+        ({"disturbance_noise": math.nan}, "disturbance_noise"),
+        ({"innovation_gate": 0.0}, "innovation_gate"),
+        ({"max_rejected_samples": 0}, "max_rejected_samples"),
+    ],
+)
+def test_config_refuses_values_out_of_range(changes: dict[str, float], field: str) -> None:
+    with pytest.raises(ParameterValueError, match=rf"{field} = .* out of range: allowed"):
+        KalmanConfig(**{"torque_constant": 0.51, **changes})
+
+
+def test_sample_time_must_be_positive() -> None:
+    with pytest.raises(ParameterValueError, match=r"sample_time = -0.001 is out of range"):
+        KalmanFilter(KalmanConfig(torque_constant=0.51), sample_time=-0.001)

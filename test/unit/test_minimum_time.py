@@ -1,0 +1,123 @@
+"""The bang-bang bound of the true plant (5): paper-notes' numbers, an independent check, speed."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+
+from gaze_control.minimum_time import UnreachableTargetError, minimum_time, minimum_time_move
+from gaze_control.model import AxisModel
+from gaze_sim.plant import AxisPlant, PlantParameters
+
+TORQUE_CONSTANT = 0.51
+MAX_CURRENT = 10.0
+PLANTS = {
+    "3c": AxisModel(inertia=0.026, viscous_friction=0.05, spring=0.20, coulomb_friction=0.15, unbalance_torque=0.10),
+    "5c": AxisModel(inertia=0.045, viscous_friction=0.07, spring=0.20, coulomb_friction=0.20, unbalance_torque=0.20),
+}
+
+
+@pytest.mark.parametrize(
+    "plant, start_deg, target_deg, expected_ms",
+    [
+        ("3c", 0, 10, 59.7),
+        ("3c", 0, 20, 84.5),
+        ("3c", 0, 30, 103.4),
+        ("3c", 0, 60, 146.2),
+        ("3c", -10, 10, 84.4),
+        ("3c", -20, 20, 119.1),
+        ("3c", -30, 30, 145.6),
+        ("5c", 0, 10, 78.8),
+        ("5c", 0, 20, 111.5),
+        ("5c", 0, 30, 136.6),
+        ("5c", 0, 60, 193.4),
+        ("5c", -10, 10, 111.3),
+        ("5c", -20, 20, 157.2),
+        ("5c", -30, 30, 192.3),
+    ],
+)
+def test_matches_the_paper_notes(plant: str, start_deg: float, target_deg: float, expected_ms: float) -> None:
+    start, target = math.radians(start_deg), math.radians(target_deg)
+    duration = minimum_time(PLANTS[plant], TORQUE_CONSTANT, MAX_CURRENT, start, target)
+    assert duration * 1e3 == pytest.approx(expected_ms, abs=0.1)
+
+
+@pytest.mark.parametrize("plant", sorted(PLANTS))
+@pytest.mark.parametrize("amplitude_deg", [10, 30])
+def test_the_two_directions_differ_by_less_than_1_5_ms(plant: str, amplitude_deg: float) -> None:
+    a = math.radians(amplitude_deg)
+    up = minimum_time(PLANTS[plant], TORQUE_CONSTANT, MAX_CURRENT, -a, a)
+    down = minimum_time(PLANTS[plant], TORQUE_CONSTANT, MAX_CURRENT, a, -a)
+    assert 0.0 < abs(up - down) < 1.5e-3
+
+
+def test_a_double_integrator_gives_the_closed_form() -> None:
+    inertia, distance = 0.03, 0.4
+    model = AxisModel(inertia, 0.0, 0.0, 0.0, 0.0)
+    closed_form = 2.0 * math.sqrt(distance * inertia / (TORQUE_CONSTANT * MAX_CURRENT))
+    duration = minimum_time(model, TORQUE_CONSTANT, MAX_CURRENT, 0.1, 0.1 + distance)
+    assert duration == pytest.approx(closed_form, rel=1e-6)
+
+
+@pytest.mark.parametrize("plant", sorted(PLANTS))
+def test_the_bang_bang_move_stops_on_the_target_in_the_simulated_plant(plant: str) -> None:
+    """Independent of the shooting: play the move into the plant integrator of gaze_sim."""
+    model = PLANTS[plant]
+    start, target = math.radians(20), math.radians(-15)
+    move = minimum_time_move(model, TORQUE_CONSTANT, MAX_CURRENT, start, target)
+    simulated = AxisPlant(PlantParameters(*model.as_tuple(), torque_constant=TORQUE_CONSTANT), position=start)
+    step = 1e-5
+    direction = math.copysign(1.0, target - start)
+    simulated.step(direction * MAX_CURRENT, move.switch_time)
+    assert simulated.velocity == pytest.approx(move.peak_velocity, rel=1e-4)
+    elapsed = move.switch_time
+    while simulated.velocity * direction > 0.0:
+        simulated.step(-direction * MAX_CURRENT, step)
+        elapsed += step
+    assert elapsed == pytest.approx(move.duration, abs=2 * step)
+    assert simulated.position == pytest.approx(target, abs=1e-5)
+
+
+def test_an_external_torque_helping_the_move_shortens_it() -> None:
+    model = PLANTS["3c"]
+    plain = minimum_time(model, TORQUE_CONSTANT, MAX_CURRENT, 0.0, 0.3)
+    helped = minimum_time(model, TORQUE_CONSTANT, MAX_CURRENT, 0.0, 0.3, external_torque=-0.5)
+    assert helped < plain
+
+
+def test_no_move_takes_no_time() -> None:
+    assert minimum_time(PLANTS["3c"], TORQUE_CONSTANT, MAX_CURRENT, 0.2, 0.2) == 0.0
+
+
+def test_a_motor_too_weak_to_break_away_is_refused() -> None:
+    heavy_unbalance = AxisModel(0.026, 0.05, 0.2, 0.15, unbalance_torque=6.0)
+    with pytest.raises(UnreachableTargetError, match="break the axis away"):
+        minimum_time(heavy_unbalance, TORQUE_CONSTANT, MAX_CURRENT, 0.0, 0.2)
+
+
+def test_a_spring_the_motor_cannot_stretch_that_far_is_refused() -> None:
+    stiff = AxisModel(0.026, 0.05, spring=20.0, coulomb_friction=0.15, unbalance_torque=0.0)
+    with pytest.raises(UnreachableTargetError, match="cannot move the axis"):
+        minimum_time(stiff, TORQUE_CONSTANT, MAX_CURRENT, 0.0, 0.6)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"torque_constant": 0.0}, "torque_constant must be finite and > 0"),
+        ({"max_current": math.nan}, "max_current must be finite and > 0"),
+        ({"target": math.inf}, "target must be finite"),
+    ],
+)
+def test_bad_inputs_are_refused_by_name(kwargs: dict[str, float], message: str) -> None:
+    args = {"torque_constant": TORQUE_CONSTANT, "max_current": MAX_CURRENT, "start": 0.0, "target": 0.1} | kwargs
+    with pytest.raises(ValueError, match=message):
+        minimum_time(PLANTS["3c"], **args)
+
+
+def test_one_call_is_fast() -> None:
+    began = time.perf_counter()
+    minimum_time(PLANTS["5c"], TORQUE_CONSTANT, MAX_CURRENT, math.radians(-30), math.radians(30))
+    assert time.perf_counter() - began < 0.2

@@ -1,0 +1,225 @@
+"""The per-axis parameter estimator against the simulated axis: the issue's acceptance numbers.
+
+Excitation: saccades between +-A (A cycling through 8..25 deg, 0.3 s each), driven by a
+switching feedback on the true state, so the current is a square wave of varying period. Initial
+guesses are off by a factor 2 in J and by 50 % in the other parameters.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from conftest import CONFIG
+from gaze_control.model import AxisModel
+from gaze_control.parameter_estimation import (
+    EstimatorStatus,
+    ParameterEstimate,
+    ParameterEstimator,
+    ParameterEstimatorConfig,
+)
+from gaze_control.rls import ParameterBounds, RlsConfig
+from gaze_msgs_py.errors import ParameterValueError
+from gaze_sim.axis import AxisConfig, SimulatedAxis
+from gaze_sim.schema import load_axis_configs
+
+SAMPLE_TIME = 1e-3
+BOUNDS = ParameterBounds(lower=AxisModel(0.005, 0.0, 0.0, 0.0, -2.0), upper=AxisModel(0.2, 1.0, 2.0, 2.0, 2.0))
+AMPLITUDES = np.radians([8.0, 16.0, 25.0, 12.0, 20.0])
+DWELL = 0.3  # [s] per target
+GUESSES = {"J x2, rest x1.5": (2.0, 1.5), "J x0.5, rest x0.5": (0.5, 0.5)}
+
+
+def pan_axis(plant: str) -> AxisConfig:
+    return load_axis_configs(CONFIG / f"head_{plant}.yaml")["pan"]
+
+
+def true_model(config: AxisConfig) -> AxisModel:
+    p = config.plant
+    return AxisModel(p.inertia, p.viscous_friction, p.spring, p.coulomb_friction, p.unbalance_torque)
+
+
+def estimator_for(config: AxisConfig, factors: tuple[float, float]) -> ParameterEstimator:
+    truth = true_model(config).as_tuple()
+    initial = AxisModel(factors[0] * truth[0], *(factors[1] * v for v in truth[1:]))
+    rls = RlsConfig(torque_constant=config.plant.torque_constant, bounds=BOUNDS)
+    return ParameterEstimator(ParameterEstimatorConfig(initial_model=initial, rls=rls), sample_time=SAMPLE_TIME)
+
+
+def saccade_command(axis: SimulatedAxis, time: float) -> float:
+    """Bang-bang towards the target of the moment: sgn of a switching curve at 60 % of full braking."""
+    n = int(time / DWELL)
+    target = AMPLITUDES[n % len(AMPLITUDES)] * (1.0 if n % 2 else -1.0)
+    plant, max_current = axis.config.plant, axis.config.max_current
+    alpha = 0.6 * 2.0 * plant.torque_constant * max_current / plant.inertia
+    s = alpha * (axis.position - target) + abs(axis.velocity) * axis.velocity
+    # A boundary layer of 0.2 deg keeps the hold at the target from chattering at full current.
+    return -max_current * max(-1.0, min(1.0, s / (alpha * math.radians(0.2))))
+
+
+@dataclass(frozen=True)
+class Record:
+    time: float
+    estimate: ParameterEstimate
+    truth: AxisModel
+    position: float  # true [rad]
+
+
+Sample = tuple[int, float, float]  # index, measured position, applied current
+
+
+def run(
+    config: AxisConfig,
+    estimator: ParameterEstimator,
+    seconds: float,
+    *,
+    swap: tuple[float, AxisConfig] | None = None,
+    fault: Callable[[Sample], list[Sample]] = lambda sample: [sample],
+) -> list[Record]:
+    """Simulate; `fault` turns each driver sample into what reaches the estimator (none, several)."""
+    axis = SimulatedAxis(config, sample_time=SAMPLE_TIME, delay_samples=1)
+    records, applied = [], 0.0
+    for k in range(round(seconds / SAMPLE_TIME)):
+        time = k * SAMPLE_TIME
+        if swap is not None and k == round(swap[0] / SAMPLE_TIME):
+            axis.reconfigure(swap[1])
+        for sample in fault((k, axis.measure(), applied)):
+            records.append(Record(time, estimator.update(*sample), true_model(axis.config), axis.position))
+        applied = axis.advance(saccade_command(axis, time))
+    return records
+
+
+def acceptance_errors(estimate: AxisModel, truth: AxisModel, full_torque: float) -> tuple[float, float, float]:
+    """|J_hat/J - 1|, and the worst friction (0.5..5 rad/s) and position (|phi| <= 30 deg) torque
+    errors as fractions of k_m I_max."""
+    speed, position = np.linspace(0.5, 5.0, 46), np.radians(np.linspace(-30.0, 30.0, 61))
+    friction = (estimate.coulomb_friction - truth.coulomb_friction) + (
+        estimate.viscous_friction - truth.viscous_friction
+    ) * speed
+    position_torque = (estimate.spring - truth.spring) * position + (
+        estimate.unbalance_torque - truth.unbalance_torque
+    ) * np.cos(position)
+    return (
+        abs(estimate.inertia / truth.inertia - 1.0),
+        float(np.max(np.abs(friction))) / full_torque,
+        float(np.max(np.abs(position_torque))) / full_torque,
+    )
+
+
+def accepted(record: Record, full_torque: float) -> bool:
+    inertia, friction, position = acceptance_errors(record.estimate.model, record.truth, full_torque)
+    return inertia <= 0.03 and friction <= 0.02 and position <= 0.02
+
+
+@pytest.mark.parametrize("guess", sorted(GUESSES))
+@pytest.mark.parametrize("plant", ["3c", "5c"])
+def test_estimates_meet_the_acceptance_numbers_within_5_s(plant: str, guess: str) -> None:
+    config = pan_axis(plant)
+    full_torque = config.plant.torque_constant * config.max_current
+    records = run(config, estimator_for(config, GUESSES[guess]), 5.0)
+    assert max(abs(r.position) for r in records) <= math.radians(30.0)
+    # From 2.5 s on (the estimates meet them within 0.7 s) to the end at 5 s.
+    assert all(accepted(r, full_torque) for r in records if r.time >= 2.5)
+    inertia, friction, position = acceptance_errors(records[-1].estimate.model, records[-1].truth, full_torque)
+    assert inertia < 0.01 and friction < 0.01 and position < 0.01
+    assert records[-1].estimate.converged
+
+
+@pytest.mark.parametrize(("before", "after"), [("3c", "5c"), ("5c", "3c")])
+def test_a_payload_swap_is_tracked_within_3_s(before: str, after: str) -> None:
+    config, swapped = pan_axis(before), pan_axis(after)
+    records = run(config, estimator_for(config, GUESSES["J x2, rest x1.5"]), 7.0, swap=(3.0, swapped))
+    assert not any(r.estimate.rls is not None and r.estimate.rls.reset for r in records if r.time < 3.0)
+    assert any(r.estimate.rls is not None and r.estimate.rls.reset for r in records if 3.0 <= r.time < 3.5)
+    for record in records:
+        if record.time >= 6.0:
+            assert abs(record.estimate.model.inertia / swapped.plant.inertia - 1.0) <= 0.03
+
+
+def test_rest_changes_neither_the_estimate_nor_its_covariance() -> None:
+    config = pan_axis("3c")
+    estimator = estimator_for(config, GUESSES["J x2, rest x1.5"])
+    records = run(config, estimator, 1.0)
+    last_update = next(r.estimate for r in reversed(records) if r.estimate.updated)
+    position, current = 0.1, 0.4  # held: stuck, friction takes up whatever is left
+    start = len(records) + 1  # one index skipped: the rest starts a new history
+    rest = [estimator.update(start + k, position, current) for k in range(10_000)]
+    assert all(estimate.status is EstimatorStatus.NOT_MOVING for estimate in rest[2:])
+    assert all(estimate.model == last_update.model for estimate in rest)
+    # The next saccade starts from the covariance of before the rest: no wind-up. Its samples
+    # leave at 1 rad/s and accelerate at the true plant's 186 rad/s^2 under 10 A.
+    times = SAMPLE_TIME * np.arange(12)
+    positions = position + 1.0 * times + 0.5 * 186.0 * times**2
+    resumed = [estimator.update(start + 10_000 + k, float(x), 10.0) for k, x in enumerate(positions)][-1]
+    assert resumed.updated and resumed.rls is not None and last_update.rls is not None
+    assert resumed.rls.covariance_trace <= 1.01 * last_update.rls.covariance_trace
+
+
+@pytest.mark.parametrize("plant", ["3c", "5c"])
+def test_bad_samples_are_skipped_without_nan_or_jump(plant: str) -> None:
+    config = pan_axis(plant)
+
+    def fault(sample: Sample) -> list[Sample]:
+        index, position, current = sample
+        if index == 1500:
+            return [(index, math.nan, current)]
+        if index == 2000:
+            return [sample, sample]  # delivered twice
+        if index in (2500, 2700):
+            return [(index, position + 10 * config.encoder_resolution, current)]  # an encoder glitch
+        if 3000 <= index < 3050:
+            return []  # 50 samples lost
+        return [sample]
+
+    records = run(config, estimator_for(config, GUESSES["J x2, rest x1.5"]), 4.0, fault=fault)
+    status = {round(r.time / SAMPLE_TIME): r.estimate.status for r in records}
+    assert status[1500] is EstimatorStatus.INVALID_INPUT
+    assert [r.estimate.status for r in records if round(r.time / SAMPLE_TIME) == 2000][1] is (
+        EstimatorStatus.REPEATED_SAMPLE
+    )
+    assert status[3050] is EstimatorStatus.FILLING_HISTORY
+    assert EstimatorStatus.OUTLIER in {status[k] for k in (*range(2500, 2503), *range(2700, 2703))}
+    full_torque = config.plant.torque_constant * config.max_current
+    models = [r.estimate.model for r in records if r.time >= 1.0]
+    assert all(all(math.isfinite(v) for v in model.as_tuple()) for model in models)
+    # No sample moves J by 1 % or a friction or position torque by 0.5 % of k_m I_max.
+    for previous, model in zip(models, models[1:]):
+        inertia, friction, position = acceptance_errors(model, previous, full_torque)
+        assert inertia < 0.01 and friction < 0.005 and position < 0.005
+    assert accepted(records[-1], full_torque)
+
+
+@pytest.mark.parametrize(
+    ("changes", "field"),
+    [
+        ({"min_speed": 0.0}, "min_speed"),
+        ({"summed_samples": 0}, "summed_samples"),
+        ({"outlier_gate": 1.0}, "outlier_gate"),
+    ],
+)
+def test_config_refuses_values_out_of_range(changes: dict[str, float], field: str) -> None:
+    rls = RlsConfig(torque_constant=0.51, bounds=BOUNDS)
+    with pytest.raises(ParameterValueError, match=rf"{field} = .* out of range: allowed"):
+        ParameterEstimatorConfig(initial_model=AxisModel(0.05, 0.1, 0.3, 0.2, 0.1), rls=rls, **changes)
+
+
+def test_sample_time_must_be_positive() -> None:
+    config = ParameterEstimatorConfig(AxisModel(0.05, 0.1, 0.3, 0.2, 0.1), RlsConfig(0.51, BOUNDS))
+    with pytest.raises(ParameterValueError, match=r"sample_time = 0.0 is out of range"):
+        ParameterEstimator(config, sample_time=0.0)
+
+
+def test_the_estimation_cores_import_no_rclpy() -> None:
+    modules = ("regression", "rls", "parameter_estimation", "kalman")
+    code = (
+        "import sys\n"
+        + "".join(f"import gaze_control.{name}\n" for name in modules)
+        + "assert not [m for m in sys.modules if m.startswith('rclpy')], 'rclpy imported'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
