@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 import signal
 import subprocess
@@ -37,32 +38,44 @@ def wait_for_text(log: Path, pattern: str, process: subprocess.Popen, timeout: f
     pytest.fail(f"{pattern!r} not printed within {timeout} s:\n{log.read_text()}")
 
 
-def serve_ticks(context, ticks: int) -> Commander:  # noqa: ANN001
-    commander = Commander(context, lambda t, samples: {joint: 0.5 for joint in samples})
+def steer_head(context, target: float) -> list[float]:  # noqa: ANN001
+    """Publish a gaze target like `ros2 topic pub` would; the pan positions seen until it is reached."""
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    from gaze_msgs_py import contract
+
+    node = Node("user", context=context)
+    positions: list[float] = []
+    node.create_subscription(JointState, contract.JOINT_STATES,
+                             lambda m: positions.append(contract.parse_joint_states(m)["pan"].position),
+                             contract.LOOP_QOS)
+    publisher = node.create_publisher(JointState, contract.GAZE_TARGET, 10)
     spinner = make_executor("events", context)
-    spinner.add_node(commander.node)
+    spinner.add_node(node)
     try:
-        spin_until(spinner, lambda: len({stamp for stamp, _ in commander.samples}) >= ticks)
+        spin_until(spinner, lambda: len(positions) > 100 and publisher.get_subscription_count() > 0)
+        publisher.publish(contract.gaze_target_message({"pan": contract.GazeTarget(target)}))
+        spin_until(spinner, lambda: abs(positions[-1] - target) < 1e-3, timeout=30.0)
     finally:
         spinner.shutdown()
-    return commander
+        node.destroy_node()
+    return positions
 
 
-@pytest.mark.parametrize("mode", [["--lockstep"], ["--lockstep", "--in-process"]])
-def test_bringup_serves_the_loop_and_stops_cleanly_on_ctrl_c(ros_context, child_env, tmp_path, mode) -> None:  # noqa: ANN001
-    process, log = start_bringup(tmp_path, child_env, *mode)
+@pytest.mark.parametrize("mode", [["--lockstep"], ["--lockstep", "--in-process"], []])
+def test_bringup_steers_the_head_to_a_target_and_stops_cleanly_on_ctrl_c(ros_context, child_env, tmp_path, mode) -> None:  # noqa: ANN001, E501
+    process, log = start_bringup(tmp_path, child_env, "--params", str(CONFIG / "suite.yaml"), *mode)
     try:
-        commander = serve_ticks(ros_context, 200)
-        stamps = [stamp for stamp, _ in commander.samples]
-        assert sorted(set(stamps))[:200] == [k * 1_000_000 for k in range(200)]
-        commander.node.destroy_node()
+        positions = steer_head(ros_context, 0.1)
+        assert max(positions) < 0.1 + math.radians(0.5)  # no wild move on the way
     finally:
         process.send_signal(signal.SIGINT)
-        assert process.wait(timeout=20) == 0, log.read_text()
+        assert process.wait(timeout=30) == 0, log.read_text()
     text = log.read_text()
-    assert "current 0 A on every joint" in text
+    assert "current 0 A on every joint" in text and "0 A commanded on every joint" in text
     if "--in-process" not in mode:
-        assert "stopped gaze_sim (0)" in text
+        assert "stopped gaze_sim (0), parameter_estimator (0), state_estimator (0), gaze_controller (0)" in text
 
 
 def test_a_dead_child_is_reported_with_its_exit_code_and_the_rest_stopped(child_env, tmp_path) -> None:  # noqa: ANN001

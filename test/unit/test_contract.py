@@ -47,16 +47,27 @@ def test_bad_targets_are_refused_naming_the_field_and_range(msg: JointState, exp
 
 def test_target_book_keeps_the_last_valid_target_when_a_message_is_refused() -> None:
     book = TargetBook(LIMITS, {"pan": GazeTarget(0.0), "tilt": GazeTarget(0.0)})
-    book.update(target(["pan"], [0.5], [0.1]))
+    book.update(target(["pan"], [0.5]))
     with pytest.raises(InvalidMessage):
         book.update(target(["pan", "tilt"], [0.2, math.nan]))
-    assert book.targets == {"pan": GazeTarget(0.5, 0.1), "tilt": GazeTarget(0.0)}
+    assert book.at(1_000_000) == {"pan": GazeTarget(0.5), "tilt": GazeTarget(0.0)}
+
+
+def test_a_stamped_target_waits_for_its_sample_and_a_rate_makes_a_ramp_up_to_the_limit() -> None:
+    book = TargetBook(LIMITS, {"pan": GazeTarget(0.0), "tilt": GazeTarget(0.0)})
+    scheduled = target(["pan"], [1.0], [2.0])
+    scheduled.header.stamp = contract.stamp_from_ns(100_000_000)
+    book.update(scheduled)
+    assert book.at(99_000_000)["pan"] == GazeTarget(0.0)
+    assert book.at(100_000_000)["pan"] == GazeTarget(1.0, 2.0)
+    assert book.at(150_000_000)["pan"].position == pytest.approx(1.1)
+    assert book.at(500_000_000)["pan"] == GazeTarget(1.5, 0.0)  # held at the upper limit
 
 
 def test_clamping_moves_an_out_of_range_target_onto_the_limit_with_a_warning() -> None:
     book = TargetBook(LIMITS, {}, clamp=True)
     warnings = book.update(target(["pan"], [2.0]))
-    assert book.targets["pan"] == GazeTarget(1.5) and "clamped to 1.5000" in warnings[0]
+    assert book.at(0)["pan"] == GazeTarget(1.5) and "clamped to 1.5000" in warnings[0]
 
 
 def test_joint_states_and_commands_round_trip_with_their_stamp() -> None:

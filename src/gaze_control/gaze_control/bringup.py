@@ -41,6 +41,7 @@ SUITE: tuple[NodeEntry, ...] = (
     NodeEntry("parameter_estimator", "gaze_control.parameter_estimator_node", "ParameterEstimatorNode",
               has_lockstep=False),
     NodeEntry("state_estimator", "gaze_control.state_estimator_node", "StateEstimatorNode"),
+    NodeEntry("gaze_controller", "gaze_control.controller_node", "GazeController"),
 )
 
 

@@ -97,6 +97,7 @@ class HybridConfig:
     pursuit_inertia_scale: float = 0.3  # lambda of (21) [s/sqrt(kg m^2)] (paper, state_space)
     inner_inertia_scale: float = 0.12  # lambda of (21) for the stiff inner law [s/sqrt(kg m^2)] (hybrid)
     coulomb_sign_width: float = 0.02  # speed over which the Coulomb feedforward fades in [rad/s] (hybrid)
+    friction_braking_share: float = 0.5  # share of the estimated friction alpha counts as braking help (hybrid)
 
     def __post_init__(self) -> None:
         try:
@@ -142,6 +143,7 @@ _RANGES = {
     "pursuit_inertia_scale": _Range(0.0, 100.0, low_open=True),
     "inner_inertia_scale": _Range(0.0, 100.0, low_open=True),
     "coulomb_sign_width": _Range(0.0, 10.0),
+    "friction_braking_share": _Range(0.0, 1.0),
 }
 
 
@@ -407,6 +409,7 @@ class HybridController:
             speed=predicted.velocity,
             safety_factor=cfg.switching_safety_factor,
             min_fraction=cfg.min_switching_gain_fraction,
+            friction_share=cfg.friction_braking_share,
         )
         # The line is drawn in the target's frame, so that a ramping target is met at its speed.
         return _Situation(predicted, ahead, predicted.position - ahead.position, predicted.velocity - ahead.rate, gain)

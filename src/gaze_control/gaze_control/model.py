@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import astuple, dataclass
+from dataclasses import dataclass
 
 # Order of the five parameters on the wire (/head/parameter_estimates) and in every array.
 PARAMETER_NAMES = ("inertia", "viscous_friction", "spring", "coulomb_friction", "unbalance_torque")
@@ -20,7 +20,8 @@ class AxisModel:
     unbalance_torque: float  # tau_u [N m]
 
     def as_tuple(self) -> tuple[float, float, float, float, float]:
-        return astuple(self)
+        # Not dataclasses.astuple: that deep-copies, and this runs several times per sample.
+        return (self.inertia, self.viscous_friction, self.spring, self.coulomb_friction, self.unbalance_torque)
 
     @classmethod
     def from_sequence(cls, values: "list[float] | tuple[float, ...]") -> AxisModel:

@@ -56,8 +56,9 @@ def braking_switching_gain(
     speed: float,
     safety_factor: float,
     min_fraction: float,
+    friction_share: float = 1.0,
 ) -> SwitchingGain:
-    """alpha from the whole estimated braking torque, not from (39)'s bound of it.
+    """alpha from the estimated braking torque, not from (39)'s bound of it.
 
     (29) neglects the friction f because it never hinders braking; counted as the help it is
     (tau_c + d |phi_dot|), and with h at its value -tau_u cos(phi) instead of its bound, the line
@@ -66,9 +67,13 @@ def braking_switching_gain(
     The disturbance estimate tau_d stays out: an error in J_hat shows in it as a torque that
     follows the current with the filter's lag, so at the switch it would still claim help that
     has just turned into hindrance.
+    `friction_share` of the friction is counted: right after a payload change the estimator has
+    seen only full-current acceleration, where J and tau_c are one direction of the data and
+    their split is poor (measured on 3c -> 5c: J_hat 10 % low, tau_c_hat 0.56 for 0.20 N m);
+    counting all of that tau_c_hat as help overshot the first saccade by 0.9 deg.
     """
     direction = math.copysign(1.0, position - target)
-    helping = model.coulomb_friction + model.viscous_friction * abs(speed)
+    helping = friction_share * (model.coulomb_friction + model.viscous_friction * abs(speed))
     hindering = (model.spring * position + model.unbalance_torque * math.cos(position)) * direction
     alpha = safety_factor * 2.0 / model.inertia * (max_torque + helping - hindering)
     return _floored(alpha, min_fraction * 2.0 * max_torque / model.inertia)

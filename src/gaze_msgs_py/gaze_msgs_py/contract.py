@@ -6,8 +6,9 @@ from outside (gaze targets, commands) lives here too, and its errors name the fi
 allowed range.
 
 Stamps tie the loop together: joint_states of sample k carry t_k; every message computed from
-that sample (state estimate, parameter estimates, current command) carries the same t_k. The
-simulator's lockstep mode matches commands to ticks by it.
+that sample (state estimate, current command) carries the same t_k. The simulator's lockstep
+mode matches commands to ticks by it. A gaze target stamped 0 acts at once; one stamped t_k acts
+from sample k on (see TargetBook).
 """
 
 from __future__ import annotations
@@ -202,19 +203,44 @@ def parse_gaze_target(
 
 
 class TargetBook:
-    """The last valid gaze target of each joint: a refused message changes nothing."""
+    """The gaze target of each joint: the last valid one; a refused message changes nothing.
+
+    A target's header stamp says from which sample on it holds: 0 (what `ros2 topic pub` sends)
+    means at once; a later stamp waits for that sample, so a scripted experiment can hand its
+    targets over ahead of time and still have them act at the same sample on every run. A target
+    with a rate is a ramp: from the sample it starts at, its position moves on at that rate (a
+    tracker publishing at frame rate is followed between frames) until it meets a joint limit.
+    """
 
     def __init__(self, limits: Mapping[str, tuple[float, float]], initial: Mapping[str, GazeTarget],
                  *, clamp: bool = False) -> None:
         self._limits = dict(limits)
         self._clamp = clamp
-        self.targets: dict[str, GazeTarget] = dict(initial)
+        self._pending: list[tuple[int, dict[str, GazeTarget]]] = []
+        self._held: dict[str, tuple[GazeTarget, int | None]] = {j: (t, None) for j, t in initial.items()}
 
     def update(self, msg: JointState) -> list[str]:
         """Take the message's targets (InvalidMessage if it is refused); return its warnings."""
         targets, warnings = parse_gaze_target(msg, self._limits, clamp=self._clamp)
-        self.targets.update(targets)
+        self._pending.append((stamp_to_ns(msg.header.stamp), targets))
+        self._pending.sort(key=lambda entry: entry[0])
         return warnings
+
+    def at(self, stamp_ns: int) -> dict[str, GazeTarget]:
+        """The targets that hold at the sample stamped `stamp_ns`."""
+        while self._pending and self._pending[0][0] <= stamp_ns:
+            start, targets = self._pending.pop(0)
+            self._held.update({j: (t, start or stamp_ns) for j, t in targets.items()})
+        return {joint: self._ramp(joint, target, since, stamp_ns) for joint, (target, since) in self._held.items()}
+
+    def _ramp(self, joint: str, target: GazeTarget, since: int | None, stamp_ns: int) -> GazeTarget:
+        if target.rate == 0.0 or since is None:
+            return target
+        lower, upper = self._limits[joint]
+        position = target.position + target.rate * (stamp_ns - since) * 1e-9
+        if not lower <= position <= upper:
+            return GazeTarget(min(max(position, lower), upper), 0.0)
+        return GazeTarget(position, target.rate)
 
 
 # --- state estimate (state estimator -> controller) ---------------------------------------------

@@ -101,8 +101,12 @@ class SimulatedAxis:
 
     def advance(self, command: float) -> float:
         """Queue `command` [A], apply the one due now over one sample; return the applied current."""
-        self._pending.append(command if math.isfinite(command) else 0.0)
-        due = self._pending.popleft()
+        self._pending.append(command)
+        return self.apply(self._pending.popleft())
+
+    def apply(self, due: float) -> float:
+        """Apply `due` [A] over one sample, bypassing the delay line (the caller chose it by stamp)."""
+        due = due if math.isfinite(due) else 0.0
         cfg = self.config
         clipped = saturate(due, cfg.max_current)
         applied = limit_cut(clipped, self._last_measurement, cfg.lower_limit, cfg.upper_limit)

@@ -35,6 +35,7 @@ from gaze_sim.schema import NODE_NAME, SCHEMA, axis_config, cross_check
 class _Command:
     current: float  # [A]
     received_tick: int  # the tick at which it arrived, for the timeout
+    sample: int  # the tick it was computed from (its stamp)
 
 
 class GazeSim(Node):
@@ -55,9 +56,12 @@ class GazeSim(Node):
             )
             for index, joint in enumerate(JOINTS)
         }
-        self._commands = {joint: _Command(0.0, 0) for joint in JOINTS}
+        self._delay = int(values["actuation_delay"])
+        # Real time: per joint, the commands not yet due, by the sample they were computed from.
+        self._commands = {joint: _Command(0.0, 0, -1) for joint in JOINTS}
+        self._queued: dict[str, dict[int, _Command]] = {joint: {} for joint in JOINTS}
         self._tick = 0
-        self._answered_tick = -1  # the latest tick whose command arrived
+        self._answered_tick = -1  # the latest tick at which a command arrived
         self._late_ticks = 0
         self._refused_commands = 0
         self._timed_out: set[str] = set()
@@ -105,14 +109,20 @@ class GazeSim(Node):
             self.get_logger().warning(f"command refused, the joints keep their last command: {error}")
             return
         stamp = contract.stamp_to_ns(msg.header.stamp)
-        if self._lockstep and stamp != self.now_ns:
-            return  # a repeat of an older tick's command, or one from outside the loop
-        for joint, current in currents.items():
-            self._commands[joint] = _Command(current, self._tick)
-        if stamp == self.now_ns:
-            self._answered_tick = self._tick
+        sample = stamp // self._sample_ns
         if self._lockstep:
+            if stamp != self.now_ns:
+                return  # a repeat of an older tick's command, or one from outside the loop
+            for joint, current in currents.items():
+                self._commands[joint] = _Command(current, self._tick, sample)
+            self._answered_tick = self._tick
             self._advance()
+            return
+        if stamp == 0 or sample > self._tick:
+            sample = self._tick  # by hand (stamp 0) or from another clock: due after the delay from now
+        for joint, current in currents.items():
+            self._queued[joint][sample] = _Command(current, self._tick, sample)
+        self._answered_tick = self._tick
 
     def _due_current(self, joint: str) -> float:
         command = self._commands[joint]
@@ -131,16 +141,35 @@ class GazeSim(Node):
     def _advance(self) -> None:
         if self._stopped:
             return
-        if 0 <= self._answered_tick != self._tick:  # late once a controller has answered at all
-            self._late_ticks += 1
-        for joint, axis in self._axes.items():
-            axis.advance(self._due_current(joint))
+        if self._lockstep:
+            for joint, axis in self._axes.items():
+                axis.advance(self._due_current(joint))
+        else:
+            self._advance_real_time()
         self._tick += 1
         self._last_advance_wall = time.monotonic()
         self._publish_sample()
         diagnostics_every = max(1, round(float(self._values["diagnostics_period"]) * 1e9 / self._sample_ns))
         if self._tick % diagnostics_every == 0:
             self._publish_diagnostics()
+
+    def _advance_real_time(self) -> None:
+        """Over (t_k, t_k+1] the command computed from sample k - delay acts: chosen by its stamp,
+        so the loop has until this tick (delay + 1 samples after its sample) to deliver it. A
+        command still missing is late: the newest earlier one holds, and the tick is counted."""
+        due_sample = self._tick - self._delay
+        late = False
+        for joint, axis in self._axes.items():
+            queued = self._queued[joint]
+            ready = [sample for sample in queued if sample <= due_sample]
+            if ready:
+                self._commands[joint] = queued[max(ready)]
+                for sample in ready:
+                    del queued[sample]
+            late = late or self._commands[joint].sample != due_sample
+            axis.apply(self._due_current(joint))
+        if late and self._answered_tick >= 0:  # late once a controller has answered at all
+            self._late_ticks += 1
 
     def _publish_sample(self) -> None:
         stamp = self.now_ns
@@ -211,7 +240,8 @@ class GazeSim(Node):
             return
         for joint, axis in self._axes.items():
             axis.clear_pending()
-            self._commands[joint] = _Command(0.0, self._tick)
+            self._queued[joint].clear()
+            self._commands[joint] = _Command(0.0, self._tick, self._tick)
         self._stopped = True
         self._publish_diagnostics()
         self.get_logger().info(f"stopped at tick {self._tick}: current 0 A on every joint")
