@@ -15,5 +15,18 @@ setup(
     description="Estimators, hybrid adaptive controller, bring-up and experiments for the gaze head.",
     license="Apache-2.0",
     python_requires=">=3.10",
-    entry_points={"console_scripts": ["gaze-bringup = gaze_control.bringup:main", "gaze-pulse = gaze_control.pulse:main"]},
+    entry_points={
+        "console_scripts": [
+            "gaze-bringup = gaze_control.bringup:main",
+            "gaze-pulse = gaze_control.pulse:main",
+            "parameter_estimator = gaze_control.parameter_estimator_node:main",
+            "state_estimator = gaze_control.state_estimator_node:main",
+            "gaze_controller = gaze_control.controller_node:main",
+            "gaze-experiment = gaze_control.experiments:main",
+            "gaze-plot = gaze_control.plot_cli:main",
+            "gaze-bag = gaze_control.bag_cli:main",
+            "gaze-target = gaze_control.target_cli:main",
+            "gaze-estimate = gaze_control.estimate_cli:main",
+        ]
+    },
 )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from gaze_control.controller_schema import SCHEMA as CONTROLLER_SCHEMA
 from gaze_control.estimator_schema import PARAMETER_ESTIMATOR_SCHEMA, STATE_ESTIMATOR_SCHEMA
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.parameters import ParameterSpec
@@ -13,6 +14,7 @@ NODE_SCHEMAS: dict[str, Sequence[ParameterSpec]] = {
     "gaze_sim": SIM_SCHEMA,
     "parameter_estimator": PARAMETER_ESTIMATOR_SCHEMA,
     "state_estimator": STATE_ESTIMATOR_SCHEMA,
+    "gaze_controller": CONTROLLER_SCHEMA,
 }
 
 

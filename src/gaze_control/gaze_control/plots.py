@@ -116,6 +116,7 @@ class BagSeries:
 
     path: Path
     span: tuple[float, float]  # [s] the first and the last joint_states sample
+    origin: float  # [s] the sample clock (sim time) at t = 0 of every Signal
     measured_position: dict[str, Signal]  # joint_states position [rad]
     applied_current: dict[str, Signal]  # joint_states effort [A], over the interval ending at the stamp
     commanded_current: dict[str, Signal]  # current_command effort [A], from its stamp on
@@ -225,6 +226,7 @@ def _series(path: Path, logged: dict[str, list[_Logged]]) -> BagSeries:
     return BagSeries(
         path=path,
         span=(float(samples.min()), float(samples.max())),
+        origin=origin * _S_PER_NS,
         measured_position=_joint_field(messages(contract.JOINT_STATES), "position"),
         applied_current=_joint_field(messages(contract.JOINT_STATES), "effort"),
         commanded_current=_joint_field(messages(contract.CURRENT_COMMAND), "effort"),

@@ -95,6 +95,10 @@ class TargetScheduler(Node):
         self.create_subscription(JointState, contract.JOINT_STATES, self._on_sample, contract.LOOP_QOS)
 
     @property
+    def has_listener(self) -> bool:
+        return self._pub.get_subscription_count() > 0
+
+    @property
     def finished(self) -> bool:
         return self.now_ns >= round(self._script.duration * 1e9)
 

@@ -11,13 +11,15 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Union
 
+import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from gaze_msgs_py.errors import ParameterValueError
+from gaze_msgs_py.errors import GazeError, ParameterValueError
 
 Value = Union[bool, int, float, str]
 
@@ -106,6 +108,65 @@ def check_values(schema: Sequence[ParameterSpec], values: Mapping[str, object]) 
     merged = schema_defaults(schema)
     merged.update({name: by_name[name].check(value) for name, value in values.items()})
     return merged
+
+
+def _flatten(tree: Mapping[str, object], prefix: str = "") -> dict[str, object]:
+    flat: dict[str, object] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(_flatten(value, f"{name}."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def _read_parameter_file(path: Path) -> Mapping[str, object]:
+    try:
+        document = yaml.safe_load(path.read_text()) or {}
+    except FileNotFoundError:
+        raise GazeError(f"{path}: no such parameter file") from None
+    except (OSError, yaml.YAMLError) as error:
+        raise GazeError(f"{path}: not a readable YAML parameter file: {error}") from None
+    if not isinstance(document, Mapping):
+        raise GazeError(f"{path}: expected a mapping of node names to ros__parameters")
+    return document
+
+
+def _section(document: Mapping[str, object], key: str) -> dict[str, object]:
+    section = document.get(key)
+    parameters = section.get("ros__parameters") if isinstance(section, Mapping) else None
+    return _flatten(parameters) if isinstance(parameters, Mapping) else {}
+
+
+def _node_section(path: Path, schema: Sequence[ParameterSpec], node_name: str) -> dict[str, object]:
+    """One file's values for the node, from its `/**`, `node` and `/node` sections.
+
+    The `/**` section addresses every node, and each takes only the names it declares (as rclpy
+    does); in the node's own sections an unknown name is a typo and refused.
+    """
+    document = _read_parameter_file(path)
+    known = {spec.name for spec in schema}
+    values = {name: value for name, value in _section(document, "/**").items() if name in known}
+    for key in (node_name, f"/{node_name}"):
+        values.update(_section(document, key))
+    values.pop("use_sim_time", None)  # every node has it; no schema lists it
+    try:
+        check_values(schema, values)
+    except ParameterValueError as error:
+        raise ParameterValueError(f"{path}: {node_name}: {error}") from None
+    return values
+
+
+def load_node_values(schema: Sequence[ParameterSpec], node_name: str, *files: Path | str) -> dict[str, Value]:
+    """A node's values from ROS 2 YAML parameter files (later files override earlier), checked.
+
+    ROS-free, for tools that run a node's core offline. Errors name the file of a bad value.
+    """
+    values: dict[str, object] = {}
+    for path in files:
+        values.update(_node_section(Path(path), schema, node_name))
+    return check_values(schema, values)
 
 
 CrossCheck = Callable[[Mapping[str, Value]], None]

@@ -73,10 +73,21 @@ class GazeSim(Node):
         self._state_pub = self.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS)
+        self._wait_for = int(values["wait_for_subscribers"])
+        self._start_timer = self.create_timer(0.02, self._start)
+        self._start()
+
+    def _start(self) -> None:
+        """Tick 0, once the awaited readers are there; then the ticking itself."""
+        if self._start_timer is None or self._state_pub.get_subscription_count() < self._wait_for:
+            return
+        self.destroy_timer(self._start_timer)
+        self._start_timer = None
         if self._lockstep:
-            self.create_timer(float(values["stall_warning"]), self._check_stall)
+            self.create_timer(float(self._values["stall_warning"]), self._check_stall)
         else:
             self.create_timer(self._sample_ns * 1e-9, self._advance)
+        self._last_advance_wall = time.monotonic()
         self._publish_sample()
 
     # --- time ---------------------------------------------------------------------------------
@@ -100,8 +111,8 @@ class GazeSim(Node):
     # --- commands -----------------------------------------------------------------------------
 
     def _on_command(self, msg: JointState) -> None:
-        if self._stopped:
-            return
+        if self._stopped or self._start_timer is not None:
+            return  # not started: no tick is waiting for a command
         try:
             currents = contract.parse_current_command(msg)
         except InvalidMessage as error:
@@ -139,7 +150,8 @@ class GazeSim(Node):
     # --- the tick -----------------------------------------------------------------------------
 
     def _advance(self) -> None:
-        if self._stopped:
+        end_ns = round(float(self._values["end_time"]) * 1e9)
+        if self._stopped or 0 < end_ns <= self.now_ns:
             return
         if self._lockstep:
             for joint, axis in self._axes.items():

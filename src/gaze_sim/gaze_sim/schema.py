@@ -5,11 +5,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
-import yaml
-
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import ParameterValueError
-from gaze_msgs_py.parameters import ParameterSpec, Value, check_values, per_joint
+from gaze_msgs_py.parameters import ParameterSpec, Value, load_node_values, per_joint
 from gaze_sim.axis import AxisConfig
 from gaze_sim.plant import PlantParameters
 
@@ -26,6 +24,10 @@ GLOBAL = [
                   "s", 0.01, 3600.0),
     ParameterSpec("substeps", 4, "RK4 sub-steps per sample", "", 1, 100, read_only=True),
     ParameterSpec("seed", 0, "seed of the position noise", "", 0, 2**31 - 1, read_only=True),
+    ParameterSpec("end_time", 0.0, "stop ticking at this sim time (0: never), so a scripted run ends at the "
+                  "same tick every time", "s", 0.0, 1e6, read_only=True),
+    ParameterSpec("wait_for_subscribers", 0, "hold tick 0 until this many joint_states readers matched "
+                  "(a scripted run must not start before its recorder listens)", "", 0, 100, read_only=True),
 ]
 
 AXIS = [
@@ -74,30 +76,12 @@ def axis_config(values: Mapping[str, Value], joint: str) -> AxisConfig:
     )
 
 
-def _flatten(tree: Mapping[str, object], prefix: str = "") -> dict[str, object]:
-    flat: dict[str, object] = {}
-    for key, value in tree.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, Mapping):
-            flat.update(_flatten(value, f"{name}."))
-        else:
-            flat[name] = value
-    return flat
-
-
 def load_values(*param_files: Path | str) -> dict[str, Value]:
     """The simulator's parameters from ROS 2 YAML parameter files (later files override earlier).
 
     ROS-free, for tests and reports that need the true plant (e.g. its minimum saccade time).
     """
-    values: dict[str, object] = {}
-    for path in param_files:
-        document = yaml.safe_load(Path(path).read_text()) or {}
-        for node_key in ("/**", NODE_NAME, f"/{NODE_NAME}"):
-            section = document.get(node_key, {}).get("ros__parameters", {})
-            values.update(_flatten(section))
-    values.pop("use_sim_time", None)
-    checked = check_values(SCHEMA, values)
+    checked = load_node_values(SCHEMA, NODE_NAME, *param_files)
     cross_check(checked)
     return checked
 

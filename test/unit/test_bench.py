@@ -1,0 +1,73 @@
+"""The benchmark's ROS-free parts: the ruckig baseline's reference, its closed loop, the timing function.
+
+Smoke tests: they check that the pieces do what the benchmark says they do, never how fast.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import CONFIG
+from gaze_control.bench import (
+    HOLD,
+    SUITE_PARAMS,
+    VARIANTS,
+    Limits,
+    baseline,
+    loop_setup,
+    reachable_limits,
+    time_optimal_move,
+    timed_calls,
+    timing,
+)
+from gaze_control.experiments import DWELL
+from gaze_control.target_script import saccade_script
+
+SAMPLE_TIME = 1e-3
+AMPLITUDE = math.radians(10.0)
+
+
+@pytest.fixture(scope="module")
+def setup_3c():  # noqa: ANN201 - bench.LoopSetup
+    return loop_setup([SUITE_PARAMS, CONFIG / "head_3c.yaml"])
+
+
+@pytest.mark.parametrize("start, goal", [(-AMPLITUDE, AMPLITUDE), (AMPLITUDE, -AMPLITUDE), (0.0, -3 * AMPLITUDE)])
+def test_the_trajectory_keeps_its_limits_and_ends_at_rest_on_the_target(start: float, goal: float) -> None:
+    limits = Limits(velocity=5.0, acceleration=150.0)  # the velocity limit binds on the long move
+    move = time_optimal_move(start, goal, limits)
+    targets = [move(k * SAMPLE_TIME) for k in range(1000)]
+    positions = np.array([t.position for t in targets])
+    rates = np.array([t.rate for t in targets])
+    assert np.max(np.abs(rates)) <= limits.velocity * (1 + 1e-9)
+    assert np.max(np.abs(np.diff(rates))) / SAMPLE_TIME <= limits.acceleration * (1 + 1e-6)
+    assert np.all(np.diff(positions) * math.copysign(1.0, goal - start) >= 0.0)  # no overshoot of its own
+    assert targets[-1].position == goal and targets[-1].rate == 0.0
+
+
+def test_the_limits_are_within_what_full_current_gives(setup_3c) -> None:  # noqa: ANN001
+    axis = setup_3c.axis
+    limits = reachable_limits(axis, -AMPLITUDE, AMPLITUDE)
+    full_current = axis.plant.torque_constant * axis.max_current / axis.plant.inertia
+    assert 0.5 * full_current < limits.acceleration < full_current
+    assert 0.0 < limits.velocity < math.sqrt(full_current * 2 * AMPLITUDE)  # bang-bang over 2A without friction
+
+
+def test_every_variant_of_the_baseline_loop_settles_its_saccades(setup_3c) -> None:  # noqa: ANN001
+    script = saccade_script("pan", [AMPLITUDE], start=HOLD, dwell=DWELL)
+    rows, records = baseline(setup_3c, script)
+    assert sorted({row.mode for row in rows}) == sorted(v.mode for v in VARIANTS)
+    assert len(rows) == 2 * len(VARIANTS)  # -A -> +A and back, per variant
+    assert all(row.settled for row in rows)
+    assert all(len(record.commands) == round(script.duration / SAMPLE_TIME) for record in records.values())
+
+
+def test_the_timing_function_returns_positive_times_and_the_results() -> None:
+    durations, results = timed_calls(lambda x: 2 * x, [(k,) for k in range(100)])
+    assert results == [2 * k for k in range(100)]
+    assert all(d > 0.0 for d in durations)
+    summary = timing("double", "all", durations)
+    assert summary.calls == 100 and 0.0 < summary.mean <= summary.p99
