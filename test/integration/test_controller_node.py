@@ -1,0 +1,128 @@
+"""The controller node's safety and interface, driven over DDS by a stand-in for the rest of the loop."""
+
+from __future__ import annotations
+
+import math
+
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, Int8MultiArray
+
+from conftest import CONFIG
+from gaze_control.controller_node import GazeController
+from gaze_msgs_py import contract
+from gaze_msgs_py.contract import GazeTarget
+from gaze_msgs_py.runtime import make_executor
+from rostest_helpers import spin_until
+
+MODEL = (0.026, 0.05, 0.2, 0.15, 0.1)
+
+
+class Loop:
+    """Publishes clock, state estimates and parameter estimates; records commands and diagnostics."""
+
+    def __init__(self, context, **overrides) -> None:  # noqa: ANN001
+        self.controller = GazeController(
+            context=context, cli_args=["--ros-args", "--params-file", str(CONFIG / "suite.yaml")],
+            parameter_overrides=[Parameter("use_sim_time", value=True),
+                                 *[Parameter(k, value=v) for k, v in overrides.items()]])
+        self.node = Node("loop_stand_in", context=context)
+        self.commands: dict[int, dict[str, float]] = {}
+        self.modes: list[int] = []
+        self.events: list[str] = []
+        self.clock = self.node.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS)
+        self.states = self.node.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
+        self.estimates = self.node.create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES,
+                                                    contract.LOOP_QOS)
+        self.targets = self.node.create_publisher(JointState, contract.GAZE_TARGET, 10)
+        self.node.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS)
+        self.node.create_subscription(Int8MultiArray, contract.CONTROLLER_MODE,
+                                      lambda m: self.modes.append(m.data[0]), contract.LOOP_QOS)
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.node.create_subscription(
+            DiagnosticArray, contract.DIAGNOSTICS,
+            lambda m: self.events.extend(s.message for s in m.status if s.name == "gaze_controller: event"),
+            contract.DIAGNOSTICS_QOS)
+        self.executor = make_executor("events", context)
+        self.executor.add_node(self.controller)
+        self.executor.add_node(self.node)
+        spin_until(self.executor, lambda: self.states.get_subscription_count() > 0
+                   and self.targets.get_subscription_count() > 0 and self.node.count_subscribers(contract.CLOCK) > 0)
+
+    def _on_command(self, msg: JointState) -> None:
+        self.commands[contract.stamp_to_ns(msg.header.stamp) // 1_000_000] = contract.parse_current_command(msg)
+
+    def sample(self, k: int, position: float = 0.0, *, clock_ms: int | None = None) -> None:
+        """Sample k at rest at `position`; the sim clock at `clock_ms` (default k)."""
+        self.clock.publish(contract.clock_message((k if clock_ms is None else clock_ms) * 1_000_000))
+        self.estimates.publish(contract.parameter_estimates_message({"pan": MODEL, "tilt": MODEL}))
+        self.states.publish(contract.state_estimate_message(k * 1_000_000, {
+            joint: contract.JointEstimate(position, 0.0, 0.0) for joint in contract.JOINTS}))
+        spin_until(self.executor, lambda: k in self.commands)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.controller.destroy_node()
+        self.node.destroy_node()
+
+
+def test_a_target_beyond_the_limit_is_clamped_with_a_warning(ros_context) -> None:  # noqa: ANN001
+    loop = Loop(ros_context)
+    try:
+        loop.sample(0)
+        loop.targets.publish(contract.gaze_target_message({"pan": GazeTarget(3.0)}))
+        spin_until(loop.executor, lambda: any("clamped to 1.5708" in e for e in loop.events))
+        loop.sample(1)
+        assert loop.commands[1]["pan"] == 10.0  # a saccade towards the upper limit: full current
+    finally:
+        loop.close()
+
+
+def test_a_bad_target_is_refused_and_the_last_valid_one_kept(ros_context) -> None:  # noqa: ANN001
+    loop = Loop(ros_context)
+    try:
+        loop.sample(0)
+        loop.targets.publish(contract.gaze_target_message({"pan": GazeTarget(math.nan)}))
+        spin_until(loop.executor, lambda: any("gaze target refused" in e and "position[0] is nan" in e
+                                              for e in loop.events))
+        loop.sample(1)
+        assert abs(loop.commands[1]["pan"]) < 1.0  # still holding where it was
+    finally:
+        loop.close()
+
+
+def test_a_stale_state_estimate_gives_zero_current_and_a_diagnostic(ros_context) -> None:  # noqa: ANN001
+    loop = Loop(ros_context)
+    try:
+        loop.sample(0)
+        loop.sample(1)
+        loop.sample(2, clock_ms=50)  # the estimate of sample 2 arrives 48 ms late
+        assert loop.commands[2] == {"pan": 0.0, "tilt": 0.0}
+        spin_until(loop.executor, lambda: any("s old: 0 A" in e for e in loop.events))
+    finally:
+        loop.close()
+
+
+def test_tuning_changes_at_run_time_and_bad_tuning_is_refused(ros_context) -> None:  # noqa: ANN001
+    loop = Loop(ros_context)
+    try:
+        result = loop.controller.set_parameters([Parameter("control_mode", value="state_space")])[0]
+        assert result.successful
+        bad = loop.controller.set_parameters([Parameter("pursuit_threshold", value=0.5)])[0]
+        assert not bad.successful and "pursuit_threshold must be < saccade_threshold" in bad.reason
+        unknown_mode = loop.controller.set_parameters([Parameter("control_mode", value="pid")])[0]
+        assert not unknown_mode.successful and "one of hybrid, paper, state_space, sliding_mode" in unknown_mode.reason
+        loop.sample(0)
+        loop.targets.publish(contract.gaze_target_message({"pan": GazeTarget(0.5)}))
+        for k in range(1, 20):
+            loop.sample(k)
+        spin_until(loop.executor, lambda: len(loop.modes) >= 20)
+        assert set(loop.modes) == {0}  # a 29 deg error, yet state space only
+        loop.controller.set_parameters([Parameter("control_mode", value="hybrid")])
+        loop.sample(20)
+        spin_until(loop.executor, lambda: len(loop.modes) >= 21)
+        assert loop.modes[-1] == 1  # the hybrid law starts a saccade from the next sample
+    finally:
+        loop.close()
