@@ -122,3 +122,26 @@ def test_a_camera_swap_mid_run_is_taken_up_without_large_overshoot(ros_context) 
         assert math.degrees(row.metrics.overshoot) <= 0.5, row
     for row in late:
         assert math.degrees(row.metrics.overshoot) <= 0.05 and row.ratio <= 1.15, row
+
+
+def test_the_whole_loop_is_bit_for_bit_reproducible(domain_id: int) -> None:
+    """Simulator, both estimators and the controller, with noise: two runs record the same data."""
+    import rclpy
+    from rclpy.context import Context
+
+    script = saccade_script("pan", [math.radians(15.0)], start=0.1, dwell=0.3)
+    noise = {"gaze_sim": [Parameter("pan.position_noise", value=1e-4), Parameter("seed", value=3)]}
+    recordings = []
+    for _ in range(2):
+        context = Context()
+        rclpy.init(context=context, domain_id=domain_id)
+        head = InProcessHead(context, params("3c"), script, overrides=noise)
+        try:
+            recordings.append(head.run())
+        finally:
+            head.close()
+            rclpy.try_shutdown(context=context)
+    first, second = recordings
+    assert len(first.positions) == len(second.positions) > 900
+    assert first.positions == second.positions and first.commands == second.commands
+    assert first.states == second.states and first.estimates == second.estimates
