@@ -30,6 +30,10 @@ class EstimatesPairing(Generic[Estimates]):
 
     def add(self, estimates: Estimates) -> None:
         self._received.append(estimates)
+        if not self.lockstep and len(self._received) > 1:
+            # Real time uses the newest only: keep no history.
+            del self._received[0]
+            self._first_kept += 1
 
     def for_sample(self, index: int) -> Estimates | None:
         """The estimates to use at sample `index`; None: wait (lockstep) or none yet (real time)."""
