@@ -119,7 +119,7 @@ def format_summary(summary: BagSummary) -> str:
     type_width = max([len(topic.type) for topic in summary.topics] + [4])
     lines.append(f"{'topic':<{width}}  {'type':<{type_width}}  {'count':>7}  offered QoS")
     for topic in summary.topics:
-        qos = "; ".join(sorted({f"{q.reliability.name.lower()}, {q.durability.name.lower()}" for q in topic.offered_qos}))
+        qos = "; ".join(sorted({f"{q.reliability.name}, {q.durability.name}".lower() for q in topic.offered_qos}))
         lines.append(f"{topic.name:<{width}}  {topic.type:<{type_width}}  {topic.count:>7}  {qos or '-'}")
     return "\n".join(lines)
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import struct
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -23,6 +24,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import NamedTuple
 
+import apsw
 from rclpy.duration import Duration
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -41,8 +43,9 @@ from gaze_msgs_py.errors import GazeError, ParameterValueError
 
 __all__ = [
     "BagError", "BagNotFound", "UnreadableBag", "UnknownTopic", "MissingMessages",
-    "STORAGES", "CONTRACT_QOS", "BagRecorder", "BagPlayer", "BagMessage", "BagTopic", "BagSummary",
-    "record_topics", "playback_topics", "spin_until_quiet", "summarize", "read_raw", "read_messages", "read_ros_messages",
+    "STORAGES", "DEFAULT_STORAGE", "TYPESTORE", "CONTRACT_QOS",
+    "BagRecorder", "spin_until_quiet", "BagPlayer", "BagMessage", "BagTopic", "BagSummary",
+    "record_topics", "playback_topics", "summarize", "read_raw", "read_messages", "read_ros_messages",
 ]
 
 STORAGES: dict[str, StoragePlugin] = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
@@ -187,7 +190,7 @@ class BagRecorder:
     The caller spins the node, on any executor. Each message is written in its callback, so a
     stop at any moment loses nothing that arrived; `close()` (also on leaving a `with` block,
     idempotent) writes the index and metadata.yaml, which make the bag readable. Call it in a
-    `finally`. A topic enters the bag with its first message, with the QoS its publishers offer
+    `finally`, after `spin_until_quiet` where what is still in flight should go in too. A topic enters the bag with its first message, with the QoS its publishers offer
     then (the contract's where discovery does not tell).
 
     Timestamps are receive times on the system clock (time.time_ns() in the callback), made
@@ -290,7 +293,10 @@ class BagSummary:
         return next((topic for topic in self.topics if topic.name == name), None)
 
 
-_READ_ERRORS = (AnyReaderError, ReaderError, FileNotFoundError, OSError, ValueError, KeyError, IndexError)
+# What rosbags lets out on a damaged bag: its own errors for what it checks, and for what it does
+# not, those of its sqlite3 layer (apsw) or of unpacking records and strings.
+_READ_ERRORS = (AnyReaderError, ReaderError, apsw.Error, struct.error, OverflowError, OSError, ValueError, KeyError,
+                IndexError)
 
 
 @contextmanager
@@ -376,8 +382,10 @@ def read_messages(bag: Path | str, topics: Sequence[str] | None = None) -> Itera
 
 def read_ros_messages(bag: Path | str, topics: Sequence[str] | None = None) -> Iterator[BagMessage]:
     """(topic, timestamp [ns], message) in time order, messages as rclpy's (contract.parse_* reads them)."""
-    return _read(bag, topics,
-                 lambda reader, connection, data: deserialize_message(bytes(data), message_class(connection.msgtype)))
+    def decode(reader: AnyReader, connection: Connection, data: bytes) -> object:
+        return deserialize_message(bytes(data), message_class(connection.msgtype))
+
+    return _read(bag, topics, decode)
 
 
 # --- playing -----------------------------------------------------------------------------------
@@ -410,7 +418,8 @@ def playback_topics(summary: BagSummary, topics: Sequence[str] | None) -> list[B
 class BagPlayer:
     """Republishes a bag's messages (their recorded bytes) on `node`, timed as recorded / `rate`.
 
-    Topics as `playback_topics` chooses them. Publishing needs no spinning: the caller runs `play_once` from its own thread.
+    Topics as `playback_topics` chooses them. Publishing needs no spinning: the caller runs
+    `play_once` in its own thread.
     """
 
     def __init__(self, node: Node, bag: Path | str, *, topics: Sequence[str] | None = None,
@@ -453,5 +462,8 @@ class BagPlayer:
     def wait_for_acks(self, timeout: float) -> bool:
         """Wait until the reliable subscribers acknowledged everything (before the process ends)."""
         deadline = time.monotonic() + timeout
-        return all(publisher.wait_for_all_acked(Duration(nanoseconds=max(0, round((deadline - time.monotonic()) * 1e9))))
-                   for publisher in self.publishers.values())
+
+        def left() -> Duration:
+            return Duration(nanoseconds=max(0, round((deadline - time.monotonic()) * 1e9)))
+
+        return all(publisher.wait_for_all_acked(left()) for publisher in self.publishers.values())

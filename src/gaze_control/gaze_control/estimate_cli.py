@@ -28,7 +28,7 @@ from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import GazeError, InvalidMessage
 from gaze_msgs_py.parameters import Value, load_node_values
 
-HEADER = (f"{'t [s]':>8}  {'joint':<5}  {'J [kg m^2]':>11}  {'d [N m s]':>10}  {'c [N m]':>9}  "
+HEADER = (f"{'t [s]':>8}  {'joint':<5}  {'J [kg m^2]':>11}  {'d [Nms/rad]':>11}  {'c [Nm/rad]':>10}  "
           f"{'tau_c [N m]':>11}  {'tau_u [N m]':>11}  converged")
 
 
@@ -47,7 +47,7 @@ class EstimateRow:
 
     def format(self) -> str:
         m = self.model
-        return (f"{self.time:8.3f}  {self.joint:<5}  {m.inertia:11.5f}  {m.viscous_friction:10.5f}  {m.spring:9.5f}  "
+        return (f"{self.time:8.3f}  {self.joint:<5}  {m.inertia:11.5f}  {m.viscous_friction:11.5f}  {m.spring:10.5f}  "
                 f"{m.coulomb_friction:11.5f}  {m.unbalance_torque:11.5f}  {'yes' if self.converged else 'no'}")
 
 

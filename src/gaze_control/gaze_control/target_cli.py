@@ -81,6 +81,8 @@ def deliver(message: JointState, wait: float, ros_args: Sequence[str]) -> int:
         deadline = time.monotonic() + wait
         while publisher.get_subscription_count() == 0 and time.monotonic() < deadline and not stop():
             time.sleep(0.01)
+        if stop():
+            raise DeliveryError("stopped before anybody subscribed; nothing sent")
         if publisher.get_subscription_count() == 0:
             raise DeliveryError(f"nobody subscribes {contract.GAZE_TARGET} (waited {wait:g} s): "
                                 "is the controller running, with this ROS_DOMAIN_ID?")
