@@ -63,7 +63,9 @@ def steer_head(context, target: float) -> list[float]:  # noqa: ANN001
     return positions
 
 
-@pytest.mark.parametrize("mode", [["--lockstep"], ["--lockstep", "--in-process"], []])
+# Real time in one process: four processes need about 1.8 of this machine's 2 cores at 1 kHz and
+# then run into the driver's overrun fault (see test_sim_node), which is right but not a steering test.
+@pytest.mark.parametrize("mode", [["--lockstep"], ["--lockstep", "--in-process"], ["--in-process"]])
 def test_bringup_steers_the_head_to_a_target_and_stops_cleanly_on_ctrl_c(ros_context, child_env, tmp_path, mode) -> None:  # noqa: ANN001, E501
     process, log = start_bringup(tmp_path, child_env, "--params", str(CONFIG / "suite.yaml"), *mode)
     try:

@@ -72,7 +72,7 @@ def test_a_joint_without_fresh_commands_gets_zero_current_and_a_diagnostic(ros_c
     def pan_only_after_100_ms(t: float, samples: dict) -> dict:
         return {"pan": 1.0} if t >= 0.1 else {"pan": 1.0, "tilt": 1.0}
 
-    sim, commander, spinner = bring_up(ros_context, pan_only_after_100_ms, lockstep=True)
+    sim, commander, spinner = bring_up(ros_context, pan_only_after_100_ms, lockstep=True, command_timeout=0.05)
     try:
         spin_until(spinner, lambda: sim.tick >= 300)
         spin_until(spinner, lambda: "command timeout, 0 A" in commander.status_messages("gaze_sim: tilt"))
@@ -157,3 +157,32 @@ def test_real_time_mode_ticks_on_the_wall_clock_and_times_out_a_silent_controlle
         assert commander.samples[-1][1]["pan"].applied_current == 0.0
     finally:
         tear_down(sim, commander, spinner)
+
+
+def test_a_loop_that_misses_its_deadlines_latches_zero_current_until_on_time_again(ros_context) -> None:  # noqa: ANN001
+    """Real time: commands from 20 samples back (a starved controller) are never applied."""
+    delay = {"samples": 20}
+
+    def stale_then_fresh(t: float, samples: dict) -> dict:
+        return {"pan": 2.0, "tilt": 0.0}
+
+    sim, commander, spinner = bring_up(ros_context, stale_then_fresh, lockstep=False)
+    publish = commander._pub.publish  # noqa: SLF001 - the stand-in controller's own publisher
+    commander._pub.publish = lambda msg: publish(_restamped(msg, -delay["samples"] * 1_000_000))  # noqa: SLF001
+    try:
+        spin_until(spinner, lambda: "loop misses its deadlines, 0 A" in commander.status_messages("gaze_sim: pan"))
+        faulted_from = sim.tick
+        spin_until(spinner, lambda: sim.tick >= faulted_from + 20)
+        assert all(effort[0] == 0.0 for stamp, _, effort in commander.trace() if stamp > faulted_from * 1_000_000)
+        delay["samples"] = 0
+        spin_until(spinner, lambda: commander.samples[-1][1]["pan"].applied_current == 2.0)
+        assert sim.tick >= faulted_from + 200  # released only after 0.2 s of commands on time
+    finally:
+        tear_down(sim, commander, spinner)
+
+
+def _restamped(msg, offset_ns: int):  # noqa: ANN001, ANN202
+    from gaze_msgs_py import contract
+
+    msg.header.stamp = contract.stamp_from_ns(max(0, contract.stamp_to_ns(msg.header.stamp) + offset_ns))
+    return msg

@@ -16,6 +16,7 @@ from gaze_control.bench import (
     SUITE_PARAMS,
     VARIANTS,
     Limits,
+    LoopSetup,
     baseline,
     loop_setup,
     reachable_limits,
@@ -31,7 +32,7 @@ AMPLITUDE = math.radians(10.0)
 
 
 @pytest.fixture(scope="module")
-def setup_3c():  # noqa: ANN201 - bench.LoopSetup
+def setup_3c() -> LoopSetup:
     return loop_setup([SUITE_PARAMS, CONFIG / "head_3c.yaml"])
 
 
@@ -48,7 +49,7 @@ def test_the_trajectory_keeps_its_limits_and_ends_at_rest_on_the_target(start: f
     assert targets[-1].position == goal and targets[-1].rate == 0.0
 
 
-def test_the_limits_are_within_what_full_current_gives(setup_3c) -> None:  # noqa: ANN001
+def test_the_limits_are_within_what_full_current_gives(setup_3c: LoopSetup) -> None:
     axis = setup_3c.axis
     limits = reachable_limits(axis, -AMPLITUDE, AMPLITUDE)
     full_current = axis.plant.torque_constant * axis.max_current / axis.plant.inertia
@@ -56,7 +57,7 @@ def test_the_limits_are_within_what_full_current_gives(setup_3c) -> None:  # noq
     assert 0.0 < limits.velocity < math.sqrt(full_current * 2 * AMPLITUDE)  # bang-bang over 2A without friction
 
 
-def test_every_variant_of_the_baseline_loop_settles_its_saccades(setup_3c) -> None:  # noqa: ANN001
+def test_every_variant_of_the_baseline_loop_settles_its_saccades(setup_3c: LoopSetup) -> None:
     script = saccade_script("pan", [AMPLITUDE], start=HOLD, dwell=DWELL)
     rows, records = baseline(setup_3c, script)
     assert sorted({row.mode for row in rows}) == sorted(v.mode for v in VARIANTS)

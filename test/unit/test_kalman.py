@@ -11,6 +11,7 @@ import pytest
 from scipy.linalg import expm
 
 from conftest import CONFIG
+from estimation_helpers import saccade_command
 from gaze_control.kalman import (
     KalmanConfig,
     KalmanFilter,
@@ -28,8 +29,6 @@ from gaze_sim.schema import load_axis_configs
 
 SAMPLE_TIME = 1e-3
 PLANTS = ["3c", "5c"]
-AMPLITUDES = np.radians([8.0, 16.0, 25.0, 12.0, 20.0])
-DWELL = 0.3  # [s] per target
 
 
 def pan_axis(plant: str) -> AxisConfig:
@@ -43,16 +42,6 @@ def true_model(config: AxisConfig) -> AxisModel:
 
 def new_filter(config: AxisConfig) -> KalmanFilter:
     return KalmanFilter(KalmanConfig(torque_constant=config.plant.torque_constant), sample_time=SAMPLE_TIME)
-
-
-def saccade_command(axis: SimulatedAxis, time: float) -> float:
-    """Bang-bang saccades between +-A on the true state (switching curve at 60 % of full braking)."""
-    n = int(time / DWELL)
-    target = AMPLITUDES[n % len(AMPLITUDES)] * (1.0 if n % 2 else -1.0)
-    plant, max_current = axis.config.plant, axis.config.max_current
-    alpha = 0.6 * 2.0 * plant.torque_constant * max_current / plant.inertia
-    s = alpha * (axis.position - target) + abs(axis.velocity) * axis.velocity
-    return -max_current * max(-1.0, min(1.0, s / (alpha * math.radians(0.2))))
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG
+from estimation_helpers import saccade_command, torque_errors
 from gaze_control.model import AxisModel
 from gaze_control.parameter_estimation import (
     EstimatorStatus,
@@ -31,8 +32,6 @@ from gaze_sim.schema import load_axis_configs
 
 SAMPLE_TIME = 1e-3
 BOUNDS = ParameterBounds(lower=AxisModel(0.005, 0.0, 0.0, 0.0, -2.0), upper=AxisModel(0.2, 1.0, 2.0, 2.0, 2.0))
-AMPLITUDES = np.radians([8.0, 16.0, 25.0, 12.0, 20.0])
-DWELL = 0.3  # [s] per target
 GUESSES = {"J x2, rest x1.5": (2.0, 1.5), "J x0.5, rest x0.5": (0.5, 0.5)}
 
 
@@ -50,17 +49,6 @@ def estimator_for(config: AxisConfig, factors: tuple[float, float]) -> Parameter
     initial = AxisModel(factors[0] * truth[0], *(factors[1] * v for v in truth[1:]))
     rls = RlsConfig(torque_constant=config.plant.torque_constant, bounds=BOUNDS)
     return ParameterEstimator(ParameterEstimatorConfig(initial_model=initial, rls=rls), sample_time=SAMPLE_TIME)
-
-
-def saccade_command(axis: SimulatedAxis, time: float) -> float:
-    """Bang-bang towards the target of the moment: sgn of a switching curve at 60 % of full braking."""
-    n = int(time / DWELL)
-    target = AMPLITUDES[n % len(AMPLITUDES)] * (1.0 if n % 2 else -1.0)
-    plant, max_current = axis.config.plant, axis.config.max_current
-    alpha = 0.6 * 2.0 * plant.torque_constant * max_current / plant.inertia
-    s = alpha * (axis.position - target) + abs(axis.velocity) * axis.velocity
-    # A boundary layer of 0.2 deg keeps the hold at the target from chattering at full current.
-    return -max_current * max(-1.0, min(1.0, s / (alpha * math.radians(0.2))))
 
 
 @dataclass(frozen=True)
@@ -98,18 +86,8 @@ def run(
 def acceptance_errors(estimate: AxisModel, truth: AxisModel, full_torque: float) -> tuple[float, float, float]:
     """|J_hat/J - 1|, and the worst friction (0.5..5 rad/s) and position (|phi| <= 30 deg) torque
     errors as fractions of k_m I_max."""
-    speed, position = np.linspace(0.5, 5.0, 46), np.radians(np.linspace(-30.0, 30.0, 61))
-    friction = (estimate.coulomb_friction - truth.coulomb_friction) + (
-        estimate.viscous_friction - truth.viscous_friction
-    ) * speed
-    position_torque = (estimate.spring - truth.spring) * position + (
-        estimate.unbalance_torque - truth.unbalance_torque
-    ) * np.cos(position)
-    return (
-        abs(estimate.inertia / truth.inertia - 1.0),
-        float(np.max(np.abs(friction))) / full_torque,
-        float(np.max(np.abs(position_torque))) / full_torque,
-    )
+    friction, position = torque_errors(estimate, truth)
+    return abs(estimate.inertia / truth.inertia - 1.0), friction / full_torque, position / full_torque
 
 
 def accepted(record: Record, full_torque: float) -> bool:

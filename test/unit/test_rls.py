@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from estimation_helpers import torque_errors
 from gaze_control.model import AxisModel
 from gaze_control.regression import RegressionSample, per_inertia_from_model
 from gaze_control.rls import ParameterBounds, RecursiveLeastSquares, RlsConfig, RlsStatus
@@ -50,18 +51,6 @@ def pursuit_like(model: AxisModel, count: int, rng: np.random.Generator) -> list
 
 def inertia_error(rls: RecursiveLeastSquares, model: AxisModel) -> float:
     return abs(rls.model.inertia / model.inertia - 1.0)
-
-
-def torque_errors(estimate: AxisModel, truth: AxisModel) -> tuple[float, float]:
-    """Worst friction torque error for 0.5..5 rad/s and position torque error for |phi| <= 30 deg [N m]."""
-    speed, position = np.linspace(0.5, 5.0, 46), np.radians(np.linspace(-30.0, 30.0, 61))
-    friction = (estimate.coulomb_friction - truth.coulomb_friction) + (
-        estimate.viscous_friction - truth.viscous_friction
-    ) * speed
-    position_torque = (estimate.spring - truth.spring) * position + (
-        estimate.unbalance_torque - truth.unbalance_torque
-    ) * np.cos(position)
-    return float(np.max(np.abs(friction))), float(np.max(np.abs(position_torque)))
 
 
 @pytest.mark.parametrize("plant", sorted(PLANTS))

@@ -30,15 +30,19 @@ from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
 from datetime import datetime
+from functools import partial
 from importlib.metadata import version
 from pathlib import Path
 from typing import TypeVar
 
 import numpy as np
+import rclpy
+from rclpy.context import Context
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
 from gaze_control import bench_loop
 from gaze_control.bags import read_ros_messages
+from gaze_control.bringup import Suite
 from gaze_control.closed_loop import true_model
 from gaze_control.controller_schema import NODE_NAME as CONTROLLER_NODE
 from gaze_control.controller_schema import SCHEMA as CONTROLLER_SCHEMA
@@ -51,11 +55,13 @@ from gaze_control.kalman import KalmanConfig, KalmanFilter, StateEstimate
 from gaze_control.minimum_time import minimum_time, minimum_time_move
 from gaze_control.model import AxisModel
 from gaze_control.parameter_estimation import ParameterEstimator, ParameterEstimatorConfig
+from gaze_control.pulse import PulseCommander
 from gaze_control.saccade_metrics import saccade_metrics
 from gaze_control.target_script import TargetScript, saccade_script
 from gaze_msgs_py import contract
 from gaze_msgs_py.errors import GazeError
 from gaze_msgs_py.parameters import load_node_values
+from gaze_msgs_py.runtime import make_executor
 from gaze_sim.axis import AxisConfig, SimulatedAxis
 from gaze_sim.schema import axis_config, load_values
 
@@ -85,7 +91,7 @@ class Scale:
 
 
 FULL = Scale(AMPLITUDES, replays=5, driver_ticks=5000, driver_seconds=8.0)
-QUICK = Scale(AMPLITUDES[:1], replays=1, driver_ticks=1000, driver_seconds=2.0)
+QUICK = Scale(AMPLITUDES[:1], replays=2, driver_ticks=1000, driver_seconds=2.0)
 
 
 # --- the ROS-free closed loop ----------------------------------------------------------------
@@ -203,7 +209,8 @@ def time_optimal_move(start: float, goal: float, limits: Limits) -> Move:
     """Ruckig's time-optimal rest-to-rest trajectory; jerk unlimited (the drive sets current, not its rate)."""
     request = InputParameter(1)
     request.current_position, request.target_position = [start], [goal]
-    request.max_velocity, request.max_acceleration, request.max_jerk = [limits.velocity], [limits.acceleration], [math.inf]
+    request.max_velocity, request.max_acceleration = [limits.velocity], [limits.acceleration]
+    request.max_jerk = [math.inf]
     trajectory = Trajectory(1)
     result = Ruckig(1).calculate(request, trajectory)
     if result != Result.Working:
@@ -266,8 +273,8 @@ VARIANTS = (
 
 def saccade_reports(setup: LoopSetup, script: TargetScript, record: LoopRecord, mode: str) -> list[SaccadeReport]:
     """The saccades between -A and +A, judged as the experiments' analysis judges them."""
-    plant, t = setup.axis.plant, setup.sample_time
-    times = np.arange(len(record.measured)) * t
+    plant = setup.axis.plant
+    times = np.arange(len(record.measured)) * setup.sample_time
     positions, currents = np.array(record.measured), np.array(record.commands)
     reports = []
     previous = 0.0
@@ -318,13 +325,15 @@ class Timing:
     step: str
     case: str
     mean: float  # [s]
+    median: float  # [s]
     p99: float  # [s]
     calls: int
 
 
 def timing(step: str, case: str, durations: Sequence[float]) -> Timing:
     values = np.asarray(durations)
-    return Timing(step, case, float(values.mean()), float(np.percentile(values, 99.0)), values.size)
+    return Timing(step, case, float(values.mean()), float(np.median(values)), float(np.percentile(values, 99.0)),
+                  values.size)
 
 
 def _replayed(replays: int, make: Callable[[], Callable[..., T]],
@@ -340,11 +349,14 @@ def _replayed(replays: int, make: Callable[[], Callable[..., T]],
 
 
 def _split(step: str, durations: Sequence[float], labels: Sequence[str]) -> list[Timing]:
-    return [timing(step, label, [d for d, l in zip(durations, labels) if l == label])
+    return [timing(step, label, [d for d, case in zip(durations, labels, strict=True) if case == label])
             for label in sorted(set(labels))]
 
 
-def _controller_step(setup: LoopSetup, mode: ControlMode) -> Callable[[Target, StateEstimate, tuple[float, ...]], ControlOutput]:
+ControllerStep = Callable[[Target, StateEstimate, tuple[float, ...]], ControlOutput]
+
+
+def _controller_step(setup: LoopSetup, mode: ControlMode) -> ControllerStep:
     controller = HybridController(replace(setup.controller, control_mode=mode))
     model, plant = setup.model, setup.axis.plant
 
@@ -357,20 +369,20 @@ def _controller_step(setup: LoopSetup, mode: ControlMode) -> Callable[[Target, S
 
 def core_timings(setup: LoopSetup, record: LoopRecord, replays: int) -> list[Timing]:
     """Each core step fed the recorded inputs of a closed-loop run, `replays` times over."""
-    samples = [(k, p, i) for k, (p, i) in enumerate(zip(record.measured, record.applied))]
+    samples = [(k, p, i) for k, (p, i) in enumerate(zip(record.measured, record.applied, strict=True))]
     rows = [timing("SimulatedAxis.advance", "all samples",
                    _replayed(replays, lambda: new_axis(setup).advance, [(c,) for c in record.commands])[0])]
     durations, estimates = _replayed(
         replays, lambda: ParameterEstimator(setup.estimator, sample_time=setup.sample_time).update, samples)
     rows += [timing("ParameterEstimator.update", "all samples", durations),
              timing("ParameterEstimator.update", "RLS-updating samples",
-                    [d for d, e in zip(durations, estimates) if e.updated])]
+                    [d for d, e in zip(durations, estimates, strict=True) if e.updated])]
     durations, _ = _replayed(replays, lambda: KalmanFilter(setup.kalman, sample_time=setup.sample_time).step,
                              [(*s, setup.model) for s in samples])
     rows.append(timing("KalmanFilter.step", "all samples", durations))
-    controller_inputs = list(zip(record.targets, record.states, record.in_flight))
+    controller_inputs = list(zip(record.targets, record.states, record.in_flight, strict=True))
     for mode in ControlMode:
-        durations, outputs = _replayed(replays, lambda mode=mode: _controller_step(setup, mode), controller_inputs)
+        durations, outputs = _replayed(replays, partial(_controller_step, setup, mode), controller_inputs)
         rows += _split(f"HybridController.step {mode.value}", durations, [o.mode.name.lower() for o in outputs])
     return rows
 
@@ -406,15 +418,44 @@ def _spread(values: Sequence[float]) -> str:
     return f"{np.mean(values):.0f} (runs {min(values):.0f}-{max(values):.0f})"
 
 
-def driver_rates(plant: Path, scale: Scale) -> list[Rate]:
+def driver_two_process_rate(plant: Path, seconds: float, executor: str, sample_time: float) -> float:
+    """Lockstep ticks/s of the driver in its own process answered by a pulse commander in this one,
+    from the first answered sample on: the child's start and discovery stay outside the window."""
+    suite = Suite([plant], lockstep=True, executor=executor)
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        suite.start()
+        commander = PulseCommander(bench_loop.PULSE, emit=lambda _line: None, context=context)
+        spinner = make_executor(executor, context)
+        spinner.add_node(commander)
+        try:
+            deadline = time.monotonic() + 30.0
+            while not commander.rows:
+                if time.monotonic() > deadline:
+                    raise BenchError("the driver in its own process did not start ticking within 30 s")
+                spinner.spin_once(timeout_sec=0.1)
+            began, first = time.monotonic(), commander.rows[-1][0]
+            while time.monotonic() < began + seconds:
+                spinner.spin_once(timeout_sec=0.1)
+            return (commander.rows[-1][0] - first) / sample_time / (time.monotonic() - began)
+        finally:
+            spinner.shutdown()
+            commander.destroy_node()
+    finally:
+        suite.stop()
+        rclpy.try_shutdown(context=context)
+
+
+def driver_rates(plant: Path, scale: Scale, sample_time: float) -> list[Rate]:
+    """The driver answered by the open-loop pulse commander: transport and simulator only."""
     rates = []
     for executor in ("events", "single"):
         rate = bench_loop.in_process_rate(plant, scale.driver_ticks, executor)
         rates.append(Rate(f"driver + pulse commander ({executor} executor)", "1", f"{rate:.0f}"))
     for executor in ("events", "single"):
-        values = bench_loop.multi_process(plant, scale.driver_seconds, lockstep=True, executor=executor)
-        rates.append(Rate(f"driver + pulse commander ({executor} executor)", "2",
-                          values.get("ticks_per_second", "no diagnostics")))
+        rate = driver_two_process_rate(plant, scale.driver_seconds, executor, sample_time)
+        rates.append(Rate(f"driver + pulse commander ({executor} executor)", "2", f"{rate:.0f}"))
     return rates
 
 
@@ -424,15 +465,8 @@ def driver_rates(plant: Path, scale: Scale) -> list[Rate]:
 class ExperimentResults:
     reports: list[RunReport]  # nodes in their own processes, every plant and mode
     in_process: RunReport  # the first plant's hybrid run again, all nodes in one process
-    sample_time: float  # [s]
-
-    @property
-    def multi_process_rates(self) -> list[float]:
-        return [bag_tick_rate(Path(r.bag), self.sample_time) for r in self.reports]
-
-    @property
-    def in_process_rate(self) -> float:
-        return bag_tick_rate(Path(self.in_process.bag), self.sample_time)
+    multi_process_rates: list[float]  # [ticks/s] of each of `reports`
+    in_process_rate: float  # [ticks/s]
 
     @property
     def deterministic(self) -> bool:
@@ -449,7 +483,8 @@ def run_experiments(plants: Sequence[Path], amplitudes: Sequence[float], work: P
                            in_process=False)
     [in_process] = run_all("saccades", [SUITE_PARAMS, plants[0]], amplitudes, ["hybrid"], work / "bags-in-process",
                            work / "report-in-process", in_process=True)
-    return ExperimentResults(reports, in_process, sample_time)
+    return ExperimentResults(reports, in_process, [bag_tick_rate(Path(r.bag), sample_time) for r in reports],
+                             bag_tick_rate(Path(in_process.bag), sample_time))
 
 
 # --- printing ---------------------------------------------------------------------------------
@@ -468,7 +503,7 @@ def _load() -> str:
 
 def header(scale: Scale, plants: Sequence[Path]) -> str:
     return "\n".join([
-        f"# make bench{' --quick' if scale is QUICK else ''}: {datetime.now():%Y-%m-%d %H:%M}",
+        f"# gaze-head benchmark{' (--quick)' if scale is QUICK else ''}, {datetime.now():%Y-%m-%d %H:%M}",
         "",
         f"- machine: nproc {os.cpu_count()}, {_cpu_model()}; {platform.platform()}",
         f"- Python {platform.python_version()}, numpy {np.__version__}, ruckig {version('ruckig')}",
@@ -481,18 +516,17 @@ def header(scale: Scale, plants: Sequence[Path]) -> str:
 
 
 def saccade_table(rows: Sequence[SaccadeReport]) -> str:
-    """The rows in the format of the experiments' report."""
-    lines = ["| plant | mode | A [deg] | dir | settle [ms] | minimum [ms] | ratio | overshoot [deg] | "
-             "current sign switches |", "|---|---|---|---|---|---|---|---|---|"]
-    lines += [f"| {s.plant} | {s.mode} | {s.amplitude_deg:g} | {s.direction} | {s.settle_ms:.0f} | "
-              f"{s.minimum_ms:.1f} | {s.ratio:.3f} | {s.overshoot_deg:.3f} | {s.sign_switches} |" for s in rows]
-    return "\n".join(lines) + "\n"
+    """The rows in the experiments' own table format (without the notes it writes under a run's table)."""
+    table, _notes = markdown([RunReport("baseline", "", "", "", None, list(rows))]).split("\n\n", 1)
+    return table + "\n"
 
 
 def side_by_side(rows: Sequence[SaccadeReport]) -> str:
-    """One line per saccade, one column per mode: settle time over the minimum / overshoot [deg]."""
+    """One line per saccade, one column per mode: settle time over the minimum / overshoot [deg]
+    ("> " where the saccade had not settled by the next target)."""
     modes = list(dict.fromkeys(s.mode for s in rows))
-    cells = {(s.plant, s.amplitude_deg, s.direction, s.mode): f"{s.ratio:.2f} / {s.overshoot_deg:.3f}" for s in rows}
+    cells = {(s.plant, s.amplitude_deg, s.direction, s.mode):
+             f"{'' if s.settled else '> '}{s.ratio:.2f} / {s.overshoot_deg:.3f}" for s in rows}
     saccades = list(dict.fromkeys((s.plant, s.amplitude_deg, s.direction) for s in rows))
     lines = ["| plant | A [deg] | dir | " + " | ".join(modes) + " |", "|---" * (3 + len(modes)) + "|"]
     lines += [f"| {plant} | {amplitude:g} | {direction} | "
@@ -501,14 +535,15 @@ def side_by_side(rows: Sequence[SaccadeReport]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def saccade_section(results: ExperimentResults, baseline_rows: Sequence[SaccadeReport]) -> str:
+def saccade_section(results: ExperimentResults, baseline_rows: Sequence[SaccadeReport], kept: bool) -> str:
     ros_rows = [s for r in results.reports for s in r.saccades]
+    bags = "bags kept" if kept else "bags in a temporary directory, removed at the end; --out keeps them"
     return "\n".join([
         "## Saccades between -A and +A (settled: within +-0.05 deg and staying; minimum: bang-bang bound "
         "of the true plant)",
         "",
         "### The `saccades` experiment: real nodes over DDS, lockstep, each in its own process, RLS estimates "
-        "converged on warm-up saccades; computed from the bags",
+        f"converged on warm-up saccades; computed from the bags ({bags})",
         "",
         markdown(results.reports),
         "### Baseline: ruckig's time-optimal trajectory, tracked; ROS-free closed loop",
@@ -521,7 +556,8 @@ def saccade_section(results: ExperimentResults, baseline_rows: Sequence[SaccadeR
         "gaze target. ruckig+state_space: the paper's state-space law (state_space mode, lambda 0.3, no "
         "prediction). ruckig+inner: the hybrid's stiff inner law (lambda 0.12, prediction over the delay), "
         "kept in pursuit. hybrid (ROS-free): the hybrid on step targets in this same loop, the like-for-like "
-        "reference for both.",
+        "reference for both. The state-space law takes position and rate, no acceleration: it lags an "
+        "accelerating reference by about a / omega_0^2 and runs past the goal by about as much as it brakes.",
         "",
         saccade_table(baseline_rows),
         "### Side by side: settle time / minimum time, overshoot [deg]",
@@ -543,9 +579,9 @@ def rate_section(results: ExperimentResults, driver: Sequence[Rate], timings: Se
              "-", f"{1.0 / (2.0 * per_sample):.0f}"),
     ]
     lines = ["## Lockstep ticks per second (1 tick = 1 ms of sim time)", "",
-             "Driver-only rows: `bench_loop` (in one process: ticks over wall time; in two: the driver's own "
-             "count since its start). Whole suite: from each experiment run's bag, joint-state stamps over "
-             "receive times.", "",
+             "Driver-only rows: the driver answered by `bench_loop`'s open-loop pulse commander (transport and "
+             "simulator only), sim time reached over wall time. Whole suite: from each experiment run's bag, "
+             "joint-state stamps over receive times.", "",
              "| loop | processes | ticks/s |", "|---|---|---|"]
     lines += [f"| {r.loop} | {r.processes} | {r.ticks_per_second} |" for r in rates]
     same = "identical" if results.deterministic else "NOT identical"
@@ -558,16 +594,16 @@ def timing_section(timings: Sequence[Timing], overhead: float, setup: LoopSetup)
              f"Inputs recorded from the ROS-free hybrid loop on {setup.plant} (the saccades above), replayed on "
              "fresh instances; perf_counter around each call, garbage collector on as in the nodes. "
              f"An empty call measures {overhead * MICROSECONDS:.2f} us, included below.", "",
-             "| step | samples | calls | mean [us] | p99 [us] |", "|---|---|---|---|---|"]
-    lines += [f"| {t.step} | {t.case} | {t.calls} | {t.mean * MICROSECONDS:.1f} | {t.p99 * MICROSECONDS:.1f} |"
-              for t in timings]
+             "| step | samples | calls | mean [us] | median [us] | p99 [us] |", "|---|---|---|---|---|---|"]
+    lines += [f"| {t.step} | {t.case} | {t.calls} | {t.mean * MICROSECONDS:.1f} | {t.median * MICROSECONDS:.1f} | "
+              f"{t.p99 * MICROSECONDS:.1f} |" for t in timings]
     return "\n".join(lines) + "\n"
 
 
 # --- command line --------------------------------------------------------------------------
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="gaze-bench", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m gaze_control.bench", description=__doc__.splitlines()[0])
     parser.add_argument("--params", action="append", type=Path, metavar="FILE",
                         help="a plant's parameter file, read after config/suite.yaml (default: head_3c and head_5c)")
     parser.add_argument("--out", type=Path, help="keep the experiments' bags and reports here (default: a temporary "
@@ -581,21 +617,21 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     return options
 
 
-def bench(plants: Sequence[Path], scale: Scale, work: Path) -> None:
+def bench(plants: Sequence[Path], scale: Scale, work: Path, *, keep: bool) -> None:
     print(header(scale, plants), flush=True)
     setups = [loop_setup([SUITE_PARAMS, plant]) for plant in plants]
     script = saccade_script(JOINT, scale.amplitudes, start=HOLD, dwell=DWELL)
     baseline_rows: list[SaccadeReport] = []
-    recordings = []
+    hybrid_loops = []
     for setup in setups:
         rows, records = baseline(setup, script)
         baseline_rows += rows
-        recordings.append(records[HYBRID_LOOP])
-    timings = core_timings(setups[0], recordings[0], scale.replays)
+        hybrid_loops.append(records[HYBRID_LOOP])
+    timings = core_timings(setups[0], hybrid_loops[0], scale.replays)
     overhead = timer_overhead()
-    driver = driver_rates(plants[0], scale)
+    driver = driver_rates(plants[0], scale, setups[0].sample_time)
     results = run_experiments(plants, scale.amplitudes, work, setups[0].sample_time)
-    print(saccade_section(results, baseline_rows))
+    print(saccade_section(results, baseline_rows, keep))
     print(rate_section(results, driver, timings))
     print(timing_section(timings, overhead, setups[0]))
     print(f"Load average at the end: {_load()}.")
@@ -608,12 +644,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     scale = QUICK if options.quick else FULL
     try:
         if options.out is not None:
-            bench(plants, scale, options.out)
+            bench(plants, scale, options.out, keep=True)
         else:
             with tempfile.TemporaryDirectory(prefix="gaze_bench_") as work:
-                bench(plants, scale, Path(work))
+                bench(plants, scale, Path(work), keep=False)
     except GazeError as error:
-        print(f"gaze-bench: {error}", file=sys.stderr)
+        print(f"gaze_control.bench: {error}", file=sys.stderr)
         return 2
     return 0
 

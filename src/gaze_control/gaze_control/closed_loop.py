@@ -103,7 +103,10 @@ class InProcessHead:
         def extra(name: str) -> list[Parameter]:
             return list(overrides.get(name, ()))
 
-        self.sim = GazeSim(context=context, cli_args=cli, parameter_overrides=lockstep + extra("gaze_sim"))
+        # Tick 0 waits for its four readers (both estimators, the scheduler, the recorder): a
+        # reader that matched after the loop ran ahead would miss the first samples.
+        gate = [Parameter("wait_for_subscribers", value=4)]
+        self.sim = GazeSim(context=context, cli_args=cli, parameter_overrides=lockstep + gate + extra("gaze_sim"))
         self.parameter_estimator = ParameterEstimatorNode(
             context=context, cli_args=cli, parameter_overrides=sim_time + extra("parameter_estimator"))
         self.state_estimator = StateEstimatorNode(

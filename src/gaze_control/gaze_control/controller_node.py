@@ -11,7 +11,6 @@ warning; bad targets are refused and the last valid one kept.
 
 from __future__ import annotations
 
-import math
 import sys
 from collections import deque
 from collections.abc import Mapping
@@ -25,6 +24,7 @@ from gaze_control.controller_schema import NODE_NAME, SCHEMA, check, hybrid_conf
 from gaze_control.estimator_schema import initial_model
 from gaze_control.hybrid import ActiveLaw, ControlOutput, HybridController, Target
 from gaze_control.model import AxisModel
+from gaze_control.node_inputs import parse_estimates_or_nan
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget, TargetBook
 from gaze_msgs_py.errors import InvalidMessage
@@ -69,6 +69,8 @@ class GazeController(Node):
 
     def _apply(self, values: Mapping[str, Value], changed: set[str]) -> None:
         self._values = dict(values)
+        if self._targets is not None and any(name.endswith("_limit") for name in changed):
+            self._targets.set_limits(self._limits())
         if any("." not in name for name in changed):  # tuning or control_mode: new laws from the next sample
             self._controllers = {joint: HybridController(hybrid_config(values)) for joint in JOINTS}
             self.get_logger().info(f"control laws rebuilt: control_mode {values['control_mode']}")
@@ -90,13 +92,8 @@ class GazeController(Node):
             self._report_event(DiagnosticStatus.WARN, warning)
 
     def _on_estimates(self, msg: Float64MultiArray) -> None:
-        try:
-            estimates = contract.parse_parameter_estimates(msg)
-        except InvalidMessage as error:
-            # Counted all the same (pairing by order); the core falls back on its last usable model.
-            self.get_logger().warning(f"parameter estimates refused: {error}")
-            estimates = {joint: (math.nan,) * len(contract.PARAMETERS) for joint in JOINTS}
-        self._pairing.add({joint: AxisModel.from_sequence(values) for joint, values in estimates.items()})
+        # A refused message counts all the same (pairing by order); the core falls back on its last usable model.
+        self._pairing.add(parse_estimates_or_nan(msg, self.get_logger()))
         self._drain()
 
     def _on_state(self, msg: JointState) -> None:

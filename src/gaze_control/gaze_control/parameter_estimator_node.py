@@ -19,10 +19,11 @@ from std_msgs.msg import Float64MultiArray
 from gaze_control.estimator_schema import PARAMETER_ESTIMATOR_SCHEMA, check_parameter_estimator, \
     parameter_estimator_config
 from gaze_control.model import AxisModel
+from gaze_control.node_inputs import parse_sample
 from gaze_control.parameter_estimation import EstimatorStatus, ParameterEstimate, ParameterEstimator
+from gaze_control.rls import RlsOutput
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
-from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
 
@@ -37,6 +38,7 @@ class ParameterEstimatorNode(Node):
         self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
         self._estimators = {joint: self._new_estimator(joint) for joint in JOINTS}
         self._last: dict[str, ParameterEstimate] = {}
+        self._last_rls: dict[str, RlsOutput] = {}  # the latest update's diagnostics, per joint
         self._last_index: int | None = None
         self._estimates_pub = self.create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES, contract.LOOP_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
@@ -60,17 +62,18 @@ class ParameterEstimatorNode(Node):
                 self.get_logger().info(f"{joint}: estimator restarted with new parameters")
 
     def _on_sample(self, msg: JointState) -> None:
-        try:
-            samples = contract.parse_joint_states(msg)
-        except InvalidMessage as error:
-            self.get_logger().warning(f"joint states refused: {error}")
+        parsed = parse_sample(msg, self._sample_ns, self.get_logger())
+        if parsed is None:
             return
-        index = round(contract.stamp_to_ns(msg.header.stamp) / self._sample_ns)
+        index, samples = parsed
         if index == self._last_index:
             return  # a repeat: answered already
         self._last_index = index
         for joint, sample in samples.items():
-            self._last[joint] = self._estimators[joint].update(index, sample.position, sample.applied_current)
+            estimate = self._estimators[joint].update(index, sample.position, sample.applied_current)
+            self._last[joint] = estimate
+            if estimate.rls is not None:
+                self._last_rls[joint] = estimate.rls
         if index % int(self._values["estimates_period"]) == 0:
             self._estimates_pub.publish(contract.parameter_estimates_message(
                 {joint: self._estimators[joint].model.as_tuple() for joint in JOINTS}))
@@ -80,11 +83,12 @@ class ParameterEstimatorNode(Node):
             self._publish_diagnostics(index)
 
     def _publish_diagnostics(self, index: int) -> None:
-        statuses = [self._joint_status(joint, estimate) for joint, estimate in self._last.items()]
+        statuses = [self._joint_status(joint, estimate, self._last_rls.get(joint))
+                    for joint, estimate in self._last.items()]
         self._diag_pub.publish(contract.diagnostic_array(index * self._sample_ns, statuses))
 
     @staticmethod
-    def _joint_status(joint: str, estimate: ParameterEstimate) -> DiagnosticStatus:
+    def _joint_status(joint: str, estimate: ParameterEstimate, rls: RlsOutput | None) -> DiagnosticStatus:
         if estimate.status in _REFUSED:
             level, message = DiagnosticStatus.WARN, f"sample not used: {estimate.status.value}"
         elif estimate.converged:
@@ -93,10 +97,9 @@ class ParameterEstimatorNode(Node):
             level, message = DiagnosticStatus.OK, "converging"
         values: dict[str, object] = {"status": estimate.status.value, "converged": estimate.converged}
         values.update({name: f"{value:.6g}" for name, value in zip(contract.PARAMETERS, estimate.model.as_tuple())})
-        if estimate.rls is not None:
-            values.update(covariance_trace=f"{estimate.rls.covariance_trace:.4g}",
-                          excitation=f"{estimate.rls.excitation:.4g}",
-                          inertia_relative_std=f"{estimate.rls.inertia_relative_std:.4g}")
+        if rls is not None:
+            values.update(covariance_trace=f"{rls.covariance_trace:.4g}", excitation=f"{rls.excitation:.4g}",
+                          inertia_relative_std=f"{rls.inertia_relative_std:.4g}")
         return contract.diagnostic_status(f"{NODE_NAME}: {joint}", level, message, values)
 
 

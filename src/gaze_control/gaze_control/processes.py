@@ -54,19 +54,20 @@ def start_child(name: str, argv: Sequence[str], env: Mapping[str, str] | None = 
 
 
 def stop_children(children: Sequence[Child], timeout: float = 10.0) -> dict[str, int]:
-    """SIGINT to each (last first), then SIGTERM, then SIGKILL; their exit codes."""
+    """SIGTERM to each (last first), SIGKILL to those still there after `timeout`; their exit codes.
+
+    SIGTERM, not SIGINT: a child still importing when the stop comes (its handler not yet
+    installed) then just ends, where SIGINT would print a KeyboardInterrupt traceback.
+    """
     for child in reversed(children):
         if child.running:
-            child.process.send_signal(signal.SIGINT)
+            child.process.send_signal(signal.SIGTERM)
     deadline = time.monotonic() + timeout
-    for sig in (signal.SIGTERM, signal.SIGKILL):
-        for child in children:
-            remaining = max(0.0, deadline - time.monotonic())
-            try:
-                child.process.wait(timeout=remaining)
-            except subprocess.TimeoutExpired:
-                child.process.send_signal(sig)
-        deadline = time.monotonic() + 2.0
+    for child in children:
+        try:
+            child.process.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            child.process.send_signal(signal.SIGKILL)
     for child in children:
         child.process.wait()
     return {child.name: child.process.returncode for child in children}

@@ -21,9 +21,9 @@ from gaze_control.estimator_schema import STATE_ESTIMATOR_SCHEMA, check_state_es
     kalman_config
 from gaze_control.kalman import KalmanFilter, KalmanStatus, StateEstimate
 from gaze_control.model import AxisModel
+from gaze_control.node_inputs import parse_estimates_or_nan, parse_sample
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
-from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.lockstep import EstimatesPairing
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
@@ -63,22 +63,15 @@ class StateEstimatorNode(Node):
                 self._filters[joint] = self._new_filter(joint)
 
     def _on_estimates(self, msg: Float64MultiArray) -> None:
-        try:
-            estimates = contract.parse_parameter_estimates(msg)
-        except InvalidMessage as error:
-            # Counted all the same: the pairing is by order, and the filter refuses bad models.
-            self.get_logger().warning(f"parameter estimates refused: {error}")
-            estimates = {joint: (float("nan"),) * len(contract.PARAMETERS) for joint in JOINTS}
-        self._pairing.add({joint: AxisModel.from_sequence(values) for joint, values in estimates.items()})
+        # A refused message counts all the same: the pairing is by order, and the filter refuses bad models.
+        self._pairing.add(parse_estimates_or_nan(msg, self.get_logger()))
         self._drain()
 
     def _on_sample(self, msg: JointState) -> None:
-        try:
-            samples = contract.parse_joint_states(msg)
-        except InvalidMessage as error:
-            self.get_logger().warning(f"joint states refused: {error}")
+        parsed = parse_sample(msg, self._sample_ns, self.get_logger())
+        if parsed is None:
             return
-        index = round(contract.stamp_to_ns(msg.header.stamp) / self._sample_ns)
+        index, samples = parsed
         if self._last_index is not None and index <= self._last_index:
             self._report(index, f"sample {index} repeated or out of order: ignored")
             return

@@ -83,6 +83,12 @@ def stamp_to_ns(stamp: Time) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def sample_index(stamp: Time, sample_ns: int) -> int:
+    """The index k of the sample stamped t_k = k T, T = `sample_ns`; rounded, so a stamp a little
+    off the grid still names its sample."""
+    return round(stamp_to_ns(stamp) / sample_ns)
+
+
 def clock_message(nanoseconds: int) -> Clock:
     return Clock(clock=stamp_from_ns(nanoseconds))
 
@@ -112,6 +118,17 @@ def _check_array(
     return values
 
 
+def _check_joint_fields(
+    msg: JointState, topic: str, fields: Sequence[str], *, finite: bool = True
+) -> list[list[float]]:
+    """A loop message's names checked against JOINTS, then each of its `fields` (all required, one
+    entry per name), in that order. The field's name is both the attribute read and the one the
+    error names, so the two cannot disagree."""
+    _check_names(msg.name, JOINTS, topic)
+    count = len(msg.name)
+    return [_check_array(getattr(msg, field), field, count, topic, optional=False, finite=finite) for field in fields]
+
+
 # --- joint states (driver -> estimators) -------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -134,10 +151,7 @@ def joint_states_message(stamp_ns: int, samples: Mapping[str, JointSample]) -> J
 
 def parse_joint_states(msg: JointState) -> dict[str, JointSample]:
     """The sample's joints; values may be NaN/inf (an encoder fault): the estimators bridge them."""
-    _check_names(msg.name, JOINTS, JOINT_STATES)
-    count = len(msg.name)
-    positions = _check_array(msg.position, "position", count, JOINT_STATES, optional=False, finite=False)
-    efforts = _check_array(msg.effort, "effort", count, JOINT_STATES, optional=False, finite=False)
+    positions, efforts = _check_joint_fields(msg, JOINT_STATES, ("position", "effort"), finite=False)
     return {n: JointSample(p, e) for n, p, e in zip(msg.name, positions, efforts)}
 
 
@@ -149,8 +163,7 @@ def current_command_message(stamp_ns: int, currents: Mapping[str, float]) -> Joi
 
 
 def parse_current_command(msg: JointState) -> dict[str, float]:
-    _check_names(msg.name, JOINTS, CURRENT_COMMAND)
-    efforts = _check_array(msg.effort, "effort", len(msg.name), CURRENT_COMMAND, optional=False)
+    (efforts,) = _check_joint_fields(msg, CURRENT_COMMAND, ("effort",))
     return dict(zip(msg.name, efforts))
 
 
@@ -219,6 +232,10 @@ class TargetBook:
         self._pending: list[tuple[int, dict[str, GazeTarget]]] = []
         self._held: dict[str, tuple[GazeTarget, int | None]] = {j: (t, None) for j, t in initial.items()}
 
+    def set_limits(self, limits: Mapping[str, tuple[float, float]]) -> None:
+        """New joint limits, for the targets that come from now on."""
+        self._limits = dict(limits)
+
     def update(self, msg: JointState) -> list[str]:
         """Take the message's targets (InvalidMessage if it is refused); return its warnings."""
         targets, warnings = parse_gaze_target(msg, self._limits, clamp=self._clamp)
@@ -264,11 +281,7 @@ def state_estimate_message(stamp_ns: int, estimates: Mapping[str, JointEstimate]
 
 
 def parse_state_estimate(msg: JointState) -> dict[str, JointEstimate]:
-    _check_names(msg.name, JOINTS, STATE_ESTIMATE)
-    count = len(msg.name)
-    positions = _check_array(msg.position, "position", count, STATE_ESTIMATE, optional=False)
-    velocities = _check_array(msg.velocity, "velocity", count, STATE_ESTIMATE, optional=False)
-    torques = _check_array(msg.effort, "effort", count, STATE_ESTIMATE, optional=False)
+    positions, velocities, torques = _check_joint_fields(msg, STATE_ESTIMATE, ("position", "velocity", "effort"))
     return {n: JointEstimate(p, v, t) for n, p, v, t in zip(msg.name, positions, velocities, torques)}
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -31,11 +32,13 @@ from gaze_sim.axis import SimulatedAxis
 from gaze_sim.schema import NODE_NAME, SCHEMA, axis_config, cross_check
 
 
+_OVERRUN_WINDOW = 50  # ticks
+
+
 @dataclass
 class _Command:
     current: float  # [A]
-    received_tick: int  # the tick at which it arrived, for the timeout
-    sample: int  # the tick it was computed from (its stamp)
+    sample: int  # the tick it was computed from (its stamp; the arrival tick for a stamp of 0)
 
 
 class GazeSim(Node):
@@ -58,13 +61,16 @@ class GazeSim(Node):
         }
         self._delay = int(values["actuation_delay"])
         # Real time: per joint, the commands not yet due, by the sample they were computed from.
-        self._commands = {joint: _Command(0.0, 0, -1) for joint in JOINTS}
+        self._commands = {joint: _Command(0.0, -1) for joint in JOINTS}
         self._queued: dict[str, dict[int, _Command]] = {joint: {} for joint in JOINTS}
         self._tick = 0
         self._answered_tick = -1  # the latest tick at which a command arrived
         self._late_ticks = 0
         self._refused_commands = 0
         self._timed_out: set[str] = set()
+        self._recent_timeouts: deque[bool] = deque(maxlen=_OVERRUN_WINDOW)
+        self._overrun = False  # real time: the loop missed too many deadlines, 0 A
+        self._on_time_ticks = 0
         self._stopped = False
         self._last_advance_wall = time.monotonic()
         self._wall_start = time.monotonic()
@@ -125,19 +131,20 @@ class GazeSim(Node):
             if stamp != self.now_ns:
                 return  # a repeat of an older tick's command, or one from outside the loop
             for joint, current in currents.items():
-                self._commands[joint] = _Command(current, self._tick, sample)
+                self._commands[joint] = _Command(current, sample)
             self._answered_tick = self._tick
             self._advance()
             return
         if stamp == 0 or sample > self._tick:
             sample = self._tick  # by hand (stamp 0) or from another clock: due after the delay from now
         for joint, current in currents.items():
-            self._queued[joint][sample] = _Command(current, self._tick, sample)
+            self._queued[joint][sample] = _Command(current, sample)
         self._answered_tick = self._tick
 
-    def _due_current(self, joint: str) -> float:
+    def _due_current(self, joint: str, due_sample: int) -> float:
+        """The joint's command, or 0 A once it is `command_timeout` older than the one now due."""
         command = self._commands[joint]
-        age = (self._tick - command.received_tick) * self._sample_ns * 1e-9
+        age = (due_sample - command.sample) * self._sample_ns * 1e-9
         if age > float(self._values["command_timeout"]):
             if joint not in self._timed_out:
                 self._timed_out.add(joint)
@@ -155,7 +162,7 @@ class GazeSim(Node):
             return
         if self._lockstep:
             for joint, axis in self._axes.items():
-                axis.advance(self._due_current(joint))
+                axis.advance(self._due_current(joint, self._tick))
         else:
             self._advance_real_time()
         self._tick += 1
@@ -179,9 +186,30 @@ class GazeSim(Node):
                 for sample in ready:
                     del queued[sample]
             late = late or self._commands[joint].sample != due_sample
-            axis.apply(self._due_current(joint))
-        if late and self._answered_tick >= 0:  # late once a controller has answered at all
+        currents = {joint: self._due_current(joint, due_sample) for joint in self._axes}
+        active = self._answered_tick >= 0  # a controller has answered at all
+        if late and active:
             self._late_ticks += 1
+        self._watch_overrun(active and bool(self._timed_out), late)
+        for joint, axis in self._axes.items():
+            axis.apply(0.0 if self._overrun else currents[joint])
+
+    def _watch_overrun(self, timed_out: bool, late: bool) -> None:
+        """A loop that keeps missing its deadline would let single stale bangs through and no
+        braking after them: past `overrun_fault_ratio` of timed-out ticks (over the last 50) the
+        driver holds 0 A until commands have come on time for `overrun_recovery` seconds."""
+        self._recent_timeouts.append(timed_out)
+        if not self._overrun:
+            if sum(self._recent_timeouts) > float(self._values["overrun_fault_ratio"]) * _OVERRUN_WINDOW:
+                self._overrun, self._on_time_ticks = True, 0
+                self.get_logger().error("the loop misses its deadlines: 0 A until commands come on time again")
+                self._publish_diagnostics()
+            return
+        self._on_time_ticks = 0 if late else self._on_time_ticks + 1
+        if self._on_time_ticks * self._sample_ns * 1e-9 >= float(self._values["overrun_recovery"]):
+            self._overrun = False
+            self._recent_timeouts.clear()
+            self.get_logger().info("commands on time again: driving resumed")
 
     def _publish_sample(self) -> None:
         stamp = self.now_ns
@@ -213,6 +241,8 @@ class GazeSim(Node):
     def _joint_status(self, joint: str, axis: SimulatedAxis) -> DiagnosticStatus:
         if self._stopped:
             level, message = DiagnosticStatus.OK, "stopped, 0 A"
+        elif self._overrun:
+            level, message = DiagnosticStatus.ERROR, "loop misses its deadlines, 0 A"
         elif joint in self._timed_out:
             level, message = DiagnosticStatus.ERROR, "command timeout, 0 A"
         elif axis.limit_active:
@@ -237,6 +267,7 @@ class GazeSim(Node):
             "ticks_per_second": f"{self._tick / wall:.1f}",
             "late_ticks": self._late_ticks,
             "late_rate": f"{self._late_ticks / max(self._tick, 1):.5f}",
+            "overrun_fault": self._overrun,
             "refused_commands": self._refused_commands,
         }
         if stalled_for:
@@ -253,7 +284,7 @@ class GazeSim(Node):
         for joint, axis in self._axes.items():
             axis.clear_pending()
             self._queued[joint].clear()
-            self._commands[joint] = _Command(0.0, self._tick, self._tick)
+            self._commands[joint] = _Command(0.0, self._tick)
         self._stopped = True
         self._publish_diagnostics()
         self.get_logger().info(f"stopped at tick {self._tick}: current 0 A on every joint")

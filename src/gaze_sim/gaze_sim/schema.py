@@ -18,7 +18,12 @@ GLOBAL = [
     ParameterSpec("lockstep", False, "advance a tick only when its command arrived (deterministic)", read_only=True),
     ParameterSpec("actuation_delay", 1, "samples between a command's sample and the interval it acts on",
                   "samples", 0, 10, read_only=True),
-    ParameterSpec("command_timeout", 0.05, "a joint without a fresh command this long gets 0 A", "s", 0.001, 10.0),
+    ParameterSpec("command_timeout", 0.003, "a joint whose command is this much older than the one due gets 0 A",
+                  "s", 0.0, 10.0),
+    ParameterSpec("overrun_fault_ratio", 0.2, "real time: share of timed-out ticks (of the last 50) that "
+                  "latches 0 A", "", 0.0, 1.0),
+    ParameterSpec("overrun_recovery", 0.2, "real time: commands on time this long release the overrun fault",
+                  "s", 0.0, 60.0),
     ParameterSpec("diagnostics_period", 0.5, "sim time between diagnostics", "s", 0.001, 60.0),
     ParameterSpec("stall_warning", 2.0, "lockstep: wall time without the awaited command before a warning",
                   "s", 0.01, 3600.0),
