@@ -151,6 +151,7 @@ def test_real_time_mode_ticks_on_the_wall_clock_and_times_out_a_silent_controlle
         spin_until(spinner, lambda: sim.tick >= 300)
         assert any(effort == (1.0, -1.0) for _, _, effort in commander.trace())
         commander.answering = False
+        commander.statuses.clear()  # a tick late by jitter may have timed out before: only what follows
         spin_until(spinner, lambda: "command timeout, 0 A" in commander.status_messages("gaze_sim: pan"))
         silent_from = sim.tick
         spin_until(spinner, lambda: sim.tick >= silent_from + 5)
