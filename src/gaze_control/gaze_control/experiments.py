@@ -285,6 +285,7 @@ class RunReport:
     mode: str
     bag: str
     convergence_s: float | None  # J_hat within 3 % of the true inertia (and staying) after this
+    reconvergence_s: float | None = None  # camera-swap: the same for the new inertia, from the swap
     saccades: list[SaccadeReport] = field(default_factory=list)
     pursuit_rms_deg: float | None = None
     mode_switches: int | None = None  # sliding -> state space and back, whole experiment part
@@ -300,8 +301,9 @@ def _samples(series: BagSeries, joint: str, start: float, end: float) -> tuple[n
     return t[keep], measured.value[keep], currents
 
 
-def convergence_time(bag: Path, inertia: float, params: Sequence[Path]) -> float | None:
-    """Sim time from which J_hat of pan stays within 3 % of the true inertia.
+def convergence_time(bag: Path, inertia: float, params: Sequence[Path], *, start: float = 0.0,
+                     end: float = math.inf) -> float | None:
+    """Sim time in [start, end) from which J_hat of pan stays within 3 % of `inertia` until `end`.
 
     Message m of the estimates holds those after sample m * P (the pairing rule of the contract),
     which dates them exactly, unlike the recorder's receive times.
@@ -310,18 +312,26 @@ def convergence_time(bag: Path, inertia: float, params: Sequence[Path]) -> float
     step = int(values["estimates_period"]) * float(values["sample_time"])
     inertias = np.array([contract.parse_parameter_estimates(m.message)["pan"][0]
                          for m in read_ros_messages(bag, [contract.PARAMETER_ESTIMATES])])
+    times = np.arange(inertias.size) * step
+    window = (times >= start) & (times < end)
+    times, inertias = times[window], inertias[window]
     outside = np.flatnonzero(np.abs(inertias / inertia - 1.0) > 0.03)
     if inertias.size == 0 or (outside.size and outside[-1] == inertias.size - 1):
         return None
-    return float((outside[-1] + 1) * step) if outside.size else 0.0
+    return float(times[outside[-1] + 1]) if outside.size else float(times[0])
 
 
 def analyse(run: Run, bag: Path) -> RunReport:
     series = read_bag(bag)
     configs = load_axis_configs(*[p for p in run.params if "head" in p.name])
     pan = configs["pan"]
+    swap = run.swap_time if run.swap_to is not None else math.inf
     report = RunReport(run.label, run.plant, run.mode, str(bag),
-                       convergence_time(bag, pan.plant.inertia, run.params))
+                       convergence_time(bag, pan.plant.inertia, run.params, end=swap))
+    if run.swap_to is not None:
+        swapped = load_axis_configs(run.swap_to)["pan"].plant.inertia
+        again = convergence_time(bag, swapped, run.params, start=run.swap_time)
+        report.reconvergence_s = None if again is None else again - run.swap_time
     steps = [s for s in run.script.steps if "pan" in s.targets]
     previous = None
     for index, step in enumerate(steps):
@@ -353,7 +363,7 @@ def _sample_time(params: Sequence[Path]) -> float:
 def _pursuit_and_modes(run: Run, series: BagSeries, bag: Path, report: RunReport) -> None:
     times, positions, _ = _samples(series, "pan", run.measured_from, run.script.duration)
     ramps = [s for s in run.script.steps if s.time >= run.measured_from and s.targets["pan"].rate != 0.0]
-    if ramps and times.size:
+    if run.label.startswith("pursuit") and ramps and times.size:
         # The reference the controller follows: each update's position, moving on at its rate.
         step_times = np.array([s.time for s in ramps])
         latest = np.clip(np.searchsorted(step_times, times, side="right") - 1, 0, None)
@@ -382,6 +392,8 @@ def markdown(reports: Sequence[RunReport]) -> str:
     for report in reports:
         convergence = "not within the run" if report.convergence_s is None else f"{report.convergence_s:.2f} s"
         line = f"- {report.label}: estimates converged (pan J within 3 %) at {convergence}"
+        if report.reconvergence_s is not None:
+            line += f", again {report.reconvergence_s:.2f} s after the camera swap"
         if report.pursuit_rms_deg is not None:
             line += f"; pursuit RMS error after the first period {report.pursuit_rms_deg:.4f} deg"
         if report.mode_switches is not None:
