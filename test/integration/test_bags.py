@@ -18,7 +18,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rosbags.interfaces import QosDurability, QosReliability
 
-from gaze_control.bags import CONTRACT_QOS, BagRecorder, read_messages, read_ros_messages, spin_until_quiet, \
+from gaze_control.bags import BagRecorder, read_messages, read_ros_messages, spin_until_quiet, \
     summarize
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import GazeTarget, JointSample
@@ -69,7 +69,7 @@ class Publishers:
     """One publisher per contract topic, with the contract's QoS."""
 
     def __init__(self, node: Node) -> None:
-        self.by_topic = {topic: node.create_publisher(kind, topic, CONTRACT_QOS[topic])
+        self.by_topic = {topic: node.create_publisher(kind, topic, contract.TOPIC_QOS[topic])
                          for topic, kind in contract.TOPIC_TYPES.items()}
 
     def publish(self, topic: str, message: object) -> None:
@@ -182,7 +182,7 @@ def test_play_republishes_a_bag_into_live_subscribers_with_the_recorded_pause_ov
     received: list[tuple[float, str, object]] = []
     for topic, kind in contract.TOPIC_TYPES.items():
         listener.create_subscription(kind, topic, lambda m, t=topic: received.append((time.monotonic(), t, m)),
-                                     CONTRACT_QOS[topic])
+                                     contract.TOPIC_QOS[topic])
     executor = make_executor("events", ros_context)
     executor.add_node(listener)
     # discovery of a new process takes from 0.1 s to a few s here: wait for the listener, not a guess

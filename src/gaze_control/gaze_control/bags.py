@@ -43,7 +43,7 @@ from gaze_msgs_py.errors import GazeError, ParameterValueError
 
 __all__ = [
     "BagError", "BagNotFound", "UnreadableBag", "UnknownTopic", "MissingMessages",
-    "STORAGES", "DEFAULT_STORAGE", "TYPESTORE", "CONTRACT_QOS",
+    "STORAGES", "DEFAULT_STORAGE", "TYPESTORE",
     "BagRecorder", "spin_until_quiet", "BagPlayer", "BagMessage", "BagTopic", "BagSummary",
     "record_topics", "playback_topics", "summarize", "read_raw", "read_messages", "read_ros_messages",
 ]
@@ -53,17 +53,6 @@ DEFAULT_STORAGE = "mcap"
 _BAG_VERSION = 9  # Jazzy's rosbag2 format: offered_qos_profiles as a YAML list
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
-# The QoS each contract topic is published with (contract.py documents why).
-CONTRACT_QOS: dict[str, QoSProfile] = {
-    contract.JOINT_STATES: contract.LOOP_QOS,
-    contract.CURRENT_COMMAND: contract.LOOP_QOS,
-    contract.GAZE_TARGET: contract.TARGET_QOS,
-    contract.STATE_ESTIMATE: contract.LOOP_QOS,
-    contract.PARAMETER_ESTIMATES: contract.LOOP_QOS,
-    contract.CONTROLLER_MODE: contract.LOOP_QOS,
-    contract.CLOCK: contract.CLOCK_QOS,
-    contract.DIAGNOSTICS: contract.DIAGNOSTICS_QOS,
-}
 # The recorder's reader history: DDS drops the oldest samples of a full keep-last reader, so it
 # must hold whatever arrives while one callback writes (the lockstep loop bursts at ~10 kHz).
 _RECORD_DEPTH = 1000
@@ -139,7 +128,7 @@ def playback_qos(topic: str, offered: Sequence[Qos]) -> QoSProfile:
     History and depth are not told by discovery (recorded as unknown, 0), so they, and anything
     not agreed on, come from the contract for our topics (keep-last 10 for others).
     """
-    fallback = CONTRACT_QOS.get(topic, QoSProfile(depth=10))
+    fallback = contract.TOPIC_QOS.get(topic, QoSProfile(depth=10))
     reliability = _agreed((q.reliability for q in offered), (QosReliability.RELIABLE, QosReliability.BEST_EFFORT))
     durability = _agreed((q.durability for q in offered), (QosDurability.TRANSIENT_LOCAL, QosDurability.VOLATILE))
     return QoSProfile(
@@ -153,7 +142,7 @@ def playback_qos(topic: str, offered: Sequence[Qos]) -> QoSProfile:
 
 
 def _recording_qos(topic: str) -> QoSProfile:
-    qos = CONTRACT_QOS[topic]
+    qos = contract.TOPIC_QOS[topic]
     return QoSProfile(history=qos.history, depth=max(qos.depth, _RECORD_DEPTH), reliability=qos.reliability,
                       durability=qos.durability)
 
@@ -230,7 +219,7 @@ class BagRecorder:
         offered = [info.qos_profile for info in self._node.get_publishers_info_by_topic(topic)]
         connection = self._writer.add_connection(
             topic, type_name(contract.TOPIC_TYPES[topic]), typestore=TYPESTORE,
-            offered_qos_profiles=[bag_qos(profile) for profile in offered or [CONTRACT_QOS[topic]]])
+            offered_qos_profiles=[bag_qos(profile) for profile in offered or [contract.TOPIC_QOS[topic]]])
         self._connections[topic] = connection
         return connection
 

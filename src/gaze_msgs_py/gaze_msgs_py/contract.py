@@ -69,6 +69,18 @@ TOPIC_TYPES = {
     DIAGNOSTICS: DiagnosticArray,
 }
 
+# The QoS each topic is published with.
+TOPIC_QOS: dict[str, QoSProfile] = {
+    JOINT_STATES: LOOP_QOS,
+    CURRENT_COMMAND: LOOP_QOS,
+    GAZE_TARGET: TARGET_QOS,
+    STATE_ESTIMATE: LOOP_QOS,
+    PARAMETER_ESTIMATES: LOOP_QOS,
+    CONTROLLER_MODE: LOOP_QOS,
+    CLOCK: CLOCK_QOS,
+    DIAGNOSTICS: DIAGNOSTICS_QOS,
+}
+
 MODE_STATE_SPACE = 0  # pursuit
 MODE_SLIDING = 1  # saccade
 
