@@ -1,7 +1,8 @@
 """Helpers for the estimation tests (importable: test/ is on pytest's pythonpath).
 
 The saccade excitation that drives the simulated axis in the Kalman filter and parameter
-estimator tests, and the torque errors by which an estimated model is judged against the truth.
+estimator tests, the smooth-pursuit target of the pursuit test, and the torque errors by which an
+estimated model is judged against the truth.
 """
 
 from __future__ import annotations
@@ -27,6 +28,14 @@ def saccade_command(axis: SimulatedAxis, time: float) -> float:
     s = alpha * (axis.position - target) + abs(axis.velocity) * axis.velocity
     # A boundary layer of 0.2 deg keeps the hold at the target from chattering at full current.
     return -max_current * max(-1.0, min(1.0, s / (alpha * math.radians(0.2))))
+
+
+def sine_target(
+    time: float, *, amplitude: float = math.radians(20.0), frequency: float = 0.5
+) -> tuple[float, float]:
+    """Smooth pursuit: position [rad] and rate [rad/s] of amplitude * sin(2 pi f t)."""
+    omega = 2.0 * math.pi * frequency
+    return amplitude * math.sin(omega * time), amplitude * omega * math.cos(omega * time)
 
 
 def torque_errors(estimate: AxisModel, truth: AxisModel) -> tuple[float, float]:

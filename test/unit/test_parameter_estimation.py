@@ -2,7 +2,8 @@
 
 Excitation: saccades between +-A (A cycling through 8..25 deg, 0.3 s each), driven by a
 switching feedback on the true state, so the current is a square wave of varying period. Initial
-guesses are off by a factor 2 in J and by 50 % in the other parameters.
+guesses are off by a factor 2 in J and by 50 % in the other parameters. The pursuit test closes
+the loop as on the head: Kalman filter and hybrid controller on the estimated model.
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG
-from estimation_helpers import saccade_command, torque_errors
+from estimation_helpers import saccade_command, sine_target, torque_errors
+from gaze_control.hybrid import HybridController, Target
+from gaze_control.kalman import KalmanConfig, KalmanFilter
 from gaze_control.model import AxisModel
 from gaze_control.parameter_estimation import (
     EstimatorStatus,
@@ -120,6 +123,51 @@ def test_a_payload_swap_is_tracked_within_3_s(before: str, after: str) -> None:
             assert abs(record.estimate.model.inertia / swapped.plant.inertia - 1.0) <= 0.03
 
 
+def run_pursuit(config: AxisConfig, estimator: ParameterEstimator, *, saccades: float, hold: float,
+                pursuit: float) -> list[Record]:
+    """Saccades for `saccades` s, then the hybrid controller (on the Kalman states and the estimated
+    model) parks the axis at 0 for `hold` s and follows sine_target for `pursuit` s; the records
+    are those of the pursuit."""
+    axis = SimulatedAxis(config, sample_time=SAMPLE_TIME, delay_samples=1)
+    kalman = KalmanFilter(KalmanConfig(torque_constant=config.plant.torque_constant), sample_time=SAMPLE_TIME)
+    controller = HybridController()
+    records, applied, command = [], 0.0, 0.0
+    for k in range(round((saccades + hold + pursuit) / SAMPLE_TIME)):
+        time, measured = k * SAMPLE_TIME, axis.measure()
+        estimate = estimator.update(k, measured, applied)
+        state = kalman.step(k, measured, applied, estimate.model)
+        if time < saccades:
+            command = saccade_command(axis, time)
+        else:
+            position, rate = sine_target(time - saccades - hold) if time >= saccades + hold else (0.0, 0.0)
+            command = controller.step(
+                Target(position, rate), state, estimate.model, torque_constant=config.plant.torque_constant,
+                max_current=config.max_current, previous_commands=[command],
+            ).current
+        if time >= saccades + hold:
+            records.append(Record(time, estimate, true_model(axis.config), axis.position))
+        applied = axis.advance(command)
+    return records
+
+
+@pytest.mark.parametrize("plant", ["3c", "5c"])
+def test_smooth_pursuit_keeps_what_the_saccades_taught(plant: str) -> None:
+    # 0.5 Hz, +-20 deg: 3.4 rad/s^2 at most, below what quantisation alone puts into a window. With
+    # every moving window updating (min_acceleration 0) J_hat drifted by 10 % (3c), 21 % (5c) here.
+    config = pan_axis(plant)
+    full_torque = config.plant.torque_constant * config.max_current
+    estimator = estimator_for(config, GUESSES["J x2, rest x1.5"])
+    saccades, hold = 2.5, 0.4
+    records = run_pursuit(config, estimator, saccades=saccades, hold=hold, pursuit=6.0)
+    start_time = saccades + hold
+    error = max(abs(r.position - sine_target(r.time - start_time)[0]) for r in records if r.time >= start_time + 1.0)
+    assert error < math.radians(0.1)  # it is pursuit: no saccade after the first second
+    start = records[0].estimate.model.inertia
+    assert max(abs(r.estimate.model.inertia / start - 1.0) for r in records) < 0.02
+    assert all(accepted(r, full_torque) for r in records)
+    assert EstimatorStatus.NOT_EXCITED in {r.estimate.status for r in records}
+
+
 def test_rest_changes_neither_the_estimate_nor_its_covariance() -> None:
     config = pan_axis("3c")
     estimator = estimator_for(config, GUESSES["J x2, rest x1.5"])
@@ -179,6 +227,8 @@ def test_bad_samples_are_skipped_without_nan_or_jump(plant: str) -> None:
         ({"min_speed": 0.0}, "min_speed"),
         ({"summed_samples": 0}, "summed_samples"),
         ({"outlier_gate": 1.0}, "outlier_gate"),
+        ({"min_acceleration": -1.0}, "min_acceleration"),
+        ({"min_acceleration": math.inf}, "min_acceleration"),
     ],
 )
 def test_config_refuses_values_out_of_range(changes: dict[str, float], field: str) -> None:

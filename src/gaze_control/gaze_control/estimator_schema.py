@@ -54,6 +54,8 @@ PARAMETER_ESTIMATOR_AXIS = [
     ParameterSpec("summed_samples", 8, "consecutive samples of (7) summed into one RLS update", "samples", 1, 1000),
     ParameterSpec("outlier_gate", 8.0, "a single equation beyond this many residual std is refused", "std",
                   1.001, 1e6),
+    ParameterSpec("min_acceleration", 20.0, "update only on windows accelerating at least this much on average, "
+                  "so smooth pursuit keeps what saccades taught (0: every moving window)", "rad/s^2", 0.0, 1e4),
 ]
 PARAMETER_ESTIMATOR_SCHEMA = [SAMPLE_TIME, PUBLISH_PERIOD, DIAGNOSTICS_PERIOD,
                               *per_joint(JOINTS, PARAMETER_ESTIMATOR_AXIS)]
@@ -101,7 +103,7 @@ def parameter_estimator_config(values: Mapping[str, Value], joint: str) -> Param
     v = {name: values[f"{joint}.{name}"] for name in
          ("torque_constant", "forgetting_factor", "initial_covariance", "max_covariance_trace",
           "convergence_tolerance", "change_threshold", "change_window", "min_speed", "summed_samples",
-          "outlier_gate")}
+          "outlier_gate", "min_acceleration")}
     rls = RlsConfig(
         torque_constant=float(v["torque_constant"]),
         bounds=ParameterBounds(lower=_model(values, joint, "lower"), upper=_model(values, joint, "upper")),
@@ -114,7 +116,8 @@ def parameter_estimator_config(values: Mapping[str, Value], joint: str) -> Param
     )
     return ParameterEstimatorConfig(initial_model=initial_model(values, joint), rls=rls,
                                     min_speed=float(v["min_speed"]), summed_samples=int(v["summed_samples"]),
-                                    outlier_gate=float(v["outlier_gate"]))
+                                    outlier_gate=float(v["outlier_gate"]),
+                                    min_acceleration=float(v["min_acceleration"]))
 
 
 def kalman_config(values: Mapping[str, Value], joint: str) -> KalmanConfig:

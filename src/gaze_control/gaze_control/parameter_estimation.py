@@ -15,6 +15,22 @@ recent residuals (under the current estimate) is refused with its window. Quanti
 below 3 of them; a payload swap raises the residuals by ~2.5 and moves their spread along. A glitch
 spoils at most three equations, so many refusals in a row mean the plant changed beyond the gate:
 then the gate starts over from the new residuals rather than lock the estimator out.
+
+Excitation (conditional updating, Astrom & Wittenmark): a summed window reaches the RLS only if
+its measured mean acceleration is at least min_acceleration. J enters (7) only through the
+acceleration it resists, read off the encoder as a change of speed; quantisation alone moves a
+window's mean by up to 2 q / (summed_samples T^2) = 12 rad/s^2 (17 bit, 1 ms, 8 samples). Smooth
+pursuit (0.5 Hz, +-20 deg: <= 3.4 rad/s^2) stays below that, yet each of its updates forgot: within
+a few seconds the saccades' knowledge of J had faded (0.998^n) and J_hat drifted on the noise (+9 %
+in 6 s). A refused window leaves estimate and covariance as they are, as at rest. Not psi' P psi:
+it is novelty against a P that forgetting inflates while excitation is poor. Not a dead zone on
+the error: it also stops learning in steady saccades and needs a noise level a wrong model
+inflates. Not frozen or directional forgetting: they still feed these windows to the RLS, and
+after a change-detection reset J would rest on them alone. The measured, not the predicted,
+acceleration is tested, so that no initial guess can lock the estimator out; above the
+quantisation bound, noise alone never passes, so the selection does not bias. Saccades accelerate
+at ~110-200 rad/s^2: start-up and camera-swap re-convergence are unchanged (~1 % of their windows,
+around current reversals, are dropped).
 """
 
 from __future__ import annotations
@@ -52,6 +68,10 @@ class ParameterEstimatorConfig:
     # friction torques come out ~10x more accurate than from single samples (17-bit, 1 ms).
     summed_samples: int = 8
     outlier_gate: float = 8.0  # standard deviations of the single-equation residual
+    # A summed window reaches the RLS only if its mean acceleration |sum of (7)'s outputs| /
+    # summed_samples is at least this [rad/s^2] (module docstring, "Excitation"); 0 lets every
+    # moving window through.
+    min_acceleration: float = 20.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.min_speed) and self.min_speed > 0.0):
@@ -60,12 +80,17 @@ class ParameterEstimatorConfig:
             raise ParameterValueError(f"summed_samples = {self.summed_samples!r} is out of range: allowed >= 1")
         if not (math.isfinite(self.outlier_gate) and self.outlier_gate > 1.0):
             raise ParameterValueError(f"outlier_gate = {self.outlier_gate!r} is out of range: allowed > 1")
+        if not (math.isfinite(self.min_acceleration) and self.min_acceleration >= 0.0):
+            raise ParameterValueError(
+                f"min_acceleration = {self.min_acceleration!r} is out of range: allowed >= 0 rad/s^2 (finite)"
+            )
 
 
 class EstimatorStatus(Enum):
     UPDATED = "updated"
     FILLING_HISTORY = "filling_history"  # not yet enough contiguous moving samples
     NOT_MOVING = "not_moving"  # too slow or reversing over the window: (2) does not hold
+    NOT_EXCITED = "not_excited"  # the window accelerates too little to teach anything: RLS untouched
     REPEATED_SAMPLE = "repeated_sample"  # index seen already: ignored
     INVALID_INPUT = "invalid_input"  # NaN/inf position or current: ignored, history restarts
     OUTLIER = "outlier"  # the sample's equation is far off the model: refused with its window
@@ -117,12 +142,13 @@ class ParameterEstimator:
             return self._estimate(status)
         if len(self._equations) < self.config.summed_samples:
             return self._estimate(EstimatorStatus.FILLING_HISTORY)
-        result = self._rls.update(
-            RegressionSample(
-                output=sum(equation.output for equation in self._equations),
-                regressor=sum(equation.regressor for equation in self._equations),
-            )
+        summed = RegressionSample(
+            output=sum(equation.output for equation in self._equations),
+            regressor=sum(equation.regressor for equation in self._equations),
         )
+        if abs(summed.output) < self.config.min_acceleration * self.config.summed_samples:
+            return self._estimate(EstimatorStatus.NOT_EXCITED)
+        result = self._rls.update(summed)
         if not result.updated:
             return self._estimate(EstimatorStatus.RLS_REJECTED, result)
         self._parameters = per_inertia_from_model(result.model, torque_constant=self.config.rls.torque_constant)

@@ -9,8 +9,9 @@ excite grow without bound. We bound the trace instead of resetting on poor excit
 forgetting factor of one update is raised just enough that trace(P) stays <= max_covariance_trace.
 Resetting would throw away what the well excited directions (the inertia, excited by every
 saccade) already know; the bound keeps them and caps how far an unexcited direction can drift and
-how large a burst can be once excitation returns. Rest samples never reach the RLS at all
-(parameter_estimation.py).
+how large a burst can be once excitation returns. Rest samples, and windows accelerating too
+little to tell J from encoder quantisation (smooth pursuit), never reach the RLS at all
+(parameter_estimation.py), so that poor excitation neither forgets nor winds up.
 
 Payload change: forgetting alone re-learns a changed inertia only as fast as old data fade
 (lambda^n: a 0.026 -> 0.045 swap still left J_hat 5 % off after 3 s at lambda = 0.998). So the
