@@ -20,11 +20,12 @@ from gaze_control.bench import (
     baseline,
     loop_setup,
     reachable_limits,
+    saccade_table,
     time_optimal_move,
     timed_calls,
     timing,
 )
-from gaze_control.experiments import DWELL
+from gaze_control.experiments import DWELL, SaccadeReport
 from gaze_control.target_script import saccade_script
 
 SAMPLE_TIME = 1e-3
@@ -72,3 +73,9 @@ def test_the_timing_function_returns_positive_times_and_the_results() -> None:
     assert all(d > 0.0 for d in durations)
     summary = timing("double", "all", durations)
     assert summary.calls == 100 and 0.0 < summary.mean <= summary.p99
+
+
+def test_baseline_rows_print_in_the_experiments_table_format() -> None:
+    row = SaccadeReport("head_3c", "ruckig+inner", "pan", 1.0, 10.0, "+", 112.0, 84.4, 1.327, 0.363, 4, True)
+    table = saccade_table([row])
+    assert table.splitlines()[2] == "| head_3c | ruckig+inner | 10 | + | 112 | 84.4 | 1.327 | 0.363 | 4 |"

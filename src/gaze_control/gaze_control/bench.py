@@ -517,7 +517,7 @@ def header(scale: Scale, plants: Sequence[Path]) -> str:
 
 def saccade_table(rows: Sequence[SaccadeReport]) -> str:
     """The rows in the experiments' own table format (without the notes it writes under a run's table)."""
-    table, _notes = markdown([RunReport("baseline", "", "", "", None, list(rows))]).split("\n\n", 1)
+    table, _notes = markdown([RunReport("baseline", "", "", "", None, saccades=list(rows))]).split("\n\n", 1)
     return table + "\n"
 
 

@@ -285,11 +285,11 @@ class RunReport:
     mode: str
     bag: str
     convergence_s: float | None  # J_hat within 3 % of the true inertia (and staying) after this
-    reconvergence_s: float | None = None  # camera-swap: the same for the new inertia, from the swap
     saccades: list[SaccadeReport] = field(default_factory=list)
     pursuit_rms_deg: float | None = None
     mode_switches: int | None = None  # sliding -> state space and back, whole experiment part
     figures: list[str] = field(default_factory=list)
+    reconvergence_s: float | None = None  # camera-swap: the same for the new inertia, from the swap
 
 
 def _samples(series: BagSeries, joint: str, start: float, end: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
