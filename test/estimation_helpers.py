@@ -1,7 +1,7 @@
 """Helpers for the estimation tests (importable: test/ is on pytest's pythonpath).
 
-The saccade excitation that drives the simulated axis in the Kalman filter and parameter
-estimator tests, the smooth-pursuit target of the pursuit test, and the torque errors by which an
+The reference pan axes and their true models, the saccade excitation that drives the simulated
+axis in the Kalman filter and parameter estimator tests, the smooth-pursuit target of the pursuit test, and the torque errors by which an
 estimated model is judged against the truth.
 """
 
@@ -11,8 +11,20 @@ import math
 
 import numpy as np
 
+from conftest import CONFIG
 from gaze_control.model import AxisModel
-from gaze_sim.axis import SimulatedAxis
+from gaze_sim.axis import AxisConfig, SimulatedAxis
+from gaze_sim.schema import load_axis_configs
+
+def pan_axis(plant: str) -> AxisConfig:
+    """The pan axis of config/head_<plant>.yaml."""
+    return load_axis_configs(CONFIG / f"head_{plant}.yaml")["pan"]
+
+
+def true_model(config: AxisConfig) -> AxisModel:
+    p = config.plant
+    return AxisModel(p.inertia, p.viscous_friction, p.spring, p.coulomb_friction, p.unbalance_torque)
+
 
 AMPLITUDES = np.radians([8.0, 16.0, 25.0, 12.0, 20.0])
 DWELL = 0.3  # [s] per target

@@ -10,8 +10,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from conftest import CONFIG
-from estimation_helpers import saccade_command
+from estimation_helpers import pan_axis, saccade_command, true_model
 from gaze_control.kalman import (
     KalmanConfig,
     KalmanFilter,
@@ -25,19 +24,9 @@ from gaze_control.parameter_estimation import ParameterEstimator, ParameterEstim
 from gaze_control.rls import ParameterBounds, RlsConfig
 from gaze_msgs_py.errors import ParameterValueError
 from gaze_sim.axis import AxisConfig, SimulatedAxis
-from gaze_sim.schema import load_axis_configs
 
 SAMPLE_TIME = 1e-3
 PLANTS = ["3c", "5c"]
-
-
-def pan_axis(plant: str) -> AxisConfig:
-    return load_axis_configs(CONFIG / f"head_{plant}.yaml")["pan"]
-
-
-def true_model(config: AxisConfig) -> AxisModel:
-    p = config.plant
-    return AxisModel(p.inertia, p.viscous_friction, p.spring, p.coulomb_friction, p.unbalance_torque)
 
 
 def new_filter(config: AxisConfig) -> KalmanFilter:

@@ -17,8 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from conftest import CONFIG
-from estimation_helpers import saccade_command, sine_target, torque_errors
+from estimation_helpers import pan_axis, saccade_command, sine_target, torque_errors, true_model
 from gaze_control.hybrid import HybridController, Target
 from gaze_control.kalman import KalmanConfig, KalmanFilter
 from gaze_control.model import AxisModel
@@ -31,20 +30,10 @@ from gaze_control.parameter_estimation import (
 from gaze_control.rls import ParameterBounds, RlsConfig
 from gaze_msgs_py.errors import ParameterValueError
 from gaze_sim.axis import AxisConfig, SimulatedAxis
-from gaze_sim.schema import load_axis_configs
 
 SAMPLE_TIME = 1e-3
 BOUNDS = ParameterBounds(lower=AxisModel(0.005, 0.0, 0.0, 0.0, -2.0), upper=AxisModel(0.2, 1.0, 2.0, 2.0, 2.0))
 GUESSES = {"J x2, rest x1.5": (2.0, 1.5), "J x0.5, rest x0.5": (0.5, 0.5)}
-
-
-def pan_axis(plant: str) -> AxisConfig:
-    return load_axis_configs(CONFIG / f"head_{plant}.yaml")["pan"]
-
-
-def true_model(config: AxisConfig) -> AxisModel:
-    p = config.plant
-    return AxisModel(p.inertia, p.viscous_friction, p.spring, p.coulomb_friction, p.unbalance_torque)
 
 
 def estimator_for(config: AxisConfig, factors: tuple[float, float]) -> ParameterEstimator:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import CONFIG
+from estimation_helpers import pan_axis, true_model
 from gaze_control.model import AxisModel
 from gaze_control.regression import (
     model_from_per_inertia,
@@ -17,19 +17,9 @@ from gaze_control.regression import (
     theta_from_model,
 )
 from gaze_sim.axis import AxisConfig, SimulatedAxis
-from gaze_sim.schema import load_axis_configs
 
 SAMPLE_TIME = 1e-3
 PLANTS = ["3c", "5c"]
-
-
-def pan_axis(plant: str) -> AxisConfig:
-    return load_axis_configs(CONFIG / f"head_{plant}.yaml")["pan"]
-
-
-def true_model(config: AxisConfig) -> AxisModel:
-    p = config.plant
-    return AxisModel(p.inertia, p.viscous_friction, p.spring, p.coulomb_friction, p.unbalance_torque)
 
 
 def square_wave_stream(config: AxisConfig, seconds: float) -> list[tuple[float, float]]:
