@@ -151,8 +151,8 @@ class GazeController(Node):
                   for flag in ("fallback", "stale_model") if getattr(o, flag)]
         if stale:
             events.append(f"state estimate {age * 1e-9:.3f} s old: 0 A")
-        diagnostics_every = max(1, round(float(self._values["diagnostics_period"]) * 1e9 / self._sample_ns))
-        if events or (stamp // self._sample_ns) % diagnostics_every == 0:
+        period = float(self._values["diagnostics_period"])
+        if events or contract.periodic_sample(stamp // self._sample_ns, period, self._sample_ns):
             self._publish_diagnostics(stamp, "; ".join(events))
 
     def _check_state_age(self) -> None:

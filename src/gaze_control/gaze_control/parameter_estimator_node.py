@@ -78,8 +78,7 @@ class ParameterEstimatorNode(Node):
             self._estimates_pub.publish(contract.parameter_estimates_message(
                 {joint: self._estimators[joint].model.as_tuple() for joint in JOINTS}))
         refused = any(estimate.status in _REFUSED for estimate in self._last.values())
-        diagnostics_every = max(1, round(float(self._values["diagnostics_period"]) * 1e9 / self._sample_ns))
-        if refused or index % diagnostics_every == 0:
+        if refused or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns):
             self._publish_diagnostics(index)
 
     def _publish_diagnostics(self, index: int) -> None:

@@ -97,8 +97,7 @@ class StateEstimatorNode(Node):
             for joint, e in self._last.items()}))
         unusual = [f"{joint}: {e.status.value}" for joint, e in self._last.items()
                    if e.status in _NOTEWORTHY or e.invalid_model or e.invalid_current]
-        diagnostics_every = max(1, round(float(self._values["diagnostics_period"]) * 1e9 / self._sample_ns))
-        if unusual or index % diagnostics_every == 0:
+        if unusual or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns):
             self._report(index, "; ".join(unusual))
 
     def _report(self, index: int, event: str) -> None:

@@ -95,6 +95,12 @@ def stamp_to_ns(stamp: Time) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def periodic_sample(index: int, period: float, sample_ns: int) -> bool:
+    """Whether sample `index` is one of those every `period` [s] (at least every sample), counted
+    from sample 0, so that periodic diagnostics go out at the same samples on every run."""
+    return index % max(1, round(period * 1e9 / sample_ns)) == 0
+
+
 def sample_index(stamp: Time, sample_ns: int) -> int:
     """The index k of the sample stamped t_k = k T, T = `sample_ns`; rounded, so a stamp a little
     off the grid still names its sample."""

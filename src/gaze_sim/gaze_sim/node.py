@@ -168,8 +168,7 @@ class GazeSim(Node):
         self._tick += 1
         self._last_advance_wall = time.monotonic()
         self._publish_sample()
-        diagnostics_every = max(1, round(float(self._values["diagnostics_period"]) * 1e9 / self._sample_ns))
-        if self._tick % diagnostics_every == 0:
+        if contract.periodic_sample(self._tick, float(self._values["diagnostics_period"]), self._sample_ns):
             self._publish_diagnostics()
 
     def _advance_real_time(self) -> None:
