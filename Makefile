@@ -17,7 +17,7 @@ $(STAMP): requirements.txt $(foreach p,$(PACKAGES),$(p)/setup.py)
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VPY) -m gaze_control.demo
+	$(VPY) -m gaze_control.tools.demo
 
 test: $(STAMP)
 	$(VPY) -m pytest -q test
@@ -26,4 +26,4 @@ clean:
 	rm -rf $(VENV) build install log
 
 bench: $(STAMP)
-	$(VPY) -m gaze_control.bench
+	$(VPY) -m gaze_control.tools.bench

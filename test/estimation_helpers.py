@@ -11,19 +11,16 @@ import math
 
 import numpy as np
 
-from conftest import CONFIG
-from gaze_control.model import AxisModel
+from gaze_control.core.model import AxisModel
 from gaze_sim.axis import AxisConfig, SimulatedAxis
 from gaze_sim.schema import load_axis_configs
+
+from conftest import CONFIG
+
 
 def pan_axis(plant: str) -> AxisConfig:
     """The pan axis of config/head_<plant>.yaml."""
     return load_axis_configs(CONFIG / f"head_{plant}.yaml")["pan"]
-
-
-def true_model(config: AxisConfig) -> AxisModel:
-    p = config.plant
-    return AxisModel(p.inertia, p.viscous_friction, p.spring, p.coulomb_friction, p.unbalance_torque)
 
 
 AMPLITUDES = np.radians([8.0, 16.0, 25.0, 12.0, 20.0])

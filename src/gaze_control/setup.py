@@ -17,16 +17,16 @@ setup(
     python_requires=">=3.10",
     entry_points={
         "console_scripts": [
-            "gaze-bringup = gaze_control.bringup:main",
-            "gaze-pulse = gaze_control.pulse:main",
-            "parameter_estimator = gaze_control.parameter_estimator_node:main",
-            "state_estimator = gaze_control.state_estimator_node:main",
-            "gaze_controller = gaze_control.controller_node:main",
-            "gaze-experiment = gaze_control.experiments:main",
-            "gaze-plot = gaze_control.plot_cli:main",
-            "gaze-bag = gaze_control.bag_cli:main",
-            "gaze-target = gaze_control.target_cli:main",
-            "gaze-estimate = gaze_control.estimate_cli:main",
+            "gaze-bringup = gaze_control.tools.bringup:main",
+            "gaze-pulse = gaze_control.tools.pulse:main",
+            "parameter_estimator = gaze_control.nodes.parameter_estimator_node:main",
+            "state_estimator = gaze_control.nodes.state_estimator_node:main",
+            "gaze_controller = gaze_control.nodes.controller_node:main",
+            "gaze-experiment = gaze_control.tools.experiments:main",
+            "gaze-plot = gaze_control.tools.plot_cli:main",
+            "gaze-bag = gaze_control.tools.bag_cli:main",
+            "gaze-target = gaze_control.tools.target_cli:main",
+            "gaze-estimate = gaze_control.tools.estimate_cli:main",
         ]
     },
 )

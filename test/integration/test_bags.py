@@ -18,11 +18,11 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rosbags.interfaces import QosDurability, QosReliability
 
-from gaze_control.bags import BagRecorder, read_messages, read_ros_messages, spin_until_quiet, \
-    summarize
+from gaze_control.io.bags import BagRecorder, read_messages, read_ros_messages, summarize
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import GazeTarget, JointSample
 from gaze_msgs_py.runtime import make_executor
+
 from rostest_helpers import spin_until
 
 BIN = Path(sys.executable).parent

@@ -12,15 +12,16 @@ from pathlib import Path
 
 import pytest
 
-from conftest import CONFIG
 from gaze_msgs_py.runtime import make_executor
-from rostest_helpers import Commander, spin_until
+
+from conftest import CONFIG
+from rostest_helpers import spin_until
 
 
 def start_bringup(tmp_path: Path, env: dict[str, str], *extra: str) -> tuple[subprocess.Popen, Path]:
     log = tmp_path / "bringup.log"
     process = subprocess.Popen(
-        [sys.executable, "-m", "gaze_control.bringup", "--params", str(CONFIG / "head_3c.yaml"), *extra],
+        [sys.executable, "-m", "gaze_control.tools.bringup", "--params", str(CONFIG / "head_3c.yaml"), *extra],
         stdout=log.open("w"), stderr=subprocess.STDOUT, env=env,
     )
     return process, log
@@ -95,7 +96,7 @@ def test_a_bad_parameter_file_stops_the_suite_with_a_clear_error(child_env, tmp_
     bad.write_text("gaze_sim:\n  ros__parameters:\n    pan:\n      inertia: -1.0\n")
     log = tmp_path / "bringup.log"
     process = subprocess.run(
-        [sys.executable, "-m", "gaze_control.bringup", "--params", str(CONFIG / "head_3c.yaml"), "--params", str(bad)],
+        [sys.executable, "-m", "gaze_control.tools.bringup", "--params", str(CONFIG / "head_3c.yaml"), "--params", str(bad)],
         stdout=log.open("w"), stderr=subprocess.STDOUT, env=child_env, timeout=30,
     )
     text = log.read_text()
@@ -106,7 +107,7 @@ def test_a_bad_parameter_file_stops_the_suite_with_a_clear_error(child_env, tmp_
 
 def test_a_missing_parameter_file_is_refused_before_anything_starts(child_env, tmp_path) -> None:  # noqa: ANN001
     result = subprocess.run(
-        [sys.executable, "-m", "gaze_control.bringup", "--params", str(tmp_path / "none.yaml")],
+        [sys.executable, "-m", "gaze_control.tools.bringup", "--params", str(tmp_path / "none.yaml")],
         capture_output=True, text=True, env=child_env, timeout=30,
     )
     assert result.returncode == 2 and "none.yaml: no such file" in result.stderr

@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 
-from conftest import CONFIG
-from gaze_control.closed_loop import InProcessHead, saccade_rows
-from gaze_control.target_script import TargetScript, TargetStep, saccade_script, sawtooth_script, sine_script
+from gaze_control.io.target_script import TargetScript, TargetStep, saccade_script, sawtooth_script, sine_script
 from gaze_msgs_py.contract import GazeTarget
 from gaze_sim.schema import load_axis_configs
+
+from closed_loop import InProcessHead, saccade_rows
+from conftest import CONFIG
 
 WARM_UP = saccade_script("pan", [math.radians(20.0)], start=0.1, dwell=0.4)  # 1.3 s of saccades
 DWELL = 0.4

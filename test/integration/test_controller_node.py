@@ -10,11 +10,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Int8MultiArray
 
-from conftest import CONFIG
-from gaze_control.controller_node import GazeController
+from gaze_control.nodes.controller_node import GazeController
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import GazeTarget
 from gaze_msgs_py.runtime import make_executor
+
+from conftest import CONFIG
 from rostest_helpers import spin_until
 
 MODEL = (0.026, 0.05, 0.2, 0.15, 0.1)

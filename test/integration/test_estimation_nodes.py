@@ -10,14 +10,15 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from conftest import CONFIG
-from gaze_control.parameter_estimator_node import ParameterEstimatorNode
-from gaze_control.state_estimator_node import StateEstimatorNode
+from gaze_control.nodes.parameter_estimator_node import ParameterEstimatorNode
+from gaze_control.nodes.state_estimator_node import StateEstimatorNode
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.runtime import make_executor
 from gaze_sim.node import GazeSim
 from gaze_sim.schema import load_axis_configs
+
+from conftest import CONFIG
 from rostest_helpers import Commander, spin_until
 
 SATURATION_TORQUE = 0.51 * 10.0  # k_m I_max of both reference plants

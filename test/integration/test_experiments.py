@@ -10,11 +10,12 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import CONFIG
-from gaze_control import experiments
-from gaze_control.bags import read_ros_messages
-from gaze_control.saccade_metrics import SETTLE_BAND
+from gaze_control.core.analysis.saccade_metrics import SETTLE_BAND
+from gaze_control.io.bags import read_ros_messages
+from gaze_control.tools import experiments
 from gaze_msgs_py import contract
+
+from conftest import CONFIG
 
 PARAMS_3C = [CONFIG / "suite.yaml", CONFIG / "head_3c.yaml"]
 
@@ -43,7 +44,7 @@ def check_against_bag(row: dict, bag) -> None:  # noqa: ANN001
 
 def test_saccades_from_the_command_line_in_processes(child_env, tmp_path) -> None:  # noqa: ANN001
     result = subprocess.run(
-        [sys.executable, "-m", "gaze_control.experiments", "saccades", "--amplitudes", "10", "--modes", "hybrid",
+        [sys.executable, "-m", "gaze_control.tools.experiments", "saccades", "--amplitudes", "10", "--modes", "hybrid",
          "--params", str(PARAMS_3C[0]), "--params", str(PARAMS_3C[1]),
          "--bag", str(tmp_path / "bags"), "--out", str(tmp_path / "report")],
         capture_output=True, text=True, env=child_env, timeout=240,

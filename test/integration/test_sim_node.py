@@ -5,12 +5,13 @@ from __future__ import annotations
 import math
 
 import pytest
-from rclpy.parameter import Parameter
 from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
 
-from conftest import CONFIG
 from gaze_msgs_py.runtime import make_executor
 from gaze_sim.node import GazeSim
+
+from conftest import CONFIG
 from rostest_helpers import Commander, spin_until
 
 PARAMS = ["--ros-args", "--params-file", str(CONFIG / "head_3c.yaml")]

@@ -11,12 +11,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from conftest import CONFIG
-from gaze_control.bags import BagRecorder
+from gaze_control.io.bags import BagRecorder
 from gaze_msgs_py import contract
 from gaze_msgs_py.runtime import make_executor
 from gaze_sim.node import GazeSim
 from gaze_sim.schema import load_axis_configs
+
+from conftest import CONFIG
 from rostest_helpers import Commander, spin_until
 
 BIN = Path(sys.executable).parent

@@ -9,6 +9,7 @@ import pytest
 from gaze_sim.axis import AxisConfig, SimulatedAxis
 from gaze_sim.plant import PlantParameters
 from gaze_sim.schema import load_axis_configs
+
 from conftest import CONFIG
 
 PLANT = PlantParameters(0.026, 0.0, 0.0, 0.0, 0.0, 0.51)

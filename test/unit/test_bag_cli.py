@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Writer
 
-from gaze_control import bag_cli, estimate_cli, target_cli
-from gaze_control.bags import STORAGES, TYPESTORE, read_ros_messages, summarize
+from gaze_control.io.bags import STORAGES, TYPESTORE, read_ros_messages, summarize
+from gaze_control.tools import bag_cli, estimate_cli, target_cli
 from gaze_msgs_py import contract
 
 BIN = Path(sys.executable).parent

@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from conftest import CONFIG
-from gaze_control.bench import (
+from gaze_control.io.target_script import saccade_script
+from gaze_control.tools.bench import (
     HOLD,
     SUITE_PARAMS,
     VARIANTS,
@@ -25,8 +25,9 @@ from gaze_control.bench import (
     timed_calls,
     timing,
 )
-from gaze_control.experiments import DWELL, SaccadeReport
-from gaze_control.target_script import saccade_script
+from gaze_control.tools.experiments import DWELL, SaccadeReport
+
+from conftest import CONFIG
 
 SAMPLE_TIME = 1e-3
 AMPLITUDE = math.radians(10.0)

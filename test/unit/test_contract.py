@@ -8,7 +8,7 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from gaze_control.model import PARAMETER_NAMES
+from gaze_control.core.model import PARAMETER_NAMES
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import GazeTarget, TargetBook
 from gaze_msgs_py.errors import InvalidMessage

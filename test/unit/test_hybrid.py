@@ -17,12 +17,13 @@ from itertools import pairwise
 
 import pytest
 
-from gaze_control.hybrid import (
+from gaze_control.core.analysis.minimum_time import minimum_time
+from gaze_control.core.control.hybrid import (
     ActiveLaw,
     AxisState,
+    ControllerConfigError,
     ControlMode,
     ControlOutput,
-    ControllerConfigError,
     HybridConfig,
     HybridController,
     SaccadeSwitch,
@@ -30,9 +31,9 @@ from gaze_control.hybrid import (
     Target,
     predict_state,
 )
-from gaze_control.kalman import KalmanConfig, KalmanFilter
-from gaze_control.minimum_time import minimum_time
-from gaze_control.model import AxisModel
+from gaze_control.core.estimation.kalman import KalmanConfig, KalmanFilter
+from gaze_control.core.model import AxisModel
+from gaze_control.tools.true_plant import true_model
 from gaze_sim.axis import AxisConfig, SimulatedAxis
 from gaze_sim.plant import PlantParameters
 
@@ -49,12 +50,6 @@ ESTIMATE_ERRORS = (1.01, 0.99, 1.01, 0.99, 1.01)
 STATE_SOURCES = ["true", "kalman"]
 
 Reference = Callable[[int], Target]
-
-
-def true_model(plant: PlantParameters) -> AxisModel:
-    return AxisModel(
-        plant.inertia, plant.viscous_friction, plant.spring, plant.coulomb_friction, plant.unbalance_torque
-    )
 
 
 @dataclass
@@ -390,7 +385,7 @@ def test_control_mode_is_accepted_by_its_name() -> None:
 
 def test_the_core_imports_no_ros() -> None:
     code = (
-        "import sys, gaze_control.hybrid, gaze_control.minimum_time; "
+        "import sys, gaze_control.core.control.hybrid, gaze_control.core.analysis.minimum_time; "
         "assert not any(m.startswith('rclpy') for m in sys.modules), 'rclpy imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

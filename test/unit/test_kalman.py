@@ -10,8 +10,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from estimation_helpers import pan_axis, saccade_command, true_model
-from gaze_control.kalman import (
+from gaze_control.core.estimation.kalman import (
     KalmanConfig,
     KalmanFilter,
     KalmanStatus,
@@ -19,11 +18,14 @@ from gaze_control.kalman import (
     discrete_model,
     feedforward_current,
 )
-from gaze_control.model import AxisModel
-from gaze_control.parameter_estimation import ParameterEstimator, ParameterEstimatorConfig
-from gaze_control.rls import ParameterBounds, RlsConfig
+from gaze_control.core.estimation.parameter_estimation import ParameterEstimator, ParameterEstimatorConfig
+from gaze_control.core.estimation.rls import ParameterBounds, RlsConfig
+from gaze_control.core.model import AxisModel
+from gaze_control.tools.true_plant import true_model
 from gaze_msgs_py.errors import ParameterValueError
 from gaze_sim.axis import AxisConfig, SimulatedAxis
+
+from estimation_helpers import pan_axis, saccade_command
 
 SAMPLE_TIME = 1e-3
 PLANTS = ["3c", "5c"]
@@ -61,7 +63,7 @@ def run(
             pushed = config.plant.with_changes(external_torque=external_torque_from[1])
             axis.reconfigure(config.with_changes(plant=pushed))
         driver_sample = (k, axis.measure(), applied)
-        current_model = true_model(config) if model is None else model(driver_sample)
+        current_model = true_model(config.plant) if model is None else model(driver_sample)
         for sample in fault(driver_sample):
             records.append(Record(k, kalman.step(*sample, current_model), axis.position, axis.velocity))
         applied = axis.advance(saccade_command(axis, k * SAMPLE_TIME))
@@ -86,7 +88,7 @@ def test_velocity_is_within_2_percent_rms_during_saccades(plant: str) -> None:
 @pytest.mark.parametrize("plant", PLANTS)
 def test_velocity_is_within_2_percent_rms_with_estimated_parameters(plant: str) -> None:
     config = pan_axis(plant)
-    truth = true_model(config).as_tuple()
+    truth = true_model(config.plant).as_tuple()
     bounds = ParameterBounds(lower=AxisModel(0.005, 0.0, 0.0, 0.0, -2.0), upper=AxisModel(0.2, 1.0, 2.0, 2.0, 2.0))
     estimator = ParameterEstimator(
         ParameterEstimatorConfig(
@@ -153,7 +155,7 @@ def test_nan_repeated_outlier_and_gap_give_no_nan_and_no_jump(plant: str) -> Non
 
 def test_invalid_model_or_current_falls_back_to_the_last_valid_one() -> None:
     config = pan_axis("3c")
-    model = true_model(config)
+    model = true_model(config.plant)
     kalman = new_filter(config)
     kalman.step(0, 0.0, 0.0, model)
     kalman.step(1, 0.0, 1.0, model)
@@ -169,24 +171,24 @@ def test_start_waits_for_a_valid_position_and_model() -> None:
     config = pan_axis("3c")
     kalman = new_filter(config)
     assert kalman.step(0, 0.1, 0.0, AxisModel(-1.0, 0.0, 0.0, 0.0, 0.0)).status is KalmanStatus.UNINITIALIZED
-    estimate = kalman.step(1, math.nan, 0.0, true_model(config))
+    estimate = kalman.step(1, math.nan, 0.0, true_model(config.plant))
     assert estimate.status is KalmanStatus.UNINITIALIZED and estimate.position == 0.0
-    estimate = kalman.step(2, 0.1, 0.0, true_model(config))
+    estimate = kalman.step(2, 0.1, 0.0, true_model(config.plant))
     assert estimate.status is KalmanStatus.INITIALIZED and estimate.position == 0.1
 
 
 def test_a_gap_longer_than_allowed_restarts_at_the_measurement() -> None:
     config = pan_axis("3c")
     kalman = KalmanFilter(KalmanConfig(torque_constant=0.51, max_gap_samples=100), sample_time=SAMPLE_TIME)
-    kalman.step(0, 0.0, 5.0, true_model(config))
-    estimate = kalman.step(102, 0.3, 0.0, true_model(config))
+    kalman.step(0, 0.0, 5.0, true_model(config.plant))
+    estimate = kalman.step(102, 0.3, 0.0, true_model(config.plant))
     assert estimate.status is KalmanStatus.INITIALIZED
     assert (estimate.position, estimate.velocity) == (0.3, 0.0)
 
 
 @pytest.mark.parametrize("plant", PLANTS)
 def test_discretisation_matches_the_zero_order_hold_to_third_order(plant: str) -> None:
-    model, t = true_model(pan_axis(plant)), SAMPLE_TIME
+    model, t = true_model(pan_axis(plant).plant), SAMPLE_TIME
     j = model.inertia
     f = np.array(
         [[0, 1, 0, 0], [-model.spring / j, -model.viscous_friction / j, -1 / j, 0], [0, 0, 0, 1], [0, 0, 0, 0]]

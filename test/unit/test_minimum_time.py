@@ -7,8 +7,8 @@ import time
 
 import pytest
 
-from gaze_control.minimum_time import UnreachableTargetError, minimum_time, minimum_time_move
-from gaze_control.model import AxisModel
+from gaze_control.core.analysis.minimum_time import UnreachableTargetError, minimum_time, minimum_time_move
+from gaze_control.core.model import AxisModel
 from gaze_sim.plant import AxisPlant, PlantParameters
 
 TORQUE_CONSTANT = 0.51

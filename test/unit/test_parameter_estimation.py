@@ -9,27 +9,27 @@ the loop as on the head: Kalman filter and hybrid controller on the estimated mo
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
-from estimation_helpers import pan_axis, saccade_command, sine_target, torque_errors, true_model
-from gaze_control.hybrid import HybridController, Target
-from gaze_control.kalman import KalmanConfig, KalmanFilter
-from gaze_control.model import AxisModel
-from gaze_control.parameter_estimation import (
+from gaze_control.core.control.hybrid import HybridController, Target
+from gaze_control.core.estimation.kalman import KalmanConfig, KalmanFilter
+from gaze_control.core.estimation.parameter_estimation import (
     EstimatorStatus,
     ParameterEstimate,
     ParameterEstimator,
     ParameterEstimatorConfig,
 )
-from gaze_control.rls import ParameterBounds, RlsConfig
+from gaze_control.core.estimation.rls import ParameterBounds, RlsConfig
+from gaze_control.core.model import AxisModel
+from gaze_control.tools.true_plant import true_model
 from gaze_msgs_py.errors import ParameterValueError
 from gaze_sim.axis import AxisConfig, SimulatedAxis
+
+from estimation_helpers import pan_axis, saccade_command, sine_target, torque_errors
 
 SAMPLE_TIME = 1e-3
 BOUNDS = ParameterBounds(lower=AxisModel(0.005, 0.0, 0.0, 0.0, -2.0), upper=AxisModel(0.2, 1.0, 2.0, 2.0, 2.0))
@@ -37,7 +37,7 @@ GUESSES = {"J x2, rest x1.5": (2.0, 1.5), "J x0.5, rest x0.5": (0.5, 0.5)}
 
 
 def estimator_for(config: AxisConfig, factors: tuple[float, float]) -> ParameterEstimator:
-    truth = true_model(config).as_tuple()
+    truth = true_model(config.plant).as_tuple()
     initial = AxisModel(factors[0] * truth[0], *(factors[1] * v for v in truth[1:]))
     rls = RlsConfig(torque_constant=config.plant.torque_constant, bounds=BOUNDS)
     return ParameterEstimator(ParameterEstimatorConfig(initial_model=initial, rls=rls), sample_time=SAMPLE_TIME)
@@ -70,7 +70,7 @@ def run(
         if swap is not None and k == round(swap[0] / SAMPLE_TIME):
             axis.reconfigure(swap[1])
         for sample in fault((k, axis.measure(), applied)):
-            records.append(Record(time, estimator.update(*sample), true_model(axis.config), axis.position))
+            records.append(Record(time, estimator.update(*sample), true_model(axis.config.plant), axis.position))
         applied = axis.advance(saccade_command(axis, time))
     return records
 
@@ -134,7 +134,7 @@ def run_pursuit(config: AxisConfig, estimator: ParameterEstimator, *, saccades: 
                 max_current=config.max_current, previous_commands=[command],
             ).current
         if time >= saccades + hold:
-            records.append(Record(time, estimate, true_model(axis.config), axis.position))
+            records.append(Record(time, estimate, true_model(axis.config.plant), axis.position))
         applied = axis.advance(command)
     return records
 
@@ -230,13 +230,3 @@ def test_sample_time_must_be_positive() -> None:
     config = ParameterEstimatorConfig(AxisModel(0.05, 0.1, 0.3, 0.2, 0.1), RlsConfig(0.51, BOUNDS))
     with pytest.raises(ParameterValueError, match=r"sample_time = 0.0 is out of range"):
         ParameterEstimator(config, sample_time=0.0)
-
-
-def test_the_estimation_cores_import_no_rclpy() -> None:
-    modules = ("regression", "rls", "parameter_estimation", "kalman")
-    code = (
-        "import sys\n"
-        + "".join(f"import gaze_control.{name}\n" for name in modules)
-        + "assert not [m for m in sys.modules if m.startswith('rclpy')], 'rclpy imported'\n"
-    )
-    subprocess.run([sys.executable, "-c", code], check=True)

@@ -6,10 +6,11 @@ import math
 
 import pytest
 
-from conftest import CONFIG
 from gaze_msgs_py.errors import ParameterValueError
 from gaze_msgs_py.parameters import ParameterSpec, check_values
 from gaze_sim.schema import SCHEMA, load_values
+
+from conftest import CONFIG
 
 INERTIA = ParameterSpec("pan.inertia", 0.026, "J", "kg m^2", 1e-6, 10.0)
 

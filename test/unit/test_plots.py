@@ -21,13 +21,19 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from gaze_control.core.model import AxisModel
+from gaze_control.tools.plot_cli import main
+from gaze_control.tools.plots import (
+    BagReadError,
+    TargetSignal,
+    phase_plane_figure,
+    positions_figure,
+    read_bag,
+    sliding_line,
+)
 from gaze_msgs_py import contract
 from gaze_sim.axis import AxisConfig, SimulatedAxis
 from gaze_sim.plant import PlantParameters
-
-from gaze_control.model import AxisModel
-from gaze_control.plot_cli import main
-from gaze_control.plots import BagReadError, TargetSignal, phase_plane_figure, positions_figure, read_bag, sliding_line
 
 TYPES = get_typestore(Stores.ROS2_JAZZY)
 JointState = TYPES.types["sensor_msgs/msg/JointState"]

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+from gaze_control.tools.parameter_table import NODE_SCHEMAS, table
+
 from conftest import REPO
-from gaze_control.parameter_table import NODE_SCHEMAS, table
 
 
 def test_every_node_schema_table_is_in_the_readme() -> None:
     readme = (REPO / "README.md").read_text()
     for node, schema in NODE_SCHEMAS.items():
-        assert table(schema) in readme, f"README table of {node} is stale: run python -m gaze_control.parameter_table"
+        assert table(schema) in readme, f"README table of {node} is stale: run python -m gaze_control.tools.parameter_table"

@@ -7,16 +7,18 @@ import math
 import numpy as np
 import pytest
 
-from estimation_helpers import pan_axis, true_model
-from gaze_control.model import AxisModel
-from gaze_control.regression import (
+from gaze_control.core.estimation.regression import (
     model_from_per_inertia,
     model_from_theta,
     per_inertia_from_model,
     regression_sample,
     theta_from_model,
 )
+from gaze_control.core.model import AxisModel
+from gaze_control.tools.true_plant import true_model
 from gaze_sim.axis import AxisConfig, SimulatedAxis
+
+from estimation_helpers import pan_axis
 
 SAMPLE_TIME = 1e-3
 PLANTS = ["3c", "5c"]
@@ -58,7 +60,7 @@ def moving_equations(
 
 @pytest.mark.parametrize("plant", PLANTS)
 def test_mapping_8_round_trips(plant: str) -> None:
-    model = true_model(pan_axis(plant))
+    model = true_model(pan_axis(plant).plant)
     theta = theta_from_model(model, torque_constant=0.51, sample_time=SAMPLE_TIME)
     back = model_from_theta(theta, torque_constant=0.51, sample_time=SAMPLE_TIME)
     assert back.as_tuple() == pytest.approx(model.as_tuple(), rel=1e-6)
@@ -104,7 +106,7 @@ def test_a_window_at_rest_has_no_sign() -> None:
 def test_true_parameters_explain_the_simulated_axis(plant: str) -> None:
     config = pan_axis(plant)
     outputs, regressors = moving_equations(square_wave_stream(config, 1.0))
-    residuals = outputs - regressors @ per_inertia_from_model(true_model(config), torque_constant=0.51)
+    residuals = outputs - regressors @ per_inertia_from_model(true_model(config.plant), torque_constant=0.51)
     # What is left is the encoder: three quantised positions, (1 + 4 + 1) q^2 / 12 over T^4.
     quantisation = config.encoder_resolution / math.sqrt(2.0) / SAMPLE_TIME**2
     assert len(outputs) > 300

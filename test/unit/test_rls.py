@@ -7,11 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from estimation_helpers import torque_errors
-from gaze_control.model import AxisModel
-from gaze_control.regression import RegressionSample, per_inertia_from_model
-from gaze_control.rls import ParameterBounds, RecursiveLeastSquares, RlsConfig, RlsStatus
+from gaze_control.core.estimation.regression import RegressionSample, per_inertia_from_model
+from gaze_control.core.estimation.rls import ParameterBounds, RecursiveLeastSquares, RlsConfig, RlsStatus
+from gaze_control.core.model import AxisModel
 from gaze_msgs_py.errors import ParameterValueError
+
+from estimation_helpers import torque_errors
 
 TORQUE_CONSTANT = 0.51
 # Pan of config/head_3c.yaml and head_5c.yaml.

@@ -6,8 +6,7 @@ import math
 
 import pytest
 
-from gaze_control.model import AxisModel
-from gaze_control.sliding_mode import (
+from gaze_control.core.control.sliding_mode import (
     SwitchingGain,
     braking_switching_gain,
     line_reaching_acceleration,
@@ -15,6 +14,7 @@ from gaze_control.sliding_mode import (
     sliding_variable,
     switching_gain,
 )
+from gaze_control.core.model import AxisModel
 
 MODEL = AxisModel(inertia=0.026, viscous_friction=0.05, spring=0.20, coulomb_friction=0.15, unbalance_torque=0.10)
 MAX_TORQUE = 0.51 * 10.0

@@ -31,7 +31,6 @@ from gaze_msgs_py.runtime import run_nodes
 from gaze_sim.axis import SimulatedAxis
 from gaze_sim.schema import NODE_NAME, SCHEMA, axis_config, cross_check
 
-
 _OVERRUN_WINDOW = 50  # ticks
 
 

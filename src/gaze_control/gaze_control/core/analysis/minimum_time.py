@@ -1,0 +1,159 @@
+"""Minimum rest-to-rest time of one axis under |I| <= I_max, for the plant of eq. (5) (ROS-free).
+
+The bound a saccade is judged against. While the axis moves one way the Coulomb sign of (5) is
+fixed and the time-optimal control is bang-bang with one switch: full current towards the
+target, then full current against it until the axis stops exactly on the target. The switch
+time is found by shooting: integrate the run-up once (dense output); for a trial switch time
+integrate the braking arc to its stop, and bisect on where it stops.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import OdeSolution, solve_ivp
+from scipy.optimize import brentq
+
+from gaze_control.core.model import AxisModel
+from gaze_msgs_py.errors import GazeError
+
+__all__ = ["MinimumTimeMove", "UnreachableTargetError", "minimum_time", "minimum_time_move"]
+
+_RTOL = 1e-10
+_ATOL = 1e-12
+_SWITCH_TIME_TOLERANCE = 1e-9  # [s]
+_TIME_HORIZON = 60.0  # [s], only ends an integration that would otherwise never stop
+
+_Dynamics = Callable[[float, np.ndarray], list[float]]
+
+
+class UnreachableTargetError(GazeError, ValueError):
+    """Full current cannot take the axis from rest at the start to rest at the target."""
+
+
+@dataclass(frozen=True)
+class MinimumTimeMove:
+    duration: float  # [s], rest to rest
+    switch_time: float  # [s] after the start, when the current reverses
+    peak_velocity: float  # [rad/s], at the switch
+
+
+def minimum_time(
+    model: AxisModel,
+    torque_constant: float,
+    max_current: float,
+    start: float,
+    target: float,
+    *,
+    external_torque: float = 0.0,
+) -> float:
+    """Minimum rest-to-rest time [s] from `start` to `target` [rad] with |I| <= max_current [A]."""
+    return minimum_time_move(
+        model, torque_constant, max_current, start, target, external_torque=external_torque
+    ).duration
+
+
+def minimum_time_move(
+    model: AxisModel,
+    torque_constant: float,
+    max_current: float,
+    start: float,
+    target: float,
+    *,
+    external_torque: float = 0.0,
+) -> MinimumTimeMove:
+    """The bang-bang move behind `minimum_time`, with its switch time and peak velocity."""
+    _check_inputs(model, torque_constant, max_current, start, target, external_torque)
+    if start == target:
+        return MinimumTimeMove(0.0, 0.0, 0.0)
+    direction = math.copysign(1.0, target - start)
+    max_torque = torque_constant * max_current
+
+    def acceleration(position: float, velocity: float, motor_torque: float) -> float:
+        return (  # (5) with sgn(phi_dot) = direction throughout
+            motor_torque
+            - model.viscous_friction * velocity
+            - model.spring * position
+            - model.coulomb_friction * direction
+            - model.unbalance_torque * math.cos(position)
+            - external_torque
+        ) / model.inertia
+
+    def run_up_dynamics(_t: float, y: np.ndarray) -> list[float]:
+        return [y[1], acceleration(y[0], y[1], direction * max_torque)]
+
+    def braking_dynamics(_t: float, y: np.ndarray) -> list[float]:
+        return [y[1], acceleration(y[0], y[1], -direction * max_torque)]
+
+    if acceleration(start, 0.0, direction * max_torque) * direction <= 0.0:
+        raise UnreachableTargetError(f"full current cannot break the axis away from {start} rad towards {target} rad")
+    run_up, run_up_end = _run_up_past(run_up_dynamics, start, target, direction)
+
+    def stop_after(switch_time: float) -> tuple[float, float]:
+        """Where the axis stops [rad] and how long it brakes [s] when switching at `switch_time`."""
+        position, velocity = run_up(switch_time)
+        if velocity * direction <= 0.0:
+            return float(position), 0.0
+        return _brake(braking_dynamics, float(position), float(velocity), direction)
+
+    switch_time = brentq(
+        lambda t: (stop_after(t)[0] - target) * direction, 0.0, run_up_end, xtol=_SWITCH_TIME_TOLERANCE
+    )
+    _, braking_time = stop_after(switch_time)
+    return MinimumTimeMove(switch_time + braking_time, switch_time, float(run_up(switch_time)[1]))
+
+
+def _check_inputs(
+    model: AxisModel, torque_constant: float, max_current: float, start: float, target: float, external_torque: float
+) -> None:
+    if not model.is_valid():
+        raise ValueError(f"model must be finite with inertia > 0, got {model}")
+    for name, value in (("torque_constant", torque_constant), ("max_current", max_current)):
+        if not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"{name} must be finite and > 0, got {value}")
+    for name, value in (("start", start), ("target", target), ("external_torque", external_torque)):
+        if not math.isfinite(value):
+            raise ValueError(f"{name} must be finite, got {value}")
+
+
+def _run_up_past(dynamics: _Dynamics, start: float, target: float, direction: float) -> tuple[OdeSolution, float]:
+    """Full current from rest at `start` until the target is passed: (dense solution, end time)."""
+
+    def passes_target(_t: float, y: np.ndarray) -> float:
+        return float((y[0] - target) * direction)
+
+    def stops(_t: float, y: np.ndarray) -> float:
+        return float(y[1] * direction)
+
+    passes_target.terminal = True  # type: ignore[attr-defined]
+    stops.terminal = True  # type: ignore[attr-defined]
+    stops.direction = -1.0  # type: ignore[attr-defined]  # the speed starts at 0: only a fall is a stop
+    solution = solve_ivp(
+        dynamics,
+        (0.0, _TIME_HORIZON),
+        [start, 0.0],
+        method="DOP853",
+        rtol=_RTOL,
+        atol=_ATOL,
+        dense_output=True,
+        events=(passes_target, stops),
+    )
+    if solution.t_events[0].size == 0:
+        raise UnreachableTargetError(f"full current cannot move the axis from {start} rad to {target} rad")
+    return solution.sol, float(solution.t[-1])
+
+
+def _brake(dynamics: _Dynamics, position: float, velocity: float, direction: float) -> tuple[float, float]:
+    """Full counter-current from (position, velocity) until the axis stops: (stop position, time)."""
+
+    def stops(_t: float, y: np.ndarray) -> float:
+        return float(y[1] * direction)
+
+    stops.terminal = True  # type: ignore[attr-defined]
+    solution = solve_ivp(
+        dynamics, (0.0, _TIME_HORIZON), [position, velocity], method="DOP853", rtol=_RTOL, atol=_ATOL, events=stops
+    )
+    return float(solution.y_events[0][0][0]), float(solution.t_events[0][0])

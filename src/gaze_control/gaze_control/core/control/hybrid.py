@@ -1,0 +1,466 @@
+"""Hybrid adaptive control of one axis: saccades by sliding mode, pursuit by state space (ROS-free).
+
+One `HybridController` per axis, one `step` per sample. At sample k it gets the state estimate for
+t_k and the currents it already sent that have not acted yet (with the default one sample of
+actuation delay: command_{k-1}, acting over (t_k, t_k+1]); the current it returns acts over
+(t_k+1, t_k+2].
+
+Control modes:
+  paper         the paper read literally: V-C hysteresis on |phi_ref - phi_hat|, sliding mode
+                (22)/(38)/(39) on the present estimate, state-space (17)-(21) with sgn(phi_dot_hat).
+  state_space   the paper's baseline, state-space control only.
+  sliding_mode  the paper's sliding mode only.
+  hybrid        (default) the paper's structure made to work with a delayed actuator:
+                - the state is predicted over the delay with the estimated model and the known
+                  commands in flight, so each law acts on the state its current will meet;
+                - the saccade law aims at the switching line (38) one sample ahead and saturates
+                  into (22) only while the line is out of reach, so it brakes along the line with
+                  the equivalent current instead of chattering around it, down to rest;
+                - alpha counts friction as the braking help it is (sliding_mode.braking_switching_gain),
+                  which moves the line towards the time-optimal one;
+                - pursuit takes over only once error AND relative speed are small, i.e. in a state
+                  the stiff inner state-space law holds without overshoot;
+                - Coulomb feedforward follows a softened sign of the motion the law asks for, not
+                  sgn(phi_dot_hat), whose sign is noise at rest.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from enum import Enum, IntEnum
+from typing import NamedTuple, Protocol
+
+from gaze_control.core.control.sliding_mode import (
+    SwitchingGain,
+    braking_switching_gain,
+    line_reaching_acceleration,
+    sliding_mode_current,
+    sliding_variable,
+    switching_gain,
+)
+from gaze_control.core.control.state_space import (
+    disturbance_feedforward,
+    natural_frequency,
+    state_space_current,
+    state_space_gains,
+)
+from gaze_control.core.model import AxisModel
+from gaze_msgs_py.errors import ParameterValueError
+
+__all__ = [
+    "ActiveLaw",
+    "AxisState",
+    "ControlMode",
+    "ControlOutput",
+    "ControllerConfigError",
+    "HybridConfig",
+    "HybridController",
+    "SaccadeSwitch",
+    "StateLike",
+    "Target",
+    "predict_state",
+]
+
+
+class ControllerConfigError(ParameterValueError):
+    """A controller configuration value outside its allowed range."""
+
+
+class ControlMode(str, Enum):
+    HYBRID = "hybrid"
+    PAPER = "paper"
+    STATE_SPACE = "state_space"
+    SLIDING_MODE = "sliding_mode"
+
+
+class ActiveLaw(IntEnum):
+    PURSUIT = 0  # state-space control
+    SACCADE = 1  # sliding-mode control
+
+
+@dataclass(frozen=True)
+class HybridConfig:
+    """Tuning of one axis' controller; every value is checked against its range on construction."""
+
+    control_mode: ControlMode = ControlMode.HYBRID
+    sample_time: float = 0.001  # T [s]
+    delay_samples: int = 1  # actuation delay the prediction covers [samples] (hybrid)
+    saccade_threshold: float = math.radians(1.0)  # eps_u of V-C [rad]
+    pursuit_threshold: float = math.radians(0.02)  # eps_l of V-C [rad]
+    handover_speed: float = 0.05  # |phi_dot - phi_dot_ref| below which pursuit may take over [rad/s] (hybrid)
+    switching_safety_factor: float = 0.85  # eta of (39): the share of the braking torque the line uses
+    min_switching_gain_fraction: float = 0.05  # floor of alpha, as a fraction of 2 K / J_hat
+    damping: float = 1.2  # zeta of (20), (21)
+    pursuit_inertia_scale: float = 0.3  # lambda of (21) [s/sqrt(kg m^2)] (paper, state_space)
+    inner_inertia_scale: float = 0.12  # lambda of (21) for the stiff inner law [s/sqrt(kg m^2)] (hybrid)
+    coulomb_sign_width: float = 0.02  # speed over which the Coulomb feedforward fades in [rad/s] (hybrid)
+    friction_braking_share: float = 0.5  # share of the estimated friction alpha counts as braking help (hybrid)
+
+    def __post_init__(self) -> None:
+        try:
+            ControlMode(self.control_mode)
+        except ValueError:
+            modes = ", ".join(m.value for m in ControlMode)
+            raise ControllerConfigError(f"control_mode must be one of {modes}, got {self.control_mode!r}") from None
+        object.__setattr__(self, "control_mode", ControlMode(self.control_mode))
+        for name, allowed in _RANGES.items():
+            _check_range(name, getattr(self, name), allowed)
+        if not self.pursuit_threshold < self.saccade_threshold:
+            raise ControllerConfigError(
+                f"pursuit_threshold must be < saccade_threshold ({self.saccade_threshold} rad), "
+                f"got {self.pursuit_threshold} rad"
+            )
+
+
+class _Range(NamedTuple):
+    low: float
+    high: float
+    low_open: bool = False
+    high_open: bool = False
+    integer: bool = False
+
+    def __str__(self) -> str:
+        return f"{'(' if self.low_open else '['}{self.low}, {self.high}{')' if self.high_open else ']'}"
+
+    def contains(self, value: float) -> bool:
+        above_low = value > self.low if self.low_open else value >= self.low
+        below_high = value < self.high if self.high_open else value <= self.high
+        return above_low and below_high
+
+
+_RANGES = {
+    "sample_time": _Range(0.0, 1.0, low_open=True),
+    "delay_samples": _Range(0, 10, integer=True),
+    "saccade_threshold": _Range(0.0, math.pi, low_open=True),
+    "pursuit_threshold": _Range(0.0, math.pi, low_open=True),
+    "handover_speed": _Range(0.0, 100.0, low_open=True),
+    "switching_safety_factor": _Range(0.0, 1.0, low_open=True, high_open=True),
+    "min_switching_gain_fraction": _Range(0.0, 1.0, low_open=True, high_open=True),
+    "damping": _Range(1.0, 10.0, low_open=True),
+    "pursuit_inertia_scale": _Range(0.0, 100.0, low_open=True),
+    "inner_inertia_scale": _Range(0.0, 100.0, low_open=True),
+    "coulomb_sign_width": _Range(0.0, 10.0),
+    "friction_braking_share": _Range(0.0, 1.0),
+}
+
+
+def _check_range(name: str, value: object, allowed: _Range) -> None:
+    if allowed.integer and not (isinstance(value, int) and not isinstance(value, bool)):
+        raise ControllerConfigError(f"{name} must be an integer in {allowed}, got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ControllerConfigError(f"{name} must be a finite number in {allowed}, got {value!r}")
+    if not allowed.contains(value):
+        raise ControllerConfigError(f"{name} must be in {allowed}, got {value}")
+
+
+@dataclass(frozen=True)
+class Target:
+    position: float  # phi_ref [rad]
+    rate: float = 0.0  # phi_dot_ref [rad/s]
+
+
+class StateLike(Protocol):
+    """What `step` reads of a state estimate; kalman.StateEstimate and AxisState both are one."""
+
+    @property
+    def position(self) -> float: ...  # phi_hat [rad]
+
+    @property
+    def velocity(self) -> float: ...  # phi_dot_hat [rad/s]
+
+    @property
+    def disturbance_torque(self) -> float: ...  # tau_d_hat of (12) [N m]
+
+
+@dataclass(frozen=True)
+class AxisState:
+    """State (estimate) of one axis at one sample instant."""
+
+    position: float  # phi_hat [rad]
+    velocity: float  # phi_dot_hat [rad/s]
+    disturbance_torque: float = 0.0  # tau_d_hat of (12) [N m]
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    current: float  # command [A], within [-max_current, max_current], never NaN
+    mode: ActiveLaw  # law that produced it
+    sliding_variable: float  # s of (38) [rad^2/s^2] for the state the laws acted on (0 on fallback)
+    alpha: float  # switching gain of (38) [rad/s^2] (0 on fallback)
+    saturated: bool  # the law asked for more than max_current
+    alpha_clamped: bool  # alpha fell below its floor and was raised to it
+    stale_model: bool  # the model given was unusable, the last usable one was used
+    fallback: bool  # inputs unusable: the safe 0 A was returned
+
+
+class SaccadeSwitch:
+    """Hysteresis of V-C on the position error, optionally also requiring a small relative speed."""
+
+    def __init__(self, saccade_threshold: float, pursuit_threshold: float, handover_speed: float = math.inf) -> None:
+        self.saccade_threshold = saccade_threshold
+        self.pursuit_threshold = pursuit_threshold
+        self.handover_speed = handover_speed
+        self.saccade = False
+
+    def update(self, position_error: float, relative_speed: float = 0.0) -> bool:
+        """Feed |phi_ref - phi| [rad] and |phi_dot - phi_dot_ref| [rad/s]; True while a saccade runs."""
+        error = abs(position_error)
+        if error > self.saccade_threshold:
+            self.saccade = True
+        elif error < self.pursuit_threshold and abs(relative_speed) < self.handover_speed:
+            self.saccade = False
+        return self.saccade
+
+
+def predict_state(
+    state: StateLike, model: AxisModel, torque_constant: float, currents: Sequence[float], sample_time: float
+) -> AxisState:
+    """The state after `currents` [A] were each held for one sample, by the estimated model (5).
+
+    Coulomb friction is taken implicitly (it opposes the velocity at the end of the step and
+    cannot reverse it), so a state at rest stays at rest under a current within the stiction.
+    """
+    position, velocity = state.position, state.velocity
+    stiction_step = model.coulomb_friction * sample_time / model.inertia
+    for current in currents:
+        torque = (
+            torque_constant * current
+            - model.viscous_friction * velocity
+            - model.spring * position
+            - model.unbalance_torque * math.cos(position)
+            - state.disturbance_torque
+        )
+        free_velocity = velocity + torque * sample_time / model.inertia
+        new_velocity = free_velocity - math.copysign(min(abs(free_velocity), stiction_step), free_velocity)
+        position += 0.5 * (velocity + new_velocity) * sample_time
+        velocity = new_velocity
+    return AxisState(position, velocity, state.disturbance_torque)
+
+
+def _current_for_acceleration(
+    model: AxisModel, torque_constant: float, state: StateLike, acceleration: float, sample_time: float
+) -> float:
+    """The current [A] that gives `acceleration` from `state` over the next sample, by model (5)."""
+    mid_velocity = state.velocity + 0.5 * acceleration * sample_time
+    coulomb_direction = _soft_sign(mid_velocity, 0.0)
+    torque = (
+        model.inertia * acceleration
+        + model.viscous_friction * mid_velocity
+        + model.spring * state.position
+        + model.coulomb_friction * coulomb_direction
+        + model.unbalance_torque * math.cos(state.position)
+        + state.disturbance_torque
+    )
+    return torque / torque_constant
+
+
+def _soft_sign(value: float, width: float) -> float:
+    if width <= 0.0:
+        return math.copysign(1.0, value) if value != 0.0 else 0.0
+    return max(-1.0, min(1.0, value / width))
+
+
+def _finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+def _usable(model: AxisModel) -> AxisModel | None:
+    """The model with friction estimates floored at 0 (a negative one would push the wrong way)."""
+    if not model.is_valid():
+        return None
+    if model.viscous_friction >= 0.0 and model.coulomb_friction >= 0.0:
+        return model
+    return AxisModel(
+        model.inertia,
+        max(0.0, model.viscous_friction),
+        model.spring,
+        max(0.0, model.coulomb_friction),
+        model.unbalance_torque,
+    )
+
+
+class _Situation(NamedTuple):
+    """What the laws act on: state and target when the new current starts to act (hybrid), or now."""
+
+    state: StateLike
+    target: Target
+    position_error: float  # e1 of (25) [rad]
+    line_velocity: float  # e2 of (25): phi_dot, or phi_dot - phi_dot_ref in the target's frame [rad/s]
+    gain: SwitchingGain
+
+
+class _LawOutput(NamedTuple):
+    current: float  # [A], unsaturated
+    law: ActiveLaw
+    sliding_variable: float
+    gain: SwitchingGain
+
+
+class HybridController:
+    """The per-axis controller: config once, then `step` every sample."""
+
+    def __init__(self, config: HybridConfig | None = None) -> None:
+        self.config = config or HybridConfig()
+        cfg = self.config
+        self._literal = cfg.control_mode is not ControlMode.HYBRID
+        self._switch = SaccadeSwitch(
+            cfg.saccade_threshold, cfg.pursuit_threshold, math.inf if self._literal else cfg.handover_speed
+        )
+        self._inertia_scale = cfg.pursuit_inertia_scale if self._literal else cfg.inner_inertia_scale
+        self._last_usable_model: AxisModel | None = None
+
+    def reset(self) -> None:
+        """Forget the hysteresis state and the last usable model (e.g. after a camera swap)."""
+        self._switch.saccade = False
+        self._last_usable_model = None
+
+    def step(
+        self,
+        target: Target,
+        state: StateLike,
+        model: AxisModel,
+        *,
+        torque_constant: float,
+        max_current: float,
+        previous_commands: Sequence[float],
+    ) -> ControlOutput:
+        """One sample. previous_commands: the last `delay_samples` commands sent, oldest first [A]."""
+        if len(previous_commands) != self.config.delay_samples:
+            raise ValueError(
+                f"previous_commands must hold delay_samples={self.config.delay_samples} currents, "
+                f"got {len(previous_commands)}"
+            )
+        usable = _usable(model)
+        stale = usable is None and self._last_usable_model is not None
+        self._last_usable_model = usable or self._last_usable_model
+        model_used = self._last_usable_model
+        inputs_ok = (
+            _finite(target.position, target.rate, state.position, state.velocity, state.disturbance_torque)
+            and _finite(torque_constant, max_current, *previous_commands)
+            and torque_constant > 0.0
+            and max_current > 0.0
+        )
+        if model_used is None or not inputs_ok:
+            return _safe_output(self._switch.saccade)
+        out = self._control(target, state, model_used, torque_constant, max_current, previous_commands)
+        if not _finite(out.current, out.sliding_variable, out.gain.value):
+            return _safe_output(self._switch.saccade)
+        return ControlOutput(
+            current=max(-max_current, min(max_current, out.current)),
+            mode=out.law,
+            sliding_variable=out.sliding_variable,
+            alpha=out.gain.value,
+            saturated=abs(out.current) > max_current,
+            alpha_clamped=out.gain.clamped,
+            stale_model=stale,
+            fallback=False,
+        )
+
+    def _control(
+        self,
+        target: Target,
+        state: StateLike,
+        model: AxisModel,
+        torque_constant: float,
+        max_current: float,
+        previous_commands: Sequence[float],
+    ) -> _LawOutput:
+        now = self._situation(target, state, model, torque_constant * max_current, torque_constant, previous_commands)
+        sliding = sliding_variable(now.gain.value, now.position_error, now.line_velocity)  # (38)
+        law = self._choose_law(now.position_error, now.line_velocity)
+        if law is ActiveLaw.SACCADE:
+            current = self._saccade_current(now, model, torque_constant, max_current, sliding)
+        else:
+            current = self._pursuit_current(now, model, torque_constant)
+        return _LawOutput(current, law, sliding, now.gain)
+
+    def _situation(
+        self,
+        target: Target,
+        state: StateLike,
+        model: AxisModel,
+        max_torque: float,
+        torque_constant: float,
+        previous_commands: Sequence[float],
+    ) -> _Situation:
+        cfg = self.config
+        if self._literal:
+            gain = switching_gain(  # (39)
+                model,
+                max_torque,
+                position=state.position,
+                target=target.position,
+                safety_factor=cfg.switching_safety_factor,
+                min_fraction=cfg.min_switching_gain_fraction,
+            )
+            return _Situation(state, target, state.position - target.position, state.velocity, gain)
+        # The current computed now starts to act once the commands in flight have: predict to then.
+        predicted = predict_state(state, model, torque_constant, previous_commands, cfg.sample_time)
+        lead = cfg.delay_samples * cfg.sample_time
+        ahead = Target(target.position + target.rate * lead, target.rate)
+        gain = braking_switching_gain(
+            model,
+            max_torque,
+            position=predicted.position,
+            target=ahead.position,
+            speed=predicted.velocity,
+            safety_factor=cfg.switching_safety_factor,
+            min_fraction=cfg.min_switching_gain_fraction,
+            friction_share=cfg.friction_braking_share,
+        )
+        # The line is drawn in the target's frame, so that a ramping target is met at its speed.
+        return _Situation(predicted, ahead, predicted.position - ahead.position, predicted.velocity - ahead.rate, gain)
+
+    def _choose_law(self, position_error: float, relative_speed: float) -> ActiveLaw:
+        mode = self.config.control_mode
+        if mode is ControlMode.STATE_SPACE:
+            return ActiveLaw.PURSUIT
+        if mode is ControlMode.SLIDING_MODE:
+            return ActiveLaw.SACCADE
+        return ActiveLaw.SACCADE if self._switch.update(position_error, relative_speed) else ActiveLaw.PURSUIT
+
+    def _saccade_current(
+        self, now: _Situation, model: AxisModel, torque_constant: float, max_current: float, sliding: float
+    ) -> float:
+        if self._literal:
+            return sliding_mode_current(sliding, max_current)  # (22)
+        sample_time = self.config.sample_time
+        acceleration = line_reaching_acceleration(now.gain.value, now.position_error, now.line_velocity, sample_time)
+        return _current_for_acceleration(model, torque_constant, now.state, acceleration, sample_time)
+
+    def _pursuit_current(self, now: _Situation, model: AxisModel, torque_constant: float) -> float:
+        cfg = self.config
+        omega = natural_frequency(model.inertia, self._inertia_scale, cfg.damping)  # (21)
+        gains = state_space_gains(model, torque_constant, omega, cfg.damping)  # (18), (20)
+        if self._literal:
+            coulomb_direction = _soft_sign(now.state.velocity, 0.0)  # sgn(phi_dot_hat) of (19)
+        else:
+            # The motion the law asks for (target rate plus the loop's closing speed): unlike
+            # phi_dot_hat it has a sign at rest, the one stiction resists.
+            asked_velocity = now.target.rate - omega / (2.0 * cfg.damping) * now.position_error
+            coulomb_direction = _soft_sign(asked_velocity, cfg.coulomb_sign_width)
+        return state_space_current(  # (19)
+            gains,
+            target_position=now.target.position,
+            target_rate=now.target.rate,
+            position=now.state.position,
+            velocity=now.state.velocity,
+            disturbance_torque=now.state.disturbance_torque,
+            torque_constant=torque_constant,
+            feedforward=disturbance_feedforward(model, torque_constant, now.state.position, coulomb_direction),  # (9)
+        )
+
+
+def _safe_output(saccade: bool) -> ControlOutput:
+    return ControlOutput(
+        current=0.0,
+        mode=ActiveLaw.SACCADE if saccade else ActiveLaw.PURSUIT,
+        sliding_variable=0.0,
+        alpha=0.0,
+        saturated=False,
+        alpha_clamped=False,
+        stale_model=False,
+        fallback=True,
+    )

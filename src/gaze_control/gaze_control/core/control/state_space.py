@@ -1,0 +1,75 @@
+"""State-space control of one axis, eqs. (9) and (17)-(21) of the paper (ROS-free).
+
+Pure functions of the latest estimates: the gains are recomputed every sample, so a camera swap
+that changes J_hat changes the loop at once. Currents in A, angles in rad, SI throughout.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from gaze_control.core.model import AxisModel
+
+__all__ = [
+    "StateSpaceGains",
+    "disturbance_feedforward",
+    "natural_frequency",
+    "state_space_current",
+    "state_space_gains",
+]
+
+
+@dataclass(frozen=True)
+class StateSpaceGains:
+    natural_frequency: float  # omega_0 [rad/s]
+    position_gain: float  # k1 [A/rad]
+    velocity_gain: float  # k2 [A s/rad]
+    position_reference_gain: float  # w1 [A/rad]
+    rate_reference_gain: float  # w2 [A s/rad]
+
+
+def natural_frequency(inertia: float, inertia_scale: float, damping: float) -> float:
+    """omega_0 = 4.6 / (lambda zeta sqrt(J_hat)) [rad/s] (21): heavier payloads get a softer loop."""
+    return 4.6 / (inertia_scale * damping * math.sqrt(inertia))
+
+
+def state_space_gains(
+    model: AxisModel, torque_constant: float, natural_frequency: float, damping: float
+) -> StateSpaceGains:
+    """k1, k2 by pole placement (20) and w1, w2 for a ramp without steady-state error (18)."""
+    position_gain = (model.inertia * natural_frequency**2 - model.spring) / torque_constant
+    velocity_gain = (2.0 * damping * natural_frequency * model.inertia - model.viscous_friction) / torque_constant
+    return StateSpaceGains(
+        natural_frequency=natural_frequency,
+        position_gain=position_gain,
+        velocity_gain=velocity_gain,
+        position_reference_gain=position_gain + model.spring / torque_constant,
+        rate_reference_gain=velocity_gain + model.viscous_friction / torque_constant,
+    )
+
+
+def disturbance_feedforward(
+    model: AxisModel, torque_constant: float, position: float, coulomb_direction: float
+) -> float:
+    """I_ff (9) [A]; coulomb_direction in [-1, 1] stands for sgn(phi_dot), which callers may soften."""
+    return (
+        model.coulomb_friction * coulomb_direction + model.unbalance_torque * math.cos(position)
+    ) / torque_constant
+
+
+def state_space_current(
+    gains: StateSpaceGains,
+    *,
+    target_position: float,
+    target_rate: float,
+    position: float,
+    velocity: float,
+    disturbance_torque: float,
+    torque_constant: float,
+    feedforward: float,
+) -> float:
+    """u_k of (19) [A], unsaturated: reference (17), state feedback, tau_d_hat and I_ff compensation."""
+    reference = gains.position_reference_gain * target_position + gains.rate_reference_gain * target_rate
+    feedback = gains.position_gain * position + gains.velocity_gain * velocity
+    return reference - feedback + disturbance_torque / torque_constant + feedforward

@@ -1,0 +1,1 @@
+"""Parameter estimation (section III: regression (7), (8), RLS) and state estimation (section IV: Kalman)."""

@@ -1,0 +1,291 @@
+"""State estimation, section IV: a Kalman filter for (phi, phi_dot, tau_d, tau_d_dot) (ROS-free).
+
+Per sample k the filter gets the driver's index k, the measured position phi_k, the current
+applied over (t_{k-1}, t_k] and the latest model estimate. It predicts x_{k-1} -> x_k with that
+current less the feedforward (9), u_bar = I - I_ff (13), through A, B rebuilt from J_hat, c_hat,
+d_hat (16), then corrects with phi_k. tau_d collects what the feedforward misses (12), modelled as
+a ramp, tau_d_ddot = 0 (14).
+
+Discretisation: (16) is the forward-difference (Euler) form. Its position row omits the T^2/2
+acceleration term, which biases the velocity by a T / 2 (0.1 rad/s at full current on the 3c
+head): 1.2-1.8 % RMS velocity error over saccades on the reference plants. We add the
+second-order terms of the exact zero-order-hold discretisation, A = I + F T + F^2 T^2 / 2 and
+B = (I T + F T^2 / 2) G, the rest being O(T^3): 0.2-0.3 %.
+
+Robustness: a missing position (NaN) or missing samples (a gap in the index) are bridged by
+predictions, one per sample; during a gap the current is unknown, so it is held and its
+uncertainty added to P (_bridge). An innovation beyond innovation_gate standard deviations is an
+outlier: the sample only predicts. After max_rejected_samples outliers in a row the filter
+accepts the measurement again, with the initial uncertainty added, since then the state, not the
+sensor, is what went wrong.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from enum import Enum
+
+import numpy as np
+
+from gaze_control.core.model import AxisModel
+from gaze_msgs_py.errors import ParameterValueError
+
+__all__ = [
+    "KalmanConfig",
+    "KalmanStatus",
+    "StateEstimate",
+    "KalmanFilter",
+    "discrete_model",
+    "feedforward_current",
+]
+
+_STATES = 4  # phi, phi_dot, tau_d, tau_d_dot of (13); C = (1, 0, 0, 0) of (14)
+
+
+def _require_positive(name: str, value: float, unit: str) -> None:
+    if not (math.isfinite(value) and value > 0.0):
+        raise ParameterValueError(f"{name} = {value!r} is out of range: allowed > 0 {unit}")
+
+
+@dataclass(frozen=True)
+class KalmanConfig:
+    torque_constant: float  # k_m [N m/A]
+    # Std of the position measurement [rad]: one 17-bit count / sqrt(12) (quantisation).
+    measurement_noise: float = 2.0 * math.pi / 2**17 / math.sqrt(12.0)
+    # White torque noise on the velocity [N m/sqrt(Hz)]: what no state models, e.g. Coulomb
+    # friction switching at a reversal a sample before the filter's sgn does.
+    torque_noise: float = 0.02
+    # White noise driving tau_d_ddot [N m/s^2/sqrt(Hz)]: how fast tau_d may bend; 5 takes a
+    # step of external torque to within 10 % in ~60 ms on the reference plants.
+    disturbance_noise: float = 5.0
+    # Below this |phi_dot_hat| [rad/s] sgn in (9) is taken as 0: near rest it is noise, and a
+    # stuck axis feels anything in [-tau_c, tau_c], which tau_d takes up.
+    coulomb_speed_threshold: float = 0.05
+    innovation_gate: float = 6.0  # standard deviations of the innovation
+    max_rejected_samples: int = 3
+    # Std of the error of the held current during missing samples [A]: I_max / sqrt(3), a
+    # current anywhere in [-I_max, I_max], for I_max = 10 A.
+    gap_current_uncertainty: float = 5.8
+    max_gap_samples: int = 500  # a longer gap restarts the filter at the next measurement
+    initial_velocity_std: float = 1.0  # [rad/s]
+    initial_disturbance_std: float = 1.0  # [N m]
+    initial_disturbance_rate_std: float = 10.0  # [N m/s]
+
+    def __post_init__(self) -> None:
+        _require_positive("torque_constant", self.torque_constant, "N m/A")
+        _require_positive("measurement_noise", self.measurement_noise, "rad")
+        _require_positive("torque_noise", self.torque_noise, "N m/sqrt(Hz)")
+        _require_positive("disturbance_noise", self.disturbance_noise, "N m/s^2/sqrt(Hz)")
+        _require_positive("coulomb_speed_threshold", self.coulomb_speed_threshold, "rad/s")
+        _require_positive("innovation_gate", self.innovation_gate, "standard deviations")
+        _require_positive("gap_current_uncertainty", self.gap_current_uncertainty, "A")
+        _require_positive("initial_velocity_std", self.initial_velocity_std, "rad/s")
+        _require_positive("initial_disturbance_std", self.initial_disturbance_std, "N m")
+        _require_positive("initial_disturbance_rate_std", self.initial_disturbance_rate_std, "N m/s")
+        for name in ("max_rejected_samples", "max_gap_samples"):
+            if getattr(self, name) < 1:
+                raise ParameterValueError(f"{name} = {getattr(self, name)!r} is out of range: allowed >= 1 samples")
+
+
+class KalmanStatus(Enum):
+    CORRECTED = "corrected"  # predicted and corrected with the measurement
+    GATED = "gated"  # the measurement was an outlier: predicted only
+    MISSING_POSITION = "missing_position"  # NaN/inf position: predicted only
+    INITIALIZED = "initialized"  # (re)started at the measured position, at rest
+    REPEATED_SAMPLE = "repeated_sample"  # index seen already: nothing changed
+    OUT_OF_ORDER = "out_of_order"  # index older than the last one: ignored
+    UNINITIALIZED = "uninitialized"  # no valid position and model yet: the state is all zeros
+
+
+@dataclass(frozen=True)
+class StateEstimate:
+    position: float  # phi_hat [rad]
+    velocity: float  # phi_dot_hat [rad/s]
+    disturbance_torque: float  # tau_d_hat [N m], positive when it brakes positive motion (12)
+    disturbance_torque_rate: float  # [N m/s]
+    status: KalmanStatus
+    innovation: float  # phi_k - phi_hat_k|k-1 [rad]; 0 when not measured
+    normalized_innovation: float  # innovation / its standard deviation
+    predictions: int  # prediction steps this sample took (1, or 1 + missing samples)
+    invalid_current: bool  # NaN/inf current: the last valid one was held
+    invalid_model: bool  # NaN/inf or J <= 0: the last valid model was used
+
+    @property
+    def gated(self) -> bool:
+        return self.status is KalmanStatus.GATED
+
+
+def discrete_model(model: AxisModel, *, torque_constant: float, sample_time: float) -> tuple[np.ndarray, np.ndarray]:
+    """A, B of (16) from (14), with the second-order terms of the zero-order hold (docstring)."""
+    inertia = model.inertia
+    f = np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [-model.spring / inertia, -model.viscous_friction / inertia, -1.0 / inertia, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+            [0.0, 0.0, 0.0, 0.0],
+        ]
+    )
+    g = np.array([0.0, torque_constant / inertia, 0.0, 0.0])
+    half_step = 0.5 * sample_time * f
+    a = np.eye(_STATES) + sample_time * f @ (np.eye(_STATES) + half_step)
+    b = sample_time * (g + half_step @ g)
+    return a, b
+
+
+def feedforward_current(
+    model: AxisModel, *, position: float, velocity: float, torque_constant: float, speed_threshold: float
+) -> float:
+    """I_ff of (9), with sgn(phi_dot) taken as 0 below speed_threshold."""
+    direction = math.copysign(1.0, velocity) if abs(velocity) >= speed_threshold else 0.0
+    return (model.coulomb_friction * direction + model.unbalance_torque * math.cos(position)) / torque_constant
+
+
+def _ramp_noise(density: float, sample_time: float) -> np.ndarray:
+    """Discrete covariance of (x, x_dot) driven by white x_ddot of the given density."""
+    t = sample_time
+    return density**2 * np.array([[t**3 / 3.0, t**2 / 2.0], [t**2 / 2.0, t]])
+
+
+class KalmanFilter:
+    def __init__(self, config: KalmanConfig, *, sample_time: float) -> None:
+        _require_positive("sample_time", sample_time, "s")
+        self.config = config
+        self.sample_time = sample_time
+        self._state = np.zeros(_STATES)
+        self._covariance = np.zeros((_STATES, _STATES))
+        self._initialized = False
+        self._last_index: int | None = None
+        self._model: AxisModel | None = None
+        self._current = 0.0  # last valid applied current, held through gaps
+        self._rejected_in_row = 0
+        self._last_estimate = self._estimate(KalmanStatus.UNINITIALIZED)
+
+    def step(self, index: int, position: float, applied_current: float, model: AxisModel) -> StateEstimate:
+        """One driver sample: index k, phi_k [rad], current over (t_{k-1}, t_k] [A], model estimate."""
+        if self._last_index is not None and index <= self._last_index:
+            status = KalmanStatus.REPEATED_SAMPLE if index == self._last_index else KalmanStatus.OUT_OF_ORDER
+            return replace(self._last_estimate, status=status, innovation=0.0, normalized_innovation=0.0, predictions=0)
+        invalid_model = not self._accept_model(model)
+        invalid_current = not math.isfinite(applied_current)
+        current = self._current if invalid_current else applied_current
+        gap = 0 if self._last_index is None else index - self._last_index - 1
+        self._last_index = index
+        estimate = self._advance(gap, position, current)
+        self._current = current
+        self._last_estimate = replace(estimate, invalid_current=invalid_current, invalid_model=invalid_model)
+        return self._last_estimate
+
+    def _accept_model(self, model: AxisModel) -> bool:
+        if not model.is_valid():
+            return False
+        self._model = model
+        return True
+
+    def _advance(self, gap: int, position: float, current: float) -> StateEstimate:
+        measured = math.isfinite(position)
+        if self._model is None or (not self._initialized and not measured):
+            return self._estimate(KalmanStatus.UNINITIALIZED)
+        if gap > self.config.max_gap_samples and not measured:
+            self._initialized = False
+            self._state = np.zeros(_STATES)
+            return self._estimate(KalmanStatus.UNINITIALIZED)
+        if not self._initialized or gap > self.config.max_gap_samples:
+            self._initialize(position)
+            return self._estimate(KalmanStatus.INITIALIZED)
+        if gap > 0:
+            self._bridge(gap)
+        self._predict(current)
+        if not measured:
+            return self._estimate(KalmanStatus.MISSING_POSITION, predictions=gap + 1)
+        return self._correct(position, predictions=gap + 1)
+
+    def _initialize(self, position: float) -> None:
+        self._state = np.array([position, 0.0, 0.0, 0.0])
+        self._covariance = self._initial_covariance()
+        self._initialized = True
+        self._rejected_in_row = 0
+
+    def _initial_covariance(self) -> np.ndarray:
+        cfg = self.config
+        stds = (cfg.initial_velocity_std, cfg.initial_disturbance_std, cfg.initial_disturbance_rate_std)
+        return np.diag(np.square((cfg.measurement_noise, *stds)))
+
+    def _bridge(self, gap: int) -> None:
+        """Predict through missing samples with the last current held.
+
+        The current really applied is unknown but, like any drive command, not white noise: we
+        model its error over the gap as an offset plus a ramp (a switch halfway, say), each of
+        std gap_current_uncertainty. Their responses g = sum A^j B w_j add sigma_u^2 g g' to P;
+        two of them leave position and velocity both uncertain after the first measurement, so
+        the next few measurements correct the velocity instead of being gated as outliers.
+        """
+        offset_response = np.zeros(_STATES)
+        ramp_response = np.zeros(_STATES)
+        for j in range(gap):
+            a, b = self._predict(self._current)
+            offset_response = a @ offset_response + b
+            ramp_response = a @ ramp_response + b * (2.0 * (j + 0.5) / gap - 1.0)
+        responses = np.outer(offset_response, offset_response) + np.outer(ramp_response, ramp_response)
+        self._covariance += self.config.gap_current_uncertainty**2 * responses
+
+    def _predict(self, current: float) -> tuple[np.ndarray, np.ndarray]:
+        """x_k|k-1 = A x + B u_bar, u_bar = I - I_ff (9), (13), (15); returns A, B."""
+        assert self._model is not None
+        cfg, model = self.config, self._model
+        a, b = discrete_model(model, torque_constant=cfg.torque_constant, sample_time=self.sample_time)
+        feedforward = feedforward_current(
+            model,
+            position=float(self._state[0]),
+            velocity=float(self._state[1]),
+            torque_constant=cfg.torque_constant,
+            speed_threshold=cfg.coulomb_speed_threshold,
+        )
+        state = a @ self._state + b * (current - feedforward)
+        covariance = a @ self._covariance @ a.T + self._process_noise(model)
+        if np.all(np.isfinite(state)) and np.all(np.isfinite(covariance)):
+            self._state, self._covariance = state, 0.5 * (covariance + covariance.T)
+        return a, b
+
+    def _process_noise(self, model: AxisModel) -> np.ndarray:
+        noise = np.zeros((_STATES, _STATES))
+        noise[:2, :2] = _ramp_noise(self.config.torque_noise / model.inertia, self.sample_time)
+        noise[2:, 2:] = _ramp_noise(self.config.disturbance_noise, self.sample_time)
+        return noise
+
+    def _correct(self, position: float, *, predictions: int) -> StateEstimate:
+        innovation = position - float(self._state[0])
+        innovation_variance = float(self._covariance[0, 0]) + self.config.measurement_noise**2
+        normalized = innovation / math.sqrt(innovation_variance)
+        if abs(normalized) > self.config.innovation_gate:
+            if self._rejected_in_row < self.config.max_rejected_samples:
+                self._rejected_in_row += 1
+                return self._estimate(KalmanStatus.GATED, innovation, normalized, predictions)
+            # Outliers in a row: the state is off, not the sensor. Re-acquire with the initial
+            # uncertainty rather than creep towards the measurements with the small gain of P.
+            self._covariance += self._initial_covariance()
+            innovation_variance = float(self._covariance[0, 0]) + self.config.measurement_noise**2
+        self._rejected_in_row = 0
+        gain = self._covariance[:, 0] / innovation_variance
+        self._state = self._state + gain * innovation
+        covariance = self._covariance - np.outer(gain, self._covariance[0, :])
+        self._covariance = 0.5 * (covariance + covariance.T)
+        return self._estimate(KalmanStatus.CORRECTED, innovation, normalized, predictions)
+
+    def _estimate(
+        self, status: KalmanStatus, innovation: float = 0.0, normalized: float = 0.0, predictions: int = 0
+    ) -> StateEstimate:
+        position, velocity, disturbance, disturbance_rate = (float(v) for v in self._state)
+        return StateEstimate(
+            position=position,
+            velocity=velocity,
+            disturbance_torque=disturbance,
+            disturbance_torque_rate=disturbance_rate,
+            status=status,
+            innovation=innovation,
+            normalized_innovation=normalized,
+            predictions=predictions,
+            invalid_current=False,
+            invalid_model=False,
+        )

@@ -1,0 +1,212 @@
+"""Per-axis parameter estimation, section III: sample stream in, AxisModel estimate out (ROS-free).
+
+Each sample k is the driver's (index k, measured position phi_k, current applied over
+(t_{k-1}, t_k]). The estimator keeps the last three contiguous samples, decides whether the model
+(7) holds over them and, if so, feeds one regression to the RLS (rls.py).
+
+When (7) holds: only while the axis moves one way through the whole window. At rest the Coulomb
+term of (2) is not tau_c sgn(phi_dot) but anything in [-tau_c, tau_c], and a window holding a
+reversal mixes both signs. A window straddling a missing, repeated or invalid sample has no
+second difference at all.
+
+Outliers: one glitch of the encoder would enter up to summed_samples consecutive RLS updates, so
+each single equation is checked first: a residual beyond outlier_gate standard deviations of the
+recent residuals (under the current estimate) is refused with its window. Quantisation alone stays
+below 3 of them; a payload swap raises the residuals by ~2.5 and moves their spread along. A glitch
+spoils at most three equations, so many refusals in a row mean the plant changed beyond the gate:
+then the gate starts over from the new residuals rather than lock the estimator out.
+
+Excitation (conditional updating, Astrom & Wittenmark): a summed window reaches the RLS only if
+its measured mean acceleration is at least min_acceleration. J enters (7) only through the
+acceleration it resists, read off the encoder as a change of speed; quantisation alone moves a
+window's mean by up to 2 q / (summed_samples T^2) = 12 rad/s^2 (17 bit, 1 ms, 8 samples). Smooth
+pursuit (0.5 Hz, +-20 deg: <= 3.4 rad/s^2) stays below that, yet each of its updates forgot: within
+a few seconds the saccades' knowledge of J had faded (0.998^n) and J_hat drifted on the noise (+9 %
+in 6 s). A refused window leaves estimate and covariance as they are, as at rest. Not psi' P psi:
+it is novelty against a P that forgetting inflates while excitation is poor. Not a dead zone on
+the error: it also stops learning in steady saccades and needs a noise level a wrong model
+inflates. Not frozen or directional forgetting: they still feed these windows to the RLS, and
+after a change-detection reset J would rest on them alone. The measured, not the predicted,
+acceleration is tested, so that no initial guess can lock the estimator out; above the
+quantisation bound, noise alone never passes, so the selection does not bias. Saccades accelerate
+at ~110-200 rad/s^2: start-up and camera-swap re-convergence are unchanged (~1 % of their windows,
+around current reversals, are dropped).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from enum import Enum
+
+from gaze_control.core.estimation.regression import RegressionSample, per_inertia_from_model, regression_sample
+from gaze_control.core.estimation.rls import RecursiveLeastSquares, RlsConfig, RlsOutput
+from gaze_control.core.model import AxisModel
+from gaze_msgs_py.errors import ParameterValueError
+
+__all__ = ["ParameterEstimatorConfig", "EstimatorStatus", "ParameterEstimate", "ParameterEstimator"]
+
+_WINDOW = 3  # phi_k, phi_{k-1}, phi_{k-2} of (7)
+# Residuals the outlier gate averages over (its memory), and sees before it gates at all.
+_RESIDUAL_MEMORY = 100
+_MAX_OUTLIERS_IN_ROW = 20
+
+
+@dataclass(frozen=True)
+class ParameterEstimatorConfig:
+    initial_model: AxisModel  # initial guesses, inside rls.bounds
+    rls: RlsConfig  # torque constant, forgetting factor, covariance, bounds
+    # Both intervals of a window must be travelled at least this fast [rad/s]. A reversal or a
+    # stop inside an interval of length T leaves at most a_max T / 2 of mean speed (0.17 rad/s
+    # for 340 rad/s^2 at 1 ms), so the default excludes them.
+    min_speed: float = 0.3
+    # Each RLS update is (7) summed over this many consecutive valid samples. The sum of second
+    # differences telescopes to a change of velocity over the window, whose quantisation noise
+    # does not grow with the window while the signal does: with 8 samples the position and
+    # friction torques come out ~10x more accurate than from single samples (17-bit, 1 ms).
+    summed_samples: int = 8
+    outlier_gate: float = 8.0  # standard deviations of the single-equation residual
+    # A summed window reaches the RLS only if its mean acceleration |sum of (7)'s outputs| /
+    # summed_samples is at least this [rad/s^2] (module docstring, "Excitation"); 0 lets every
+    # moving window through.
+    min_acceleration: float = 20.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.min_speed) and self.min_speed > 0.0):
+            raise ParameterValueError(f"min_speed = {self.min_speed!r} is out of range: allowed > 0 rad/s")
+        if self.summed_samples < 1:
+            raise ParameterValueError(f"summed_samples = {self.summed_samples!r} is out of range: allowed >= 1")
+        if not (math.isfinite(self.outlier_gate) and self.outlier_gate > 1.0):
+            raise ParameterValueError(f"outlier_gate = {self.outlier_gate!r} is out of range: allowed > 1")
+        if not (math.isfinite(self.min_acceleration) and self.min_acceleration >= 0.0):
+            raise ParameterValueError(
+                f"min_acceleration = {self.min_acceleration!r} is out of range: allowed >= 0 rad/s^2 (finite)"
+            )
+
+
+class EstimatorStatus(Enum):
+    UPDATED = "updated"
+    FILLING_HISTORY = "filling_history"  # not yet enough contiguous moving samples
+    NOT_MOVING = "not_moving"  # too slow or reversing over the window: (2) does not hold
+    NOT_EXCITED = "not_excited"  # the window accelerates too little to teach anything: RLS untouched
+    REPEATED_SAMPLE = "repeated_sample"  # index seen already: ignored
+    INVALID_INPUT = "invalid_input"  # NaN/inf position or current: ignored, history restarts
+    OUTLIER = "outlier"  # the sample's equation is far off the model: refused with its window
+    RLS_REJECTED = "rls_rejected"  # the RLS refused the regression (numerical failure)
+
+
+@dataclass(frozen=True)
+class ParameterEstimate:
+    model: AxisModel
+    status: EstimatorStatus
+    converged: bool  # as of the last RLS update
+    rls: RlsOutput | None  # this sample's RLS diagnostics; None when no regression ran
+
+    @property
+    def updated(self) -> bool:
+        return self.status is EstimatorStatus.UPDATED
+
+
+@dataclass(frozen=True)
+class _Sample:
+    index: int
+    position: float
+    applied_current: float
+
+
+class ParameterEstimator:
+    def __init__(self, config: ParameterEstimatorConfig, *, sample_time: float) -> None:
+        if not (math.isfinite(sample_time) and sample_time > 0.0):
+            raise ParameterValueError(f"sample_time = {sample_time!r} is out of range: allowed > 0 s")
+        self.config = config
+        self.sample_time = sample_time
+        self._rls = RecursiveLeastSquares(config.rls, config.initial_model)
+        self._history: deque[_Sample] = deque(maxlen=_WINDOW)
+        self._equations: deque[RegressionSample] = deque(maxlen=config.summed_samples)
+        self._parameters = per_inertia_from_model(config.initial_model, torque_constant=config.rls.torque_constant)
+        self._residual_variance = 0.0
+        self._residuals_seen = 0
+        self._outliers_in_row = 0
+        self._converged = False
+
+    @property
+    def model(self) -> AxisModel:
+        return self._rls.model
+
+    def update(self, index: int, position: float, applied_current: float) -> ParameterEstimate:
+        """One driver sample: index k, phi_k [rad], current applied over (t_{k-1}, t_k] [A]."""
+        status = self._record(index, position, applied_current)
+        if status is not None:
+            return self._estimate(status)
+        if len(self._equations) < self.config.summed_samples:
+            return self._estimate(EstimatorStatus.FILLING_HISTORY)
+        summed = RegressionSample(
+            output=sum(equation.output for equation in self._equations),
+            regressor=sum(equation.regressor for equation in self._equations),
+        )
+        if abs(summed.output) < self.config.min_acceleration * self.config.summed_samples:
+            return self._estimate(EstimatorStatus.NOT_EXCITED)
+        result = self._rls.update(summed)
+        if not result.updated:
+            return self._estimate(EstimatorStatus.RLS_REJECTED, result)
+        self._parameters = per_inertia_from_model(result.model, torque_constant=self.config.rls.torque_constant)
+        self._converged = result.converged
+        return self._estimate(EstimatorStatus.UPDATED, result)
+
+    def _record(self, index: int, position: float, applied_current: float) -> EstimatorStatus | None:
+        """Add the sample to the history and, while (7) holds, its equation; None if it did."""
+        if self._history and index == self._history[-1].index:
+            return EstimatorStatus.REPEATED_SAMPLE
+        if not (math.isfinite(position) and math.isfinite(applied_current)):
+            self._restart()
+            return EstimatorStatus.INVALID_INPUT
+        if self._history and index != self._history[-1].index + 1:
+            self._restart()  # a gap, or the driver's counter restarted
+        self._history.append(_Sample(index, position, applied_current))
+        if len(self._history) < _WINDOW:
+            return EstimatorStatus.FILLING_HISTORY
+        if not self._moving():
+            self._equations.clear()
+            return EstimatorStatus.NOT_MOVING
+        before, previous, latest = self._history
+        equation = regression_sample(
+            (latest.position, previous.position, before.position),
+            (latest.applied_current, previous.applied_current),
+            sample_time=self.sample_time,
+        )
+        if self._is_outlier(equation):
+            self._equations.clear()
+            return EstimatorStatus.OUTLIER
+        self._equations.append(equation)
+        return None
+
+    def _is_outlier(self, equation: RegressionSample) -> bool:
+        residual = equation.output - float(equation.regressor @ self._parameters)
+        squared = residual * residual
+        gating = self._residuals_seen >= _RESIDUAL_MEMORY
+        if gating and squared > self.config.outlier_gate**2 * self._residual_variance:
+            self._outliers_in_row += 1
+            if self._outliers_in_row < _MAX_OUTLIERS_IN_ROW:
+                return True
+            self._residuals_seen = 0  # start over (module docstring)
+        self._outliers_in_row = 0
+        self._residuals_seen += 1
+        weight = max(1.0 / _RESIDUAL_MEMORY, 1.0 / self._residuals_seen)
+        self._residual_variance += weight * (squared - self._residual_variance)
+        return False
+
+    def _restart(self) -> None:
+        self._history.clear()
+        self._equations.clear()
+
+    def _moving(self) -> bool:
+        """Both intervals travelled one way at >= min_speed, so sgn(phi_dot) is fixed, (2)."""
+        before, previous, latest = self._history
+        first = previous.position - before.position
+        second = latest.position - previous.position
+        min_travel = self.config.min_speed * self.sample_time
+        return first * second > 0.0 and min(abs(first), abs(second)) >= min_travel
+
+    def _estimate(self, status: EstimatorStatus, rls: RlsOutput | None = None) -> ParameterEstimate:
+        return ParameterEstimate(model=self._rls.model, status=status, converged=self._converged, rls=rls)

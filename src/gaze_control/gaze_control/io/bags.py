@@ -1,0 +1,466 @@
+"""Rosbag2 bags of the gaze head (rosbags): record live topics, play them back, read them.
+
+Recording keeps the bytes as they came off the wire (raw subscriptions), so a bag holds exactly
+what the nodes exchanged, with the QoS its publishers offered in the metadata as rosbag2 writes
+it (format version 9, Jazzy's): `ros2 bag play` on a stock install replays the loop topics
+transient local. MCAP storage by default, sqlite3 on request.
+
+Reading goes through rosbags' AnyReader with the Jazzy typestore, so bags recorded by
+`ros2 bag record` read the same way. `read_messages` gives rosbags' dataclasses (arrays as numpy),
+`read_ros_messages` rclpy's messages (what the nodes see: `gaze_msgs_py.contract` parses them).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import struct
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from functools import lru_cache, partial
+from pathlib import Path
+from types import TracebackType
+from typing import NamedTuple
+
+import apsw
+from rclpy.duration import Duration
+from rclpy.executors import Executor
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rclpy.subscription import Subscription
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.interfaces import (
+    Connection,
+    ConnectionExtRosbag2,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2 import ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.typesys import Stores, get_typestore
+
+from gaze_msgs_py import contract
+from gaze_msgs_py.errors import GazeError, ParameterValueError
+
+__all__ = [
+    "BagError", "BagNotFound", "UnreadableBag", "UnknownTopic", "MissingMessages",
+    "STORAGES", "DEFAULT_STORAGE", "TYPESTORE",
+    "BagRecorder", "spin_until_quiet", "BagPlayer", "BagMessage", "BagTopic", "BagSummary",
+    "record_topics", "playback_topics", "summarize", "read_raw", "read_messages", "read_ros_messages",
+]
+
+STORAGES: dict[str, StoragePlugin] = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+DEFAULT_STORAGE = "mcap"
+_BAG_VERSION = 9  # Jazzy's rosbag2 format: offered_qos_profiles as a YAML list
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+# The recorder's reader history: DDS drops the oldest samples of a full keep-last reader, so it
+# must hold whatever arrives while one callback writes (the lockstep loop bursts at ~10 kHz).
+_RECORD_DEPTH = 1000
+
+
+# --- errors ------------------------------------------------------------------------------------
+
+class BagError(GazeError):
+    """A bag that cannot be written, read or used; the message names the bag."""
+
+
+class BagNotFound(BagError):
+    """No bag at the given path."""
+
+
+class UnreadableBag(BagError):
+    """Not a rosbag2 bag, or a damaged one (e.g. a truncated storage file)."""
+
+
+class UnknownTopic(BagError, ValueError):
+    """A topic asked for that the bag (or the contract, for recording) does not have."""
+
+
+class MissingMessages(BagError):
+    """The bag lacks messages a command needs (e.g. joint states for the estimator)."""
+
+
+# --- types and QoS -----------------------------------------------------------------------------
+
+def type_name(message_class: type) -> str:
+    """`sensor_msgs/msg/JointState` for rclpy's `sensor_msgs.msg.JointState`."""
+    return f"{message_class.__module__.split('.')[0]}/msg/{message_class.__name__}"
+
+
+@lru_cache(maxsize=None)
+def message_class(name: str) -> type:
+    """rclpy's class of a type name such as `sensor_msgs/msg/JointState`."""
+    package, _, kind = name.rpartition("/")
+    try:
+        return getattr(importlib.import_module(package.replace("/", ".")), kind)
+    except (ImportError, AttributeError, ValueError):
+        raise BagError(f"message type {name} is not installed in this Python environment") from None
+
+
+def _qos_time(duration: Duration) -> QosTime:
+    return QosTime(*divmod(duration.nanoseconds, 1_000_000_000))
+
+
+def bag_qos(profile: QoSProfile) -> Qos:
+    """A QoS profile as rosbag2 stores it (both sides number the policies as rmw does)."""
+    return Qos(
+        history=QosHistory(int(profile.history)),
+        depth=profile.depth,
+        reliability=QosReliability(int(profile.reliability)),
+        durability=QosDurability(int(profile.durability)),
+        deadline=_qos_time(profile.deadline),
+        lifespan=_qos_time(profile.lifespan),
+        liveliness=QosLiveliness(int(profile.liveliness)),
+        liveliness_lease_duration=_qos_time(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions,
+    )
+
+
+def _agreed(values: Iterable[object], allowed: Iterable[object]) -> object | None:
+    distinct = set(values)
+    return distinct.pop() if len(distinct) == 1 and distinct <= set(allowed) else None
+
+
+def playback_qos(topic: str, offered: Sequence[Qos]) -> QoSProfile:
+    """The QoS to republish a topic with: the recorded offers' reliability and durability.
+
+    As rosbag2's player does, those carry over when every recorded publisher offered the same.
+    History and depth are not told by discovery (recorded as unknown, 0), so they, and anything
+    not agreed on, come from the contract for our topics (keep-last 10 for others).
+    """
+    fallback = contract.TOPIC_QOS.get(topic, QoSProfile(depth=10))
+    reliability = _agreed((q.reliability for q in offered), (QosReliability.RELIABLE, QosReliability.BEST_EFFORT))
+    durability = _agreed((q.durability for q in offered), (QosDurability.TRANSIENT_LOCAL, QosDurability.VOLATILE))
+    return QoSProfile(
+        history=fallback.history,
+        depth=fallback.depth,
+        reliability=ReliabilityPolicy(reliability.value) if isinstance(reliability, QosReliability)
+        else fallback.reliability,
+        durability=DurabilityPolicy(durability.value) if isinstance(durability, QosDurability)
+        else fallback.durability,
+    )
+
+
+def _recording_qos(topic: str) -> QoSProfile:
+    qos = contract.TOPIC_QOS[topic]
+    return QoSProfile(history=qos.history, depth=max(qos.depth, _RECORD_DEPTH), reliability=qos.reliability,
+                      durability=qos.durability)
+
+
+# --- recording ---------------------------------------------------------------------------------
+
+def record_topics(topics: Sequence[str] | None) -> list[str]:
+    """The topics to record, in order without repeats: all of the contract by default."""
+    if topics is None:
+        return list(contract.TOPIC_TYPES)
+    unknown = [topic for topic in topics if topic not in contract.TOPIC_TYPES]
+    if unknown:
+        raise UnknownTopic(f"topic {', '.join(unknown)} is not in the contract; recordable: "
+                           f"{', '.join(contract.TOPIC_TYPES)}")
+    return list(dict.fromkeys(topics))
+
+
+def _open_writer(path: Path, storage: str) -> Writer:
+    if storage not in STORAGES:
+        raise BagError(f"{path}: storage {storage!r} is not one of {', '.join(STORAGES)}")
+    if path.exists():
+        raise BagError(f"{path}: exists already; a bag is recorded into a new directory")
+    writer = Writer(path, version=_BAG_VERSION, storage_plugin=STORAGES[storage])
+    try:
+        writer.open()
+    except (WriterError, OSError) as error:
+        raise BagError(f"{path}: cannot create the bag: {error}") from None
+    return writer
+
+
+class BagRecorder:
+    """Writes every message of `topics` that arrives at `node` into a new bag at `path`.
+
+    The caller spins the node, on any executor. Each message is written in its callback, so a
+    stop at any moment loses nothing that arrived; `close()` (also on leaving a `with` block,
+    idempotent) writes the index and metadata.yaml, which make the bag readable. Call it in a
+    `finally`, after `spin_until_quiet` where what is still in flight should go in too. A topic enters the bag with its first message, with the QoS its publishers offer
+    then (the contract's where discovery does not tell).
+
+    Timestamps are receive times on the system clock (time.time_ns() in the callback), made
+    strictly increasing so that readers, which order by time, keep the order of arrival.
+    """
+
+    def __init__(self, node: Node, path: Path | str, *, topics: Sequence[str] | None = None,
+                 storage: str = DEFAULT_STORAGE) -> None:
+        self.path = Path(path)
+        self.topics = record_topics(topics)
+        self.counts: dict[str, int] = dict.fromkeys(self.topics, 0)
+        self._node = node
+        self._writer: Writer | None = _open_writer(self.path, storage)
+        self._connections: dict[str, Connection] = {}
+        self._last_timestamp = 0
+        self._subscriptions: list[Subscription] = [
+            node.create_subscription(contract.TOPIC_TYPES[topic], topic, partial(self._write, topic),
+                                     _recording_qos(topic), raw=True)
+            for topic in self.topics
+        ]
+
+    @property
+    def received(self) -> int:
+        return sum(self.counts.values())
+
+    def _write(self, topic: str, data: bytes) -> None:
+        if self._writer is None:
+            return  # closed while the executor still held this message
+        timestamp = max(time.time_ns(), self._last_timestamp + 1)
+        self._last_timestamp = timestamp
+        connection = self._connections.get(topic) or self._add_connection(topic)
+        self._writer.write(connection, timestamp, data)
+        self.counts[topic] += 1
+
+    def _add_connection(self, topic: str) -> Connection:
+        assert self._writer is not None
+        offered = [info.qos_profile for info in self._node.get_publishers_info_by_topic(topic)]
+        connection = self._writer.add_connection(
+            topic, type_name(contract.TOPIC_TYPES[topic]), typestore=TYPESTORE,
+            offered_qos_profiles=[bag_qos(profile) for profile in offered or [contract.TOPIC_QOS[topic]]])
+        self._connections[topic] = connection
+        return connection
+
+    def close(self) -> None:
+        writer, self._writer = self._writer, None
+        if writer is None:
+            return
+        for subscription in self._subscriptions:
+            self._node.destroy_subscription(subscription)
+        writer.close()
+
+    def __enter__(self) -> BagRecorder:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
+                 trace: TracebackType | None) -> None:
+        self.close()
+
+
+def spin_until_quiet(executor: Executor, recorder: BagRecorder, *, quiet: float = 0.2, limit: float = 5.0) -> None:
+    """Spin until no message came for `quiet` s (at most `limit` s): on a stop, what DDS has
+    already delivered to the recorder's readers is written too, not dropped with them."""
+    deadline = time.monotonic() + limit
+    last_count, last_change = recorder.received, time.monotonic()
+    while time.monotonic() - last_change < quiet and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=quiet / 4)
+        if recorder.received != last_count:
+            last_count, last_change = recorder.received, time.monotonic()
+
+
+# --- reading -----------------------------------------------------------------------------------
+
+class BagMessage(NamedTuple):
+    topic: str
+    timestamp_ns: int
+    message: object
+
+
+@dataclass(frozen=True)
+class BagTopic:
+    name: str
+    type: str
+    count: int
+    offered_qos: tuple[Qos, ...]
+
+
+@dataclass(frozen=True)
+class BagSummary:
+    path: Path
+    storage: str
+    start_ns: int  # of the first message (0 without messages)
+    duration_ns: int  # from the first message to the last
+    topics: tuple[BagTopic, ...]
+
+    @property
+    def message_count(self) -> int:
+        return sum(topic.count for topic in self.topics)
+
+    def topic(self, name: str) -> BagTopic | None:
+        return next((topic for topic in self.topics if topic.name == name), None)
+
+
+# What rosbags lets out on a damaged bag: its own errors for what it checks, and for what it does
+# not, those of its sqlite3 layer (apsw) or of unpacking records and strings.
+_READ_ERRORS = (AnyReaderError, ReaderError, apsw.Error, struct.error, OverflowError, OSError, ValueError, KeyError,
+                IndexError)
+
+
+@contextmanager
+def _open(bag: Path | str) -> Iterator[AnyReader]:
+    """An open AnyReader; every failure to read, now or while iterating, as UnreadableBag."""
+    path = Path(bag)
+    if not path.exists():
+        raise BagNotFound(f"{path}: no such bag (a rosbag2 directory, or its .mcap/.db3 file)")
+    try:
+        reader = AnyReader([path], default_typestore=TYPESTORE)
+        reader.open()
+    except _READ_ERRORS as error:
+        raise UnreadableBag(f"{path}: not a readable rosbag2 bag ({_contents(path)}): {error}") from None
+    try:
+        yield reader
+    except BagError:
+        raise
+    except _READ_ERRORS as error:
+        raise UnreadableBag(f"{path}: damaged bag: {error}") from None
+    finally:
+        reader.close()
+
+
+def _contents(path: Path) -> str:
+    """What a bad bag holds, for its error message (a killed recorder leaves no metadata.yaml)."""
+    if path.is_file():
+        return f"a {path.stat().st_size} byte file"
+    files = ", ".join(f"{file.name} {file.stat().st_size} bytes" for file in sorted(path.iterdir()) if file.is_file())
+    return f"files: {files}" if files else "an empty directory"
+
+
+def _storage(path: Path) -> str:
+    suffixes = {file.suffix for file in ([path] if path.is_file() else path.iterdir())}
+    return next((name for name, suffix in (("mcap", ".mcap"), ("sqlite3", ".db3")) if suffix in suffixes), "unknown")
+
+
+def summarize(bag: Path | str) -> BagSummary:
+    """Topics, types, counts, recorded QoS, time span and storage of a bag."""
+    path = Path(bag)
+    with _open(path) as reader:
+        topics = tuple(
+            BagTopic(name, info.msgtype or "(several types)", info.msgcount,
+                     tuple(qos for c in info.connections if isinstance(c.ext, ConnectionExtRosbag2)
+                           for qos in c.ext.offered_qos_profiles))
+            for name, info in reader.topics.items())
+        count = reader.message_count
+        start = reader.start_time if count else 0
+        duration = max(0, reader.end_time - 1 - reader.start_time) if count else 0  # end_time is past the last
+    return BagSummary(path, _storage(path), start, duration, topics)
+
+
+def _connections(reader: AnyReader, path: Path, topics: Sequence[str] | None) -> list[Connection]:
+    if topics is None:
+        return list(reader.connections)
+    unknown = [topic for topic in topics if topic not in reader.topics]
+    if unknown:
+        present = ", ".join(sorted(reader.topics)) or "no topics at all"
+        raise UnknownTopic(f"{path}: has no topic {', '.join(unknown)}; it has {present}")
+    return [connection for connection in reader.connections if connection.topic in topics]
+
+
+Decode = Callable[[AnyReader, Connection, bytes], object]
+
+
+def _read(bag: Path | str, topics: Sequence[str] | None, decode: Decode) -> Iterator[BagMessage]:
+    path = Path(bag)
+    with _open(path) as reader:
+        connections = _connections(reader, path, topics)
+        if connections:  # AnyReader reads every topic for an empty selection
+            for connection, timestamp, data in reader.messages(connections=connections):
+                yield BagMessage(connection.topic, timestamp, decode(reader, connection, data))
+
+
+def read_raw(bag: Path | str, topics: Sequence[str] | None = None) -> Iterator[BagMessage]:
+    """(topic, timestamp [ns], serialized bytes) in time order; all topics by default."""
+    return _read(bag, topics, lambda reader, connection, data: bytes(data))
+
+
+def read_messages(bag: Path | str, topics: Sequence[str] | None = None) -> Iterator[BagMessage]:
+    """(topic, timestamp [ns], message) in time order, messages as rosbags' dataclasses."""
+    return _read(bag, topics, lambda reader, connection, data: reader.deserialize(data, connection.msgtype))
+
+
+def read_ros_messages(bag: Path | str, topics: Sequence[str] | None = None) -> Iterator[BagMessage]:
+    """(topic, timestamp [ns], message) in time order, messages as rclpy's (contract.parse_* reads them)."""
+    def decode(reader: AnyReader, connection: Connection, data: bytes) -> object:
+        return deserialize_message(bytes(data), message_class(connection.msgtype))
+
+    return _read(bag, topics, decode)
+
+
+# --- playing -----------------------------------------------------------------------------------
+
+StopCheck = Callable[[], bool]
+
+
+def _wait_until(deadline: float, should_stop: StopCheck) -> bool:
+    """Wait for the monotonic time `deadline`; False if a stop came first."""
+    while not should_stop():
+        remaining = deadline - time.monotonic()
+        if remaining <= 0.0:
+            return True
+        time.sleep(min(remaining, 0.05))
+    return False
+
+
+def playback_topics(summary: BagSummary, topics: Sequence[str] | None) -> list[BagTopic]:
+    """The bag's topics to play: those asked for, or all but /clock (which would fight the
+    simulator's clock)."""
+    if topics is None:
+        return [topic for topic in summary.topics if topic.name != contract.CLOCK]
+    unknown = [name for name in topics if summary.topic(name) is None]
+    if unknown:
+        present = ", ".join(topic.name for topic in summary.topics) or "no topics at all"
+        raise UnknownTopic(f"{summary.path}: has no topic {', '.join(unknown)}; it has {present}")
+    return [topic for topic in summary.topics if topic.name in topics]
+
+
+class BagPlayer:
+    """Republishes a bag's messages (their recorded bytes) on `node`, timed as recorded / `rate`.
+
+    Topics as `playback_topics` chooses them. Publishing needs no spinning: the caller runs
+    `play_once` in its own thread.
+    """
+
+    def __init__(self, node: Node, bag: Path | str, *, topics: Sequence[str] | None = None,
+                 rate: float = 1.0) -> None:
+        if not (math.isfinite(rate) and rate > 0.0):
+            raise ParameterValueError(f"rate = {rate!r} is out of range: allowed > 0")
+        self.summary = summarize(bag)
+        self.rate = rate
+        self.publishers: dict[str, Publisher] = {
+            topic.name: node.create_publisher(message_class(topic.type), topic.name,
+                                              playback_qos(topic.name, topic.offered_qos))
+            for topic in playback_topics(self.summary, topics)
+        }
+
+    def wait_for_subscribers(self, timeout: float, should_stop: StopCheck) -> list[str]:
+        """Wait until every topic has a matched subscriber (at most `timeout` s); the topics without."""
+        deadline = time.monotonic() + timeout
+        while self._without_subscribers() and time.monotonic() < deadline:
+            if not _wait_until(min(deadline, time.monotonic() + 0.02), should_stop):
+                break
+        return self._without_subscribers()
+
+    def _without_subscribers(self) -> list[str]:
+        return [topic for topic, publisher in self.publishers.items() if publisher.get_subscription_count() == 0]
+
+    def play_once(self, should_stop: StopCheck) -> int:
+        """One pass through the bag; the number of messages published (fewer after a stop)."""
+        published = 0
+        start_wall: float | None = None
+        first = 0
+        for message in read_raw(self.summary.path, list(self.publishers)):
+            if start_wall is None:
+                start_wall, first = time.monotonic(), message.timestamp_ns
+            if not _wait_until(start_wall + (message.timestamp_ns - first) * 1e-9 / self.rate, should_stop):
+                break
+            self.publishers[message.topic].publish(message.message)
+            published += 1
+        return published
+
+    def wait_for_acks(self, timeout: float) -> bool:
+        """Wait until the reliable subscribers acknowledged everything (before the process ends)."""
+        deadline = time.monotonic() + timeout
+
+        def left() -> Duration:
+            return Duration(nanoseconds=max(0, round((deadline - time.monotonic()) * 1e9)))
+
+        return all(publisher.wait_for_all_acked(left()) for publisher in self.publishers.values())

@@ -1,0 +1,1 @@
+"""The rclpy nodes of the suite and their parameter schemas: thin adapters around `core` (never `gaze_sim`)."""

@@ -1,0 +1,209 @@
+"""Node `gaze_controller`: hybrid adaptive control of both joints, section V.
+
+Subscribes /head/gaze_target (position plus rate, any subset of joints), /head/state_estimate and
+/head/parameter_estimates; for every state estimate (sample k) it publishes /head/current_command
+stamped t_k, /head/controller_mode, and diagnostics (mode, s, alpha, estimates in use). The model
+of sample k is the parameter-estimate message k // P (gaze_msgs_py.lockstep); with `lockstep`
+it waits for it. A state estimate older than `state_timeout` (by the node's clock, sim time under
+the simulator) gives 0 A; so does a stop. Targets beyond the joint limits are clamped, with a
+warning; bad targets are refused and the last valid one kept.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import deque
+from collections.abc import Mapping
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, Int8MultiArray
+
+from gaze_control.core.control.hybrid import ActiveLaw, ControlOutput, HybridController, Target
+from gaze_control.core.model import AxisModel
+from gaze_control.nodes.controller_schema import NODE_NAME, SCHEMA, check, hybrid_config
+from gaze_control.nodes.estimator_schema import initial_model
+from gaze_control.nodes.node_inputs import parse_estimates_or_nan
+from gaze_msgs_py import contract
+from gaze_msgs_py.contract import JOINTS, GazeTarget, TargetBook
+from gaze_msgs_py.errors import InvalidMessage
+from gaze_msgs_py.lockstep import EstimatesPairing
+from gaze_msgs_py.parameters import Value, declare_schema
+from gaze_msgs_py.runtime import run_nodes
+
+Models = dict[str, AxisModel]
+
+
+class GazeController(Node):
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self._values = declare_schema(self, SCHEMA, self._apply, check)
+        self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
+        self._controllers = {joint: HybridController(hybrid_config(self._values)) for joint in JOINTS}
+        delay = int(self._values["actuation_delay"])
+        self._in_flight = {joint: deque([0.0] * delay, maxlen=delay) for joint in JOINTS}
+        self._pairing: EstimatesPairing[Models] = EstimatesPairing(
+            int(self._values["estimates_period"]), lockstep=bool(self._values["lockstep"]))
+        self._targets: TargetBook | None = None  # from the first state estimate: hold where the head is
+        self._early_targets: list[JointState] = []
+        self._pending: deque[tuple[int, dict[str, contract.JointEstimate]]] = deque()
+        self._last_state_ns: int | None = None
+        self._last: dict[str, ControlOutput] = {}
+        self._models: Models = {}
+        self._stopped = False
+
+        self._command_pub = self.create_publisher(JointState, contract.CURRENT_COMMAND, contract.LOOP_QOS)
+        self._mode_pub = self.create_publisher(Int8MultiArray, contract.CONTROLLER_MODE, contract.LOOP_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, contract.GAZE_TARGET, self._on_target, contract.TARGET_QOS)
+        self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
+                                 contract.LOOP_QOS)
+        self.create_subscription(JointState, contract.STATE_ESTIMATE, self._on_state, contract.LOOP_QOS)
+        self.create_timer(float(self._values["state_timeout"]), self._check_state_age)
+
+    # --- parameters -----------------------------------------------------------------------------
+
+    def _limits(self) -> dict[str, tuple[float, float]]:
+        return {j: (float(self._values[f"{j}.lower_limit"]), float(self._values[f"{j}.upper_limit"])) for j in JOINTS}
+
+    def _apply(self, values: Mapping[str, Value], changed: set[str]) -> None:
+        self._values = dict(values)
+        if self._targets is not None and any(name.endswith("_limit") for name in changed):
+            self._targets.set_limits(self._limits())
+        if any("." not in name for name in changed):  # tuning or control_mode: new laws from the next sample
+            self._controllers = {joint: HybridController(hybrid_config(values)) for joint in JOINTS}
+            self.get_logger().info(f"control laws rebuilt: control_mode {values['control_mode']}")
+
+    # --- inputs ---------------------------------------------------------------------------------
+
+    def _on_target(self, msg: JointState) -> None:
+        if self._targets is None:
+            self._early_targets.append(msg)  # before the first state: kept, applied in order
+            return
+        try:
+            warnings = self._targets.update(msg)
+        except InvalidMessage as error:
+            self.get_logger().warning(f"gaze target refused, keeping the last valid one: {error}")
+            self._report_event(DiagnosticStatus.WARN, f"gaze target refused: {error}")
+            return
+        for warning in warnings:
+            self.get_logger().warning(warning)
+            self._report_event(DiagnosticStatus.WARN, warning)
+
+    def _on_estimates(self, msg: Float64MultiArray) -> None:
+        # A refused message counts all the same (pairing by order); the core falls back on its last usable model.
+        self._pairing.add(parse_estimates_or_nan(msg, self.get_logger()))
+        self._drain()
+
+    def _on_state(self, msg: JointState) -> None:
+        try:
+            states = contract.parse_state_estimate(msg)
+        except InvalidMessage as error:
+            self.get_logger().warning(f"state estimate refused: {error}")
+            return
+        stamp = contract.stamp_to_ns(msg.header.stamp)
+        if self._last_state_ns is not None and stamp <= self._last_state_ns:
+            return  # a repeat: answered already
+        self._last_state_ns = stamp
+        if self._targets is None:
+            self._start_targets(states)
+        self._pending.append((stamp, states))
+        self._drain()
+
+    def _start_targets(self, states: Mapping[str, contract.JointEstimate]) -> None:
+        self._targets = TargetBook(self._limits(), {j: GazeTarget(states[j].position) for j in JOINTS}, clamp=True)
+        early, self._early_targets = self._early_targets, []
+        for msg in early:
+            self._on_target(msg)
+
+    # --- the sample -----------------------------------------------------------------------------
+
+    def _drain(self) -> None:
+        while self._pending and not self._stopped:
+            stamp, states = self._pending[0]
+            models = self._pairing.for_sample(stamp // self._sample_ns)
+            if models is None and self._pairing.lockstep:
+                return  # lockstep: wait for this sample's estimates
+            self._pending.popleft()
+            self._models = models or {joint: initial_model(self._values, joint) for joint in JOINTS}
+            self._control(stamp, states)
+
+    def _control(self, stamp: int, states: Mapping[str, contract.JointEstimate]) -> None:
+        assert self._targets is not None
+        targets = self._targets.at(stamp)
+        age = self.get_clock().now().nanoseconds - stamp
+        stale = age > float(self._values["state_timeout"]) * 1e9
+        currents: dict[str, float] = {}
+        for joint in JOINTS:
+            output = self._controllers[joint].step(
+                Target(targets[joint].position, targets[joint].rate), states[joint], self._models[joint],
+                torque_constant=float(self._values[f"{joint}.torque_constant"]),
+                max_current=float(self._values[f"{joint}.max_current"]),
+                previous_commands=tuple(self._in_flight[joint]),
+            )
+            self._last[joint] = output
+            currents[joint] = 0.0 if stale else output.current
+            self._in_flight[joint].append(currents[joint])
+        self._command_pub.publish(contract.current_command_message(stamp, currents))
+        self._mode_pub.publish(contract.controller_mode_message({j: int(o.mode) for j, o in self._last.items()}))
+        events = [f"{j}: {flag}" for j, o in self._last.items()
+                  for flag in ("fallback", "stale_model") if getattr(o, flag)]
+        if stale:
+            events.append(f"state estimate {age * 1e-9:.3f} s old: 0 A")
+        period = float(self._values["diagnostics_period"])
+        if events or contract.periodic_sample(stamp // self._sample_ns, period, self._sample_ns):
+            self._publish_diagnostics(stamp, "; ".join(events))
+
+    def _check_state_age(self) -> None:
+        """No state estimate for state_timeout: command 0 A (the driver's own timeout backs this up)."""
+        if self._last_state_ns is None or self._stopped:
+            return
+        now = self.get_clock().now().nanoseconds
+        if now - self._last_state_ns > float(self._values["state_timeout"]) * 1e9:
+            self._command_pub.publish(contract.current_command_message(now, {joint: 0.0 for joint in JOINTS}))
+            self._report_event(DiagnosticStatus.ERROR, f"no state estimate for {(now - self._last_state_ns) * 1e-9:.3f} s: 0 A")
+
+    # --- diagnostics and stop --------------------------------------------------------------------
+
+    def _publish_diagnostics(self, stamp: int, event: str) -> None:
+        statuses = [self._joint_status(joint, output) for joint, output in self._last.items()]
+        if event:
+            statuses.append(contract.diagnostic_status(f"{NODE_NAME}: event", DiagnosticStatus.WARN, event, {}))
+        self._diag_pub.publish(contract.diagnostic_array(stamp, statuses))
+
+    def _report_event(self, level: bytes, message: str) -> None:
+        status = contract.diagnostic_status(f"{NODE_NAME}: event", level, message, {})
+        self._diag_pub.publish(contract.diagnostic_array(self.get_clock().now().nanoseconds, [status]))
+
+    def _joint_status(self, joint: str, output: ControlOutput) -> DiagnosticStatus:
+        mode = "saccade (sliding mode)" if output.mode is ActiveLaw.SACCADE else "pursuit (state space)"
+        level = DiagnosticStatus.WARN if (output.fallback or output.stale_model) else DiagnosticStatus.OK
+        values: dict[str, object] = {
+            "mode": mode, "current": f"{output.current:.4f}", "sliding_variable": f"{output.sliding_variable:.5g}",
+            "alpha": f"{output.alpha:.5g}", "alpha_clamped": output.alpha_clamped, "saturated": output.saturated,
+            "fallback": output.fallback, "stale_model": output.stale_model,
+            "control_mode": self._values["control_mode"],
+        }
+        model = self._models.get(joint)
+        if model is not None:
+            values.update({f"estimate.{name}": f"{v:.5g}" for name, v in zip(contract.PARAMETERS, model.as_tuple())})
+        return contract.diagnostic_status(f"{NODE_NAME}: {joint}", level, mode, values)
+
+    def stop(self) -> None:
+        """0 A on every joint, then nothing more."""
+        if self._stopped:
+            return
+        self._stopped = True
+        stamp = self._last_state_ns or 0
+        if self.context.ok():
+            self._command_pub.publish(contract.current_command_message(stamp, {joint: 0.0 for joint in JOINTS}))
+        self.get_logger().info("stopped: 0 A commanded on every joint")
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run_nodes([GazeController], args=args, description=__doc__.splitlines()[0]))
+
+
+if __name__ == "__main__":
+    main()

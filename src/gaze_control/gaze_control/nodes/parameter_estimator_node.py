@@ -1,0 +1,113 @@
+"""Node `parameter_estimator`: RLS with projection on (7) per joint, section III.
+
+Subscribes /head/joint_states; every `estimates_period` samples (k = 0, P, 2P, ...) it publishes
+/head/parameter_estimates, the estimates after sample k (the pairing rule of gaze_msgs_py.lockstep),
+and a diagnostic per joint (converged or not, covariance trace, excitation) every
+`diagnostics_period` and whenever a sample is refused.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Mapping
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from gaze_control.core.estimation.parameter_estimation import EstimatorStatus, ParameterEstimate, ParameterEstimator
+from gaze_control.core.estimation.rls import RlsOutput
+from gaze_control.core.model import AxisModel
+from gaze_control.nodes.estimator_schema import (
+    PARAMETER_ESTIMATOR_SCHEMA,
+    check_parameter_estimator,
+    parameter_estimator_config,
+)
+from gaze_control.nodes.node_inputs import parse_sample
+from gaze_msgs_py import contract
+from gaze_msgs_py.contract import JOINTS
+from gaze_msgs_py.parameters import Value, declare_schema
+from gaze_msgs_py.runtime import run_nodes
+
+NODE_NAME = "parameter_estimator"
+_REFUSED = (EstimatorStatus.INVALID_INPUT, EstimatorStatus.REPEATED_SAMPLE, EstimatorStatus.RLS_REJECTED)
+
+
+class ParameterEstimatorNode(Node):
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self._values = declare_schema(self, PARAMETER_ESTIMATOR_SCHEMA, self._apply, check_parameter_estimator)
+        self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
+        self._estimators = {joint: self._new_estimator(joint) for joint in JOINTS}
+        self._last: dict[str, ParameterEstimate] = {}
+        self._last_rls: dict[str, RlsOutput] = {}  # the latest update's diagnostics, per joint
+        self._last_index: int | None = None
+        self._estimates_pub = self.create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES, contract.LOOP_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, contract.JOINT_STATES, self._on_sample, contract.LOOP_QOS)
+
+    @property
+    def models(self) -> dict[str, AxisModel]:
+        """The estimates after the latest sample."""
+        return {joint: estimator.model for joint, estimator in self._estimators.items()}
+
+    def _new_estimator(self, joint: str) -> ParameterEstimator:
+        return ParameterEstimator(parameter_estimator_config(self._values, joint),
+                                  sample_time=self._sample_ns * 1e-9)
+
+    def _apply(self, values: Mapping[str, Value], changed: set[str]) -> None:
+        """New tuning restarts a joint's estimator from its (new) initial guesses."""
+        self._values = dict(values)
+        for joint in JOINTS:
+            if any(name.startswith(f"{joint}.") for name in changed):
+                self._estimators[joint] = self._new_estimator(joint)
+                self.get_logger().info(f"{joint}: estimator restarted with new parameters")
+
+    def _on_sample(self, msg: JointState) -> None:
+        parsed = parse_sample(msg, self._sample_ns, self.get_logger())
+        if parsed is None:
+            return
+        index, samples = parsed
+        if index == self._last_index:
+            return  # a repeat: answered already
+        self._last_index = index
+        for joint, sample in samples.items():
+            estimate = self._estimators[joint].update(index, sample.position, sample.applied_current)
+            self._last[joint] = estimate
+            if estimate.rls is not None:
+                self._last_rls[joint] = estimate.rls
+        if index % int(self._values["estimates_period"]) == 0:
+            self._estimates_pub.publish(contract.parameter_estimates_message(
+                {joint: self._estimators[joint].model.as_tuple() for joint in JOINTS}))
+        refused = any(estimate.status in _REFUSED for estimate in self._last.values())
+        if refused or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns):
+            self._publish_diagnostics(index)
+
+    def _publish_diagnostics(self, index: int) -> None:
+        statuses = [self._joint_status(joint, estimate, self._last_rls.get(joint))
+                    for joint, estimate in self._last.items()]
+        self._diag_pub.publish(contract.diagnostic_array(index * self._sample_ns, statuses))
+
+    @staticmethod
+    def _joint_status(joint: str, estimate: ParameterEstimate, rls: RlsOutput | None) -> DiagnosticStatus:
+        if estimate.status in _REFUSED:
+            level, message = DiagnosticStatus.WARN, f"sample not used: {estimate.status.value}"
+        elif estimate.converged:
+            level, message = DiagnosticStatus.OK, "converged"
+        else:
+            level, message = DiagnosticStatus.OK, "converging"
+        values: dict[str, object] = {"status": estimate.status.value, "converged": estimate.converged}
+        values.update({name: f"{value:.6g}" for name, value in zip(contract.PARAMETERS, estimate.model.as_tuple())})
+        if rls is not None:
+            values.update(covariance_trace=f"{rls.covariance_trace:.4g}", excitation=f"{rls.excitation:.4g}",
+                          inertia_relative_std=f"{rls.inertia_relative_std:.4g}")
+        return contract.diagnostic_status(f"{NODE_NAME}: {joint}", level, message, values)
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run_nodes([ParameterEstimatorNode], args=args, description=__doc__.splitlines()[0]))
+
+
+if __name__ == "__main__":
+    main()

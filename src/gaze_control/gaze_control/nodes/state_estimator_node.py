@@ -1,0 +1,128 @@
+"""Node `state_estimator`: the Kalman filter of (13)-(16) per joint, section IV.
+
+Subscribes /head/joint_states and /head/parameter_estimates; publishes /head/state_estimate for
+every sample, stamped like it. The model of sample k is the parameter-estimate message k // P
+(gaze_msgs_py.lockstep); with `lockstep` the node waits for it, so the loop is reproducible.
+Before any estimate arrives (real time only) it uses the configured initial guesses.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import deque
+from collections.abc import Mapping
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from gaze_control.core.estimation.kalman import KalmanFilter, KalmanStatus, StateEstimate
+from gaze_control.core.model import AxisModel
+from gaze_control.nodes.estimator_schema import (
+    STATE_ESTIMATOR_SCHEMA,
+    check_state_estimator,
+    initial_model,
+    kalman_config,
+)
+from gaze_control.nodes.node_inputs import parse_estimates_or_nan, parse_sample
+from gaze_msgs_py import contract
+from gaze_msgs_py.contract import JOINTS
+from gaze_msgs_py.lockstep import EstimatesPairing
+from gaze_msgs_py.parameters import Value, declare_schema
+from gaze_msgs_py.runtime import run_nodes
+
+NODE_NAME = "state_estimator"
+_NOTEWORTHY = (KalmanStatus.GATED, KalmanStatus.MISSING_POSITION, KalmanStatus.REPEATED_SAMPLE,
+               KalmanStatus.OUT_OF_ORDER)
+
+Models = dict[str, AxisModel]
+
+
+class StateEstimatorNode(Node):
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self._values = declare_schema(self, STATE_ESTIMATOR_SCHEMA, self._apply, check_state_estimator)
+        self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
+        self._filters = {joint: self._new_filter(joint) for joint in JOINTS}
+        self._pairing: EstimatesPairing[Models] = EstimatesPairing(
+            int(self._values["estimates_period"]), lockstep=bool(self._values["lockstep"]))
+        self._pending: deque[tuple[int, dict[str, contract.JointSample]]] = deque()
+        self._last_index: int | None = None
+        self._last: dict[str, StateEstimate] = {}
+        self._estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
+        self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
+                                 contract.LOOP_QOS)
+        self.create_subscription(JointState, contract.JOINT_STATES, self._on_sample, contract.LOOP_QOS)
+
+    def _new_filter(self, joint: str) -> KalmanFilter:
+        return KalmanFilter(kalman_config(self._values, joint), sample_time=self._sample_ns * 1e-9)
+
+    def _apply(self, values: Mapping[str, Value], changed: set[str]) -> None:
+        """New noise settings restart a joint's filter at its next measurement."""
+        self._values = dict(values)
+        for joint in JOINTS:
+            if any(name.startswith(f"{joint}.") and ".initial." not in name for name in changed):
+                self._filters[joint] = self._new_filter(joint)
+
+    def _on_estimates(self, msg: Float64MultiArray) -> None:
+        # A refused message counts all the same: the pairing is by order, and the filter refuses bad models.
+        self._pairing.add(parse_estimates_or_nan(msg, self.get_logger()))
+        self._drain()
+
+    def _on_sample(self, msg: JointState) -> None:
+        parsed = parse_sample(msg, self._sample_ns, self.get_logger())
+        if parsed is None:
+            return
+        index, samples = parsed
+        if self._last_index is not None and index <= self._last_index:
+            self._report(index, f"sample {index} repeated or out of order: ignored")
+            return
+        self._last_index = index
+        self._pending.append((index, samples))
+        self._drain()
+
+    def _drain(self) -> None:
+        while self._pending:
+            index, samples = self._pending[0]
+            models = self._pairing.for_sample(index)
+            if models is None and self._pairing.lockstep:
+                return  # lockstep: wait for this sample's estimates
+            self._pending.popleft()
+            self._estimate(index, samples, models or {j: initial_model(self._values, j) for j in JOINTS})
+
+    def _estimate(self, index: int, samples: Mapping[str, contract.JointSample], models: Models) -> None:
+        for joint, sample in samples.items():
+            self._last[joint] = self._filters[joint].step(index, sample.position, sample.applied_current,
+                                                          models[joint])
+        self._estimate_pub.publish(contract.state_estimate_message(index * self._sample_ns, {
+            joint: contract.JointEstimate(e.position, e.velocity, e.disturbance_torque)
+            for joint, e in self._last.items()}))
+        unusual = [f"{joint}: {e.status.value}" for joint, e in self._last.items()
+                   if e.status in _NOTEWORTHY or e.invalid_model or e.invalid_current]
+        if unusual or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns):
+            self._report(index, "; ".join(unusual))
+
+    def _report(self, index: int, event: str) -> None:
+        statuses = [self._joint_status(joint, e) for joint, e in self._last.items()]
+        if event:
+            statuses.append(contract.diagnostic_status(f"{NODE_NAME}: input", DiagnosticStatus.WARN, event, {}))
+        self._diag_pub.publish(contract.diagnostic_array(index * self._sample_ns, statuses))
+
+    @staticmethod
+    def _joint_status(joint: str, e: StateEstimate) -> DiagnosticStatus:
+        level = DiagnosticStatus.WARN if (e.status in _NOTEWORTHY or e.invalid_model) else DiagnosticStatus.OK
+        values = {"status": e.status.value, "velocity": f"{e.velocity:.5g}",
+                  "disturbance_torque": f"{e.disturbance_torque:.5g}",
+                  "normalized_innovation": f"{e.normalized_innovation:.3g}",
+                  "invalid_model": e.invalid_model, "invalid_current": e.invalid_current}
+        return contract.diagnostic_status(f"{NODE_NAME}: {joint}", level, e.status.value, values)
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run_nodes([StateEstimatorNode], args=args, description=__doc__.splitlines()[0]))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""What users run: bring-up, command-line tools, experiments, benchmark and figures."""

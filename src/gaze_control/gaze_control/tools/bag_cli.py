@@ -1,0 +1,189 @@
+"""`gaze-bag`: record, play and inspect rosbag2 bags of the gaze head.
+
+    gaze-bag record --out DIR [--topics T ...] [--storage mcap|sqlite3]
+    gaze-bag play DIR [--topics T ...] [--rate R] [--loop] [--wait SECONDS]
+    gaze-bag info DIR
+
+`record` writes the contract's topics (all by default) as they arrive until Ctrl-C, SIGTERM or
+SIGHUP, then closes the bag: nothing received is lost. `play` republishes a bag's messages with
+their recorded timing divided by R and the recorded QoS; /clock only when asked for by --topics.
+A bad bag, topic or argument ends with a message naming it and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from datetime import datetime, timezone
+from pathlib import Path
+from types import FrameType
+
+import rclpy
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+
+from gaze_control.io.bags import (
+    DEFAULT_STORAGE,
+    STORAGES,
+    BagPlayer,
+    BagRecorder,
+    BagSummary,
+    playback_topics,
+    record_topics,
+    spin_until_quiet,
+    summarize,
+)
+from gaze_msgs_py.errors import GazeError
+from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, make_executor
+
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)  # SIGHUP: the terminal went away
+
+
+class StopRequest:
+    """Set by a stop signal; the loops check it (an exception raised inside rclpy would be lost)."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def handle(self, signum: int, frame: FrameType | None) -> None:
+        self.requested = True
+
+    def __call__(self) -> bool:
+        return self.requested
+
+
+@contextmanager
+def ros_node(name: str, ros_args: Sequence[str]) -> Iterator[tuple[Node, StopRequest]]:
+    """A node in a fresh rclpy context, our own stop-signal handling, clean shutdown."""
+    rclpy.init(args=list(ros_args), signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopRequest()
+    for stop_signal in _STOP_SIGNALS:
+        signal.signal(stop_signal, stop.handle)
+    node = Node(name)
+    try:
+        yield node, stop
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def record(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
+    topics = record_topics(options.topics)  # refused before anything starts
+    with ros_node("gaze_bag_recorder", ros_args) as (node, stop):
+        executor = make_executor(DEFAULT_EXECUTOR)
+        with BagRecorder(node, options.out, topics=topics, storage=options.storage) as recorder:
+            executor.add_node(node)
+            print(f"recording {len(topics)} topics to {options.out} ({options.storage}); Ctrl-C stops",
+                  flush=True)
+            try:
+                # spin_once in a loop: the events executor's spin() never returns to Python.
+                while not stop.requested and executor.context.ok():
+                    executor.spin_once(timeout_sec=0.1)
+                spin_until_quiet(executor, recorder)
+            finally:
+                executor.shutdown()
+        counts = ", ".join(f"{topic} {count}" for topic, count in recorder.counts.items() if count)
+        print(f"recorded {recorder.received} messages to {options.out}" + (f": {counts}" if counts else ""))
+    return 0
+
+
+def play(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
+    playback_topics(summarize(options.bag), options.topics)  # refused before anything starts
+    with ros_node("gaze_bag_player", ros_args) as (node, stop):
+        player = BagPlayer(node, options.bag, topics=options.topics, rate=options.rate)
+        lonely = player.wait_for_subscribers(options.wait, stop)
+        if lonely and not stop.requested:
+            print(f"note: no subscriber on {', '.join(lonely)} after {options.wait:g} s; playing anyway",
+                  file=sys.stderr)
+        played = 0
+        while not stop.requested:
+            count = player.play_once(stop)
+            played += count
+            if not options.loop or count == 0:
+                break
+        if not player.wait_for_acks(timeout=5.0):
+            print("note: not every subscriber acknowledged the last messages within 5 s", file=sys.stderr)
+    print(f"played {played} messages of {options.bag} on {len(player.publishers)} topics")
+    return 0
+
+
+def _utc(nanoseconds: int) -> str:
+    return datetime.fromtimestamp(nanoseconds * 1e-9, tz=timezone.utc).isoformat(timespec="milliseconds")
+
+
+def format_summary(summary: BagSummary) -> str:
+    lines = [
+        f"bag:      {summary.path}",
+        f"storage:  {summary.storage}",
+        f"duration: {summary.duration_ns * 1e-9:.3f} s",
+        f"start:    {_utc(summary.start_ns)} ({summary.start_ns * 1e-9:.9f} s since the epoch)",
+        f"messages: {summary.message_count}",
+    ]
+    width = max([len(topic.name) for topic in summary.topics] + [5])
+    type_width = max([len(topic.type) for topic in summary.topics] + [4])
+    lines.append(f"{'topic':<{width}}  {'type':<{type_width}}  {'count':>7}  offered QoS")
+    for topic in summary.topics:
+        qos = "; ".join(sorted({f"{q.reliability.name}, {q.durability.name}".lower() for q in topic.offered_qos}))
+        lines.append(f"{topic.name:<{width}}  {topic.type:<{type_width}}  {topic.count:>7}  {qos or '-'}")
+    return "\n".join(lines)
+
+
+def info(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
+    print(format_summary(summarize(options.bag)))
+    return 0
+
+
+def positive_number(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"{text} is not a positive number")
+    return value
+
+
+def non_negative_number(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f"{text} is not a number >= 0")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="gaze-bag", description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    recorder = commands.add_parser("record", help="record live topics into a new bag")
+    recorder.add_argument("--out", type=Path, required=True, help="the bag directory to create")
+    recorder.add_argument("--topics", nargs="+", metavar="TOPIC", help="default: every topic of the contract")
+    recorder.add_argument("--storage", choices=sorted(STORAGES), default=DEFAULT_STORAGE)
+    recorder.set_defaults(run=record)
+    player = commands.add_parser("play", help="republish a bag's messages")
+    player.add_argument("bag", type=Path, help="the bag directory (or its .mcap/.db3 file)")
+    player.add_argument("--topics", nargs="+", metavar="TOPIC", help="default: every topic of the bag but /clock")
+    player.add_argument("--rate", type=positive_number, default=1.0, help="speed factor on the recorded timing")
+    player.add_argument("--loop", action="store_true", help="play again and again until Ctrl-C")
+    player.add_argument("--wait", type=non_negative_number, default=5.0, metavar="SECONDS",
+                        help="wait this long at most for a subscriber on every topic (default 5)")
+    player.set_defaults(run=play)
+    inspector = commands.add_parser("info", help="topics, types, counts, duration, storage")
+    inspector.add_argument("bag", type=Path, help="the bag directory (or its .mcap/.db3 file)")
+    inspector.set_defaults(run=info)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Our options before --ros-args; the whole command line goes to rclpy."""
+    full = list(sys.argv if argv is None else argv)
+    options = build_parser().parse_args(remove_ros_args(full)[1:])
+    try:
+        return options.run(options, full)
+    except GazeError as error:
+        print(f"gaze-bag {options.command}: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,140 @@
+"""`gaze-bringup`: start every node of the suite, watch them, stop them cleanly (no launch files).
+
+    gaze-bringup --params config/head_3c.yaml [--params more.yaml ...] [--lockstep] [--in-process]
+
+Each node runs as its own process with `--ros-args --params-file FILE ...` (later files override
+earlier ones), or with --in-process all in this process on one executor. A child that dies is
+reported with its exit code and the rest are stopped; Ctrl-C stops all, the driver last, so the
+head's current is zero when it goes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from gaze_control.tools.processes import Child, first_exited, start_child, stop_children
+from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, NodeFactory, run_nodes
+
+
+@dataclass(frozen=True)
+class NodeEntry:
+    name: str
+    module: str  # runs alone as `python -m module`
+    factory: str  # the Node class in that module
+    uses_sim_time: bool = True
+    has_lockstep: bool = True  # the node waits for its inputs of each sample in lockstep
+
+    def load(self) -> NodeFactory:
+        return getattr(importlib.import_module(self.module), self.factory)
+
+
+# In start order: the driver first (it owns the clock), so it also stops last.
+SUITE: tuple[NodeEntry, ...] = (
+    NodeEntry("gaze_sim", "gaze_sim.node", "GazeSim", uses_sim_time=False),
+    NodeEntry("parameter_estimator", "gaze_control.nodes.parameter_estimator_node", "ParameterEstimatorNode",
+              has_lockstep=False),
+    NodeEntry("state_estimator", "gaze_control.nodes.state_estimator_node", "StateEstimatorNode"),
+    NodeEntry("gaze_controller", "gaze_control.nodes.controller_node", "GazeController"),
+)
+
+
+def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool) -> list[str]:
+    arguments = ["--ros-args"]
+    for path in params:
+        arguments += ["--params-file", str(path)]
+    if entry.uses_sim_time:
+        arguments += ["-p", "use_sim_time:=true"]
+    if entry.has_lockstep and lockstep:
+        arguments += ["-p", "lockstep:=true"]
+    return arguments
+
+
+@dataclass
+class Suite:
+    """The suite's nodes as child processes: start, watch, stop."""
+
+    params: Sequence[Path]
+    lockstep: bool = False
+    executor: str = DEFAULT_EXECUTOR
+    entries: Sequence[NodeEntry] = SUITE
+
+    def __post_init__(self) -> None:
+        self.children: list[Child] = []
+
+    def start(self) -> None:
+        for entry in self.entries:
+            argv = [sys.executable, "-m", entry.module, "--executor", self.executor,
+                    *ros_arguments(entry, self.params, self.lockstep)]
+            self.children.append(start_child(entry.name, argv))
+
+    def dead_child(self) -> Child | None:
+        return first_exited(self.children)
+
+    def stop(self) -> dict[str, int]:
+        return stop_children(self.children)
+
+
+def run_in_process(params: Sequence[Path], lockstep: bool, executor: str) -> int:
+    factories = []
+    for entry in SUITE:
+        cls = entry.load()
+        cli_args = ros_arguments(entry, params, lockstep)
+        factories.append(lambda cls=cls, cli_args=cli_args: cls(cli_args=cli_args))
+    return run_nodes(factories, args=[sys.argv[0], "--executor", executor], description="gaze suite")
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def supervise(suite: Suite) -> int:
+    signal.signal(signal.SIGTERM, _interrupt)
+    suite.start()
+    names = ", ".join(f"{child.name} (pid {child.process.pid})" for child in suite.children)
+    print(f"gaze-bringup: started {names} ({'lockstep' if suite.lockstep else 'real time'})", flush=True)
+    status = 0
+    try:
+        while (dead := suite.dead_child()) is None:
+            time.sleep(0.1)
+        print(f"gaze-bringup: {dead.name} exited with code {dead.process.returncode}; stopping the rest",
+              file=sys.stderr, flush=True)
+        status = 1
+    except KeyboardInterrupt:
+        print("gaze-bringup: stopping", flush=True)
+    finally:
+        codes = suite.stop()
+    print("gaze-bringup: stopped " + ", ".join(f"{n} ({c})" for n, c in codes.items()), flush=True)
+    return status
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="gaze-bringup", description=__doc__.splitlines()[0])
+    parser.add_argument("--params", action="append", type=Path, required=True, metavar="FILE",
+                        help="ROS 2 YAML parameter file; repeat it, later files override earlier ones")
+    parser.add_argument("--lockstep", action="store_true", help="lockstep simulator (deterministic)")
+    parser.add_argument("--in-process", action="store_true", help="all nodes in this process, one executor")
+    parser.add_argument("--executor", choices=sorted(EXECUTORS), default=DEFAULT_EXECUTOR)
+    options = parser.parse_args(argv)
+    for path in options.params:
+        if not path.is_file():
+            parser.error(f"--params {path}: no such file")
+    return options
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    options = parse_args(argv)
+    params = [path.resolve() for path in options.params]
+    if options.in_process:
+        return run_in_process(params, options.lockstep, options.executor)
+    return supervise(Suite(params, options.lockstep, options.executor))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,71 @@
+"""`gaze-plot BAG --out DIR`: the paper's figures (Figs. 3-6) from a recorded bag, one PNG each.
+
+Writes every figure the bag's topics allow, says which it skipped and why, and prints the paths
+of the PNGs. A bag that is missing, truncated or without /head/joint_states ends with a message
+naming the file and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from gaze_control.tools.plots import BagReadError, read_bag, write_figures
+from gaze_msgs_py import contract
+
+EXIT_BAD_INPUT = 2
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        series = read_bag(args.bag)
+        joints = _chosen_joints(args.joints, series.joints, args.bag)
+    except BagReadError as err:
+        print(f"gaze-plot: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    for topic, count in series.refused.items():
+        print(f"gaze-plot: note: left out {count} message(s) on {topic} that break the contract", file=sys.stderr)
+    report = write_figures(
+        series, args.out, joints, torque_constant=args.torque_constant, max_current=args.max_current
+    )
+    for reason in report.skipped:
+        print(f"gaze-plot: skipped {reason}", file=sys.stderr)
+    for path in report.written:
+        print(path)
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="gaze-plot", description=__doc__.splitlines()[0])
+    parser.add_argument("bag", type=Path, help="rosbag2 directory (MCAP or sqlite3), or its .mcap/.db3 file")
+    parser.add_argument("--out", type=Path, required=True, help="directory for the PNGs (created if missing)")
+    parser.add_argument("--joints", default=",".join(contract.JOINTS),
+                        help="comma-separated joints to draw (default: %(default)s)")
+    parser.add_argument("--torque-constant", type=_positive, default=0.51,
+                        help="k_m [N m/A] for the switching line's K = k_m I_max (default: %(default)s)")
+    parser.add_argument("--max-current", type=_positive, default=10.0,
+                        help="I_max [A] for the switching line's K = k_m I_max (default: %(default)s)")
+    return parser
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0.0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _chosen_joints(text: str, recorded: Sequence[str], bag: Path) -> list[str]:
+    chosen = [name.strip() for name in text.split(",") if name.strip()]
+    unknown = [name for name in chosen if name not in recorded]
+    if unknown or not chosen:
+        raise BagReadError(f"{bag}: --joints {text!r}: {contract.JOINT_STATES} has joints {list(recorded)}, "
+                           f"not {unknown or 'an empty list'}")
+    return chosen
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,117 @@
+"""`gaze-target`: send the head one gaze target, and return once it was delivered.
+
+    gaze-target --pan 10 --tilt -5 [--pan-rate 20] [--tilt-rate 0] [--radians] [--wait 5] [--print-ros2]
+
+Degrees and deg/s by default (converted to the contract's radians here, once), rad and rad/s
+with --radians. It waits for a subscriber on /head/gaze_target (at most --wait seconds), publishes
+and waits for the acknowledgement. Limits are the controller's to check; here only that the
+numbers are finite. --print-ros2 prints the same message as a `ros2 topic pub` line instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Mapping, Sequence
+
+from rclpy.duration import Duration
+from rclpy.utilities import remove_ros_args
+from sensor_msgs.msg import JointState
+
+from gaze_control.tools.bag_cli import non_negative_number, ros_node
+from gaze_msgs_py import contract
+from gaze_msgs_py.contract import JOINTS, GazeTarget
+from gaze_msgs_py.errors import GazeError
+
+
+def _finite(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text} is not a finite number")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="gaze-target", description=__doc__.splitlines()[0])
+    for joint in JOINTS:
+        parser.add_argument(f"--{joint}", type=_finite, metavar="ANGLE", help=f"{joint} position [deg]")
+        parser.add_argument(f"--{joint}-rate", type=_finite, default=0.0, metavar="RATE",
+                            help=f"{joint} rate [deg/s] (default 0)")
+    parser.add_argument("--radians", action="store_true", help="angles in rad and rates in rad/s")
+    parser.add_argument("--wait", type=non_negative_number, default=5.0, metavar="SECONDS",
+                        help="wait this long at most for a subscriber and its acknowledgement (default 5)")
+    parser.add_argument("--print-ros2", action="store_true",
+                        help="print the equivalent `ros2 topic pub` line instead of publishing")
+    return parser
+
+
+def targets_from(options: argparse.Namespace) -> dict[str, GazeTarget]:
+    """The targets in rad and rad/s; the one place where degrees become radians."""
+    scale = 1.0 if options.radians else math.pi / 180.0
+    return {joint: GazeTarget(getattr(options, joint) * scale, getattr(options, f"{joint}_rate") * scale)
+            for joint in JOINTS if getattr(options, joint) is not None}
+
+
+def ros2_command(targets: Mapping[str, GazeTarget]) -> str:
+    """The same target for `ros2 topic pub` on a stock install (the contract's QoS is its default)."""
+    def numbers(values: Sequence[float]) -> str:
+        return ", ".join(repr(round(value, 10)) for value in values)  # always with a point: YAML floats
+
+    names = list(targets)
+    body = (f"{{name: [{', '.join(names)}], position: [{numbers([targets[n].position for n in names])}], "
+            f"velocity: [{numbers([targets[n].rate for n in names])}]}}")
+    return f'ros2 topic pub --once {contract.GAZE_TARGET} sensor_msgs/msg/JointState "{body}"'
+
+
+def describe(targets: Mapping[str, GazeTarget]) -> str:
+    return ", ".join(f"{joint} {math.degrees(t.position):.3f} deg ({t.position:.4f} rad) "
+                     f"at {math.degrees(t.rate):.3f} deg/s" for joint, t in targets.items())
+
+
+class DeliveryError(GazeError):
+    """The target reached no subscriber."""
+
+
+def deliver(message: JointState, wait: float, ros_args: Sequence[str]) -> int:
+    """Publish once a subscriber matched, and wait for its acknowledgement; the subscriber count."""
+    with ros_node("gaze_target", ros_args) as (node, stop):
+        publisher = node.create_publisher(JointState, contract.GAZE_TARGET, contract.TARGET_QOS)
+        deadline = time.monotonic() + wait
+        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline and not stop():
+            time.sleep(0.01)
+        if stop():
+            raise DeliveryError("stopped before anybody subscribed; nothing sent")
+        if publisher.get_subscription_count() == 0:
+            raise DeliveryError(f"nobody subscribes {contract.GAZE_TARGET} (waited {wait:g} s): "
+                                "is the controller running, with this ROS_DOMAIN_ID?")
+        publisher.publish(message)
+        acknowledge_within = max(1.0, deadline - time.monotonic())
+        if not publisher.wait_for_all_acked(Duration(nanoseconds=round(acknowledge_within * 1e9))):
+            raise DeliveryError(f"the target was not acknowledged on {contract.GAZE_TARGET} "
+                                f"within {acknowledge_within:.1f} s")
+        return publisher.get_subscription_count()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    full = list(sys.argv if argv is None else argv)
+    parser = build_parser()
+    options = parser.parse_args(remove_ros_args(full)[1:])
+    targets = targets_from(options)
+    if not targets:
+        parser.error(f"give a target for at least one joint: {', '.join('--' + j for j in JOINTS)}")
+    if options.print_ros2:
+        print(ros2_command(targets))
+        return 0
+    try:
+        subscribers = deliver(contract.gaze_target_message(targets), options.wait, full)
+    except DeliveryError as error:
+        print(f"gaze-target: error: {error}", file=sys.stderr)
+        return 1
+    print(f"sent {describe(targets)} to {subscribers} subscriber(s) of {contract.GAZE_TARGET}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
