@@ -2,6 +2,15 @@
 # (same motor and gear, less inertia about the pitch axis, gravity as its unbalance torque,
 # held at rest by the gear's Coulomb friction when unpowered).
 # Later files given to gaze-bringup override earlier ones.
+# The encoder, shared by the driver and the state estimator (whose measurement noise it gives).
+/**:
+  ros__parameters:
+    pan:
+      encoder_counts: 131072
+      position_noise: 0.0
+    tilt:
+      encoder_counts: 131072
+      position_noise: 0.0
 gaze_sim:
   ros__parameters:
     sample_time: 0.001
@@ -13,8 +22,6 @@ gaze_sim:
       unbalance_torque: 0.10
       torque_constant: 0.51
       max_current: 10.0
-      encoder_counts: 131072
-      position_noise: 0.0
       lower_limit: -1.5708
       upper_limit: 1.5708
     tilt:
@@ -25,7 +32,5 @@ gaze_sim:
       unbalance_torque: 0.12
       torque_constant: 0.51
       max_current: 10.0
-      encoder_counts: 131072
-      position_noise: 0.0
       lower_limit: -0.7854
       upper_limit: 0.7854

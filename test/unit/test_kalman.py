@@ -217,6 +217,9 @@ def test_feedforward_is_9_with_no_coulomb_term_near_rest() -> None:
         ({"disturbance_noise": math.nan}, "disturbance_noise"),
         ({"innovation_gate": 0.0}, "innovation_gate"),
         ({"max_rejected_samples": 0}, "max_rejected_samples"),
+        ({"encoder_counts": 2}, "encoder_counts"),
+        ({"position_noise": -1e-4}, "position_noise"),
+        ({"innovation_window": 0}, "innovation_window"),
     ],
 )
 def test_config_refuses_values_out_of_range(changes: dict[str, float], field: str) -> None:
@@ -227,3 +230,41 @@ def test_config_refuses_values_out_of_range(changes: dict[str, float], field: st
 def test_sample_time_must_be_positive() -> None:
     with pytest.raises(ParameterValueError, match=r"sample_time = -0.001 is out of range"):
         KalmanFilter(KalmanConfig(torque_constant=0.51), sample_time=-0.001)
+
+
+def test_the_measurement_noise_comes_from_the_encoder_unless_overridden() -> None:
+    count = 2.0 * math.pi / 2**14
+    config = KalmanConfig(torque_constant=0.51, encoder_counts=2**14, position_noise=1e-4)
+    assert config.measurement_std == pytest.approx(math.sqrt(count**2 / 12.0 + 1e-8))
+    assert KalmanConfig(torque_constant=0.51).measurement_std == pytest.approx(2.0 * math.pi / 2**17 / math.sqrt(12.0))
+    override = KalmanConfig(torque_constant=0.51, encoder_counts=2**14, measurement_noise=3e-5)
+    assert override.measurement_std == 3e-5
+    assert override.encoder_std == pytest.approx(count / math.sqrt(12.0))
+
+
+def innovation_ratio_after_saccades(encoder_counts: int, position_noise: float, config: KalmanConfig) -> float:
+    axis_config = pan_axis("3c").with_changes(encoder_counts=encoder_counts, position_noise=position_noise)
+    axis = SimulatedAxis(axis_config, sample_time=SAMPLE_TIME, delay_samples=1)
+    kalman, applied = KalmanFilter(config, sample_time=SAMPLE_TIME), 0.0
+    for k in range(3000):
+        kalman.step(k, axis.measure(), applied, true_model(axis_config.plant))
+        applied = axis.advance(saccade_command(axis, k * SAMPLE_TIME))
+    return kalman.innovation_ratio
+
+
+@pytest.mark.parametrize(("counts", "noise"), [(2**14, 0.0), (2**17, 1e-4), (2**20, 2e-4)])
+def test_the_innovations_agree_with_the_encoder_noise_and_expose_a_wrong_one(counts: int, noise: float) -> None:
+    from_encoder = KalmanConfig(torque_constant=0.51, encoder_counts=counts, position_noise=noise)
+    assert 0.3 < innovation_ratio_after_saccades(counts, noise, from_encoder) < 1.5
+    # The filter told of a 17-bit encoder without noise (the old fixed default): noisier than it thinks.
+    assert innovation_ratio_after_saccades(counts, noise, KalmanConfig(torque_constant=0.51)) > 4.0
+
+
+def test_the_innovation_ratio_is_nan_until_a_window_is_full() -> None:
+    kalman = KalmanFilter(KalmanConfig(torque_constant=0.51, innovation_window=10), sample_time=SAMPLE_TIME)
+    model = AxisModel(0.026, 0.05, 0.2, 0.15, 0.1)
+    for k in range(10):
+        kalman.step(k, 0.0, 0.0, model)
+        assert math.isnan(kalman.innovation_ratio)
+    kalman.step(10, 0.0, 0.0, model)
+    assert 0.0 <= kalman.innovation_ratio < 0.01  # a still axis: innovations far below the expected spread

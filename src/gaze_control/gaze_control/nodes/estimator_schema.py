@@ -64,8 +64,16 @@ _KALMAN_DEFAULTS = KalmanConfig(torque_constant=0.51)
 STATE_ESTIMATOR_AXIS = [
     TORQUE_CONSTANT,
     *INITIAL_MODEL,
-    ParameterSpec("measurement_noise", _KALMAN_DEFAULTS.measurement_noise, "position measurement noise std",
-                  "rad", 1e-12, 1.0),
+    ParameterSpec("encoder_counts", _KALMAN_DEFAULTS.encoder_counts, "encoder counts per revolution (the "
+                  "driver's value, shared in the plant file's /** section)", "counts", 4, 2**30),
+    ParameterSpec("position_noise", _KALMAN_DEFAULTS.position_noise, "encoder noise std before quantisation "
+                  "(the driver's value, shared in the plant file's /** section)", "rad", 0.0, 0.1),
+    ParameterSpec("measurement_noise", 0.0, "position measurement noise std; 0: from encoder_counts and "
+                  "position_noise", "rad", 0.0, 1.0),
+    ParameterSpec("innovation_window", _KALMAN_DEFAULTS.innovation_window,
+                  "samples over which the innovations check the measurement noise", "samples", 1, 10**7),
+    ParameterSpec("innovation_warning_ratio", 3.0, "warn when the mean squared innovation exceeds its "
+                  "expected variance this many times (measurement noise set too small)", "", 1.0, 1e6),
     ParameterSpec("torque_noise", _KALMAN_DEFAULTS.torque_noise, "white torque noise on the velocity",
                   "N m/sqrt(Hz)", 1e-9, 1e3),
     ParameterSpec("disturbance_noise", _KALMAN_DEFAULTS.disturbance_noise, "white noise driving tau_d_ddot",
@@ -121,9 +129,12 @@ def parameter_estimator_config(values: Mapping[str, Value], joint: str) -> Param
 
 
 def kalman_config(values: Mapping[str, Value], joint: str) -> KalmanConfig:
-    names = ("torque_constant", "measurement_noise", "torque_noise", "disturbance_noise", "coulomb_speed_threshold",
-             "innovation_gate", "max_rejected_samples", "gap_current_uncertainty", "max_gap_samples")
-    return KalmanConfig(**{name: values[f"{joint}.{name}"] for name in names})
+    names = ("torque_constant", "encoder_counts", "position_noise", "torque_noise", "disturbance_noise",
+             "coulomb_speed_threshold", "innovation_gate", "max_rejected_samples", "gap_current_uncertainty",
+             "max_gap_samples", "innovation_window")
+    override = float(values[f"{joint}.measurement_noise"])
+    return KalmanConfig(**{name: values[f"{joint}.{name}"] for name in names},
+                        measurement_noise=override if override > 0.0 else None)
 
 
 def check_parameter_estimator(values: Mapping[str, Value]) -> None:

@@ -50,6 +50,7 @@ class StateEstimatorNode(Node):
         self._pending: deque[tuple[int, dict[str, contract.JointSample]]] = deque()
         self._last_index: int | None = None
         self._last: dict[str, StateEstimate] = {}
+        self._noise_warned: set[str] = set()
         self._estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
@@ -106,6 +107,7 @@ class StateEstimatorNode(Node):
 
     def _report(self, index: int, event: str) -> None:
         statuses = [self._joint_status(joint, e) for joint, e in self._last.items()]
+        statuses += [self._noise_status(joint) for joint in self._last]
         if event:
             statuses.append(contract.diagnostic_status(f"{NODE_NAME}: input", DiagnosticStatus.WARN, event, {}))
         self._diag_pub.publish(contract.diagnostic_array(index * self._sample_ns, statuses))
@@ -118,6 +120,27 @@ class StateEstimatorNode(Node):
                   "normalized_innovation": f"{e.normalized_innovation:.3g}",
                   "invalid_model": e.invalid_model, "invalid_current": e.invalid_current}
         return contract.diagnostic_status(f"{NODE_NAME}: {joint}", level, e.status.value, values)
+
+
+    def _noise_status(self, joint: str) -> DiagnosticStatus:
+        """What measurement noise the filter uses, and whether the innovations agree with it."""
+        kalman = self._filters[joint]
+        config, ratio = kalman.config, kalman.innovation_ratio
+        source = "measurement_noise (override)" if config.measurement_noise is not None else (
+            f"encoder: {config.encoder_counts} counts, position_noise {config.position_noise:.3g} rad")
+        values = {"measurement_std": f"{config.measurement_std:.4g}", "source": source,
+                  "encoder_std": f"{config.encoder_std:.4g}", "innovation_ratio": f"{ratio:.3g}"}
+        limit = float(self._values[f"{joint}.innovation_warning_ratio"])
+        if ratio > limit:
+            if joint not in self._noise_warned:
+                self._noise_warned.add(joint)
+                self.get_logger().warning(f"{joint}: innovations {ratio:.3g}x their expected variance: "
+                                          "the measurement noise is set too small")
+            message = (f"innovations {ratio:.3g}x their expected variance: the position is noisier than "
+                       f"measurement_std {config.measurement_std:.3g} rad; check encoder_counts and position_noise")
+            return contract.diagnostic_status(f"{NODE_NAME}: {joint} noise", DiagnosticStatus.WARN, message, values)
+        message = f"measurement_std {config.measurement_std:.3g} rad from {source}"
+        return contract.diagnostic_status(f"{NODE_NAME}: {joint} noise", DiagnosticStatus.OK, message, values)
 
 
 def main(args: list[str] | None = None) -> None:

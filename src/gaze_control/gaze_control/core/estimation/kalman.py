@@ -35,6 +35,7 @@ __all__ = [
     "KalmanConfig",
     "KalmanStatus",
     "StateEstimate",
+    "InnovationPower",
     "KalmanFilter",
     "discrete_model",
     "feedforward_current",
@@ -51,8 +52,12 @@ def _require_positive(name: str, value: float, unit: str) -> None:
 @dataclass(frozen=True)
 class KalmanConfig:
     torque_constant: float  # k_m [N m/A]
-    # Std of the position measurement [rad]: one 17-bit count / sqrt(12) (quantisation).
-    measurement_noise: float = 2.0 * math.pi / 2**17 / math.sqrt(12.0)
+    # The encoder as the driver declares it: counts per revolution and the std of its noise
+    # before quantisation [rad]. They give the measurement noise (measurement_std).
+    encoder_counts: int = 2**17
+    position_noise: float = 0.0
+    # Std of the position measurement [rad] if set: overrides what the encoder gives.
+    measurement_noise: float | None = None
     # White torque noise on the velocity [N m/sqrt(Hz)]: what no state models, e.g. Coulomb
     # friction switching at a reversal a sample before the filter's sgn does.
     torque_noise: float = 0.02
@@ -64,6 +69,8 @@ class KalmanConfig:
     coulomb_speed_threshold: float = 0.05
     innovation_gate: float = 6.0  # standard deviations of the innovation
     max_rejected_samples: int = 3
+    # Samples over which the innovations are averaged to check measurement_std (innovation_ratio).
+    innovation_window: int = 1000
     # Std of the error of the held current during missing samples [A]: I_max / sqrt(3), a
     # current anywhere in [-I_max, I_max], for I_max = 10 A.
     gap_current_uncertainty: float = 5.8
@@ -74,7 +81,12 @@ class KalmanConfig:
 
     def __post_init__(self) -> None:
         _require_positive("torque_constant", self.torque_constant, "N m/A")
-        _require_positive("measurement_noise", self.measurement_noise, "rad")
+        if self.measurement_noise is not None:
+            _require_positive("measurement_noise", self.measurement_noise, "rad")
+        if not (isinstance(self.encoder_counts, int) and self.encoder_counts >= 4):
+            raise ParameterValueError(f"encoder_counts = {self.encoder_counts!r} is out of range: allowed >= 4 counts")
+        if not (math.isfinite(self.position_noise) and self.position_noise >= 0.0):
+            raise ParameterValueError(f"position_noise = {self.position_noise!r} is out of range: allowed >= 0 rad")
         _require_positive("torque_noise", self.torque_noise, "N m/sqrt(Hz)")
         _require_positive("disturbance_noise", self.disturbance_noise, "N m/s^2/sqrt(Hz)")
         _require_positive("coulomb_speed_threshold", self.coulomb_speed_threshold, "rad/s")
@@ -83,9 +95,21 @@ class KalmanConfig:
         _require_positive("initial_velocity_std", self.initial_velocity_std, "rad/s")
         _require_positive("initial_disturbance_std", self.initial_disturbance_std, "N m")
         _require_positive("initial_disturbance_rate_std", self.initial_disturbance_rate_std, "N m/s")
-        for name in ("max_rejected_samples", "max_gap_samples"):
+        for name in ("max_rejected_samples", "max_gap_samples", "innovation_window"):
             if getattr(self, name) < 1:
                 raise ParameterValueError(f"{name} = {getattr(self, name)!r} is out of range: allowed >= 1 samples")
+
+
+    @property
+    def encoder_std(self) -> float:
+        """Std of the encoder reading [rad]: one count / sqrt(12) of quantisation plus the noise."""
+        count = 2.0 * math.pi / self.encoder_counts
+        return math.sqrt(count**2 / 12.0 + self.position_noise**2)
+
+    @property
+    def measurement_std(self) -> float:
+        """Std of the position measurement the filter uses [rad]: the override, else the encoder's."""
+        return self.encoder_std if self.measurement_noise is None else self.measurement_noise
 
 
 class KalmanStatus(Enum):
@@ -148,6 +172,35 @@ def _ramp_noise(density: float, sample_time: float) -> np.ndarray:
     return density**2 * np.array([[t**3 / 3.0, t**2 / 2.0], [t**2 / 2.0, t]])
 
 
+class InnovationPower:
+    """Exponential averages of the squared innovation and of its variance expected by the filter.
+
+    Their ratio tests measurement_std online: with too small a measurement noise the filter trusts
+    each reading, P stays small and the innovations exceed their predicted spread many times over
+    (a 14-bit encoder taken for 17 bits: about 60x). Gated samples stay out: they are outliers.
+    """
+
+    def __init__(self, window: int) -> None:
+        self._weight = 1.0 / window
+        self._window = window
+        self._count = 0
+        self._observed = 0.0
+        self._expected = 0.0
+
+    def add(self, squared_innovation: float, expected_variance: float) -> None:
+        """One corrected sample: nu^2 [rad^2] and its variance P_00 + R expected by the filter."""
+        self._count += 1
+        self._observed += self._weight * (squared_innovation - self._observed)
+        self._expected += self._weight * (expected_variance - self._expected)
+
+    @property
+    def ratio(self) -> float:
+        """Observed over expected innovation power; NaN until `window` samples were added."""
+        if self._count < self._window or self._expected <= 0.0:
+            return math.nan
+        return self._observed / self._expected
+
+
 class KalmanFilter:
     def __init__(self, config: KalmanConfig, *, sample_time: float) -> None:
         _require_positive("sample_time", sample_time, "s")
@@ -160,7 +213,16 @@ class KalmanFilter:
         self._model: AxisModel | None = None
         self._current = 0.0  # last valid applied current, held through gaps
         self._rejected_in_row = 0
+        self._innovation_power = InnovationPower(config.innovation_window)
         self._last_estimate = self._estimate(KalmanStatus.UNINITIALIZED)
+
+    @property
+    def innovation_ratio(self) -> float:
+        """Mean squared innovation over the variance the filter expects; NaN until a window is full.
+
+        About 1 when measurement_std is right, far above when the sensor is noisier than assumed.
+        """
+        return self._innovation_power.ratio
 
     def step(self, index: int, position: float, applied_current: float, model: AxisModel) -> StateEstimate:
         """One driver sample: index k, phi_k [rad], current over (t_{k-1}, t_k] [A], model estimate."""
@@ -210,7 +272,7 @@ class KalmanFilter:
     def _initial_covariance(self) -> np.ndarray:
         cfg = self.config
         stds = (cfg.initial_velocity_std, cfg.initial_disturbance_std, cfg.initial_disturbance_rate_std)
-        return np.diag(np.square((cfg.measurement_noise, *stds)))
+        return np.diag(np.square((cfg.measurement_std, *stds)))
 
     def _bridge(self, gap: int) -> None:
         """Predict through missing samples with the last current held.
@@ -256,7 +318,7 @@ class KalmanFilter:
 
     def _correct(self, position: float, *, predictions: int) -> StateEstimate:
         innovation = position - float(self._state[0])
-        innovation_variance = float(self._covariance[0, 0]) + self.config.measurement_noise**2
+        innovation_variance = float(self._covariance[0, 0]) + self.config.measurement_std**2
         normalized = innovation / math.sqrt(innovation_variance)
         if abs(normalized) > self.config.innovation_gate:
             if self._rejected_in_row < self.config.max_rejected_samples:
@@ -265,8 +327,9 @@ class KalmanFilter:
             # Outliers in a row: the state is off, not the sensor. Re-acquire with the initial
             # uncertainty rather than creep towards the measurements with the small gain of P.
             self._covariance += self._initial_covariance()
-            innovation_variance = float(self._covariance[0, 0]) + self.config.measurement_noise**2
+            innovation_variance = float(self._covariance[0, 0]) + self.config.measurement_std**2
         self._rejected_in_row = 0
+        self._innovation_power.add(innovation**2, innovation_variance)
         gain = self._covariance[:, 0] / innovation_variance
         self._state = self._state + gain * innovation
         covariance = self._covariance - np.outer(gain, self._covariance[0, :])
