@@ -7,7 +7,13 @@ import time
 
 import pytest
 
-from gaze_control.core.analysis.minimum_time import UnreachableTargetError, minimum_time, minimum_time_move
+from gaze_control.core.analysis.minimum_time import (
+    UnreachableTargetError,
+    achievable_settle_time,
+    band_entry_time,
+    minimum_time,
+    minimum_time_move,
+)
 from gaze_control.core.model import AxisModel
 from gaze_sim.plant import AxisPlant, PlantParameters
 
@@ -121,3 +127,28 @@ def test_one_call_is_fast() -> None:
     began = time.perf_counter()
     minimum_time(PLANTS["5c"], TORQUE_CONSTANT, MAX_CURRENT, math.radians(-30), math.radians(30))
     assert time.perf_counter() - began < 0.2
+
+
+def test_band_entry_of_a_double_integrator_is_the_braking_time_over_the_band_before_the_end() -> None:
+    inertia, torque_constant, max_current, band = 0.02, 0.5, 4.0, math.radians(0.05)
+    acceleration = torque_constant * max_current / inertia
+    double_integrator = AxisModel(inertia, 0.0, 0.0, 0.0, 0.0)
+    entry = band_entry_time(double_integrator, torque_constant, max_current, 0.0, 0.3, band)
+    duration = 2.0 * math.sqrt(0.3 / acceleration)
+    assert entry == pytest.approx(duration - math.sqrt(2.0 * band / acceleration), abs=1e-7)
+    # A step within the band is settled at once; one within twice the band enters it while accelerating.
+    assert band_entry_time(double_integrator, torque_constant, max_current, 0.0, 0.5 * band, band) == 0.0
+    assert band_entry_time(double_integrator, torque_constant, max_current, 0.0, 1.5 * band, band) == pytest.approx(
+        math.sqrt(2.0 * 0.5 * band / acceleration), abs=1e-7)
+
+
+@pytest.mark.parametrize("amplitude_deg", [10.0, 20.0, 30.0])
+def test_the_achievable_settle_time_is_band_entry_on_the_grid_after_the_delay(amplitude_deg: float) -> None:
+    model, band, sample_time = AxisModel(0.026, 0.05, 0.2, 0.15, 0.1), math.radians(0.05), 1e-3
+    start, goal = -math.radians(amplitude_deg), math.radians(amplitude_deg)
+    entry = band_entry_time(model, 0.51, 10.0, start, goal, band)
+    achievable = achievable_settle_time(model, 0.51, 10.0, start, goal, sample_time=sample_time, delay_samples=1,
+                                        band=band)
+    assert entry < achievable - sample_time <= entry + sample_time
+    # What the issue calls the honest bound: a few per cent below the rest-to-rest one.
+    assert 0.97 < achievable / minimum_time(model, 0.51, 10.0, start, goal) < 1.0

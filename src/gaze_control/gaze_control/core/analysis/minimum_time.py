@@ -20,7 +20,14 @@ from scipy.optimize import brentq
 from gaze_control.core.model import AxisModel
 from gaze_msgs_py.errors import GazeError
 
-__all__ = ["MinimumTimeMove", "UnreachableTargetError", "minimum_time", "minimum_time_move"]
+__all__ = [
+    "MinimumTimeMove",
+    "UnreachableTargetError",
+    "achievable_settle_time",
+    "band_entry_time",
+    "minimum_time",
+    "minimum_time_move",
+]
 
 _RTOL = 1e-10
 _ATOL = 1e-12
@@ -104,6 +111,80 @@ def minimum_time_move(
     )
     _, braking_time = stop_after(switch_time)
     return MinimumTimeMove(switch_time + braking_time, switch_time, float(run_up(switch_time)[1]))
+
+
+def band_entry_time(
+    model: AxisModel,
+    torque_constant: float,
+    max_current: float,
+    start: float,
+    target: float,
+    band: float,
+    *,
+    external_torque: float = 0.0,
+) -> float:
+    """When the minimum-time move first comes within `band` [rad] of the target [s after its start].
+
+    The move is monotone and ends at rest on the target, so it stays in the band from then on.
+    """
+    if abs(target - start) <= band:
+        return 0.0
+    move = minimum_time_move(model, torque_constant, max_current, start, target, external_torque=external_torque)
+    direction = math.copysign(1.0, target - start)
+    edge = target - direction * band
+    dynamics = _axis_dynamics(model, torque_constant * max_current, direction, external_torque)
+    run_up, _ = _run_up_past(lambda t, y: dynamics(t, y, direction), start, target, direction)
+    switch_position, switch_velocity = (float(v) for v in run_up(move.switch_time))
+    if (switch_position - edge) * direction >= 0.0:
+        return float(brentq(lambda t: float(run_up(t)[0]) - edge, 0.0, move.switch_time, xtol=1e-12))
+    braking = solve_ivp(
+        lambda t, y: dynamics(t, y, -direction), (0.0, move.duration - move.switch_time),
+        [switch_position, switch_velocity], method="DOP853", rtol=_RTOL, atol=_ATOL, dense_output=True,
+    ).sol
+    return move.switch_time + float(
+        brentq(lambda t: float(braking(t)[0]) - edge, 0.0, move.duration - move.switch_time, xtol=1e-12))
+
+
+def achievable_settle_time(
+    model: AxisModel,
+    torque_constant: float,
+    max_current: float,
+    start: float,
+    target: float,
+    *,
+    sample_time: float,
+    delay_samples: int,
+    band: float,
+    external_torque: float = 0.0,
+) -> float:
+    """The settle time [s] an ideal bang-bang scores when measured as the loop's saccades are.
+
+    Band entry on the sample grid, from the sample that saw the target: the move starts
+    delay_samples later, and the first sample in the band is the first one at or after its entry
+    (saccade_metrics counts to the end of the last sample outside). The honest bound beside the
+    rest-to-rest one: below it only by luck of the grid.
+    """
+    entry = band_entry_time(model, torque_constant, max_current, start, target, band, external_torque=external_torque)
+    return (delay_samples + math.ceil(entry / sample_time - 1e-9)) * sample_time
+
+
+def _axis_dynamics(
+    model: AxisModel, max_torque: float, direction: float, external_torque: float
+) -> Callable[[float, np.ndarray, float], list[float]]:
+    """(5) moving in `direction` under sign * max_torque: d/dt (phi, phi_dot)."""
+
+    def dynamics(_t: float, y: np.ndarray, sign: float) -> list[float]:
+        torque = (
+            sign * max_torque
+            - model.viscous_friction * y[1]
+            - model.spring * y[0]
+            - model.coulomb_friction * direction
+            - model.unbalance_torque * math.cos(y[0])
+            - external_torque
+        )
+        return [y[1], torque / model.inertia]
+
+    return dynamics
 
 
 def _check_inputs(
