@@ -26,6 +26,7 @@ from gaze_control.core.control.hybrid import (
     ControlOutput,
     HybridConfig,
     HybridController,
+    ReferenceCurve,
     SaccadeSwitch,
     StateLike,
     Target,
@@ -193,6 +194,51 @@ def test_smooth_pursuit_of_a_sine_stays_in_state_space_control(states: str, plan
     rms = math.sqrt(sum(e * e for e in errors) / len(errors))
     assert rms <= SETTLE_BAND
     assert ActiveLaw.SACCADE not in trace.modes
+
+
+def framed_sine(amplitude: float, frequency: float, frame_samples: int) -> Reference:
+    """A tracker's frames of amplitude * sin(2 pi f t): position plus rate, a ramp in between."""
+    omega = 2.0 * math.pi * frequency
+
+    def target(k: int) -> Target:
+        frame = k // frame_samples * frame_samples * SAMPLE_TIME
+        age = k % frame_samples * SAMPLE_TIME
+        rate = amplitude * omega * math.cos(omega * frame)
+        return Target(amplitude * math.sin(omega * frame) + rate * age, rate)
+
+    return target
+
+
+@pytest.mark.parametrize("plant", sorted(PLANTS))
+@pytest.mark.parametrize(("amplitude_deg", "frequency", "limit_deg"), [(20.0, 1.0, 0.02), (10.0, 2.0, 0.05)])
+@pytest.mark.parametrize("frame_samples", [1, 10, 33], ids=["1kHz", "100Hz", "30Hz"])
+def test_pursuit_follows_the_sine_the_frames_sample_with_acceleration_feedforward(
+    plant: str, amplitude_deg: float, frequency: float, limit_deg: float, frame_samples: int
+) -> None:
+    amplitude, omega = math.radians(amplitude_deg), 2.0 * math.pi * frequency
+    trace = run_loop(plant, framed_sine(amplitude, frequency, frame_samples), 3000, start=0.0, states="kalman")
+    # positions[k] is at t_{k+1}; the error is to the sine itself, not to the ramps between frames.
+    errors = [trace.positions[k] - amplitude * math.sin(omega * (k + 1) * SAMPLE_TIME) for k in range(1000, 2999)]
+    assert math.degrees(math.sqrt(sum(e * e for e in errors) / len(errors))) <= limit_deg
+    assert ActiveLaw.SACCADE not in trace.modes[1000:]
+
+
+def test_the_reference_curve_recovers_the_acceleration_of_framed_motion_and_drops_it_on_a_jump() -> None:
+    curve = ReferenceCurve(SAMPLE_TIME, math.radians(1.0))
+    acceleration, frames = 12.0, 20  # a parabola phi = a t^2 / 2 in frames of 20 samples
+
+    def parabola(k: int) -> Target:
+        start = k // frames * frames * SAMPLE_TIME
+        return Target(acceleration * start**2 / 2.0 + acceleration * start * (k % frames) * SAMPLE_TIME,
+                      acceleration * start)
+
+    for k in range(1, 101):
+        curve.update(parabola(k))
+    assert curve.bend(0.0)[2] == pytest.approx(acceleration)
+    age = 0.0  # k = 100 starts a frame: the bend grows from 0 along the parabola
+    assert curve.bend(0.005)[:2] == pytest.approx((acceleration * (age + 0.005) ** 2 / 2.0, acceleration * 0.005))
+    curve.update(Target(1.0, 0.0))  # a saccade target far off the ramp
+    assert curve.bend(0.005) == (0.0, 0.0, 0.0)
 
 
 @pytest.mark.parametrize("states", STATE_SOURCES)

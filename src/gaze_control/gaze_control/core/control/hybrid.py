@@ -21,7 +21,10 @@ Control modes:
                 - pursuit takes over only once error AND relative speed are small, i.e. in a state
                   the stiff inner state-space law holds without overshoot;
                 - Coulomb feedforward follows a softened sign of the motion the law asks for, not
-                  sgn(phi_dot_hat), whose sign is noise at rest.
+                  sgn(phi_dot_hat), whose sign is noise at rest;
+                - a target given frame by frame as position plus rate is followed along the curve
+                  the frames sample (ReferenceCurve), with its acceleration fed forward, J_hat
+                  phi_ddot_ref / k_m, in the pursuit law (19).
 """
 
 from __future__ import annotations
@@ -57,6 +60,7 @@ __all__ = [
     "ControllerConfigError",
     "HybridConfig",
     "HybridController",
+    "ReferenceCurve",
     "SaccadeSwitch",
     "StateLike",
     "Target",
@@ -289,6 +293,7 @@ class _Situation(NamedTuple):
     position_error: float  # e1 of (25) [rad]
     line_velocity: float  # e2 of (25): phi_dot, or phi_dot - phi_dot_ref in the target's frame [rad/s]
     gain: SwitchingGain
+    acceleration: float = 0.0  # phi_ddot_ref [rad/s^2] (hybrid)
 
 
 class _LawOutput(NamedTuple):
@@ -296,6 +301,54 @@ class _LawOutput(NamedTuple):
     law: ActiveLaw
     sliding_variable: float
     gain: SwitchingGain
+
+
+class ReferenceCurve:
+    """The motion a target stream samples, frame by frame, beyond the ramp between frames (hybrid).
+
+    A tracker publishes position and rate at its frame rate, and the target is a ramp in between,
+    which lags a curving motion by a tau^2 / 2 after tau into a frame. At each new frame (the rate
+    changes) the cubic through the last two frames' positions and rates (Hermite) gives the
+    acceleration and jerk at the new one, and so the curve the ramp should bend along. A target
+    that jumps off the ramp (a new saccade target) has none; nor does one whose rate stopped
+    changing for two frame intervals. The bend is extrapolated at most one interval ahead.
+    """
+
+    def __init__(self, sample_time: float, jump: float) -> None:
+        self._sample_time = sample_time
+        self._jump = jump
+        self._last: Target | None = None  # at the start of the present frame
+        self._since = 0  # samples since the present frame began
+        self._interval = 0  # samples between the last two frames
+        self._acceleration = 0.0  # [rad/s^2] at the start of the present frame
+        self._jerk = 0.0  # [rad/s^3]
+
+    def update(self, target: Target) -> None:
+        """Feed the target of this sample (position, rate as the ramp gives them)."""
+        self._since += 1
+        last = self._last
+        if last is None or target.rate != last.rate:
+            if last is not None:
+                self._fit(last, target, self._since * self._sample_time)
+            self._interval, self._since = self._since, 0
+            self._last = target
+        elif self._since > 2 * self._interval:
+            self._acceleration = self._jerk = 0.0
+
+    def _fit(self, last: Target, now: Target, interval: float) -> None:
+        shortfall = now.position - last.position - last.rate * interval  # D of the Hermite cubic
+        if abs(shortfall) >= self._jump:
+            self._acceleration = self._jerk = 0.0
+            return
+        rate_change = now.rate - last.rate
+        self._acceleration = (4.0 * rate_change * interval - 6.0 * shortfall) / interval**2
+        self._jerk = 6.0 * (rate_change * interval - 2.0 * shortfall) / interval**3
+
+    def bend(self, lead: float) -> tuple[float, float, float]:
+        """Position [rad] and rate [rad/s] beyond the ramp, and phi_ddot_ref [rad/s^2], `lead` [s] from now."""
+        age = min(self._since * self._sample_time + lead, self._interval * self._sample_time)
+        a, j = self._acceleration, self._jerk
+        return a * age**2 / 2.0 + j * age**3 / 6.0, a * age + j * age**2 / 2.0, a + j * age
 
 
 class HybridController:
@@ -310,6 +363,7 @@ class HybridController:
         )
         self._inertia_scale = cfg.pursuit_inertia_scale if self._literal else cfg.inner_inertia_scale
         self._last_usable_model: AxisModel | None = None
+        self._reference = ReferenceCurve(cfg.sample_time, cfg.saccade_threshold)
 
     def reset(self) -> None:
         """Forget the hysteresis state and the last usable model (e.g. after a camera swap)."""
@@ -344,6 +398,8 @@ class HybridController:
         )
         if model_used is None or not inputs_ok:
             return _safe_output(self._switch.saccade)
+        if not self._literal:
+            self._reference.update(target)
         out = self._control(target, state, model_used, torque_constant, max_current, previous_commands)
         if not _finite(out.current, out.sliding_variable, out.gain.value):
             return _safe_output(self._switch.saccade)
@@ -398,8 +454,10 @@ class HybridController:
             return _Situation(state, target, state.position - target.position, state.velocity, gain)
         # The current computed now starts to act once the commands in flight have: predict to then.
         predicted = predict_state(state, model, torque_constant, previous_commands, cfg.sample_time)
+        # Ahead to when the current acts, along the curve the frames sample, not along the ramp.
         lead = cfg.delay_samples * cfg.sample_time
-        ahead = Target(target.position + target.rate * lead, target.rate)
+        bend, bend_rate, acceleration = self._reference.bend(lead)
+        ahead = Target(target.position + target.rate * lead + bend, target.rate + bend_rate)
         gain = braking_switching_gain(
             model,
             max_torque,
@@ -411,7 +469,8 @@ class HybridController:
             friction_share=cfg.friction_braking_share,
         )
         # The line is drawn in the target's frame, so that a ramping target is met at its speed.
-        return _Situation(predicted, ahead, predicted.position - ahead.position, predicted.velocity - ahead.rate, gain)
+        return _Situation(predicted, ahead, predicted.position - ahead.position, predicted.velocity - ahead.rate, gain,
+                          acceleration)
 
     def _choose_law(self, position_error: float, relative_speed: float) -> ActiveLaw:
         mode = self.config.control_mode
@@ -449,7 +508,8 @@ class HybridController:
             velocity=now.state.velocity,
             disturbance_torque=now.state.disturbance_torque,
             torque_constant=torque_constant,
-            feedforward=disturbance_feedforward(model, torque_constant, now.state.position, coulomb_direction),  # (9)
+            feedforward=disturbance_feedforward(model, torque_constant, now.state.position, coulomb_direction)  # (9)
+            + model.inertia * now.acceleration / torque_constant,
         )
 
 
