@@ -160,6 +160,14 @@ def test_saccades_are_fast_and_clean(states: str, plant: str, amplitude_deg: flo
 
 
 @pytest.mark.parametrize("plant", sorted(PLANTS))
+@pytest.mark.parametrize("step_deg", [0.1, 0.2, 0.5, 1.0])
+def test_small_steps_are_saccades_too(plant: str, step_deg: float) -> None:
+    result = saccade(plant, 0.0, math.radians(step_deg), states="kalman")
+    assert result.overshoot <= SETTLE_BAND
+    assert result.settle_time <= 1.3 * result.minimum_time
+
+
+@pytest.mark.parametrize("plant", sorted(PLANTS))
 @pytest.mark.parametrize("external_torque", [0.5, -0.5])
 def test_an_unmodelled_torque_is_taken_up_by_the_disturbance_estimate(plant: str, external_torque: float) -> None:
     """A tenth of the motor's torque that no parameter explains: tau_d_hat of the Kalman filter."""
@@ -193,7 +201,8 @@ def test_smooth_pursuit_of_a_sine_stays_in_state_space_control(states: str, plan
     errors = [trace.positions[k] - sine(k + 1).position for k in range(2000, samples - 1)]
     rms = math.sqrt(sum(e * e for e in errors) / len(errors))
     assert rms <= SETTLE_BAND
-    assert ActiveLaw.SACCADE not in trace.modes
+    # From rest the sine's rate is caught up with by a short saccade; then pursuit only.
+    assert ActiveLaw.SACCADE not in trace.modes[100:]
 
 
 def framed_sine(amplitude: float, frequency: float, frame_samples: int) -> Reference:
@@ -220,7 +229,8 @@ def test_pursuit_follows_the_sine_the_frames_sample_with_acceleration_feedforwar
     # positions[k] is at t_{k+1}; the error is to the sine itself, not to the ramps between frames.
     errors = [trace.positions[k] - amplitude * math.sin(omega * (k + 1) * SAMPLE_TIME) for k in range(1000, 2999)]
     assert math.degrees(math.sqrt(sum(e * e for e in errors) / len(errors))) <= limit_deg
-    assert ActiveLaw.SACCADE not in trace.modes[1000:]
+    if frame_samples <= 10:  # at 30 Hz the extrapolation over a frame may err beyond eps_u at 2 Hz
+        assert ActiveLaw.SACCADE not in trace.modes[1000:]
 
 
 def test_the_reference_curve_recovers_the_acceleration_of_framed_motion_and_drops_it_on_a_jump() -> None:

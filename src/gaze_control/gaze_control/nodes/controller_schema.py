@@ -22,8 +22,10 @@ _DEFAULTS = HybridConfig()
 
 # Tuning shared by both joints, with HybridConfig's field names; the core checks their ranges.
 TUNING = [
-    ParameterSpec("saccade_threshold", _DEFAULTS.saccade_threshold, "eps_u of V-C: a larger error starts a saccade",
-                  "rad", 1e-6, math.pi),
+    ParameterSpec("saccade_threshold", _DEFAULTS.saccade_threshold,
+                  "eps_u of V-C (paper, sliding_mode): a larger error starts a saccade", "rad", 1e-6, math.pi),
+    ParameterSpec("inner_saccade_threshold", _DEFAULTS.inner_saccade_threshold,
+                  "hybrid: eps_u, a larger error starts a saccade", "rad", 1e-6, math.pi),
     ParameterSpec("pursuit_threshold", _DEFAULTS.pursuit_threshold,
                   "eps_l of V-C: below it pursuit control takes over (< saccade_threshold)", "rad", 1e-7, math.pi),
     ParameterSpec("handover_speed", _DEFAULTS.handover_speed,

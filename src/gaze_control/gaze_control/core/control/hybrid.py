@@ -91,7 +91,10 @@ class HybridConfig:
     control_mode: ControlMode = ControlMode.HYBRID
     sample_time: float = 0.001  # T [s]
     delay_samples: int = 1  # actuation delay the prediction covers [samples] (hybrid)
-    saccade_threshold: float = math.radians(1.0)  # eps_u of V-C [rad]
+    saccade_threshold: float = math.radians(1.0)  # eps_u of V-C [rad] (paper, sliding_mode)
+    # eps_u of the hybrid [rad]: its saccade law is the faster one down to steps of about a settle
+    # band (a linear law took 1.8-2.2x the bound for 0.4-1 deg), so it starts saccades from there.
+    inner_saccade_threshold: float = math.radians(0.06)
     pursuit_threshold: float = math.radians(0.02)  # eps_l of V-C [rad]
     handover_speed: float = 0.05  # |phi_dot - phi_dot_ref| below which pursuit may take over [rad/s] (hybrid)
     switching_safety_factor: float = 0.85  # eta of (39): the share of the braking torque the line uses
@@ -111,11 +114,11 @@ class HybridConfig:
         object.__setattr__(self, "control_mode", ControlMode(self.control_mode))
         for name, allowed in _RANGES.items():
             _check_range(name, getattr(self, name), allowed)
-        if not self.pursuit_threshold < self.saccade_threshold:
-            raise ControllerConfigError(
-                f"pursuit_threshold must be < saccade_threshold ({self.saccade_threshold} rad), "
-                f"got {self.pursuit_threshold} rad"
-            )
+        for name in ("saccade_threshold", "inner_saccade_threshold"):
+            if not self.pursuit_threshold < getattr(self, name):
+                raise ControllerConfigError(
+                    f"pursuit_threshold must be < {name} ({getattr(self, name)} rad), got {self.pursuit_threshold} rad"
+                )
 
 
 class _Range(NamedTuple):
@@ -138,6 +141,7 @@ _RANGES = {
     "sample_time": _Range(0.0, 1.0, low_open=True),
     "delay_samples": _Range(0, 10, integer=True),
     "saccade_threshold": _Range(0.0, math.pi, low_open=True),
+    "inner_saccade_threshold": _Range(0.0, math.pi, low_open=True),
     "pursuit_threshold": _Range(0.0, math.pi, low_open=True),
     "handover_speed": _Range(0.0, 100.0, low_open=True),
     "switching_safety_factor": _Range(0.0, 1.0, low_open=True, high_open=True),
@@ -359,7 +363,9 @@ class HybridController:
         cfg = self.config
         self._literal = cfg.control_mode is not ControlMode.HYBRID
         self._switch = SaccadeSwitch(
-            cfg.saccade_threshold, cfg.pursuit_threshold, math.inf if self._literal else cfg.handover_speed
+            cfg.saccade_threshold if self._literal else cfg.inner_saccade_threshold,
+            cfg.pursuit_threshold,
+            math.inf if self._literal else cfg.handover_speed,
         )
         self._inertia_scale = cfg.pursuit_inertia_scale if self._literal else cfg.inner_inertia_scale
         self._last_usable_model: AxisModel | None = None
