@@ -178,6 +178,20 @@ def test_an_unmodelled_torque_is_taken_up_by_the_disturbance_estimate(plant: str
 
 
 @pytest.mark.parametrize("plant", sorted(PLANTS))
+@pytest.mark.parametrize("external_torque", [1.0, -1.0])
+@pytest.mark.parametrize("direction", [1, -1], ids=["up", "down"])
+def test_a_constant_torque_that_hinders_braking_is_braked_against(
+    plant: str, external_torque: float, direction: int
+) -> None:
+    """A fifth of the motor's torque: once tau_d_hat holds it, the switching line counts it."""
+    amplitude = math.radians(30.0)
+    result = saccade(plant, -direction * amplitude, direction * amplitude, states="kalman",
+                     external_torque=external_torque)
+    assert result.overshoot <= math.radians(0.02)
+    assert result.settle_time <= 1.15 * result.minimum_time
+
+
+@pytest.mark.parametrize("plant", sorted(PLANTS))
 @pytest.mark.parametrize("delay_samples", [0, 3])
 def test_the_prediction_covers_other_actuation_delays(plant: str, delay_samples: int) -> None:
     amplitude = math.radians(20.0)

@@ -473,6 +473,7 @@ class HybridController:
             safety_factor=cfg.switching_safety_factor,
             min_fraction=cfg.min_switching_gain_fraction,
             friction_share=cfg.friction_braking_share,
+            disturbance=predicted.disturbance_torque,
         )
         # The line is drawn in the target's frame, so that a ramping target is met at its speed.
         return _Situation(predicted, ahead, predicted.position - ahead.position, predicted.velocity - ahead.rate, gain,

@@ -57,6 +57,7 @@ def braking_switching_gain(
     safety_factor: float,
     min_fraction: float,
     friction_share: float = 1.0,
+    disturbance: float = 0.0,
 ) -> SwitchingGain:
     """alpha from the estimated braking torque, not from (39)'s bound of it.
 
@@ -64,9 +65,10 @@ def braking_switching_gain(
     (tau_c + d |phi_dot|), and with h at its value -tau_u cos(phi) instead of its bound, the line
     moves towards the time-optimal one. alpha then falls with the speed while braking, which asks
     for a few per cent more than alpha / 2 and is what the safety factor must leave room for.
-    The disturbance estimate tau_d stays out: an error in J_hat shows in it as a torque that
-    follows the current with the filter's lag, so at the switch it would still claim help that
-    has just turned into hindrance.
+    The disturbance estimate tau_d (`disturbance`) counts only where it hinders braking: an error
+    in J_hat shows in it as a torque that follows the current with the filter's lag, so at the
+    switch it would still claim help that has just turned into hindrance; a real hindrance (an
+    external torque pushing on towards the target) must be braked against, beyond eta's reserve.
     `friction_share` of the friction is counted: right after a payload change the estimator has
     seen only full-current acceleration, where J and tau_c are one direction of the data and
     their split is poor (measured on 3c -> 5c: J_hat 10 % low, tau_c_hat 0.56 for 0.20 N m);
@@ -75,6 +77,7 @@ def braking_switching_gain(
     direction = math.copysign(1.0, position - target)
     helping = friction_share * (model.coulomb_friction + model.viscous_friction * abs(speed))
     hindering = (model.spring * position + model.unbalance_torque * math.cos(position)) * direction
+    hindering += max(0.0, disturbance * direction)  # (12): tau_d acts like the spring and unbalance
     alpha = safety_factor * 2.0 / model.inertia * (max_torque + helping - hindering)
     return _floored(alpha, min_fraction * 2.0 * max_torque / model.inertia)
 
