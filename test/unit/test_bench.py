@@ -11,20 +11,11 @@ import numpy as np
 import pytest
 
 from gaze_control.io.target_script import saccade_script
-from gaze_control.tools.bench import (
-    HOLD,
-    SUITE_PARAMS,
-    VARIANTS,
-    Limits,
-    LoopSetup,
-    baseline,
-    loop_setup,
-    reachable_limits,
-    saccade_table,
-    time_optimal_move,
-    timed_calls,
-    timing,
-)
+from gaze_control.tools.bench.baseline import VARIANTS, Limits, baseline, reachable_limits, time_optimal_move
+from gaze_control.tools.bench.loop import LoopSetup, loop_setup
+from gaze_control.tools.bench.report import saccade_table
+from gaze_control.tools.bench.settings import HOLD, SUITE_PARAMS
+from gaze_control.tools.bench.timing import timed_calls, timing
 from gaze_control.tools.experiments import DWELL, SaccadeReport
 
 from conftest import CONFIG

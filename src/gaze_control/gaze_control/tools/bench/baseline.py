@@ -1,0 +1,155 @@
+"""The baseline outside the paper: a time-optimal trajectory within the plant's reach, tracked in the ROS-free loop."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+from ruckig import InputParameter, Result, Ruckig, Trajectory
+
+from gaze_control.core.analysis.minimum_time import minimum_time, minimum_time_move
+from gaze_control.core.analysis.saccade_metrics import saccade_metrics
+from gaze_control.core.control.hybrid import ControlMode, HybridConfig, Target
+from gaze_control.io.target_script import TargetScript
+from gaze_control.tools.bench.loop import LoopRecord, LoopSetup, run_loop
+from gaze_control.tools.bench.settings import JOINT, BenchError
+from gaze_control.tools.experiments import SaccadeReport
+from gaze_control.tools.true_plant import true_model
+from gaze_sim.axis import AxisConfig
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The velocity and acceleration a trajectory may ask of the axis."""
+
+    velocity: float  # [rad/s]
+    acceleration: float  # [rad/s^2]
+
+
+def reachable_limits(axis: AxisConfig, start: float, goal: float) -> Limits:
+    """Limits the plant meets at full current everywhere on the move from `start` to `goal` at rest.
+
+    Velocity: the peak speed of the bang-bang minimum-time move, the fastest the head gets over
+    that distance. Acceleration: what k_m I_max leaves at the worst point of |phi| <= the farther
+    end, |phi_dot| <= that speed, while accelerating (friction then opposes the motor; braking it
+    helps, so that value is the smaller): Coulomb, unbalance, spring and viscous torques all taken
+    against the motor, over J.
+    """
+    plant = axis.plant
+    move = minimum_time_move(true_model(plant), plant.torque_constant, axis.max_current, start, goal)
+    velocity = abs(move.peak_velocity)
+    spare_torque = (plant.torque_constant * axis.max_current - plant.coulomb_friction - abs(plant.unbalance_torque)
+                    - plant.spring * max(abs(start), abs(goal)) - plant.viscous_friction * velocity)
+    if spare_torque <= 0.0:
+        raise BenchError(f"full current leaves no torque to accelerate with on the move {start} -> {goal} rad")
+    return Limits(velocity, spare_torque / plant.inertia)
+
+
+Move = Callable[[float], Target]  # the reference [rad, rad/s] at a time [s] after the move's start
+
+
+def time_optimal_move(start: float, goal: float, limits: Limits) -> Move:
+    """Ruckig's time-optimal rest-to-rest trajectory; jerk unlimited (the drive sets current, not its rate)."""
+    request = InputParameter(1)
+    request.current_position, request.target_position = [start], [goal]
+    request.max_velocity, request.max_acceleration = [limits.velocity], [limits.acceleration]
+    request.max_jerk = [math.inf]
+    trajectory = Trajectory(1)
+    result = Ruckig(1).calculate(request, trajectory)
+    if result != Result.Working:
+        raise BenchError(f"ruckig: no trajectory from {start} to {goal} rad within {limits} ({result})")
+    duration = trajectory.duration
+
+    def at(elapsed: float) -> Target:
+        if elapsed >= duration:
+            return Target(goal)  # exactly, not ruckig's last rounding of it
+        position, velocity, _ = trajectory.at_time(elapsed)
+        return Target(position[0], velocity[0])
+
+    return at
+
+
+def step_move(_start: float, goal: float) -> Move:
+    """The goal at once: the step target the experiments give."""
+    return lambda _elapsed: Target(goal)
+
+
+MovePlanner = Callable[[float, float], Move]
+
+
+def ruckig_planner(axis: AxisConfig) -> MovePlanner:
+    """Plans each move with ruckig, within what the axis reaches on it."""
+    return lambda start, goal: time_optimal_move(start, goal, reachable_limits(axis, start, goal))
+
+
+def references(script: TargetScript, planner: MovePlanner, sample_time: float) -> list[Target]:
+    """The target of every sample of the script: each step's goal reached by the planner's move."""
+    samples = round(script.duration / sample_time)
+    steps = [(round(step.time / sample_time), step.targets[JOINT].position) for step in script.steps]
+    targets = [Target(0.0)] * samples
+    previous = 0.0  # the script starts with the head parked at 0
+    for index, (first, goal) in enumerate(steps):
+        last = steps[index + 1][0] if index + 1 < len(steps) else samples
+        move = planner(previous, goal)
+        targets[first:last] = [move((k - first) * sample_time) for k in range(first, last)]
+        previous = goal
+    return targets
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One row group of the baseline: a control law and how its references are planned."""
+
+    mode: str  # as printed in the table
+    control: Callable[[HybridConfig], HybridConfig]
+    planner: Callable[[AxisConfig], MovePlanner]
+
+
+HYBRID_LOOP = "hybrid (ROS-free)"
+VARIANTS = (
+    # The paper's state-space law as its state_space mode runs it: lambda 0.3, no prediction.
+    Variant("ruckig+state_space", lambda c: replace(c, control_mode=ControlMode.STATE_SPACE), ruckig_planner),
+    # The hybrid's inner law (stiff lambda, prediction over the delay, softened Coulomb sign), kept
+    # in pursuit by an unreachable saccade threshold: the tracker the hybrid itself ends with.
+    Variant("ruckig+inner", lambda c: replace(c, control_mode=ControlMode.HYBRID, saccade_threshold=math.pi),
+            ruckig_planner),
+    # The hybrid on step targets in this same loop: what the ROS rows differ by besides the law.
+    Variant(HYBRID_LOOP, lambda c: replace(c, control_mode=ControlMode.HYBRID), lambda _axis: step_move),
+)
+
+
+def saccade_reports(setup: LoopSetup, script: TargetScript, record: LoopRecord, mode: str) -> list[SaccadeReport]:
+    """The saccades between -A and +A, judged as the experiments' analysis judges them."""
+    plant = setup.axis.plant
+    times = np.arange(len(record.measured)) * setup.sample_time
+    positions, currents = np.array(record.measured), np.array(record.commands)
+    reports = []
+    previous = 0.0
+    for index, step in enumerate(script.steps):
+        goal = step.targets[JOINT].position
+        end = script.steps[index + 1].time if index + 1 < len(script.steps) else script.duration
+        if abs(goal + previous) < 1e-9 and goal != previous:
+            window = (times >= step.time - 1e-9) & (times < end - 1e-9)
+            m = saccade_metrics(times[window], positions[window], currents[window],
+                                start=previous, goal=goal, step_time=step.time)
+            bound = minimum_time(setup.model, plant.torque_constant, setup.axis.max_current, previous, goal)
+            reports.append(SaccadeReport(
+                setup.plant, mode, JOINT, step.time, round(abs(math.degrees(goal - previous)) / 2.0, 2),
+                "+" if goal > previous else "-", m.settle_time * 1e3, bound * 1e3, m.settle_time / bound,
+                math.degrees(m.overshoot), m.sign_switches_until_settled, m.settled))
+        previous = goal
+    return reports
+
+
+def baseline(setup: LoopSetup, script: TargetScript) -> tuple[list[SaccadeReport], dict[str, LoopRecord]]:
+    """Every variant's saccades, and its recording by mode."""
+    rows: list[SaccadeReport] = []
+    records = {}
+    for variant in VARIANTS:
+        control = variant.control(setup.controller)
+        record = run_loop(setup, control, references(script, variant.planner(setup.axis), setup.sample_time))
+        rows += saccade_reports(setup, script, record, variant.mode)
+        records[variant.mode] = record
+    return rows, records

@@ -1,0 +1,110 @@
+"""The benchmark's ROS-free closed loop: SimulatedAxis -> KalmanFilter -> HybridController, sample by sample."""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from gaze_control.core.control.hybrid import HybridConfig, HybridController, Target
+from gaze_control.core.estimation.kalman import KalmanConfig, KalmanFilter, StateEstimate
+from gaze_control.core.estimation.parameter_estimation import ParameterEstimatorConfig
+from gaze_control.core.model import AxisModel
+from gaze_control.nodes.controller_schema import NODE_NAME as CONTROLLER_NODE
+from gaze_control.nodes.controller_schema import SCHEMA as CONTROLLER_SCHEMA
+from gaze_control.nodes.controller_schema import hybrid_config
+from gaze_control.nodes.estimator_schema import (
+    PARAMETER_ESTIMATOR_SCHEMA,
+    STATE_ESTIMATOR_SCHEMA,
+    kalman_config,
+    parameter_estimator_config,
+)
+from gaze_control.tools.bench.settings import JOINT
+from gaze_control.tools.true_plant import true_model
+from gaze_msgs_py.parameters import load_node_values
+from gaze_sim.axis import AxisConfig, SimulatedAxis
+from gaze_sim.schema import axis_config, load_values
+
+
+@dataclass(frozen=True)
+class LoopSetup:
+    """One plant's pan axis and the suite's configs of it, from the parameter files the nodes read."""
+
+    plant: str  # the name of the plant's params file
+    axis: AxisConfig
+    sample_time: float  # [s]
+    delay_samples: int
+    substeps: int
+    controller: HybridConfig
+    kalman: KalmanConfig
+    estimator: ParameterEstimatorConfig
+
+    @property
+    def model(self) -> AxisModel:
+        """The true model of the plant (the baseline runs without RLS)."""
+        return true_model(self.axis.plant)
+
+
+def loop_setup(params: Sequence[Path]) -> LoopSetup:
+    """The pan axis and the configs the nodes would read from `params` (later files override)."""
+    sim = load_values(*params)
+    return LoopSetup(
+        plant=params[-1].stem,
+        axis=axis_config(sim, JOINT),
+        sample_time=float(sim["sample_time"]),
+        delay_samples=int(sim["actuation_delay"]),
+        substeps=int(sim["substeps"]),
+        controller=hybrid_config(load_node_values(CONTROLLER_SCHEMA, CONTROLLER_NODE, *params)),
+        kalman=kalman_config(load_node_values(STATE_ESTIMATOR_SCHEMA, "state_estimator", *params), JOINT),
+        estimator=parameter_estimator_config(
+            load_node_values(PARAMETER_ESTIMATOR_SCHEMA, "parameter_estimator", *params), JOINT),
+    )
+
+
+def new_axis(setup: LoopSetup) -> SimulatedAxis:
+    """A fresh simulated axis at rest."""
+    return SimulatedAxis(setup.axis, sample_time=setup.sample_time, delay_samples=setup.delay_samples,
+                         substeps=setup.substeps)
+
+
+@dataclass
+class LoopRecord:
+    """Per sample k of a closed-loop run, what each core step got and gave (for metrics and replays)."""
+
+    measured: list[float]  # phi_k, the encoder reading [rad]
+    applied: list[float]  # current applied over (t_{k-1}, t_k] [A]
+    targets: list[Target]
+    states: list[StateEstimate]
+    in_flight: list[tuple[float, ...]]  # the commands sent but not yet acting at k [A]
+    commands: list[float]  # computed at k [A]
+
+    def add(self, measured: float, applied: float, target: Target, state: StateEstimate,
+            in_flight: tuple[float, ...], command: float) -> None:
+        """Append sample k."""
+        self.measured.append(measured)
+        self.applied.append(applied)
+        self.targets.append(target)
+        self.states.append(state)
+        self.in_flight.append(in_flight)
+        self.commands.append(command)
+
+
+def run_loop(setup: LoopSetup, control: HybridConfig, references: Sequence[Target]) -> LoopRecord:
+    """Sample k: encoder -> Kalman filter -> controller -> drive, as the nodes do, without ROS."""
+    axis = new_axis(setup)
+    kalman = KalmanFilter(setup.kalman, sample_time=setup.sample_time)
+    controller = HybridController(control)
+    model, plant = setup.model, setup.axis.plant
+    in_flight: deque[float] = deque([0.0] * control.delay_samples, maxlen=control.delay_samples)
+    record = LoopRecord([], [], [], [], [], [])
+    for k, target in enumerate(references):
+        measured, applied = axis.measure(), axis.applied_current
+        state = kalman.step(k, measured, applied, model)
+        sent = tuple(in_flight)
+        output = controller.step(target, state, model, torque_constant=plant.torque_constant,
+                                 max_current=setup.axis.max_current, previous_commands=sent)
+        axis.advance(output.current)
+        in_flight.append(output.current)
+        record.add(measured, applied, target, state, sent, output.current)
+    return record

@@ -1,0 +1,35 @@
+"""What the benchmark measures and on which plants: the default files, modes, amplitudes and scales."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from gaze_control.tools.experiments import REPO
+from gaze_msgs_py.errors import GazeError
+
+SUITE_PARAMS = REPO / "config" / "suite.yaml"
+DEFAULT_PLANTS = (REPO / "config" / "head_3c.yaml", REPO / "config" / "head_5c.yaml")
+MODES = ("hybrid", "paper", "state_space")
+JOINT = "pan"  # the experiments move pan; tilt is parked
+AMPLITUDES = tuple(math.radians(a) for a in (10.0, 20.0, 30.0))
+HOLD = 0.1  # [s] at rest before the first target: the Kalman filter settles on the resting axis
+MICROSECONDS = 1e6
+
+
+class BenchError(GazeError):
+    """A benchmark run that cannot produce its numbers."""
+
+
+@dataclass(frozen=True)
+class Scale:
+    """How much of everything one run measures (full, or --quick for a smoke test)."""
+
+    amplitudes: tuple[float, ...]  # [rad]
+    replays: int  # closed-loop recordings replayed per core step for its timing
+    driver_ticks: int  # lockstep ticks of the in-process driver-only loop
+    driver_seconds: float  # [s] wall time of each multi-process driver-only loop
+
+
+FULL = Scale(AMPLITUDES, replays=5, driver_ticks=5000, driver_seconds=8.0)
+QUICK = Scale(AMPLITUDES[:1], replays=2, driver_ticks=1000, driver_seconds=2.0)
