@@ -68,6 +68,6 @@ def test_the_timing_function_returns_positive_times_and_the_results() -> None:
 
 
 def test_baseline_rows_print_in_the_experiments_table_format() -> None:
-    row = SaccadeReport("head_3c", "ruckig+inner", "pan", 1.0, 10.0, "+", 112.0, 84.4, 1.327, 0.363, 4, True)
+    row = SaccadeReport("head_3c", "ruckig+inner", "pan", 1.0, 10.0, "+", 112.0, 84.4, 1.327, 0.363, 4, True, 83.0)
     table = saccade_table([row])
-    assert table.splitlines()[2] == "| head_3c | ruckig+inner | 10 | + | 112 | 84.4 | 1.327 | 0.363 | 4 |"
+    assert table.splitlines()[2] == "| head_3c | ruckig+inner | 10 | + | 112 | 84.4 | 1.327 | 83 | 1.349 | 0.363 | 4 |"

@@ -3,6 +3,8 @@
     gaze-experiment saccades [--params FILE ...] [--bag DIR] [--out DIR] [--amplitudes 10,20,30]
                              [--modes hybrid,paper,state_space] [--in-process]
     gaze-experiment sawtooth | pursuit | camera-swap [--swap-to FILE]
+    cases of issue 12: [--encoder-counts N] [--position-noise RAD] [--torque-step TIME:NM]
+                       pursuit [--frequency HZ] [--amplitudes DEG] [--frame-rate HZ]
 
 Each run brings the suite up on the lockstep simulator (its own processes unless --in-process),
 lets the estimators converge on warm-up saccades of both joints from their initial guesses,
@@ -30,8 +32,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from gaze_control.core.analysis.minimum_time import minimum_time
-from gaze_control.core.analysis.saccade_metrics import saccade_metrics
+from gaze_control.core.analysis.minimum_time import achievable_settle_time, minimum_time
+from gaze_control.core.analysis.saccade_metrics import SETTLE_BAND, saccade_metrics
 from gaze_control.core.control.hybrid import ControlMode
 from gaze_control.io.bags import BagRecorder, read_ros_messages, spin_until_quiet
 from gaze_control.io.target_script import (
@@ -81,6 +83,20 @@ class Run:
     measured_from: float  # [s] the experiment proper starts here
     swap_to: Path | None = None
     swap_time: float = 0.0
+    encoder_counts: int | None = None  # both joints' encoder, for the driver and the state estimator
+    position_noise: float | None = None  # [rad], likewise
+    torque_step: tuple[float, float] | None = None  # (sim time [s], pan's external torque [N m] from then)
+    pursuit: Pursuit | None = None  # the pursuit experiment's sine
+
+
+@dataclass(frozen=True)
+class Pursuit:
+    """The pursuit experiment's sine of pan, given as position plus rate frames."""
+
+    amplitude: float = math.radians(20.0)  # [rad]
+    frequency: float = 0.5  # [Hz]
+    frame_period: float = 0.01  # [s] between the frames (a tracker's frame rate)
+    periods: int = 3
 
 
 def warm_up() -> TargetScript:
@@ -101,24 +117,40 @@ def after_warm_up(script: TargetScript) -> tuple[TargetScript, float]:
     return TargetScript((*head.steps, *steps), head.duration + script.duration), head.duration
 
 
-def experiment_script(name: str, amplitudes: Sequence[float]) -> TargetScript:
+def experiment_script(name: str, amplitudes: Sequence[float], pursuit: Pursuit | None = None) -> TargetScript:
     if name in ("saccades", "camera-swap"):
         repeat = 1 if name == "saccades" else 4
         return saccade_script("pan", [a for a in amplitudes for _ in range(repeat)], start=0.0, dwell=DWELL)
     if name == "sawtooth":
         return sawtooth_script("pan", start=0.0, rate=math.radians(20.0), jump=math.radians(20.0), teeth=4)
-    return sine_script("pan", start=0.0, amplitude=math.radians(20.0), frequency=0.5, periods=3)
+    sine = pursuit or Pursuit()
+    return sine_script("pan", start=0.0, amplitude=sine.amplitude, frequency=sine.frequency, periods=sine.periods,
+                       update_period=sine.frame_period)
+
+
+@dataclass(frozen=True)
+class Variation:
+    """What a run changes beyond the parameter files (the cases of issue 12)."""
+
+    encoder_counts: int | None = None
+    position_noise: float | None = None  # [rad]
+    torque_step: tuple[float, float] | None = None  # ([s] after the warm-up, [N m])
+    pursuit: Pursuit | None = None
 
 
 def plan(name: str, params: Sequence[Path], amplitudes: Sequence[float], modes: Sequence[str],
-         swap_to: Path | None) -> list[Run]:
+         swap_to: Path | None, variation: Variation | None = None) -> list[Run]:
     plant = params[-1].stem
-    script, start = after_warm_up(experiment_script(name, amplitudes))
+    change = variation or Variation()
+    pursuit = change.pursuit if name == "pursuit" else None
+    script, start = after_warm_up(experiment_script(name, amplitudes, pursuit))
+    step = None if change.torque_step is None else (start + change.torque_step[0], change.torque_step[1])
     runs = []
     for mode in modes:
         swap_time = start + 1.0 if name == "camera-swap" else 0.0
         target_plant = swap_to if name == "camera-swap" else None
-        runs.append(Run(f"{name}-{plant}-{mode}", plant, mode, tuple(params), script, start, target_plant, swap_time))
+        runs.append(Run(f"{name}-{plant}-{mode}", plant, mode, tuple(params), script, start, target_plant, swap_time,
+                        change.encoder_counts, change.position_noise, step, pursuit))
     return runs
 
 
@@ -127,8 +159,9 @@ def plan(name: str, params: Sequence[Path], amplitudes: Sequence[float], modes: 
 class _Swapper(Node):
     """At `time` of sim time, sets the simulator's plant parameters to those of `values`."""
 
-    def __init__(self, values: dict[str, Parameter], at: float, **kwargs: object) -> None:
-        super().__init__("gaze_experiment_swap", **kwargs)
+    def __init__(self, values: dict[str, Parameter], at: float, name: str = "gaze_experiment_swap",
+                 **kwargs: object) -> None:
+        super().__init__(name, **kwargs)
         self._parameters = list(values.values())
         self._at_ns = round(at * 1e9)
         self._client = self.create_client(SetParameters, "/gaze_sim/set_parameters")
@@ -149,12 +182,17 @@ def _swap_parameters(path: Path) -> dict[str, Parameter]:
             for j in JOINTS for name in PLANT_FIELDS}
 
 
-def _run_file(directory: Path, mode: str, js_readers: int, end_time: float) -> Path:
-    """This run's own settings, given last: the control mode, the simulator's start gate and end."""
-    path = directory / f"run_{mode}.yaml"
-    path.write_text(f"gaze_controller:\n  ros__parameters:\n    control_mode: {mode}\n"
+def _run_file(directory: Path, run: Run, js_readers: int) -> Path:
+    """This run's own settings, given last: the control mode, the simulator's start gate and end,
+    and an encoder for every node that declares one (the driver and the state estimator)."""
+    path = directory / f"run_{run.mode}.yaml"
+    encoder = {name: value for name, value in (("encoder_counts", run.encoder_counts),
+                                                ("position_noise", run.position_noise)) if value is not None}
+    shared = "".join(f"    {joint}: {{{', '.join(f'{k}: {v!r}' for k, v in encoder.items())}}}\n" for joint in JOINTS)
+    path.write_text((f"/**:\n  ros__parameters:\n{shared}" if encoder else "")
+                    + f"gaze_controller:\n  ros__parameters:\n    control_mode: {run.mode}\n"
                     f"gaze_sim:\n  ros__parameters:\n    wait_for_subscribers: {js_readers}\n"
-                    f"    end_time: {end_time}\n")
+                    f"    end_time: {run.script.duration}\n")
     return path
 
 
@@ -183,9 +221,9 @@ def execute(run: Run, bag: Path, *, in_process: bool, wall_timeout: float = 900.
     estimators, the scheduler, the recorder, the swapper) has matched: in lockstep the loop would
     otherwise run ahead of a recorder or a target topic still in discovery.
     """
-    js_readers = 4 + (run.swap_to is not None)
+    js_readers = 4 + (run.swap_to is not None) + (run.torque_step is not None)
     with tempfile.TemporaryDirectory() as scratch:
-        params = [*run.params, _run_file(Path(scratch), run.mode, js_readers, run.script.duration)]
+        params = [*run.params, _run_file(Path(scratch), run, js_readers)]
         others = tuple(entry for entry in SUITE if entry.name != "gaze_sim")
         simulator = tuple(entry for entry in SUITE if entry.name == "gaze_sim")
         suites = [] if in_process else [Suite(params, lockstep=True, entries=others),
@@ -201,6 +239,10 @@ def execute(run: Run, bag: Path, *, in_process: bool, wall_timeout: float = 900.
             nodes += [recorder_node, scheduler]
             if run.swap_to is not None:
                 nodes.append(_Swapper(_swap_parameters(run.swap_to), run.swap_time, context=context))
+            if run.torque_step is not None:
+                at, torque = run.torque_step
+                push = {"pan.external_torque": Parameter("pan.external_torque", value=float(torque))}
+                nodes.append(_Swapper(push, at, "gaze_experiment_torque_step", context=context))
             if in_process:
                 nodes += _suite_nodes(context, params)
             for node in nodes:
@@ -282,6 +324,12 @@ class SaccadeReport:
     overshoot_deg: float
     sign_switches: int  # of the commanded current until settled
     settled: bool
+    achievable_ms: float = math.nan  # what an ideal bang-bang scores with the loop's delay, band and grid
+
+    @property
+    def achievable_ratio(self) -> float:
+        """settle_ms to the achievable bound (the ratio to the rest-to-rest bound is `ratio`)."""
+        return self.settle_ms / self.achievable_ms
 
 
 @dataclass
@@ -296,6 +344,7 @@ class RunReport:
     mode_switches: int | None = None  # sliding -> state space and back, whole experiment part
     figures: list[str] = field(default_factory=list)
     reconvergence_s: float | None = None  # camera-swap: the same for the new inertia, from the swap
+    pursuit_sine_rms_deg: float | None = None  # pursuit: to the sine the frames sample, not their ramps
 
 
 def _samples(series: BagSeries, joint: str, start: float, end: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -352,11 +401,14 @@ def analyse(run: Run, bag: Path) -> RunReport:
             times, positions, currents = _samples(series, "pan", step.time, end)
             m = saccade_metrics(times, positions, currents, start=previous, goal=goal, step_time=step.time)
             bound = minimum_time(true_model(plant.plant), plant.plant.torque_constant, plant.max_current, previous, goal)
+            achievable = achievable_settle_time(
+                true_model(plant.plant), plant.plant.torque_constant, plant.max_current, previous, goal,
+                sample_time=_sample_time(run.params), delay_samples=_actuation_delay(run.params), band=SETTLE_BAND)
             report.saccades.append(SaccadeReport(
                 run.plant if plant is pan else f"{run.plant}->{run.swap_to.stem}", run.mode, "pan", step.time,
                 round(abs(math.degrees(goal - previous)) / 2.0, 2), "+" if goal > previous else "-",
                 m.settle_time * 1e3, bound * 1e3, m.settle_time / bound, math.degrees(m.overshoot),
-                m.sign_switches_until_settled, m.settled))
+                m.sign_switches_until_settled, m.settled, achievable * 1e3))
         previous = goal
     _pursuit_and_modes(run, series, bag, report)
     return report
@@ -364,6 +416,10 @@ def analyse(run: Run, bag: Path) -> RunReport:
 
 def _sample_time(params: Sequence[Path]) -> float:
     return float(load_node_values(PARAMETER_ESTIMATOR_SCHEMA, "parameter_estimator", *params)["sample_time"])
+
+
+def _actuation_delay(params: Sequence[Path]) -> int:
+    return int(load_values(*[p for p in params if "head" in p.name])["actuation_delay"])
 
 
 def _pursuit_and_modes(run: Run, series: BagSeries, bag: Path, report: RunReport) -> None:
@@ -376,9 +432,12 @@ def _pursuit_and_modes(run: Run, series: BagSeries, bag: Path, report: RunReport
         positions_at = np.array([s.targets["pan"].position for s in ramps])[latest]
         rates_at = np.array([s.targets["pan"].rate for s in ramps])[latest]
         reference = positions_at + rates_at * np.maximum(times - step_times[latest], 0.0)
-        tail = times >= run.measured_from + 2.0  # after the first period of the 0.5 Hz sine
+        sine = run.pursuit or Pursuit()
+        tail = times >= run.measured_from + 1.0 / sine.frequency  # after the first period
         if tail.any():
             report.pursuit_rms_deg = math.degrees(float(np.sqrt(np.mean((positions[tail] - reference[tail]) ** 2))))
+            curve = sine.amplitude * np.sin(2.0 * math.pi * sine.frequency * (times[tail] - run.measured_from))
+            report.pursuit_sine_rms_deg = math.degrees(float(np.sqrt(np.mean((positions[tail] - curve) ** 2))))
     # One controller_mode message per sample from sample 0 on: dated by their order, exactly.
     modes = [m.message.data[0] for m in read_ros_messages(bag, [contract.CONTROLLER_MODE])]
     if modes:
@@ -387,13 +446,15 @@ def _pursuit_and_modes(run: Run, series: BagSeries, bag: Path, report: RunReport
 
 
 def markdown(reports: Sequence[RunReport]) -> str:
-    lines = ["| plant | mode | A [deg] | dir | settle [ms] | minimum [ms] | ratio | overshoot [deg] | current sign switches |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| plant | mode | A [deg] | dir | settle [ms] | minimum [ms] | ratio | achievable [ms] | ratio to achievable "
+             "| overshoot [deg] | current sign switches |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for report in reports:
         for s in report.saccades:
             settle = f"{s.settle_ms:.0f}" if s.settled else f"> {s.settle_ms:.0f} (not settled)"
             lines.append(f"| {s.plant} | {s.mode} | {s.amplitude_deg:g} | {s.direction} | {settle} | "
-                         f"{s.minimum_ms:.1f} | {s.ratio:.3f} | {s.overshoot_deg:.3f} | {s.sign_switches} |")
+                         f"{s.minimum_ms:.1f} | {s.ratio:.3f} | {s.achievable_ms:.0f} | {s.achievable_ratio:.3f} | "
+                         f"{s.overshoot_deg:.3f} | {s.sign_switches} |")
     extra = []
     for report in reports:
         convergence = "not within the run" if report.convergence_s is None else f"{report.convergence_s:.2f} s"
@@ -401,7 +462,8 @@ def markdown(reports: Sequence[RunReport]) -> str:
         if report.reconvergence_s is not None:
             line += f", again {report.reconvergence_s:.2f} s after the camera swap"
         if report.pursuit_rms_deg is not None:
-            line += f"; pursuit RMS error after the first period {report.pursuit_rms_deg:.4f} deg"
+            line += (f"; pursuit RMS error after the first period {report.pursuit_rms_deg:.4f} deg to the ramps, "
+                     f"{report.pursuit_sine_rms_deg:.4f} deg to the sine")
         if report.mode_switches is not None:
             line += f"; controller mode changes {report.mode_switches}"
         extra.append(line + f"; bag {report.bag}")
@@ -425,13 +487,25 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help="parameter files (default config/suite.yaml config/head_3c.yaml); the last names the plant")
     parser.add_argument("--bag", type=Path, default=Path("out/bags"), help="directory for the bags")
     parser.add_argument("--out", type=Path, default=Path("out/report"), help="directory for the report and figures")
-    parser.add_argument("--amplitudes", default="10,20,30", help="saccade amplitudes A [deg], comma separated")
+    parser.add_argument("--amplitudes", default=None,
+                        help="saccade amplitudes A [deg], comma separated (default 10,20,30); pursuit: the sine's")
     parser.add_argument("--modes", default=None, help="controller modes, comma separated (saccades: all three)")
     parser.add_argument("--swap-to", type=Path, default=REPO / "config" / "head_5c.yaml",
                         help="camera-swap: the plant to swap to")
     parser.add_argument("--in-process", action="store_true", help="all nodes in this process")
+    parser.add_argument("--encoder-counts", type=int, metavar="N",
+                        help="every joint's encoder counts per revolution, for the driver and the state estimator")
+    parser.add_argument("--position-noise", type=float, metavar="RAD",
+                        help="every joint's encoder noise std before quantisation [rad], likewise")
+    parser.add_argument("--torque-step", metavar="TIME:NM",
+                        help="from TIME [s] after the warm-up on, an external torque of NM [N m] on pan")
+    parser.add_argument("--frequency", type=float, default=0.5, help="pursuit: the sine's frequency [Hz]")
+    parser.add_argument("--frame-rate", type=float, default=100.0,
+                        help="pursuit: targets (position plus rate) per second [Hz]; the ramp between frames")
     options = parser.parse_args(argv)
     options.params = options.params or list(DEFAULT_PARAMS)
+    options.amplitudes_given = options.amplitudes is not None
+    options.amplitudes = options.amplitudes or "10,20,30"
     for path in [*options.params, options.swap_to]:
         if not path.is_file():
             parser.error(f"{path}: no such file")
@@ -441,6 +515,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         parser.error(f"--amplitudes {options.amplitudes!r}: expected degrees like 10,20,30")
     if any(not 0.0 < a <= math.radians(60.0) for a in options.amplitudes):
         parser.error("--amplitudes: each A must be in (0, 60] deg")
+    options.variation = _variation(parser, options)
     default_modes = "hybrid,paper,state_space" if options.name == "saccades" else "hybrid"
     options.modes = (options.modes or default_modes).split(",")
     known = [m.value for m in ControlMode]
@@ -449,10 +524,36 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     return options
 
 
+def _variation(parser: argparse.ArgumentParser, options: argparse.Namespace) -> Variation:
+    """The cases' flags, checked: ranges as the driver's schema has them."""
+    if options.encoder_counts is not None and not 4 <= options.encoder_counts <= 2**30:
+        parser.error(f"--encoder-counts {options.encoder_counts}: must be in [4, 2^30]")
+    if options.position_noise is not None and not 0.0 <= options.position_noise <= 0.1:
+        parser.error(f"--position-noise {options.position_noise}: must be in [0, 0.1] rad")
+    step = None
+    if options.torque_step is not None:
+        try:
+            at, torque = (float(v) for v in options.torque_step.split(":"))
+        except ValueError:
+            parser.error(f"--torque-step {options.torque_step!r}: expected TIME:NM, e.g. 0.52:1.0")
+        if not (at >= 0.0 and math.isfinite(at) and abs(torque) <= 100.0):
+            parser.error(f"--torque-step {options.torque_step}: TIME >= 0 s and |NM| <= 100 N m")
+        step = (at, torque)
+    if not 0.0 < options.frequency <= 10.0:
+        parser.error(f"--frequency {options.frequency}: must be in (0, 10] Hz")
+    if not 1.0 <= options.frame_rate <= 1000.0:
+        parser.error(f"--frame-rate {options.frame_rate}: must be in [1, 1000] Hz")
+    pursuit = Pursuit(options.amplitudes[0] if options.name == "pursuit" and options.amplitudes_given
+                      else math.radians(20.0), options.frequency, 1.0 / options.frame_rate,
+                      max(3, math.ceil(1.5 * options.frequency)))
+    return Variation(options.encoder_counts, options.position_noise, step, pursuit)
+
+
 def run_all(name: str, params: Sequence[Path], amplitudes: Sequence[float], modes: Sequence[str], bag_dir: Path,
-            out: Path, *, in_process: bool, swap_to: Path | None = None) -> list[RunReport]:
+            out: Path, *, in_process: bool, swap_to: Path | None = None,
+            variation: Variation | None = None) -> list[RunReport]:
     reports = []
-    for run in plan(name, [p.resolve() for p in params], amplitudes, modes, swap_to):
+    for run in plan(name, [p.resolve() for p in params], amplitudes, modes, swap_to, variation):
         bag = bag_dir / run.label
         if bag.exists():
             raise ExperimentError(f"{bag}: exists already; choose another --bag directory or remove it")
@@ -468,7 +569,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     options = parse_args(argv)
     try:
         reports = run_all(options.name, options.params, options.amplitudes, options.modes, options.bag,
-                          options.out, in_process=options.in_process, swap_to=options.swap_to)
+                          options.out, in_process=options.in_process, swap_to=options.swap_to,
+                          variation=options.variation)
     except GazeError as error:
         print(f"gaze-experiment: {error}", file=sys.stderr)
         return 2

@@ -9,8 +9,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
-from gaze_control.core.analysis.minimum_time import minimum_time, minimum_time_move
-from gaze_control.core.analysis.saccade_metrics import saccade_metrics
+from gaze_control.core.analysis.minimum_time import achievable_settle_time, minimum_time, minimum_time_move
+from gaze_control.core.analysis.saccade_metrics import SETTLE_BAND, saccade_metrics
 from gaze_control.core.control.hybrid import ControlMode, HybridConfig, Target
 from gaze_control.io.target_script import TargetScript
 from gaze_control.tools.bench.loop import LoopRecord, LoopSetup, run_loop
@@ -135,10 +135,13 @@ def saccade_reports(setup: LoopSetup, script: TargetScript, record: LoopRecord, 
             m = saccade_metrics(times[window], positions[window], currents[window],
                                 start=previous, goal=goal, step_time=step.time)
             bound = minimum_time(setup.model, plant.torque_constant, setup.axis.max_current, previous, goal)
+            achievable = achievable_settle_time(setup.model, plant.torque_constant, setup.axis.max_current, previous,
+                                                goal, sample_time=setup.sample_time, delay_samples=setup.delay_samples,
+                                                band=SETTLE_BAND)
             reports.append(SaccadeReport(
                 setup.plant, mode, JOINT, step.time, round(abs(math.degrees(goal - previous)) / 2.0, 2),
                 "+" if goal > previous else "-", m.settle_time * 1e3, bound * 1e3, m.settle_time / bound,
-                math.degrees(m.overshoot), m.sign_switches_until_settled, m.settled))
+                math.degrees(m.overshoot), m.sign_switches_until_settled, m.settled, achievable * 1e3))
         previous = goal
     return reports
 

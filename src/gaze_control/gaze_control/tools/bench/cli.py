@@ -12,7 +12,9 @@ Measured in one run and printed as Markdown (a benchmark, not a test: it never f
 2. lockstep ticks per second: the driver against a pulse commander (transport and simulator
    only, `bench_loop`) and the whole suite, from the bags of the experiment runs, with the nodes in
    their own processes and all in one;
-3. the per-sample compute time of each core step, replaying the inputs of a closed-loop run.
+3. the per-sample compute time of each core step, replaying the inputs of a closed-loop run;
+4. the cases of issue 12 (encoders, small steps, torque steps, camera swaps, fast pursuit) on the
+   first plant, every mode, both ratios (`cases`; not with --quick).
 
 Every plant file is read after config/suite.yaml (the suite's tuning), as the experiments do.
 """
@@ -29,6 +31,7 @@ from pathlib import Path
 
 from gaze_control.io.target_script import saccade_script
 from gaze_control.tools.bench.baseline import HYBRID_LOOP, baseline
+from gaze_control.tools.bench.cases import cases_section, run_cases
 from gaze_control.tools.bench.loop import loop_setup
 from gaze_control.tools.bench.rates import driver_rates
 from gaze_control.tools.bench.report import _load, header, rate_section, saccade_section, timing_section
@@ -47,6 +50,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--out", type=Path, help="keep the experiments' bags and reports here (default: a temporary "
                         "directory, removed at the end)")
     parser.add_argument("--quick", action="store_true", help="one plant, one amplitude, fewer calls (smoke test)")
+    parser.add_argument("--cases", choices=("all", "none", "only"), default=None,
+                        help="the cases of issue 12: with the rest (default), not at all (default with --quick), "
+                        "or only them")
     options = parser.parse_args(argv)
     options.params = [p.resolve() for p in (options.params or DEFAULT_PLANTS)]
     for path in options.params:
@@ -55,9 +61,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     return options
 
 
-def bench(plants: Sequence[Path], scale: Scale, work: Path, *, keep: bool) -> None:
+def bench(plants: Sequence[Path], scale: Scale, work: Path, *, keep: bool, cases: str = "all") -> None:
     """Measure everything and print the report (bags and reports under `work`)."""
     print(header(scale, plants), flush=True)
+    if cases == "only":
+        print(cases_section(run_cases(plants[0], work / "cases")))
+        print(f"Load average at the end: {_load()}.")
+        return
     setups = [loop_setup([SUITE_PARAMS, plant]) for plant in plants]
     script = saccade_script(JOINT, scale.amplitudes, start=HOLD, dwell=DWELL)
     baseline_rows: list[SaccadeReport] = []
@@ -73,6 +83,8 @@ def bench(plants: Sequence[Path], scale: Scale, work: Path, *, keep: bool) -> No
     print(saccade_section(results, baseline_rows, keep))
     print(rate_section(results, driver, timings))
     print(timing_section(timings, overhead, setups[0]))
+    if cases == "all":
+        print(cases_section(run_cases(plants[0], work / "cases")))
     print(f"Load average at the end: {_load()}.")
 
 
@@ -82,12 +94,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     plants = options.params[:1] if options.quick else options.params
     scale = QUICK if options.quick else FULL
+    cases = options.cases or ("none" if options.quick else "all")
     try:
         if options.out is not None:
-            bench(plants, scale, options.out, keep=True)
+            bench(plants, scale, options.out, keep=True, cases=cases)
         else:
             with tempfile.TemporaryDirectory(prefix="gaze_bench_") as work:
-                bench(plants, scale, Path(work), keep=False)
+                bench(plants, scale, Path(work), keep=False, cases=cases)
     except GazeError as error:
         print(f"gaze_control.tools.bench: {error}", file=sys.stderr)
         return 2
