@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -224,4 +225,45 @@ def test_bad_samples_give_no_nan_and_no_jump_and_a_diagnostic(ros_context) -> No
     finally:
         executor.shutdown()
         for n in (pe, se, node):
+            n.destroy_node()
+
+
+@pytest.mark.parametrize("shared", [True, False], ids=["encoder-shared", "driver-only"])
+def test_the_state_estimator_says_which_noise_it_uses_and_warns_when_the_innovations_disagree(
+    ros_context, shared: bool  # noqa: ANN001
+) -> None:
+    """A 14-bit encoder with noise, declared to both nodes or changed in the driver only.
+
+    Shared, it gives the filter its noise; in the driver only, the estimator keeps the 17-bit
+    noise and its innovations say so.
+    """
+    encoder = [Parameter("pan.encoder_counts", value=2**14), Parameter("pan.position_noise", value=1e-4)]
+    sim = GazeSim(context=ros_context, cli_args=args("3c"), parameter_overrides=[Parameter("lockstep", value=True),
+                                                                                  *encoder])
+    estimator = StateEstimatorNode(context=ros_context, cli_args=args("3c"),
+                                   parameter_overrides=encoder if shared else [])
+    commander = Commander(ros_context, saccades)
+    executor = make_executor("events", ros_context)
+    nodes = (sim, estimator, commander.node)
+    for n in nodes:
+        executor.add_node(n)
+    try:
+        spin_until(executor, lambda: len(commander.samples) >= 1600, timeout=120.0)
+        executor.spin_once(timeout_sec=0.1)
+        noise = [s for s in commander.statuses if s.name == "state_estimator: pan noise"]
+        assert noise, "no noise diagnostic of pan"
+        last = noise[-1]
+        values = {kv.key: kv.value for kv in last.values}
+        if shared:
+            assert last.level == DiagnosticStatus.OK
+            expected = math.hypot(2.0 * math.pi / 2**14 / math.sqrt(12.0), 1e-4)
+            assert float(values["measurement_std"]) == pytest.approx(expected, rel=1e-3)
+            assert "encoder: 16384 counts" in values["source"]
+        else:
+            assert last.level == DiagnosticStatus.WARN
+            assert "noisier than measurement_std" in last.message
+            assert float(values["gated_share"]) > 0.05  # most innovations beyond 6 std of the 17-bit noise
+    finally:
+        executor.shutdown()
+        for n in nodes:
             n.destroy_node()

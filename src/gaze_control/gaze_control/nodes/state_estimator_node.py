@@ -33,6 +33,8 @@ from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
 
 NODE_NAME = "state_estimator"
+# A right measurement noise gates almost nothing at 6 std; a share above this says it is too small.
+_GATED_SHARE_WARNING = 0.05
 _NOTEWORTHY = (KalmanStatus.GATED, KalmanStatus.MISSING_POSITION, KalmanStatus.REPEATED_SAMPLE,
                KalmanStatus.OUT_OF_ORDER)
 
@@ -125,19 +127,21 @@ class StateEstimatorNode(Node):
     def _noise_status(self, joint: str) -> DiagnosticStatus:
         """What measurement noise the filter uses, and whether the innovations agree with it."""
         kalman = self._filters[joint]
-        config, ratio = kalman.config, kalman.innovation_ratio
+        config, ratio, gated = kalman.config, kalman.innovation_ratio, kalman.gated_share
         source = "measurement_noise (override)" if config.measurement_noise is not None else (
             f"encoder: {config.encoder_counts} counts, position_noise {config.position_noise:.3g} rad")
         values = {"measurement_std": f"{config.measurement_std:.4g}", "source": source,
-                  "encoder_std": f"{config.encoder_std:.4g}", "innovation_ratio": f"{ratio:.3g}"}
+                  "encoder_std": f"{config.encoder_std:.4g}", "innovation_ratio": f"{ratio:.3g}",
+                  "gated_share": f"{gated:.3g}"}
         limit = float(self._values[f"{joint}.innovation_warning_ratio"])
-        if ratio > limit:
+        if ratio > limit or gated > _GATED_SHARE_WARNING:
             if joint not in self._noise_warned:
                 self._noise_warned.add(joint)
                 self.get_logger().warning(f"{joint}: innovations {ratio:.3g}x their expected variance: "
-                                          "the measurement noise is set too small")
-            message = (f"innovations {ratio:.3g}x their expected variance: the position is noisier than "
-                       f"measurement_std {config.measurement_std:.3g} rad; check encoder_counts and position_noise")
+                                          "the measurement noise is set too small, or the model is off")
+            message = (f"innovations {ratio:.3g}x their expected variance, {gated:.0%} gated: the position is "
+                       f"noisier than measurement_std {config.measurement_std:.3g} rad (check encoder_counts and "
+                       "position_noise), or the model is off")
             return contract.diagnostic_status(f"{NODE_NAME}: {joint} noise", DiagnosticStatus.WARN, message, values)
         message = f"measurement_std {config.measurement_std:.3g} rad from {source}"
         return contract.diagnostic_status(f"{NODE_NAME}: {joint} noise", DiagnosticStatus.OK, message, values)

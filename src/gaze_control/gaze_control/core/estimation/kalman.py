@@ -177,7 +177,9 @@ class InnovationPower:
 
     Their ratio tests measurement_std online: with too small a measurement noise the filter trusts
     each reading, P stays small and the innovations exceed their predicted spread many times over
-    (a 14-bit encoder taken for 17 bits: about 60x). Gated samples stay out: they are outliers.
+    (a 14-bit encoder taken for 17 bits: about 60x). Gated samples count as at the gate, so that a
+    glitch weighs no more than an outlier; their share is kept too, since with too small a noise
+    many samples are gated (a 14-bit encoder with 1e-4 rad of noise taken for 17 bits: 40 %).
     """
 
     def __init__(self, window: int) -> None:
@@ -186,12 +188,19 @@ class InnovationPower:
         self._count = 0
         self._observed = 0.0
         self._expected = 0.0
+        self._gated = 0.0
 
-    def add(self, squared_innovation: float, expected_variance: float) -> None:
-        """One corrected sample: nu^2 [rad^2] and its variance P_00 + R expected by the filter."""
+    def add(self, squared_innovation: float, expected_variance: float, *, gated: bool = False) -> None:
+        """One measured sample: nu^2 [rad^2], its variance P_00 + R expected by the filter, gated or not."""
         self._count += 1
         self._observed += self._weight * (squared_innovation - self._observed)
         self._expected += self._weight * (expected_variance - self._expected)
+        self._gated += self._weight * (float(gated) - self._gated)
+
+    @property
+    def gated_share(self) -> float:
+        """Share of the recent samples gated as outliers; NaN until `window` samples were added."""
+        return self._gated if self._count >= self._window else math.nan
 
     @property
     def ratio(self) -> float:
@@ -223,6 +232,11 @@ class KalmanFilter:
         About 1 when measurement_std is right, far above when the sensor is noisier than assumed.
         """
         return self._innovation_power.ratio
+
+    @property
+    def gated_share(self) -> float:
+        """Share of the recent measurements gated as outliers (about 0 when the noise is right)."""
+        return self._innovation_power.gated_share
 
     def step(self, index: int, position: float, applied_current: float, model: AxisModel) -> StateEstimate:
         """One driver sample: index k, phi_k [rad], current over (t_{k-1}, t_k] [A], model estimate."""
@@ -321,6 +335,9 @@ class KalmanFilter:
         innovation_variance = float(self._covariance[0, 0]) + self.config.measurement_std**2
         normalized = innovation / math.sqrt(innovation_variance)
         if abs(normalized) > self.config.innovation_gate:
+            # Clipped at the gate, so that a glitch weighs like an outlier, not like its size.
+            self._innovation_power.add(self.config.innovation_gate**2 * innovation_variance, innovation_variance,
+                                       gated=True)
             if self._rejected_in_row < self.config.max_rejected_samples:
                 self._rejected_in_row += 1
                 return self._estimate(KalmanStatus.GATED, innovation, normalized, predictions)
@@ -328,8 +345,9 @@ class KalmanFilter:
             # uncertainty rather than creep towards the measurements with the small gain of P.
             self._covariance += self._initial_covariance()
             innovation_variance = float(self._covariance[0, 0]) + self.config.measurement_std**2
+        else:
+            self._innovation_power.add(innovation**2, innovation_variance)
         self._rejected_in_row = 0
-        self._innovation_power.add(innovation**2, innovation_variance)
         gain = self._covariance[:, 0] / innovation_variance
         self._state = self._state + gain * innovation
         covariance = self._covariance - np.outer(gain, self._covariance[0, :])
