@@ -372,9 +372,10 @@ class HybridController:
         self._reference = ReferenceCurve(cfg.sample_time, cfg.saccade_threshold)
 
     def reset(self) -> None:
-        """Forget the hysteresis state and the last usable model (e.g. after a camera swap)."""
+        """Forget the hysteresis state, the last usable model and the target's curve (e.g. after a camera swap)."""
         self._switch.saccade = False
         self._last_usable_model = None
+        self._reference = ReferenceCurve(self.config.sample_time, self.config.saccade_threshold)
 
     def step(
         self,
