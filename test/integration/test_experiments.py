@@ -76,7 +76,7 @@ def test_the_other_experiments_in_process(domain_id, monkeypatch, tmp_path, name
     assert len(report.figures) == 4
     if name == "pursuit":
         assert report.pursuit_rms_deg is not None and report.pursuit_rms_deg <= 0.05
-        assert report.mode_switches == 0
+        assert report.mode_switches <= 2  # at most the catch-up saccade as the sine sets off from rest
     elif name == "sawtooth":
         assert report.mode_switches == 2 * 4  # one saccade each way per jump, four jumps
     else:

@@ -313,7 +313,9 @@ class ReferenceCurve:
     A tracker publishes position and rate at its frame rate, and the target is a ramp in between,
     which lags a curving motion by a tau^2 / 2 after tau into a frame. At each new frame (the rate
     changes) the cubic through the last two frames' positions and rates (Hermite) gives the
-    acceleration and jerk at the new one, and so the curve the ramp should bend along. A target
+    acceleration and jerk at the new one, and so the curve the ramp should bend along. Only within
+    a stream of frames, i.e. after two intervals of about the same length: the first frame of a
+    motion from a hold is a step of the rate, which the cubic would read as a violent bend. A target
     that jumps off the ramp (a new saccade target) has none; nor does one whose rate stopped
     changing for two frame intervals. The bend is extrapolated at most one interval ahead.
     """
@@ -332,8 +334,10 @@ class ReferenceCurve:
         self._since += 1
         last = self._last
         if last is None or target.rate != last.rate:
-            if last is not None:
+            if last is not None and abs(self._since - self._interval) <= max(1, self._interval // 2):
                 self._fit(last, target, self._since * self._sample_time)
+            else:
+                self._acceleration = self._jerk = 0.0
             self._interval, self._since = self._since, 0
             self._last = target
         elif self._since > 2 * self._interval:
