@@ -1,0 +1,79 @@
+"""The paper's experiments (section VI) on the simulated head, from one command.
+
+    gaze-experiment saccades [--params FILE ...] [--bag DIR] [--out DIR] [--amplitudes 10,20,30]
+                             [--modes hybrid,paper,state_space] [--in-process]
+    gaze-experiment sawtooth | pursuit | camera-swap [--swap-to FILE]
+
+Each run brings the suite up on the lockstep simulator (its own processes unless --in-process),
+lets the estimators converge on warm-up saccades of both joints from their initial guesses,
+runs the script of targets, records every topic of the contract to a rosbag2 bag and stops
+everything. The report (Markdown and JSON) and the figures are computed from the bag.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from gaze_control.core.control.hybrid import ControlMode
+from gaze_control.tools.experiments.plan import DEFAULT_PARAMS, EXPERIMENTS, REPO
+from gaze_control.tools.experiments.report import markdown, write_report
+from gaze_control.tools.experiments.run import run_all
+from gaze_msgs_py.errors import GazeError
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The command line, checked: files exist, amplitudes in (0, 60] deg, known modes."""
+    parser = argparse.ArgumentParser(prog="gaze-experiment", description=__doc__.splitlines()[0])
+    parser.add_argument("name", choices=EXPERIMENTS)
+    parser.add_argument("--params", action="append", type=Path, metavar="FILE",
+                        help="parameter files (default config/suite.yaml config/head_3c.yaml); "
+                        "the last names the plant")
+    parser.add_argument("--bag", type=Path, default=Path("out/bags"), help="directory for the bags")
+    parser.add_argument("--out", type=Path, default=Path("out/report"), help="directory for the report and figures")
+    parser.add_argument("--amplitudes", default="10,20,30", help="saccade amplitudes A [deg], comma separated")
+    parser.add_argument("--modes", default=None, help="controller modes, comma separated (saccades: all three)")
+    parser.add_argument("--swap-to", type=Path, default=REPO / "config" / "head_5c.yaml",
+                        help="camera-swap: the plant to swap to")
+    parser.add_argument("--in-process", action="store_true", help="all nodes in this process")
+    options = parser.parse_args(argv)
+    options.params = options.params or list(DEFAULT_PARAMS)
+    for path in [*options.params, options.swap_to]:
+        if not path.is_file():
+            parser.error(f"{path}: no such file")
+    try:
+        options.amplitudes = [math.radians(float(a)) for a in options.amplitudes.split(",")]
+    except ValueError:
+        parser.error(f"--amplitudes {options.amplitudes!r}: expected degrees like 10,20,30")
+    if any(not 0.0 < a <= math.radians(60.0) for a in options.amplitudes):
+        parser.error("--amplitudes: each A must be in (0, 60] deg")
+    default_modes = "hybrid,paper,state_space" if options.name == "saccades" else "hybrid"
+    options.modes = (options.modes or default_modes).split(",")
+    known = [m.value for m in ControlMode]
+    if any(mode not in known for mode in options.modes):
+        parser.error(f"--modes {','.join(options.modes)}: each one of {', '.join(known)}")
+    return options
+
+
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of gaze-experiment: 0 on success, 2 on a suite error (printed)."""
+    options = parse_args(argv)
+    try:
+        reports = run_all(options.name, options.params, options.amplitudes, options.modes, options.bag,
+                          options.out, in_process=options.in_process, swap_to=options.swap_to)
+    except GazeError as error:
+        print(f"gaze-experiment: {error}", file=sys.stderr)
+        return 2
+    md, js = write_report(reports, options.out, options.name)
+    print(markdown(reports))
+    print(f"report: {md} and {js}; figures under {options.out / 'figures'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
