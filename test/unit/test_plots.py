@@ -22,15 +22,9 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from gaze_control.core.model import AxisModel
+from gaze_control.io.series import BagReadError, TargetSignal, read_bag
 from gaze_control.tools.plot_cli import main
-from gaze_control.tools.plots import (
-    BagReadError,
-    TargetSignal,
-    phase_plane_figure,
-    positions_figure,
-    read_bag,
-    sliding_line,
-)
+from gaze_control.tools.plots import phase_plane_figure, positions_figure, sliding_line
 from gaze_msgs_py import contract
 from gaze_sim.axis import AxisConfig, SimulatedAxis
 from gaze_sim.plant import PlantParameters

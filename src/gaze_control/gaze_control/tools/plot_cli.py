@@ -12,7 +12,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from gaze_control.tools.plots import BagReadError, read_bag, write_figures
+from gaze_control.io.series import BagReadError, read_bag
+from gaze_control.tools.plots import write_figures
 from gaze_msgs_py import contract
 
 EXIT_BAD_INPUT = 2

@@ -1,8 +1,7 @@
 """Figures in the manner of the paper's section VI from a recorded bag (ROS-free: bags are files).
 
-Two layers: `read_bag` turns a rosbag2 recording (MCAP or sqlite3, from this suite or from
-`ros2 bag record` on a stock Jazzy install) into per-joint numpy series in SI units on one time
-axis; the figure functions draw them, converting to degrees only there:
+The data comes from `gaze_control.io.series.read_bag` (per-joint numpy series in SI units on one
+time axis); the figure functions draw them, converting to degrees only there:
 
   fig3_positions     measured position, gaze target (held), state estimate over time (Fig. 3)
   fig4_currents      applied and commanded motor current over time (Fig. 4)
@@ -13,309 +12,39 @@ axis; the figure functions draw them, converting to degrees only there:
 from __future__ import annotations
 
 import math
-import struct
-from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
-import apsw
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
-from rosbags.highlevel import AnyReader, AnyReaderError
-from rosbags.interfaces import Connection
-from rosbags.rosbag2.errors import ReaderError
-from rosbags.typesys import Stores, get_typestore
 
 from gaze_control.core.control.hybrid import HybridConfig
 from gaze_control.core.control.sliding_mode import switching_gain
 from gaze_control.core.model import AxisModel
+from gaze_control.io.series import BagSeries, Signal
 from gaze_msgs_py import contract
-from gaze_msgs_py.errors import GazeError, InvalidMessage
 
 __all__ = [
-    "BagReadError",
-    "BagSeries",
     "FigureReport",
-    "Signal",
-    "TargetSignal",
     "control_law_figure",
     "currents_figure",
     "phase_plane_figure",
     "positions_figure",
-    "read_bag",
     "sliding_line",
     "write_figures",
 ]
 
-JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
-EXPECTED_TYPES = {
-    contract.JOINT_STATES: JOINT_STATE_TYPE,
-    contract.CURRENT_COMMAND: JOINT_STATE_TYPE,
-    contract.GAZE_TARGET: JOINT_STATE_TYPE,
-    contract.STATE_ESTIMATE: JOINT_STATE_TYPE,
-    contract.PARAMETER_ESTIMATES: "std_msgs/msg/Float64MultiArray",
-    contract.CONTROLLER_MODE: "std_msgs/msg/Int8MultiArray",
-}
 # The controller's own defaults: the plotted line is the one it would draw with (39).
 _CONTROLLER = HybridConfig()
-_S_PER_NS = 1e-9
-
-
-# What rosbags lets out on a truncated or damaged bag: its own errors for what it checks, and for
-# what it does not, those of its sqlite3 layer (apsw) or of unpacking records and strings.
-_UNREADABLE = (AnyReaderError, ReaderError, apsw.Error, struct.error, OverflowError, ValueError, OSError)
-
-
-class BagReadError(GazeError):
-    """A bag that cannot be read or lacks what a figure needs; the message names the file."""
-
-
-# --- the data layer (SI units) -----------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Signal:
-    """Samples of one quantity of one joint: time [s] since the bag's first message, value [SI]."""
-
-    time: np.ndarray
-    value: np.ndarray  # one row per sample (a vector per sample for the parameter estimates)
-
-
-@dataclass(frozen=True)
-class TargetSignal:
-    """The gaze targets of one joint in the order they take effect; each holds until the next.
-
-    A target with a rate is a ramp from the time it takes effect, as the controller's TargetBook
-    reads it (the clamp at the joint limits is not applied here: the limits are not in the bag).
-    """
-
-    time: np.ndarray  # [s] from which each target holds
-    position: np.ndarray  # [rad]
-    rate: np.ndarray  # [rad/s]
-
-    def at(self, times: np.ndarray) -> np.ndarray:
-        """The reference [rad] at `times` [s]; NaN before the first target."""
-        index = np.searchsorted(self.time, times, side="right") - 1
-        held = np.clip(index, 0, None)
-        reference = self.position[held] + self.rate[held] * (times - self.time[held])
-        return np.where(index >= 0, reference, np.nan)
-
-    def path(self, end: float) -> Signal:
-        """Corners of the reference up to `end` [s]: each target from its start to the next one's."""
-        ends = np.append(self.time[1:], max(end, self.time[-1]))
-        end_positions = self.position + self.rate * (ends - self.time)
-        corners = np.column_stack([self.time, ends]).ravel()
-        return Signal(corners, np.column_stack([self.position, end_positions]).ravel())
-
-
-@dataclass(frozen=True)
-class BagSeries:
-    """What the figures need from one bag, per joint, SI units, one time axis."""
-
-    path: Path
-    span: tuple[float, float]  # [s] the first and the last joint_states sample
-    origin: float  # [s] the sample clock (sim time) at t = 0 of every Signal
-    measured_position: dict[str, Signal]  # joint_states position [rad]
-    applied_current: dict[str, Signal]  # joint_states effort [A], over the interval ending at the stamp
-    commanded_current: dict[str, Signal]  # current_command effort [A], from its stamp on
-    estimated_position: dict[str, Signal]  # state_estimate position [rad]
-    estimated_velocity: dict[str, Signal]  # state_estimate velocity [rad/s]
-    targets: dict[str, TargetSignal]
-    parameter_estimates: dict[str, Signal]  # rows of contract.PARAMETERS
-    controller_mode: dict[str, Signal]  # contract.MODE_STATE_SPACE / MODE_SLIDING
-    refused: dict[str, int] = field(default_factory=dict)  # topic -> messages that break the contract
-
-    @property
-    def joints(self) -> tuple[str, ...]:
-        return tuple(self.measured_position)
-
-    def has(self, series: str, joint: str) -> bool:
-        """Whether the series named `series` (a field of this class) holds data of `joint`."""
-        return joint in getattr(self, series)
-
-    def final_model(self, joint: str) -> AxisModel:
-        """The last parameter estimates of the joint: what the adaptation ended on."""
-        return AxisModel.from_sequence(tuple(self.parameter_estimates[joint].value[-1]))
-
-
-@dataclass(frozen=True)
-class _Logged:
-    log_ns: int  # when the recorder received it
-    message: object
-
-
-class _SampleClock:
-    """Maps the recorder's log time onto the clock of the header stamps (sim time in simulation).
-
-    Messages without a stamp (parameter estimates, controller mode) and gaze targets stamped 0
-    (`ros2 topic pub`) have only the log time, i.e. the recorder's clock (wall time unless it ran
-    with --use-sim-time). joint_states carry the sample time t_k in the stamp and were logged
-    when they arrived, so each is a pair (log, stamp); between pairs the offset stamp - log is
-    interpolated (a lockstep run advances sim time at whatever rate the loop allows, so a single
-    offset would drift), beyond the first and last pair their offset holds.
-    """
-
-    def __init__(self, log_ns: np.ndarray, stamp_ns: np.ndarray) -> None:
-        self._log0 = int(log_ns[0])
-        self._offset0 = int(stamp_ns[0] - log_ns[0])
-        # Relative to the first pair, so float64 keeps ns resolution on epoch-sized numbers.
-        self._log = (log_ns - self._log0).astype(float)
-        self._offset = (stamp_ns - log_ns - self._offset0).astype(float)
-
-    def to_stamp_ns(self, log_ns: int) -> int:
-        drift = np.interp(float(log_ns - self._log0), self._log, self._offset)
-        return log_ns + self._offset0 + int(round(drift))
-
-
-def read_bag(path: Path | str) -> BagSeries:
-    """The contract topics of the bag at `path` (a rosbag2 directory, or its .mcap/.db3 file).
-
-    Raises BagReadError naming the file when it is missing, unreadable or truncated, or has no
-    /head/joint_states (every figure and the time axis rest on them).
-    """
-    path = Path(path)
-    if not path.exists():
-        raise BagReadError(f"{path}: no such bag (expected a rosbag2 directory or its .mcap/.db3 file)")
-    logged, topics = _read_messages(path)
-    if not logged.get(contract.JOINT_STATES):
-        listed = ", ".join(sorted(topics)) or "none"
-        raise BagReadError(f"{path}: has no messages on {contract.JOINT_STATES} (topics in the bag: {listed})")
-    return _series(path, logged)
-
-
-def _read_messages(path: Path) -> tuple[dict[str, list[_Logged]], frozenset[str]]:
-    # A bag without embedded definitions (older rosbag2 versions) is read with Jazzy's types.
-    typestore = get_typestore(Stores.ROS2_JAZZY)
-    try:
-        with AnyReader([path], default_typestore=typestore) as reader:
-            topics = frozenset(c.topic for c in reader.connections)
-            wanted = [c for c in reader.connections if c.topic in EXPECTED_TYPES]
-            _check_types(path, wanted)
-            logged: dict[str, list[_Logged]] = {}
-            for connection, log_ns, raw in reader.messages(connections=wanted):
-                message = reader.deserialize(raw, connection.msgtype)
-                logged.setdefault(connection.topic, []).append(_Logged(log_ns, message))
-            return logged, topics
-    except _UNREADABLE as err:
-        raise BagReadError(f"{path}: cannot read the bag ({type(err).__name__}: {err})") from None
-
-
-def _check_types(path: Path, connections: Iterable[Connection]) -> None:
-    for connection in connections:
-        expected = EXPECTED_TYPES[connection.topic]
-        if connection.msgtype != expected:
-            raise BagReadError(f"{path}: {connection.topic} has type {connection.msgtype}, expected {expected}")
-
-
-def _series(path: Path, logged: dict[str, list[_Logged]]) -> BagSeries:
-    clock = _clock_from_joint_states(logged[contract.JOINT_STATES])
-    times = {topic: [_sample_time_ns(topic, entry, clock) for entry in entries] for topic, entries in logged.items()}
-    origin = min(min(values) for values in times.values())
-    seconds = {topic: (np.array(values, dtype=np.int64) - origin) * _S_PER_NS for topic, values in times.items()}
-
-    def messages(topic: str) -> list[tuple[float, object]]:
-        return list(zip(seconds.get(topic, ()), (entry.message for entry in logged.get(topic, ()))))
-
-    refused: dict[str, int] = {}
-    targets = _targets(messages(contract.GAZE_TARGET), refused)
-    estimates = _parameter_estimates(messages(contract.PARAMETER_ESTIMATES), refused)
-    modes = _controller_modes(messages(contract.CONTROLLER_MODE), refused)
-    samples = seconds[contract.JOINT_STATES]
-    return BagSeries(
-        path=path,
-        span=(float(samples.min()), float(samples.max())),
-        origin=origin * _S_PER_NS,
-        measured_position=_joint_field(messages(contract.JOINT_STATES), "position"),
-        applied_current=_joint_field(messages(contract.JOINT_STATES), "effort"),
-        commanded_current=_joint_field(messages(contract.CURRENT_COMMAND), "effort"),
-        estimated_position=_joint_field(messages(contract.STATE_ESTIMATE), "position"),
-        estimated_velocity=_joint_field(messages(contract.STATE_ESTIMATE), "velocity"),
-        targets=targets,
-        parameter_estimates=estimates,
-        controller_mode=modes,
-        refused=refused,
-    )
-
-
-def _clock_from_joint_states(entries: Sequence[_Logged]) -> _SampleClock:
-    log_ns = np.array([e.log_ns for e in entries], dtype=np.int64)
-    stamp_ns = np.array([contract.stamp_to_ns(e.message.header.stamp) for e in entries], dtype=np.int64)
-    return _SampleClock(log_ns, stamp_ns)
-
-
-def _sample_time_ns(topic: str, entry: _Logged, clock: _SampleClock) -> int:
-    """The header stamp where there is one; the log time, mapped onto the stamps' clock, otherwise.
-
-    On the loop topics a stamp of 0 is the real t_0 (the simulator starts there); on a gaze
-    target it means "at once" (`ros2 topic pub`), i.e. when it arrived.
-    """
-    header = getattr(entry.message, "header", None)
-    if header is None:
-        return clock.to_stamp_ns(entry.log_ns)
-    stamp = contract.stamp_to_ns(header.stamp)
-    if topic == contract.GAZE_TARGET and stamp == 0:
-        return clock.to_stamp_ns(entry.log_ns)
-    return stamp
-
-
-def _joint_field(messages: Sequence[tuple[float, object]], field_name: str) -> dict[str, Signal]:
-    """One JointState field per joint; a message whose field is empty (unused) adds nothing."""
-    samples: dict[str, list[tuple[float, float]]] = {}
-    for time, message in messages:
-        values = getattr(message, field_name)
-        if len(values) != len(message.name):
-            continue
-        for name, value in zip(message.name, values):
-            samples.setdefault(name, []).append((time, float(value)))
-    return {name: Signal(*(np.array(column) for column in zip(*rows))) for name, rows in samples.items()}
-
-
-def _targets(messages: Sequence[tuple[float, object]], refused: dict[str, int]) -> dict[str, TargetSignal]:
-    # The controller refuses a whole message that breaks the contract; so does the plot. Limits
-    # are unknown here, so none are applied.
-    unbounded = {joint: (-math.inf, math.inf) for joint in contract.JOINTS}
-    rows: dict[str, list[tuple[float, float, float]]] = {}
-    for time, message in sorted(messages, key=lambda entry: entry[0]):
-        try:
-            targets, _ = contract.parse_gaze_target(message, unbounded)
-        except InvalidMessage:
-            refused[contract.GAZE_TARGET] = refused.get(contract.GAZE_TARGET, 0) + 1
-            continue
-        for joint, target in targets.items():
-            rows.setdefault(joint, []).append((time, target.position, target.rate))
-    return {joint: TargetSignal(*(np.array(column) for column in zip(*entries))) for joint, entries in rows.items()}
-
-
-def _parameter_estimates(messages: Sequence[tuple[float, object]], refused: dict[str, int]) -> dict[str, Signal]:
-    rows: dict[str, list[tuple[float, tuple[float, ...]]]] = {}
-    for time, message in messages:
-        try:
-            estimates = contract.parse_parameter_estimates(message)
-        except InvalidMessage:
-            refused[contract.PARAMETER_ESTIMATES] = refused.get(contract.PARAMETER_ESTIMATES, 0) + 1
-            continue
-        for joint, values in estimates.items():
-            rows.setdefault(joint, []).append((time, values))
-    return {joint: Signal(np.array([t for t, _ in entries]), np.array([v for _, v in entries]))
-            for joint, entries in rows.items()}
-
-
-def _controller_modes(messages: Sequence[tuple[float, object]], refused: dict[str, int]) -> dict[str, Signal]:
-    valid = [(time, message.data) for time, message in messages if len(message.data) == len(contract.JOINTS)]
-    if len(valid) != len(messages):
-        refused[contract.CONTROLLER_MODE] = len(messages) - len(valid)
-    if not valid:
-        return {}
-    times = np.array([time for time, _ in valid])
-    modes = np.array([np.asarray(data, dtype=int) for _, data in valid])
-    return {joint: Signal(times, modes[:, index]) for index, joint in enumerate(contract.JOINTS)}
 
 
 # --- the switching line (SI) -------------------------------------------------------------------
 
 def sliding_line(model: AxisModel, max_torque: float, position_errors: np.ndarray) -> tuple[float, np.ndarray]:
-    """alpha [rad/s^2] of (39) and the velocities [rad/s] on s = alpha e + |v| v = 0 at the errors [rad].
+    """Alpha [rad/s^2] of (39) and the velocities [rad/s] on s = alpha e + |v| v = 0 at the errors [rad].
 
     (39) changes with the position by c_hat |phi| (its spring term); the line is drawn for
     phi = phi_ref = 0, where that term vanishes, so it shows what J_hat and tau_u_hat make of it.
@@ -468,6 +197,8 @@ class _FigureSpec:
 
 @dataclass(frozen=True)
 class FigureReport:
+    """The PNGs written, and why each figure left out was."""
+
     written: list[Path]
     skipped: list[str]  # why a figure was not drawn
 

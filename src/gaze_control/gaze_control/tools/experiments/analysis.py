@@ -12,9 +12,9 @@ import numpy as np
 from gaze_control.core.analysis.minimum_time import minimum_time
 from gaze_control.core.analysis.saccade_metrics import saccade_metrics
 from gaze_control.io.bags import read_ros_messages
+from gaze_control.io.series import BagSeries, read_bag
 from gaze_control.nodes.estimator_schema import PARAMETER_ESTIMATOR_SCHEMA
 from gaze_control.tools.experiments.plan import Run
-from gaze_control.tools.plots import BagSeries, read_bag
 from gaze_control.tools.true_plant import true_model
 from gaze_msgs_py import contract
 from gaze_msgs_py.parameters import load_node_values

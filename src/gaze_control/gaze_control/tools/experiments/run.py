@@ -17,6 +17,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from gaze_control.io.bags import BagRecorder, spin_until_quiet
+from gaze_control.io.series import read_bag
 from gaze_control.io.target_script import (
     TargetScheduler,
 )
@@ -26,7 +27,7 @@ from gaze_control.nodes.state_estimator_node import StateEstimatorNode
 from gaze_control.tools.bringup import SUITE, Suite
 from gaze_control.tools.experiments.analysis import RunReport, analyse
 from gaze_control.tools.experiments.plan import ExperimentError, Run, plan
-from gaze_control.tools.plots import read_bag, write_figures
+from gaze_control.tools.plots import write_figures
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.runtime import make_executor
