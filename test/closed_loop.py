@@ -7,9 +7,8 @@ The recording keeps, per sample, what the saccade analysis needs.
 
 from __future__ import annotations
 
-import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,20 +19,13 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Int8MultiArray
 
-from gaze_control.core.analysis.minimum_time import minimum_time
-from gaze_control.core.analysis.saccade_metrics import SaccadeMetrics, saccade_metrics
 from gaze_control.io.target_script import TargetScheduler, TargetScript
-from gaze_control.nodes.controller_node import GazeController
-from gaze_control.nodes.parameter_estimator_node import ParameterEstimatorNode
-from gaze_control.nodes.state_estimator_node import StateEstimatorNode
-from gaze_control.tools.true_plant import true_model
+from gaze_control.tools.experiments.saccades import SaccadeReport, Samples, saccade_reports
+from gaze_control.tools.suite_nodes import NodeOverrides, in_process_nodes
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.runtime import make_executor
-from gaze_sim.node import GazeSim
-from gaze_sim.plant import PlantParameters
-
-NodeOverrides = Mapping[str, Sequence[Parameter]]
+from gaze_sim.axis import AxisConfig
 
 
 @dataclass
@@ -47,13 +39,11 @@ class Recording:
     modes: list[dict[str, int]] = field(default_factory=list)  # in order of the commands
     estimates: list[dict[str, tuple[float, ...]]] = field(default_factory=list)  # message m: sample m * P
 
-    def series(self, joint: str, start: float, end: float, sample_time: float = 1e-3) -> tuple[np.ndarray, ...]:
-        """times [s], positions [rad], commanded currents [A] of the samples in [start, end)."""
-        ticks = [k for k in sorted(self.positions) if start <= k * sample_time < end]
-        times = np.array([k * sample_time for k in ticks])
-        positions = np.array([self.positions[k][joint] for k in ticks])
-        currents = np.array([self.commands.get(k, {}).get(joint, 0.0) for k in ticks])
-        return times, positions, currents
+    def samples(self, joint: str, sample_time: float = 1e-3) -> Samples:
+        """What the saccade analysis reads: each sample's measured position and its command (0 A if none)."""
+        ticks = sorted(self.positions)
+        return Samples(np.array([k * sample_time for k in ticks]), np.array([self.positions[k][joint] for k in ticks]),
+                       np.array([self.commands.get(k, {}).get(joint, 0.0) for k in ticks]))
 
 
 class _Recorder(Node):
@@ -86,33 +76,20 @@ class _Recorder(Node):
         self._recording.states[self._index(msg)] = contract.parse_state_estimate(msg)
 
 
-def _cli(params: Sequence[Path]) -> list[str]:
-    return ["--ros-args", *[arg for path in params for arg in ("--params-file", str(path))]]
-
-
 class InProcessHead:
     """sim + parameter_estimator + state_estimator + gaze_controller + script + recorder."""
 
     def __init__(self, context: Context, params: Sequence[Path], script: TargetScript, *,
                  overrides: NodeOverrides | None = None, executor: str = "events") -> None:
-        overrides = overrides or {}
-        cli = _cli(params)
-        lockstep = [Parameter("lockstep", value=True)]
-        sim_time = [Parameter("use_sim_time", value=True)]
-
-        def extra(name: str) -> list[Parameter]:
-            return list(overrides.get(name, ()))
-
+        overrides = dict(overrides or {})
         # Tick 0 waits for its four readers (both estimators, the scheduler, the recorder): a
         # reader that matched after the loop ran ahead would miss the first samples.
-        gate = [Parameter("wait_for_subscribers", value=4)]
-        self.sim = GazeSim(context=context, cli_args=cli, parameter_overrides=lockstep + gate + extra("gaze_sim"))
-        self.parameter_estimator = ParameterEstimatorNode(
-            context=context, cli_args=cli, parameter_overrides=sim_time + extra("parameter_estimator"))
-        self.state_estimator = StateEstimatorNode(
-            context=context, cli_args=cli, parameter_overrides=lockstep + sim_time + extra("state_estimator"))
-        self.controller = GazeController(
-            context=context, cli_args=cli, parameter_overrides=lockstep + sim_time + extra("gaze_controller"))
+        overrides["gaze_sim"] = [Parameter("wait_for_subscribers", value=4), *overrides.get("gaze_sim", ())]
+        suite = in_process_nodes(context, params, overrides=overrides)
+        self.sim = suite["gaze_sim"]
+        self.parameter_estimator = suite["parameter_estimator"]
+        self.state_estimator = suite["state_estimator"]
+        self.controller = suite["gaze_controller"]
         self.scheduler = TargetScheduler(script, context=context)
         self.recording = Recording()
         sample_ns = round(float(self.sim.get_parameter("sample_time").value) * 1e9)
@@ -139,41 +116,7 @@ class InProcessHead:
             node.destroy_node()
 
 
-@dataclass(frozen=True)
-class SaccadeRow:
-    time: float  # [s] when the target acted
-    joint: str
-    start: float  # [rad]
-    goal: float  # [rad]
-    minimum_time: float  # [s] bang-bang bound of the true plant
-    metrics: SaccadeMetrics
-
-    @property
-    def ratio(self) -> float:
-        return self.metrics.settle_time / self.minimum_time
-
-    @property
-    def amplitude_deg(self) -> float:
-        return round(abs(math.degrees(self.goal - self.start)) / 2.0, 3)
-
-    @property
-    def direction(self) -> str:
-        return "+" if self.goal > self.start else "-"
-
-
-def saccade_rows(recording: Recording, script: TargetScript, joint: str, plant: PlantParameters,
-                 max_current: float, *, after: float = 0.0) -> list[SaccadeRow]:
-    """One row per target step of `joint` from `after` on that moves it (against the true plant)."""
-    rows = []
-    previous: float | None = None
-    steps = [step for step in script.steps if joint in step.targets]
-    for index, step in enumerate(steps):
-        goal = step.targets[joint].position
-        end = steps[index + 1].time if index + 1 < len(steps) else script.duration
-        if previous is not None and goal != previous and step.time >= after:
-            times, positions, currents = recording.series(joint, step.time, end)
-            metrics = saccade_metrics(times, positions, currents, start=previous, goal=goal, step_time=step.time)
-            bound = minimum_time(true_model(plant), plant.torque_constant, max_current, previous, goal)
-            rows.append(SaccadeRow(step.time, joint, previous, goal, bound, metrics))
-        previous = goal
-    return rows
+def saccade_rows(recording: Recording, script: TargetScript, joint: str, axis: AxisConfig, *,
+                 after: float = 0.0) -> list[SaccadeReport]:
+    """The experiments' saccade rows of `joint` (between -A and +A) from `after` on, against the true plant `axis`."""
+    return saccade_reports(script, joint, recording.samples(joint), axis, plant="in-process", mode="-", after=after)

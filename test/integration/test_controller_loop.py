@@ -54,11 +54,11 @@ def test_saccades_are_fast_and_overshoot_free(ros_context, plant: str) -> None: 
     script = paper_saccades(plant)
     head, recording = run(ros_context, plant, script)
     pan = load_axis_configs(CONFIG / f"head_{plant}.yaml")["pan"]
-    rows = [row for row in saccade_rows(recording, script, "pan", pan.plant, pan.max_current,
+    rows = [row for row in saccade_rows(recording, script, "pan", pan,
                                         after=WARM_UP.duration + DWELL) if row.amplitude_deg in (10.0, 20.0, 30.0)]
     assert {(row.amplitude_deg, row.direction) for row in rows} == {(a, d) for a in (10.0, 20.0, 30.0) for d in "+-"}
     for row in rows:
-        assert math.degrees(row.metrics.overshoot) <= 0.05, row
+        assert row.overshoot_deg <= 0.05, row
         assert row.ratio <= 1.15, row
 
 
@@ -67,11 +67,11 @@ def test_state_space_control_shows_the_papers_finding(ros_context) -> None:  # n
     script = paper_saccades("3c")
     head, recording = run(ros_context, "3c", script, mode="state_space")
     pan = load_axis_configs(CONFIG / "head_3c.yaml")["pan"]
-    rows = saccade_rows(recording, script, "pan", pan.plant, pan.max_current, after=WARM_UP.duration + DWELL)
+    rows = saccade_rows(recording, script, "pan", pan, after=WARM_UP.duration + DWELL)
     small = [row for row in rows if row.amplitude_deg == 10.0]
     large = [row for row in rows if row.amplitude_deg == 30.0]
     assert min(row.ratio for row in small) > 1.5
-    assert max(math.degrees(row.metrics.overshoot) for row in large) > 0.5
+    assert max(row.overshoot_deg for row in large) > 0.5
 
 
 def test_smooth_pursuit_of_a_sine_stays_in_pursuit_with_a_small_error(ros_context) -> None:  # noqa: ANN001
@@ -116,13 +116,13 @@ def test_a_camera_swap_mid_run_is_taken_up_without_large_overshoot(ros_context) 
         recording = head.run()
     finally:
         head.close()
-    rows = saccade_rows(recording, saccades, "pan", five_c.plant, five_c.max_current, after=swap_time)
+    rows = saccade_rows(recording, saccades, "pan", five_c, after=swap_time)
     late = [row for row in rows if row.time >= swap_time + 3.0]
     assert len(rows) >= 10 and len(late) >= 5
     for row in rows:
-        assert math.degrees(row.metrics.overshoot) <= 0.5, row
+        assert row.overshoot_deg <= 0.5, row
     for row in late:
-        assert math.degrees(row.metrics.overshoot) <= 0.05 and row.ratio <= 1.15, row
+        assert row.overshoot_deg <= 0.05 and row.ratio <= 1.15, row
 
 
 def test_the_whole_loop_is_bit_for_bit_reproducible(domain_id: int) -> None:

@@ -22,7 +22,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from gaze_control.core.model import AxisModel
-from gaze_control.io.series import BagReadError, TargetSignal, read_bag
+from gaze_control.io.bags import UnexpectedType, UnreadableBag
+from gaze_control.io.series import TargetSignal, read_bag
 from gaze_control.tools.plot_cli import main
 from gaze_control.tools.plots import phase_plane_figure, positions_figure, sliding_line
 from gaze_msgs_py import contract
@@ -321,10 +322,10 @@ def test_a_truncated_bag_is_a_clear_error(run: Recording, tmp_path: Path, storag
                                           capsys: pytest.CaptureFixture[str]) -> None:
     bag = write_bag(tmp_path / "cut", run, storage=storage)
     truncated(bag, ".mcap" if storage is StoragePlugin.MCAP else ".db3")
-    with pytest.raises(BagReadError, match="cut: cannot read the bag"):
+    with pytest.raises(UnreadableBag, match="cut: not a readable rosbag2 bag"):
         read_bag(bag)
     assert main([str(bag), "--out", str(tmp_path / "figures")]) == 2
-    assert f"{bag}: cannot read the bag" in capsys.readouterr().err
+    assert f"{bag}: not a readable rosbag2 bag" in capsys.readouterr().err
 
 
 def test_a_bag_without_joint_states_names_what_is_missing(run: Recording, tmp_path: Path,
@@ -333,6 +334,19 @@ def test_a_bag_without_joint_states_names_what_is_missing(run: Recording, tmp_pa
     assert main([str(bag), "--out", str(tmp_path / "figures")]) == 2
     err = capsys.readouterr().err
     assert f"{bag}: has no messages on /head/joint_states" in err and "/head/gaze_target" in err
+
+
+def test_a_contract_topic_of_another_type_is_a_clear_error(run: Recording, tmp_path: Path) -> None:
+    String = TYPES.types["std_msgs/msg/String"]
+    states = next(message for topic, _, message in run.records if topic == contract.JOINT_STATES)
+    with Writer(tmp_path / "wrong", version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        for topic, msgtype, message in [(contract.JOINT_STATES, "sensor_msgs/msg/JointState", states),
+                                        (contract.CONTROLLER_MODE, "std_msgs/msg/String", String(data="sliding"))]:
+            connection = writer.add_connection(topic, msgtype, typestore=TYPES)
+            writer.write(connection, WALL_START_NS, TYPES.serialize_cdr(message, msgtype))
+    with pytest.raises(UnexpectedType, match="/head/controller_mode has type std_msgs/msg/String, expected "
+                                             "std_msgs/msg/Int8MultiArray"):
+        read_bag(tmp_path / "wrong")
 
 
 def test_unknown_joints_are_refused(mcap_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

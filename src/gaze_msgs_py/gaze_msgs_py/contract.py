@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, TypeVar
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -25,6 +26,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header, Int8MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from gaze_msgs_py.errors import InvalidMessage
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    # A number, or numpy's element-wise numbers (figures and analyses of recorded targets).
+    Value = TypeVar("Value", float, np.ndarray)
 
 NAMESPACE = "/head"
 JOINTS: tuple[str, ...] = ("pan", "tilt")
@@ -193,6 +200,14 @@ class GazeTarget:
     rate: float = 0.0  # [rad/s]
 
 
+def ramp_position(position: Value, rate: Value, elapsed_ns: Value) -> Value:
+    """Where a target [rad] with a rate [rad/s] stands `elapsed_ns` after the sample it took effect at.
+
+    The ramp of TargetBook, before any joint limit; element-wise on arrays.
+    """
+    return position + rate * elapsed_ns * 1e-9
+
+
 def gaze_target_message(targets: Mapping[str, GazeTarget], stamp_ns: int = 0) -> JointState:
     names = list(targets)
     return JointState(
@@ -272,7 +287,7 @@ class TargetBook:
         if target.rate == 0.0 or since is None:
             return target
         lower, upper = self._limits[joint]
-        position = target.position + target.rate * (stamp_ns - since) * 1e-9
+        position = ramp_position(target.position, target.rate, stamp_ns - since)
         if not lower <= position <= upper:
             return GazeTarget(min(max(position, lower), upper), 0.0)
         return GazeTarget(position, target.rate)

@@ -2,29 +2,25 @@
 
 `read_bag` turns a recording (MCAP or sqlite3, from this suite or from `ros2 bag record` on a
 stock Jazzy install) into one `BagSeries` on one time axis, the sample clock; the figures
-(`gaze_control.tools.plots`) and the experiments' analysis read it.
+(`gaze_control.tools.plots`) and the experiments' analysis read it. The bag is read through
+`gaze_control.io.bags` (one reader, one set of errors).
 """
 
 from __future__ import annotations
 
 import math
-import struct
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import apsw
 import numpy as np
-from rosbags.highlevel import AnyReader, AnyReaderError
-from rosbags.interfaces import Connection
-from rosbags.rosbag2.errors import ReaderError
-from rosbags.typesys import Stores, get_typestore
 
 from gaze_control.core.model import AxisModel
+from gaze_control.io.bags import MissingMessages, UnexpectedType, read_messages, summarize
 from gaze_msgs_py import contract
-from gaze_msgs_py.errors import GazeError, InvalidMessage
+from gaze_msgs_py.errors import InvalidMessage
 
-__all__ = ["BagReadError", "BagSeries", "Signal", "TargetSignal", "read_bag"]
+__all__ = ["BagSeries", "Signal", "TargetSignal", "read_bag"]
 
 JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 EXPECTED_TYPES = {
@@ -36,14 +32,6 @@ EXPECTED_TYPES = {
     contract.CONTROLLER_MODE: "std_msgs/msg/Int8MultiArray",
 }
 _S_PER_NS = 1e-9
-
-# What rosbags lets out on a truncated or damaged bag: its own errors for what it checks, and for
-# what it does not, those of its sqlite3 layer (apsw) or of unpacking records and strings.
-_UNREADABLE = (AnyReaderError, ReaderError, apsw.Error, struct.error, OverflowError, ValueError, OSError)
-
-
-class BagReadError(GazeError):
-    """A bag that cannot be read or lacks what a figure needs; the message names the file."""
 
 
 # --- the data layer (SI units) -----------------------------------------------------------------
@@ -72,13 +60,13 @@ class TargetSignal:
         """The reference [rad] at `times` [s]; NaN before the first target."""
         index = np.searchsorted(self.time, times, side="right") - 1
         held = np.clip(index, 0, None)
-        reference = self.position[held] + self.rate[held] * (times - self.time[held])
+        reference = contract.ramp_position(self.position[held], self.rate[held], (times - self.time[held]) * 1e9)
         return np.where(index >= 0, reference, np.nan)
 
     def path(self, end: float) -> Signal:
         """Corners of the reference up to `end` [s]: each target from its start to the next one's."""
         ends = np.append(self.time[1:], max(end, self.time[-1]))
-        end_positions = self.position + self.rate * (ends - self.time)
+        end_positions = contract.ramp_position(self.position, self.rate, (ends - self.time) * 1e9)
         corners = np.column_stack([self.time, ends]).ravel()
         return Signal(corners, np.column_stack([self.position, end_positions]).ravel())
 
@@ -146,41 +134,28 @@ class _SampleClock:
 def read_bag(path: Path | str) -> BagSeries:
     """The contract topics of the bag at `path` (a rosbag2 directory, or its .mcap/.db3 file).
 
-    Raises BagReadError naming the file when it is missing, unreadable or truncated, or has no
-    /head/joint_states (every figure and the time axis rest on them).
+    Raises the bag errors of `gaze_control.io.bags`, naming the file: BagNotFound, UnreadableBag
+    (damaged or truncated), UnexpectedType (a contract topic of another type), MissingMessages (no
+    /head/joint_states: every figure and the time axis rest on them).
     """
     path = Path(path)
-    if not path.exists():
-        raise BagReadError(f"{path}: no such bag (expected a rosbag2 directory or its .mcap/.db3 file)")
     logged, topics = _read_messages(path)
     if not logged.get(contract.JOINT_STATES):
         listed = ", ".join(sorted(topics)) or "none"
-        raise BagReadError(f"{path}: has no messages on {contract.JOINT_STATES} (topics in the bag: {listed})")
+        raise MissingMessages(f"{path}: has no messages on {contract.JOINT_STATES} (topics in the bag: {listed})")
     return _series(path, logged)
 
 
 def _read_messages(path: Path) -> tuple[dict[str, list[_Logged]], frozenset[str]]:
-    # A bag without embedded definitions (older rosbag2 versions) is read with Jazzy's types.
-    typestore = get_typestore(Stores.ROS2_JAZZY)
-    try:
-        with AnyReader([path], default_typestore=typestore) as reader:
-            topics = frozenset(c.topic for c in reader.connections)
-            wanted = [c for c in reader.connections if c.topic in EXPECTED_TYPES]
-            _check_types(path, wanted)
-            logged: dict[str, list[_Logged]] = {}
-            for connection, log_ns, raw in reader.messages(connections=wanted):
-                message = reader.deserialize(raw, connection.msgtype)
-                logged.setdefault(connection.topic, []).append(_Logged(log_ns, message))
-            return logged, topics
-    except _UNREADABLE as err:
-        raise BagReadError(f"{path}: cannot read the bag ({type(err).__name__}: {err})") from None
-
-
-def _check_types(path: Path, connections: Iterable[Connection]) -> None:
-    for connection in connections:
-        expected = EXPECTED_TYPES[connection.topic]
-        if connection.msgtype != expected:
-            raise BagReadError(f"{path}: {connection.topic} has type {connection.msgtype}, expected {expected}")
+    summary = summarize(path)
+    wanted = [topic for topic in summary.topics if topic.name in EXPECTED_TYPES]
+    for topic in wanted:
+        if topic.type != EXPECTED_TYPES[topic.name]:
+            raise UnexpectedType(f"{path}: {topic.name} has type {topic.type}, expected {EXPECTED_TYPES[topic.name]}")
+    logged: dict[str, list[_Logged]] = {}
+    for message in read_messages(path, [topic.name for topic in wanted]):
+        logged.setdefault(message.topic, []).append(_Logged(message.timestamp_ns, message.message))
+    return logged, frozenset(topic.name for topic in summary.topics)
 
 
 def _series(path: Path, logged: dict[str, list[_Logged]]) -> BagSeries:

@@ -21,12 +21,16 @@ from gaze_msgs_py.contract import GazeTarget
 
 @dataclass(frozen=True)
 class TargetStep:
+    """Targets of some joints, holding from `time` on."""
+
     time: float  # [s] sim time from which the targets hold
     targets: Mapping[str, GazeTarget]
 
 
 @dataclass(frozen=True)
 class TargetScript:
+    """Target steps in time order and how long the script runs."""
+
     steps: tuple[TargetStep, ...]
     duration: float  # [s] sim time the script runs
 
@@ -67,7 +71,7 @@ def sawtooth_script(joint: str, *, start: float, rate: float, jump: float, teeth
 
 def sine_script(joint: str, *, start: float, amplitude: float, frequency: float, periods: int,
                 update_period: float = 0.01) -> TargetScript:
-    """amplitude * sin(2 pi f t) as position plus rate every `update_period` (smooth pursuit)."""
+    """The sine A sin(2 pi f t) as position plus rate every `update_period` (smooth pursuit)."""
     omega = 2.0 * math.pi * frequency
     count = round(periods / frequency / update_period)
     steps = tuple(
@@ -96,10 +100,12 @@ class TargetScheduler(Node):
 
     @property
     def has_listener(self) -> bool:
+        """Whether a reader (the controller) has matched the target topic."""
         return self._pub.get_subscription_count() > 0
 
     @property
     def finished(self) -> bool:
+        """Whether sim time has reached the end of the script."""
         return self.now_ns >= round(self._script.duration * 1e9)
 
     def _on_sample(self, msg: JointState) -> None:

@@ -11,7 +11,6 @@ head's current is zero when it goes.
 from __future__ import annotations
 
 import argparse
-import importlib
 import signal
 import sys
 import time
@@ -20,40 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gaze_control.tools.processes import Child, first_exited, start_child, stop_children
-from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, NodeFactory, run_nodes
-
-
-@dataclass(frozen=True)
-class NodeEntry:
-    name: str
-    module: str  # runs alone as `python -m module`
-    factory: str  # the Node class in that module
-    uses_sim_time: bool = True
-    has_lockstep: bool = True  # the node waits for its inputs of each sample in lockstep
-
-    def load(self) -> NodeFactory:
-        return getattr(importlib.import_module(self.module), self.factory)
-
-
-# In start order: the driver first (it owns the clock), so it also stops last.
-SUITE: tuple[NodeEntry, ...] = (
-    NodeEntry("gaze_sim", "gaze_sim.node", "GazeSim", uses_sim_time=False),
-    NodeEntry("parameter_estimator", "gaze_control.nodes.parameter_estimator_node", "ParameterEstimatorNode",
-              has_lockstep=False),
-    NodeEntry("state_estimator", "gaze_control.nodes.state_estimator_node", "StateEstimatorNode"),
-    NodeEntry("gaze_controller", "gaze_control.nodes.controller_node", "GazeController"),
-)
-
-
-def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool) -> list[str]:
-    arguments = ["--ros-args"]
-    for path in params:
-        arguments += ["--params-file", str(path)]
-    if entry.uses_sim_time:
-        arguments += ["-p", "use_sim_time:=true"]
-    if entry.has_lockstep and lockstep:
-        arguments += ["-p", "lockstep:=true"]
-    return arguments
+from gaze_control.tools.suite_nodes import SUITE, NodeEntry, node_factories, ros_arguments
+from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, run_nodes
 
 
 @dataclass
@@ -82,11 +49,7 @@ class Suite:
 
 
 def run_in_process(params: Sequence[Path], lockstep: bool, executor: str) -> int:
-    factories = []
-    for entry in SUITE:
-        cls = entry.load()
-        cli_args = ros_arguments(entry, params, lockstep)
-        factories.append(lambda cls=cls, cli_args=cli_args: cls(cli_args=cli_args))
+    factories = node_factories(params, lockstep=lockstep)
     return run_nodes(factories, args=[sys.argv[0], "--executor", executor], description="gaze suite")
 
 

@@ -12,7 +12,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from gaze_control.io.series import BagReadError, read_bag
+from gaze_control.io.bags import BagError, MissingMessages
+from gaze_control.io.series import read_bag
 from gaze_control.tools.plots import write_figures
 from gaze_msgs_py import contract
 
@@ -24,7 +25,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         series = read_bag(args.bag)
         joints = _chosen_joints(args.joints, series.joints, args.bag)
-    except BagReadError as err:
+    except BagError as err:
         print(f"gaze-plot: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     for topic, count in series.refused.items():
@@ -63,7 +64,7 @@ def _chosen_joints(text: str, recorded: Sequence[str], bag: Path) -> list[str]:
     chosen = [name.strip() for name in text.split(",") if name.strip()]
     unknown = [name for name in chosen if name not in recorded]
     if unknown or not chosen:
-        raise BagReadError(f"{bag}: --joints {text!r}: {contract.JOINT_STATES} has joints {list(recorded)}, "
+        raise MissingMessages(f"{bag}: --joints {text!r}: {contract.JOINT_STATES} has joints {list(recorded)}, "
                            f"not {unknown or 'an empty list'}")
     return chosen
 

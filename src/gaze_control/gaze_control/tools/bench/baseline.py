@@ -6,16 +6,14 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
-import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
-from gaze_control.core.analysis.minimum_time import minimum_time, minimum_time_move
-from gaze_control.core.analysis.saccade_metrics import saccade_metrics
+from gaze_control.core.analysis.minimum_time import minimum_time_move
 from gaze_control.core.control.hybrid import ControlMode, HybridConfig, Target
 from gaze_control.io.target_script import TargetScript
 from gaze_control.tools.bench.loop import LoopRecord, LoopSetup, run_loop
 from gaze_control.tools.bench.settings import JOINT, BenchError
-from gaze_control.tools.experiments import SaccadeReport
+from gaze_control.tools.experiments.saccades import SaccadeReport, saccade_reports
 from gaze_control.tools.true_plant import true_model
 from gaze_sim.axis import AxisConfig
 
@@ -120,29 +118,6 @@ VARIANTS = (
 )
 
 
-def saccade_reports(setup: LoopSetup, script: TargetScript, record: LoopRecord, mode: str) -> list[SaccadeReport]:
-    """The saccades between -A and +A, judged as the experiments' analysis judges them."""
-    plant = setup.axis.plant
-    times = np.arange(len(record.measured)) * setup.sample_time
-    positions, currents = np.array(record.measured), np.array(record.commands)
-    reports = []
-    previous = 0.0
-    for index, step in enumerate(script.steps):
-        goal = step.targets[JOINT].position
-        end = script.steps[index + 1].time if index + 1 < len(script.steps) else script.duration
-        if abs(goal + previous) < 1e-9 and goal != previous:
-            window = (times >= step.time - 1e-9) & (times < end - 1e-9)
-            m = saccade_metrics(times[window], positions[window], currents[window],
-                                start=previous, goal=goal, step_time=step.time)
-            bound = minimum_time(setup.model, plant.torque_constant, setup.axis.max_current, previous, goal)
-            reports.append(SaccadeReport(
-                setup.plant, mode, JOINT, step.time, round(abs(math.degrees(goal - previous)) / 2.0, 2),
-                "+" if goal > previous else "-", m.settle_time * 1e3, bound * 1e3, m.settle_time / bound,
-                math.degrees(m.overshoot), m.sign_switches_until_settled, m.settled))
-        previous = goal
-    return reports
-
-
 def baseline(setup: LoopSetup, script: TargetScript) -> tuple[list[SaccadeReport], dict[str, LoopRecord]]:
     """Every variant's saccades, and its recording by mode."""
     rows: list[SaccadeReport] = []
@@ -150,6 +125,7 @@ def baseline(setup: LoopSetup, script: TargetScript) -> tuple[list[SaccadeReport
     for variant in VARIANTS:
         control = variant.control(setup.controller)
         record = run_loop(setup, control, references(script, variant.planner(setup.axis), setup.sample_time))
-        rows += saccade_reports(setup, script, record, variant.mode)
+        rows += saccade_reports(script, JOINT, record.samples(setup.sample_time), setup.axis, plant=setup.plant,
+                                mode=variant.mode)
         records[variant.mode] = record
     return rows, records

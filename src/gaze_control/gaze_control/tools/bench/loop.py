@@ -7,6 +7,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from gaze_control.core.control.hybrid import HybridConfig, HybridController, Target
 from gaze_control.core.estimation.kalman import KalmanConfig, KalmanFilter, StateEstimate
 from gaze_control.core.estimation.parameter_estimation import ParameterEstimatorConfig
@@ -21,6 +23,7 @@ from gaze_control.nodes.estimator_schema import (
     parameter_estimator_config,
 )
 from gaze_control.tools.bench.settings import JOINT
+from gaze_control.tools.experiments.saccades import Samples
 from gaze_control.tools.true_plant import true_model
 from gaze_msgs_py.parameters import load_node_values
 from gaze_sim.axis import AxisConfig, SimulatedAxis
@@ -88,6 +91,10 @@ class LoopRecord:
         self.states.append(state)
         self.in_flight.append(in_flight)
         self.commands.append(command)
+
+    def samples(self, sample_time: float) -> Samples:
+        """What the saccade analysis reads: the encoder readings and the commands, at t_k = k T."""
+        return Samples(np.arange(len(self.measured)) * sample_time, np.array(self.measured), np.array(self.commands))
 
 
 def run_loop(setup: LoopSetup, control: HybridConfig, references: Sequence[Target]) -> LoopRecord:

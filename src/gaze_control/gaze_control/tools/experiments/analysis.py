@@ -9,34 +9,14 @@ from pathlib import Path
 
 import numpy as np
 
-from gaze_control.core.analysis.minimum_time import minimum_time
-from gaze_control.core.analysis.saccade_metrics import saccade_metrics
 from gaze_control.io.bags import read_ros_messages
-from gaze_control.io.series import BagSeries, read_bag
+from gaze_control.io.series import TargetSignal, read_bag
 from gaze_control.nodes.estimator_schema import PARAMETER_ESTIMATOR_SCHEMA
 from gaze_control.tools.experiments.plan import Run
-from gaze_control.tools.true_plant import true_model
+from gaze_control.tools.experiments.saccades import SaccadeReport, Samples, bag_samples, saccade_reports
 from gaze_msgs_py import contract
 from gaze_msgs_py.parameters import load_node_values
 from gaze_sim.schema import load_axis_configs
-
-
-@dataclass(frozen=True)
-class SaccadeReport:
-    """One saccade of a run, judged against the minimum time of the true plant."""
-
-    plant: str
-    mode: str
-    joint: str
-    time: float  # [s] when the target acted
-    amplitude_deg: float  # A of a saccade between -A and +A (half the step)
-    direction: str  # "+" or "-"
-    settle_ms: float
-    minimum_ms: float
-    ratio: float
-    overshoot_deg: float
-    sign_switches: int  # of the commanded current until settled
-    settled: bool
 
 
 @dataclass
@@ -53,15 +33,6 @@ class RunReport:
     mode_switches: int | None = None  # sliding -> state space and back, whole experiment part
     figures: list[str] = field(default_factory=list)
     reconvergence_s: float | None = None  # camera-swap: the same for the new inertia, from the swap
-
-
-def _samples(series: BagSeries, joint: str, start: float, end: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    measured = series.measured_position[joint]
-    t = measured.time + series.origin
-    keep = (t >= start - 1e-9) & (t < end - 1e-9)
-    command = series.commanded_current[joint]
-    currents = np.interp(t[keep], command.time + series.origin, command.value, left=0.0)
-    return t[keep], measured.value[keep], currents
 
 
 def convergence_time(bag: Path, inertia: float, params: Sequence[Path], *, start: float = 0.0,
@@ -96,28 +67,14 @@ def analyse(run: Run, bag: Path) -> RunReport:
         swapped = load_axis_configs(run.swap_to)["pan"].plant.inertia
         again = convergence_time(bag, swapped, run.params, start=run.swap_time)
         report.reconvergence_s = None if again is None else again - run.swap_time
-    steps = [s for s in run.script.steps if "pan" in s.targets]
-    previous = None
-    for index, step in enumerate(steps):
-        goal = step.targets["pan"].position
-        end = steps[index + 1].time if index + 1 < len(steps) else run.script.duration
-        # The saccades between -A and +A; the move from the parked 0 to -A positions the head.
-        between = previous is not None and goal != previous and abs(goal + previous) < 1e-9
-        if step.time >= run.measured_from and between and step.targets["pan"].rate == 0.0:
-            plant = pan
-            if run.swap_to is not None and step.time >= run.swap_time:
-                plant = load_axis_configs(run.swap_to)["pan"]
-            times, positions, currents = _samples(series, "pan", step.time, end)
-            m = saccade_metrics(times, positions, currents, start=previous, goal=goal, step_time=step.time)
-            bound = minimum_time(true_model(plant.plant), plant.plant.torque_constant, plant.max_current, previous,
-                                 goal)
-            report.saccades.append(SaccadeReport(
-                run.plant if plant is pan else f"{run.plant}->{run.swap_to.stem}", run.mode, "pan", step.time,
-                round(abs(math.degrees(goal - previous)) / 2.0, 2), "+" if goal > previous else "-",
-                m.settle_time * 1e3, bound * 1e3, m.settle_time / bound, math.degrees(m.overshoot),
-                m.sign_switches_until_settled, m.settled))
-        previous = goal
-    _pursuit_and_modes(run, series, bag, report)
+    samples = bag_samples(series, "pan")
+    report.saccades = saccade_reports(run.script, "pan", samples, pan, plant=run.plant, mode=run.mode,
+                                      after=run.measured_from, before=swap)
+    if run.swap_to is not None:
+        report.saccades += saccade_reports(run.script, "pan", samples, load_axis_configs(run.swap_to)["pan"],
+                                           plant=f"{run.plant}->{run.swap_to.stem}", mode=run.mode,
+                                           after=max(run.measured_from, swap))
+    _pursuit_and_modes(run, samples.between(run.measured_from, run.script.duration), bag, report)
     return report
 
 
@@ -125,16 +82,15 @@ def _sample_time(params: Sequence[Path]) -> float:
     return float(load_node_values(PARAMETER_ESTIMATOR_SCHEMA, "parameter_estimator", *params)["sample_time"])
 
 
-def _pursuit_and_modes(run: Run, series: BagSeries, bag: Path, report: RunReport) -> None:
-    times, positions, _ = _samples(series, "pan", run.measured_from, run.script.duration)
+def _pursuit_and_modes(run: Run, samples: Samples, bag: Path, report: RunReport) -> None:
+    """The pursuit error of the pursuit experiment and the controller's mode changes, from `measured_from`."""
+    times, positions = samples.times, samples.positions
     ramps = [s for s in run.script.steps if s.time >= run.measured_from and s.targets["pan"].rate != 0.0]
     if run.label.startswith("pursuit") and ramps and times.size:
         # The reference the controller follows: each update's position, moving on at its rate.
-        step_times = np.array([s.time for s in ramps])
-        latest = np.clip(np.searchsorted(step_times, times, side="right") - 1, 0, None)
-        positions_at = np.array([s.targets["pan"].position for s in ramps])[latest]
-        rates_at = np.array([s.targets["pan"].rate for s in ramps])[latest]
-        reference = positions_at + rates_at * np.maximum(times - step_times[latest], 0.0)
+        targets = TargetSignal(np.array([s.time for s in ramps]), np.array([s.targets["pan"].position for s in ramps]),
+                               np.array([s.targets["pan"].rate for s in ramps]))
+        reference = targets.at(times)
         tail = times >= run.measured_from + 2.0  # after the first period of the 0.5 Hz sine
         if tail.any():
             report.pursuit_rms_deg = math.degrees(float(np.sqrt(np.mean((positions[tail] - reference[tail]) ** 2))))

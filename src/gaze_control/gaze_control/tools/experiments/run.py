@@ -21,13 +21,11 @@ from gaze_control.io.series import read_bag
 from gaze_control.io.target_script import (
     TargetScheduler,
 )
-from gaze_control.nodes.controller_node import GazeController
-from gaze_control.nodes.parameter_estimator_node import ParameterEstimatorNode
-from gaze_control.nodes.state_estimator_node import StateEstimatorNode
-from gaze_control.tools.bringup import SUITE, Suite
+from gaze_control.tools.bringup import Suite
 from gaze_control.tools.experiments.analysis import RunReport, analyse
 from gaze_control.tools.experiments.plan import ExperimentError, Run, plan
 from gaze_control.tools.plots import write_figures
+from gaze_control.tools.suite_nodes import SUITE, in_process_nodes
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.runtime import make_executor
@@ -69,17 +67,6 @@ def _run_file(directory: Path, mode: str, js_readers: int, end_time: float) -> P
     return path
 
 
-def _suite_nodes(context: Context, params: Sequence[Path]) -> list[Node]:
-    cli = ["--ros-args", *[a for p in params for a in ("--params-file", str(p))]]
-    lockstep, sim_time = Parameter("lockstep", value=True), Parameter("use_sim_time", value=True)
-    return [
-        GazeSim(context=context, cli_args=cli, parameter_overrides=[lockstep]),
-        ParameterEstimatorNode(context=context, cli_args=cli, parameter_overrides=[sim_time]),
-        StateEstimatorNode(context=context, cli_args=cli, parameter_overrides=[lockstep, sim_time]),
-        GazeController(context=context, cli_args=cli, parameter_overrides=[lockstep, sim_time]),
-    ]
-
-
 def _progress(label: str, now: float, total: float, started: float) -> None:
     elapsed = time.monotonic() - started
     left = elapsed / now * (total - now) if now > 0.05 else float("nan")
@@ -113,7 +100,7 @@ def execute(run: Run, bag: Path, *, in_process: bool, wall_timeout: float = 900.
             if run.swap_to is not None:
                 nodes.append(_Swapper(_swap_parameters(run.swap_to), run.swap_time, context=context))
             if in_process:
-                nodes += _suite_nodes(context, params)
+                nodes += in_process_nodes(context, params).values()
             for node in nodes:
                 executor.add_node(node)
             if suites:

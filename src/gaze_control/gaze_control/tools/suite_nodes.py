@@ -1,0 +1,75 @@
+"""The suite's nodes: which there are, their ROS arguments, and the one builder of them in one process.
+
+`gaze-bringup` starts each entry as its own process with `ros_arguments`; `node_factories` builds
+the same nodes with the same arguments in this process (`gaze-bringup --in-process`, the
+experiments' --in-process runs, the tests' in-process loop).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from gaze_msgs_py.runtime import NodeFactory
+
+NodeOverrides = Mapping[str, Sequence[Parameter]]  # node name -> parameters that override every file
+
+
+@dataclass(frozen=True)
+class NodeEntry:
+    """One node of the suite: its name, the module that runs it alone, its Node class."""
+
+    name: str
+    module: str  # runs alone as `python -m module`
+    factory: str  # the Node class in that module
+    uses_sim_time: bool = True
+    has_lockstep: bool = True  # the node waits for its inputs of each sample in lockstep
+
+    def load(self) -> NodeFactory:
+        """The Node class."""
+        return getattr(importlib.import_module(self.module), self.factory)
+
+
+# In start order: the driver first (it owns the clock), so it also stops last.
+SUITE: tuple[NodeEntry, ...] = (
+    NodeEntry("gaze_sim", "gaze_sim.node", "GazeSim", uses_sim_time=False),
+    NodeEntry("parameter_estimator", "gaze_control.nodes.parameter_estimator_node", "ParameterEstimatorNode",
+              has_lockstep=False),
+    NodeEntry("state_estimator", "gaze_control.nodes.state_estimator_node", "StateEstimatorNode"),
+    NodeEntry("gaze_controller", "gaze_control.nodes.controller_node", "GazeController"),
+)
+
+
+def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool) -> list[str]:
+    """`--ros-args`: the parameter files in order (later ones override), sim time and lockstep as it takes them."""
+    arguments = ["--ros-args"]
+    for path in params:
+        arguments += ["--params-file", str(path)]
+    if entry.uses_sim_time:
+        arguments += ["-p", "use_sim_time:=true"]
+    if entry.has_lockstep and lockstep:
+        arguments += ["-p", "lockstep:=true"]
+    return arguments
+
+
+def node_factories(params: Sequence[Path], *, lockstep: bool, overrides: NodeOverrides | None = None,
+                   entries: Sequence[NodeEntry] = SUITE) -> list[NodeFactory]:
+    """One factory per entry, in start order; each takes the Node's keyword arguments (e.g. `context`)."""
+    overrides = overrides or {}
+    return [partial(entry.load(), cli_args=ros_arguments(entry, params, lockstep),
+                    parameter_overrides=list(overrides.get(entry.name, ())))
+            for entry in entries]
+
+
+def in_process_nodes(context: Context, params: Sequence[Path], *, lockstep: bool = True,
+                     overrides: NodeOverrides | None = None) -> dict[str, Node]:
+    """Every node of the suite in `context`, by name in start order."""
+    factories = node_factories(params, lockstep=lockstep, overrides=overrides)
+    return {entry.name: factory(context=context) for entry, factory in zip(SUITE, factories, strict=True)}
