@@ -9,6 +9,7 @@ valid values. The specs are plain data, so tests and the README table read them 
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -133,39 +134,58 @@ def _read_parameter_file(path: Path) -> Mapping[str, object]:
     return document
 
 
-def _section(document: Mapping[str, object], key: str) -> dict[str, object]:
-    section = document.get(key)
-    parameters = section.get("ros__parameters") if isinstance(section, Mapping) else None
-    return _flatten(parameters) if isinstance(parameters, Mapping) else {}
+def _sections(path: Path) -> dict[str, dict[str, object]]:
+    """The file's sections, each as written (`/**`, `node`, `/node`, ...), with flat parameter names."""
+    sections = {}
+    for key, section in _read_parameter_file(path).items():
+        parameters = section.get("ros__parameters") if isinstance(section, Mapping) else None
+        if isinstance(parameters, Mapping):
+            sections[str(key)] = _flatten(parameters)
+    return sections
 
 
-def _node_section(path: Path, schema: Sequence[ParameterSpec], node_name: str) -> dict[str, object]:
-    """One file's values for the node, from its `/**`, `node` and `/node` sections.
+def addresses(section: str, node_name: str) -> bool:
+    """Whether a section of a parameter file addresses the node `node_name` (in the root namespace).
 
-    The `/**` section addresses every node, and each takes only the names it declares (as rclpy
-    does); in the node's own sections an unknown name is a typo and refused.
+    rclpy's rule: `/*` stands for one level of the node's name and `/**` for any number, so `/**`
+    addresses every node; a name without its leading slash addresses the same node.
     """
-    document = _read_parameter_file(path)
-    known = {spec.name for spec in schema}
-    values = {name: value for name, value in _section(document, "/**").items() if name in known}
-    for key in (node_name, f"/{node_name}"):
-        values.update(_section(document, key))
-    values.pop("use_sim_time", None)  # every node has it; no schema lists it
+    pattern = section if section.startswith("/") else f"/{section}"
+    return re.fullmatch(pattern.replace("/*", r"(/\w+)"), f"/{node_name}") is not None
+
+
+def _checked(schema: Sequence[ParameterSpec], values: dict[str, object], where: str) -> dict[str, object]:
     try:
         check_values(schema, values)
     except ParameterValueError as error:
-        raise ParameterValueError(f"{path}: {node_name}: {error}") from None
+        raise ParameterValueError(f"{where}: {error}") from None
     return values
 
 
 def load_node_values(schema: Sequence[ParameterSpec], node_name: str, *files: Path | str) -> dict[str, Value]:
-    """A node's values from ROS 2 YAML parameter files (later files override earlier), checked.
+    """A node's values from ROS 2 YAML parameter files, checked, merged the way rclpy merges them.
 
-    ROS-free, for tools that run a node's core offline. Errors name the file of a bad value.
+    ROS-free, for tools that run a node's core offline. Each section that addresses the node counts
+    (`/**`, `node`, `/node`, ...). A later file overrides an earlier one within the same section;
+    the sections then apply in the order their names first appear over all the files, the later
+    one winning. So with `/**` first in the first file (as in config/suite.yaml), every node's own
+    section overrides it. A wildcard section gives each node only the names it declares (as rclpy
+    does); in a section naming the node, an unknown name is a typo and refused. Errors name the
+    file and section of a bad value.
     """
+    known = {spec.name for spec in schema}
+    merged: dict[str, dict[str, object]] = {}  # in order of first appearance
+    for path in map(Path, files):
+        for section, values in _sections(path).items():
+            if not addresses(section, node_name):
+                continue
+            values.pop("use_sim_time", None)  # every node has it; no schema lists it
+            if "*" in section:
+                values = {name: value for name, value in values.items() if name in known}
+            merged.setdefault(section, {}).update(_checked(schema, values, f"{path}: {section}"))
     values: dict[str, object] = {}
-    for path in files:
-        values.update(_node_section(Path(path), schema, node_name))
+    for section_values in merged.values():
+        values.update(section_values)
     return check_values(schema, values)
 
 
