@@ -1,6 +1,15 @@
+"""Packaging of gaze_control for colcon and pip."""
+
+import glob
+import os
+
 from setuptools import find_packages, setup
 
 PACKAGE = "gaze_control"
+# The suite's parameter files live at the repository's top (config/); installed, they go to
+# share/gaze_control/config, where gaze_control.tools.config_files finds them.
+HERE = os.path.dirname(os.path.abspath(__file__))
+CONFIG = sorted(os.path.relpath(path, HERE) for path in glob.glob(os.path.join(HERE, "..", "..", "config", "*.yaml")))
 
 setup(
     name=PACKAGE,
@@ -9,6 +18,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
+        ("share/" + PACKAGE + "/config", CONFIG),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -14,7 +14,7 @@ from gaze_control.io.target_script import saccade_script
 from gaze_control.tools.bench.baseline import VARIANTS, Limits, baseline, reachable_limits, time_optimal_move
 from gaze_control.tools.bench.loop import LoopSetup, loop_setup
 from gaze_control.tools.bench.report import saccade_table
-from gaze_control.tools.bench.settings import HOLD, SUITE_PARAMS
+from gaze_control.tools.bench.settings import HOLD
 from gaze_control.tools.bench.timing import timed_calls, timing
 from gaze_control.tools.experiments import DWELL, SaccadeReport
 
@@ -26,7 +26,7 @@ AMPLITUDE = math.radians(10.0)
 
 @pytest.fixture(scope="module")
 def setup_3c() -> LoopSetup:
-    return loop_setup([SUITE_PARAMS, CONFIG / "head_3c.yaml"])
+    return loop_setup([CONFIG / "suite.yaml", CONFIG / "head_3c.yaml"])
 
 
 @pytest.mark.parametrize("start, goal", [(-AMPLITUDE, AMPLITUDE), (AMPLITUDE, -AMPLITUDE), (0.0, -3 * AMPLITUDE)])

@@ -13,22 +13,24 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from gaze_control.tools.experiments import REPO, markdown, run_all, write_report
+from gaze_control.tools.config_files import config_dir
+from gaze_control.tools.experiments import markdown, run_all, write_report
 from gaze_msgs_py.errors import GazeError
-
-CONFIG = REPO / "config"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """`make demo`: 0 on success, 2 on a suite error (printed)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=REPO / "out" / "demo", help="bags, report and figures")
+    parser.add_argument("--out", type=Path, default=Path.cwd() / "out" / "demo",
+                        help="bags, report and figures (default: out/demo here)")
     parser.add_argument("--in-process", action="store_true")
     options = parser.parse_args(argv)
     shutil.rmtree(options.out, ignore_errors=True)
     reports = []
     try:
+        config = config_dir()
         for plant in ("head_3c", "head_5c"):
-            reports += run_all("saccades", [CONFIG / "suite.yaml", CONFIG / f"{plant}.yaml"],
+            reports += run_all("saccades", [config / "suite.yaml", config / f"{plant}.yaml"],
                                [math.radians(a) for a in (10.0, 20.0, 30.0)], ["hybrid", "paper", "state_space"],
                                options.out / "bags", options.out / "report", in_process=options.in_process)
     except GazeError as error:

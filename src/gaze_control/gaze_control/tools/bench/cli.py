@@ -33,7 +33,7 @@ from gaze_control.tools.bench.loop import loop_setup
 from gaze_control.tools.bench.rates import driver_rates
 from gaze_control.tools.bench.report import _load, header, rate_section, saccade_section, timing_section
 from gaze_control.tools.bench.runs import run_experiments
-from gaze_control.tools.bench.settings import DEFAULT_PLANTS, FULL, HOLD, JOINT, QUICK, SUITE_PARAMS, Scale
+from gaze_control.tools.bench.settings import FULL, HOLD, JOINT, QUICK, Scale, default_plants, suite_params
 from gaze_control.tools.bench.timing import core_timings, timer_overhead
 from gaze_control.tools.experiments import DWELL, SaccadeReport
 from gaze_msgs_py.errors import GazeError
@@ -48,7 +48,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         "directory, removed at the end)")
     parser.add_argument("--quick", action="store_true", help="one plant, one amplitude, fewer calls (smoke test)")
     options = parser.parse_args(argv)
-    options.params = [p.resolve() for p in (options.params or DEFAULT_PLANTS)]
+    options.params = [p.resolve() for p in (options.params or default_plants())]
     for path in options.params:
         if not path.is_file():
             parser.error(f"{path}: no such file")
@@ -58,7 +58,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 def bench(plants: Sequence[Path], scale: Scale, work: Path, *, keep: bool) -> None:
     """Measure everything and print the report (bags and reports under `work`)."""
     print(header(scale, plants), flush=True)
-    setups = [loop_setup([SUITE_PARAMS, plant]) for plant in plants]
+    setups = [loop_setup([suite_params(), plant]) for plant in plants]
     script = saccade_script(JOINT, scale.amplitudes, start=HOLD, dwell=DWELL)
     baseline_rows: list[SaccadeReport] = []
     hybrid_loops = []

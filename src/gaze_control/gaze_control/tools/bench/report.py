@@ -15,7 +15,7 @@ import numpy as np
 from gaze_control.tools.bench.loop import LoopSetup
 from gaze_control.tools.bench.rates import Rate, _spread
 from gaze_control.tools.bench.runs import ExperimentResults
-from gaze_control.tools.bench.settings import JOINT, MICROSECONDS, QUICK, SUITE_PARAMS, Scale
+from gaze_control.tools.bench.settings import JOINT, MICROSECONDS, QUICK, Scale, suite_params
 from gaze_control.tools.bench.timing import Timing
 from gaze_control.tools.experiments import RunReport, SaccadeReport, markdown
 
@@ -39,7 +39,7 @@ def header(scale: Scale, plants: Sequence[Path]) -> str:
         "",
         f"- machine: nproc {os.cpu_count()}, {_cpu_model()}; {platform.platform()}",
         f"- Python {platform.python_version()}, numpy {np.__version__}, ruckig {version('ruckig')}",
-        f"- plants: {', '.join(p.stem for p in plants)} (each after {SUITE_PARAMS.name}); joint {JOINT}; "
+        f"- plants: {', '.join(p.stem for p in plants)} (each after {suite_params().name}); joint {JOINT}; "
         f"A = {', '.join(f'{math.degrees(a):g}' for a in scale.amplitudes)} deg",
         f"- load average (1, 5, 15 min) at the start: {_load()}. One run on shared cores: other work on the "
         "machine shows in every wall-clock number below.",

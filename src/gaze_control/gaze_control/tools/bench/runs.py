@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gaze_control.tools.bench.rates import bag_tick_rate
-from gaze_control.tools.bench.settings import MODES, SUITE_PARAMS
+from gaze_control.tools.bench.settings import MODES, suite_params
 from gaze_control.tools.experiments import RunReport, run_all
 
 
@@ -32,9 +32,9 @@ def run_experiments(plants: Sequence[Path], amplitudes: Sequence[float], work: P
     """Every plant and mode in separate processes, then the first plant's hybrid run in one process."""
     reports = []
     for plant in plants:
-        reports += run_all("saccades", [SUITE_PARAMS, plant], amplitudes, MODES, work / "bags", work / "report",
+        reports += run_all("saccades", [suite_params(), plant], amplitudes, MODES, work / "bags", work / "report",
                            in_process=False)
-    [in_process] = run_all("saccades", [SUITE_PARAMS, plants[0]], amplitudes, ["hybrid"], work / "bags-in-process",
+    [in_process] = run_all("saccades", [suite_params(), plants[0]], amplitudes, ["hybrid"], work / "bags-in-process",
                            work / "report-in-process", in_process=True)
     return ExperimentResults(reports, in_process, [bag_tick_rate(Path(r.bag), sample_time) for r in reports],
                              bag_tick_rate(Path(in_process.bag), sample_time))

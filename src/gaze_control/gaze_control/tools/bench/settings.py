@@ -4,17 +4,26 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
-from gaze_control.tools.experiments import REPO
+from gaze_control.tools.config_files import config_file
 from gaze_msgs_py.errors import GazeError
 
-SUITE_PARAMS = REPO / "config" / "suite.yaml"
-DEFAULT_PLANTS = (REPO / "config" / "head_3c.yaml", REPO / "config" / "head_5c.yaml")
 MODES = ("hybrid", "paper", "state_space")
 JOINT = "pan"  # the experiments move pan; tilt is parked
 AMPLITUDES = tuple(math.radians(a) for a in (10.0, 20.0, 30.0))
 HOLD = 0.1  # [s] at rest before the first target: the Kalman filter settles on the resting axis
 MICROSECONDS = 1e6
+
+
+def suite_params() -> Path:
+    """config/suite.yaml, the suite's tuning every plant file is read after."""
+    return config_file("suite.yaml")
+
+
+def default_plants() -> tuple[Path, ...]:
+    """The two reference plants."""
+    return config_file("head_3c.yaml"), config_file("head_5c.yaml")
 
 
 class BenchError(GazeError):

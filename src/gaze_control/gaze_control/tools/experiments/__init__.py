@@ -8,12 +8,12 @@ Markdown and JSON, `cli` is `gaze-experiment`.
 
 from gaze_control.tools.experiments.analysis import RunReport, analyse
 from gaze_control.tools.experiments.cli import main
-from gaze_control.tools.experiments.plan import DWELL, EXPERIMENTS, REPO, ExperimentError, Run, plan
+from gaze_control.tools.experiments.plan import DWELL, EXPERIMENTS, ExperimentError, Run, plan
 from gaze_control.tools.experiments.report import markdown, write_report
 from gaze_control.tools.experiments.run import execute, run_all
 from gaze_control.tools.experiments.saccades import SaccadeReport, Samples, saccade_reports
 
 __all__ = [
-    "DWELL", "EXPERIMENTS", "REPO", "ExperimentError", "Run", "RunReport", "SaccadeReport", "Samples", "analyse",
+    "DWELL", "EXPERIMENTS", "ExperimentError", "Run", "RunReport", "SaccadeReport", "Samples", "analyse",
     "execute", "main", "markdown", "plan", "run_all", "saccade_reports", "write_report",
 ]

@@ -19,7 +19,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from gaze_control.core.control.hybrid import ControlMode
-from gaze_control.tools.experiments.plan import DEFAULT_PARAMS, EXPERIMENTS, REPO
+from gaze_control.tools.config_files import config_file
+from gaze_control.tools.experiments.plan import EXPERIMENTS
 from gaze_control.tools.experiments.report import markdown, write_report
 from gaze_control.tools.experiments.run import run_all
 from gaze_msgs_py.errors import GazeError
@@ -36,11 +37,15 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--out", type=Path, default=Path("out/report"), help="directory for the report and figures")
     parser.add_argument("--amplitudes", default="10,20,30", help="saccade amplitudes A [deg], comma separated")
     parser.add_argument("--modes", default=None, help="controller modes, comma separated (saccades: all three)")
-    parser.add_argument("--swap-to", type=Path, default=REPO / "config" / "head_5c.yaml",
-                        help="camera-swap: the plant to swap to")
+    parser.add_argument("--swap-to", type=Path, default=None,
+                        help="camera-swap: the plant to swap to (default config/head_5c.yaml)")
     parser.add_argument("--in-process", action="store_true", help="all nodes in this process")
     options = parser.parse_args(argv)
-    options.params = options.params or list(DEFAULT_PARAMS)
+    try:
+        options.params = options.params or [config_file("suite.yaml"), config_file("head_3c.yaml")]
+        options.swap_to = options.swap_to or config_file("head_5c.yaml")
+    except GazeError as error:
+        parser.error(str(error))
     for path in [*options.params, options.swap_to]:
         if not path.is_file():
             parser.error(f"{path}: no such file")

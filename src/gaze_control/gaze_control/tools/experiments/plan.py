@@ -18,8 +18,6 @@ from gaze_msgs_py.contract import JOINTS, GazeTarget
 from gaze_msgs_py.errors import GazeError
 
 EXPERIMENTS = ("saccades", "sawtooth", "pursuit", "camera-swap")
-REPO = Path(__file__).resolve().parents[5]
-DEFAULT_PARAMS = (REPO / "config" / "suite.yaml", REPO / "config" / "head_3c.yaml")
 DWELL = 0.4  # [s] a target is held this long
 WARM_UP_AMPLITUDE = math.radians(10.0)
 WARM_UP_CYCLES = 3
