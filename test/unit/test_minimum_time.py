@@ -1,4 +1,4 @@
-"""The bang-bang bound of the true plant (5): paper-notes' numbers, an independent check, speed."""
+"""The bang-bang bound of the true plant (5): the numbers of docs/paper-reading.md, an independent check, speed."""
 
 from __future__ import annotations
 

@@ -8,7 +8,7 @@ The paper's form predicts the position,
 with theta = (a1, a2, b2, delta1, delta2). I_bar_k is the mean of the currents applied over the
 last two intervals: for a zero-order-hold current the exact double integrator has
 (T^2 k_m / 2J)(I over (t_{k-1}, t_k] + I over (t_{k-2}, t_{k-1}]), so the literal b2 I_{k-2} is
-exact only while the current stays constant (paper-notes, (7)/(8)).
+exact only while the current stays constant (docs/paper-reading.md, "Readings").
 
 The estimator uses the same equation moved to the second difference and divided by T^2:
 
@@ -90,7 +90,7 @@ def theta_from_model(model: AxisModel, *, torque_constant: float, sample_time: f
 
 
 def model_from_theta(theta: np.ndarray, *, torque_constant: float, sample_time: float) -> AxisModel:
-    """(8) solved for the physical parameters, with k_m known (paper-notes)."""
+    """(8) solved for the physical parameters, with k_m known (docs/paper-reading.md)."""
     a1, a2, b2, delta1, delta2 = (float(v) for v in theta)
     inertia = torque_constant * sample_time**2 / b2
     return AxisModel(
