@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +16,7 @@ from gaze_control.tools.experiments.plan import Run
 from gaze_control.tools.experiments.saccades import SaccadeReport, Samples, bag_samples, saccade_reports
 from gaze_msgs_py import contract
 from gaze_msgs_py.parameters import load_node_values
+from gaze_sim.axis import AxisConfig
 from gaze_sim.schema import load_axis_configs
 
 
@@ -55,23 +56,27 @@ def convergence_time(bag: Path, inertia: float, params: Sequence[Path], *, start
     return float(times[outside[-1] + 1]) if outside.size else float(times[0])
 
 
+def true_axis(params: Sequence[Path], joint: str) -> AxisConfig:
+    """The plant the simulator ran: its `gaze_sim` values from `params` (after `/**`), whatever the files' names."""
+    return load_axis_configs(*params)[joint]
+
+
 def analyse(run: Run, bag: Path) -> RunReport:
     """The report of `run`, computed from its bag."""
     series = read_bag(bag)
-    configs = load_axis_configs(*[p for p in run.params if "head" in p.name])
-    pan = configs["pan"]
+    pan = true_axis(run.params, "pan")
     swap = run.swap_time if run.swap_to is not None else math.inf
     report = RunReport(run.label, run.plant, run.mode, str(bag),
                        convergence_time(bag, pan.plant.inertia, run.params, end=swap))
-    if run.swap_to is not None:
-        swapped = load_axis_configs(run.swap_to)["pan"].plant.inertia
-        again = convergence_time(bag, swapped, run.params, start=run.swap_time)
-        report.reconvergence_s = None if again is None else again - run.swap_time
     samples = bag_samples(series, "pan")
     report.saccades = saccade_reports(run.script, "pan", samples, pan, plant=run.plant, mode=run.mode,
                                       after=run.measured_from, before=swap)
     if run.swap_to is not None:
-        report.saccades += saccade_reports(run.script, "pan", samples, load_axis_configs(run.swap_to)["pan"],
+        # The swap sets the plant's fields only; the drive (current limit, encoder) stays the run's.
+        swapped = replace(pan, plant=load_axis_configs(run.swap_to)["pan"].plant)
+        again = convergence_time(bag, swapped.plant.inertia, run.params, start=run.swap_time)
+        report.reconvergence_s = None if again is None else again - run.swap_time
+        report.saccades += saccade_reports(run.script, "pan", samples, swapped,
                                            plant=f"{run.plant}->{run.swap_to.stem}", mode=run.mode,
                                            after=max(run.measured_from, swap))
     _pursuit_and_modes(run, samples.between(run.measured_from, run.script.duration), bag, report)
