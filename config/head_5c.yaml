@@ -1,10 +1,10 @@
-# Reference plant "5c" (paper-notes.md): pan from the notes' table; tilt values are ours
+# Reference plant "5c" (docs/paper-reading.md): pan from the table there; tilt values are ours
 # (same motor and gear, less inertia about the pitch axis, gravity as its unbalance torque,
 # held at rest by the gear's Coulomb friction when unpowered).
-# Later files given to gaze-bringup override earlier ones.
+# The simulated hardware only (the gaze_sim section); the sample time and what the suite's nodes
+# know come from suite.yaml, given before this file. Later files override earlier ones.
 gaze_sim:
   ros__parameters:
-    sample_time: 0.001
     pan:
       inertia: 0.045
       viscous_friction: 0.07
