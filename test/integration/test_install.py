@@ -6,6 +6,7 @@ The tools then find them in the environment's share directory.
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -17,12 +18,16 @@ _OURS = ("LD_LIBRARY_PATH", "_ROS_WHEELS_BOOTSTRAP_COMPLETE", "PYTHONPATH", "GAZ
 
 
 def test_a_pip_install_puts_the_config_in_share_and_the_tools_find_it(tmp_path: Path) -> None:
+    # From a copy of the sources: pip builds in the source tree and leaves build/ behind.
+    source = tmp_path / "source"
+    for part in ("src/gaze_msgs_py", "src/gaze_control", "config"):
+        shutil.copytree(REPO / part, source / part, ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"))
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
     python = venv / "bin" / "python"
     install = subprocess.run(
         [sys.executable, "-m", "pip", "--python", str(python), "install", "--quiet", "--no-deps",
-         str(REPO / "src" / "gaze_msgs_py"), str(REPO / "src" / "gaze_control")],
+         str(source / "src" / "gaze_msgs_py"), str(source / "src" / "gaze_control")],
         capture_output=True, text=True, timeout=300)
     assert install.returncode == 0, install.stderr[-3000:]
     share = venv / "share" / "gaze_control" / "config"
