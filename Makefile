@@ -1,4 +1,5 @@
 # The README's two commands: `make demo` and `make test`. Each creates .venv/ when it is missing.
+# `make lint` and `make typecheck` (config in pyproject.toml) run in CI before the tests.
 PYTHON ?= python3.11
 VENV := .venv
 VPY := $(VENV)/bin/python
@@ -8,7 +9,7 @@ PACKAGES := src/gaze_msgs_py src/gaze_sim src/gaze_control
 # Discovery stays on this machine unless the caller chose otherwise.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: demo test bench clean
+.PHONY: demo test lint typecheck bench clean
 
 $(STAMP): requirements.txt $(foreach p,$(PACKAGES),$(p)/setup.py)
 	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
@@ -21,6 +22,12 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(VPY) -m pytest -q test
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src test
+
+typecheck: $(STAMP)
+	$(VENV)/bin/mypy
 
 clean:
 	rm -rf $(VENV) build install log

@@ -48,7 +48,7 @@ class Recording:
     estimates: list[dict[str, tuple[float, ...]]] = field(default_factory=list)  # message m: sample m * P
 
     def series(self, joint: str, start: float, end: float, sample_time: float = 1e-3) -> tuple[np.ndarray, ...]:
-        """times [s], positions [rad], commanded currents [A] of the samples in [start, end)."""
+        """Times [s], positions [rad], commanded currents [A] of the samples in [start, end)."""
         ticks = [k for k in sorted(self.positions) if start <= k * sample_time < end]
         times = np.array([k * sample_time for k in ticks])
         positions = np.array([self.positions[k][joint] for k in ticks])

@@ -11,8 +11,12 @@ import itertools
 import os
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
+
+if TYPE_CHECKING:
+    from rclpy.context import Context
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
@@ -47,7 +51,7 @@ def domain_id() -> Iterator[int]:
 
 
 @pytest.fixture
-def ros_context(domain_id: int):  # noqa: ANN201 - rclpy Context
+def ros_context(domain_id: int) -> Iterator[Context]:
     import rclpy
     from rclpy.context import Context
 

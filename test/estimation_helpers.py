@@ -1,8 +1,8 @@
 """Helpers for the estimation tests (importable: test/ is on pytest's pythonpath).
 
 The reference pan axes and their true models, the saccade excitation that drives the simulated
-axis in the Kalman filter and parameter estimator tests, the smooth-pursuit target of the pursuit test, and the torque errors by which an
-estimated model is judged against the truth.
+axis in the Kalman filter and parameter estimator tests, the smooth-pursuit target of the pursuit
+test, and the torque errors by which an estimated model is judged against the truth.
 """
 
 from __future__ import annotations
@@ -28,8 +28,11 @@ DWELL = 0.3  # [s] per target
 
 
 def saccade_command(axis: SimulatedAxis, time: float) -> float:
-    """Bang-bang saccades between +-A on the true state: sgn of a switching curve at 60 % of full
-    braking, towards the target of the moment (A cycling through AMPLITUDES, DWELL each)."""
+    """Bang-bang saccades between +-A on the true state.
+
+    The sign of a switching curve at 60 % of full braking, towards the target of the moment (A cycling
+    through AMPLITUDES, DWELL each).
+    """
     n = int(time / DWELL)
     target = AMPLITUDES[n % len(AMPLITUDES)] * (1.0 if n % 2 else -1.0)
     plant, max_current = axis.config.plant, axis.config.max_current

@@ -3,12 +3,23 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, TypeAlias
 
 import pytest
 
+if TYPE_CHECKING:
+    from rclpy.context import Context
+    from rclpy.executors import Executor
+    from sensor_msgs.msg import JointState
 
-def spin_until(executor, condition: Callable[[], bool], timeout: float = 20.0) -> None:  # noqa: ANN001
+    from gaze_msgs_py.contract import JointSample
+
+# A stand-in controller's answer to one sample: currents [A] by joint from (time [s], samples by joint).
+Policy: TypeAlias = "Callable[[float, dict[str, JointSample]], Mapping[str, float]]"
+
+
+def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float = 20.0) -> None:
     """Spin until `condition()` holds; fail (never hang) when `timeout` wall seconds pass first."""
     deadline = time.monotonic() + timeout
     while not condition():
@@ -23,7 +34,7 @@ class Commander:
     It records every sample (stamp, positions, applied currents) and every diagnostic status.
     """
 
-    def __init__(self, context, policy) -> None:  # noqa: ANN001
+    def __init__(self, context: Context, policy: Policy) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
@@ -41,7 +52,7 @@ class Commander:
         self.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS,
                                       lambda msg: self.statuses.extend(msg.status), contract.DIAGNOSTICS_QOS)
 
-    def _on_sample(self, msg) -> None:  # noqa: ANN001
+    def _on_sample(self, msg: JointState) -> None:
         stamp = self._contract.stamp_to_ns(msg.header.stamp)
         samples = self._contract.parse_joint_states(msg)
         self.samples.append((stamp, samples))

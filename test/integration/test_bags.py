@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rclpy.context import Context
 from rclpy.duration import Duration
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rosbags.interfaces import QosDurability, QosReliability
 
@@ -36,8 +38,10 @@ LIVE = [
     (contract.JOINT_STATES, contract.joint_states_message(3_000_000, {"pan": JointSample(0.03, 0.5),
                                                                       "tilt": JointSample(-0.2, -1.5)})),
     (contract.CURRENT_COMMAND, contract.current_command_message(3_000_000, {"pan": 1.25, "tilt": -0.5})),
-    (contract.GAZE_TARGET, contract.gaze_target_message({"pan": GazeTarget(0.1745, 0.2), "tilt": GazeTarget(-0.0873)})),
-    (contract.STATE_ESTIMATE, contract.state_estimate_message(3_000_000, {"pan": contract.JointEstimate(0.03, 1.1, 0.02)})),
+    (contract.GAZE_TARGET, contract.gaze_target_message({"pan": GazeTarget(0.1745, 0.2),
+                                                         "tilt": GazeTarget(-0.0873)})),
+    (contract.STATE_ESTIMATE, contract.state_estimate_message(3_000_000,
+                                                              {"pan": contract.JointEstimate(0.03, 1.1, 0.02)})),
     (contract.CONTROLLER_MODE, contract.controller_mode_message({"pan": contract.MODE_SLIDING,
                                                                  "tilt": contract.MODE_STATE_SPACE})),
     (contract.DIAGNOSTICS, contract.diagnostic_array(3_000_000, [contract.diagnostic_status(
@@ -48,7 +52,8 @@ LIVE = [
 def plain(message: object, shape: object) -> object:
     """Any reader's message as nested dicts and lists, walking the fields of the rclpy message `shape`."""
     if hasattr(shape, "get_fields_and_field_types"):
-        return {name: plain(getattr(message, name), getattr(shape, name)) for name in shape.get_fields_and_field_types()}
+        fields = shape.get_fields_and_field_types()
+        return {name: plain(getattr(message, name), getattr(shape, name)) for name in fields}
     if isinstance(shape, bytes):  # a ROS `byte`: bytes in rclpy, an int elsewhere
         return message[0] if isinstance(message, bytes) else int(message)
     if isinstance(shape, (list, tuple, array.array, np.ndarray)):
@@ -79,7 +84,7 @@ class Publishers:
         return all(self.by_topic[topic].get_subscription_count() > 0 for topic in topics)
 
 
-def record_known_messages(context, bag: Path, storage: str = "mcap") -> None:  # noqa: ANN001
+def record_known_messages(context: Context, bag: Path, storage: str = "mcap") -> None:
     """EARLY before the recorder starts, then LIVE one at a time, each once the last was written."""
     source = Node("source", context=context)
     recorder_node = Node("recorder", context=context)
@@ -110,7 +115,8 @@ def by_topic(messages: Sequence[tuple[str, object]]) -> dict[str, list[object]]:
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
-def test_a_recording_reads_back_the_same_messages_in_order_with_their_qos(ros_context, tmp_path, storage) -> None:  # noqa: ANN001
+def test_a_recording_reads_back_the_same_messages_in_order_with_their_qos(
+        ros_context: Context, tmp_path: Path, storage: str) -> None:
     bag = tmp_path / "bag"
     record_known_messages(ros_context, bag, storage)
 
@@ -124,14 +130,15 @@ def test_a_recording_reads_back_the_same_messages_in_order_with_their_qos(ros_co
     summary = summarize(bag)
     assert summary.storage == storage and summary.message_count == len(EARLY + LIVE)
     loop_qos = summary.topic(contract.JOINT_STATES).offered_qos
-    assert [(q.reliability, q.durability) for q in loop_qos] == [(QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL)]
+    reliable_latched = (QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL)
+    assert [(q.reliability, q.durability) for q in loop_qos] == [reliable_latched]
     target_qos = summary.topic(contract.GAZE_TARGET).offered_qos
     assert [(q.reliability, q.durability) for q in target_qos] == [(QosReliability.RELIABLE, QosDurability.VOLATILE)]
     metadata = (bag / "metadata.yaml").read_text()
     assert "offered_qos_profiles" in metadata and "durability: transient_local" in metadata
 
 
-def test_the_mcap_library_reads_the_same_messages_as_rclpy_sent(ros_context, tmp_path) -> None:  # noqa: ANN001
+def test_the_mcap_library_reads_the_same_messages_as_rclpy_sent(ros_context: Context, tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     record_known_messages(ros_context, bag)
     with (bag / "bag.mcap").open("rb") as stream:
@@ -143,7 +150,7 @@ def test_the_mcap_library_reads_the_same_messages_as_rclpy_sent(ros_context, tmp
     assert "durability: transient_local" in joint_states.metadata["offered_qos_profiles"]
 
 
-def publish_and_record(executor, publishers: Publishers, recorder: BagRecorder,  # noqa: ANN001
+def publish_and_record(executor: Executor, publishers: Publishers, recorder: BagRecorder,
                        messages: Sequence[tuple[str, object]]) -> None:
     expected = recorder.received + len(messages)
     for topic, message in messages:
@@ -151,7 +158,7 @@ def publish_and_record(executor, publishers: Publishers, recorder: BagRecorder, 
     spin_until(executor, lambda: recorder.received == expected, timeout=10.0)
 
 
-def record_in_two_parts(context, bag: Path, pause: float) -> None:  # noqa: ANN001
+def record_in_two_parts(context: Context, bag: Path, pause: float) -> None:
     """LIVE[:3], a pause of `pause` s, LIVE[3:]: a bag with a gap for the player to reproduce."""
     source = Node("source", context=context)
     recorder_node = Node("recorder", context=context)
@@ -173,7 +180,7 @@ def record_in_two_parts(context, bag: Path, pause: float) -> None:  # noqa: ANN0
 
 
 def test_play_republishes_a_bag_into_live_subscribers_with_the_recorded_pause_over_rate(
-        ros_context, child_env, tmp_path) -> None:  # noqa: ANN001
+        ros_context: Context, child_env: dict[str, str], tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     recorded_pause, rate = 0.6, 4.0
     record_in_two_parts(ros_context, bag, recorded_pause)
@@ -205,7 +212,8 @@ def test_play_republishes_a_bag_into_live_subscribers_with_the_recorded_pause_ov
     assert recorded_pause / rate / 2 <= pause < 0.75 * recorded_pause, pause
 
 
-def test_gaze_bag_record_stopped_by_sigint_leaves_a_complete_bag(ros_context, child_env, tmp_path) -> None:  # noqa: ANN001
+def test_gaze_bag_record_stopped_by_sigint_leaves_a_complete_bag(
+        ros_context: Context, child_env: dict[str, str], tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     log = tmp_path / "record.log"
     recorder = subprocess.Popen([str(BIN / "gaze-bag"), "record", "--out", str(bag)],

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+from rclpy.context import Context
 
 from gaze_msgs_py.runtime import make_executor
 
@@ -39,7 +40,7 @@ def wait_for_text(log: Path, pattern: str, process: subprocess.Popen, timeout: f
     pytest.fail(f"{pattern!r} not printed within {timeout} s:\n{log.read_text()}")
 
 
-def steer_head(context, target: float) -> list[float]:  # noqa: ANN001
+def steer_head(context: Context, target: float) -> list[float]:
     """Publish a gaze target like `ros2 topic pub` would; the pan positions seen until it is reached."""
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
@@ -67,7 +68,8 @@ def steer_head(context, target: float) -> list[float]:  # noqa: ANN001
 # Real time in one process: four processes need about 1.8 of this machine's 2 cores at 1 kHz and
 # then run into the driver's overrun fault (see test_sim_node), which is right but not a steering test.
 @pytest.mark.parametrize("mode", [["--lockstep"], ["--lockstep", "--in-process"], ["--in-process"]])
-def test_bringup_steers_the_head_to_a_target_and_stops_cleanly_on_ctrl_c(ros_context, child_env, tmp_path, mode) -> None:  # noqa: ANN001, E501
+def test_bringup_steers_the_head_to_a_target_and_stops_cleanly_on_ctrl_c(
+        ros_context: Context, child_env: dict[str, str], tmp_path: Path, mode: list[str]) -> None:
     process, log = start_bringup(tmp_path, child_env, "--params", str(CONFIG / "suite.yaml"), *mode)
     try:
         positions = steer_head(ros_context, 0.1)
@@ -81,7 +83,8 @@ def test_bringup_steers_the_head_to_a_target_and_stops_cleanly_on_ctrl_c(ros_con
         assert "stopped gaze_sim (0), parameter_estimator (0), state_estimator (0), gaze_controller (0)" in text
 
 
-def test_a_dead_child_is_reported_with_its_exit_code_and_the_rest_stopped(child_env, tmp_path) -> None:  # noqa: ANN001
+def test_a_dead_child_is_reported_with_its_exit_code_and_the_rest_stopped(
+        child_env: dict[str, str], tmp_path: Path) -> None:
     process, log = start_bringup(tmp_path, child_env)
     pid = int(wait_for_text(log, r"gaze_sim \(pid (\d+)\)", process).group(1))
     import os
@@ -91,12 +94,13 @@ def test_a_dead_child_is_reported_with_its_exit_code_and_the_rest_stopped(child_
     assert "gaze_sim exited with code -9" in log.read_text()
 
 
-def test_a_bad_parameter_file_stops_the_suite_with_a_clear_error(child_env, tmp_path) -> None:  # noqa: ANN001
+def test_a_bad_parameter_file_stops_the_suite_with_a_clear_error(child_env: dict[str, str], tmp_path: Path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text("gaze_sim:\n  ros__parameters:\n    pan:\n      inertia: -1.0\n")
     log = tmp_path / "bringup.log"
     process = subprocess.run(
-        [sys.executable, "-m", "gaze_control.tools.bringup", "--params", str(CONFIG / "head_3c.yaml"), "--params", str(bad)],
+        [sys.executable, "-m", "gaze_control.tools.bringup",
+         "--params", str(CONFIG / "head_3c.yaml"), "--params", str(bad)],
         stdout=log.open("w"), stderr=subprocess.STDOUT, env=child_env, timeout=30,
     )
     text = log.read_text()
@@ -105,7 +109,7 @@ def test_a_bad_parameter_file_stops_the_suite_with_a_clear_error(child_env, tmp_
     assert "Traceback" not in text
 
 
-def test_a_missing_parameter_file_is_refused_before_anything_starts(child_env, tmp_path) -> None:  # noqa: ANN001
+def test_a_missing_parameter_file_is_refused_before_anything_starts(child_env: dict[str, str], tmp_path: Path) -> None:
     result = subprocess.run(
         [sys.executable, "-m", "gaze_control.tools.bringup", "--params", str(tmp_path / "none.yaml")],
         capture_output=True, text=True, env=child_env, timeout=30,

@@ -10,13 +10,14 @@ import math
 
 import numpy as np
 import pytest
+from rclpy.context import Context
 from rclpy.parameter import Parameter
 
 from gaze_control.io.target_script import TargetScript, TargetStep, saccade_script, sawtooth_script, sine_script
 from gaze_msgs_py.contract import GazeTarget
 from gaze_sim.schema import load_axis_configs
 
-from closed_loop import InProcessHead, saccade_rows
+from closed_loop import InProcessHead, Recording, saccade_rows
 from conftest import CONFIG
 
 WARM_UP = saccade_script("pan", [math.radians(20.0)], start=0.1, dwell=0.4)  # 1.3 s of saccades
@@ -35,11 +36,13 @@ def after_warm_up(script: TargetScript) -> TargetScript:
     return TargetScript((*WARM_UP.steps, park, *shifted), script.duration + offset)
 
 
-def run(ros_context, plant: str, script: TargetScript, mode: str = "hybrid", **kwargs):  # noqa: ANN001, ANN201
+def run(
+        ros_context: Context, plant: str, script: TargetScript, mode: str = "hybrid") -> tuple[InProcessHead,
+        Recording]:
     overrides = {"gaze_controller": [Parameter("control_mode", value=mode)]}
     head = InProcessHead(ros_context, params(plant), script, overrides=overrides)
     try:
-        return head, head.run(**kwargs)
+        return head, head.run()
     finally:
         head.close()
 
@@ -50,7 +53,7 @@ def paper_saccades(plant: str) -> TargetScript:
 
 
 @pytest.mark.parametrize("plant", ["3c", "5c"])
-def test_saccades_are_fast_and_overshoot_free(ros_context, plant: str) -> None:  # noqa: ANN001
+def test_saccades_are_fast_and_overshoot_free(ros_context: Context, plant: str) -> None:
     script = paper_saccades(plant)
     head, recording = run(ros_context, plant, script)
     pan = load_axis_configs(CONFIG / f"head_{plant}.yaml")["pan"]
@@ -62,7 +65,7 @@ def test_saccades_are_fast_and_overshoot_free(ros_context, plant: str) -> None: 
         assert row.ratio <= 1.15, row
 
 
-def test_state_space_control_shows_the_papers_finding(ros_context) -> None:  # noqa: ANN001
+def test_state_space_control_shows_the_papers_finding(ros_context: Context) -> None:
     """Too slow for small saccades, overshooting for large ones (the gains cannot suit both)."""
     script = paper_saccades("3c")
     head, recording = run(ros_context, "3c", script, mode="state_space")
@@ -74,7 +77,7 @@ def test_state_space_control_shows_the_papers_finding(ros_context) -> None:  # n
     assert max(math.degrees(row.metrics.overshoot) for row in large) > 0.5
 
 
-def test_smooth_pursuit_of_a_sine_stays_in_pursuit_with_a_small_error(ros_context) -> None:  # noqa: ANN001
+def test_smooth_pursuit_of_a_sine_stays_in_pursuit_with_a_small_error(ros_context: Context) -> None:
     sine = sine_script("pan", start=0.0, amplitude=math.radians(20.0), frequency=0.5, periods=2)
     script = after_warm_up(sine)
     head, recording = run(ros_context, "3c", script)
@@ -89,7 +92,7 @@ def test_smooth_pursuit_of_a_sine_stays_in_pursuit_with_a_small_error(ros_contex
     assert all(mode["pan"] == 0 for mode in modes_during_sine)
 
 
-def test_the_sawtooth_gives_one_saccade_per_jump_and_pursuit_on_the_ramps(ros_context) -> None:  # noqa: ANN001
+def test_the_sawtooth_gives_one_saccade_per_jump_and_pursuit_on_the_ramps(ros_context: Context) -> None:
     sawtooth = sawtooth_script("pan", start=0.0, rate=math.radians(20.0), jump=math.radians(20.0), teeth=3)
     script = after_warm_up(sawtooth)
     head, recording = run(ros_context, "3c", script)
@@ -103,7 +106,7 @@ def test_the_sawtooth_gives_one_saccade_per_jump_and_pursuit_on_the_ramps(ros_co
     assert all(modes[k - start + 1] == 0 for k in ramp_middles)
 
 
-def test_a_camera_swap_mid_run_is_taken_up_without_large_overshoot(ros_context) -> None:  # noqa: ANN001
+def test_a_camera_swap_mid_run_is_taken_up_without_large_overshoot(ros_context: Context) -> None:
     saccades = saccade_script("pan", [math.radians(20.0)] * 6, start=0.1, dwell=DWELL)
     head = InProcessHead(ros_context, params("3c"), saccades)
     five_c = load_axis_configs(CONFIG / "head_5c.yaml")["pan"]

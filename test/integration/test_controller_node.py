@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -13,6 +14,7 @@ from std_msgs.msg import Float64MultiArray, Int8MultiArray
 from gaze_control.nodes.controller_node import GazeController
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import GazeTarget
+from gaze_msgs_py.parameters import Value
 from gaze_msgs_py.runtime import make_executor
 
 from conftest import CONFIG
@@ -24,7 +26,7 @@ MODEL = (0.026, 0.05, 0.2, 0.15, 0.1)
 class Loop:
     """Publishes clock, state estimates and parameter estimates; records commands and diagnostics."""
 
-    def __init__(self, context, **overrides) -> None:  # noqa: ANN001
+    def __init__(self, context: Context, **overrides: Value) -> None:
         self.controller = GazeController(
             context=context, cli_args=["--ros-args", "--params-file", str(CONFIG / "suite.yaml")],
             parameter_overrides=[Parameter("use_sim_time", value=True),
@@ -69,7 +71,7 @@ class Loop:
         self.node.destroy_node()
 
 
-def test_a_target_beyond_the_limit_is_clamped_with_a_warning(ros_context) -> None:  # noqa: ANN001
+def test_a_target_beyond_the_limit_is_clamped_with_a_warning(ros_context: Context) -> None:
     loop = Loop(ros_context)
     try:
         loop.sample(0)
@@ -81,7 +83,7 @@ def test_a_target_beyond_the_limit_is_clamped_with_a_warning(ros_context) -> Non
         loop.close()
 
 
-def test_a_bad_target_is_refused_and_the_last_valid_one_kept(ros_context) -> None:  # noqa: ANN001
+def test_a_bad_target_is_refused_and_the_last_valid_one_kept(ros_context: Context) -> None:
     loop = Loop(ros_context)
     try:
         loop.sample(0)
@@ -94,7 +96,7 @@ def test_a_bad_target_is_refused_and_the_last_valid_one_kept(ros_context) -> Non
         loop.close()
 
 
-def test_a_stale_state_estimate_gives_zero_current_and_a_diagnostic(ros_context) -> None:  # noqa: ANN001
+def test_a_stale_state_estimate_gives_zero_current_and_a_diagnostic(ros_context: Context) -> None:
     loop = Loop(ros_context)
     try:
         loop.sample(0)
@@ -106,7 +108,7 @@ def test_a_stale_state_estimate_gives_zero_current_and_a_diagnostic(ros_context)
         loop.close()
 
 
-def test_tuning_changes_at_run_time_and_bad_tuning_is_refused(ros_context) -> None:  # noqa: ANN001
+def test_tuning_changes_at_run_time_and_bad_tuning_is_refused(ros_context: Context) -> None:
     loop = Loop(ros_context)
     try:
         result = loop.controller.set_parameters([Parameter("control_mode", value="state_space")])[0]

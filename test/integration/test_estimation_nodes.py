@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from rclpy.context import Context
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -19,7 +20,7 @@ from gaze_sim.node import GazeSim
 from gaze_sim.schema import load_axis_configs
 
 from conftest import CONFIG
-from rostest_helpers import Commander, spin_until
+from rostest_helpers import Commander, Policy, spin_until
 
 SATURATION_TORQUE = 0.51 * 10.0  # k_m I_max of both reference plants
 
@@ -55,8 +56,9 @@ class Loop:
     still stands at tick k: its true state and the estimators' models are those of sample k.
     """
 
-    def __init__(self, context, plant: str, policy, *, parameter_estimator: bool = True) -> None:  # noqa: ANN001
-        self.sim = GazeSim(context=context, cli_args=args(plant), parameter_overrides=[Parameter("lockstep", value=True)])
+    def __init__(self, context: Context, plant: str, policy: Policy, *, parameter_estimator: bool = True) -> None:
+        self.sim = GazeSim(context=context, cli_args=args(plant),
+                           parameter_overrides=[Parameter("lockstep", value=True)])
         self.nodes: list = [self.sim]
         self.parameter_estimator = None
         if parameter_estimator:
@@ -109,7 +111,7 @@ def torque_errors(estimate: tuple[float, ...], joint: str, plant: str) -> tuple[
 
 
 @pytest.mark.parametrize("plant", ["3c", "5c"])
-def test_estimates_converge_within_5_s_and_the_kalman_velocity_tracks(ros_context, plant: str) -> None:  # noqa: ANN001
+def test_estimates_converge_within_5_s_and_the_kalman_velocity_tracks(ros_context: Context, plant: str) -> None:
     loop = Loop(ros_context, plant, saccades)
     try:
         loop.run_until(5.0)
@@ -130,7 +132,7 @@ def test_estimates_converge_within_5_s_and_the_kalman_velocity_tracks(ros_contex
         loop.close()
 
 
-def test_a_camera_swap_is_tracked_again_within_3_s(ros_context) -> None:  # noqa: ANN001
+def test_a_camera_swap_is_tracked_again_within_3_s(ros_context: Context) -> None:
     loop = Loop(ros_context, "3c", saccades)
     five_c = load_axis_configs(CONFIG / "head_5c.yaml")["pan"].plant
     try:
@@ -147,7 +149,7 @@ def test_a_camera_swap_is_tracked_again_within_3_s(ros_context) -> None:  # noqa
         loop.close()
 
 
-def test_the_disturbance_estimate_follows_a_step_of_external_torque(ros_context) -> None:  # noqa: ANN001
+def test_the_disturbance_estimate_follows_a_step_of_external_torque(ros_context: Context) -> None:
     """With the true model as estimates (published in order, as the parameter estimator would)."""
     plant = load_axis_configs(CONFIG / "head_3c.yaml")
     true_model = {j: (c.plant.inertia, c.plant.viscous_friction, c.plant.spring, c.plant.coulomb_friction,
@@ -176,7 +178,7 @@ def test_the_disturbance_estimate_follows_a_step_of_external_torque(ros_context)
         loop.close()
 
 
-def test_bad_samples_give_no_nan_and_no_jump_and_a_diagnostic(ros_context) -> None:  # noqa: ANN001
+def test_bad_samples_give_no_nan_and_no_jump_and_a_diagnostic(ros_context: Context) -> None:
     estimator_args = args("3c")
     pe = ParameterEstimatorNode(context=ros_context, cli_args=estimator_args)
     se = StateEstimatorNode(context=ros_context, cli_args=estimator_args)  # real time: no lockstep wait

@@ -6,6 +6,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,7 +21,7 @@ from conftest import CONFIG
 PARAMS_3C = [CONFIG / "suite.yaml", CONFIG / "head_3c.yaml"]
 
 
-def bag_series(bag, topic: str) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+def bag_series(bag: Path, topic: str) -> tuple[np.ndarray, np.ndarray]:
     """Sample times [s] and pan values straight from the bag (position, or effort for commands)."""
     rows = [(contract.stamp_to_ns(m.message.header.stamp) * 1e-9,
              m.message.effort[0] if topic == contract.CURRENT_COMMAND else m.message.position[0])
@@ -29,7 +30,7 @@ def bag_series(bag, topic: str) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN00
     return np.array(times), np.array(values)
 
 
-def check_against_bag(row: dict, bag) -> None:  # noqa: ANN001
+def check_against_bag(row: dict, bag: Path) -> None:
     """The settle time and overshoot of a report row, recomputed from the bag's joint states."""
     times, positions = bag_series(bag, contract.JOINT_STATES)
     goal = math.radians(row["amplitude_deg"]) * (1.0 if row["direction"] == "+" else -1.0)
@@ -42,7 +43,7 @@ def check_against_bag(row: dict, bag) -> None:  # noqa: ANN001
     assert math.degrees(overshoot) == pytest.approx(row["overshoot_deg"], abs=1e-9)
 
 
-def test_saccades_from_the_command_line_in_processes(child_env, tmp_path) -> None:  # noqa: ANN001
+def test_saccades_from_the_command_line_in_processes(child_env: dict[str, str], tmp_path: Path) -> None:
     result = subprocess.run(
         [sys.executable, "-m", "gaze_control.tools.experiments", "saccades", "--amplitudes", "10", "--modes", "hybrid",
          "--params", str(PARAMS_3C[0]), "--params", str(PARAMS_3C[1]),
@@ -65,7 +66,8 @@ def test_saccades_from_the_command_line_in_processes(child_env, tmp_path) -> Non
 
 
 @pytest.mark.parametrize("name", ["sawtooth", "pursuit", "camera-swap"])
-def test_the_other_experiments_in_process(domain_id, monkeypatch, tmp_path, name: str) -> None:  # noqa: ANN001
+def test_the_other_experiments_in_process(
+        domain_id: int, monkeypatch: pytest.MonkeyPatch, tmp_path: Path, name: str) -> None:
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
     reports = experiments.run_all(name, PARAMS_3C, [math.radians(10.0)], ["hybrid"], tmp_path / "bags",
                                   tmp_path / "report", in_process=True, swap_to=CONFIG / "head_5c.yaml")

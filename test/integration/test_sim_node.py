@@ -6,18 +6,23 @@ import math
 
 import pytest
 from rcl_interfaces.srv import SetParameters
+from rclpy.context import Context
+from rclpy.executors import Executor
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 
+from gaze_msgs_py.parameters import Value
 from gaze_msgs_py.runtime import make_executor
 from gaze_sim.node import GazeSim
 
 from conftest import CONFIG
-from rostest_helpers import Commander, spin_until
+from rostest_helpers import Commander, Policy, spin_until
 
 PARAMS = ["--ros-args", "--params-file", str(CONFIG / "head_3c.yaml")]
 
 
-def bring_up(context, policy, *, executor: str = "events", **overrides):  # noqa: ANN001, ANN201
+def bring_up(context: Context, policy: Policy, *, executor: str = "events",
+             **overrides: Value) -> tuple[GazeSim, Commander, Executor]:
     sim = GazeSim(context=context, cli_args=PARAMS,
                   parameter_overrides=[Parameter(k.replace("__", "."), value=v) for k, v in overrides.items()])
     commander = Commander(context, policy)
@@ -27,7 +32,7 @@ def bring_up(context, policy, *, executor: str = "events", **overrides):  # noqa
     return sim, commander, spinner
 
 
-def tear_down(sim, commander, spinner) -> None:  # noqa: ANN001
+def tear_down(sim: GazeSim, commander: Commander, spinner: Executor) -> None:
     spinner.shutdown()
     commander.node.destroy_node()
     sim.destroy_node()
@@ -39,7 +44,7 @@ def bang_bang(t: float, samples: dict) -> dict:
     return {joint: (5.0 if s.position < target else -5.0) for joint, s in samples.items()}
 
 
-def run_lockstep(context, ticks: int, executor: str):  # noqa: ANN001, ANN201
+def run_lockstep(context: Context, ticks: int, executor: str) -> list[tuple[int, tuple[float, ...], tuple[float, ...]]]:
     sim, commander, spinner = bring_up(context, bang_bang, executor=executor, lockstep=True,
                                        pan__position_noise=2e-4, tilt__position_noise=2e-4, seed=11)
     try:
@@ -69,7 +74,7 @@ def test_lockstep_runs_are_bit_identical(domain_id: int, executor: str) -> None:
     assert sum(1 for a, b in zip(currents, currents[1:]) if a * b < 0) >= 4  # it really switched
 
 
-def test_a_joint_without_fresh_commands_gets_zero_current_and_a_diagnostic(ros_context) -> None:  # noqa: ANN001
+def test_a_joint_without_fresh_commands_gets_zero_current_and_a_diagnostic(ros_context: Context) -> None:
     def pan_only_after_100_ms(t: float, samples: dict) -> dict:
         return {"pan": 1.0} if t >= 0.1 else {"pan": 1.0, "tilt": 1.0}
 
@@ -84,7 +89,7 @@ def test_a_joint_without_fresh_commands_gets_zero_current_and_a_diagnostic(ros_c
         tear_down(sim, commander, spinner)
 
 
-def test_current_pushing_beyond_a_limit_is_cut(ros_context) -> None:  # noqa: ANN001
+def test_current_pushing_beyond_a_limit_is_cut(ros_context: Context) -> None:
     sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 4.0, "tilt": 0.0}, lockstep=True,
                                        pan__upper_limit=0.2)
     try:
@@ -97,7 +102,7 @@ def test_current_pushing_beyond_a_limit_is_cut(ros_context) -> None:  # noqa: AN
         tear_down(sim, commander, spinner)
 
 
-def test_a_camera_swap_by_parameter_acts_from_the_next_tick(ros_context) -> None:  # noqa: ANN001
+def test_a_camera_swap_by_parameter_acts_from_the_next_tick(ros_context: Context) -> None:
     sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 2.0, "tilt": 0.0}, lockstep=True)
     client = commander.node.create_client(SetParameters, "/gaze_sim/set_parameters")
     try:
@@ -121,7 +126,7 @@ def test_a_camera_swap_by_parameter_acts_from_the_next_tick(ros_context) -> None
         tear_down(sim, commander, spinner)
 
 
-def test_out_of_range_parameters_are_refused_with_the_allowed_range(ros_context) -> None:  # noqa: ANN001
+def test_out_of_range_parameters_are_refused_with_the_allowed_range(ros_context: Context) -> None:
     sim, commander, spinner = bring_up(ros_context, lambda t, s: {}, lockstep=True)
     try:
         result = sim.set_parameters([Parameter("pan.inertia", value=-1.0)])[0]
@@ -133,7 +138,7 @@ def test_out_of_range_parameters_are_refused_with_the_allowed_range(ros_context)
         tear_down(sim, commander, spinner)
 
 
-def test_a_bad_command_is_refused_and_the_joint_keeps_its_last_command(ros_context) -> None:  # noqa: ANN001
+def test_a_bad_command_is_refused_and_the_joint_keeps_its_last_command(ros_context: Context) -> None:
     def nan_after_20_ms(t: float, samples: dict) -> dict:
         return {"pan": math.nan if t >= 0.02 else 1.5, "tilt": 0.0}
 
@@ -146,7 +151,7 @@ def test_a_bad_command_is_refused_and_the_joint_keeps_its_last_command(ros_conte
         tear_down(sim, commander, spinner)
 
 
-def test_real_time_mode_ticks_on_the_wall_clock_and_times_out_a_silent_controller(ros_context) -> None:  # noqa: ANN001
+def test_real_time_mode_ticks_on_the_wall_clock_and_times_out_a_silent_controller(ros_context: Context) -> None:
     sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 1.0, "tilt": -1.0}, lockstep=False)
     try:
         spin_until(spinner, lambda: sim.tick >= 300)
@@ -161,7 +166,7 @@ def test_real_time_mode_ticks_on_the_wall_clock_and_times_out_a_silent_controlle
         tear_down(sim, commander, spinner)
 
 
-def test_a_loop_that_misses_its_deadlines_latches_zero_current_until_on_time_again(ros_context) -> None:  # noqa: ANN001
+def test_a_loop_that_misses_its_deadlines_latches_zero_current_until_on_time_again(ros_context: Context) -> None:
     """Real time: commands from 20 samples back (a starved controller) are never applied."""
     delay = {"samples": 20}
 
@@ -169,8 +174,8 @@ def test_a_loop_that_misses_its_deadlines_latches_zero_current_until_on_time_aga
         return {"pan": 2.0, "tilt": 0.0}
 
     sim, commander, spinner = bring_up(ros_context, stale_then_fresh, lockstep=False)
-    publish = commander._pub.publish  # noqa: SLF001 - the stand-in controller's own publisher
-    commander._pub.publish = lambda msg: publish(_restamped(msg, -delay["samples"] * 1_000_000))  # noqa: SLF001
+    publish = commander._pub.publish  # the stand-in controller's own publisher, delayed here
+    commander._pub.publish = lambda msg: publish(_restamped(msg, -delay["samples"] * 1_000_000))
     try:
         spin_until(spinner, lambda: "loop misses its deadlines, 0 A" in commander.status_messages("gaze_sim: pan"))
         faulted_from = sim.tick
@@ -183,7 +188,7 @@ def test_a_loop_that_misses_its_deadlines_latches_zero_current_until_on_time_aga
         tear_down(sim, commander, spinner)
 
 
-def _restamped(msg, offset_ns: int):  # noqa: ANN001, ANN202
+def _restamped(msg: JointState, offset_ns: int) -> JointState:
     from gaze_msgs_py import contract
 
     msg.header.stamp = contract.stamp_from_ns(max(0, contract.stamp_to_ns(msg.header.stamp) + offset_ns))

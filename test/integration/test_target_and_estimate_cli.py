@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -23,14 +24,15 @@ from rostest_helpers import Commander, spin_until
 BIN = Path(sys.executable).parent
 
 
-def test_gaze_target_delivers_one_target_in_radians(ros_context, child_env) -> None:  # noqa: ANN001
+def test_gaze_target_delivers_one_target_in_radians(ros_context: Context, child_env: dict[str, str]) -> None:
     listener = Node("controller_stand_in", context=ros_context)
     received: list[JointState] = []
     listener.create_subscription(JointState, contract.GAZE_TARGET, received.append, contract.TARGET_QOS)
     executor = make_executor("events", ros_context)
     executor.add_node(listener)
     sender = subprocess.Popen([str(BIN / "gaze-target"), "--pan", "10", "--tilt", "-5", "--pan-rate", "20",
-                               "--wait", "20"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=child_env)
+                               "--wait", "20"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=child_env)
     try:
         spin_until(executor, lambda: bool(received), timeout=25.0)
         stdout, stderr = sender.communicate(timeout=20)
@@ -47,7 +49,7 @@ def test_gaze_target_delivers_one_target_in_radians(ros_context, child_env) -> N
     assert list(target.velocity) == pytest.approx([0.3490658503988659, 0.0], abs=1e-15)
 
 
-def test_gaze_target_says_so_when_nobody_listens(child_env) -> None:  # noqa: ANN001
+def test_gaze_target_says_so_when_nobody_listens(child_env: dict[str, str]) -> None:
     result = subprocess.run([str(BIN / "gaze-target"), "--pan", "1", "--wait", "0.3"],
                             capture_output=True, text=True, env=child_env, timeout=30)
     assert result.returncode == 1
@@ -60,7 +62,7 @@ def saccades(t: float, states: dict) -> dict:
     return {joint: (10.0 if s.position < target else -10.0) for joint, s in states.items()}
 
 
-def record_simulator(context, bag: Path, samples: int) -> None:  # noqa: ANN001
+def record_simulator(context: Context, bag: Path, samples: int) -> None:
     sim = GazeSim(context=context, cli_args=["--ros-args", "--params-file", str(CONFIG / "head_3c.yaml")],
                   parameter_overrides=[Parameter("lockstep", value=True)])
     commander = Commander(context, saccades)
@@ -82,7 +84,8 @@ def final_estimates(output: str) -> dict[str, tuple[float, ...]]:
     return {row.split()[1]: tuple(float(value) for value in row.split()[2:7]) for row in table if row.strip()}
 
 
-def test_gaze_estimate_finds_the_true_plant_in_2_s_of_a_recorded_simulator(ros_context, tmp_path) -> None:  # noqa: ANN001
+def test_gaze_estimate_finds_the_true_plant_in_2_s_of_a_recorded_simulator(
+        ros_context: Context, tmp_path: Path) -> None:
     bag = tmp_path / "saccades"
     record_simulator(ros_context, bag, samples=2000)
     result = subprocess.run([str(BIN / "gaze-estimate"), str(bag), "--params", str(CONFIG / "suite.yaml")],

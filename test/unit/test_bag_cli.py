@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -53,7 +54,8 @@ def truncated_bag(tmp_path: Path) -> Path:
     return bag
 
 
-def run_main(main, argv: list[str], capsys) -> tuple[int, str, str]:  # noqa: ANN001
+def run_main(
+        main: Callable[[list[str]], int], argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
     try:
         status = main(argv)
     except SystemExit as exit_:  # argparse
@@ -62,7 +64,8 @@ def run_main(main, argv: list[str], capsys) -> tuple[int, str, str]:  # noqa: AN
     return status, captured.out, captured.err
 
 
-def test_info_lists_topics_types_counts_duration_and_storage(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+def test_info_lists_topics_types_counts_duration_and_storage(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     for storage in STORAGES:
         bag = write_bag(tmp_path / storage, contract.JOINT_STATES, 11, storage)
         status, out, _ = run_main(bag_cli.main, ["gaze-bag", "info", str(bag)], capsys)
@@ -77,7 +80,7 @@ def test_info_lists_topics_types_counts_duration_and_storage(tmp_path: Path, cap
     [bag_cli.main, "gaze-bag", "play"],
     [estimate_cli.main, "gaze-estimate"],
 ])
-def test_a_missing_bag_is_named(tmp_path: Path, capsys, command) -> None:  # noqa: ANN001
+def test_a_missing_bag_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str], command: list[object]) -> None:
     main, *argv = command
     status, _, err = run_main(main, [*argv, str(tmp_path / "nowhere")], capsys)
     assert status == 2
@@ -85,35 +88,40 @@ def test_a_missing_bag_is_named(tmp_path: Path, capsys, command) -> None:  # noq
 
 
 @pytest.mark.parametrize("command", [[bag_cli.main, "gaze-bag", "info"], [estimate_cli.main, "gaze-estimate"]])
-def test_a_truncated_mcap_file_is_named_as_unreadable(truncated_bag: Path, capsys, command) -> None:  # noqa: ANN001
+def test_a_truncated_mcap_file_is_named_as_unreadable(
+        truncated_bag: Path, capsys: pytest.CaptureFixture[str], command: list[object]) -> None:
     main, *argv = command
     status, _, err = run_main(main, [*argv, str(truncated_bag)], capsys)
     assert status == 2
     assert f"{truncated_bag}: not a readable rosbag2 bag" in err and "truncated.mcap" in err
 
 
-def test_a_recording_that_never_closed_is_named_by_its_missing_metadata(truncated_bag: Path, capsys) -> None:  # noqa: ANN001
+def test_a_recording_that_never_closed_is_named_by_its_missing_metadata(
+        truncated_bag: Path, capsys: pytest.CaptureFixture[str]) -> None:
     (truncated_bag / "metadata.yaml").unlink()  # what a SIGKILLed recorder leaves
     status, _, err = run_main(bag_cli.main, ["gaze-bag", "info", str(truncated_bag)], capsys)
     assert status == 2 and "metadata" in err and str(truncated_bag) in err
 
 
-def test_an_unknown_topic_is_named_with_those_there_are(joint_states_bag: Path, capsys) -> None:  # noqa: ANN001
-    status, _, err = run_main(bag_cli.main, ["gaze-bag", "play", str(joint_states_bag), "--topics", "/head/nope"], capsys)
+def test_an_unknown_topic_is_named_with_those_there_are(
+        joint_states_bag: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["gaze-bag", "play", str(joint_states_bag), "--topics", "/head/nope"]
+    status, _, err = run_main(bag_cli.main, argv, capsys)
     assert status == 2
     assert f"{joint_states_bag}: has no topic /head/nope; it has {contract.JOINT_STATES}" in err
     status, _, err = run_main(bag_cli.main, ["gaze-bag", "record", "--out", "x", "--topics", "/head/nope"], capsys)
     assert status == 2 and "topic /head/nope is not in the contract; recordable: /head/joint_states" in err
 
 
-def test_gaze_estimate_needs_joint_states(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+def test_gaze_estimate_needs_joint_states(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = write_bag(tmp_path / "targets", contract.GAZE_TARGET, 3)
     status, out, err = run_main(estimate_cli.main, ["gaze-estimate", str(bag)], capsys)
     assert status == 2 and out == ""
     assert f"{bag}: has no {contract.JOINT_STATES}; gaze-estimate needs the driver's joint states" in err
 
 
-def test_gaze_estimate_prints_a_table_every_period_of_sample_time(joint_states_bag: Path, capsys) -> None:  # noqa: ANN001
+def test_gaze_estimate_prints_a_table_every_period_of_sample_time(
+        joint_states_bag: Path, capsys: pytest.CaptureFixture[str]) -> None:
     status, out, _ = run_main(estimate_cli.main, ["gaze-estimate", str(joint_states_bag), "--every", "0.5"], capsys)
     assert status == 0
     times = [line.split()[0] for line in out.splitlines() if line.strip().endswith((" no", " yes"))]
@@ -121,7 +129,8 @@ def test_gaze_estimate_prints_a_table_every_period_of_sample_time(joint_states_b
     assert "final estimates after 2000 samples" in out
 
 
-def test_gaze_estimate_names_a_bad_parameter_file(joint_states_bag: Path, tmp_path: Path, capsys) -> None:  # noqa: ANN001
+def test_gaze_estimate_names_a_bad_parameter_file(
+        joint_states_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     status, _, err = run_main(estimate_cli.main, ["gaze-estimate", str(joint_states_bag), "--params",
                                                   str(tmp_path / "none.yaml")], capsys)
     assert status == 2 and f"{tmp_path / 'none.yaml'}: no such parameter file" in err
@@ -141,13 +150,13 @@ def test_gaze_estimate_names_a_bad_parameter_file(joint_states_bag: Path, tmp_pa
     [target_cli.main, "gaze-target", "--pan", "1", "--wait", "-1"],
     [estimate_cli.main, "gaze-estimate", "bag", "--every", "0"],
 ])
-def test_bad_arguments_exit_2_with_usage(argv: list, capsys) -> None:  # noqa: ANN001
+def test_bad_arguments_exit_2_with_usage(argv: list, capsys: pytest.CaptureFixture[str]) -> None:
     main, *args = argv
     status, _, err = run_main(main, args, capsys)
     assert status == 2 and "usage:" in err
 
 
-def test_gaze_target_prints_the_equivalent_ros2_line_in_radians(capsys) -> None:  # noqa: ANN001
+def test_gaze_target_prints_the_equivalent_ros2_line_in_radians(capsys: pytest.CaptureFixture[str]) -> None:
     status, out, _ = run_main(target_cli.main, ["gaze-target", "--pan", "10", "--tilt", "-5", "--pan-rate", "20",
                                                 "--print-ros2"], capsys)
     assert status == 0

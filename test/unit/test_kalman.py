@@ -54,8 +54,11 @@ def run(
     external_torque_from: tuple[float, float] | None = None,
     fault: Callable[[Sample], list[Sample]] = lambda sample: [sample],
 ) -> list[Record]:
-    """Simulate; `model` gives the filter its model per sample (default: the truth); `fault`
-    turns a driver sample into what reaches the filter; external_torque_from = (time, torque)."""
+    """Simulate the axis for `seconds` with the filter estimating its state.
+
+    `model` gives the filter its model per sample (default: the truth); `fault` turns a driver sample
+    into what reaches the filter; external_torque_from = (time, torque).
+    """
     axis = SimulatedAxis(config, sample_time=SAMPLE_TIME, delay_samples=1)
     kalman, records, applied = new_filter(config), [], 0.0
     for k in range(round(seconds / SAMPLE_TIME)):

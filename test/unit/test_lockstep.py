@@ -24,7 +24,7 @@ def test_real_time_takes_the_newest_and_keeps_no_history() -> None:
     for m in range(1000):
         pairing.add(m)
     assert pairing.for_sample(5000) == 999 and pairing.received == 1000
-    assert len(pairing._received) == 1  # noqa: SLF001 - the point of the test: no growth
+    assert len(pairing._received) == 1  # private on purpose: the point of the test is no growth
 
 
 def test_a_period_below_one_sample_is_refused() -> None:

@@ -76,8 +76,10 @@ def run(
 
 
 def acceptance_errors(estimate: AxisModel, truth: AxisModel, full_torque: float) -> tuple[float, float, float]:
-    """|J_hat/J - 1|, and the worst friction (0.5..5 rad/s) and position (|phi| <= 30 deg) torque
-    errors as fractions of k_m I_max."""
+    """|J_hat/J - 1|, and the worst friction and position torque errors as fractions of k_m I_max.
+
+    Friction over 0.5..5 rad/s, position over |phi| <= 30 deg.
+    """
     friction, position = torque_errors(estimate, truth)
     return abs(estimate.inertia / truth.inertia - 1.0), friction / full_torque, position / full_torque
 
@@ -114,9 +116,11 @@ def test_a_payload_swap_is_tracked_within_3_s(before: str, after: str) -> None:
 
 def run_pursuit(config: AxisConfig, estimator: ParameterEstimator, *, saccades: float, hold: float,
                 pursuit: float) -> list[Record]:
-    """Saccades for `saccades` s, then the hybrid controller (on the Kalman states and the estimated
-    model) parks the axis at 0 for `hold` s and follows sine_target for `pursuit` s; the records
-    are those of the pursuit."""
+    """Saccades for `saccades` s, then pursuit under the hybrid controller; the records of the pursuit.
+
+    The controller (on the Kalman states and the estimated model) parks the axis at 0 for `hold` s and
+    follows sine_target for `pursuit` s.
+    """
     axis = SimulatedAxis(config, sample_time=SAMPLE_TIME, delay_samples=1)
     kalman = KalmanFilter(KalmanConfig(torque_constant=config.plant.torque_constant), sample_time=SAMPLE_TIME)
     controller = HybridController()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -17,7 +18,8 @@ INERTIA = ParameterSpec("pan.inertia", 0.026, "J", "kg m^2", 1e-6, 10.0)
 
 def test_a_float_spec_accepts_integers_and_refuses_out_of_range_naming_it() -> None:
     assert INERTIA.check(1) == 1.0
-    with pytest.raises(ParameterValueError, match=r"pan.inertia: -1 is outside the allowed range \[1e-06, 10\] kg m\^2"):
+    expected = r"pan.inertia: -1 is outside the allowed range \[1e-06, 10\] kg m\^2"
+    with pytest.raises(ParameterValueError, match=expected):
         INERTIA.check(-1.0)
     with pytest.raises(ParameterValueError, match=r"pan.inertia: nan is not finite"):
         INERTIA.check(math.nan)
@@ -43,7 +45,7 @@ def test_every_config_file_is_valid_for_the_simulator() -> None:
         load_values(path)
 
 
-def test_later_files_override_earlier(tmp_path) -> None:  # noqa: ANN001
+def test_later_files_override_earlier(tmp_path: Path) -> None:
     override = tmp_path / "override.yaml"
     override.write_text("gaze_sim:\n  ros__parameters:\n    pan:\n      inertia: 0.03\n")
     assert load_values(CONFIG / "head_3c.yaml", override)["pan.inertia"] == 0.03

@@ -10,4 +10,5 @@ from conftest import REPO
 def test_every_node_schema_table_is_in_the_readme() -> None:
     readme = (REPO / "README.md").read_text()
     for node, schema in NODE_SCHEMAS.items():
-        assert table(schema) in readme, f"README table of {node} is stale: run python -m gaze_control.tools.parameter_table"
+        stale = f"README table of {node} is stale: run python -m gaze_control.tools.parameter_table"
+        assert table(schema) in readme, stale

@@ -88,26 +88,33 @@ MODE_SLIDING = 1  # saccade
 # --- time -------------------------------------------------------------------------------------
 
 def stamp_from_ns(nanoseconds: int) -> Time:
+    """A ROS time stamp from nanoseconds."""
     return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
 
 
 def stamp_to_ns(stamp: Time) -> int:
+    """Nanoseconds from a ROS time stamp."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def periodic_sample(index: int, period: float, sample_ns: int) -> bool:
-    """Whether sample `index` is one of those every `period` [s] (at least every sample), counted
-    from sample 0, so that periodic diagnostics go out at the same samples on every run."""
+    """Whether sample `index` is one of those every `period` [s] (at least every sample), counted from sample 0.
+
+    So periodic diagnostics go out at the same samples on every run.
+    """
     return index % max(1, round(period * 1e9 / sample_ns)) == 0
 
 
 def sample_index(stamp: Time, sample_ns: int) -> int:
-    """The index k of the sample stamped t_k = k T, T = `sample_ns`; rounded, so a stamp a little
-    off the grid still names its sample."""
+    """The index k of the sample stamped t_k = k T, T = `sample_ns`.
+
+    Rounded, so a stamp a little off the grid still names its sample.
+    """
     return round(stamp_to_ns(stamp) / sample_ns)
 
 
 def clock_message(nanoseconds: int) -> Clock:
+    """The /clock message for sim time `nanoseconds`."""
     return Clock(clock=stamp_from_ns(nanoseconds))
 
 
@@ -139,9 +146,11 @@ def _check_array(
 def _check_joint_fields(
     msg: JointState, topic: str, fields: Sequence[str], *, finite: bool = True
 ) -> list[list[float]]:
-    """A loop message's names checked against JOINTS, then each of its `fields` (all required, one
-    entry per name), in that order. The field's name is both the attribute read and the one the
-    error names, so the two cannot disagree."""
+    """A loop message's names checked against JOINTS, then each of its `fields`, in that order.
+
+    All fields are required, one entry per name. The field's name is both the attribute read and the
+    one the error names, so the two cannot disagree.
+    """
     _check_names(msg.name, JOINTS, topic)
     count = len(msg.name)
     return [_check_array(getattr(msg, field), field, count, topic, optional=False, finite=finite) for field in fields]
@@ -158,6 +167,7 @@ class JointSample:
 
 
 def joint_states_message(stamp_ns: int, samples: Mapping[str, JointSample]) -> JointState:
+    """The joint_states message of one sample, positions in `position`, applied currents in `effort`."""
     names = list(samples)
     return JointState(
         header=_header(stamp_ns),
@@ -176,11 +186,13 @@ def parse_joint_states(msg: JointState) -> dict[str, JointSample]:
 # --- current command (controller -> driver) -----------------------------------------------------
 
 def current_command_message(stamp_ns: int, currents: Mapping[str, float]) -> JointState:
+    """The current command of one sample, currents [A] by joint in `effort`."""
     names = list(currents)
     return JointState(header=_header(stamp_ns), name=names, effort=[float(currents[n]) for n in names])
 
 
 def parse_current_command(msg: JointState) -> dict[str, float]:
+    """Currents [A] by joint, or InvalidMessage naming the field that breaks the contract."""
     (efforts,) = _check_joint_fields(msg, CURRENT_COMMAND, ("effort",))
     return dict(zip(msg.name, efforts))
 
@@ -189,11 +201,14 @@ def parse_current_command(msg: JointState) -> dict[str, float]:
 
 @dataclass(frozen=True)
 class GazeTarget:
+    """A joint's gaze target: a position and the rate at which it moves on (a ramp)."""
+
     position: float  # [rad]
     rate: float = 0.0  # [rad/s]
 
 
 def gaze_target_message(targets: Mapping[str, GazeTarget], stamp_ns: int = 0) -> JointState:
+    """The gaze_target message; a stamp of 0 means at once, a later stamp from that sample on."""
     names = list(targets)
     return JointState(
         header=_header(stamp_ns),
@@ -282,12 +297,15 @@ class TargetBook:
 
 @dataclass(frozen=True)
 class JointEstimate:
+    """One joint of the state estimate: position, velocity and disturbance torque."""
+
     position: float  # [rad]
     velocity: float  # [rad/s]
     disturbance_torque: float  # tau_d [N m]
 
 
 def state_estimate_message(stamp_ns: int, estimates: Mapping[str, JointEstimate]) -> JointState:
+    """The state_estimate message: position, velocity and disturbance torque (in `effort`) by joint."""
     names = list(estimates)
     return JointState(
         header=_header(stamp_ns),
@@ -299,6 +317,7 @@ def state_estimate_message(stamp_ns: int, estimates: Mapping[str, JointEstimate]
 
 
 def parse_state_estimate(msg: JointState) -> dict[str, JointEstimate]:
+    """The state estimate by joint, or InvalidMessage naming the field that breaks the contract."""
     positions, velocities, torques = _check_joint_fields(msg, STATE_ESTIMATE, ("position", "velocity", "effort"))
     return {n: JointEstimate(p, v, t) for n, p, v, t in zip(msg.name, positions, velocities, torques)}
 
@@ -327,6 +346,7 @@ def parameter_estimates_message(estimates: Mapping[str, Sequence[float]]) -> Flo
 
 
 def parse_parameter_estimates(msg: Float64MultiArray) -> dict[str, tuple[float, ...]]:
+    """Parameters by joint (PARAMETERS order), or InvalidMessage naming the layout or field that is wrong."""
     width = len(PARAMETERS)
     dims = [(d.label, d.size) for d in msg.layout.dim]
     if dims != [("joint", len(JOINTS)), ("parameter", width)]:
@@ -350,6 +370,7 @@ def controller_mode_message(modes: Mapping[str, int]) -> Int8MultiArray:
 def diagnostic_status(
     name: str, level: bytes, message: str, values: Mapping[str, object], hardware_id: str = "gaze_head"
 ) -> DiagnosticStatus:
+    """One diagnostic status; each value goes out as its `str`."""
     return DiagnosticStatus(
         level=level,
         name=name,
@@ -360,6 +381,7 @@ def diagnostic_status(
 
 
 def diagnostic_array(stamp_ns: int, statuses: Sequence[DiagnosticStatus]) -> DiagnosticArray:
+    """The diagnostics message of the sample stamped `stamp_ns`."""
     return DiagnosticArray(header=_header(stamp_ns), status=list(statuses))
 
 

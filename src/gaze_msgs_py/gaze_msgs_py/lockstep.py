@@ -16,6 +16,8 @@ Estimates = TypeVar("Estimates")
 
 
 class EstimatesPairing(Generic[Estimates]):
+    """The parameter estimates a consumer holds, paired with samples by the rule above."""
+
     def __init__(self, period: int, *, lockstep: bool) -> None:
         if period < 1:
             raise ValueError(f"estimates_period must be >= 1 samples, got {period}")
@@ -26,9 +28,11 @@ class EstimatesPairing(Generic[Estimates]):
 
     @property
     def received(self) -> int:
+        """How many estimates messages have come in so far."""
         return self._first_kept + len(self._received)
 
     def add(self, estimates: Estimates) -> None:
+        """Take the next estimates message (real time keeps only the newest)."""
         self._received.append(estimates)
         if not self.lockstep and len(self._received) > 1:
             # Real time uses the newest only: keep no history.

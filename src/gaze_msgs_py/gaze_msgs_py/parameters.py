@@ -38,6 +38,7 @@ class ParameterSpec:
     read_only: bool = False
 
     def allowed(self) -> str:
+        """The allowed values in words: the choices, the range with its unit, or the type."""
         if self.choices:
             return "one of " + ", ".join(self.choices)
         unit = f" {self.unit}" if self.unit else ""
@@ -70,6 +71,7 @@ class ParameterSpec:
         return value
 
     def descriptor(self) -> ParameterDescriptor:
+        """The rclpy descriptor: description with unit and allowed values, and the range rclpy enforces."""
         unit = f" [{self.unit}]" if self.unit else ""
         descriptor = ParameterDescriptor(
             name=self.name,
@@ -96,6 +98,7 @@ def per_joint(joints: Iterable[str], specs: Iterable[ParameterSpec]) -> list[Par
 
 
 def schema_defaults(schema: Sequence[ParameterSpec]) -> dict[str, Value]:
+    """Each parameter's default by name."""
     return {spec.name: spec.default for spec in schema}
 
 

@@ -33,6 +33,7 @@ NodeFactory = Callable[..., Node]
 
 
 def make_executor(kind: str, context: Context | None = None) -> Executor:
+    """A new executor of `kind` (one of EXECUTORS), or GazeError naming the kinds there are."""
     if kind not in EXECUTORS:
         raise GazeError(f"executor {kind!r} is not one of {', '.join(EXECUTORS)}")
     return EXECUTORS[kind](context=context)

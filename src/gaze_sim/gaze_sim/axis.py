@@ -17,12 +17,15 @@ import math
 import random
 from collections import deque
 from dataclasses import dataclass, replace
+from typing import TypedDict, Unpack
 
 from gaze_sim.plant import AxisPlant, PlantParameters
 
 
 @dataclass(frozen=True)
 class AxisConfig:
+    """One axis of the simulated head: its plant, current limit, encoder, noise and position limits."""
+
     plant: PlantParameters
     max_current: float  # I_max [A]
     encoder_counts: int  # counts per revolution
@@ -35,11 +38,24 @@ class AxisConfig:
         """One encoder count [rad]."""
         return 2.0 * math.pi / self.encoder_counts
 
-    def with_changes(self, **changes: object) -> AxisConfig:
+    def with_changes(self, **changes: Unpack[AxisChanges]) -> AxisConfig:
+        """A copy with the named fields changed."""
         return replace(self, **changes)
 
 
+class AxisChanges(TypedDict, total=False):
+    """The fields of an AxisConfig that `with_changes` may replace, each with its type."""
+
+    plant: PlantParameters
+    max_current: float
+    encoder_counts: int
+    position_noise: float
+    lower_limit: float
+    upper_limit: float
+
+
 def saturate(current: float, max_current: float) -> float:
+    """The current clipped to [-max_current, max_current]."""
     return max(-max_current, min(max_current, current))
 
 
@@ -51,6 +67,8 @@ def limit_cut(current: float, position: float, lower_limit: float, upper_limit: 
 
 
 class SimulatedAxis:
+    """One simulated joint: delay line, saturation, limit cut, the plant of eq. (5) and the encoder."""
+
     def __init__(
         self,
         config: AxisConfig,

@@ -17,15 +17,18 @@ import time
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Unpack
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
+from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import InvalidMessage
+from gaze_msgs_py.node_options import NodeOptions
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
 from gaze_sim.axis import SimulatedAxis
@@ -41,7 +44,9 @@ class _Command:
 
 
 class GazeSim(Node):
-    def __init__(self, **kwargs: object) -> None:
+    """The simulated motor/encoder driver node: ticks the axes, publishes joint_states, applies current_command."""
+
+    def __init__(self, **kwargs: Unpack[NodeOptions]) -> None:
         super().__init__(NODE_NAME, **kwargs)
         values = declare_schema(self, SCHEMA, self._apply_parameters, cross_check)
         self._values = values
@@ -79,7 +84,7 @@ class GazeSim(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS)
         self._wait_for = int(values["wait_for_subscribers"])
-        self._start_timer = self.create_timer(0.02, self._start)
+        self._start_timer: Timer | None = self.create_timer(0.02, self._start)
         self._start()
 
     def _start(self) -> None:
@@ -99,18 +104,22 @@ class GazeSim(Node):
 
     @property
     def tick(self) -> int:
+        """The number of the present sample."""
         return self._tick
 
     @property
     def now_ns(self) -> int:
+        """Sim time of the present sample [ns]."""
         return self._tick * self._sample_ns
 
     @property
     def axes(self) -> Mapping[str, SimulatedAxis]:
+        """The simulated axes by joint."""
         return self._axes
 
     @property
     def late_ticks(self) -> int:
+        """Real time: ticks whose command came too late."""
         return self._late_ticks
 
     # --- commands -----------------------------------------------------------------------------
@@ -171,9 +180,11 @@ class GazeSim(Node):
             self._publish_diagnostics()
 
     def _advance_real_time(self) -> None:
-        """Over (t_k, t_k+1] the command computed from sample k - delay acts: chosen by its stamp,
-        so the loop has until this tick (delay + 1 samples after its sample) to deliver it. A
-        command still missing is late: the newest earlier one holds, and the tick is counted."""
+        """Over (t_k, t_k+1] the command computed from sample k - delay acts, chosen by its stamp.
+
+        So the loop has until this tick (delay + 1 samples after its sample) to deliver it. A
+        command still missing is late: the newest earlier one holds, and the tick is counted.
+        """
         due_sample = self._tick - self._delay
         late = False
         for joint, axis in self._axes.items():
@@ -193,9 +204,12 @@ class GazeSim(Node):
             axis.apply(0.0 if self._overrun else currents[joint])
 
     def _watch_overrun(self, timed_out: bool, late: bool) -> None:
-        """A loop that keeps missing its deadline would let single stale bangs through and no
-        braking after them: past `overrun_fault_ratio` of timed-out ticks (over the last 50) the
-        driver holds 0 A until commands have come on time for `overrun_recovery` seconds."""
+        """Hold 0 A while the loop keeps missing its deadlines.
+
+        Such a loop would let single stale bangs through and no braking after them: past
+        `overrun_fault_ratio` of timed-out ticks (over the last 50) the driver holds 0 A until
+        commands have come on time for `overrun_recovery` seconds.
+        """
         self._recent_timeouts.append(timed_out)
         if not self._overrun:
             if sum(self._recent_timeouts) > float(self._values["overrun_fault_ratio"]) * _OVERRUN_WINDOW:
@@ -289,6 +303,7 @@ class GazeSim(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    """Run the simulated driver node (`gaze_sim`)."""
     sys.exit(run_nodes([GazeSim], args=args, description=__doc__.splitlines()[0]))
 
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from functools import lru_cache, partial
 from pathlib import Path
 from types import TracebackType
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 import apsw
 from rclpy.duration import Duration
@@ -58,7 +58,7 @@ __all__ = [
 
 STORAGES: dict[str, StoragePlugin] = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 DEFAULT_STORAGE = "mcap"
-_BAG_VERSION = 9  # Jazzy's rosbag2 format: offered_qos_profiles as a YAML list
+_BAG_VERSION: Final = 9  # Jazzy's rosbag2 format: offered_qos_profiles as a YAML list
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 # The recorder's reader history: DDS drops the oldest samples of a full keep-last reader, so it
@@ -97,7 +97,7 @@ def type_name(message_class: type) -> str:
 
 @lru_cache(maxsize=None)
 def message_class(name: str) -> type:
-    """rclpy's class of a type name such as `sensor_msgs/msg/JointState`."""
+    """The rclpy class of a type name such as `sensor_msgs/msg/JointState`."""
     package, _, kind = name.rpartition("/")
     try:
         return getattr(importlib.import_module(package.replace("/", ".")), kind)
@@ -187,8 +187,9 @@ class BagRecorder:
     The caller spins the node, on any executor. Each message is written in its callback, so a
     stop at any moment loses nothing that arrived; `close()` (also on leaving a `with` block,
     idempotent) writes the index and metadata.yaml, which make the bag readable. Call it in a
-    `finally`, after `spin_until_quiet` where what is still in flight should go in too. A topic enters the bag with its first message, with the QoS its publishers offer
-    then (the contract's where discovery does not tell).
+    `finally`, after `spin_until_quiet` where what is still in flight should go in too. A topic
+    enters the bag with its first message, with the QoS its publishers offer then (the contract's
+    where discovery does not tell).
 
     Timestamps are receive times on the system clock (time.time_ns() in the callback), made
     strictly increasing so that readers, which order by time, keep the order of arrival.
@@ -211,6 +212,7 @@ class BagRecorder:
 
     @property
     def received(self) -> int:
+        """How many messages have been written so far, all topics together."""
         return sum(self.counts.values())
 
     def _write(self, topic: str, data: bytes) -> None:
@@ -232,6 +234,7 @@ class BagRecorder:
         return connection
 
     def close(self) -> None:
+        """Stop recording and write the index and metadata.yaml; idempotent."""
         writer, self._writer = self._writer, None
         if writer is None:
             return
@@ -248,8 +251,10 @@ class BagRecorder:
 
 
 def spin_until_quiet(executor: Executor, recorder: BagRecorder, *, quiet: float = 0.2, limit: float = 5.0) -> None:
-    """Spin until no message came for `quiet` s (at most `limit` s): on a stop, what DDS has
-    already delivered to the recorder's readers is written too, not dropped with them."""
+    """Spin until no message came for `quiet` s (at most `limit` s).
+
+    On a stop, what DDS has already delivered to the recorder's readers is written too, not dropped with them.
+    """
     deadline = time.monotonic() + limit
     last_count, last_change = recorder.received, time.monotonic()
     while time.monotonic() - last_change < quiet and time.monotonic() < deadline:
@@ -261,6 +266,8 @@ def spin_until_quiet(executor: Executor, recorder: BagRecorder, *, quiet: float 
 # --- reading -----------------------------------------------------------------------------------
 
 class BagMessage(NamedTuple):
+    """One message read from a bag: topic, receive time [ns] and the message (raw bytes or decoded)."""
+
     topic: str
     timestamp_ns: int
     message: object
@@ -268,6 +275,8 @@ class BagMessage(NamedTuple):
 
 @dataclass(frozen=True)
 class BagTopic:
+    """One topic of a bag: name, type, message count and the QoS its publishers offered."""
+
     name: str
     type: str
     count: int
@@ -276,6 +285,8 @@ class BagTopic:
 
 @dataclass(frozen=True)
 class BagSummary:
+    """What a bag holds: storage, time span and topics."""
+
     path: Path
     storage: str
     start_ns: int  # of the first message (0 without messages)
@@ -284,9 +295,11 @@ class BagSummary:
 
     @property
     def message_count(self) -> int:
+        """How many messages the bag holds, all topics together."""
         return sum(topic.count for topic in self.topics)
 
     def topic(self, name: str) -> BagTopic | None:
+        """The topic called `name`, or None when the bag has none."""
         return next((topic for topic in self.topics if topic.name == name), None)
 
 
@@ -401,8 +414,7 @@ def _wait_until(deadline: float, should_stop: StopCheck) -> bool:
 
 
 def playback_topics(summary: BagSummary, topics: Sequence[str] | None) -> list[BagTopic]:
-    """The bag's topics to play: those asked for, or all but /clock (which would fight the
-    simulator's clock)."""
+    """The bag's topics to play: those asked for, or all but /clock (which would fight the simulator's clock)."""
     if topics is None:
         return [topic for topic in summary.topics if topic.name != contract.CLOCK]
     unknown = [name for name in topics if summary.topic(name) is None]

@@ -11,22 +11,28 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Unpack
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import GazeTarget
+from gaze_msgs_py.node_options import NodeOptions
 
 
 @dataclass(frozen=True)
 class TargetStep:
+    """The gaze targets that hold from sim time `time` on."""
+
     time: float  # [s] sim time from which the targets hold
     targets: Mapping[str, GazeTarget]
 
 
 @dataclass(frozen=True)
 class TargetScript:
+    """A scripted experiment's targets, in time order, and how long it runs."""
+
     steps: tuple[TargetStep, ...]
     duration: float  # [s] sim time the script runs
 
@@ -67,7 +73,7 @@ def sawtooth_script(joint: str, *, start: float, rate: float, jump: float, teeth
 
 def sine_script(joint: str, *, start: float, amplitude: float, frequency: float, periods: int,
                 update_period: float = 0.01) -> TargetScript:
-    """amplitude * sin(2 pi f t) as position plus rate every `update_period` (smooth pursuit)."""
+    """The target `amplitude` * sin(2 pi f t) as position plus rate every `update_period` (smooth pursuit)."""
     omega = 2.0 * math.pi * frequency
     count = round(periods / frequency / update_period)
     steps = tuple(
@@ -82,7 +88,7 @@ class TargetScheduler(Node):
     """Publishes a script's targets ahead of time, driven by the simulator's joint states."""
 
     def __init__(self, script: TargetScript, *, lead: float = 0.05, sample_time: float = 0.001,
-                 **kwargs: object) -> None:
+                 **kwargs: Unpack[NodeOptions]) -> None:
         super().__init__("gaze_target_script", **kwargs)
         if script.steps and round(script.steps[0].time / sample_time) == 0:
             raise ValueError("a scripted target cannot be due at sample 0: a stamp of 0 means 'at once'")
@@ -96,10 +102,12 @@ class TargetScheduler(Node):
 
     @property
     def has_listener(self) -> bool:
+        """Whether the controller (or anyone) subscribes to the gaze targets."""
         return self._pub.get_subscription_count() > 0
 
     @property
     def finished(self) -> bool:
+        """Whether the script's sim time has run out."""
         return self.now_ns >= round(self._script.duration * 1e9)
 
     def _on_sample(self, msg: JointState) -> None:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import sys
 from collections import deque
 from collections.abc import Mapping
+from typing import Unpack
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
@@ -29,6 +30,7 @@ from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget, TargetBook
 from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.lockstep import EstimatesPairing
+from gaze_msgs_py.node_options import NodeOptions
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
 
@@ -36,7 +38,9 @@ Models = dict[str, AxisModel]
 
 
 class GazeController(Node):
-    def __init__(self, **kwargs: object) -> None:
+    """The `gaze_controller` node: the hybrid controller of each joint, run on every state estimate."""
+
+    def __init__(self, **kwargs: Unpack[NodeOptions]) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._values = declare_schema(self, SCHEMA, self._apply, check)
         self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
@@ -162,7 +166,8 @@ class GazeController(Node):
         now = self.get_clock().now().nanoseconds
         if now - self._last_state_ns > float(self._values["state_timeout"]) * 1e9:
             self._command_pub.publish(contract.current_command_message(now, {joint: 0.0 for joint in JOINTS}))
-            self._report_event(DiagnosticStatus.ERROR, f"no state estimate for {(now - self._last_state_ns) * 1e-9:.3f} s: 0 A")
+            silence = (now - self._last_state_ns) * 1e-9
+            self._report_event(DiagnosticStatus.ERROR, f"no state estimate for {silence:.3f} s: 0 A")
 
     # --- diagnostics and stop --------------------------------------------------------------------
 
@@ -202,6 +207,7 @@ class GazeController(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    """Run the `gaze_controller` node."""
     sys.exit(run_nodes([GazeController], args=args, description=__doc__.splitlines()[0]))
 
 

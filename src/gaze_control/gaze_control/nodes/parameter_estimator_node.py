@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Mapping
+from typing import Unpack
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
@@ -27,6 +28,7 @@ from gaze_control.nodes.estimator_schema import (
 from gaze_control.nodes.node_inputs import parse_sample
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
+from gaze_msgs_py.node_options import NodeOptions
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
 
@@ -35,7 +37,9 @@ _REFUSED = (EstimatorStatus.INVALID_INPUT, EstimatorStatus.REPEATED_SAMPLE, Esti
 
 
 class ParameterEstimatorNode(Node):
-    def __init__(self, **kwargs: object) -> None:
+    """The `parameter_estimator` node: one RLS parameter estimator per joint, fed by joint_states."""
+
+    def __init__(self, **kwargs: Unpack[NodeOptions]) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._values = declare_schema(self, PARAMETER_ESTIMATOR_SCHEMA, self._apply, check_parameter_estimator)
         self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
@@ -106,6 +110,7 @@ class ParameterEstimatorNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    """Run the `parameter_estimator` node."""
     sys.exit(run_nodes([ParameterEstimatorNode], args=args, description=__doc__.splitlines()[0]))
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import sys
 from collections import deque
 from collections.abc import Mapping
+from typing import Unpack
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
@@ -29,6 +30,7 @@ from gaze_control.nodes.node_inputs import parse_estimates_or_nan, parse_sample
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.lockstep import EstimatesPairing
+from gaze_msgs_py.node_options import NodeOptions
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
 
@@ -40,7 +42,9 @@ Models = dict[str, AxisModel]
 
 
 class StateEstimatorNode(Node):
-    def __init__(self, **kwargs: object) -> None:
+    """The `state_estimator` node: one Kalman filter per joint, fed by joint_states and the parameter estimates."""
+
+    def __init__(self, **kwargs: Unpack[NodeOptions]) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._values = declare_schema(self, STATE_ESTIMATOR_SCHEMA, self._apply, check_state_estimator)
         self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
@@ -121,6 +125,7 @@ class StateEstimatorNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    """Run the `state_estimator` node."""
     sys.exit(run_nodes([StateEstimatorNode], args=args, description=__doc__.splitlines()[0]))
 
 

@@ -51,9 +51,11 @@ class StopRequest:
         self.requested = False
 
     def handle(self, signum: int, frame: FrameType | None) -> None:
+        """Signal handler: note the request."""
         self.requested = True
 
     def __call__(self) -> bool:
+        """Whether a stop was requested."""
         return self.requested
 
 
@@ -73,6 +75,7 @@ def ros_node(name: str, ros_args: Sequence[str]) -> Iterator[tuple[Node, StopReq
 
 
 def record(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
+    """`gaze-bag record`: write the topics into a new bag until stopped; the exit code."""
     topics = record_topics(options.topics)  # refused before anything starts
     with ros_node("gaze_bag_recorder", ros_args) as (node, stop):
         executor = make_executor(DEFAULT_EXECUTOR)
@@ -93,6 +96,7 @@ def record(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
 
 
 def play(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
+    """`gaze-bag play`: publish the bag's messages as recorded (`--rate`, `--loop`) until stopped; the exit code."""
     playback_topics(summarize(options.bag), options.topics)  # refused before anything starts
     with ros_node("gaze_bag_player", ros_args) as (node, stop):
         player = BagPlayer(node, options.bag, topics=options.topics, rate=options.rate)
@@ -117,6 +121,7 @@ def _utc(nanoseconds: int) -> str:
 
 
 def format_summary(summary: BagSummary) -> str:
+    """The `gaze-bag info` text: path, storage, time span and each topic with type, count and QoS."""
     lines = [
         f"bag:      {summary.path}",
         f"storage:  {summary.storage}",
@@ -134,11 +139,13 @@ def format_summary(summary: BagSummary) -> str:
 
 
 def info(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
+    """`gaze-bag info`: print the bag's summary; the exit code."""
     print(format_summary(summarize(options.bag)))
     return 0
 
 
 def positive_number(text: str) -> float:
+    """Argument type: a finite number > 0."""
     value = float(text)
     if not (math.isfinite(value) and value > 0.0):
         raise argparse.ArgumentTypeError(f"{text} is not a positive number")
@@ -146,6 +153,7 @@ def positive_number(text: str) -> float:
 
 
 def non_negative_number(text: str) -> float:
+    """Argument type: a finite number >= 0."""
     value = float(text)
     if not (math.isfinite(value) and value >= 0.0):
         raise argparse.ArgumentTypeError(f"{text} is not a number >= 0")
@@ -153,6 +161,7 @@ def non_negative_number(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The `gaze-bag` command line: record, play and info."""
     parser = argparse.ArgumentParser(prog="gaze-bag", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
     recorder = commands.add_parser("record", help="record live topics into a new bag")

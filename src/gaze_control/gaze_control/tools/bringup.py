@@ -25,6 +25,8 @@ from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, NodeFactory, run_n
 
 @dataclass(frozen=True)
 class NodeEntry:
+    """One node of the suite: its name, module, factory, and whether it takes sim time and lockstep."""
+
     name: str
     module: str  # runs alone as `python -m module`
     factory: str  # the Node class in that module
@@ -32,6 +34,7 @@ class NodeEntry:
     has_lockstep: bool = True  # the node waits for its inputs of each sample in lockstep
 
     def load(self) -> NodeFactory:
+        """The node's class (factory), imported from its module."""
         return getattr(importlib.import_module(self.module), self.factory)
 
 
@@ -46,6 +49,7 @@ SUITE: tuple[NodeEntry, ...] = (
 
 
 def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool) -> list[str]:
+    """The node's --ros-args: the parameter files in order, then sim time and lockstep where it has them."""
     arguments = ["--ros-args"]
     for path in params:
         arguments += ["--params-file", str(path)]
@@ -69,19 +73,23 @@ class Suite:
         self.children: list[Child] = []
 
     def start(self) -> None:
+        """Start every node as a child process, in SUITE order."""
         for entry in self.entries:
             argv = [sys.executable, "-m", entry.module, "--executor", self.executor,
                     *ros_arguments(entry, self.params, self.lockstep)]
             self.children.append(start_child(entry.name, argv))
 
     def dead_child(self) -> Child | None:
+        """The first child that has exited, if any."""
         return first_exited(self.children)
 
     def stop(self) -> dict[str, int]:
+        """Stop the children (last first); their exit codes by name."""
         return stop_children(self.children)
 
 
 def run_in_process(params: Sequence[Path], lockstep: bool, executor: str) -> int:
+    """Run every node in this process on one executor; the exit code."""
     factories = []
     for entry in SUITE:
         cls = entry.load()
@@ -95,6 +103,7 @@ def _interrupt(signum: int, frame: object) -> None:
 
 
 def supervise(suite: Suite) -> int:
+    """Start the suite, wait for Ctrl-C, SIGTERM or a dead child, then stop it; the exit code."""
     signal.signal(signal.SIGTERM, _interrupt)
     suite.start()
     names = ", ".join(f"{child.name} (pid {child.process.pid})" for child in suite.children)
@@ -115,6 +124,7 @@ def supervise(suite: Suite) -> int:
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The `gaze-bringup` command line."""
     parser = argparse.ArgumentParser(prog="gaze-bringup", description=__doc__.splitlines()[0])
     parser.add_argument("--params", action="append", type=Path, required=True, metavar="FILE",
                         help="ROS 2 YAML parameter file; repeat it, later files override earlier ones")
@@ -129,6 +139,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """`gaze-bringup`: the suite as child processes, or in this process with --in-process; the exit code."""
     options = parse_args(argv)
     params = [path.resolve() for path in options.params]
     if options.in_process:

@@ -20,6 +20,7 @@ CONFIG = REPO / "config"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """`make demo`: run the saccade experiments and write bags, report and figures; the exit code."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=REPO / "out" / "demo", help="bags, report and figures")
     parser.add_argument("--in-process", action="store_true")

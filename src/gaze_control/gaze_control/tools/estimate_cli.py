@@ -15,6 +15,9 @@ import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
+
+from sensor_msgs.msg import JointState
 
 from gaze_control.core.estimation.parameter_estimation import ParameterEstimate, ParameterEstimator
 from gaze_control.core.model import AxisModel
@@ -36,6 +39,7 @@ HEADER = (f"{'t [s]':>8}  {'joint':<5}  {'J [kg m^2]':>11}  {'d [Nms/rad]':>11} 
 
 
 def load_estimator_values(param_files: Sequence[Path]) -> dict[str, Value]:
+    """The parameter estimator's values from the parameter files, checked against its schema."""
     values = load_node_values(PARAMETER_ESTIMATOR_SCHEMA, NODE_NAME, *param_files)
     check_parameter_estimator(values)
     return values
@@ -43,12 +47,15 @@ def load_estimator_values(param_files: Sequence[Path]) -> dict[str, Value]:
 
 @dataclass(frozen=True)
 class EstimateRow:
+    """One printed line: the estimates of one joint at one time, and whether they converged."""
+
     time: float  # [s] of the sample
     joint: str
     model: AxisModel
     converged: bool
 
     def format(self) -> str:
+        """The row as a line of the table under HEADER."""
         m = self.model
         return (f"{self.time:8.3f}  {self.joint:<5}  {m.inertia:11.5f}  {m.viscous_friction:11.5f}  {m.spring:10.5f}  "
                 f"{m.coulomb_friction:11.5f}  {m.unbalance_torque:11.5f}  {'yes' if self.converged else 'no'}")
@@ -78,21 +85,24 @@ class OfflineEstimation:
         return True
 
     def rows(self) -> list[EstimateRow]:
+        """The latest estimates of each joint, stamped with their sample's time."""
         time = (self.last_index or 0) * self.sample_ns * 1e-9
         return [EstimateRow(time, joint, estimate.model, estimate.converged) for joint, estimate in self.last.items()]
 
 
 def run(bag: Path, values: dict[str, Value], every: float, emit: Callable[[str], None] = print) -> OfflineEstimation:
+    """Feed the bag's joint states to the estimators, printing the table every `every` s; the estimation."""
     estimation = OfflineEstimation(values)
     every_ns = round(every * 1e9)
     next_print = 0
     for message in _joint_states(bag):
+        msg = cast(JointState, message.message)  # read_ros_messages decodes into the topic's rclpy type
         try:
-            samples = contract.parse_joint_states(message.message)
+            samples = contract.parse_joint_states(msg)
         except InvalidMessage as error:
             estimation.refused.append(str(error))
             continue
-        stamp = contract.stamp_to_ns(message.message.header.stamp)
+        stamp = contract.stamp_to_ns(msg.header.stamp)
         if estimation.feed(stamp, samples) and stamp >= next_print:
             if next_print == 0:  # the header once the bag proved readable
                 emit(HEADER)
@@ -118,6 +128,7 @@ def _emit_rows(emit: Callable[[str], None], rows: Iterable[EstimateRow]) -> None
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The `gaze-estimate` command line."""
     parser = argparse.ArgumentParser(prog="gaze-estimate", description=__doc__.splitlines()[0])
     parser.add_argument("bag", type=Path, help="a bag with /head/joint_states (directory or .mcap/.db3 file)")
     parser.add_argument("--params", type=Path, action="append", default=[], metavar="FILE",
@@ -128,6 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """`gaze-estimate`: print the estimates over the bag; the exit code."""
     options = build_parser().parse_args(sys.argv[1:] if argv is None else list(argv)[1:])
     try:
         values = load_estimator_values(options.params)

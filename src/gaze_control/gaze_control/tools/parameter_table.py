@@ -25,6 +25,7 @@ def generic_name(name: str) -> str:
 
 
 def table(schema: Sequence[ParameterSpec]) -> str:
+    """The schema as a markdown table, each per-joint parameter once."""
     rows = ["| parameter | default | unit | allowed | description |", "|---|---|---|---|---|"]
     seen: set[str] = set()
     for spec in schema:
@@ -39,6 +40,7 @@ def table(schema: Sequence[ParameterSpec]) -> str:
 
 
 def main() -> None:
+    """Print the tables of every node."""
     for node, schema in NODE_SCHEMAS.items():
         print(f"#### `{node}`\n\n{table(schema)}\n")
 

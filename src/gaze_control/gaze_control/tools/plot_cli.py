@@ -19,6 +19,7 @@ EXIT_BAD_INPUT = 2
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """`gaze-plot`: write the figures the bag allows and print their paths; the exit code."""
     args = _parser().parse_args(argv)
     try:
         series = read_bag(args.bag)

@@ -38,15 +38,19 @@ def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
 
 @dataclass
 class Child:
+    """A started child process of the suite, by node name."""
+
     name: str
     process: subprocess.Popen[bytes]
 
     @property
     def running(self) -> bool:
+        """Whether the process has not exited yet."""
         return self.process.poll() is None
 
 
 def start_child(name: str, argv: Sequence[str], env: Mapping[str, str] | None = None) -> Child:
+    """Start `argv` as a child in its own process group, with our child environment."""
     # Its own process group: a Ctrl-C on the terminal reaches the supervisor only, which then
     # stops the children in order (so the driver zeroes its current last).
     process = subprocess.Popen(list(argv), env=child_environment(env), start_new_session=True)
@@ -74,4 +78,5 @@ def stop_children(children: Sequence[Child], timeout: float = 10.0) -> dict[str,
 
 
 def first_exited(children: Sequence[Child]) -> Child | None:
+    """The first child that has exited, if any."""
     return next((child for child in children if not child.running), None)

@@ -12,17 +12,21 @@ import math
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Unpack
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
+from gaze_msgs_py.node_options import NodeOptions
 from gaze_msgs_py.runtime import run_nodes
 
 
 @dataclass(frozen=True)
 class Pulse:
+    """An open-loop current pulse: currents per joint from `start` for `duration`, run and printed for `run_time`."""
+
     currents: Mapping[str, float]  # [A] per joint during the pulse
     start: float = 0.02  # [s]
     duration: float = 0.05  # [s]
@@ -30,11 +34,14 @@ class Pulse:
     print_period: float = 0.02  # [s]
 
     def current(self, joint: str, t: float) -> float:
+        """The current [A] of `joint` at sim time `t` [s]."""
         return self.currents.get(joint, 0.0) if self.start <= t < self.start + self.duration else 0.0
 
 
 class PulseCommander(Node):
-    def __init__(self, pulse: Pulse, *, emit: Callable[[str], None] = print, **kwargs: object) -> None:
+    """Answers every joint_states sample with the pulse's currents and prints the joint states."""
+
+    def __init__(self, pulse: Pulse, *, emit: Callable[[str], None] = print, **kwargs: Unpack[NodeOptions]) -> None:
         super().__init__("gaze_pulse", **kwargs)
         self._pulse = pulse
         self._emit = emit
@@ -64,6 +71,7 @@ class PulseCommander(Node):
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The `gaze-pulse` command line."""
     parser = argparse.ArgumentParser(prog="gaze-pulse", description=__doc__.splitlines()[0])
     for joint in JOINTS:
         parser.add_argument(f"--{joint}", type=float, default=2.0 if joint == JOINTS[0] else -2.0,
@@ -76,11 +84,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def pulse_from_args(options: argparse.Namespace) -> Pulse:
+    """The Pulse the options describe."""
     return Pulse({joint: getattr(options, joint) for joint in JOINTS}, options.start, options.duration,
                  options.run_time)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """`gaze-pulse`: run the pulse against a running simulator; the exit code."""
     argv = sys.argv if argv is None else list(argv)
     pulse = pulse_from_args(parse_args(argv[1:]))
     return run_nodes([lambda: PulseCommander(pulse)], args=argv[:1] + ["--ros-args", "-p", "use_sim_time:=true"])

@@ -34,6 +34,7 @@ def _finite(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The `gaze-target` command line."""
     parser = argparse.ArgumentParser(prog="gaze-target", description=__doc__.splitlines()[0])
     for joint in JOINTS:
         parser.add_argument(f"--{joint}", type=_finite, metavar="ANGLE", help=f"{joint} position [deg]")
@@ -66,6 +67,7 @@ def ros2_command(targets: Mapping[str, GazeTarget]) -> str:
 
 
 def describe(targets: Mapping[str, GazeTarget]) -> str:
+    """The targets in words, in degrees and radians."""
     return ", ".join(f"{joint} {math.degrees(t.position):.3f} deg ({t.position:.4f} rad) "
                      f"at {math.degrees(t.rate):.3f} deg/s" for joint, t in targets.items())
 
@@ -95,6 +97,7 @@ def deliver(message: JointState, wait: float, ros_args: Sequence[str]) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """`gaze-target`: send the target (or print the ros2 line); the exit code."""
     full = list(sys.argv if argv is None else argv)
     parser = build_parser()
     options = parser.parse_args(remove_ros_args(full)[1:])
