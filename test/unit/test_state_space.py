@@ -7,13 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from gaze_control.core.control.state_space import (
-    disturbance_feedforward,
-    natural_frequency,
-    state_space_current,
-    state_space_gains,
-)
-from gaze_control.core.model import AxisModel
+from gaze_control.core.control.state_space import natural_frequency, state_space_current, state_space_gains
+from gaze_control.core.model import AxisModel, disturbance_feedforward
 from gaze_sim.axis import AxisConfig, SimulatedAxis
 from gaze_sim.plant import PlantParameters
 

@@ -5,13 +5,16 @@
 Coulomb friction sticks: an axis at rest stays at rest while the other torques stay within
 [-tau_c, tau_c]. Motion is integrated with RK4 sub-steps; a sub-step in which the velocity
 changes sign is cut at the zero crossing (found by bisection), where the stick condition is
-evaluated again. ROS-free: numpy is not even needed.
+evaluated again. ROS-free: numpy is not even needed. The torque of (5) is the one of the
+cores (gaze_control.core.model.axis_torque), so the estimated and the true model cannot drift apart.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+
+from gaze_control.core.model import axis_torque
 
 # A velocity this small after a zero crossing counts as rest.
 _REST_VELOCITY = 1e-12
@@ -44,21 +47,10 @@ class PlantParameters:
         return replace(self, **changes)
 
 
-def driving_torque(p: PlantParameters, position: float, current: float) -> float:
-    """All torques of (5) but the velocity-dependent ones: k_m I - c phi - tau_u cos(phi) - tau_ext."""
-    return (
-        p.torque_constant * current
-        - p.spring * position
-        - p.unbalance_torque * math.cos(position)
-        - p.external_torque
-    )
-
-
 def _acceleration(p: PlantParameters, position: float, velocity: float, current: float, direction: float) -> float:
     # While moving, sgn(phi_d) is held at `direction` for the whole sub-step: the step is cut
     # where the velocity crosses zero, so the sign never changes inside one.
-    torque = driving_torque(p, position, current) - p.viscous_friction * velocity - p.coulomb_friction * direction
-    return torque / p.inertia
+    return axis_torque(p, p.torque_constant, current, position, velocity, direction, p.external_torque) / p.inertia
 
 
 def _rk4(
@@ -109,7 +101,8 @@ class AxisPlant:
         """Integrate up to h seconds; return the part of h left after a velocity zero crossing."""
         p = self.parameters
         if self.velocity == 0.0:
-            torque = driving_torque(p, self.position, current)
+            # At rest: all torques but friction, which static friction balances up to tau_c.
+            torque = axis_torque(p, p.torque_constant, current, self.position, 0.0, 0.0, p.external_torque)
             if abs(torque) <= p.coulomb_friction:
                 return 0.0  # sticking: static friction balances the rest for this whole sub-step
             direction = math.copysign(1.0, torque)

@@ -45,7 +45,7 @@ from gaze_control.core.analysis.saccade_metrics import saccade_metrics
 from gaze_control.core.control.hybrid import ControlMode, ControlOutput, HybridConfig, HybridController, Target
 from gaze_control.core.estimation.kalman import KalmanConfig, KalmanFilter, StateEstimate
 from gaze_control.core.estimation.parameter_estimation import ParameterEstimator, ParameterEstimatorConfig
-from gaze_control.core.model import AxisModel
+from gaze_control.core.model import AxisModel, axis_torque
 from gaze_control.io.bags import read_ros_messages
 from gaze_control.io.target_script import TargetScript, saccade_script
 from gaze_control.nodes.controller_schema import NODE_NAME as CONTROLLER_NODE
@@ -199,8 +199,9 @@ def reachable_limits(axis: AxisConfig, start: float, goal: float) -> Limits:
     plant = axis.plant
     move = minimum_time_move(true_model(plant), plant.torque_constant, axis.max_current, start, goal)
     velocity = abs(move.peak_velocity)
-    spare_torque = (plant.torque_constant * axis.max_current - plant.coulomb_friction - abs(plant.unbalance_torque)
-                    - plant.spring * max(abs(start), abs(goal)) - plant.viscous_friction * velocity)
+    # (5) at phi = the farther end, phi_dot = that speed, with |tau_u cos(phi)| at its bound |tau_u|.
+    spare_torque = axis_torque(plant.with_changes(unbalance_torque=0.0), plant.torque_constant, axis.max_current,
+                               max(abs(start), abs(goal)), velocity, 1.0, abs(plant.unbalance_torque))
     if spare_torque <= 0.0:
         raise BenchError(f"full current leaves no torque to accelerate with on the move {start} -> {goal} rad")
     return Limits(velocity, spare_torque / plant.inertia)

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.integrate import OdeSolution, solve_ivp
 from scipy.optimize import brentq
 
-from gaze_control.core.model import AxisModel
+from gaze_control.core.model import AxisModel, axis_torque
 from gaze_msgs_py.errors import GazeError
 
 __all__ = ["MinimumTimeMove", "UnreachableTargetError", "minimum_time", "minimum_time_move"]
@@ -70,25 +70,19 @@ def minimum_time_move(
     if start == target:
         return MinimumTimeMove(0.0, 0.0, 0.0)
     direction = math.copysign(1.0, target - start)
-    max_torque = torque_constant * max_current
 
-    def acceleration(position: float, velocity: float, motor_torque: float) -> float:
-        return (  # (5) with sgn(phi_dot) = direction throughout
-            motor_torque
-            - model.viscous_friction * velocity
-            - model.spring * position
-            - model.coulomb_friction * direction
-            - model.unbalance_torque * math.cos(position)
-            - external_torque
-        ) / model.inertia
+    def acceleration(position: float, velocity: float, current: float) -> float:
+        # (5) with sgn(phi_dot) = direction throughout
+        torque = axis_torque(model, torque_constant, current, position, velocity, direction, external_torque)
+        return torque / model.inertia
 
     def run_up_dynamics(_t: float, y: np.ndarray) -> list[float]:
-        return [y[1], acceleration(y[0], y[1], direction * max_torque)]
+        return [y[1], acceleration(y[0], y[1], direction * max_current)]
 
     def braking_dynamics(_t: float, y: np.ndarray) -> list[float]:
-        return [y[1], acceleration(y[0], y[1], -direction * max_torque)]
+        return [y[1], acceleration(y[0], y[1], -direction * max_current)]
 
-    if acceleration(start, 0.0, direction * max_torque) * direction <= 0.0:
+    if acceleration(start, 0.0, direction * max_current) * direction <= 0.0:
         raise UnreachableTargetError(f"full current cannot break the axis away from {start} rad towards {target} rad")
     run_up, run_up_end = _run_up_past(run_up_dynamics, start, target, direction)
 

@@ -40,13 +40,8 @@ from gaze_control.core.control.sliding_mode import (
     sliding_variable,
     switching_gain,
 )
-from gaze_control.core.control.state_space import (
-    disturbance_feedforward,
-    natural_frequency,
-    state_space_current,
-    state_space_gains,
-)
-from gaze_control.core.model import AxisModel
+from gaze_control.core.control.state_space import natural_frequency, state_space_current, state_space_gains
+from gaze_control.core.model import AxisModel, axis_torque, current_for_torque, disturbance_feedforward
 from gaze_msgs_py.errors import ParameterValueError
 
 __all__ = [
@@ -225,13 +220,7 @@ def predict_state(
     position, velocity = state.position, state.velocity
     stiction_step = model.coulomb_friction * sample_time / model.inertia
     for current in currents:
-        torque = (
-            torque_constant * current
-            - model.viscous_friction * velocity
-            - model.spring * position
-            - model.unbalance_torque * math.cos(position)
-            - state.disturbance_torque
-        )
+        torque = axis_torque(model, torque_constant, current, position, velocity, 0.0, state.disturbance_torque)
         free_velocity = velocity + torque * sample_time / model.inertia
         new_velocity = free_velocity - math.copysign(min(abs(free_velocity), stiction_step), free_velocity)
         position += 0.5 * (velocity + new_velocity) * sample_time
@@ -245,15 +234,8 @@ def _current_for_acceleration(
     """The current [A] that gives `acceleration` from `state` over the next sample, by model (5)."""
     mid_velocity = state.velocity + 0.5 * acceleration * sample_time
     coulomb_direction = _soft_sign(mid_velocity, 0.0)
-    torque = (
-        model.inertia * acceleration
-        + model.viscous_friction * mid_velocity
-        + model.spring * state.position
-        + model.coulomb_friction * coulomb_direction
-        + model.unbalance_torque * math.cos(state.position)
-        + state.disturbance_torque
-    )
-    return torque / torque_constant
+    return current_for_torque(model, torque_constant, model.inertia * acceleration, state.position, mid_velocity,
+                              coulomb_direction, state.disturbance_torque)
 
 
 def _soft_sign(value: float, width: float) -> float:

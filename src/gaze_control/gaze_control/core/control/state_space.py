@@ -1,4 +1,4 @@
-"""State-space control of one axis, eqs. (9) and (17)-(21) of the paper (ROS-free).
+"""State-space control of one axis, eqs. (17)-(21) of the paper (ROS-free); I_ff (9) is core.model's.
 
 Pure functions of the latest estimates: the gains are recomputed every sample, so a camera swap
 that changes J_hat changes the loop at once. Currents in A, angles in rad, SI throughout.
@@ -13,7 +13,6 @@ from gaze_control.core.model import AxisModel
 
 __all__ = [
     "StateSpaceGains",
-    "disturbance_feedforward",
     "natural_frequency",
     "state_space_current",
     "state_space_gains",
@@ -47,15 +46,6 @@ def state_space_gains(
         position_reference_gain=position_gain + model.spring / torque_constant,
         rate_reference_gain=velocity_gain + model.viscous_friction / torque_constant,
     )
-
-
-def disturbance_feedforward(
-    model: AxisModel, torque_constant: float, position: float, coulomb_direction: float
-) -> float:
-    """I_ff (9) [A]; coulomb_direction in [-1, 1] stands for sgn(phi_dot), which callers may soften."""
-    return (
-        model.coulomb_friction * coulomb_direction + model.unbalance_torque * math.cos(position)
-    ) / torque_constant
 
 
 def state_space_current(

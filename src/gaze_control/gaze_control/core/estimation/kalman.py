@@ -28,7 +28,7 @@ from enum import Enum
 
 import numpy as np
 
-from gaze_control.core.model import AxisModel
+from gaze_control.core.model import AxisModel, disturbance_feedforward
 from gaze_msgs_py.errors import ParameterValueError
 
 __all__ = [
@@ -139,7 +139,7 @@ def feedforward_current(
 ) -> float:
     """I_ff of (9), with sgn(phi_dot) taken as 0 below speed_threshold."""
     direction = math.copysign(1.0, velocity) if abs(velocity) >= speed_threshold else 0.0
-    return (model.coulomb_friction * direction + model.unbalance_torque * math.cos(position)) / torque_constant
+    return disturbance_feedforward(model, torque_constant, position, direction)
 
 
 def _ramp_noise(density: float, sample_time: float) -> np.ndarray:
