@@ -71,7 +71,7 @@ class _Recorder(Node):
                                  lambda m: recording.estimates.append(contract.parse_parameter_estimates(m)), qos)
 
     def _index(self, msg: JointState) -> int:
-        return contract.sample_index(msg.header.stamp, self._sample_ns)
+        return contract.sample_index(contract.stamp_to_ns(msg.header.stamp), self._sample_ns)
 
     def _on_states(self, msg: JointState) -> None:
         samples = contract.parse_joint_states(msg)

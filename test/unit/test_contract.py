@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 
 import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from gaze_control.core.model import PARAMETER_NAMES
+from gaze_control.core.model import PARAMETER_NAMES, AxisModel
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import GazeTarget, TargetBook
 from gaze_msgs_py.errors import InvalidMessage
@@ -90,8 +91,20 @@ def test_parameter_estimates_round_trip_with_labelled_layout() -> None:
         contract.parse_parameter_estimates(Float64MultiArray(data=[1.0] * 10))
 
 
-def test_the_wire_order_of_parameters_is_the_models() -> None:
-    assert contract.PARAMETERS == PARAMETER_NAMES
+def test_the_wire_order_of_parameters_is_the_field_order_of_the_model() -> None:
+    assert contract.PARAMETERS is PARAMETER_NAMES  # one tuple, not two that happen to agree
+    assert tuple(field.name for field in fields(AxisModel)) == contract.PARAMETERS
+    model = AxisModel(1.0, 2.0, 3.0, 4.0, 5.0)
+    assert model.as_tuple() == tuple(getattr(model, name) for name in contract.PARAMETERS)
+
+
+@pytest.mark.parametrize(
+    ("stamp_ns", "index"),
+    [(0, 0), (7_000_000, 7), (6_999_999, 7), (7_000_001, 7), (7_499_999, 7), (7_500_000, 8), (6_500_000, 7),
+     (int(1025 * 0.001 * 1e9), 1025)],  # 1024999999 ns: sample 1025 once its time went through float seconds
+)
+def test_a_stamp_names_the_nearest_sample(stamp_ns: int, index: int) -> None:
+    assert contract.sample_index(stamp_ns, 1_000_000) == index
 
 
 def test_controller_mode_is_one_int_per_joint_in_contract_order() -> None:

@@ -25,6 +25,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header, Int8MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from gaze_msgs_py.errors import InvalidMessage
+from gaze_msgs_py.wire import PARAMETERS as PARAMETERS  # re-exported: the wire order
 
 NAMESPACE = "/head"
 JOINTS: tuple[str, ...] = ("pan", "tilt")
@@ -101,10 +102,14 @@ def periodic_sample(index: int, period: float, sample_ns: int) -> bool:
     return index % max(1, round(period * 1e9 / sample_ns)) == 0
 
 
-def sample_index(stamp: Time, sample_ns: int) -> int:
-    """The index k of the sample stamped t_k = k T, T = `sample_ns`; rounded, so a stamp a little
-    off the grid still names its sample."""
-    return round(stamp_to_ns(stamp) / sample_ns)
+def sample_index(stamp_ns: int, sample_ns: int) -> int:
+    """The index k of the sample stamped t_k = k T, T = `sample_ns`: the nearest sample.
+
+    A stamp a little off the grid (e.g. one that went through float seconds) still names its
+    sample; a half-way stamp counts for the later one. Integer arithmetic, exact for any stamp.
+    The one rule of every node, the simulator and the tools.
+    """
+    return (stamp_ns + sample_ns // 2) // sample_ns
 
 
 def clock_message(nanoseconds: int) -> Clock:
@@ -305,7 +310,7 @@ def parse_state_estimate(msg: JointState) -> dict[str, JointEstimate]:
 
 # --- parameter estimates (parameter estimator -> state estimator, controller) -------------------
 
-PARAMETERS: tuple[str, ...] = ("inertia", "viscous_friction", "spring", "coulomb_friction", "unbalance_torque")
+# PARAMETERS (from gaze_msgs_py.wire, ROS-free so the cores share it): the order of each joint's five values.
 
 
 def parameter_estimates_message(estimates: Mapping[str, Sequence[float]]) -> Float64MultiArray:

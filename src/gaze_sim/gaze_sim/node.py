@@ -125,7 +125,7 @@ class GazeSim(Node):
             self.get_logger().warning(f"command refused, the joints keep their last command: {error}")
             return
         stamp = contract.stamp_to_ns(msg.header.stamp)
-        sample = stamp // self._sample_ns
+        sample = contract.sample_index(stamp, self._sample_ns)
         if self._lockstep:
             if stamp != self.now_ns:
                 return  # a repeat of an older tick's command, or one from outside the loop

@@ -122,7 +122,7 @@ class GazeController(Node):
     def _drain(self) -> None:
         while self._pending and not self._stopped:
             stamp, states = self._pending[0]
-            models = self._pairing.for_sample(stamp // self._sample_ns)
+            models = self._pairing.for_sample(contract.sample_index(stamp, self._sample_ns))
             if models is None and self._pairing.lockstep:
                 return  # lockstep: wait for this sample's estimates
             self._pending.popleft()
@@ -152,7 +152,7 @@ class GazeController(Node):
         if stale:
             events.append(f"state estimate {age * 1e-9:.3f} s old: 0 A")
         period = float(self._values["diagnostics_period"])
-        if events or contract.periodic_sample(stamp // self._sample_ns, period, self._sample_ns):
+        if events or contract.periodic_sample(contract.sample_index(stamp, self._sample_ns), period, self._sample_ns):
             self._publish_diagnostics(stamp, "; ".join(events))
 
     def _check_state_age(self) -> None:

@@ -29,7 +29,7 @@ def parse_sample(
     except InvalidMessage as error:
         logger.warning(f"joint states refused: {error}")
         return None
-    return contract.sample_index(msg.header.stamp, sample_ns), samples
+    return contract.sample_index(contract.stamp_to_ns(msg.header.stamp), sample_ns), samples
 
 
 def parse_estimates_or_nan(msg: Float64MultiArray, logger: RcutilsLogger) -> dict[str, AxisModel]:

@@ -68,7 +68,7 @@ class OfflineEstimation:
 
     def feed(self, stamp_ns: int, samples: dict[str, contract.JointSample]) -> bool:
         """One joint states sample; False for a repeat of the last one (the node answers it once)."""
-        index = round(stamp_ns / self.sample_ns)
+        index = contract.sample_index(stamp_ns, self.sample_ns)
         if index == self.last_index:
             return False
         self.last_index = index
