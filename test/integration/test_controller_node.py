@@ -112,7 +112,7 @@ def test_tuning_changes_at_run_time_and_bad_tuning_is_refused(ros_context) -> No
         result = loop.controller.set_parameters([Parameter("control_mode", value="state_space")])[0]
         assert result.successful
         bad = loop.controller.set_parameters([Parameter("pursuit_threshold", value=0.5)])[0]
-        assert not bad.successful and "pursuit_threshold must be < saccade_threshold" in bad.reason
+        assert not bad.successful and "pursuit_threshold = 0.5 is out of range: allowed < saccade_threshold" in bad.reason
         unknown_mode = loop.controller.set_parameters([Parameter("control_mode", value="pid")])[0]
         assert not unknown_mode.successful and "one of hybrid, paper, state_space, sliding_mode" in unknown_mode.reason
         loop.sample(0)

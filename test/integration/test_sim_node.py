@@ -127,7 +127,7 @@ def test_out_of_range_parameters_are_refused_with_the_allowed_range(ros_context)
         result = sim.set_parameters([Parameter("pan.inertia", value=-1.0)])[0]
         assert not result.successful and "pan.inertia" in result.reason and "1e-06" in result.reason
         result = sim.set_parameters([Parameter("tilt.lower_limit", value=1.0)])[0]
-        assert not result.successful and "must be below tilt.upper_limit" in result.reason
+        assert not result.successful and "allowed < tilt.upper_limit" in result.reason
         assert sim.axes["pan"].config.plant.inertia == 0.026
     finally:
         tear_down(sim, commander, spinner)

@@ -128,7 +128,7 @@ def test_gaze_estimate_names_a_bad_parameter_file(joint_states_bag: Path, tmp_pa
     bad = tmp_path / "bad.yaml"
     bad.write_text("parameter_estimator:\n  ros__parameters:\n    pan:\n      forgetting_factor: 2.0\n")
     status, _, err = run_main(estimate_cli.main, ["gaze-estimate", str(joint_states_bag), "--params", str(bad)], capsys)
-    assert status == 2 and f"{bad}: parameter_estimator: pan.forgetting_factor: 2 is outside" in err
+    assert status == 2 and f"{bad}: parameter_estimator: pan.forgetting_factor = 2.0 is out of range: allowed [0.9, 1]" in err
 
 
 @pytest.mark.parametrize("argv", [

@@ -364,14 +364,15 @@ def test_a_wrong_number_of_commands_in_flight_is_refused() -> None:
 @pytest.mark.parametrize(
     "changes, message",
     [
-        ({"sample_time": 0.0}, r"sample_time must be in \(0.0, 1.0\], got 0.0"),
-        ({"delay_samples": -1}, r"delay_samples must be in \[0, 10\], got -1"),
-        ({"delay_samples": 1.5}, r"delay_samples must be an integer in \[0, 10\], got 1.5"),
-        ({"switching_safety_factor": 1.0}, r"switching_safety_factor must be in \(0.0, 1.0\), got 1.0"),
-        ({"damping": 1.0}, r"damping must be in \(1.0, 10.0\], got 1.0"),
-        ({"inner_inertia_scale": math.nan}, r"inner_inertia_scale must be a finite number in .*, got nan"),
-        ({"pursuit_threshold": 0.03, "saccade_threshold": 0.02}, r"pursuit_threshold must be < saccade_threshold"),
-        ({"control_mode": "fuzzy"}, r"control_mode must be one of hybrid, paper, .*, got 'fuzzy'"),
+        ({"sample_time": 0.0}, r"sample_time = 0.0 is out of range: allowed \[0.0001, 0.1\] s"),
+        ({"delay_samples": -1}, r"delay_samples = -1 is out of range: allowed integers in \[0, 10\] samples"),
+        ({"delay_samples": 1.5}, r"delay_samples = 1.5 is out of range: allowed integers in \[0, 10\] samples"),
+        ({"switching_safety_factor": 1.0}, r"switching_safety_factor = 1.0 is out of range: allowed \[0.001, 0.999\]"),
+        ({"damping": 1.0}, r"damping = 1.0 is out of range: allowed \[1.001, 10\]"),
+        ({"inner_inertia_scale": math.nan}, r"inner_inertia_scale = nan is out of range: allowed \[0.001, 100\] s/"),
+        ({"pursuit_threshold": 0.03, "saccade_threshold": 0.02},
+         r"pursuit_threshold = 0.03 is out of range: allowed < saccade_threshold = 0.02 rad"),
+        ({"control_mode": "fuzzy"}, r"control_mode = 'fuzzy' is out of range: allowed one of hybrid, paper, "),
     ],
 )
 def test_bad_configuration_is_refused_naming_field_value_and_range(changes: dict[str, object], message: str) -> None:

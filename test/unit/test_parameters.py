@@ -17,9 +17,9 @@ INERTIA = ParameterSpec("pan.inertia", 0.026, "J", "kg m^2", 1e-6, 10.0)
 
 def test_a_float_spec_accepts_integers_and_refuses_out_of_range_naming_it() -> None:
     assert INERTIA.check(1) == 1.0
-    with pytest.raises(ParameterValueError, match=r"pan.inertia: -1 is outside the allowed range \[1e-06, 10\] kg m\^2"):
+    with pytest.raises(ParameterValueError, match=r"pan.inertia = -1.0 is out of range: allowed \[1e-06, 10\] kg m\^2"):
         INERTIA.check(-1.0)
-    with pytest.raises(ParameterValueError, match=r"pan.inertia: nan is not finite"):
+    with pytest.raises(ParameterValueError, match=r"pan.inertia = nan is out of range"):
         INERTIA.check(math.nan)
     with pytest.raises(ParameterValueError, match=r"pan.inertia: expected a float, got 'x'"):
         INERTIA.check("x")
@@ -27,7 +27,7 @@ def test_a_float_spec_accepts_integers_and_refuses_out_of_range_naming_it() -> N
 
 def test_choices_are_enforced() -> None:
     spec = ParameterSpec("control_mode", "hybrid", "law", choices=("hybrid", "state_space"))
-    with pytest.raises(ParameterValueError, match="one of hybrid, state_space"):
+    with pytest.raises(ParameterValueError, match="control_mode = 'pid' is out of range: allowed one of hybrid, "):
         spec.check("pid")
 
 
@@ -49,5 +49,5 @@ def test_later_files_override_earlier(tmp_path) -> None:  # noqa: ANN001
     assert load_values(CONFIG / "head_3c.yaml", override)["pan.inertia"] == 0.03
     bad = tmp_path / "bad.yaml"
     bad.write_text("gaze_sim:\n  ros__parameters:\n    pan:\n      upper_limit: -2.0\n")
-    with pytest.raises(ParameterValueError, match="pan.lower_limit .* must be below pan.upper_limit"):
+    with pytest.raises(ParameterValueError, match=r"pan.lower_limit = .* allowed < pan.upper_limit = -2.0"):
         load_values(CONFIG / "head_3c.yaml", bad)

@@ -80,9 +80,9 @@ def test_axis_comes_to_rest_where_the_spring_cannot_beat_friction() -> None:
 
 
 def test_parameters_are_validated() -> None:
-    with pytest.raises(ValueError, match="inertia must be > 0"):
+    with pytest.raises(ValueError, match=r"inertia = 0.0 is out of range: allowed \[1e-06, 10\] kg m\^2"):
         frictionless(inertia=0.0)
-    with pytest.raises(ValueError, match="coulomb_friction must be >= 0"):
+    with pytest.raises(ValueError, match=r"coulomb_friction = -0.1 is out of range: allowed \[0, 100\] N m"):
         frictionless(coulomb_friction=-0.1)
-    with pytest.raises(ValueError, match="spring must be finite"):
+    with pytest.raises(ValueError, match="spring = nan is out of range"):
         frictionless(spring=math.nan)

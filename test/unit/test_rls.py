@@ -165,7 +165,7 @@ def test_config_refuses_values_out_of_range(changes: dict[str, float], field: st
         (AxisModel(0.0, 0.0, 0.0, 0.0, -1.0), AxisModel(0.2, 1.0, 1.0, 1.0, 1.0), "bounds.lower.inertia"),
         (AxisModel(0.01, -0.1, 0.0, 0.0, -1.0), AxisModel(0.2, 1.0, 1.0, 1.0, 1.0), "bounds.lower.viscous_friction"),
         (AxisModel(0.01, 0.0, 0.0, 0.5, -1.0), AxisModel(0.2, 1.0, 1.0, 0.2, 1.0), "bounds.lower.coulomb_friction"),
-        (AxisModel(0.01, 0.0, 0.0, 0.0, -1.0), AxisModel(0.2, math.inf, 1.0, 1.0, 1.0), "bounds.viscous_friction"),
+        (AxisModel(0.01, 0.0, 0.0, 0.0, -1.0), AxisModel(0.2, math.inf, 1.0, 1.0, 1.0), "bounds.upper.viscous_friction"),
     ],
 )
 def test_bounds_refuse_an_empty_or_unphysical_box(lower: AxisModel, upper: AxisModel, field: str) -> None:

@@ -12,7 +12,7 @@ import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Union
+from typing import Union, cast
 
 import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -20,13 +20,18 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from gaze_msgs_py.errors import GazeError, ParameterValueError
+from gaze_msgs_py.ranges import Range, out_of_range
 
 Value = Union[bool, int, float, str]
 
 
 @dataclass(frozen=True)
 class ParameterSpec:
-    """One parameter: its default fixes the type (float parameters also accept integers)."""
+    """One parameter: its default fixes the type (float parameters also accept integers).
+
+    A parameter that sets a field of a core's config takes that field's range from the core's table
+    (`ranged`), so the node and the core cannot disagree about what is allowed.
+    """
 
     name: str
     default: Value
@@ -37,20 +42,33 @@ class ParameterSpec:
     choices: tuple[str, ...] = ()
     read_only: bool = False
 
+    @classmethod
+    def ranged(cls, name: str, default: Value, description: str, allowed: Range, *,
+               read_only: bool = False) -> ParameterSpec:
+        """The spec of a parameter whose range (and unit) is an entry of a core's range table."""
+        if allowed.low_open or allowed.high_open:
+            raise ValueError(f"{name}: a parameter range is closed (as ROS 2 ranges are), got {allowed}")
+        return cls(name, default, description, allowed.unit, allowed.low, allowed.high, read_only=read_only)
+
+    @property
+    def range(self) -> Range | None:
+        """The allowed range of a number, None when any value of the type is."""
+        if self.minimum is None and self.maximum is None:
+            return None
+        integer = isinstance(self.default, int) and not isinstance(self.default, bool)
+        return Range(self.minimum, self.maximum, self.unit, integer=integer)
+
     def allowed(self) -> str:
+        """What is allowed, as the errors and the README tables say it."""
         if self.choices:
             return "one of " + ", ".join(self.choices)
-        unit = f" {self.unit}" if self.unit else ""
-        if self.minimum is not None and self.maximum is not None:
-            return f"[{self.minimum:g}, {self.maximum:g}]{unit}"
-        if self.minimum is not None:
-            return f">= {self.minimum:g}{unit}"
-        if self.maximum is not None:
-            return f"<= {self.maximum:g}{unit}"
+        allowed_range = self.range
+        if allowed_range is not None:
+            return str(allowed_range)
         return f"any {type(self.default).__name__}"
 
     def check(self, value: object) -> Value:
-        """The value converted to the spec's type, or ParameterValueError naming field and range."""
+        """The value converted to the spec's type, or ParameterValueError naming field, value and range."""
         kind = type(self.default)
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
@@ -58,18 +76,16 @@ class ParameterSpec:
             raise ParameterValueError(
                 f"{self.name}: expected a {kind.__name__}, got {value!r} ({type(value).__name__})"
             )
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ParameterValueError(f"{self.name}: {value} is not finite; allowed {self.allowed()}")
-        if self.choices and value not in self.choices:
-            raise ParameterValueError(f"{self.name}: {value!r} is not {self.allowed()}")
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            too_low = self.minimum is not None and value < self.minimum
-            too_high = self.maximum is not None and value > self.maximum
-            if too_low or too_high:
-                raise ParameterValueError(f"{self.name}: {value:g} is outside the allowed range {self.allowed()}")
+        value = cast(Value, value)  # the type check above made it one
+        allowed_range = self.range
+        if allowed_range is not None:
+            allowed_range.check(self.name, value)
+        elif (self.choices and value not in self.choices) or (isinstance(value, float) and not math.isfinite(value)):
+            raise out_of_range(self.name, value, self.allowed())
         return value
 
     def descriptor(self) -> ParameterDescriptor:
+        """The rclpy descriptor: description with unit and allowed range, and the range itself."""
         unit = f" [{self.unit}]" if self.unit else ""
         descriptor = ParameterDescriptor(
             name=self.name,

@@ -14,7 +14,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from gaze_control.core.model import axis_torque
+from gaze_control.core.model import MODEL_RANGES, TORQUE_CONSTANT, axis_torque
+from gaze_msgs_py.ranges import Range, check_fields
 
 # A velocity this small after a zero crossing counts as rest.
 _REST_VELOCITY = 1e-12
@@ -34,17 +35,19 @@ class PlantParameters:
     external_torque: float = 0.0  # tau_ext [N m], an unmodelled disturbance (test input)
 
     def __post_init__(self) -> None:
-        for name, value in vars(self).items():
-            if not math.isfinite(value):
-                raise ValueError(f"plant parameter {name} must be finite, got {value}")
-        if self.inertia <= 0.0:
-            raise ValueError(f"plant parameter inertia must be > 0 kg m^2, got {self.inertia}")
-        for name in ("viscous_friction", "spring", "coulomb_friction"):
-            if getattr(self, name) < 0.0:
-                raise ValueError(f"plant parameter {name} must be >= 0, got {getattr(self, name)}")
+        check_fields(self, PLANT_RANGES)
 
     def with_changes(self, **changes: float) -> PlantParameters:
+        """A copy with the given parameters changed (checked like any other)."""
         return replace(self, **changes)
+
+
+# The range of each plant parameter: the cores' model ranges, and the simulator's schema takes them from here.
+PLANT_RANGES = {
+    **MODEL_RANGES,
+    "external_torque": Range(-100.0, 100.0, "N m"),
+    "torque_constant": TORQUE_CONSTANT,
+}
 
 
 def _acceleration(p: PlantParameters, position: float, velocity: float, current: float, direction: float) -> float:
@@ -84,6 +87,7 @@ class AxisPlant:
 
     @property
     def stuck(self) -> bool:
+        """At rest, held by static friction or about to break away."""
         return self.velocity == 0.0
 
     def step(self, current: float, duration: float) -> None:

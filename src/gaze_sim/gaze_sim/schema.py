@@ -5,19 +5,25 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
+from gaze_control.core.model import DELAY_SAMPLES, SAMPLE_TIME
 from gaze_msgs_py.contract import JOINTS
-from gaze_msgs_py.errors import ParameterValueError
 from gaze_msgs_py.parameters import ParameterSpec, Value, load_node_values, per_joint
+from gaze_msgs_py.ranges import out_of_range
 from gaze_sim.axis import AxisConfig
-from gaze_sim.plant import PlantParameters
+from gaze_sim.plant import PLANT_RANGES, PlantParameters
 
 NODE_NAME = "gaze_sim"
 
+
+def _plant(name: str, default: float, description: str) -> ParameterSpec:
+    return ParameterSpec.ranged(name, default, description, PLANT_RANGES[name])
+
+
 GLOBAL = [
-    ParameterSpec("sample_time", 0.001, "sample time T of the driver", "s", 1e-4, 0.1, read_only=True),
+    ParameterSpec.ranged("sample_time", 0.001, "sample time T of the driver", SAMPLE_TIME, read_only=True),
     ParameterSpec("lockstep", False, "advance a tick only when its command arrived (deterministic)", read_only=True),
-    ParameterSpec("actuation_delay", 1, "samples between a command's sample and the interval it acts on",
-                  "samples", 0, 10, read_only=True),
+    ParameterSpec.ranged("actuation_delay", 1, "samples between a command's sample and the interval it acts on",
+                         DELAY_SAMPLES, read_only=True),
     ParameterSpec("command_timeout", 0.003, "a joint whose command is this much older than the one due gets 0 A",
                   "s", 0.0, 10.0),
     ParameterSpec("overrun_fault_ratio", 0.2, "real time: share of timed-out ticks (of the last 50) that "
@@ -36,15 +42,13 @@ GLOBAL = [
 ]
 
 AXIS = [
-    ParameterSpec("inertia", 0.026, "J, inertia about the axis (load side)", "kg m^2", 1e-6, 10.0),
-    ParameterSpec("viscous_friction", 0.05, "d, viscous friction coefficient", "N m s/rad", 0.0, 100.0),
-    ParameterSpec("spring", 0.2, "c, torsion-spring constant of the cables", "N m/rad", 0.0, 100.0),
-    ParameterSpec("coulomb_friction", 0.15, "tau_c, Coulomb friction torque", "N m", 0.0, 100.0),
-    ParameterSpec("unbalance_torque", 0.1, "tau_u, unbalance torque amplitude (times cos(phi))", "N m",
-                  -100.0, 100.0),
-    ParameterSpec("external_torque", 0.0, "tau_ext, an unmodelled external torque (test input)", "N m",
-                  -100.0, 100.0),
-    ParameterSpec("torque_constant", 0.51, "k_m, motor torque constant (load side)", "N m/A", 1e-6, 100.0),
+    _plant("inertia", 0.026, "J, inertia about the axis (load side)"),
+    _plant("viscous_friction", 0.05, "d, viscous friction coefficient"),
+    _plant("spring", 0.2, "c, torsion-spring constant of the cables"),
+    _plant("coulomb_friction", 0.15, "tau_c, Coulomb friction torque"),
+    _plant("unbalance_torque", 0.1, "tau_u, unbalance torque amplitude (times cos(phi))"),
+    _plant("external_torque", 0.0, "tau_ext, an unmodelled external torque (test input)"),
+    _plant("torque_constant", 0.51, "k_m, motor torque constant (load side)"),
     ParameterSpec("max_current", 10.0, "I_max, current saturation", "A", 0.0, 1000.0),
     ParameterSpec("encoder_counts", 131072, "encoder counts per revolution", "counts", 4, 2**30),
     ParameterSpec("position_noise", 0.0, "measurement noise std, before quantisation", "rad", 0.0, 0.1),
@@ -55,21 +59,22 @@ AXIS = [
 
 SCHEMA = GLOBAL + per_joint(JOINTS, AXIS)
 
-PLANT_FIELDS = ("inertia", "viscous_friction", "spring", "coulomb_friction", "unbalance_torque",
-                "external_torque", "torque_constant")
+PLANT_FIELDS = tuple(PLANT_RANGES)  # the parameters of PlantParameters
 
 
 def cross_check(values: Mapping[str, Value]) -> None:
+    """The rules that span parameters: each joint's limits and initial position (ParameterValueError)."""
     for joint in JOINTS:
         lower, upper = values[f"{joint}.lower_limit"], values[f"{joint}.upper_limit"]
         if not lower < upper:
-            raise ParameterValueError(f"{joint}.lower_limit ({lower}) must be below {joint}.upper_limit ({upper})")
+            raise out_of_range(f"{joint}.lower_limit", lower, f"< {joint}.upper_limit = {upper} rad")
         initial = values[f"{joint}.initial_position"]
         if not lower <= initial <= upper:
-            raise ParameterValueError(f"{joint}.initial_position {initial} is outside [{lower}, {upper}] rad")
+            raise out_of_range(f"{joint}.initial_position", initial, f"[{lower}, {upper}] rad (the limits)")
 
 
 def axis_config(values: Mapping[str, Value], joint: str) -> AxisConfig:
+    """The joint's simulated axis: plant, saturation, encoder and limits."""
     plant = PlantParameters(**{name: float(values[f"{joint}.{name}"]) for name in PLANT_FIELDS})
     return AxisConfig(
         plant=plant,
@@ -92,5 +97,6 @@ def load_values(*param_files: Path | str) -> dict[str, Value]:
 
 
 def load_axis_configs(*param_files: Path | str) -> dict[str, AxisConfig]:
+    """Each joint's simulated axis from ROS 2 YAML parameter files (later files override earlier)."""
     values = load_values(*param_files)
     return {joint: axis_config(values, joint) for joint in JOINTS}

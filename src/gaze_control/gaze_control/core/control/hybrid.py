@@ -41,8 +41,16 @@ from gaze_control.core.control.sliding_mode import (
     switching_gain,
 )
 from gaze_control.core.control.state_space import natural_frequency, state_space_current, state_space_gains
-from gaze_control.core.model import AxisModel, axis_torque, current_for_torque, disturbance_feedforward
+from gaze_control.core.model import (
+    DELAY_SAMPLES,
+    SAMPLE_TIME,
+    AxisModel,
+    axis_torque,
+    current_for_torque,
+    disturbance_feedforward,
+)
 from gaze_msgs_py.errors import ParameterValueError
+from gaze_msgs_py.ranges import Range, check_fields, out_of_range
 
 __all__ = [
     "ActiveLaw",
@@ -50,6 +58,7 @@ __all__ = [
     "ControlMode",
     "ControlOutput",
     "ControllerConfigError",
+    "HYBRID_RANGES",
     "HybridConfig",
     "HybridController",
     "SaccadeSwitch",
@@ -77,7 +86,7 @@ class ActiveLaw(IntEnum):
 
 @dataclass(frozen=True)
 class HybridConfig:
-    """Tuning of one axis' controller; every value is checked against its range on construction."""
+    """Tuning of one axis' controller; every value is checked against HYBRID_RANGES on construction."""
 
     control_mode: ControlMode = ControlMode.HYBRID
     sample_time: float = 0.001  # T [s]
@@ -98,56 +107,29 @@ class HybridConfig:
             ControlMode(self.control_mode)
         except ValueError:
             modes = ", ".join(m.value for m in ControlMode)
-            raise ControllerConfigError(f"control_mode must be one of {modes}, got {self.control_mode!r}") from None
+            raise out_of_range("control_mode", self.control_mode, f"one of {modes}", ControllerConfigError) from None
         object.__setattr__(self, "control_mode", ControlMode(self.control_mode))
-        for name, allowed in _RANGES.items():
-            _check_range(name, getattr(self, name), allowed)
+        check_fields(self, HYBRID_RANGES, error=ControllerConfigError)
         if not self.pursuit_threshold < self.saccade_threshold:
-            raise ControllerConfigError(
-                f"pursuit_threshold must be < saccade_threshold ({self.saccade_threshold} rad), "
-                f"got {self.pursuit_threshold} rad"
-            )
+            allowed = f"< saccade_threshold = {self.saccade_threshold:g} rad"
+            raise out_of_range("pursuit_threshold", self.pursuit_threshold, allowed, ControllerConfigError)
 
 
-class _Range(NamedTuple):
-    low: float
-    high: float
-    low_open: bool = False
-    high_open: bool = False
-    integer: bool = False
-
-    def __str__(self) -> str:
-        return f"{'(' if self.low_open else '['}{self.low}, {self.high}{')' if self.high_open else ']'}"
-
-    def contains(self, value: float) -> bool:
-        above_low = value > self.low if self.low_open else value >= self.low
-        below_high = value < self.high if self.high_open else value <= self.high
-        return above_low and below_high
-
-
-_RANGES = {
-    "sample_time": _Range(0.0, 1.0, low_open=True),
-    "delay_samples": _Range(0, 10, integer=True),
-    "saccade_threshold": _Range(0.0, math.pi, low_open=True),
-    "pursuit_threshold": _Range(0.0, math.pi, low_open=True),
-    "handover_speed": _Range(0.0, 100.0, low_open=True),
-    "switching_safety_factor": _Range(0.0, 1.0, low_open=True, high_open=True),
-    "min_switching_gain_fraction": _Range(0.0, 1.0, low_open=True, high_open=True),
-    "damping": _Range(1.0, 10.0, low_open=True),
-    "pursuit_inertia_scale": _Range(0.0, 100.0, low_open=True),
-    "inner_inertia_scale": _Range(0.0, 100.0, low_open=True),
-    "coulomb_sign_width": _Range(0.0, 10.0),
-    "friction_braking_share": _Range(0.0, 1.0),
+# The range of each field of HybridConfig; the controller node's schema takes its ranges from here.
+HYBRID_RANGES = {
+    "sample_time": SAMPLE_TIME,
+    "delay_samples": DELAY_SAMPLES,
+    "saccade_threshold": Range(1e-6, math.pi, "rad"),
+    "pursuit_threshold": Range(1e-7, math.pi, "rad"),
+    "handover_speed": Range(1e-6, 100.0, "rad/s"),
+    "switching_safety_factor": Range(1e-3, 0.999),
+    "min_switching_gain_fraction": Range(1e-4, 0.999),
+    "damping": Range(1.001, 10.0),
+    "pursuit_inertia_scale": Range(1e-3, 100.0, "s/sqrt(kg m^2)"),
+    "inner_inertia_scale": Range(1e-3, 100.0, "s/sqrt(kg m^2)"),
+    "coulomb_sign_width": Range(0.0, 10.0, "rad/s"),
+    "friction_braking_share": Range(0.0, 1.0),
 }
-
-
-def _check_range(name: str, value: object, allowed: _Range) -> None:
-    if allowed.integer and not (isinstance(value, int) and not isinstance(value, bool)):
-        raise ControllerConfigError(f"{name} must be an integer in {allowed}, got {value!r}")
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ControllerConfigError(f"{name} must be a finite number in {allowed}, got {value!r}")
-    if not allowed.contains(value):
-        raise ControllerConfigError(f"{name} must be in {allowed}, got {value}")
 
 
 @dataclass(frozen=True)

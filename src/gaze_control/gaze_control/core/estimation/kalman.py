@@ -28,10 +28,11 @@ from enum import Enum
 
 import numpy as np
 
-from gaze_control.core.model import AxisModel, disturbance_feedforward
-from gaze_msgs_py.errors import ParameterValueError
+from gaze_control.core.model import SAMPLE_TIME, TORQUE_CONSTANT, AxisModel, disturbance_feedforward
+from gaze_msgs_py.ranges import Range, check_fields
 
 __all__ = [
+    "KALMAN_RANGES",
     "KalmanConfig",
     "KalmanStatus",
     "StateEstimate",
@@ -41,11 +42,6 @@ __all__ = [
 ]
 
 _STATES = 4  # phi, phi_dot, tau_d, tau_d_dot of (13); C = (1, 0, 0, 0) of (14)
-
-
-def _require_positive(name: str, value: float, unit: str) -> None:
-    if not (math.isfinite(value) and value > 0.0):
-        raise ParameterValueError(f"{name} = {value!r} is out of range: allowed > 0 {unit}")
 
 
 @dataclass(frozen=True)
@@ -73,19 +69,24 @@ class KalmanConfig:
     initial_disturbance_rate_std: float = 10.0  # [N m/s]
 
     def __post_init__(self) -> None:
-        _require_positive("torque_constant", self.torque_constant, "N m/A")
-        _require_positive("measurement_noise", self.measurement_noise, "rad")
-        _require_positive("torque_noise", self.torque_noise, "N m/sqrt(Hz)")
-        _require_positive("disturbance_noise", self.disturbance_noise, "N m/s^2/sqrt(Hz)")
-        _require_positive("coulomb_speed_threshold", self.coulomb_speed_threshold, "rad/s")
-        _require_positive("innovation_gate", self.innovation_gate, "standard deviations")
-        _require_positive("gap_current_uncertainty", self.gap_current_uncertainty, "A")
-        _require_positive("initial_velocity_std", self.initial_velocity_std, "rad/s")
-        _require_positive("initial_disturbance_std", self.initial_disturbance_std, "N m")
-        _require_positive("initial_disturbance_rate_std", self.initial_disturbance_rate_std, "N m/s")
-        for name in ("max_rejected_samples", "max_gap_samples"):
-            if getattr(self, name) < 1:
-                raise ParameterValueError(f"{name} = {getattr(self, name)!r} is out of range: allowed >= 1 samples")
+        check_fields(self, KALMAN_RANGES)
+
+
+# The range of each field of KalmanConfig; the state estimator node's schema takes its ranges from here.
+KALMAN_RANGES = {
+    "torque_constant": TORQUE_CONSTANT,
+    "measurement_noise": Range(1e-12, 1.0, "rad"),
+    "torque_noise": Range(1e-9, 1e3, "N m/sqrt(Hz)"),
+    "disturbance_noise": Range(1e-9, 1e6, "N m/s^2/sqrt(Hz)"),
+    "coulomb_speed_threshold": Range(1e-9, 100.0, "rad/s"),
+    "innovation_gate": Range(1e-3, 1e3, "std"),
+    "max_rejected_samples": Range(1, 1000, "samples", integer=True),
+    "gap_current_uncertainty": Range(1e-9, 1e3, "A"),
+    "max_gap_samples": Range(1, 10**7, "samples", integer=True),
+    "initial_velocity_std": Range(0.0, None, "rad/s", low_open=True),
+    "initial_disturbance_std": Range(0.0, None, "N m", low_open=True),
+    "initial_disturbance_rate_std": Range(0.0, None, "N m/s", low_open=True),
+}
 
 
 class KalmanStatus(Enum):
@@ -150,7 +151,7 @@ def _ramp_noise(density: float, sample_time: float) -> np.ndarray:
 
 class KalmanFilter:
     def __init__(self, config: KalmanConfig, *, sample_time: float) -> None:
-        _require_positive("sample_time", sample_time, "s")
+        SAMPLE_TIME.check("sample_time", sample_time)
         self.config = config
         self.sample_time = sample_time
         self._state = np.zeros(_STATES)

@@ -42,10 +42,10 @@ from enum import Enum
 
 from gaze_control.core.estimation.regression import RegressionSample, per_inertia_from_model, regression_sample
 from gaze_control.core.estimation.rls import RecursiveLeastSquares, RlsConfig, RlsOutput
-from gaze_control.core.model import AxisModel
-from gaze_msgs_py.errors import ParameterValueError
+from gaze_control.core.model import SAMPLE_TIME, AxisModel
+from gaze_msgs_py.ranges import Range, check_fields
 
-__all__ = ["ParameterEstimatorConfig", "EstimatorStatus", "ParameterEstimate", "ParameterEstimator"]
+__all__ = ["ESTIMATOR_RANGES", "ParameterEstimatorConfig", "EstimatorStatus", "ParameterEstimate", "ParameterEstimator"]
 
 _WINDOW = 3  # phi_k, phi_{k-1}, phi_{k-2} of (7)
 # Residuals the outlier gate averages over (its memory), and sees before it gates at all.
@@ -73,16 +73,17 @@ class ParameterEstimatorConfig:
     min_acceleration: float = 20.0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.min_speed) and self.min_speed > 0.0):
-            raise ParameterValueError(f"min_speed = {self.min_speed!r} is out of range: allowed > 0 rad/s")
-        if self.summed_samples < 1:
-            raise ParameterValueError(f"summed_samples = {self.summed_samples!r} is out of range: allowed >= 1")
-        if not (math.isfinite(self.outlier_gate) and self.outlier_gate > 1.0):
-            raise ParameterValueError(f"outlier_gate = {self.outlier_gate!r} is out of range: allowed > 1")
-        if not (math.isfinite(self.min_acceleration) and self.min_acceleration >= 0.0):
-            raise ParameterValueError(
-                f"min_acceleration = {self.min_acceleration!r} is out of range: allowed >= 0 rad/s^2 (finite)"
-            )
+        check_fields(self, ESTIMATOR_RANGES)
+
+
+# The range of each number of ParameterEstimatorConfig (the RLS' are rls.RLS_RANGES); the parameter
+# estimator node's schema takes its ranges from here.
+ESTIMATOR_RANGES = {
+    "min_speed": Range(1e-6, 100.0, "rad/s"),
+    "summed_samples": Range(1, 1000, "samples", integer=True),
+    "outlier_gate": Range(1.001, 1e6, "std"),
+    "min_acceleration": Range(0.0, 1e4, "rad/s^2"),
+}
 
 
 class EstimatorStatus(Enum):
@@ -117,8 +118,7 @@ class _Sample:
 
 class ParameterEstimator:
     def __init__(self, config: ParameterEstimatorConfig, *, sample_time: float) -> None:
-        if not (math.isfinite(sample_time) and sample_time > 0.0):
-            raise ParameterValueError(f"sample_time = {sample_time!r} is out of range: allowed > 0 s")
+        SAMPLE_TIME.check("sample_time", sample_time)
         self.config = config
         self.sample_time = sample_time
         self._rls = RecursiveLeastSquares(config.rls, config.initial_model)

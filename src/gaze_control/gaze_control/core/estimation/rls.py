@@ -30,22 +30,15 @@ from enum import Enum
 import numpy as np
 
 from gaze_control.core.estimation.regression import RegressionSample, model_from_per_inertia, per_inertia_from_model
-from gaze_control.core.model import PARAMETER_NAMES, AxisModel
-from gaze_msgs_py.errors import ParameterValueError
+from gaze_control.core.model import MODEL_RANGES, PARAMETER_NAMES, TORQUE_CONSTANT, AxisModel
+from gaze_msgs_py.ranges import Range, check_fields, out_of_range
 
-__all__ = ["ParameterBounds", "RlsConfig", "RlsStatus", "RlsOutput", "RecursiveLeastSquares"]
+__all__ = ["RLS_RANGES", "ParameterBounds", "RlsConfig", "RlsStatus", "RlsOutput", "RecursiveLeastSquares"]
 
 _INERTIA = 2  # index of k_m/J in p
-# Physical parameters that cannot be negative: friction and spring.
-_NON_NEGATIVE = ("viscous_friction", "spring", "coulomb_friction")
 # Cap on one normalised squared error in the change statistic and the noise estimate.
 _MAX_SQUARED_ERROR = 25.0
 _FEASIBILITY_TOLERANCE = 1e-12
-
-
-def _out_of_range(name: str, value: object, allowed: str) -> ParameterValueError:
-    message = f"{name} = {value!r} is out of range: allowed {allowed}"
-    return ParameterValueError(message)
 
 
 @dataclass(frozen=True)
@@ -56,17 +49,12 @@ class ParameterBounds:
     upper: AxisModel
 
     def __post_init__(self) -> None:
+        check_fields(self.lower, MODEL_RANGES, prefix="bounds.lower.")
+        check_fields(self.upper, MODEL_RANGES, prefix="bounds.upper.")
         for name in PARAMETER_NAMES:
             low, high = getattr(self.lower, name), getattr(self.upper, name)
-            if not (math.isfinite(low) and math.isfinite(high)):
-                raise _out_of_range(f"bounds.{name}", (low, high), "finite lower and upper bounds")
             if low > high:
-                raise _out_of_range(f"bounds.lower.{name}", low, f"<= bounds.upper.{name} = {high}")
-        if self.lower.inertia <= 0.0:
-            raise _out_of_range("bounds.lower.inertia", self.lower.inertia, "> 0 kg m^2")
-        for name in _NON_NEGATIVE:
-            if getattr(self.lower, name) < 0.0:
-                raise _out_of_range(f"bounds.lower.{name}", getattr(self.lower, name), ">= 0")
+                raise out_of_range(f"bounds.lower.{name}", low, f"<= bounds.upper.{name} = {high}")
 
     def clip(self, model: AxisModel) -> AxisModel:
         return AxisModel.from_sequence(
@@ -98,23 +86,25 @@ class RlsConfig:
     change_window: int = 50
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.torque_constant) and self.torque_constant > 0.0):
-            raise _out_of_range("torque_constant", self.torque_constant, "> 0 N m/A")
-        if not 0.0 < self.forgetting_factor <= 1.0:
-            raise _out_of_range("forgetting_factor", self.forgetting_factor, "(0, 1]")
-        if not (math.isfinite(self.initial_covariance) and self.initial_covariance > 0.0):
-            raise _out_of_range("initial_covariance", self.initial_covariance, "> 0")
+        check_fields(self, RLS_RANGES)
         initial_trace = len(PARAMETER_NAMES) * self.initial_covariance
-        if not (math.isfinite(self.max_covariance_trace) and self.max_covariance_trace >= initial_trace):
-            raise _out_of_range(
-                "max_covariance_trace", self.max_covariance_trace, f">= 5 * initial_covariance = {initial_trace}"
+        if not self.max_covariance_trace >= initial_trace:
+            raise out_of_range(
+                "max_covariance_trace", self.max_covariance_trace, f">= 5 * initial_covariance = {initial_trace:g}"
             )
-        if not 0.0 < self.convergence_tolerance < 1.0:
-            raise _out_of_range("convergence_tolerance", self.convergence_tolerance, "(0, 1)")
-        if not (math.isfinite(self.change_threshold) and 1.0 < self.change_threshold < _MAX_SQUARED_ERROR):
-            raise _out_of_range("change_threshold", self.change_threshold, f"(1, {_MAX_SQUARED_ERROR})")
-        if self.change_window < 1:
-            raise _out_of_range("change_window", self.change_window, ">= 1 updates")
+
+
+# The range of each number of RlsConfig; the parameter estimator node's schema takes its ranges from here.
+RLS_RANGES = {
+    "torque_constant": TORQUE_CONSTANT,
+    "forgetting_factor": Range(0.9, 1.0),
+    "initial_covariance": Range(1e-9, 1e6),
+    "max_covariance_trace": Range(1e-9, 1e7),
+    "convergence_tolerance": Range(1e-6, 0.99),
+    # Below the cap on one squared error, which the change statistic could never exceed.
+    "change_threshold": Range(1.001, _MAX_SQUARED_ERROR - 0.1),
+    "change_window": Range(1, 100000, "updates", integer=True),
+}
 
 
 def _box_constraints(bounds: ParameterBounds, torque_constant: float) -> tuple[np.ndarray, np.ndarray]:
@@ -214,7 +204,7 @@ class RecursiveLeastSquares:
             value = getattr(initial_model, field.name)
             low, high = getattr(config.bounds.lower, field.name), getattr(config.bounds.upper, field.name)
             if not low <= value <= high:
-                raise _out_of_range(f"initial_model.{field.name}", value, f"[{low}, {high}] (bounds)")
+                raise out_of_range(f"initial_model.{field.name}", value, f"[{low}, {high}] (bounds)")
         self.config = config
         self._initial_covariance = config.initial_covariance * np.eye(len(PARAMETER_NAMES))
         self._parameters = per_inertia_from_model(initial_model, torque_constant=config.torque_constant)
