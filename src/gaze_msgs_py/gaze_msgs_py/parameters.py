@@ -12,7 +12,7 @@ import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Union, cast
+from typing import Union
 
 import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -76,7 +76,6 @@ class ParameterSpec:
             raise ParameterValueError(
                 f"{self.name}: expected a {kind.__name__}, got {value!r} ({type(value).__name__})"
             )
-        value = cast(Value, value)  # the type check above made it one
         allowed_range = self.range
         if allowed_range is not None:
             allowed_range.check(self.name, value)

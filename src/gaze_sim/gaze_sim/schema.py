@@ -65,10 +65,10 @@ PLANT_FIELDS = tuple(PLANT_RANGES)  # the parameters of PlantParameters
 def cross_check(values: Mapping[str, Value]) -> None:
     """The rules that span parameters: each joint's limits and initial position (ParameterValueError)."""
     for joint in JOINTS:
-        lower, upper = values[f"{joint}.lower_limit"], values[f"{joint}.upper_limit"]
+        lower, upper = float(values[f"{joint}.lower_limit"]), float(values[f"{joint}.upper_limit"])
         if not lower < upper:
             raise out_of_range(f"{joint}.lower_limit", lower, f"< {joint}.upper_limit = {upper} rad")
-        initial = values[f"{joint}.initial_position"]
+        initial = float(values[f"{joint}.initial_position"])
         if not lower <= initial <= upper:
             raise out_of_range(f"{joint}.initial_position", initial, f"[{lower}, {upper}] rad (the limits)")
 

@@ -78,16 +78,24 @@ class AxisParameters(Protocol):
     """What eq. (5) reads of a model: AxisModel (estimated) and gaze_sim's PlantParameters (true) both are one."""
 
     @property
-    def viscous_friction(self) -> float: ...  # d [N m s/rad]
+    def viscous_friction(self) -> float:
+        """The viscous friction coefficient d [N m s/rad]."""
+        ...
 
     @property
-    def spring(self) -> float: ...  # c [N m/rad]
+    def spring(self) -> float:
+        """The spring constant c [N m/rad]."""
+        ...
 
     @property
-    def coulomb_friction(self) -> float: ...  # tau_c [N m]
+    def coulomb_friction(self) -> float:
+        """The Coulomb friction torque tau_c [N m]."""
+        ...
 
     @property
-    def unbalance_torque(self) -> float: ...  # tau_u [N m]
+    def unbalance_torque(self) -> float:
+        """The unbalance torque amplitude tau_u [N m]."""
+        ...
 
 
 def axis_torque(

@@ -78,6 +78,6 @@ def check(values: Mapping[str, Value]) -> None:
     """The rules that span parameters: the core's config and each joint's limits (ParameterValueError)."""
     hybrid_config(values)
     for joint in JOINTS:
-        lower, upper = values[f"{joint}.lower_limit"], values[f"{joint}.upper_limit"]
+        lower, upper = float(values[f"{joint}.lower_limit"]), float(values[f"{joint}.upper_limit"])
         if not lower < upper:
             raise out_of_range(f"{joint}.lower_limit", lower, f"< {joint}.upper_limit = {upper} rad")

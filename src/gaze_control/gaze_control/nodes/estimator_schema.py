@@ -125,9 +125,20 @@ def parameter_estimator_config(values: Mapping[str, Value], joint: str) -> Param
 
 def kalman_config(values: Mapping[str, Value], joint: str) -> KalmanConfig:
     """The joint's Kalman filter config; ParameterValueError names a bad field."""
-    names = ("torque_constant", "measurement_noise", "torque_noise", "disturbance_noise", "coulomb_speed_threshold",
-             "innovation_gate", "max_rejected_samples", "gap_current_uncertainty", "max_gap_samples")
-    return KalmanConfig(**{name: values[f"{joint}.{name}"] for name in names})
+    def number(name: str) -> float:
+        return float(values[f"{joint}.{name}"])
+
+    return KalmanConfig(
+        torque_constant=number("torque_constant"),
+        measurement_noise=number("measurement_noise"),
+        torque_noise=number("torque_noise"),
+        disturbance_noise=number("disturbance_noise"),
+        coulomb_speed_threshold=number("coulomb_speed_threshold"),
+        innovation_gate=number("innovation_gate"),
+        max_rejected_samples=int(values[f"{joint}.max_rejected_samples"]),
+        gap_current_uncertainty=number("gap_current_uncertainty"),
+        max_gap_samples=int(values[f"{joint}.max_gap_samples"]),
+    )
 
 
 def check_parameter_estimator(values: Mapping[str, Value]) -> None:

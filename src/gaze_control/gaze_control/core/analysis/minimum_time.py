@@ -36,6 +36,8 @@ class UnreachableTargetError(GazeError, ValueError):
 
 @dataclass(frozen=True)
 class MinimumTimeMove:
+    """The time-optimal bang-bang move from rest to rest."""
+
     duration: float  # [s], rest to rest
     switch_time: float  # [s] after the start, when the current reverses
     peak_velocity: float  # [rad/s], at the switch

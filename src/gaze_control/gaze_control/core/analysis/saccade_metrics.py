@@ -13,6 +13,8 @@ SETTLE_BAND = math.radians(0.05)  # "settled": within +-0.05 deg of the target a
 
 @dataclass(frozen=True)
 class SaccadeMetrics:
+    """How one saccade went, against the settle band."""
+
     settle_time: float  # [s] from the sample the target acted at to the first sample of staying in band
     overshoot: float  # [rad] beyond the target in the direction of the move (>= 0)
     sign_switches_until_settled: int  # of the commanded current

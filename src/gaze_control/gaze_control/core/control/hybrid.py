@@ -73,6 +73,8 @@ class ControllerConfigError(ParameterValueError):
 
 
 class ControlMode(str, Enum):
+    """Which laws the controller runs (module docstring)."""
+
     HYBRID = "hybrid"
     PAPER = "paper"
     STATE_SPACE = "state_space"
@@ -80,6 +82,8 @@ class ControlMode(str, Enum):
 
 
 class ActiveLaw(IntEnum):
+    """The law that produced a command; its value is the wire's controller mode."""
+
     PURSUIT = 0  # state-space control
     SACCADE = 1  # sliding-mode control
 
@@ -134,6 +138,8 @@ HYBRID_RANGES = {
 
 @dataclass(frozen=True)
 class Target:
+    """The gaze target of one axis at one sample."""
+
     position: float  # phi_ref [rad]
     rate: float = 0.0  # phi_dot_ref [rad/s]
 
@@ -142,13 +148,19 @@ class StateLike(Protocol):
     """What `step` reads of a state estimate; kalman.StateEstimate and AxisState both are one."""
 
     @property
-    def position(self) -> float: ...  # phi_hat [rad]
+    def position(self) -> float:
+        """The position estimate phi_hat [rad]."""
+        ...
 
     @property
-    def velocity(self) -> float: ...  # phi_dot_hat [rad/s]
+    def velocity(self) -> float:
+        """The velocity estimate phi_dot_hat [rad/s]."""
+        ...
 
     @property
-    def disturbance_torque(self) -> float: ...  # tau_d_hat of (12) [N m]
+    def disturbance_torque(self) -> float:
+        """The disturbance torque estimate tau_d_hat of (12) [N m]."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -162,6 +174,8 @@ class AxisState:
 
 @dataclass(frozen=True)
 class ControlOutput:
+    """One sample's command and what produced it."""
+
     current: float  # command [A], within [-max_current, max_current], never NaN
     mode: ActiveLaw  # law that produced it
     sliding_variable: float  # s of (38) [rad^2/s^2] for the state the laws acted on (0 on fallback)

@@ -28,6 +28,8 @@ __all__ = [
 
 @dataclass(frozen=True)
 class SwitchingGain:
+    """The switching gain alpha and whether its floor was hit."""
+
     value: float  # alpha [rad/s^2]
     clamped: bool  # (39) fell below the floor (e.g. a spring or unbalance estimate beyond K)
 
@@ -41,7 +43,7 @@ def switching_gain(
     safety_factor: float,
     min_fraction: float,
 ) -> SwitchingGain:
-    """alpha of (39), floored at min_fraction of the double integrator's time-optimal 2K/J_hat."""
+    """The switching gain alpha of (39), floored at min_fraction of the double integrator's time-optimal 2K/J_hat."""
     spring_torque = model.spring * position * math.copysign(1.0, position - target)
     bound = 2.0 / model.inertia * (max_torque - spring_torque - abs(model.unbalance_torque))
     return _floored(safety_factor * bound, min_fraction * 2.0 * max_torque / model.inertia)
@@ -58,7 +60,7 @@ def braking_switching_gain(
     min_fraction: float,
     friction_share: float = 1.0,
 ) -> SwitchingGain:
-    """alpha from the estimated braking torque, not from (39)'s bound of it.
+    """The switching gain alpha from the estimated braking torque, not from (39)'s bound of it.
 
     (29) neglects the friction f because it never hinders braking; counted as the help it is
     (tau_c + d |phi_dot|), and with h at its value -tau_u cos(phi) instead of its bound, the line
@@ -87,12 +89,12 @@ def _floored(alpha: float, floor: float) -> SwitchingGain:
 
 
 def sliding_variable(alpha: float, position_error: float, velocity: float) -> float:
-    """s of (38) [rad^2/s^2], position_error = phi - phi_ref."""
+    """The sliding variable s of (38) [rad^2/s^2], position_error = phi - phi_ref."""
     return alpha * position_error + abs(velocity) * velocity
 
 
 def sliding_mode_current(sliding: float, max_current: float) -> float:
-    """u = -K sgn(s) (22), as a current [A]."""
+    """The saccade law u = -K sgn(s) (22), as a current [A]."""
     if sliding == 0.0:
         return 0.0
     return -math.copysign(max_current, sliding)

@@ -21,6 +21,8 @@ __all__ = [
 
 @dataclass(frozen=True)
 class StateSpaceGains:
+    """The gains of the state-space law (18)-(21) for one model estimate."""
+
     natural_frequency: float  # omega_0 [rad/s]
     position_gain: float  # k1 [A/rad]
     velocity_gain: float  # k2 [A s/rad]

@@ -46,6 +46,8 @@ _STATES = 4  # phi, phi_dot, tau_d, tau_d_dot of (13); C = (1, 0, 0, 0) of (14)
 
 @dataclass(frozen=True)
 class KalmanConfig:
+    """Noise model, gates and initial uncertainty of the filter; checked against KALMAN_RANGES."""
+
     torque_constant: float  # k_m [N m/A]
     # Std of the position measurement [rad]: one 17-bit count / sqrt(12) (quantisation).
     measurement_noise: float = 2.0 * math.pi / 2**17 / math.sqrt(12.0)
@@ -90,6 +92,8 @@ KALMAN_RANGES = {
 
 
 class KalmanStatus(Enum):
+    """What the filter did with a sample."""
+
     CORRECTED = "corrected"  # predicted and corrected with the measurement
     GATED = "gated"  # the measurement was an outlier: predicted only
     MISSING_POSITION = "missing_position"  # NaN/inf position: predicted only
@@ -101,6 +105,8 @@ class KalmanStatus(Enum):
 
 @dataclass(frozen=True)
 class StateEstimate:
+    """The filter's estimate after one sample, with its diagnostics."""
+
     position: float  # phi_hat [rad]
     velocity: float  # phi_dot_hat [rad/s]
     disturbance_torque: float  # tau_d_hat [N m], positive when it brakes positive motion (12)
@@ -114,6 +120,7 @@ class StateEstimate:
 
     @property
     def gated(self) -> bool:
+        """The measurement was refused as an outlier."""
         return self.status is KalmanStatus.GATED
 
 
@@ -150,6 +157,8 @@ def _ramp_noise(density: float, sample_time: float) -> np.ndarray:
 
 
 class KalmanFilter:
+    """The state estimator of one axis: `step` once per driver sample (module docstring)."""
+
     def __init__(self, config: KalmanConfig, *, sample_time: float) -> None:
         SAMPLE_TIME.check("sample_time", sample_time)
         self.config = config

@@ -40,6 +40,8 @@ from collections import deque
 from dataclasses import dataclass
 from enum import Enum
 
+import numpy as np
+
 from gaze_control.core.estimation.regression import RegressionSample, per_inertia_from_model, regression_sample
 from gaze_control.core.estimation.rls import RecursiveLeastSquares, RlsConfig, RlsOutput
 from gaze_control.core.model import SAMPLE_TIME, AxisModel
@@ -55,6 +57,8 @@ _MAX_OUTLIERS_IN_ROW = 20
 
 @dataclass(frozen=True)
 class ParameterEstimatorConfig:
+    """Initial model, RLS and the rules of which windows reach it; checked against ESTIMATOR_RANGES."""
+
     initial_model: AxisModel  # initial guesses, inside rls.bounds
     rls: RlsConfig  # torque constant, forgetting factor, covariance, bounds
     # Both intervals of a window must be travelled at least this fast [rad/s]. A reversal or a
@@ -87,6 +91,8 @@ ESTIMATOR_RANGES = {
 
 
 class EstimatorStatus(Enum):
+    """What the estimator did with a sample."""
+
     UPDATED = "updated"
     FILLING_HISTORY = "filling_history"  # not yet enough contiguous moving samples
     NOT_MOVING = "not_moving"  # too slow or reversing over the window: (2) does not hold
@@ -99,6 +105,8 @@ class EstimatorStatus(Enum):
 
 @dataclass(frozen=True)
 class ParameterEstimate:
+    """The model estimate after one sample, with its diagnostics."""
+
     model: AxisModel
     status: EstimatorStatus
     converged: bool  # as of the last RLS update
@@ -106,6 +114,7 @@ class ParameterEstimate:
 
     @property
     def updated(self) -> bool:
+        """The sample's window reached the RLS and updated the estimate."""
         return self.status is EstimatorStatus.UPDATED
 
 
@@ -117,6 +126,8 @@ class _Sample:
 
 
 class ParameterEstimator:
+    """The parameter estimator of one axis: `update` once per driver sample (module docstring)."""
+
     def __init__(self, config: ParameterEstimatorConfig, *, sample_time: float) -> None:
         SAMPLE_TIME.check("sample_time", sample_time)
         self.config = config
@@ -132,6 +143,7 @@ class ParameterEstimator:
 
     @property
     def model(self) -> AxisModel:
+        """The latest estimate."""
         return self._rls.model
 
     def update(self, index: int, position: float, applied_current: float) -> ParameterEstimate:
@@ -143,7 +155,7 @@ class ParameterEstimator:
             return self._estimate(EstimatorStatus.FILLING_HISTORY)
         summed = RegressionSample(
             output=sum(equation.output for equation in self._equations),
-            regressor=sum(equation.regressor for equation in self._equations),
+            regressor=sum((equation.regressor for equation in self._equations), np.zeros_like(self._parameters)),
         )
         if abs(summed.output) < self.config.min_acceleration * self.config.summed_samples:
             return self._estimate(EstimatorStatus.NOT_EXCITED)

@@ -76,7 +76,7 @@ def regression_sample(
 
 
 def theta_from_model(model: AxisModel, *, torque_constant: float, sample_time: float) -> np.ndarray:
-    """theta = (a1, a2, b2, delta1, delta2) of the physical parameters, (8)."""
+    """The regression parameters theta = (a1, a2, b2, delta1, delta2) of the physical ones, (8)."""
     scale = sample_time / model.inertia
     return np.array(
         [
@@ -103,7 +103,7 @@ def model_from_theta(theta: np.ndarray, *, torque_constant: float, sample_time: 
 
 
 def per_inertia_from_model(model: AxisModel, *, torque_constant: float) -> np.ndarray:
-    """p = (d/J, c/J, k_m/J, tau_c/J, tau_u/J), the coordinates the RLS estimates."""
+    """The per-inertia parameters p = (d/J, c/J, k_m/J, tau_c/J, tau_u/J) the RLS estimates."""
     return np.array(
         [
             model.viscous_friction,
@@ -116,6 +116,7 @@ def per_inertia_from_model(model: AxisModel, *, torque_constant: float) -> np.nd
 
 
 def model_from_per_inertia(parameters: np.ndarray, *, torque_constant: float) -> AxisModel:
+    """The physical parameters of p = (d/J, c/J, k_m/J, tau_c/J, tau_u/J), with k_m known."""
     inertia = torque_constant / float(parameters[2])
     d_over_j, c_over_j, _, tau_c_over_j, tau_u_over_j = (float(v) for v in parameters)
     return AxisModel(

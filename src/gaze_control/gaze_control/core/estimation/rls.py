@@ -57,6 +57,7 @@ class ParameterBounds:
                 raise out_of_range(f"bounds.lower.{name}", low, f"<= bounds.upper.{name} = {high}")
 
     def clip(self, model: AxisModel) -> AxisModel:
+        """The model with each parameter clipped into the box."""
         return AxisModel.from_sequence(
             np.clip(astuple(model), astuple(self.lower), astuple(self.upper)).tolist()
         )
@@ -64,6 +65,8 @@ class ParameterBounds:
 
 @dataclass(frozen=True)
 class RlsConfig:
+    """k_m, the box and the RLS' tuning; checked against RLS_RANGES."""
+
     torque_constant: float  # k_m [N m/A], known (datasheet)
     bounds: ParameterBounds
     # Memory of 1/(1 - lambda) = 500 updates, about 1 s of saccades at T = 1 ms; a change of
@@ -127,7 +130,7 @@ def _box_constraints(bounds: ParameterBounds, torque_constant: float) -> tuple[n
 
 
 def _metric_projection(point: np.ndarray, metric: np.ndarray, rows: np.ndarray, limits: np.ndarray) -> np.ndarray:
-    """argmin (x - point)' metric^-1 (x - point) subject to rows x <= limits, by active sets.
+    """The x minimising (x - point)' metric^-1 (x - point) subject to rows x <= limits, by active sets.
 
     Starts from the unconstrained point, adds the most violated constraint and drops one whose
     multiplier turns negative; five unknowns and ten constraints settle in a few iterations.
@@ -152,6 +155,8 @@ def _metric_projection(point: np.ndarray, metric: np.ndarray, rows: np.ndarray, 
 
 
 class RlsStatus(Enum):
+    """What the RLS did with a regression."""
+
     UPDATED = "updated"
     INVALID_INPUT = "invalid_input"  # NaN or inf in the sample: ignored
     NUMERICAL_FAILURE = "numerical_failure"  # the update would have produced NaN/inf: discarded
@@ -159,6 +164,8 @@ class RlsStatus(Enum):
 
 @dataclass(frozen=True)
 class RlsOutput:
+    """The estimate after one regression, with its diagnostics."""
+
     model: AxisModel
     status: RlsStatus
     prediction_error: float  # a-priori error of the output [rad/s^2]; 0 when not updated
@@ -172,6 +179,7 @@ class RlsOutput:
 
     @property
     def updated(self) -> bool:
+        """The regression updated the estimate."""
         return self.status is RlsStatus.UPDATED
 
 
@@ -199,6 +207,8 @@ class _Step:
 
 
 class RecursiveLeastSquares:
+    """RLS of the per-inertia parameters with forgetting, trace bound, projection and reset (module docstring)."""
+
     def __init__(self, config: RlsConfig, initial_model: AxisModel) -> None:
         for field in fields(AxisModel):
             value = getattr(initial_model, field.name)
@@ -218,9 +228,11 @@ class RecursiveLeastSquares:
 
     @property
     def model(self) -> AxisModel:
+        """The latest estimate."""
         return self._model
 
     def update(self, sample: RegressionSample) -> RlsOutput:
+        """One regression of (7) (summed): the update, or why there was none."""
         if not (math.isfinite(sample.output) and np.all(np.isfinite(sample.regressor))):
             return self._output(RlsStatus.INVALID_INPUT)
         with np.errstate(all="ignore"):  # an overflow is reported in the output, not warned about
