@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 import gaze_control
+import gaze_sim
 
 PACKAGE = Path(gaze_control.__file__).parent
 
@@ -49,6 +50,14 @@ def violations(layer: str) -> list[str]:
 def test_a_layer_imports_nothing_it_must_not(layer: str) -> None:
     assert (PACKAGE / layer).is_dir()
     assert violations(layer) == []
+
+
+def test_the_simulator_shares_only_the_ros_free_core_of_gaze_control() -> None:
+    simulator = Path(gaze_sim.__file__).parent
+    found = [f"{path.name} imports {name}" for path in sorted(simulator.rglob("*.py"))
+             for name in imported_modules(path)
+             if name.startswith("gaze_control") and not name.startswith("gaze_control.core")]
+    assert found == []
 
 
 def test_the_checker_sees_a_forbidden_import(tmp_path: Path) -> None:
