@@ -5,13 +5,17 @@
 Coulomb friction sticks: an axis at rest stays at rest while the other torques stay within
 [-tau_c, tau_c]. Motion is integrated with RK4 sub-steps; a sub-step in which the velocity
 changes sign is cut at the zero crossing (found by bisection), where the stick condition is
-evaluated again. ROS-free: numpy is not even needed.
+evaluated again. ROS-free: numpy is not even needed. The torque of (5) is the one of the
+cores (gaze_control.core.model.axis_torque), so the estimated and the true model cannot drift apart.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+
+from gaze_control.core.model import MODEL_RANGES, TORQUE_CONSTANT, axis_torque
+from gaze_msgs_py.ranges import Range, check_fields
 
 # A velocity this small after a zero crossing counts as rest.
 _REST_VELOCITY = 1e-12
@@ -31,34 +35,25 @@ class PlantParameters:
     external_torque: float = 0.0  # tau_ext [N m], an unmodelled disturbance (test input)
 
     def __post_init__(self) -> None:
-        for name, value in vars(self).items():
-            if not math.isfinite(value):
-                raise ValueError(f"plant parameter {name} must be finite, got {value}")
-        if self.inertia <= 0.0:
-            raise ValueError(f"plant parameter inertia must be > 0 kg m^2, got {self.inertia}")
-        for name in ("viscous_friction", "spring", "coulomb_friction"):
-            if getattr(self, name) < 0.0:
-                raise ValueError(f"plant parameter {name} must be >= 0, got {getattr(self, name)}")
+        check_fields(self, PLANT_RANGES)
 
     def with_changes(self, **changes: float) -> PlantParameters:
+        """A copy with the given parameters changed (checked like any other)."""
         return replace(self, **changes)
 
 
-def driving_torque(p: PlantParameters, position: float, current: float) -> float:
-    """All torques of (5) but the velocity-dependent ones: k_m I - c phi - tau_u cos(phi) - tau_ext."""
-    return (
-        p.torque_constant * current
-        - p.spring * position
-        - p.unbalance_torque * math.cos(position)
-        - p.external_torque
-    )
+# The range of each plant parameter: the cores' model ranges, and the simulator's schema takes them from here.
+PLANT_RANGES = {
+    **MODEL_RANGES,
+    "external_torque": Range(-100.0, 100.0, "N m"),
+    "torque_constant": TORQUE_CONSTANT,
+}
 
 
 def _acceleration(p: PlantParameters, position: float, velocity: float, current: float, direction: float) -> float:
     # While moving, sgn(phi_d) is held at `direction` for the whole sub-step: the step is cut
     # where the velocity crosses zero, so the sign never changes inside one.
-    torque = driving_torque(p, position, current) - p.viscous_friction * velocity - p.coulomb_friction * direction
-    return torque / p.inertia
+    return axis_torque(p, p.torque_constant, current, position, velocity, direction, p.external_torque) / p.inertia
 
 
 def _rk4(
@@ -92,6 +87,7 @@ class AxisPlant:
 
     @property
     def stuck(self) -> bool:
+        """At rest, held by static friction or about to break away."""
         return self.velocity == 0.0
 
     def step(self, current: float, duration: float) -> None:
@@ -109,7 +105,8 @@ class AxisPlant:
         """Integrate up to h seconds; return the part of h left after a velocity zero crossing."""
         p = self.parameters
         if self.velocity == 0.0:
-            torque = driving_torque(p, self.position, current)
+            # At rest: all torques but friction, which static friction balances up to tau_c.
+            torque = axis_torque(p, p.torque_constant, current, self.position, 0.0, 0.0, p.external_torque)
             if abs(torque) <= p.coulomb_friction:
                 return 0.0  # sticking: static friction balances the rest for this whole sub-step
             direction = math.copysign(1.0, torque)
