@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from functools import lru_cache, partial
 from pathlib import Path
 from types import TracebackType
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 import apsw
 from rclpy.duration import Duration
@@ -58,7 +58,7 @@ __all__ = [
 
 STORAGES: dict[str, StoragePlugin] = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 DEFAULT_STORAGE = "mcap"
-_BAG_VERSION = 9  # Jazzy's rosbag2 format: offered_qos_profiles as a YAML list
+_BAG_VERSION: Final = 9  # Jazzy's rosbag2 format: offered_qos_profiles as a YAML list
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 # The recorder's reader history: DDS drops the oldest samples of a full keep-last reader, so it
@@ -216,7 +216,7 @@ class BagRecorder:
 
     @property
     def received(self) -> int:
-        """Messages written so far, over all topics."""
+        """How many messages have been written so far, all topics together."""
         return sum(self.counts.values())
 
     def _write(self, topic: str, data: bytes) -> None:
@@ -238,7 +238,7 @@ class BagRecorder:
         return connection
 
     def close(self) -> None:
-        """Stop recording and finish the bag (index, metadata.yaml); idempotent."""
+        """Stop recording and write the index and metadata.yaml; idempotent."""
         writer, self._writer = self._writer, None
         if writer is None:
             return
@@ -270,7 +270,7 @@ def spin_until_quiet(executor: Executor, recorder: BagRecorder, *, quiet: float 
 # --- reading -----------------------------------------------------------------------------------
 
 class BagMessage(NamedTuple):
-    """One message of a bag: its topic, its log time [ns] and the message (bytes or decoded)."""
+    """One message read from a bag: topic, receive time [ns] and the message (raw bytes or decoded)."""
 
     topic: str
     timestamp_ns: int
@@ -289,7 +289,7 @@ class BagTopic:
 
 @dataclass(frozen=True)
 class BagSummary:
-    """What `gaze-bag info` shows of a bag."""
+    """What a bag holds: storage, time span and topics."""
 
     path: Path
     storage: str
@@ -299,11 +299,11 @@ class BagSummary:
 
     @property
     def message_count(self) -> int:
-        """Messages over all topics."""
+        """How many messages the bag holds, all topics together."""
         return sum(topic.count for topic in self.topics)
 
     def topic(self, name: str) -> BagTopic | None:
-        """The topic called `name`, if the bag has it."""
+        """The topic called `name`, or None when the bag has none."""
         return next((topic for topic in self.topics if topic.name == name), None)
 
 

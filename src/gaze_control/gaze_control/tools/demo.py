@@ -19,7 +19,7 @@ from gaze_msgs_py.errors import GazeError
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """`make demo`: 0 on success, 2 on a suite error (printed)."""
+    """`make demo`: run the saccade experiments and write bags, report and figures; the exit code."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path.cwd() / "out" / "demo",
                         help="bags, report and figures (default: out/demo here)")

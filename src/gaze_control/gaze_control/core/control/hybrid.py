@@ -40,14 +40,17 @@ from gaze_control.core.control.sliding_mode import (
     sliding_variable,
     switching_gain,
 )
-from gaze_control.core.control.state_space import (
+from gaze_control.core.control.state_space import natural_frequency, state_space_current, state_space_gains
+from gaze_control.core.model import (
+    DELAY_SAMPLES,
+    SAMPLE_TIME,
+    AxisModel,
+    axis_torque,
+    current_for_torque,
     disturbance_feedforward,
-    natural_frequency,
-    state_space_current,
-    state_space_gains,
 )
-from gaze_control.core.model import AxisModel
 from gaze_msgs_py.errors import ParameterValueError
+from gaze_msgs_py.ranges import Range, check_fields, out_of_range
 
 __all__ = [
     "ActiveLaw",
@@ -55,6 +58,7 @@ __all__ = [
     "ControlMode",
     "ControlOutput",
     "ControllerConfigError",
+    "HYBRID_RANGES",
     "HybridConfig",
     "HybridController",
     "SaccadeSwitch",
@@ -69,6 +73,8 @@ class ControllerConfigError(ParameterValueError):
 
 
 class ControlMode(str, Enum):
+    """Which laws the controller runs (module docstring)."""
+
     HYBRID = "hybrid"
     PAPER = "paper"
     STATE_SPACE = "state_space"
@@ -76,13 +82,15 @@ class ControlMode(str, Enum):
 
 
 class ActiveLaw(IntEnum):
+    """The law that produced a command; its value is the wire's controller mode."""
+
     PURSUIT = 0  # state-space control
     SACCADE = 1  # sliding-mode control
 
 
 @dataclass(frozen=True)
 class HybridConfig:
-    """Tuning of one axis' controller; every value is checked against its range on construction."""
+    """Tuning of one axis' controller; every value is checked against HYBRID_RANGES on construction."""
 
     control_mode: ControlMode = ControlMode.HYBRID
     sample_time: float = 0.001  # T [s]
@@ -103,60 +111,35 @@ class HybridConfig:
             ControlMode(self.control_mode)
         except ValueError:
             modes = ", ".join(m.value for m in ControlMode)
-            raise ControllerConfigError(f"control_mode must be one of {modes}, got {self.control_mode!r}") from None
+            raise out_of_range("control_mode", self.control_mode, f"one of {modes}", ControllerConfigError) from None
         object.__setattr__(self, "control_mode", ControlMode(self.control_mode))
-        for name, allowed in _RANGES.items():
-            _check_range(name, getattr(self, name), allowed)
+        check_fields(self, HYBRID_RANGES, error=ControllerConfigError)
         if not self.pursuit_threshold < self.saccade_threshold:
-            raise ControllerConfigError(
-                f"pursuit_threshold must be < saccade_threshold ({self.saccade_threshold} rad), "
-                f"got {self.pursuit_threshold} rad"
-            )
+            allowed = f"< saccade_threshold = {self.saccade_threshold:g} rad"
+            raise out_of_range("pursuit_threshold", self.pursuit_threshold, allowed, ControllerConfigError)
 
 
-class _Range(NamedTuple):
-    low: float
-    high: float
-    low_open: bool = False
-    high_open: bool = False
-    integer: bool = False
-
-    def __str__(self) -> str:
-        return f"{'(' if self.low_open else '['}{self.low}, {self.high}{')' if self.high_open else ']'}"
-
-    def contains(self, value: float) -> bool:
-        above_low = value > self.low if self.low_open else value >= self.low
-        below_high = value < self.high if self.high_open else value <= self.high
-        return above_low and below_high
-
-
-_RANGES = {
-    "sample_time": _Range(0.0, 1.0, low_open=True),
-    "delay_samples": _Range(0, 10, integer=True),
-    "saccade_threshold": _Range(0.0, math.pi, low_open=True),
-    "pursuit_threshold": _Range(0.0, math.pi, low_open=True),
-    "handover_speed": _Range(0.0, 100.0, low_open=True),
-    "switching_safety_factor": _Range(0.0, 1.0, low_open=True, high_open=True),
-    "min_switching_gain_fraction": _Range(0.0, 1.0, low_open=True, high_open=True),
-    "damping": _Range(1.0, 10.0, low_open=True),
-    "pursuit_inertia_scale": _Range(0.0, 100.0, low_open=True),
-    "inner_inertia_scale": _Range(0.0, 100.0, low_open=True),
-    "coulomb_sign_width": _Range(0.0, 10.0),
-    "friction_braking_share": _Range(0.0, 1.0),
+# The range of each field of HybridConfig; the controller node's schema takes its ranges from here.
+HYBRID_RANGES = {
+    "sample_time": SAMPLE_TIME,
+    "delay_samples": DELAY_SAMPLES,
+    "saccade_threshold": Range(1e-6, math.pi, "rad"),
+    "pursuit_threshold": Range(1e-7, math.pi, "rad"),
+    "handover_speed": Range(1e-6, 100.0, "rad/s"),
+    "switching_safety_factor": Range(1e-3, 0.999),
+    "min_switching_gain_fraction": Range(1e-4, 0.999),
+    "damping": Range(1.001, 10.0),
+    "pursuit_inertia_scale": Range(1e-3, 100.0, "s/sqrt(kg m^2)"),
+    "inner_inertia_scale": Range(1e-3, 100.0, "s/sqrt(kg m^2)"),
+    "coulomb_sign_width": Range(0.0, 10.0, "rad/s"),
+    "friction_braking_share": Range(0.0, 1.0),
 }
-
-
-def _check_range(name: str, value: object, allowed: _Range) -> None:
-    if allowed.integer and not (isinstance(value, int) and not isinstance(value, bool)):
-        raise ControllerConfigError(f"{name} must be an integer in {allowed}, got {value!r}")
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ControllerConfigError(f"{name} must be a finite number in {allowed}, got {value!r}")
-    if not allowed.contains(value):
-        raise ControllerConfigError(f"{name} must be in {allowed}, got {value}")
 
 
 @dataclass(frozen=True)
 class Target:
+    """The gaze target of one axis at one sample."""
+
     position: float  # phi_ref [rad]
     rate: float = 0.0  # phi_dot_ref [rad/s]
 
@@ -165,13 +148,19 @@ class StateLike(Protocol):
     """What `step` reads of a state estimate; kalman.StateEstimate and AxisState both are one."""
 
     @property
-    def position(self) -> float: ...  # phi_hat [rad]
+    def position(self) -> float:
+        """The position estimate phi_hat [rad]."""
+        ...
 
     @property
-    def velocity(self) -> float: ...  # phi_dot_hat [rad/s]
+    def velocity(self) -> float:
+        """The velocity estimate phi_dot_hat [rad/s]."""
+        ...
 
     @property
-    def disturbance_torque(self) -> float: ...  # tau_d_hat of (12) [N m]
+    def disturbance_torque(self) -> float:
+        """The disturbance torque estimate tau_d_hat of (12) [N m]."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -185,6 +174,8 @@ class AxisState:
 
 @dataclass(frozen=True)
 class ControlOutput:
+    """One sample's command and what produced it."""
+
     current: float  # command [A], within [-max_current, max_current], never NaN
     mode: ActiveLaw  # law that produced it
     sliding_variable: float  # s of (38) [rad^2/s^2] for the state the laws acted on (0 on fallback)
@@ -225,13 +216,7 @@ def predict_state(
     position, velocity = state.position, state.velocity
     stiction_step = model.coulomb_friction * sample_time / model.inertia
     for current in currents:
-        torque = (
-            torque_constant * current
-            - model.viscous_friction * velocity
-            - model.spring * position
-            - model.unbalance_torque * math.cos(position)
-            - state.disturbance_torque
-        )
+        torque = axis_torque(model, torque_constant, current, position, velocity, 0.0, state.disturbance_torque)
         free_velocity = velocity + torque * sample_time / model.inertia
         new_velocity = free_velocity - math.copysign(min(abs(free_velocity), stiction_step), free_velocity)
         position += 0.5 * (velocity + new_velocity) * sample_time
@@ -245,15 +230,8 @@ def _current_for_acceleration(
     """The current [A] that gives `acceleration` from `state` over the next sample, by model (5)."""
     mid_velocity = state.velocity + 0.5 * acceleration * sample_time
     coulomb_direction = _soft_sign(mid_velocity, 0.0)
-    torque = (
-        model.inertia * acceleration
-        + model.viscous_friction * mid_velocity
-        + model.spring * state.position
-        + model.coulomb_friction * coulomb_direction
-        + model.unbalance_torque * math.cos(state.position)
-        + state.disturbance_torque
-    )
-    return torque / torque_constant
+    return current_for_torque(model, torque_constant, model.inertia * acceleration, state.position, mid_velocity,
+                              coulomb_direction, state.disturbance_torque)
 
 
 def _soft_sign(value: float, width: float) -> float:

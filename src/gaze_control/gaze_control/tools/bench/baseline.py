@@ -10,6 +10,7 @@ from ruckig import InputParameter, Result, Ruckig, Trajectory
 
 from gaze_control.core.analysis.minimum_time import minimum_time_move
 from gaze_control.core.control.hybrid import ControlMode, HybridConfig, Target
+from gaze_control.core.model import axis_torque
 from gaze_control.io.target_script import TargetScript
 from gaze_control.tools.bench.loop import LoopRecord, LoopSetup, run_loop
 from gaze_control.tools.bench.settings import JOINT, BenchError
@@ -38,8 +39,9 @@ def reachable_limits(axis: AxisConfig, start: float, goal: float) -> Limits:
     plant = axis.plant
     move = minimum_time_move(true_model(plant), plant.torque_constant, axis.max_current, start, goal)
     velocity = abs(move.peak_velocity)
-    spare_torque = (plant.torque_constant * axis.max_current - plant.coulomb_friction - abs(plant.unbalance_torque)
-                    - plant.spring * max(abs(start), abs(goal)) - plant.viscous_friction * velocity)
+    # (5) at phi = the farther end, phi_dot = that speed, with |tau_u cos(phi)| at its bound |tau_u|.
+    spare_torque = axis_torque(plant.with_changes(unbalance_torque=0.0), plant.torque_constant, axis.max_current,
+                               max(abs(start), abs(goal)), velocity, 1.0, abs(plant.unbalance_torque))
     if spare_torque <= 0.0:
         raise BenchError(f"full current leaves no torque to accelerate with on the move {start} -> {goal} rad")
     return Limits(velocity, spare_torque / plant.inertia)
