@@ -85,5 +85,5 @@ def test_an_unknown_name_in_the_nodes_section_is_a_typo(tmp_path: Path) -> None:
 def test_a_bad_shared_value_names_the_file_and_the_section(tmp_path: Path) -> None:
     path = tmp_path / "bad.yaml"
     path.write_text("/**:\n  ros__parameters: {y: 1000}\n")
-    with pytest.raises(ParameterValueError, match=r"bad.yaml: /\*\*: y: 1000 is outside the allowed range"):
+    with pytest.raises(ParameterValueError, match=r"bad.yaml: /\*\*: y = 1000 is out of range"):
         load_node_values(SCHEMA, NODE, path)

@@ -199,10 +199,10 @@ def load_node_values(schema: Sequence[ParameterSpec], node_name: str, *files: Pa
             if "*" in section:
                 values = {name: value for name, value in values.items() if name in known}
             merged.setdefault(section, {}).update(_checked(schema, values, f"{path}: {section}"))
-    values: dict[str, object] = {}
+    result: dict[str, object] = {}
     for section_values in merged.values():
-        values.update(section_values)
-    return check_values(schema, values)
+        result.update(section_values)
+    return check_values(schema, result)
 
 
 CrossCheck = Callable[[Mapping[str, Value]], None]

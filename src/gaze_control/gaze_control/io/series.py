@@ -12,6 +12,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -32,6 +33,9 @@ EXPECTED_TYPES = {
     contract.CONTROLLER_MODE: "std_msgs/msg/Int8MultiArray",
 }
 _S_PER_NS = 1e-9
+# A message as rosbags decodes it: a dataclass with the fields of the ROS type, which the contract's
+# parsers read as they read rclpy's messages.
+Message = Any
 
 
 # --- the data layer (SI units) -----------------------------------------------------------------
@@ -105,7 +109,7 @@ class BagSeries:
 @dataclass(frozen=True)
 class _Logged:
     log_ns: int  # when the recorder received it
-    message: object
+    message: Message
 
 
 class _SampleClock:
@@ -164,7 +168,7 @@ def _series(path: Path, logged: dict[str, list[_Logged]]) -> BagSeries:
     origin = min(min(values) for values in times.values())
     seconds = {topic: (np.array(values, dtype=np.int64) - origin) * _S_PER_NS for topic, values in times.items()}
 
-    def messages(topic: str) -> list[tuple[float, object]]:
+    def messages(topic: str) -> list[tuple[float, Message]]:
         return list(zip(seconds.get(topic, ()), (entry.message for entry in logged.get(topic, ()))))
 
     refused: dict[str, int] = {}
@@ -209,7 +213,7 @@ def _sample_time_ns(topic: str, entry: _Logged, clock: _SampleClock) -> int:
     return stamp
 
 
-def _joint_field(messages: Sequence[tuple[float, object]], field_name: str) -> dict[str, Signal]:
+def _joint_field(messages: Sequence[tuple[float, Message]], field_name: str) -> dict[str, Signal]:
     """One JointState field per joint; a message whose field is empty (unused) adds nothing."""
     samples: dict[str, list[tuple[float, float]]] = {}
     for time, message in messages:
@@ -221,7 +225,7 @@ def _joint_field(messages: Sequence[tuple[float, object]], field_name: str) -> d
     return {name: Signal(*(np.array(column) for column in zip(*rows))) for name, rows in samples.items()}
 
 
-def _targets(messages: Sequence[tuple[float, object]], refused: dict[str, int]) -> dict[str, TargetSignal]:
+def _targets(messages: Sequence[tuple[float, Message]], refused: dict[str, int]) -> dict[str, TargetSignal]:
     # The controller refuses a whole message that breaks the contract; so does the plot. Limits
     # are unknown here, so none are applied.
     unbounded = {joint: (-math.inf, math.inf) for joint in contract.JOINTS}
@@ -237,7 +241,7 @@ def _targets(messages: Sequence[tuple[float, object]], refused: dict[str, int]) 
     return {joint: TargetSignal(*(np.array(column) for column in zip(*entries))) for joint, entries in rows.items()}
 
 
-def _parameter_estimates(messages: Sequence[tuple[float, object]], refused: dict[str, int]) -> dict[str, Signal]:
+def _parameter_estimates(messages: Sequence[tuple[float, Message]], refused: dict[str, int]) -> dict[str, Signal]:
     rows: dict[str, list[tuple[float, tuple[float, ...]]]] = {}
     for time, message in messages:
         try:
@@ -251,7 +255,7 @@ def _parameter_estimates(messages: Sequence[tuple[float, object]], refused: dict
             for joint, entries in rows.items()}
 
 
-def _controller_modes(messages: Sequence[tuple[float, object]], refused: dict[str, int]) -> dict[str, Signal]:
+def _controller_modes(messages: Sequence[tuple[float, Message]], refused: dict[str, int]) -> dict[str, Signal]:
     valid = [(time, message.data) for time, message in messages if len(message.data) == len(contract.JOINTS)]
     if len(valid) != len(messages):
         refused[contract.CONTROLLER_MODE] = len(messages) - len(valid)

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
@@ -26,7 +26,7 @@ from gaze_sim.node import GazeSim
 PULSE = Pulse({"pan": 1.0, "tilt": -1.0}, run_time=1e9)
 
 
-def _driver_values(statuses: Sequence) -> dict[str, str]:  # noqa: ANN401
+def _driver_values(statuses: Sequence[DiagnosticStatus]) -> dict[str, str]:
     for status in reversed(statuses):
         if status.name == "gaze_sim: driver":
             return {kv.key: kv.value for kv in status.values}
@@ -34,6 +34,7 @@ def _driver_values(statuses: Sequence) -> dict[str, str]:  # noqa: ANN401
 
 
 def in_process_rate(params: Path, ticks: int, executor: str) -> float:
+    """Lockstep ticks/s of the driver and the pulse commander on one executor, over `ticks` ticks."""
     context = Context()
     rclpy.init(context=context)
     try:
@@ -60,12 +61,15 @@ def multi_process(params: Path, seconds: float, lockstep: bool, executor: str) -
     suite = Suite([params], lockstep=lockstep, executor=executor)
     context = Context()
     rclpy.init(context=context)
-    statuses: list = []
+    statuses: list[DiagnosticStatus] = []
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        statuses.extend(msg.status)
+
     try:
         suite.start()
         commander = PulseCommander(PULSE, emit=lambda line: None, context=context)
-        commander.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, lambda m: statuses.extend(m.status),
-                                      contract.DIAGNOSTICS_QOS)
+        commander.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, on_diagnostics, contract.DIAGNOSTICS_QOS)
         spinner = make_executor(executor, context)
         spinner.add_node(commander)
         end = time.monotonic() + seconds
@@ -80,6 +84,7 @@ def multi_process(params: Path, seconds: float, lockstep: bool, executor: str) -
 
 
 def main(argv: Sequence[str] | None = None) -> None:
+    """Print the rates: lockstep in one and two processes, and real time late commands."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--params", type=Path, default=Path("config/head_3c.yaml"))
     parser.add_argument("--seconds", type=float, default=10.0, help="wall time of each multi-process run")

@@ -12,10 +12,11 @@ time axis); the figure functions draw them, converting to degrees only there:
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -62,18 +63,18 @@ def sliding_line(model: AxisModel, max_torque: float, position_errors: np.ndarra
 
 # --- the figures (degrees from here on) --------------------------------------------------------
 
-_REFERENCE = {"color": "black", "linewidth": 1.0, "label": "target"}
-_MEASURED = {"color": "tab:blue", "linewidth": 1.2}
-_ESTIMATED = {"color": "tab:green", "linewidth": 0.9, "linestyle": "--", "label": "state estimate"}
+_REFERENCE: dict[str, Any] = {"color": "black", "linewidth": 1.0, "label": "target"}
+_MEASURED: dict[str, Any] = {"color": "tab:blue", "linewidth": 1.2}
+_ESTIMATED: dict[str, Any] = {"color": "tab:green", "linewidth": 0.9, "linestyle": "--", "label": "state estimate"}
 
 
 def positions_figure(series: BagSeries, joint: str) -> Figure:
     """Fig. 3: measured position and the gaze target (held) over time, and the state estimate."""
     figure, axes = _time_figure(series, joint, "positions and targets", "position [deg]")
     _draw_target(axes, series, joint)
-    _plot_degrees(axes, series.measured_position[joint], label="measured", **_MEASURED)
+    _plot_degrees(axes, series.measured_position[joint], {**_MEASURED, "label": "measured"})
     if joint in series.estimated_position:
-        _plot_degrees(axes, series.estimated_position[joint], **_ESTIMATED)
+        _plot_degrees(axes, series.estimated_position[joint], _ESTIMATED)
     axes.legend(loc="best", fontsize="small")
     return figure
 
@@ -142,7 +143,7 @@ def control_law_figure(series: BagSeries, joint: str) -> Figure:
     """Fig. 6: position and target over time, and (second axis) the active control law."""
     figure, axes = _time_figure(series, joint, "active control law", "position [deg]")
     _draw_target(axes, series, joint)
-    _plot_degrees(axes, series.measured_position[joint], label="measured", **_MEASURED)
+    _plot_degrees(axes, series.measured_position[joint], {**_MEASURED, "label": "measured"})
     mode = series.controller_mode[joint]
     law_axes = axes.twinx()
     law_axes.step(mode.time, mode.value, where="post", color="tab:red", linewidth=1.0, label="active law")
@@ -163,7 +164,7 @@ def _time_figure(series: BagSeries, joint: str, title: str, ylabel: str) -> tupl
     return figure, axes
 
 
-def _plot_degrees(axes: Axes, signal: Signal, **style: object) -> None:
+def _plot_degrees(axes: Axes, signal: Signal, style: Mapping[str, Any]) -> None:
     axes.plot(signal.time, np.degrees(signal.value), **style)
 
 

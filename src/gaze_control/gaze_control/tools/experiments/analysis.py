@@ -6,8 +6,10 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import cast
 
 import numpy as np
+from std_msgs.msg import Int8MultiArray
 
 from gaze_control.io.bags import read_ros_messages
 from gaze_control.io.series import TargetSignal, read_bag
@@ -100,7 +102,7 @@ def _pursuit_and_modes(run: Run, samples: Samples, bag: Path, report: RunReport)
         if tail.any():
             report.pursuit_rms_deg = math.degrees(float(np.sqrt(np.mean((positions[tail] - reference[tail]) ** 2))))
     # One controller_mode message per sample from sample 0 on: dated by their order, exactly.
-    modes = [m.message.data[0] for m in read_ros_messages(bag, [contract.CONTROLLER_MODE])]
+    modes = [cast(Int8MultiArray, m.message).data[0] for m in read_ros_messages(bag, [contract.CONTROLLER_MODE])]
     if modes:
         first = round(run.measured_from / _sample_time(run.params)) - 1  # the sample before the first target
         report.mode_switches = int(np.count_nonzero(np.diff(modes[first:]) != 0))

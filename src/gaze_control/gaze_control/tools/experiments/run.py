@@ -7,6 +7,7 @@ import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Unpack
 
 import rclpy
 from rcl_interfaces.srv import SetParameters
@@ -28,6 +29,7 @@ from gaze_control.tools.plots import write_figures
 from gaze_control.tools.suite_nodes import SUITE, in_process_nodes
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
+from gaze_msgs_py.node_options import NodeOptions
 from gaze_msgs_py.runtime import make_executor
 from gaze_sim.node import GazeSim
 from gaze_sim.schema import PLANT_FIELDS, load_values
@@ -36,9 +38,9 @@ from gaze_sim.schema import PLANT_FIELDS, load_values
 class _Swapper(Node):
     """At `time` of sim time, sets the simulator's plant parameters to those of `values`."""
 
-    def __init__(self, values: dict[str, Parameter], at: float, **kwargs: object) -> None:
+    def __init__(self, values: dict[str, Parameter], at: float, **kwargs: Unpack[NodeOptions]) -> None:
         super().__init__("gaze_experiment_swap", **kwargs)
-        self._parameters = list(values.values())
+        self._plant_parameters = list(values.values())  # not _parameters: rclpy's Node keeps its own there
         self._at_ns = round(at * 1e9)
         self._client = self.create_client(SetParameters, "/gaze_sim/set_parameters")
         self.done = False
@@ -48,7 +50,7 @@ class _Swapper(Node):
         if self.done or contract.stamp_to_ns(msg.header.stamp) < self._at_ns:
             return
         self.done = True
-        request = SetParameters.Request(parameters=[p.to_parameter_msg() for p in self._parameters])
+        request = SetParameters.Request(parameters=[p.to_parameter_msg() for p in self._plant_parameters])
         self._client.call_async(request)
 
 

@@ -73,16 +73,16 @@ def saccade_reports(script: TargetScript, joint: str, samples: Samples, axis: Ax
     steps = [step for step in script.steps if joint in step.targets]
     model = true_model(axis.plant)
     reports = []
-    previous = None
+    previous: float | None = None
     for index, step in enumerate(steps):
         target = step.targets[joint]
         goal = target.position
         end = steps[index + 1].time if index + 1 < len(steps) else script.duration
-        between = previous is not None and goal != previous and abs(goal + previous) < 1e-9
-        if after <= step.time < before and between and target.rate == 0.0:
+        if (previous is not None and goal != previous and abs(goal + previous) < 1e-9  # between -A and +A
+                and after <= step.time < before and target.rate == 0.0):
             window = samples.between(step.time, end)
-            m = saccade_metrics(window.times, window.positions, window.currents, start=previous, goal=goal,
-                                step_time=step.time)
+            m = saccade_metrics(window.times.tolist(), window.positions.tolist(), window.currents.tolist(),
+                                start=previous, goal=goal, step_time=step.time)
             bound = minimum_time(model, axis.plant.torque_constant, axis.max_current, previous, goal)
             reports.append(SaccadeReport(
                 plant, mode, joint, step.time, round(abs(math.degrees(goal - previous)) / 2.0, 2),
