@@ -11,6 +11,7 @@ from __future__ import annotations
 import sys
 from collections import deque
 from collections.abc import Mapping
+from typing import Unpack
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
@@ -29,6 +30,7 @@ from gaze_control.nodes.node_inputs import parse_estimates_or_nan, parse_sample
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.lockstep import EstimatesPairing
+from gaze_msgs_py.node_options import NodeOptions
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
 
@@ -42,7 +44,9 @@ Models = dict[str, AxisModel]
 
 
 class StateEstimatorNode(Node):
-    def __init__(self, **kwargs: object) -> None:
+    """The `state_estimator` node: one Kalman filter per joint, fed by joint_states and the parameter estimates."""
+
+    def __init__(self, **kwargs: Unpack[NodeOptions]) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._values = declare_schema(self, STATE_ESTIMATOR_SCHEMA, self._apply, check_state_estimator)
         self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
@@ -128,7 +132,7 @@ class StateEstimatorNode(Node):
         """What measurement noise the filter uses, and whether the innovations agree with it."""
         kalman = self._filters[joint]
         config, ratio, gated = kalman.config, kalman.innovation_ratio, kalman.gated_share
-        source = "measurement_noise (override)" if config.measurement_noise is not None else (
+        source = "measurement_noise (override)" if config.measurement_noise > 0.0 else (
             f"encoder: {config.encoder_counts} counts, position_noise {config.position_noise:.3g} rad")
         values = {"measurement_std": f"{config.measurement_std:.4g}", "source": source,
                   "encoder_std": f"{config.encoder_std:.4g}", "innovation_ratio": f"{ratio:.3g}",
@@ -148,6 +152,7 @@ class StateEstimatorNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    """Run the `state_estimator` node."""
     sys.exit(run_nodes([StateEstimatorNode], args=args, description=__doc__.splitlines()[0]))
 
 

@@ -11,7 +11,6 @@ head's current is zero when it goes.
 from __future__ import annotations
 
 import argparse
-import importlib
 import signal
 import sys
 import time
@@ -20,40 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gaze_control.tools.processes import Child, first_exited, start_child, stop_children
-from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, NodeFactory, run_nodes
-
-
-@dataclass(frozen=True)
-class NodeEntry:
-    name: str
-    module: str  # runs alone as `python -m module`
-    factory: str  # the Node class in that module
-    uses_sim_time: bool = True
-    has_lockstep: bool = True  # the node waits for its inputs of each sample in lockstep
-
-    def load(self) -> NodeFactory:
-        return getattr(importlib.import_module(self.module), self.factory)
-
-
-# In start order: the driver first (it owns the clock), so it also stops last.
-SUITE: tuple[NodeEntry, ...] = (
-    NodeEntry("gaze_sim", "gaze_sim.node", "GazeSim", uses_sim_time=False),
-    NodeEntry("parameter_estimator", "gaze_control.nodes.parameter_estimator_node", "ParameterEstimatorNode",
-              has_lockstep=False),
-    NodeEntry("state_estimator", "gaze_control.nodes.state_estimator_node", "StateEstimatorNode"),
-    NodeEntry("gaze_controller", "gaze_control.nodes.controller_node", "GazeController"),
-)
-
-
-def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool) -> list[str]:
-    arguments = ["--ros-args"]
-    for path in params:
-        arguments += ["--params-file", str(path)]
-    if entry.uses_sim_time:
-        arguments += ["-p", "use_sim_time:=true"]
-    if entry.has_lockstep and lockstep:
-        arguments += ["-p", "lockstep:=true"]
-    return arguments
+from gaze_control.tools.suite_nodes import SUITE, NodeEntry, node_factories, ros_arguments
+from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, run_nodes
 
 
 @dataclass
@@ -69,24 +36,24 @@ class Suite:
         self.children: list[Child] = []
 
     def start(self) -> None:
+        """Start every node as a child process, in SUITE order."""
         for entry in self.entries:
             argv = [sys.executable, "-m", entry.module, "--executor", self.executor,
                     *ros_arguments(entry, self.params, self.lockstep)]
             self.children.append(start_child(entry.name, argv))
 
     def dead_child(self) -> Child | None:
+        """The first child that has exited, if any."""
         return first_exited(self.children)
 
     def stop(self) -> dict[str, int]:
+        """Stop the children (last first); their exit codes by name."""
         return stop_children(self.children)
 
 
 def run_in_process(params: Sequence[Path], lockstep: bool, executor: str) -> int:
-    factories = []
-    for entry in SUITE:
-        cls = entry.load()
-        cli_args = ros_arguments(entry, params, lockstep)
-        factories.append(lambda cls=cls, cli_args=cli_args: cls(cli_args=cli_args))
+    """Run every node in this process on one executor; the exit code."""
+    factories = node_factories(params, lockstep=lockstep)
     return run_nodes(factories, args=[sys.argv[0], "--executor", executor], description="gaze suite")
 
 
@@ -95,6 +62,7 @@ def _interrupt(signum: int, frame: object) -> None:
 
 
 def supervise(suite: Suite) -> int:
+    """Start the suite, wait for Ctrl-C, SIGTERM or a dead child, then stop it; the exit code."""
     signal.signal(signal.SIGTERM, _interrupt)
     suite.start()
     names = ", ".join(f"{child.name} (pid {child.process.pid})" for child in suite.children)
@@ -115,6 +83,7 @@ def supervise(suite: Suite) -> int:
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The `gaze-bringup` command line."""
     parser = argparse.ArgumentParser(prog="gaze-bringup", description=__doc__.splitlines()[0])
     parser.add_argument("--params", action="append", type=Path, required=True, metavar="FILE",
                         help="ROS 2 YAML parameter file; repeat it, later files override earlier ones")
@@ -129,6 +98,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """`gaze-bringup`: the suite as child processes, or in this process with --in-process; the exit code."""
     options = parse_args(argv)
     params = [path.resolve() for path in options.params]
     if options.in_process:

@@ -28,10 +28,11 @@ from enum import Enum
 
 import numpy as np
 
-from gaze_control.core.model import AxisModel
-from gaze_msgs_py.errors import ParameterValueError
+from gaze_control.core.model import SAMPLE_TIME, TORQUE_CONSTANT, AxisModel, disturbance_feedforward
+from gaze_msgs_py.ranges import Range, check_fields
 
 __all__ = [
+    "KALMAN_RANGES",
     "KalmanConfig",
     "KalmanStatus",
     "StateEstimate",
@@ -44,20 +45,17 @@ __all__ = [
 _STATES = 4  # phi, phi_dot, tau_d, tau_d_dot of (13); C = (1, 0, 0, 0) of (14)
 
 
-def _require_positive(name: str, value: float, unit: str) -> None:
-    if not (math.isfinite(value) and value > 0.0):
-        raise ParameterValueError(f"{name} = {value!r} is out of range: allowed > 0 {unit}")
-
-
 @dataclass(frozen=True)
 class KalmanConfig:
+    """Noise model, gates and initial uncertainty of the filter; checked against KALMAN_RANGES."""
+
     torque_constant: float  # k_m [N m/A]
     # The encoder as the driver declares it: counts per revolution and the std of its noise
     # before quantisation [rad]. They give the measurement noise (measurement_std).
     encoder_counts: int = 2**17
     position_noise: float = 0.0
-    # Std of the position measurement [rad] if set: overrides what the encoder gives.
-    measurement_noise: float | None = None
+    # Std of the position measurement [rad] if > 0: overrides what the encoder gives.
+    measurement_noise: float = 0.0
     # White torque noise on the velocity [N m/sqrt(Hz)]: what no state models, e.g. Coulomb
     # friction switching at a reversal a sample before the filter's sgn does.
     torque_noise: float = 0.02
@@ -80,25 +78,7 @@ class KalmanConfig:
     initial_disturbance_rate_std: float = 10.0  # [N m/s]
 
     def __post_init__(self) -> None:
-        _require_positive("torque_constant", self.torque_constant, "N m/A")
-        if self.measurement_noise is not None:
-            _require_positive("measurement_noise", self.measurement_noise, "rad")
-        if not (isinstance(self.encoder_counts, int) and self.encoder_counts >= 4):
-            raise ParameterValueError(f"encoder_counts = {self.encoder_counts!r} is out of range: allowed >= 4 counts")
-        if not (math.isfinite(self.position_noise) and self.position_noise >= 0.0):
-            raise ParameterValueError(f"position_noise = {self.position_noise!r} is out of range: allowed >= 0 rad")
-        _require_positive("torque_noise", self.torque_noise, "N m/sqrt(Hz)")
-        _require_positive("disturbance_noise", self.disturbance_noise, "N m/s^2/sqrt(Hz)")
-        _require_positive("coulomb_speed_threshold", self.coulomb_speed_threshold, "rad/s")
-        _require_positive("innovation_gate", self.innovation_gate, "standard deviations")
-        _require_positive("gap_current_uncertainty", self.gap_current_uncertainty, "A")
-        _require_positive("initial_velocity_std", self.initial_velocity_std, "rad/s")
-        _require_positive("initial_disturbance_std", self.initial_disturbance_std, "N m")
-        _require_positive("initial_disturbance_rate_std", self.initial_disturbance_rate_std, "N m/s")
-        for name in ("max_rejected_samples", "max_gap_samples", "innovation_window"):
-            if getattr(self, name) < 1:
-                raise ParameterValueError(f"{name} = {getattr(self, name)!r} is out of range: allowed >= 1 samples")
-
+        check_fields(self, KALMAN_RANGES)
 
     @property
     def encoder_std(self) -> float:
@@ -109,10 +89,32 @@ class KalmanConfig:
     @property
     def measurement_std(self) -> float:
         """Std of the position measurement the filter uses [rad]: the override, else the encoder's."""
-        return self.encoder_std if self.measurement_noise is None else self.measurement_noise
+        return self.measurement_noise if self.measurement_noise > 0.0 else self.encoder_std
+
+
+# The range of each field of KalmanConfig; the state estimator node's schema takes its ranges from here.
+KALMAN_RANGES = {
+    "torque_constant": TORQUE_CONSTANT,
+    "encoder_counts": Range(4, 2**30, "counts", integer=True),
+    "position_noise": Range(0.0, 0.1, "rad"),
+    "measurement_noise": Range(0.0, 1.0, "rad"),  # 0: the encoder's (measurement_std)
+    "torque_noise": Range(1e-9, 1e3, "N m/sqrt(Hz)"),
+    "disturbance_noise": Range(1e-9, 1e6, "N m/s^2/sqrt(Hz)"),
+    "coulomb_speed_threshold": Range(1e-9, 100.0, "rad/s"),
+    "innovation_gate": Range(1e-3, 1e3, "std"),
+    "max_rejected_samples": Range(1, 1000, "samples", integer=True),
+    "gap_current_uncertainty": Range(1e-9, 1e3, "A"),
+    "max_gap_samples": Range(1, 10**7, "samples", integer=True),
+    "innovation_window": Range(1, 10**7, "samples", integer=True),
+    "initial_velocity_std": Range(0.0, None, "rad/s", low_open=True),
+    "initial_disturbance_std": Range(0.0, None, "N m", low_open=True),
+    "initial_disturbance_rate_std": Range(0.0, None, "N m/s", low_open=True),
+}
 
 
 class KalmanStatus(Enum):
+    """What the filter did with a sample."""
+
     CORRECTED = "corrected"  # predicted and corrected with the measurement
     GATED = "gated"  # the measurement was an outlier: predicted only
     MISSING_POSITION = "missing_position"  # NaN/inf position: predicted only
@@ -124,6 +126,8 @@ class KalmanStatus(Enum):
 
 @dataclass(frozen=True)
 class StateEstimate:
+    """The filter's estimate after one sample, with its diagnostics."""
+
     position: float  # phi_hat [rad]
     velocity: float  # phi_dot_hat [rad/s]
     disturbance_torque: float  # tau_d_hat [N m], positive when it brakes positive motion (12)
@@ -137,6 +141,7 @@ class StateEstimate:
 
     @property
     def gated(self) -> bool:
+        """The measurement was refused as an outlier."""
         return self.status is KalmanStatus.GATED
 
 
@@ -163,7 +168,7 @@ def feedforward_current(
 ) -> float:
     """I_ff of (9), with sgn(phi_dot) taken as 0 below speed_threshold."""
     direction = math.copysign(1.0, velocity) if abs(velocity) >= speed_threshold else 0.0
-    return (model.coulomb_friction * direction + model.unbalance_torque * math.cos(position)) / torque_constant
+    return disturbance_feedforward(model, torque_constant, position, direction)
 
 
 def _ramp_noise(density: float, sample_time: float) -> np.ndarray:
@@ -211,8 +216,10 @@ class InnovationPower:
 
 
 class KalmanFilter:
+    """The state estimator of one axis: `step` once per driver sample (module docstring)."""
+
     def __init__(self, config: KalmanConfig, *, sample_time: float) -> None:
-        _require_positive("sample_time", sample_time, "s")
+        SAMPLE_TIME.check("sample_time", sample_time)
         self.config = config
         self.sample_time = sample_time
         self._state = np.zeros(_STATES)

@@ -6,16 +6,15 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
-import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
-from gaze_control.core.analysis.minimum_time import achievable_settle_time, minimum_time, minimum_time_move
-from gaze_control.core.analysis.saccade_metrics import SETTLE_BAND, saccade_metrics
+from gaze_control.core.analysis.minimum_time import minimum_time_move
 from gaze_control.core.control.hybrid import ControlMode, HybridConfig, Target
+from gaze_control.core.model import axis_torque
 from gaze_control.io.target_script import TargetScript
 from gaze_control.tools.bench.loop import LoopRecord, LoopSetup, run_loop
 from gaze_control.tools.bench.settings import JOINT, BenchError
-from gaze_control.tools.experiments import SaccadeReport
+from gaze_control.tools.experiments.saccades import SaccadeReport, saccade_reports
 from gaze_control.tools.true_plant import true_model
 from gaze_sim.axis import AxisConfig
 
@@ -40,8 +39,9 @@ def reachable_limits(axis: AxisConfig, start: float, goal: float) -> Limits:
     plant = axis.plant
     move = minimum_time_move(true_model(plant), plant.torque_constant, axis.max_current, start, goal)
     velocity = abs(move.peak_velocity)
-    spare_torque = (plant.torque_constant * axis.max_current - plant.coulomb_friction - abs(plant.unbalance_torque)
-                    - plant.spring * max(abs(start), abs(goal)) - plant.viscous_friction * velocity)
+    # (5) at phi = the farther end, phi_dot = that speed, with |tau_u cos(phi)| at its bound |tau_u|.
+    spare_torque = axis_torque(plant.with_changes(unbalance_torque=0.0), plant.torque_constant, axis.max_current,
+                               max(abs(start), abs(goal)), velocity, 1.0, abs(plant.unbalance_torque))
     if spare_torque <= 0.0:
         raise BenchError(f"full current leaves no torque to accelerate with on the move {start} -> {goal} rad")
     return Limits(velocity, spare_torque / plant.inertia)
@@ -120,32 +120,6 @@ VARIANTS = (
 )
 
 
-def saccade_reports(setup: LoopSetup, script: TargetScript, record: LoopRecord, mode: str) -> list[SaccadeReport]:
-    """The saccades between -A and +A, judged as the experiments' analysis judges them."""
-    plant = setup.axis.plant
-    times = np.arange(len(record.measured)) * setup.sample_time
-    positions, currents = np.array(record.measured), np.array(record.commands)
-    reports = []
-    previous = 0.0
-    for index, step in enumerate(script.steps):
-        goal = step.targets[JOINT].position
-        end = script.steps[index + 1].time if index + 1 < len(script.steps) else script.duration
-        if abs(goal + previous) < 1e-9 and goal != previous:
-            window = (times >= step.time - 1e-9) & (times < end - 1e-9)
-            m = saccade_metrics(times[window], positions[window], currents[window],
-                                start=previous, goal=goal, step_time=step.time)
-            bound = minimum_time(setup.model, plant.torque_constant, setup.axis.max_current, previous, goal)
-            achievable = achievable_settle_time(setup.model, plant.torque_constant, setup.axis.max_current, previous,
-                                                goal, sample_time=setup.sample_time, delay_samples=setup.delay_samples,
-                                                band=SETTLE_BAND)
-            reports.append(SaccadeReport(
-                setup.plant, mode, JOINT, step.time, round(abs(math.degrees(goal - previous)) / 2.0, 2),
-                "+" if goal > previous else "-", m.settle_time * 1e3, bound * 1e3, m.settle_time / bound,
-                math.degrees(m.overshoot), m.sign_switches_until_settled, m.settled, achievable * 1e3))
-        previous = goal
-    return reports
-
-
 def baseline(setup: LoopSetup, script: TargetScript) -> tuple[list[SaccadeReport], dict[str, LoopRecord]]:
     """Every variant's saccades, and its recording by mode."""
     rows: list[SaccadeReport] = []
@@ -153,6 +127,7 @@ def baseline(setup: LoopSetup, script: TargetScript) -> tuple[list[SaccadeReport
     for variant in VARIANTS:
         control = variant.control(setup.controller)
         record = run_loop(setup, control, references(script, variant.planner(setup.axis), setup.sample_time))
-        rows += saccade_reports(setup, script, record, variant.mode)
+        rows += saccade_reports(script, JOINT, record.samples(setup.sample_time), setup.axis, plant=setup.plant,
+                                mode=variant.mode, sample_time=setup.sample_time, delay_samples=setup.delay_samples)
         records[variant.mode] = record
     return rows, records

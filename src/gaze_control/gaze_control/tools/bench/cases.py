@@ -15,7 +15,7 @@ from pathlib import Path
 
 import yaml
 
-from gaze_control.tools.bench.settings import MODES, SUITE_PARAMS
+from gaze_control.tools.bench.settings import MODES, suite_params
 from gaze_control.tools.experiments import Pursuit, RunReport, Variation, run_all
 
 # The plant file's fields a camera swap scales (inertia, and friction to match).
@@ -74,9 +74,9 @@ def _plant_file(plant: Path, work: Path, name: str, changes: dict[str, float], s
 def run_case(case: Case, plant: Path, work: Path, modes: Sequence[str] = MODES) -> list[RunReport]:
     """Every mode of one case on one plant; bags and reports under work/<case index>."""
     work.mkdir(parents=True, exist_ok=True)
-    params = [SUITE_PARAMS, plant]
+    params = [suite_params(), plant]
     if case.plant_changes:
-        params = [SUITE_PARAMS, _plant_file(plant, work, "changed", dict(case.plant_changes))]
+        params = [suite_params(), _plant_file(plant, work, "changed", dict(case.plant_changes))]
     swap_to = None if case.swap_scale is None else _plant_file(plant, work, f"x{case.swap_scale:g}", {},
                                                                 case.swap_scale)
     return run_all(case.experiment, params, case.amplitudes, modes, work / "bags", work / "report",
