@@ -290,13 +290,15 @@ class ReferenceCurve:
     """The motion a target stream samples, frame by frame, beyond the ramp between frames (hybrid).
 
     A tracker publishes position and rate at its frame rate, and the target is a ramp in between,
-    which lags a curving motion by a tau^2 / 2 after tau into a frame. At each new frame (the rate
-    changes) the cubic through the last two frames' positions and rates (Hermite) gives the
-    acceleration and jerk at the new one, and so the curve the ramp should bend along. Only within
-    a stream of frames, i.e. after two intervals of about the same length: the first frame of a
-    motion from a hold is a step of the rate, which the cubic would read as a violent bend. A target
-    that jumps off the ramp (a new saccade target) has none; nor does one whose rate stopped
-    changing for two frame intervals. The bend is extrapolated at most one interval ahead.
+    which lags a curving motion by a tau^2 / 2 after tau into a frame. The rates of successive
+    frames give the acceleration (their change over the interval, that of mid-interval) and its
+    change the jerk, so the acceleration at the new frame and the curve the ramp should bend along.
+    Rates, not positions: a frame is due at a whole sample while its position is of the instant
+    the tracker saw it, and a fraction of a sample of that jitter, over an interval squared,
+    swamps an acceleration fitted to positions. Only within a stream of frames (intervals of about
+    the same length): the first frame of a motion from a hold is a step of the rate. A target that
+    jumps off the ramp (a new saccade target) has none; nor does one whose rate stopped changing
+    for two frame intervals. The bend is extrapolated at most one interval ahead.
     """
 
     def __init__(self, sample_time: float, jump: float) -> None:
@@ -305,6 +307,7 @@ class ReferenceCurve:
         self._last: Target | None = None  # at the start of the present frame
         self._since = 0  # samples since the present frame began
         self._interval = 0  # samples between the last two frames
+        self._mid_acceleration: float | None = None  # [rad/s^2] over the last interval
         self._acceleration = 0.0  # [rad/s^2] at the start of the present frame
         self._jerk = 0.0  # [rad/s^3]
 
@@ -313,23 +316,28 @@ class ReferenceCurve:
         self._since += 1
         last = self._last
         if last is None or target.rate != last.rate:
-            if last is not None and abs(self._since - self._interval) <= max(1, self._interval // 2):
+            in_stream = last is not None and abs(self._since - self._interval) <= max(1, self._interval // 2)
+            if last is not None and in_stream:
                 self._fit(last, target, self._since * self._sample_time)
             else:
-                self._acceleration = self._jerk = 0.0
+                self._forget()
             self._interval, self._since = self._since, 0
             self._last = target
         elif self._since > 2 * self._interval:
-            self._acceleration = self._jerk = 0.0
+            self._forget()
+
+    def _forget(self) -> None:
+        self._mid_acceleration = None
+        self._acceleration = self._jerk = 0.0
 
     def _fit(self, last: Target, now: Target, interval: float) -> None:
-        shortfall = now.position - last.position - last.rate * interval  # D of the Hermite cubic
-        if abs(shortfall) >= self._jump:
-            self._acceleration = self._jerk = 0.0
+        if abs(now.position - last.position - 0.5 * (last.rate + now.rate) * interval) >= self._jump:
+            self._forget()
             return
-        rate_change = now.rate - last.rate
-        self._acceleration = (4.0 * rate_change * interval - 6.0 * shortfall) / interval**2
-        self._jerk = 6.0 * (rate_change * interval - 2.0 * shortfall) / interval**3
+        mid = (now.rate - last.rate) / interval
+        self._jerk = 0.0 if self._mid_acceleration is None else (mid - self._mid_acceleration) / interval
+        self._acceleration = mid + 0.5 * self._jerk * interval
+        self._mid_acceleration = mid
 
     def bend(self, lead: float) -> tuple[float, float, float]:
         """Position [rad] and rate [rad/s] beyond the ramp, and phi_ddot_ref [rad/s^2], `lead` [s] from now."""
