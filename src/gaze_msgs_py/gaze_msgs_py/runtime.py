@@ -2,14 +2,19 @@
 
 Every node of the suite runs through `run_nodes`, alone (`python -m ...`) or several in one
 process. Signals are handled here rather than by rclpy, so that on Ctrl-C or SIGTERM the context
-is still alive while each node's `stop()` zeroes its currents.
+is still alive while each node's `stop()` zeroes its currents. The handlers are installed
+explicitly: a process started with `&` from a script inherits SIGINT ignored. A process started
+by a supervisor (gaze-bringup) dies with it, however it ends.
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
+import os
 import signal
 import sys
+import time
 from collections.abc import Callable, Sequence
 from types import FrameType
 
@@ -18,8 +23,10 @@ from rclpy.context import Context
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
+from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
 
 from gaze_msgs_py.errors import GazeError
@@ -30,6 +37,28 @@ EXECUTORS: dict[str, Callable[..., Executor]] = {"single": SingleThreadedExecuto
 DEFAULT_EXECUTOR = "events"
 
 NodeFactory = Callable[..., Node]
+
+SUPERVISOR_ENV = "GAZE_SUPERVISOR_PID"  # set by gaze_control.tools.processes.start_child
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def die_with_supervisor() -> int | None:
+    """The supervisor's pid, if a supervisor started us; we get SIGTERM when it ends.
+
+    PR_SET_PDEATHSIG (Linux) delivers the signal when the parent goes, SIGKILL included; should
+    the parent be gone already (it died while we started), we end now. The spin loop checks our
+    parent too (the watchdog where prctl is not available).
+    """
+    text = os.environ.get(SUPERVISOR_ENV)
+    if not text:
+        return None
+    supervisor = int(text)
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != supervisor:
+        sys.exit(f"the supervisor (pid {supervisor}) is gone: not starting")
+    return supervisor
 
 
 def make_executor(kind: str, context: Context | None = None) -> Executor:
@@ -45,14 +74,43 @@ def stop_node(node: Node) -> None:
         stop()
 
 
+class ThrottledWarning:
+    """A recurring warning as one line a `period` at most, with how often it came since the last.
+
+    A loop in trouble repeats the same complaint every tick; its log must stay readable.
+    """
+
+    def __init__(self, logger: RcutilsLogger, period: float = 1.0,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self._logger = logger
+        self._period = period
+        self._clock = clock
+        self._last_line: float | None = None
+        self._unreported = 0
+
+    def __call__(self, text: str) -> bool:
+        """Count the event; log it if the last line is `period` old. Whether it was logged."""
+        self._unreported += 1
+        now = self._clock()
+        if self._last_line is not None and now - self._last_line < self._period:
+            return False
+        if self._last_line is not None and self._unreported > 1:
+            text += f" ({self._unreported} times in the last {now - self._last_line:.1f} s)"
+        self._logger.warning(text)
+        self._last_line, self._unreported = now, 0
+        return True
+
+
 class _StopRequest:
-    """Set by SIGINT/SIGTERM; the spin loop checks it (raising inside a callback would be lost)."""
+    """Set by SIGINT/SIGTERM: completes a future the executor spins on, so it returns at once."""
 
     def __init__(self) -> None:
         self.requested = False
+        self.future = Future()
 
     def __call__(self, signum: int, frame: FrameType | None) -> None:
         self.requested = True
+        self.future.set_result(signum)
 
 
 def parse_runtime_args(args: Sequence[str] | None, description: str) -> tuple[argparse.Namespace, list[str]]:
@@ -68,10 +126,11 @@ def parse_runtime_args(args: Sequence[str] | None, description: str) -> tuple[ar
 def run_nodes(factories: Sequence[NodeFactory], args: Sequence[str] | None = None, description: str = "") -> int:
     """Build the nodes, spin them on one executor until Ctrl-C/SIGTERM, stop them cleanly."""
     options, full = parse_runtime_args(args, description)
-    rclpy.init(args=full, signal_handler_options=SignalHandlerOptions.NO)
+    supervisor = die_with_supervisor()
     stop = _StopRequest()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
+    rclpy.init(args=full, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[Node] = []
     executor = make_executor(options.executor)
     status = 0
@@ -79,10 +138,14 @@ def run_nodes(factories: Sequence[NodeFactory], args: Sequence[str] | None = Non
         for factory in factories:
             nodes.append(factory())
             executor.add_node(nodes[-1])
-        # spin_once in a Python loop, not spin(): the events executor's spin() stays in C++ and
-        # would never return to look at the stop request.
+        # Not spin(): the events executor's spin() stays in C++ and never returns. Not spin_once()
+        # in a loop either: back in Python after every callback costs about a tenth of a tick.
+        # Spinning on the stop future returns on a signal or every 0.1 s to look at the supervisor.
         while not stop.requested and executor.context.ok():
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_until_future_complete(stop.future, timeout_sec=0.1)
+            if supervisor is not None and os.getppid() != supervisor:
+                print("the supervisor is gone: stopping", file=sys.stderr)
+                break
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (GazeError, InvalidParameterValueException, InvalidParameterTypeException) as error:

@@ -1,10 +1,15 @@
 """Node `gaze_sim`: the simulated motor/encoder driver of both joints, and the sim clock.
 
-Per tick k (t_k = k T) it publishes /clock and /head/joint_states (measured positions, and the
-current applied over the interval up to t_k), then applies the commands over (t_k, t_k+1] after
-the actuation delay. Lockstep: the tick advances when the command stamped t_k arrives, so a run
-is deterministic and as fast as the loop allows. Real time: a wall-clock timer advances it with
-whatever command is latest, and counts ticks whose command came late.
+Per tick k (t_k = k T) it publishes /head/joint_states (measured positions, and the current
+applied over the interval up to t_k), and /clock every `clock_period` (the loop runs on stamps;
+the clock only drives the nodes' timers and timeouts), then applies the commands over
+(t_k, t_k+1] after the actuation delay. Lockstep: the tick advances when the command stamped t_k
+arrives, so a run is deterministic and as fast as the loop allows. Real time: a wall-clock timer
+advances it with whatever command is latest, and counts ticks whose command came late.
+
+/diagnostics carries the loop's timing (gaze_msgs_py.loop_timing on the driver's own publish and
+arrival times): ticks per second, late commands and their rate, latency percentiles over the
+last diagnostics period. Timeouts and late commands are logged one line a second, with a count.
 
 Safety, whatever the controller does: current saturation, a command timeout (0 A), position
 limits (current pushing further out is cut), 0 A on shutdown.
@@ -26,8 +31,9 @@ from sensor_msgs.msg import JointState
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import InvalidMessage
+from gaze_msgs_py.loop_timing import LoopTiming, loop_timing
 from gaze_msgs_py.parameters import Value, declare_schema
-from gaze_msgs_py.runtime import run_nodes
+from gaze_msgs_py.runtime import ThrottledWarning, run_nodes
 from gaze_sim.axis import SimulatedAxis
 from gaze_sim.schema import NODE_NAME, SCHEMA, axis_config, cross_check
 
@@ -72,7 +78,15 @@ class GazeSim(Node):
         self._on_time_ticks = 0
         self._stopped = False
         self._last_advance_wall = time.monotonic()
-        self._wall_start = time.monotonic()
+        # This diagnostics period's publish times of the samples and arrival times of their
+        # commands [monotonic ns]; the judged totals of the periods before.
+        self._published_ns: dict[int, int] = {}
+        self._arrived_ns: dict[int, int] = {}
+        self._timing = LoopTiming(0, 0, 0.0, 0, float("nan"), float("nan"), float("nan"))
+        self._judged_ticks = 0
+        self._late_commands = 0
+        self._warn_timeout = ThrottledWarning(self.get_logger())
+        self._warn_late = ThrottledWarning(self.get_logger())
 
         self._clock_pub = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS)
         self._state_pub = self.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
@@ -126,6 +140,7 @@ class GazeSim(Node):
             return
         stamp = contract.stamp_to_ns(msg.header.stamp)
         sample = stamp // self._sample_ns
+        self._arrived_ns.setdefault(sample, time.monotonic_ns())
         if self._lockstep:
             if stamp != self.now_ns:
                 return  # a repeat of an older tick's command, or one from outside the loop
@@ -147,8 +162,8 @@ class GazeSim(Node):
         if age > float(self._values["command_timeout"]):
             if joint not in self._timed_out:
                 self._timed_out.add(joint)
-                self.get_logger().warning(f"{joint}: no fresh command for {age:.3f} s, current set to 0 A")
-                self._publish_diagnostics()
+                if self._warn_timeout(f"{joint}: no fresh command for {age:.3f} s, current set to 0 A"):
+                    self._publish_diagnostics()
             return 0.0
         self._timed_out.discard(joint)
         return command.current
@@ -188,6 +203,7 @@ class GazeSim(Node):
         active = self._answered_tick >= 0  # a controller has answered at all
         if late and active:
             self._late_ticks += 1
+            self._warn_late(f"the command of sample {due_sample} is late: the last one before it acts")
         self._watch_overrun(active and bool(self._timed_out), late)
         for joint, axis in self._axes.items():
             axis.apply(0.0 if self._overrun else currents[joint])
@@ -214,8 +230,10 @@ class GazeSim(Node):
         samples = {
             joint: contract.JointSample(axis.measure(), axis.applied_current) for joint, axis in self._axes.items()
         }
-        self._clock_pub.publish(contract.clock_message(stamp))
+        if contract.periodic_sample(self._tick, float(self._values["clock_period"]), self._sample_ns):
+            self._clock_pub.publish(contract.clock_message(stamp))
         self._state_pub.publish(contract.joint_states_message(stamp, samples))
+        self._published_ns[self._tick] = time.monotonic_ns()
 
     def _check_stall(self) -> None:
         waited = time.monotonic() - self._last_advance_wall
@@ -230,6 +248,16 @@ class GazeSim(Node):
             if any(name.startswith(f"{joint}.") for name in changed):
                 axis.reconfigure(axis_config(values, joint))
                 self.get_logger().info(f"{joint}: plant parameters changed at tick {self._tick}")
+
+    def _judge_timing(self) -> None:
+        """The loop's timing over the samples since the last time, by their deadlines; those not
+        yet due are kept for the next time."""
+        self._timing = loop_timing(self._published_ns, self._arrived_ns, self._delay)
+        self._judged_ticks += self._timing.ticks
+        self._late_commands += self._timing.late
+        first_unjudged = self._tick - self._delay
+        self._published_ns = {k: t for k, t in self._published_ns.items() if k >= first_unjudged}
+        self._arrived_ns = {k: t for k, t in self._arrived_ns.items() if k >= first_unjudged}
 
     def _publish_diagnostics(self, stalled_for: float = 0.0) -> None:
         statuses = [self._joint_status(joint, axis) for joint, axis in self._axes.items()]
@@ -258,13 +286,19 @@ class GazeSim(Node):
         return contract.diagnostic_status(f"{NODE_NAME}: {joint}", level, message, values)
 
     def _driver_status(self, stalled_for: float) -> DiagnosticStatus:
-        wall = max(time.monotonic() - self._wall_start, 1e-9)
+        self._judge_timing()
+        window = self._timing
         values = {
             "mode": "lockstep" if self._lockstep else "real time",
             "tick": self._tick,
-            "ticks_per_second": f"{self._tick / wall:.1f}",
-            "late_ticks": self._late_ticks,
-            "late_rate": f"{self._late_ticks / max(self._tick, 1):.5f}",
+            "ticks_per_second": f"{window.ticks_per_second:.1f}",
+            "judged_ticks": self._judged_ticks,
+            "late_commands": self._late_commands,
+            "late_rate": f"{self._late_commands / max(self._judged_ticks, 1):.5f}",
+            "window_late_rate": f"{window.late_rate:.5f}",
+            "latency_p50_ms": f"{window.latency_p50 * 1e3:.3f}",
+            "latency_p99_ms": f"{window.latency_p99 * 1e3:.3f}",
+            "latency_max_ms": f"{window.latency_max * 1e3:.3f}",
             "overrun_fault": self._overrun,
             "refused_commands": self._refused_commands,
         }

@@ -25,6 +25,8 @@ GLOBAL = [
     ParameterSpec("overrun_recovery", 0.2, "real time: commands on time this long release the overrun fault",
                   "s", 0.0, 60.0),
     ParameterSpec("diagnostics_period", 0.5, "sim time between diagnostics", "s", 0.001, 60.0),
+    ParameterSpec("clock_period", 0.01, "sim time between /clock messages (the loop itself runs on stamps)",
+                  "s", 1e-4, 1.0),
     ParameterSpec("stall_warning", 2.0, "lockstep: wall time without the awaited command before a warning",
                   "s", 0.01, 3600.0),
     ParameterSpec("substeps", 4, "RK4 sub-steps per sample", "", 1, 100, read_only=True),

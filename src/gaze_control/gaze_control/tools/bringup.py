@@ -1,11 +1,18 @@
 """`gaze-bringup`: start every node of the suite, watch them, stop them cleanly (no launch files).
 
-    gaze-bringup --params config/head_3c.yaml [--params more.yaml ...] [--lockstep] [--in-process]
+    gaze-bringup --params config/head_3c.yaml [--params more.yaml ...] [--lockstep]
+                 [--layout composed|isolated | --isolated | --in-process]
 
-Each node runs as its own process with `--ros-args --params-file FILE ...` (later files override
-earlier ones), or with --in-process all in this process on one executor. A child that dies is
-reported with its exit code and the rest are stopped; Ctrl-C stops all, the driver last, so the
-head's current is zero when it goes.
+Where the nodes run (each stays its own node, with its name and `--ros-args --params-file FILE
+...`, later files overriding earlier ones):
+- `--layout composed` (the default): all four nodes in one child process on one executor, as a
+  ROS 2 component container holds them; messages between them skip the inter-process hop, which
+  is what holds 1 kHz in real time on two cores;
+- `--layout isolated` (or `--isolated`): one child process per node;
+- `--in-process`: all in this process, no supervisor.
+A child that dies is reported with its exit code and the rest are stopped; Ctrl-C or SIGTERM
+stops all, the driver last, so the head's current is zero when it goes. The children die with
+the bring-up however it ends (SIGKILL included).
 """
 
 from __future__ import annotations
@@ -45,6 +52,20 @@ SUITE: tuple[NodeEntry, ...] = (
 )
 
 
+CONTAINER = "gaze_head"  # the process of the composed layout
+LAYOUTS = ("composed", "isolated")
+DEFAULT_LAYOUT = "composed"
+
+
+def processes(layout: str, entries: Sequence[NodeEntry] = SUITE) -> list[tuple[NodeEntry, ...]]:
+    """The nodes of each process of a layout, in start order."""
+    if layout == "composed":
+        return [tuple(entries)]
+    if layout == "isolated":
+        return [(entry,) for entry in entries]
+    raise ValueError(f"layout {layout!r} is not one of {', '.join(LAYOUTS)}")
+
+
 def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool) -> list[str]:
     arguments = ["--ros-args"]
     for path in params:
@@ -56,23 +77,41 @@ def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool) -> l
     return arguments
 
 
+def process_argv(group: Sequence[NodeEntry], params: Sequence[Path], lockstep: bool, executor: str) -> list[str]:
+    """The command line of a child: a node's own module alone, or this module holding several."""
+    if len(group) == 1:
+        (entry,) = group
+        return [sys.executable, "-m", entry.module, "--executor", executor, *ros_arguments(entry, params, lockstep)]
+    options = [a for path in params for a in ("--params", str(path))]
+    return [sys.executable, "-m", __name__ if __name__ != "__main__" else "gaze_control.tools.bringup",
+            "--in-process", "--nodes", ",".join(entry.name for entry in group), "--executor", executor,
+            *options, *(["--lockstep"] if lockstep else [])]
+
+
 @dataclass
 class Suite:
-    """The suite's nodes as child processes: start, watch, stop."""
+    """The suite's nodes as child processes (grouped by `layout`): start, watch, stop."""
 
     params: Sequence[Path]
     lockstep: bool = False
     executor: str = DEFAULT_EXECUTOR
     entries: Sequence[NodeEntry] = SUITE
+    layout: str = "isolated"
 
     def __post_init__(self) -> None:
         self.children: list[Child] = []
+        self.groups = processes(self.layout, self.entries)
 
     def start(self) -> None:
-        for entry in self.entries:
-            argv = [sys.executable, "-m", entry.module, "--executor", self.executor,
-                    *ros_arguments(entry, self.params, self.lockstep)]
-            self.children.append(start_child(entry.name, argv))
+        for group in self.groups:
+            name = group[0].name if len(group) == 1 else CONTAINER
+            self.children.append(start_child(name, process_argv(group, self.params, self.lockstep, self.executor)))
+
+    def describe(self) -> str:
+        """Each child with its pid, and the nodes it holds where it holds several."""
+        return ", ".join(
+            f"{child.name}{'' if len(group) == 1 else ' [' + ', '.join(e.name for e in group) + ']'} "
+            f"(pid {child.process.pid})" for child, group in zip(self.children, self.groups))
 
     def dead_child(self) -> Child | None:
         return first_exited(self.children)
@@ -81,9 +120,10 @@ class Suite:
         return stop_children(self.children)
 
 
-def run_in_process(params: Sequence[Path], lockstep: bool, executor: str) -> int:
+def run_in_process(params: Sequence[Path], lockstep: bool, executor: str,
+                   entries: Sequence[NodeEntry] = SUITE) -> int:
     factories = []
-    for entry in SUITE:
+    for entry in entries:
         cls = entry.load()
         cli_args = ros_arguments(entry, params, lockstep)
         factories.append(lambda cls=cls, cli_args=cli_args: cls(cli_args=cli_args))
@@ -95,10 +135,17 @@ def _interrupt(signum: int, frame: object) -> None:
 
 
 def supervise(suite: Suite) -> int:
+    # Both set explicitly: started with `&` from a script, SIGINT would be ignored.
+    signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
-    suite.start()
-    names = ", ".join(f"{child.name} (pid {child.process.pid})" for child in suite.children)
-    print(f"gaze-bringup: started {names} ({'lockstep' if suite.lockstep else 'real time'})", flush=True)
+    try:
+        suite.start()
+    except KeyboardInterrupt:
+        print("gaze-bringup: stopping", flush=True)
+        suite.stop()
+        return 0
+    mode = "lockstep" if suite.lockstep else "real time"
+    print(f"gaze-bringup: started {suite.describe()} ({mode}, layout {suite.layout})", flush=True)
     status = 0
     try:
         while (dead := suite.dead_child()) is None:
@@ -119,7 +166,14 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--params", action="append", type=Path, required=True, metavar="FILE",
                         help="ROS 2 YAML parameter file; repeat it, later files override earlier ones")
     parser.add_argument("--lockstep", action="store_true", help="lockstep simulator (deterministic)")
-    parser.add_argument("--in-process", action="store_true", help="all nodes in this process, one executor")
+    placement = parser.add_mutually_exclusive_group()
+    placement.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT,
+                           help=f"nodes per child process: all in one (composed, the default) or one each (isolated)")
+    placement.add_argument("--isolated", dest="layout", action="store_const", const="isolated",
+                           help="one process per node (--layout isolated)")
+    placement.add_argument("--in-process", action="store_true", help="all nodes in this process, one executor")
+    parser.add_argument("--nodes", type=_node_names, default=SUITE, metavar="NAME,...",
+                        help="with --in-process: only these nodes of the suite (a composed layout's container)")
     parser.add_argument("--executor", choices=sorted(EXECUTORS), default=DEFAULT_EXECUTOR)
     options = parser.parse_args(argv)
     for path in options.params:
@@ -128,12 +182,20 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     return options
 
 
+def _node_names(text: str) -> tuple[NodeEntry, ...]:
+    by_name = {entry.name: entry for entry in SUITE}
+    unknown = [name for name in text.split(",") if name not in by_name]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown node(s) {unknown}; the suite's: {', '.join(by_name)}")
+    return tuple(by_name[name] for name in text.split(","))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     options = parse_args(argv)
     params = [path.resolve() for path in options.params]
     if options.in_process:
-        return run_in_process(params, options.lockstep, options.executor)
-    return supervise(Suite(params, options.lockstep, options.executor))
+        return run_in_process(params, options.lockstep, options.executor, options.nodes)
+    return supervise(Suite(params, options.lockstep, options.executor, layout=options.layout))
 
 
 if __name__ == "__main__":

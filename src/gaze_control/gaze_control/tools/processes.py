@@ -13,6 +13,8 @@ from pathlib import Path
 
 # The ROS wheels re-exec Python with these set; a child must bootstrap its own environment.
 _WHEELS_MARKER = "_ROS_WHEELS_BOOTSTRAP_COMPLETE"
+# The supervisor's pid, for its children: they die with it (gaze_msgs_py.runtime.die_with_supervisor).
+SUPERVISOR_ENV = "GAZE_SUPERVISOR_PID"
 
 
 def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
@@ -47,9 +49,13 @@ class Child:
 
 
 def start_child(name: str, argv: Sequence[str], env: Mapping[str, str] | None = None) -> Child:
-    # Its own process group: a Ctrl-C on the terminal reaches the supervisor only, which then
-    # stops the children in order (so the driver zeroes its current last).
-    process = subprocess.Popen(list(argv), env=child_environment(env), start_new_session=True)
+    """Start a child in its own session: a Ctrl-C on the terminal reaches the supervisor only,
+    which then stops the children in order (so the driver zeroes its current last). Being out of
+    the terminal's reach, the child is told our pid and dies with us however we end (SIGKILL
+    included): gaze_msgs_py.runtime.die_with_supervisor, called by every node process."""
+    environment = child_environment(env)
+    environment[SUPERVISOR_ENV] = str(os.getpid())
+    process = subprocess.Popen(list(argv), env=environment, start_new_session=True)
     return Child(name, process)
 
 

@@ -161,6 +161,8 @@ class KalmanFilter:
         self._current = 0.0  # last valid applied current, held through gaps
         self._rejected_in_row = 0
         self._last_estimate = self._estimate(KalmanStatus.UNINITIALIZED)
+        # A, B and Q of the model last used: estimates change slowly, most samples reuse them.
+        self._discrete: tuple[AxisModel, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def step(self, index: int, position: float, applied_current: float, model: AxisModel) -> StateEstimate:
         """One driver sample: index k, phi_k [rad], current over (t_{k-1}, t_k] [A], model estimate."""
@@ -234,7 +236,7 @@ class KalmanFilter:
         """x_k|k-1 = A x + B u_bar, u_bar = I - I_ff (9), (13), (15); returns A, B."""
         assert self._model is not None
         cfg, model = self.config, self._model
-        a, b = discrete_model(model, torque_constant=cfg.torque_constant, sample_time=self.sample_time)
+        a, b, process_noise = self._discretized(model)
         feedforward = feedforward_current(
             model,
             position=float(self._state[0]),
@@ -243,10 +245,18 @@ class KalmanFilter:
             speed_threshold=cfg.coulomb_speed_threshold,
         )
         state = a @ self._state + b * (current - feedforward)
-        covariance = a @ self._covariance @ a.T + self._process_noise(model)
+        covariance = a @ self._covariance @ a.T + process_noise
         if np.all(np.isfinite(state)) and np.all(np.isfinite(covariance)):
             self._state, self._covariance = state, 0.5 * (covariance + covariance.T)
         return a, b
+
+    def _discretized(self, model: AxisModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A, B of (16) and the process noise for `model`, computed once per distinct model."""
+        if self._discrete is None or self._discrete[0] != model:
+            a, b = discrete_model(model, torque_constant=self.config.torque_constant, sample_time=self.sample_time)
+            self._discrete = (model, a, b, self._process_noise(model))
+        _, a, b, process_noise = self._discrete
+        return a, b, process_noise
 
     def _process_noise(self, model: AxisModel) -> np.ndarray:
         noise = np.zeros((_STATES, _STATES))

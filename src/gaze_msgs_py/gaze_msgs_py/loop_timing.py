@@ -1,0 +1,89 @@
+"""How a run kept time: ticks per second, late commands, loop latency (ROS-free, one computation).
+
+The driver publishes joint_states of sample k at wall time w_k; the current command computed
+from it (stamped t_k) arrives at r_k. Over (t_(k+delay), t_(k+delay+1)] that command acts, so the
+driver needs it before it advances to tick k+1+delay, which it does right before it publishes
+sample k+1+delay: the command is late when it is missing by w_(k+1+delay) or arrives after it.
+The loop latency of sample k is r_k - w_k.
+
+The same function reads both views of a run: the driver's own (publish and arrival times it
+stamps itself, gaze_sim's diagnostics) and a recorder's (receive times of /head/joint_states and
+/head/current_command in a bag).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+@dataclass(frozen=True)
+class LoopTiming:
+    ticks: int  # judged samples: those whose deadline lies in the run
+    intervals: int  # sample periods from the first sample to the last
+    wall_time: float  # [s] between the first and the last sample's time
+    late: int  # of those ticks, the commands missing or after the deadline
+    latency_p50: float  # [s] over the commands that arrived; NaN without any
+    latency_p99: float  # [s]
+    latency_max: float  # [s]
+
+    @property
+    def ticks_per_second(self) -> float:
+        return self.intervals / self.wall_time if self.wall_time > 0.0 else math.nan
+
+    @property
+    def late_rate(self) -> float:
+        return self.late / self.ticks if self.ticks else math.nan
+
+    def as_values(self) -> dict[str, str]:
+        """The figures as diagnostic key/values (latencies in ms)."""
+        return {
+            "ticks_per_second": f"{self.ticks_per_second:.1f}",
+            "judged_ticks": str(self.ticks),
+            "late_commands": str(self.late),
+            "late_rate": f"{self.late_rate:.5f}",
+            "latency_p50_ms": f"{self.latency_p50 * 1e3:.3f}",
+            "latency_p99_ms": f"{self.latency_p99 * 1e3:.3f}",
+            "latency_max_ms": f"{self.latency_max * 1e3:.3f}",
+        }
+
+
+def percentile(sorted_values: list[float], q: float) -> float:
+    """The q-th percentile by linear interpolation between ranks (numpy's default rule)."""
+    if not sorted_values:
+        return math.nan
+    position = (len(sorted_values) - 1) * q / 100.0
+    below = math.floor(position)
+    above = min(below + 1, len(sorted_values) - 1)
+    return sorted_values[below] + (sorted_values[above] - sorted_values[below]) * (position - below)
+
+
+def loop_timing(samples: Mapping[int, int], commands: Mapping[int, int], delay: int) -> LoopTiming:
+    """The timing of a run from `samples` (sample index -> wall ns its joint_states went out or
+    were received) and `commands` (sample index -> wall ns the command stamped with it arrived).
+
+    Every sample k of consecutive indices whose deadline k+1+delay is itself a sample of the run
+    is judged; a gap in the samples (a recorder that lost some) leaves those out.
+    """
+    if delay < 0:
+        raise ValueError(f"delay must be >= 0 samples, got {delay}")
+    if not samples:
+        return LoopTiming(0, 0, 0.0, 0, math.nan, math.nan, math.nan)
+    first, last = min(samples), max(samples)
+    ticks = late = 0
+    latencies: list[float] = []
+    for index in range(first, last - delay):
+        deadline = samples.get(index + 1 + delay)
+        published = samples.get(index)
+        if deadline is None or published is None:
+            continue
+        ticks += 1
+        arrived = commands.get(index)
+        if arrived is None or arrived > deadline:
+            late += 1
+        if arrived is not None:
+            latencies.append((arrived - published) * 1e-9)
+    latencies.sort()
+    wall = (samples[last] - samples[first]) * 1e-9
+    return LoopTiming(ticks, last - first, wall, late, percentile(latencies, 50.0),
+                      percentile(latencies, 99.0), latencies[-1] if latencies else math.nan)
