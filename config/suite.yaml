@@ -3,7 +3,6 @@
 parameter_estimator:
   ros__parameters:
     sample_time: 0.001
-    estimates_period: 1
     pan:
       torque_constant: 0.51
       initial: {inertia: 0.035, viscous_friction: 0.06, spring: 0.2, coulomb_friction: 0.18, unbalance_torque: 0.15}
@@ -15,7 +14,6 @@ parameter_estimator:
 state_estimator:
   ros__parameters:
     sample_time: 0.001
-    estimates_period: 1
     pan:
       torque_constant: 0.51
       initial: {inertia: 0.035, viscous_friction: 0.06, spring: 0.2, coulomb_friction: 0.18, unbalance_torque: 0.15}

@@ -17,8 +17,11 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+
 @dataclass(frozen=True)
 class LoopTiming:
+    """How a run (or a stretch of one) kept time."""
+
     ticks: int  # judged samples: those whose deadline lies in the run
     intervals: int  # sample periods from the first sample to the last
     wall_time: float  # [s] between the first and the last sample's time
@@ -29,10 +32,12 @@ class LoopTiming:
 
     @property
     def ticks_per_second(self) -> float:
+        """Sample periods per wall second."""
         return self.intervals / self.wall_time if self.wall_time > 0.0 else math.nan
 
     @property
     def late_rate(self) -> float:
+        """Late commands over judged samples."""
         return self.late / self.ticks if self.ticks else math.nan
 
     def as_values(self) -> dict[str, str]:
@@ -59,11 +64,12 @@ def percentile(sorted_values: list[float], q: float) -> float:
 
 
 def loop_timing(samples: Mapping[int, int], commands: Mapping[int, int], delay: int) -> LoopTiming:
-    """The timing of a run from `samples` (sample index -> wall ns its joint_states went out or
-    were received) and `commands` (sample index -> wall ns the command stamped with it arrived).
+    """The timing of a run from its samples' and their commands' times.
 
-    Every sample k of consecutive indices whose deadline k+1+delay is itself a sample of the run
-    is judged; a gap in the samples (a recorder that lost some) leaves those out.
+    `samples`: sample index -> wall time [ns] its joint_states went out (or were received);
+    `commands`: sample index -> wall time [ns] the command stamped with it arrived. Every sample
+    k whose deadline k+1+delay is itself a sample of the run is judged; a gap in the samples (a
+    recorder that lost some) leaves those out.
     """
     if delay < 0:
         raise ValueError(f"delay must be >= 0 samples, got {delay}")

@@ -31,7 +31,9 @@ def _model_specs(prefix: str, defaults: Mapping[str, float], what: str) -> list[
 
 SAMPLE_TIME = ParameterSpec("sample_time", 0.001, "sample time T of the driver", "s", 1e-4, 0.1, read_only=True)
 DIAGNOSTICS_PERIOD = ParameterSpec("diagnostics_period", 0.5, "sim time between diagnostics", "s", 0.001, 60.0)
-PUBLISH_PERIOD = ParameterSpec("estimates_period", 1, "publish the parameter estimates every this many samples",
+# 10 samples: the estimates move on a time scale of seconds, and a message fewer per sample is
+# about a tenth of the loop's cost (gaze_control.tools.bench). Every node reads the same default.
+PUBLISH_PERIOD = ParameterSpec("estimates_period", 10, "publish the parameter estimates every this many samples",
                                "samples", 1, 100000, read_only=True)
 TORQUE_CONSTANT = ParameterSpec("torque_constant", 0.51, "k_m, motor torque constant (datasheet)", "N m/A",
                                 1e-6, 100.0)

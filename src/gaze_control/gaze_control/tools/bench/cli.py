@@ -10,9 +10,12 @@ Measured in one run and printed as Markdown (a benchmark, not a test: it never f
    can do, tracked by a state-space law in a ROS-free closed loop on `SimulatedAxis` with the
    Kalman filter and the true model (and, as the like-for-like control, the hybrid in that loop);
 2. lockstep ticks per second: the driver against a pulse commander (transport and simulator
-   only, `bench_loop`) and the whole suite, from the bags of the experiment runs, with the nodes in
+   only) and the whole suite, from the bags of the experiment runs, with the nodes in
    their own processes and all in one;
-3. the per-sample compute time of each core step, replaying the inputs of a closed-loop run.
+3. the whole suite in each process layout of `gaze-bringup` (composed, isolated), real time at
+   1 kHz and lockstep: ticks/s, late commands, latency percentiles, from the bags and from the
+   driver's diagnostics (`gaze_msgs_py.loop_timing`), with the load average;
+4. the per-sample compute time of each core step, replaying the inputs of a closed-loop run.
 
 Every plant file is read after config/suite.yaml (the suite's tuning), as the experiments do.
 """
@@ -29,6 +32,7 @@ from pathlib import Path
 
 from gaze_control.io.target_script import saccade_script
 from gaze_control.tools.bench.baseline import HYBRID_LOOP, baseline
+from gaze_control.tools.bench.layouts import layout_runs, layout_section
 from gaze_control.tools.bench.loop import loop_setup
 from gaze_control.tools.bench.rates import driver_rates
 from gaze_control.tools.bench.report import _load, header, rate_section, saccade_section, timing_section
@@ -68,10 +72,11 @@ def bench(plants: Sequence[Path], scale: Scale, work: Path, *, keep: bool) -> No
         hybrid_loops.append(records[HYBRID_LOOP])
     timings = core_timings(setups[0], hybrid_loops[0], scale.replays)
     overhead = timer_overhead()
-    driver = driver_rates(plants[0], scale, setups[0].sample_time)
-    results = run_experiments(plants, scale.amplitudes, work, setups[0].sample_time)
+    driver = driver_rates(plants[0], scale)
+    results = run_experiments(plants, scale.amplitudes, work)
     print(saccade_section(results, baseline_rows, keep))
     print(rate_section(results, driver, timings))
+    print(layout_section(layout_runs(scale.real_time_seconds, scale.lockstep_seconds, work / "layouts")))
     print(timing_section(timings, overhead, setups[0]))
     print(f"Load average at the end: {_load()}.")
 

@@ -115,7 +115,7 @@ def rate_section(results: ExperimentResults, driver: Sequence[Rate], timings: Se
              "-", f"{1.0 / (2.0 * per_sample):.0f}"),
     ]
     lines = ["## Lockstep ticks per second (1 tick = 1 ms of sim time)", "",
-             "Driver-only rows: the driver answered by `bench_loop`'s open-loop pulse commander (transport and "
+             "Driver-only rows: the driver alone answered by the open-loop pulse commander (transport and "
              "simulator only), sim time reached over wall time. Whole suite: from each experiment run's bag, "
              "joint-state stamps over receive times.", "",
              "| loop | processes | ticks/s |", "|---|---|---|"]

@@ -6,7 +6,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from gaze_control.tools.bench.rates import bag_tick_rate
+from gaze_control.tools.bench.rates import bag_timing
 from gaze_control.tools.bench.settings import MODES, SUITE_PARAMS
 from gaze_control.tools.experiments import RunReport, run_all
 
@@ -27,8 +27,7 @@ class ExperimentResults:
         return twin.saccades == self.in_process.saccades
 
 
-def run_experiments(plants: Sequence[Path], amplitudes: Sequence[float], work: Path,
-                    sample_time: float) -> ExperimentResults:
+def run_experiments(plants: Sequence[Path], amplitudes: Sequence[float], work: Path) -> ExperimentResults:
     """Every plant and mode in separate processes, then the first plant's hybrid run in one process."""
     reports = []
     for plant in plants:
@@ -36,5 +35,5 @@ def run_experiments(plants: Sequence[Path], amplitudes: Sequence[float], work: P
                            in_process=False)
     [in_process] = run_all("saccades", [SUITE_PARAMS, plants[0]], amplitudes, ["hybrid"], work / "bags-in-process",
                            work / "report-in-process", in_process=True)
-    return ExperimentResults(reports, in_process, [bag_tick_rate(Path(r.bag), sample_time) for r in reports],
-                             bag_tick_rate(Path(in_process.bag), sample_time))
+    return ExperimentResults(reports, in_process, [bag_timing(Path(r.bag)).ticks_per_second for r in reports],
+                             bag_timing(Path(in_process.bag)).ticks_per_second)

@@ -27,9 +27,10 @@ class Scale:
 
     amplitudes: tuple[float, ...]  # [rad]
     replays: int  # closed-loop recordings replayed per core step for its timing
-    driver_ticks: int  # lockstep ticks of the in-process driver-only loop
-    driver_seconds: float  # [s] wall time of each multi-process driver-only loop
+    driver_seconds: float  # [s] wall time of each driver-only loop
+    real_time_seconds: float  # [s] wall time of each layout's real-time run
+    lockstep_seconds: float  # [s] sim time of each layout's lockstep run
 
 
-FULL = Scale(AMPLITUDES, replays=5, driver_ticks=5000, driver_seconds=8.0)
-QUICK = Scale(AMPLITUDES[:1], replays=2, driver_ticks=1000, driver_seconds=2.0)
+FULL = Scale(AMPLITUDES, replays=5, driver_seconds=5.0, real_time_seconds=60.0, lockstep_seconds=10.0)
+QUICK = Scale(AMPLITUDES[:1], replays=2, driver_seconds=2.0, real_time_seconds=5.0, lockstep_seconds=2.0)

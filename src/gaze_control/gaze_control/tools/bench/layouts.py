@@ -1,12 +1,12 @@
-"""Loop timing of the whole suite per process layout: real time and lockstep (prints numbers).
+"""Loop timing of the whole suite per process layout of `gaze-bringup`, real time and lockstep.
 
-    python -m gaze_control.tools.loop_bench [--seconds S] [--layout NAME ...] [--lockstep-seconds S]
+    python -m gaze_control.tools.bench.layouts [--seconds S] [--lockstep-seconds S] [--layout NAME=ARGS ...]
 
 Each run starts `gaze-bringup` with the layout, and from this process records /head/joint_states
 and /head/current_command into a bag while a target script (saccades, then a sine pursuit) runs.
 The figures come from `gaze_msgs_py.loop_timing` twice: on the bag's receive times and on the
 driver's own (its /diagnostics), which must agree. The load average is printed beside each run:
-wall-clock numbers here depend on what else the machine does.
+wall-clock numbers here depend on what else the machine does. `make bench` prints this table too.
 """
 
 from __future__ import annotations
@@ -28,27 +28,25 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.node import Node
 
-from gaze_control.io.bags import BagRecorder, read_ros_messages, spin_until_quiet
+from gaze_control.io.bags import BagRecorder, spin_until_quiet
 from gaze_control.io.target_script import TargetScheduler, TargetScript, TargetStep, sine_script
+from gaze_control.tools.bench.rates import bag_timing
+from gaze_control.tools.bench.settings import SUITE_PARAMS, BenchError
+from gaze_control.tools.experiments import REPO
 from gaze_control.tools.processes import child_environment
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import GazeTarget
 from gaze_msgs_py.errors import GazeError
-from gaze_msgs_py.loop_timing import LoopTiming, loop_timing
+from gaze_msgs_py.loop_timing import LoopTiming
 from gaze_msgs_py.runtime import make_executor
 
-REPO = Path(__file__).resolve().parents[4]
-PARAMS = (REPO / "config" / "suite.yaml", REPO / "config" / "head_3c.yaml")
-SAMPLE_NS = 1_000_000
-DELAY = 1  # actuation_delay of the configs
+PARAMS = (SUITE_PARAMS, REPO / "config" / "head_3c.yaml")
 DRIVER_STATUS = "gaze_sim: driver"
-
-
-class LoopBenchError(GazeError):
-    pass
+LAYOUTS = {"composed (default)": [], "isolated": ["--isolated"]}
 
 
 def load_average() -> str:
+    """The 1, 5 and 15 min load averages, as printed beside every wall-clock number."""
     return ", ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
@@ -65,23 +63,40 @@ def workload(seconds: float) -> TargetScript:
     return TargetScript((*steps, *pursuit.steps), seconds)
 
 
-def bag_timing(bag: Path) -> LoopTiming:
-    """The run's timing as the recorder saw it: receive times of the samples and of their commands."""
-    samples: dict[int, int] = {}
-    commands: dict[int, int] = {}
-    for message in read_ros_messages(bag, [contract.JOINT_STATES, contract.CURRENT_COMMAND]):
-        index = contract.sample_index(message.message.header.stamp, SAMPLE_NS)
-        seen = samples if message.topic == contract.JOINT_STATES else commands
-        seen.setdefault(index, message.timestamp_ns)
-    return loop_timing(samples, commands, DELAY)
+@dataclass
+class DriverView:
+    """The driver's own account of a run, from its periodic diagnostics."""
+
+    first: tuple[int, int] | None = None  # (receive time [ns], tick) of the first report
+    last: tuple[int, int] | None = None
+    values: dict[str, str] | None = None  # the last report's
+
+    def add(self, values: dict[str, str]) -> None:
+        """One more report."""
+        mark = (time.monotonic_ns(), int(values["tick"]))
+        self.first = self.first or mark
+        self.last, self.values = mark, values
+
+    @property
+    def ticks_per_second(self) -> float:
+        """Ticks between the first and the last report over the wall time between their arrivals."""
+        if self.first is None or self.last is None or self.last[0] == self.first[0]:
+            return math.nan
+        return (self.last[1] - self.first[1]) / ((self.last[0] - self.first[0]) * 1e-9)
+
+    def get(self, key: str) -> str:
+        """A value of the last report, '?' if it had none."""
+        return (self.values or {}).get(key, "?")
 
 
 @dataclass
 class RunResult:
+    """One layout's run: the bag's figures and the driver's."""
+
     layout: str
     mode: str
     bag: LoopTiming
-    driver: dict[str, str]
+    driver: DriverView
     load: str
 
 
@@ -102,7 +117,7 @@ def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, 
         extra.append(gate)
     context = Context()
     rclpy.init(context=context)
-    driver: dict[str, str] = {}
+    driver = DriverView()
     process: subprocess.Popen | None = None
     executor = make_executor("events", context)
     nodes: list[Node] = []
@@ -113,8 +128,7 @@ def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, 
         def on_diagnostics(msg: DiagnosticArray) -> None:
             for status in msg.status:
                 if status.name == DRIVER_STATUS:
-                    driver.clear()
-                    driver.update({kv.key: kv.value for kv in status.values})
+                    driver.add({kv.key: kv.value for kv in status.values})
 
         recorder_node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, on_diagnostics,
                                           contract.DIAGNOSTICS_QOS)
@@ -126,14 +140,14 @@ def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, 
         deadline = time.monotonic() + 60.0
         while recorder.counts[contract.JOINT_STATES] == 0:
             if process.poll() is not None or time.monotonic() > deadline:
-                raise LoopBenchError(f"{name}: no joint states within 60 s:\n{log.read_text()}")
+                raise BenchError(f"{name}: no joint states within 60 s:\n{log.read_text()}")
             executor.spin_once(timeout_sec=0.1)
         end = time.monotonic() + seconds
         while (scheduler.now_ns < seconds * 1e9) if lockstep else (time.monotonic() < end):
             if process.poll() is not None:
-                raise LoopBenchError(f"{name}: the bring-up exited ({process.returncode}):\n{log.read_text()}")
+                raise BenchError(f"{name}: the bring-up exited ({process.returncode}):\n{log.read_text()}")
             if time.monotonic() > end + 600.0:
-                raise LoopBenchError(f"{name}: lockstep run not done within 600 s")
+                raise BenchError(f"{name}: lockstep run not done within 600 s")
             executor.spin_once(timeout_sec=0.1)
         load = load_average()
         process.send_signal(signal.SIGINT)
@@ -150,7 +164,7 @@ def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, 
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
-    return RunResult(name, "lockstep" if lockstep else "real time", bag_timing(bag), dict(driver), load)
+    return RunResult(name, "lockstep" if lockstep else "real time", bag_timing(bag), driver, load)
 
 
 def _ms(value: float) -> str:
@@ -158,24 +172,44 @@ def _ms(value: float) -> str:
 
 
 def table(results: Sequence[RunResult]) -> str:
-    lines = ["| layout | mode | ticks/s (bag / driver) | late commands (bag / driver) | late rate (bag) | "
-             "latency p50 / p99 / max [ms] (bag) | driver p99 [ms] | overrun | load average |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    """The runs as a Markdown table: the bag's figures beside the driver's."""
+    lines = ["| layout | mode | ticks/s (bag / driver) | late commands (bag / driver) | late rate (bag / driver) | "
+             "latency p50 / p99 / max [ms] (bag) | overrun fault | load average |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in results:
         b, d = r.bag, r.driver
         lines.append(
-            f"| {r.layout} | {r.mode} | {b.ticks_per_second:.0f} / {d.get('ticks_per_second', '?')} | "
-            f"{b.late} of {b.ticks} / {d.get('late_ticks', d.get('late_commands', '?'))} | {b.late_rate:.4f} | "
+            f"| {r.layout} | {r.mode} | {b.ticks_per_second:.0f} / {d.ticks_per_second:.0f} | "
+            f"{b.late} of {b.ticks} / {d.get('late_commands')} of {d.get('judged_ticks')} | "
+            f"{b.late_rate:.4f} / {d.get('late_rate')} | "
             f"{_ms(b.latency_p50)} / {_ms(b.latency_p99)} / {_ms(b.latency_max)} | "
-            f"{d.get('latency_p99_ms', '-')} | {d.get('overrun_fault', '?')} | {r.load} |")
+            f"{d.get('overrun_fault')} | {r.load} |")
     return "\n".join(lines)
 
 
-LAYOUTS = {"composed": [], "isolated": ["--isolated"], "in-process": ["--in-process"]}
+def layout_runs(seconds: float, lockstep_seconds: float, work: Path,
+                layouts: dict[str, list[str]] | None = None) -> list[RunResult]:
+    """Every layout in real time for `seconds`, then in lockstep for `lockstep_seconds` of sim time."""
+    layouts = LAYOUTS if layouts is None else layouts
+    results = [run_layout(name, args, seconds, work) for name, args in layouts.items()]
+    return results + [run_layout(name, args, lockstep_seconds, work, lockstep=True) for name, args in layouts.items()]
+
+
+def layout_section(results: Sequence[RunResult]) -> str:
+    """The bench's section on the process layouts."""
+    return "\n".join([
+        "## The whole suite per process layout of `gaze-bringup` (real time at 1 kHz, and lockstep)", "",
+        "Saccades of both joints, then a sine pursuit; this process records /head/joint_states and "
+        "/head/current_command. Figures by `gaze_msgs_py.loop_timing`: from the bag's receive times, and the "
+        "driver's own from its /diagnostics. Late: the command of sample k not at the driver when it advances "
+        "to tick k+1+delay. Latency: joint_states of sample k out -> its command in.", "",
+        table(results), ""])
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="python -m gaze_control.tools.loop_bench", description=__doc__.splitlines()[0])
+    """The command line."""
+    parser = argparse.ArgumentParser(prog="python -m gaze_control.tools.bench.layouts",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="wall time of each real-time run")
     parser.add_argument("--lockstep-seconds", type=float, default=10.0, help="sim time of each lockstep run")
     parser.add_argument("--layout", action="append", metavar="NAME=ARGS",
@@ -185,6 +219,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point: the table, 0; 2 on a suite error (printed)."""
     options = parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     layouts = LAYOUTS if not options.layout else {
@@ -193,16 +228,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="gaze_loop_bench_") as scratch:
         work = options.out or Path(scratch)
         work.mkdir(parents=True, exist_ok=True)
-        results = []
         try:
-            for name, args in layouts.items():
-                results.append(run_layout(name, args, options.seconds, work))
-                print(table(results[-1:]).splitlines()[-1], flush=True)
-            for name, args in layouts.items():
-                results.append(run_layout(name, args, options.lockstep_seconds, work, lockstep=True))
-                print(table(results[-1:]).splitlines()[-1], flush=True)
+            results = layout_runs(options.seconds, options.lockstep_seconds, work, layouts)
         except GazeError as error:
-            print(f"loop_bench: {error}", file=sys.stderr)
+            print(f"layouts: {error}", file=sys.stderr)
             return 2
     print(table(results))
     return 0

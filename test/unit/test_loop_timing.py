@@ -1,0 +1,97 @@
+"""The one loop-timing computation: known late commands and latencies, from numbers and from a bag."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+from rclpy.serialization import serialize_message
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from gaze_control.io.bags import TYPESTORE
+from gaze_control.tools.bench.rates import bag_timing
+from gaze_msgs_py import contract
+from gaze_msgs_py.loop_timing import loop_timing, percentile
+
+SAMPLE_NS = 1_000_000
+WALL0 = 1_760_000_000_000_000_000
+SAMPLES = 1000
+LATE = {100, 101, 500}  # their commands come 2.5 ms after their sample: after the deadline (delay 1)
+MISSING = {700}  # never answered
+
+
+def published(k: int) -> int:
+    return WALL0 + k * SAMPLE_NS  # real time: one sample a millisecond
+
+
+def latency_ns(k: int) -> int:
+    return 2_500_000 if k in LATE else 200_000 + (k % 10) * 10_000  # 0.20 .. 0.29 ms on time
+
+
+def synthetic() -> tuple[dict[int, int], dict[int, int]]:
+    samples = {k: published(k) for k in range(SAMPLES)}
+    commands = {k: published(k) + latency_ns(k) for k in range(SAMPLES) if k not in MISSING}
+    return samples, commands
+
+
+def expected_latencies() -> list[float]:
+    judged = range(SAMPLES - 2)  # the last delay + 1 samples have no deadline inside the run
+    return sorted(latency_ns(k) * 1e-9 for k in judged if k not in MISSING)
+
+
+def test_known_late_and_missing_commands_are_counted_and_the_percentiles_are_those_of_the_latencies() -> None:
+    samples, commands = synthetic()
+    timing = loop_timing(samples, commands, delay=1)
+    assert timing.ticks == SAMPLES - 2
+    assert timing.late == len(LATE) + len(MISSING)
+    assert timing.late_rate == pytest.approx(4 / 998)
+    assert timing.ticks_per_second == pytest.approx(1000.0)
+    latencies = expected_latencies()
+    assert timing.latency_max == pytest.approx(2.5e-3)
+    assert timing.latency_p50 == pytest.approx(percentile(latencies, 50.0))
+    assert 0.2e-3 <= timing.latency_p50 <= 0.29e-3
+    assert timing.latency_p99 == pytest.approx(percentile(latencies, 99.0))
+
+
+def test_a_command_just_on_its_deadline_is_on_time_and_one_after_it_is_late() -> None:
+    samples = {k: k * SAMPLE_NS for k in range(10)}
+    on_time = {k: (k + 2) * SAMPLE_NS for k in range(10)}  # exactly when sample k+2 goes out
+    assert loop_timing(samples, on_time, delay=1).late == 0
+    after = {k: (k + 2) * SAMPLE_NS + 1 for k in range(10)}
+    assert loop_timing(samples, after, delay=1).late == 8
+    assert loop_timing(samples, after, delay=2).late == 0
+
+
+def test_the_percentile_rule_is_numpys_linear_one() -> None:
+    values = [1.0, 2.0, 4.0, 8.0]
+    assert percentile(values, 50.0) == 3.0 and percentile(values, 100.0) == 8.0 and percentile(values, 0.0) == 1.0
+    assert math.isnan(percentile([], 99.0))
+
+
+def test_samples_lost_by_a_recorder_are_left_out_not_counted_late() -> None:
+    samples, commands = synthetic()
+    del samples[300]  # deadline of 299 and the sample 300 itself gone
+    timing = loop_timing(samples, commands, delay=1)
+    assert timing.ticks == SAMPLES - 2 - 2 and timing.late == len(LATE) + len(MISSING)
+
+
+def write_bag(path: Path) -> None:
+    samples, commands = synthetic()
+    records = [(t, contract.JOINT_STATES, contract.joint_states_message(
+        k * SAMPLE_NS, {j: contract.JointSample(0.0, 0.0) for j in contract.JOINTS})) for k, t in samples.items()]
+    records += [(t, contract.CURRENT_COMMAND, contract.current_command_message(
+        k * SAMPLE_NS, dict.fromkeys(contract.JOINTS, 1.0))) for k, t in commands.items()]
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connections = {topic: writer.add_connection(topic, "sensor_msgs/msg/JointState", typestore=TYPESTORE)
+                       for topic in (contract.JOINT_STATES, contract.CURRENT_COMMAND)}
+        for time_ns, topic, message in sorted(records, key=lambda record: record[0]):
+            writer.write(connections[topic], time_ns, serialize_message(message))
+
+
+def test_a_bag_with_known_late_samples_gives_the_known_numbers(tmp_path: Path) -> None:
+    write_bag(tmp_path / "bag")
+    samples, commands = synthetic()
+    assert bag_timing(tmp_path / "bag") == loop_timing(samples, commands, delay=1)
+    timing = bag_timing(tmp_path / "bag")
+    assert (timing.ticks, timing.late, timing.latency_max) == (998, 4, pytest.approx(2.5e-3))
