@@ -203,3 +203,26 @@ def test_a_missing_parameter_file_is_refused_before_anything_starts(child_env, t
         capture_output=True, text=True, env=child_env, timeout=30,
     )
     assert result.returncode == 2 and "none.yaml: no such file" in result.stderr
+
+
+def test_a_second_bringup_on_a_domain_with_a_running_driver_refuses_to_start(ros_context, child_env, tmp_path) -> None:  # noqa: ANN001, E501
+    from rclpy.node import Node
+
+    from gaze_msgs_py import contract
+
+    first, log = start_bringup(tmp_path, child_env, "--lockstep")
+    node = Node("graph_watch", context=ros_context)
+    try:
+        child_pids(log, first)
+        spinner = make_executor("events", ros_context)
+        spinner.add_node(node)
+        spin_until(spinner, lambda: node.count_publishers(contract.JOINT_STATES) > 0, timeout=30.0)
+        spinner.shutdown()
+        second = subprocess.run(BRINGUP, capture_output=True, text=True, env=child_env, timeout=60)
+        assert second.returncode == 2, second.stdout + second.stderr
+        assert "a driver runs already" in second.stderr and "/gaze_sim" in second.stderr
+        assert "started" not in second.stdout
+    finally:
+        node.destroy_node()
+        first.send_signal(signal.SIGINT)
+        assert first.wait(timeout=30) == 0, log.read_text()

@@ -62,6 +62,7 @@ def die_with_supervisor() -> int | None:
 
 
 def make_executor(kind: str, context: Context | None = None) -> Executor:
+    """An executor of `kind` (see EXECUTORS) on `context`."""
     if kind not in EXECUTORS:
         raise GazeError(f"executor {kind!r} is not one of {', '.join(EXECUTORS)}")
     return EXECUTORS[kind](context=context)
@@ -119,8 +120,28 @@ def parse_runtime_args(args: Sequence[str] | None, description: str) -> tuple[ar
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--executor", choices=sorted(EXECUTORS), default=DEFAULT_EXECUTOR,
                         help=f"rclpy executor (default {DEFAULT_EXECUTOR})")
+    parser.add_argument("--realtime-priority", type=int, default=0, metavar="N",
+                        help="SCHED_FIFO priority 1-99 for this process's threads where permitted (0: normal)")
     options = parser.parse_args(remove_ros_args(full)[1:])
+    if not 0 <= options.realtime_priority <= 99:
+        parser.error(f"--realtime-priority {options.realtime_priority}: allowed 0 (normal scheduling) to 99")
     return options, full
+
+
+def request_realtime_priority(priority: int) -> str:
+    """Run this process (and the threads it starts from now on) SCHED_FIFO at `priority`, if permitted.
+
+    What a real-time control loop does on Linux (ros2_control does the same): other work on the
+    machine then waits for the loop rather than the loop for it. Returns what happened, to be
+    logged; without the permission the process runs on with normal scheduling.
+    """
+    if priority == 0:
+        return "normal scheduling"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as error:
+        return f"normal scheduling: SCHED_FIFO {priority} not permitted ({error})"
+    return f"SCHED_FIFO priority {priority}"
 
 
 def run_nodes(factories: Sequence[NodeFactory], args: Sequence[str] | None = None, description: str = "") -> int:
@@ -130,6 +151,7 @@ def run_nodes(factories: Sequence[NodeFactory], args: Sequence[str] | None = Non
     stop = _StopRequest()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
+    scheduling = request_realtime_priority(options.realtime_priority)  # before rclpy starts its threads
     rclpy.init(args=full, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[Node] = []
     executor = make_executor(options.executor)
@@ -138,6 +160,8 @@ def run_nodes(factories: Sequence[NodeFactory], args: Sequence[str] | None = Non
         for factory in factories:
             nodes.append(factory())
             executor.add_node(nodes[-1])
+        if options.realtime_priority:
+            nodes[0].get_logger().info(f"this process runs with {scheduling}")
         # Not spin(): the events executor's spin() stays in C++ and never returns. Not spin_once()
         # in a loop either: back in Python after every callback costs about a tenth of a tick.
         # Spinning on the stop future returns on a signal or every 0.1 s to look at the supervisor.

@@ -47,6 +47,8 @@ class _Command:
 
 
 class GazeSim(Node):
+    """The simulated driver of both joints and the sim clock (see the module docstring)."""
+
     def __init__(self, **kwargs: object) -> None:
         super().__init__(NODE_NAME, **kwargs)
         values = declare_schema(self, SCHEMA, self._apply_parameters, cross_check)
@@ -250,8 +252,10 @@ class GazeSim(Node):
                 self.get_logger().info(f"{joint}: plant parameters changed at tick {self._tick}")
 
     def _judge_timing(self) -> None:
-        """The loop's timing over the samples since the last time, by their deadlines; those not
-        yet due are kept for the next time."""
+        """The loop's timing over the samples since the last time, judged by their deadlines.
+
+        The samples whose deadline has not come yet are kept for the next time.
+        """
         self._timing = loop_timing(self._published_ns, self._arrived_ns, self._delay)
         self._judged_ticks += self._timing.ticks
         self._late_commands += self._timing.late

@@ -12,13 +12,15 @@ Where the nodes run (each stays its own node, with its name and `--ros-args --pa
 - `--in-process`: all in this process, no supervisor.
 A child that dies is reported with its exit code and the rest are stopped; Ctrl-C or SIGTERM
 stops all, the driver last, so the head's current is zero when it goes. The children die with
-the bring-up however it ends (SIGKILL included).
+the bring-up however it ends (SIGKILL included). Where a driver already publishes the joint
+states on this ROS domain, the bring-up refuses to start a second one.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 import time
@@ -26,12 +28,19 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+
 from gaze_control.tools.processes import Child, first_exited, start_child, stop_children
+from gaze_msgs_py import contract
 from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, NodeFactory, run_nodes
 
 
 @dataclass(frozen=True)
 class NodeEntry:
+    """A node of the suite: its name, the module it runs alone from, and how it takes sim time."""
+
     name: str
     module: str  # runs alone as `python -m module`
     factory: str  # the Node class in that module
@@ -39,6 +48,7 @@ class NodeEntry:
     has_lockstep: bool = True  # the node waits for its inputs of each sample in lockstep
 
     def load(self) -> NodeFactory:
+        """The node's class (imported on demand: a supervisor needs none of them)."""
         return getattr(importlib.import_module(self.module), self.factory)
 
 
@@ -55,6 +65,9 @@ SUITE: tuple[NodeEntry, ...] = (
 CONTAINER = "gaze_head"  # the process of the composed layout
 LAYOUTS = ("composed", "isolated")
 DEFAULT_LAYOUT = "composed"
+# Real time: the loop's processes run SCHED_FIFO where permitted, as real-time drivers do; the
+# rest of the machine then yields to a 1 kHz loop instead of delaying it by whole time slices.
+DEFAULT_PRIORITY = 20
 
 
 def processes(layout: str, entries: Sequence[NodeEntry] = SUITE) -> list[tuple[NodeEntry, ...]]:
@@ -67,6 +80,7 @@ def processes(layout: str, entries: Sequence[NodeEntry] = SUITE) -> list[tuple[N
 
 
 def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool) -> list[str]:
+    """The node's `--ros-args`: the parameter files in order, sim time and lockstep where it takes them."""
     arguments = ["--ros-args"]
     for path in params:
         arguments += ["--params-file", str(path)]
@@ -77,15 +91,17 @@ def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool) -> l
     return arguments
 
 
-def process_argv(group: Sequence[NodeEntry], params: Sequence[Path], lockstep: bool, executor: str) -> list[str]:
+def process_argv(group: Sequence[NodeEntry], params: Sequence[Path], lockstep: bool, executor: str,
+                 priority: int = 0) -> list[str]:
     """The command line of a child: a node's own module alone, or this module holding several."""
+    runtime = ["--executor", executor, "--realtime-priority", str(priority)]
     if len(group) == 1:
         (entry,) = group
-        return [sys.executable, "-m", entry.module, "--executor", executor, *ros_arguments(entry, params, lockstep)]
+        return [sys.executable, "-m", entry.module, *runtime, *ros_arguments(entry, params, lockstep)]
     options = [a for path in params for a in ("--params", str(path))]
-    return [sys.executable, "-m", __name__ if __name__ != "__main__" else "gaze_control.tools.bringup",
-            "--in-process", "--nodes", ",".join(entry.name for entry in group), "--executor", executor,
-            *options, *(["--lockstep"] if lockstep else [])]
+    return [sys.executable, "-m", "gaze_control.tools.bringup", "--in-process",
+            "--nodes", ",".join(entry.name for entry in group), *runtime, *options,
+            *(["--lockstep"] if lockstep else [])]
 
 
 @dataclass
@@ -97,15 +113,18 @@ class Suite:
     executor: str = DEFAULT_EXECUTOR
     entries: Sequence[NodeEntry] = SUITE
     layout: str = "isolated"
+    priority: int = 0  # SCHED_FIFO priority of the children (0: normal scheduling)
 
     def __post_init__(self) -> None:
         self.children: list[Child] = []
         self.groups = processes(self.layout, self.entries)
 
     def start(self) -> None:
+        """Start every process of the layout, in order (the driver's first)."""
         for group in self.groups:
             name = group[0].name if len(group) == 1 else CONTAINER
-            self.children.append(start_child(name, process_argv(group, self.params, self.lockstep, self.executor)))
+            argv = process_argv(group, self.params, self.lockstep, self.executor, self.priority)
+            self.children.append(start_child(name, argv))
 
     def describe(self) -> str:
         """Each child with its pid, and the nodes it holds where it holds several."""
@@ -114,20 +133,24 @@ class Suite:
             f"(pid {child.process.pid})" for child, group in zip(self.children, self.groups))
 
     def dead_child(self) -> Child | None:
+        """The first child that has exited, if any."""
         return first_exited(self.children)
 
     def stop(self) -> dict[str, int]:
+        """Stop every child (the driver last); their exit codes by name."""
         return stop_children(self.children)
 
 
 def run_in_process(params: Sequence[Path], lockstep: bool, executor: str,
-                   entries: Sequence[NodeEntry] = SUITE) -> int:
+                   entries: Sequence[NodeEntry] = SUITE, priority: int = 0) -> int:
+    """The nodes in this process on one executor until Ctrl-C/SIGTERM; the exit status."""
     factories = []
     for entry in entries:
         cls = entry.load()
         cli_args = ros_arguments(entry, params, lockstep)
         factories.append(lambda cls=cls, cli_args=cli_args: cls(cli_args=cli_args))
-    return run_nodes(factories, args=[sys.argv[0], "--executor", executor], description="gaze suite")
+    runtime = ["--executor", executor, "--realtime-priority", str(priority)]
+    return run_nodes(factories, args=[sys.argv[0], *runtime], description="gaze suite")
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -135,6 +158,7 @@ def _interrupt(signum: int, frame: object) -> None:
 
 
 def supervise(suite: Suite) -> int:
+    """Start the suite's processes and watch them until one dies or we are stopped; the exit status."""
     # Both set explicitly: started with `&` from a script, SIGINT would be ignored.
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
@@ -161,21 +185,50 @@ def supervise(suite: Suite) -> int:
     return status
 
 
+def running_driver(timeout: float = 1.0) -> str | None:
+    """The node already publishing the joint states on this domain, if any.
+
+    Discovery takes a moment: the graph is watched for `timeout` s (it fills in without spinning).
+    """
+    context = Context()
+    rclpy.init(context=context, args=[])
+    try:
+        node = Node("gaze_bringup_probe", context=context)
+        deadline = time.monotonic() + timeout
+        try:
+            while time.monotonic() < deadline:
+                publishers = node.get_publishers_info_by_topic(contract.JOINT_STATES)
+                if publishers:
+                    return f"{publishers[0].node_namespace.rstrip('/')}/{publishers[0].node_name}"
+                time.sleep(0.05)
+            return None
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The command line; every parameter file must exist."""
     parser = argparse.ArgumentParser(prog="gaze-bringup", description=__doc__.splitlines()[0])
     parser.add_argument("--params", action="append", type=Path, required=True, metavar="FILE",
                         help="ROS 2 YAML parameter file; repeat it, later files override earlier ones")
     parser.add_argument("--lockstep", action="store_true", help="lockstep simulator (deterministic)")
     placement = parser.add_mutually_exclusive_group()
     placement.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT,
-                           help=f"nodes per child process: all in one (composed, the default) or one each (isolated)")
+                           help="nodes per child process: all in one (composed, the default) or one each (isolated)")
     placement.add_argument("--isolated", dest="layout", action="store_const", const="isolated",
                            help="one process per node (--layout isolated)")
     placement.add_argument("--in-process", action="store_true", help="all nodes in this process, one executor")
     parser.add_argument("--nodes", type=_node_names, default=SUITE, metavar="NAME,...",
                         help="with --in-process: only these nodes of the suite (a composed layout's container)")
     parser.add_argument("--executor", choices=sorted(EXECUTORS), default=DEFAULT_EXECUTOR)
+    parser.add_argument("--realtime-priority", type=int, default=DEFAULT_PRIORITY, metavar="N",
+                        help=f"real time only: SCHED_FIFO priority of the node processes where permitted (default "
+                        f"{DEFAULT_PRIORITY}; 0: normal scheduling). Lockstep always runs with normal scheduling")
     options = parser.parse_args(argv)
+    if not 0 <= options.realtime_priority <= 99:
+        parser.error(f"--realtime-priority {options.realtime_priority}: allowed 0 (normal scheduling) to 99")
     for path in options.params:
         if not path.is_file():
             parser.error(f"--params {path}: no such file")
@@ -191,11 +244,20 @@ def _node_names(text: str) -> tuple[NodeEntry, ...]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of `gaze-bringup`."""
     options = parse_args(argv)
     params = [path.resolve() for path in options.params]
+    whole_suite = tuple(options.nodes) == SUITE  # a container of ours was checked by its supervisor
+    if whole_suite and (driver := running_driver()) is not None:
+        domain = os.environ.get("ROS_DOMAIN_ID", "0")
+        print(f"gaze-bringup: a driver runs already on ROS_DOMAIN_ID {domain} ({driver} publishes "
+              f"{contract.JOINT_STATES}): not starting a second one", file=sys.stderr)
+        return 2
+    # Lockstep runs flat out: at real-time priority it would take a whole core from everything else.
+    priority = 0 if options.lockstep else options.realtime_priority
     if options.in_process:
-        return run_in_process(params, options.lockstep, options.executor, options.nodes)
-    return supervise(Suite(params, options.lockstep, options.executor, layout=options.layout))
+        return run_in_process(params, options.lockstep, options.executor, options.nodes, priority)
+    return supervise(Suite(params, options.lockstep, options.executor, layout=options.layout, priority=priority))
 
 
 if __name__ == "__main__":

@@ -40,19 +40,25 @@ def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
 
 @dataclass
 class Child:
+    """A child process of ours and the name it is reported by."""
+
     name: str
     process: subprocess.Popen[bytes]
 
     @property
     def running(self) -> bool:
+        """Not exited yet."""
         return self.process.poll() is None
 
 
 def start_child(name: str, argv: Sequence[str], env: Mapping[str, str] | None = None) -> Child:
-    """Start a child in its own session: a Ctrl-C on the terminal reaches the supervisor only,
-    which then stops the children in order (so the driver zeroes its current last). Being out of
-    the terminal's reach, the child is told our pid and dies with us however we end (SIGKILL
-    included): gaze_msgs_py.runtime.die_with_supervisor, called by every node process."""
+    """Start a child in its own session, told our pid so that it dies with us.
+
+    Its own session: a Ctrl-C on the terminal reaches the supervisor only, which then stops the
+    children in order (so the driver zeroes its current last). Out of the terminal's reach, the
+    child dies with us however we end (SIGKILL included): gaze_msgs_py.runtime.die_with_supervisor,
+    called by every node process, arranges it.
+    """
     environment = child_environment(env)
     environment[SUPERVISOR_ENV] = str(os.getpid())
     process = subprocess.Popen(list(argv), env=environment, start_new_session=True)
@@ -80,4 +86,5 @@ def stop_children(children: Sequence[Child], timeout: float = 10.0) -> dict[str,
 
 
 def first_exited(children: Sequence[Child]) -> Child | None:
+    """The first of `children` that has exited, if any."""
     return next((child for child in children if not child.running), None)
