@@ -16,13 +16,14 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, Header, Int8MultiArray, MultiArrayDimension, MultiArrayLayout
+from std_msgs.msg import Float64MultiArray, Int8MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from gaze_msgs_py.errors import InvalidMessage
 
@@ -159,12 +160,11 @@ class JointSample:
 
 def joint_states_message(stamp_ns: int, samples: Mapping[str, JointSample]) -> JointState:
     names = list(samples)
-    return JointState(
-        header=_header(stamp_ns),
+    return _stamped(JointState(
         name=names,
         position=[samples[n].position for n in names],
         effort=[samples[n].applied_current for n in names],
-    )
+    ), stamp_ns)
 
 
 def parse_joint_states(msg: JointState) -> dict[str, JointSample]:
@@ -177,7 +177,7 @@ def parse_joint_states(msg: JointState) -> dict[str, JointSample]:
 
 def current_command_message(stamp_ns: int, currents: Mapping[str, float]) -> JointState:
     names = list(currents)
-    return JointState(header=_header(stamp_ns), name=names, effort=[float(currents[n]) for n in names])
+    return _stamped(JointState(name=names, effort=[float(currents[n]) for n in names]), stamp_ns)
 
 
 def parse_current_command(msg: JointState) -> dict[str, float]:
@@ -195,12 +195,11 @@ class GazeTarget:
 
 def gaze_target_message(targets: Mapping[str, GazeTarget], stamp_ns: int = 0) -> JointState:
     names = list(targets)
-    return JointState(
-        header=_header(stamp_ns),
+    return _stamped(JointState(
         name=names,
         position=[targets[n].position for n in names],
         velocity=[targets[n].rate for n in names],
-    )
+    ), stamp_ns)
 
 
 def parse_gaze_target(
@@ -289,13 +288,12 @@ class JointEstimate:
 
 def state_estimate_message(stamp_ns: int, estimates: Mapping[str, JointEstimate]) -> JointState:
     names = list(estimates)
-    return JointState(
-        header=_header(stamp_ns),
+    return _stamped(JointState(
         name=names,
         position=[estimates[n].position for n in names],
         velocity=[estimates[n].velocity for n in names],
         effort=[estimates[n].disturbance_torque for n in names],
-    )
+    ), stamp_ns)
 
 
 def parse_state_estimate(msg: JointState) -> dict[str, JointEstimate]:
@@ -360,8 +358,18 @@ def diagnostic_status(
 
 
 def diagnostic_array(stamp_ns: int, statuses: Sequence[DiagnosticStatus]) -> DiagnosticArray:
-    return DiagnosticArray(header=_header(stamp_ns), status=list(statuses))
+    return _stamped(DiagnosticArray(status=list(statuses)), stamp_ns)
 
 
-def _header(stamp_ns: int) -> Header:
-    return Header(stamp=stamp_from_ns(stamp_ns))
+StampedMessage = TypeVar("StampedMessage", JointState, DiagnosticArray)
+
+
+def _stamped(msg: StampedMessage, stamp_ns: int) -> StampedMessage:
+    """`msg` with its header stamped in place.
+
+    The loop builds several messages a sample, and a header or stamp passed to a generated
+    constructor costs a default one built and dropped first.
+    """
+    stamp = msg.header.stamp
+    stamp.sec, stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    return msg

@@ -38,6 +38,11 @@ from gaze_sim.axis import SimulatedAxis
 from gaze_sim.schema import NODE_NAME, SCHEMA, axis_config, cross_check
 
 _OVERRUN_WINDOW = 50  # ticks
+# Real time: the wall clock sets the ticks, not the timer's callbacks (rclpy's timers drift and
+# skip: an idle 1 kHz timer of the events executor fires about 940 times a second here). Each
+# callback makes the ticks that are due, up to this many behind; a longer stall (the process
+# stopped) restarts the schedule, counted as skipped ticks.
+_MAX_CATCH_UP = 50  # ticks
 
 
 @dataclass
@@ -80,6 +85,8 @@ class GazeSim(Node):
         self._on_time_ticks = 0
         self._stopped = False
         self._last_advance_wall = time.monotonic()
+        self._schedule_ns = (0, 0)  # real time: (tick, monotonic ns) the wall-clock schedule counts from
+        self._skipped_ticks = 0
         # This diagnostics period's publish times of the samples and arrival times of their
         # commands [monotonic ns]; the judged totals of the periods before.
         self._published_ns: dict[int, int] = {}
@@ -89,6 +96,7 @@ class GazeSim(Node):
         self._late_commands = 0
         self._warn_timeout = ThrottledWarning(self.get_logger())
         self._warn_late = ThrottledWarning(self.get_logger())
+        self._warn_stall = ThrottledWarning(self.get_logger())
 
         self._clock_pub = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS)
         self._state_pub = self.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
@@ -107,8 +115,9 @@ class GazeSim(Node):
         if self._lockstep:
             self.create_timer(float(self._values["stall_warning"]), self._check_stall)
         else:
-            self.create_timer(self._sample_ns * 1e-9, self._advance)
+            self.create_timer(self._sample_ns * 1e-9, self._on_timer)
         self._last_advance_wall = time.monotonic()
+        self._schedule_ns = (self._tick, time.monotonic_ns())
         self._publish_sample()
 
     # --- time ---------------------------------------------------------------------------------
@@ -187,6 +196,22 @@ class GazeSim(Node):
         if contract.periodic_sample(self._tick, float(self._values["diagnostics_period"]), self._sample_ns):
             self._publish_diagnostics()
 
+    def _on_timer(self) -> None:
+        """Real time: make every tick the wall clock has reached since the schedule's start."""
+        first_tick, start_ns = self._schedule_ns
+        due = first_tick + (time.monotonic_ns() - start_ns) // self._sample_ns
+        if due - self._tick > _MAX_CATCH_UP:
+            self._skipped_ticks += due - self._tick - 1
+            self._warn_stall(f"the driver fell {(due - self._tick) * self._sample_ns * 1e-9:.3f} s behind the wall "
+                             "clock: schedule restarted")
+            self._schedule_ns = (self._tick + 1, time.monotonic_ns())
+            due = self._tick + 1
+        while self._tick < due and not self._stopped:
+            before = self._tick
+            self._advance()
+            if self._tick == before:  # the end time: no more ticks
+                return
+
     def _advance_real_time(self) -> None:
         """Over (t_k, t_k+1] the command computed from sample k - delay acts: chosen by its stamp,
         so the loop has until this tick (delay + 1 samples after its sample) to deliver it. A
@@ -235,7 +260,8 @@ class GazeSim(Node):
         if contract.periodic_sample(self._tick, float(self._values["clock_period"]), self._sample_ns):
             self._clock_pub.publish(contract.clock_message(stamp))
         self._state_pub.publish(contract.joint_states_message(stamp, samples))
-        self._published_ns[self._tick] = time.monotonic_ns()
+        if self._answered_tick >= 0:  # before any controller answers there is nothing to time
+            self._published_ns[self._tick] = time.monotonic_ns()
 
     def _check_stall(self) -> None:
         waited = time.monotonic() - self._last_advance_wall
@@ -304,6 +330,7 @@ class GazeSim(Node):
             "latency_p99_ms": f"{window.latency_p99 * 1e3:.3f}",
             "latency_max_ms": f"{window.latency_max * 1e3:.3f}",
             "overrun_fault": self._overrun,
+            "skipped_ticks": self._skipped_ticks,
             "refused_commands": self._refused_commands,
         }
         if stalled_for:

@@ -65,17 +65,34 @@ def workload(seconds: float) -> TargetScript:
 
 @dataclass
 class DriverView:
-    """The driver's own account of a run, from its periodic diagnostics."""
+    """The driver's own account of a run, from its periodic diagnostics.
+
+    Counted between the first report heard and the last, the stretch the bag covers too.
+    """
 
     first: tuple[int, int] | None = None  # (receive time [ns], tick) of the first report
     last: tuple[int, int] | None = None
+    first_values: dict[str, str] | None = None
     values: dict[str, str] | None = None  # the last report's
 
     def add(self, values: dict[str, str]) -> None:
         """One more report."""
         mark = (time.monotonic_ns(), int(values["tick"]))
-        self.first = self.first or mark
+        if self.first is None:
+            self.first, self.first_values = mark, values
         self.last, self.values = mark, values
+
+    def counted(self, key: str) -> int | None:
+        """A running total's increase from the first report to the last."""
+        if self.values is None or self.first_values is None or key not in self.values:
+            return None
+        return int(self.values[key]) - int(self.first_values[key])
+
+    @property
+    def late_rate(self) -> float:
+        """Late commands over judged ticks, between the first report and the last."""
+        late, judged = self.counted("late_commands"), self.counted("judged_ticks")
+        return late / judged if late is not None and judged else math.nan
 
     @property
     def ticks_per_second(self) -> float:
@@ -180,8 +197,8 @@ def table(results: Sequence[RunResult]) -> str:
         b, d = r.bag, r.driver
         lines.append(
             f"| {r.layout} | {r.mode} | {b.ticks_per_second:.0f} / {d.ticks_per_second:.0f} | "
-            f"{b.late} of {b.ticks} / {d.get('late_commands')} of {d.get('judged_ticks')} | "
-            f"{b.late_rate:.4f} / {d.get('late_rate')} | "
+            f"{b.late} of {b.ticks} / {d.counted('late_commands')} of {d.counted('judged_ticks')} | "
+            f"{b.late_rate:.4f} / {d.late_rate:.4f} | "
             f"{_ms(b.latency_p50)} / {_ms(b.latency_p99)} / {_ms(b.latency_max)} | "
             f"{d.get('overrun_fault')} | {r.load} |")
     return "\n".join(lines)
