@@ -32,7 +32,7 @@ from rclpy.utilities import remove_ros_args
 from gaze_msgs_py.errors import GazeError
 
 EXECUTORS: dict[str, Callable[..., Executor]] = {"single": SingleThreadedExecutor, "events": EventsExecutor}
-# Measured here (bench_loop): lockstep in one process 10k ticks/s (events) vs 2.4k (single);
+# Measured here (the bench's driver rates): lockstep in one process 10k ticks/s (events) vs 2.4k (single);
 # real time at 1 kHz across processes 0.16 % late commands (events) vs 11.6 % (single).
 DEFAULT_EXECUTOR = "events"
 

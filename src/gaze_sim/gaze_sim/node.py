@@ -77,7 +77,6 @@ class GazeSim(Node):
         self._queued: dict[str, dict[int, _Command]] = {joint: {} for joint in JOINTS}
         self._tick = 0
         self._answered_tick = -1  # the latest tick at which a command arrived
-        self._late_ticks = 0
         self._refused_commands = 0
         self._timed_out: set[str] = set()
         self._recent_timeouts: deque[bool] = deque(maxlen=_OVERRUN_WINDOW)
@@ -133,10 +132,6 @@ class GazeSim(Node):
     @property
     def axes(self) -> Mapping[str, SimulatedAxis]:
         return self._axes
-
-    @property
-    def late_ticks(self) -> int:
-        return self._late_ticks
 
     # --- commands -----------------------------------------------------------------------------
 
@@ -229,7 +224,6 @@ class GazeSim(Node):
         currents = {joint: self._due_current(joint, due_sample) for joint in self._axes}
         active = self._answered_tick >= 0  # a controller has answered at all
         if late and active:
-            self._late_ticks += 1
             self._warn_late(f"the command of sample {due_sample} is late: the last one before it acts")
         self._watch_overrun(active and bool(self._timed_out), late)
         for joint, axis in self._axes.items():
