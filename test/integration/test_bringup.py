@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from rclpy.context import Context
 
 from gaze_msgs_py.runtime import make_executor
 
@@ -57,7 +58,7 @@ def wait_for_text(log: Path, pattern: str, process: subprocess.Popen, timeout: f
     pytest.fail(f"{pattern!r} not printed within {timeout} s:\n{log.read_text()}")
 
 
-def steer_head(context, target: float, driver_reports: list[dict[str, str]] | None = None) -> list[float]:  # noqa: ANN001
+def steer_head(context: Context, target: float, driver_reports: list[dict[str, str]] | None = None) -> list[float]:
     """Publish a gaze target like `ros2 topic pub` would; the pan positions seen until it is reached.
 
     The driver's diagnostics meanwhile go into `driver_reports`.
@@ -97,7 +98,8 @@ def steer_head(context, target: float, driver_reports: list[dict[str, str]] | No
 # cores and then runs into the driver's overrun fault (see test_sim_node), right but no steering test.
 @pytest.mark.parametrize("mode", [["--lockstep"], ["--lockstep", "--isolated"], ["--lockstep", "--in-process"],
                                   ["--in-process"]])
-def test_bringup_steers_the_head_to_a_target_and_stops_cleanly_on_ctrl_c(ros_context, child_env, tmp_path, mode) -> None:  # noqa: ANN001, E501
+def test_bringup_steers_the_head_to_a_target_and_stops_cleanly_on_ctrl_c(
+        ros_context: Context, child_env: dict[str, str], tmp_path: Path, mode: list[str]) -> None:
     process, log = start_bringup(tmp_path, child_env, "--params", str(CONFIG / "suite.yaml"), *mode)
     try:
         positions = steer_head(ros_context, 0.1)
@@ -175,7 +177,8 @@ def test_a_bringup_started_with_sigint_ignored_still_stops_on_sigint(child_env, 
     assert not any(alive(pid) for pid in pids)
 
 
-def test_a_dead_child_is_reported_with_its_exit_code_and_the_rest_stopped(child_env, tmp_path) -> None:  # noqa: ANN001
+def test_a_dead_child_is_reported_with_its_exit_code_and_the_rest_stopped(
+        child_env: dict[str, str], tmp_path: Path) -> None:
     process, log = start_bringup(tmp_path, child_env, "--isolated")
     pid = int(wait_for_text(log, r"gaze_sim \(pid (\d+)\)", process).group(1))
     os.kill(pid, signal.SIGKILL)
@@ -183,7 +186,7 @@ def test_a_dead_child_is_reported_with_its_exit_code_and_the_rest_stopped(child_
     assert "gaze_sim exited with code -9" in log.read_text()
 
 
-def test_a_bad_parameter_file_stops_the_suite_with_a_clear_error(child_env, tmp_path) -> None:  # noqa: ANN001
+def test_a_bad_parameter_file_stops_the_suite_with_a_clear_error(child_env: dict[str, str], tmp_path: Path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text("gaze_sim:\n  ros__parameters:\n    pan:\n      inertia: -1.0\n")
     log = tmp_path / "bringup.log"
@@ -197,7 +200,7 @@ def test_a_bad_parameter_file_stops_the_suite_with_a_clear_error(child_env, tmp_
     assert "Traceback" not in text
 
 
-def test_a_missing_parameter_file_is_refused_before_anything_starts(child_env, tmp_path) -> None:  # noqa: ANN001
+def test_a_missing_parameter_file_is_refused_before_anything_starts(child_env: dict[str, str], tmp_path: Path) -> None:
     result = subprocess.run(
         [sys.executable, "-m", "gaze_control.tools.bringup", "--params", str(tmp_path / "none.yaml")],
         capture_output=True, text=True, env=child_env, timeout=30,

@@ -62,7 +62,7 @@ def die_with_supervisor() -> int | None:
 
 
 def make_executor(kind: str, context: Context | None = None) -> Executor:
-    """An executor of `kind` (see EXECUTORS) on `context`."""
+    """A new executor of `kind` (one of EXECUTORS), or GazeError naming the kinds there are."""
     if kind not in EXECUTORS:
         raise GazeError(f"executor {kind!r} is not one of {', '.join(EXECUTORS)}")
     return EXECUTORS[kind](context=context)

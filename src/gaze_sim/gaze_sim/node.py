@@ -22,9 +22,11 @@ import time
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Unpack
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
+from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -32,6 +34,7 @@ from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.loop_timing import LoopTiming, loop_timing
+from gaze_msgs_py.node_options import NodeOptions
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import ThrottledWarning, run_nodes
 from gaze_sim.axis import SimulatedAxis
@@ -52,9 +55,9 @@ class _Command:
 
 
 class GazeSim(Node):
-    """The simulated driver of both joints and the sim clock (see the module docstring)."""
+    """The simulated motor/encoder driver node: ticks the axes, publishes joint_states, applies current_command."""
 
-    def __init__(self, **kwargs: object) -> None:
+    def __init__(self, **kwargs: Unpack[NodeOptions]) -> None:
         super().__init__(NODE_NAME, **kwargs)
         values = declare_schema(self, SCHEMA, self._apply_parameters, cross_check)
         self._values = values
@@ -102,7 +105,7 @@ class GazeSim(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS)
         self._wait_for = int(values["wait_for_subscribers"])
-        self._start_timer = self.create_timer(0.02, self._start)
+        self._start_timer: Timer | None = self.create_timer(0.02, self._start)
         self._start()
 
     def _start(self) -> None:
@@ -123,14 +126,17 @@ class GazeSim(Node):
 
     @property
     def tick(self) -> int:
+        """The number of the present sample."""
         return self._tick
 
     @property
     def now_ns(self) -> int:
+        """Sim time of the present sample [ns]."""
         return self._tick * self._sample_ns
 
     @property
     def axes(self) -> Mapping[str, SimulatedAxis]:
+        """The simulated axes by joint."""
         return self._axes
 
     # --- commands -----------------------------------------------------------------------------
@@ -145,7 +151,7 @@ class GazeSim(Node):
             self.get_logger().warning(f"command refused, the joints keep their last command: {error}")
             return
         stamp = contract.stamp_to_ns(msg.header.stamp)
-        sample = stamp // self._sample_ns
+        sample = contract.sample_index(stamp, self._sample_ns)
         self._arrived_ns.setdefault(sample, time.monotonic_ns())
         if self._lockstep:
             if stamp != self.now_ns:
@@ -208,9 +214,11 @@ class GazeSim(Node):
                 return
 
     def _advance_real_time(self) -> None:
-        """Over (t_k, t_k+1] the command computed from sample k - delay acts: chosen by its stamp,
-        so the loop has until this tick (delay + 1 samples after its sample) to deliver it. A
-        command still missing is late: the newest earlier one holds, and the tick is counted."""
+        """Over (t_k, t_k+1] the command computed from sample k - delay acts, chosen by its stamp.
+
+        So the loop has until this tick (delay + 1 samples after its sample) to deliver it. A
+        command still missing is late: the newest earlier one holds, and the tick is counted.
+        """
         due_sample = self._tick - self._delay
         late = False
         for joint, axis in self._axes.items():
@@ -230,9 +238,12 @@ class GazeSim(Node):
             axis.apply(0.0 if self._overrun else currents[joint])
 
     def _watch_overrun(self, timed_out: bool, late: bool) -> None:
-        """A loop that keeps missing its deadline would let single stale bangs through and no
-        braking after them: past `overrun_fault_ratio` of timed-out ticks (over the last 50) the
-        driver holds 0 A until commands have come on time for `overrun_recovery` seconds."""
+        """Hold 0 A while the loop keeps missing its deadlines.
+
+        Such a loop would let single stale bangs through and no braking after them: past
+        `overrun_fault_ratio` of timed-out ticks (over the last 50) the driver holds 0 A until
+        commands have come on time for `overrun_recovery` seconds.
+        """
         self._recent_timeouts.append(timed_out)
         if not self._overrun:
             if sum(self._recent_timeouts) > float(self._values["overrun_fault_ratio"]) * _OVERRUN_WINDOW:
@@ -348,6 +359,7 @@ class GazeSim(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    """Run the simulated driver node (`gaze_sim`)."""
     sys.exit(run_nodes([GazeSim], args=args, description=__doc__.splitlines()[0]))
 
 

@@ -19,7 +19,6 @@ states on this ROS domain, the bring-up refuses to start a second one.
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import signal
 import sys
@@ -33,34 +32,9 @@ from rclpy.context import Context
 from rclpy.node import Node
 
 from gaze_control.tools.processes import Child, first_exited, start_child, stop_children
+from gaze_control.tools.suite_nodes import SUITE, NodeEntry, node_factories, ros_arguments
 from gaze_msgs_py import contract
-from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, NodeFactory, run_nodes
-
-
-@dataclass(frozen=True)
-class NodeEntry:
-    """A node of the suite: its name, the module it runs alone from, and how it takes sim time."""
-
-    name: str
-    module: str  # runs alone as `python -m module`
-    factory: str  # the Node class in that module
-    uses_sim_time: bool = True
-    has_lockstep: bool = True  # the node waits for its inputs of each sample in lockstep
-
-    def load(self) -> NodeFactory:
-        """The node's class (imported on demand: a supervisor needs none of them)."""
-        return getattr(importlib.import_module(self.module), self.factory)
-
-
-# In start order: the driver first (it owns the clock), so it also stops last.
-SUITE: tuple[NodeEntry, ...] = (
-    NodeEntry("gaze_sim", "gaze_sim.node", "GazeSim", uses_sim_time=False),
-    NodeEntry("parameter_estimator", "gaze_control.nodes.parameter_estimator_node", "ParameterEstimatorNode",
-              has_lockstep=False),
-    NodeEntry("state_estimator", "gaze_control.nodes.state_estimator_node", "StateEstimatorNode"),
-    NodeEntry("gaze_controller", "gaze_control.nodes.controller_node", "GazeController"),
-)
-
+from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, run_nodes
 
 CONTAINER = "gaze_head"  # the process of the composed layout
 LAYOUTS = ("composed", "isolated")
@@ -77,18 +51,6 @@ def processes(layout: str, entries: Sequence[NodeEntry] = SUITE) -> list[tuple[N
     if layout == "isolated":
         return [(entry,) for entry in entries]
     raise ValueError(f"layout {layout!r} is not one of {', '.join(LAYOUTS)}")
-
-
-def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool) -> list[str]:
-    """The node's `--ros-args`: the parameter files in order, sim time and lockstep where it takes them."""
-    arguments = ["--ros-args"]
-    for path in params:
-        arguments += ["--params-file", str(path)]
-    if entry.uses_sim_time:
-        arguments += ["-p", "use_sim_time:=true"]
-    if entry.has_lockstep and lockstep:
-        arguments += ["-p", "lockstep:=true"]
-    return arguments
 
 
 def process_argv(group: Sequence[NodeEntry], params: Sequence[Path], lockstep: bool, executor: str,
@@ -144,11 +106,7 @@ class Suite:
 def run_in_process(params: Sequence[Path], lockstep: bool, executor: str,
                    entries: Sequence[NodeEntry] = SUITE, priority: int = 0) -> int:
     """The nodes in this process on one executor until Ctrl-C/SIGTERM; the exit status."""
-    factories = []
-    for entry in entries:
-        cls = entry.load()
-        cli_args = ros_arguments(entry, params, lockstep)
-        factories.append(lambda cls=cls, cli_args=cli_args: cls(cli_args=cli_args))
+    factories = node_factories(params, lockstep=lockstep, entries=entries)
     runtime = ["--executor", executor, "--realtime-priority", str(priority)]
     return run_nodes(factories, args=[sys.argv[0], *runtime], description="gaze suite")
 

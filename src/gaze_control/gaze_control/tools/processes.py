@@ -40,14 +40,14 @@ def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
 
 @dataclass
 class Child:
-    """A child process of ours and the name it is reported by."""
+    """A started child process of the suite, by node name."""
 
     name: str
     process: subprocess.Popen[bytes]
 
     @property
     def running(self) -> bool:
-        """Not exited yet."""
+        """Whether the process has not exited yet."""
         return self.process.poll() is None
 
 
@@ -86,5 +86,5 @@ def stop_children(children: Sequence[Child], timeout: float = 10.0) -> dict[str,
 
 
 def first_exited(children: Sequence[Child]) -> Child | None:
-    """The first of `children` that has exited, if any."""
+    """The first child that has exited, if any."""
     return next((child for child in children if not child.running), None)

@@ -31,8 +31,8 @@ from rclpy.node import Node
 from gaze_control.io.bags import BagRecorder, spin_until_quiet
 from gaze_control.io.target_script import TargetScheduler, TargetScript, TargetStep, sine_script
 from gaze_control.tools.bench.rates import bag_timing
-from gaze_control.tools.bench.settings import SUITE_PARAMS, BenchError
-from gaze_control.tools.experiments import REPO
+from gaze_control.tools.bench.settings import BenchError, suite_params
+from gaze_control.tools.config_files import config_file
 from gaze_control.tools.processes import child_environment
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import GazeTarget
@@ -40,7 +40,6 @@ from gaze_msgs_py.errors import GazeError
 from gaze_msgs_py.loop_timing import LoopTiming
 from gaze_msgs_py.runtime import make_executor
 
-PARAMS = (SUITE_PARAMS, REPO / "config" / "head_3c.yaml")
 DRIVER_STATUS = "gaze_sim: driver"
 LAYOUTS = {"composed (default)": [], "isolated": ["--isolated"]}
 
@@ -118,7 +117,7 @@ class RunResult:
 
 
 def _bringup(layout: Sequence[str], lockstep: bool, log: Path, extra_params: Sequence[Path]) -> subprocess.Popen:
-    params = [a for p in (*PARAMS, *extra_params) for a in ("--params", str(p))]
+    params = [a for p in (suite_params(), config_file("head_3c.yaml"), *extra_params) for a in ("--params", str(p))]
     argv = [sys.executable, "-m", "gaze_control.tools.bringup", *params, *layout, *(["--lockstep"] if lockstep else [])]
     return subprocess.Popen(argv, stdout=log.open("w"), stderr=subprocess.STDOUT, env=child_environment())
 

@@ -38,7 +38,7 @@ def bag_timing(bag: Path) -> LoopTiming:
     samples: dict[int, int] = {}
     commands: dict[int, int] = {}
     for message in read_ros_messages(bag, [contract.JOINT_STATES, contract.CURRENT_COMMAND]):
-        index = contract.sample_index(message.message.header.stamp, SAMPLE_NS)
+        index = contract.sample_index(contract.stamp_to_ns(message.message.header.stamp), SAMPLE_NS)
         seen = samples if message.topic == contract.JOINT_STATES else commands
         seen.setdefault(index, message.timestamp_ns)
     return loop_timing(samples, commands, DELAY)
@@ -72,7 +72,7 @@ class _Watch:
 
     @staticmethod
     def _seen(into: dict[int, int], msg: JointState) -> None:
-        into.setdefault(contract.sample_index(msg.header.stamp, SAMPLE_NS), time.time_ns())
+        into.setdefault(contract.sample_index(contract.stamp_to_ns(msg.header.stamp), SAMPLE_NS), time.time_ns())
 
     def timing(self) -> LoopTiming:
         return loop_timing(self.samples, self.commands, DELAY)
