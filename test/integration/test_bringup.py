@@ -133,7 +133,7 @@ def test_the_default_real_time_bringup_reaches_a_target_from_another_process_wit
     assert "stopped gaze_head (0)" in text
 
 
-def test_the_isolated_layout_starts_one_process_per_node_and_stops_cleanly(  # noqa: D103
+def test_the_isolated_layout_starts_one_process_per_node_and_stops_cleanly(
         ros_context, child_env, tmp_path) -> None:  # noqa: ANN001
     process, log = start_bringup(tmp_path, child_env, "--params", str(CONFIG / "suite.yaml"), "--isolated")
     try:
@@ -208,7 +208,7 @@ def test_a_missing_parameter_file_is_refused_before_anything_starts(child_env: d
     assert result.returncode == 2 and "none.yaml: no such file" in result.stderr
 
 
-def test_a_second_bringup_on_a_domain_with_a_running_driver_refuses_to_start(ros_context, child_env, tmp_path) -> None:  # noqa: ANN001, E501
+def test_a_second_bringup_on_a_domain_with_a_running_driver_refuses_to_start(ros_context, child_env, tmp_path) -> None:  # noqa: ANN001
     from rclpy.node import Node
 
     from gaze_msgs_py import contract

@@ -10,6 +10,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import rclpy
@@ -38,7 +39,8 @@ def bag_timing(bag: Path) -> LoopTiming:
     samples: dict[int, int] = {}
     commands: dict[int, int] = {}
     for message in read_ros_messages(bag, [contract.JOINT_STATES, contract.CURRENT_COMMAND]):
-        index = contract.sample_index(contract.stamp_to_ns(message.message.header.stamp), SAMPLE_NS)
+        msg = cast(JointState, message.message)  # read_ros_messages decodes into the topic's rclpy type
+        index = contract.sample_index(contract.stamp_to_ns(msg.header.stamp), SAMPLE_NS)
         seen = samples if message.topic == contract.JOINT_STATES else commands
         seen.setdefault(index, message.timestamp_ns)
     return loop_timing(samples, commands, DELAY)
