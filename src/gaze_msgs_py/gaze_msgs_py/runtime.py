@@ -40,10 +40,13 @@ NodeFactory = Callable[..., Node]
 
 SUPERVISOR_ENV = "GAZE_SUPERVISOR_PID"  # set by gaze_control.tools.processes.start_child
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+# Our own signal for "the supervisor died": the nodes zero their outputs and the process ends at
+# once, without the orderly teardown a SIGTERM gets (nobody waits for it, and it must be gone fast).
+ORPHANED_SIGNAL = signal.SIGUSR1
 
 
 def die_with_supervisor() -> int | None:
-    """The supervisor's pid, if a supervisor started us; we get SIGTERM when it ends.
+    """The supervisor's pid, if a supervisor started us; we get ORPHANED_SIGNAL when it ends.
 
     PR_SET_PDEATHSIG (Linux) delivers the signal when the parent goes, SIGKILL included; should
     the parent be gone already (it died while we started), we end now. The spin loop checks our
@@ -55,7 +58,7 @@ def die_with_supervisor() -> int | None:
     supervisor = int(text)
     if sys.platform.startswith("linux"):
         libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        libc.prctl(_PR_SET_PDEATHSIG, ORPHANED_SIGNAL, 0, 0, 0)
     if os.getppid() != supervisor:
         sys.exit(f"the supervisor (pid {supervisor}) is gone: not starting")
     return supervisor
@@ -107,11 +110,14 @@ class _StopRequest:
 
     def __init__(self) -> None:
         self.requested = False
+        self.orphaned = False
         self.future = Future()
 
     def __call__(self, signum: int, frame: FrameType | None) -> None:
         self.requested = True
-        self.future.set_result(signum)
+        self.orphaned = self.orphaned or signum == ORPHANED_SIGNAL
+        if not self.future.done():
+            self.future.set_result(signum)
 
 
 def parse_runtime_args(args: Sequence[str] | None, description: str) -> tuple[argparse.Namespace, list[str]]:
@@ -151,6 +157,7 @@ def run_nodes(factories: Sequence[NodeFactory], args: Sequence[str] | None = Non
     stop = _StopRequest()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
+    signal.signal(ORPHANED_SIGNAL, stop)
     scheduling = request_realtime_priority(options.realtime_priority)  # before rclpy starts its threads
     rclpy.init(args=full, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[Node] = []
@@ -168,7 +175,7 @@ def run_nodes(factories: Sequence[NodeFactory], args: Sequence[str] | None = Non
         while not stop.requested and executor.context.ok():
             executor.spin_until_future_complete(stop.future, timeout_sec=0.1)
             if supervisor is not None and os.getppid() != supervisor:
-                print("the supervisor is gone: stopping", file=sys.stderr)
+                stop.orphaned = True
                 break
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -178,6 +185,9 @@ def run_nodes(factories: Sequence[NodeFactory], args: Sequence[str] | None = Non
     finally:
         for node in nodes:
             stop_node(node)
+        if stop.orphaned:
+            print("the supervisor is gone: outputs zeroed, ending now", file=sys.stderr, flush=True)
+            os._exit(1)
         executor.shutdown()
         for node in nodes:
             node.destroy_node()

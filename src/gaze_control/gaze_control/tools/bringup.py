@@ -156,8 +156,10 @@ def running_driver(timeout: float = 1.0) -> str | None:
         try:
             while time.monotonic() < deadline:
                 publishers = node.get_publishers_info_by_topic(contract.JOINT_STATES)
-                if publishers:
-                    return f"{publishers[0].node_namespace.rstrip('/')}/{publishers[0].node_name}"
+                if publishers:  # the node's name may not be discovered yet
+                    name = publishers[0].node_name
+                    known = not name.startswith("_NODE_NAME_UNKNOWN")
+                    return f"{publishers[0].node_namespace.rstrip('/')}/{name}" if known else "a node"
                 time.sleep(0.05)
             return None
         finally:
