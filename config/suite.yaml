@@ -9,7 +9,7 @@
   ros__parameters:
     sample_time: 0.001
     actuation_delay: 1
-    estimates_period: 1
+    estimates_period: 10
     pan:
       torque_constant: 0.51
       max_current: 10.0
