@@ -1,8 +1,17 @@
 # Reference plant "3c" (docs/paper-reading.md): pan from the table there; tilt values are ours
 # (same motor and gear, less inertia about the pitch axis, gravity as its unbalance torque,
 # held at rest by the gear's Coulomb friction when unpowered).
-# The simulated hardware only (the gaze_sim section); the sample time and what the suite's nodes
-# know come from suite.yaml, given before this file. Later files override earlier ones.
+# The simulated hardware only: the gaze_sim section, and the encoder in /** (the driver and the
+# state estimator, whose measurement noise it gives, both read it); the sample time and what the
+# suite's nodes know come from suite.yaml, given before this file. Later files override earlier ones.
+/**:
+  ros__parameters:
+    pan:
+      encoder_counts: 131072
+      position_noise: 0.0
+    tilt:
+      encoder_counts: 131072
+      position_noise: 0.0
 gaze_sim:
   ros__parameters:
     pan:
@@ -13,8 +22,6 @@ gaze_sim:
       unbalance_torque: 0.10
       torque_constant: 0.51
       max_current: 10.0
-      encoder_counts: 131072
-      position_noise: 0.0
       lower_limit: -1.5708
       upper_limit: 1.5708
     tilt:
@@ -25,7 +32,5 @@ gaze_sim:
       unbalance_torque: 0.12
       torque_constant: 0.51
       max_current: 10.0
-      encoder_counts: 131072
-      position_noise: 0.0
       lower_limit: -0.7854
       upper_limit: 0.7854

@@ -27,7 +27,8 @@ def _tuning(name: str, description: str) -> ParameterSpec:
 
 # Tuning shared by both joints, with HybridConfig's field names and ranges.
 TUNING = [
-    _tuning("saccade_threshold", "eps_u of V-C: a larger error starts a saccade"),
+    _tuning("saccade_threshold", "eps_u of V-C (paper, sliding_mode): a larger error starts a saccade"),
+    _tuning("inner_saccade_threshold", "hybrid: eps_u, a larger error starts a saccade"),
     _tuning("pursuit_threshold", "eps_l of V-C: below it pursuit control takes over (< saccade_threshold)"),
     _tuning("handover_speed", "hybrid: pursuit takes over only below this relative speed"),
     _tuning("switching_safety_factor", "eta of (39): share of the braking torque the switching line uses"),

@@ -76,7 +76,12 @@ PARAMETER_ESTIMATOR_SCHEMA = [SAMPLE_TIME, PUBLISH_PERIOD, DIAGNOSTICS_PERIOD,
 STATE_ESTIMATOR_AXIS = [
     TORQUE_CONSTANT,
     *INITIAL_MODEL,
-    _kalman("measurement_noise", "position measurement noise std"),
+    _kalman("encoder_counts", "encoder counts per revolution (the driver's, shared in the plant file's /**)"),
+    _kalman("position_noise", "encoder noise std before quantisation (the driver's, shared likewise)"),
+    _kalman("measurement_noise", "position measurement noise std; 0: from encoder_counts and position_noise"),
+    _kalman("innovation_window", "samples over which the innovations check the measurement noise"),
+    ParameterSpec("innovation_warning_ratio", 3.0, "warn when the mean squared innovation exceeds its "
+                  "expected variance this many times (measurement noise set too small)", "", 1.0, 1e6),
     _kalman("torque_noise", "white torque noise on the velocity"),
     _kalman("disturbance_noise", "white noise driving tau_d_ddot"),
     _kalman("coulomb_speed_threshold", "below this |phi_dot_hat| the Coulomb feedforward (9) is 0"),
@@ -132,6 +137,8 @@ def kalman_config(values: Mapping[str, Value], joint: str) -> KalmanConfig:
 
     return KalmanConfig(
         torque_constant=number("torque_constant"),
+        encoder_counts=int(values[f"{joint}.encoder_counts"]),
+        position_noise=number("position_noise"),
         measurement_noise=number("measurement_noise"),
         torque_noise=number("torque_noise"),
         disturbance_noise=number("disturbance_noise"),
@@ -140,6 +147,7 @@ def kalman_config(values: Mapping[str, Value], joint: str) -> KalmanConfig:
         max_rejected_samples=int(values[f"{joint}.max_rejected_samples"]),
         gap_current_uncertainty=number("gap_current_uncertainty"),
         max_gap_samples=int(values[f"{joint}.max_gap_samples"]),
+        innovation_window=int(values[f"{joint}.innovation_window"]),
     )
 
 

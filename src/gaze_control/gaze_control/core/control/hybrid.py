@@ -21,7 +21,10 @@ Control modes:
                 - pursuit takes over only once error AND relative speed are small, i.e. in a state
                   the stiff inner state-space law holds without overshoot;
                 - Coulomb feedforward follows a softened sign of the motion the law asks for, not
-                  sgn(phi_dot_hat), whose sign is noise at rest.
+                  sgn(phi_dot_hat), whose sign is noise at rest;
+                - a target given frame by frame as position plus rate is followed along the curve
+                  the frames sample (ReferenceCurve), with its acceleration fed forward, J_hat
+                  phi_ddot_ref / k_m, in the pursuit law (19).
 """
 
 from __future__ import annotations
@@ -61,6 +64,7 @@ __all__ = [
     "HYBRID_RANGES",
     "HybridConfig",
     "HybridController",
+    "ReferenceCurve",
     "SaccadeSwitch",
     "StateLike",
     "Target",
@@ -95,7 +99,10 @@ class HybridConfig:
     control_mode: ControlMode = ControlMode.HYBRID
     sample_time: float = 0.001  # T [s]
     delay_samples: int = 1  # actuation delay the prediction covers [samples] (hybrid)
-    saccade_threshold: float = math.radians(1.0)  # eps_u of V-C [rad]
+    saccade_threshold: float = math.radians(1.0)  # eps_u of V-C [rad] (paper, sliding_mode)
+    # eps_u of the hybrid [rad]: its saccade law is the faster one down to steps of about a settle
+    # band (a linear law took 1.8-2.2x the bound for 0.4-1 deg), so it starts saccades from there.
+    inner_saccade_threshold: float = math.radians(0.06)
     pursuit_threshold: float = math.radians(0.02)  # eps_l of V-C [rad]
     handover_speed: float = 0.05  # |phi_dot - phi_dot_ref| below which pursuit may take over [rad/s] (hybrid)
     switching_safety_factor: float = 0.85  # eta of (39): the share of the braking torque the line uses
@@ -114,9 +121,10 @@ class HybridConfig:
             raise out_of_range("control_mode", self.control_mode, f"one of {modes}", ControllerConfigError) from None
         object.__setattr__(self, "control_mode", ControlMode(self.control_mode))
         check_fields(self, HYBRID_RANGES, error=ControllerConfigError)
-        if not self.pursuit_threshold < self.saccade_threshold:
-            allowed = f"< saccade_threshold = {self.saccade_threshold:g} rad"
-            raise out_of_range("pursuit_threshold", self.pursuit_threshold, allowed, ControllerConfigError)
+        for name in ("saccade_threshold", "inner_saccade_threshold"):
+            if not self.pursuit_threshold < getattr(self, name):
+                allowed = f"< {name} = {getattr(self, name):g} rad"
+                raise out_of_range("pursuit_threshold", self.pursuit_threshold, allowed, ControllerConfigError)
 
 
 # The range of each field of HybridConfig; the controller node's schema takes its ranges from here.
@@ -124,6 +132,7 @@ HYBRID_RANGES = {
     "sample_time": SAMPLE_TIME,
     "delay_samples": DELAY_SAMPLES,
     "saccade_threshold": Range(1e-6, math.pi, "rad"),
+    "inner_saccade_threshold": Range(1e-6, math.pi, "rad"),
     "pursuit_threshold": Range(1e-7, math.pi, "rad"),
     "handover_speed": Range(1e-6, 100.0, "rad/s"),
     "switching_safety_factor": Range(1e-3, 0.999),
@@ -267,6 +276,7 @@ class _Situation(NamedTuple):
     position_error: float  # e1 of (25) [rad]
     line_velocity: float  # e2 of (25): phi_dot, or phi_dot - phi_dot_ref in the target's frame [rad/s]
     gain: SwitchingGain
+    acceleration: float = 0.0  # phi_ddot_ref [rad/s^2] (hybrid)
 
 
 class _LawOutput(NamedTuple):
@@ -274,6 +284,58 @@ class _LawOutput(NamedTuple):
     law: ActiveLaw
     sliding_variable: float
     gain: SwitchingGain
+
+
+class ReferenceCurve:
+    """The motion a target stream samples, frame by frame, beyond the ramp between frames (hybrid).
+
+    A tracker publishes position and rate at its frame rate, and the target is a ramp in between,
+    which lags a curving motion by a tau^2 / 2 after tau into a frame. At each new frame (the rate
+    changes) the cubic through the last two frames' positions and rates (Hermite) gives the
+    acceleration and jerk at the new one, and so the curve the ramp should bend along. Only within
+    a stream of frames, i.e. after two intervals of about the same length: the first frame of a
+    motion from a hold is a step of the rate, which the cubic would read as a violent bend. A target
+    that jumps off the ramp (a new saccade target) has none; nor does one whose rate stopped
+    changing for two frame intervals. The bend is extrapolated at most one interval ahead.
+    """
+
+    def __init__(self, sample_time: float, jump: float) -> None:
+        self._sample_time = sample_time
+        self._jump = jump
+        self._last: Target | None = None  # at the start of the present frame
+        self._since = 0  # samples since the present frame began
+        self._interval = 0  # samples between the last two frames
+        self._acceleration = 0.0  # [rad/s^2] at the start of the present frame
+        self._jerk = 0.0  # [rad/s^3]
+
+    def update(self, target: Target) -> None:
+        """Feed the target of this sample (position, rate as the ramp gives them)."""
+        self._since += 1
+        last = self._last
+        if last is None or target.rate != last.rate:
+            if last is not None and abs(self._since - self._interval) <= max(1, self._interval // 2):
+                self._fit(last, target, self._since * self._sample_time)
+            else:
+                self._acceleration = self._jerk = 0.0
+            self._interval, self._since = self._since, 0
+            self._last = target
+        elif self._since > 2 * self._interval:
+            self._acceleration = self._jerk = 0.0
+
+    def _fit(self, last: Target, now: Target, interval: float) -> None:
+        shortfall = now.position - last.position - last.rate * interval  # D of the Hermite cubic
+        if abs(shortfall) >= self._jump:
+            self._acceleration = self._jerk = 0.0
+            return
+        rate_change = now.rate - last.rate
+        self._acceleration = (4.0 * rate_change * interval - 6.0 * shortfall) / interval**2
+        self._jerk = 6.0 * (rate_change * interval - 2.0 * shortfall) / interval**3
+
+    def bend(self, lead: float) -> tuple[float, float, float]:
+        """Position [rad] and rate [rad/s] beyond the ramp, and phi_ddot_ref [rad/s^2], `lead` [s] from now."""
+        age = min(self._since * self._sample_time + lead, self._interval * self._sample_time)
+        a, j = self._acceleration, self._jerk
+        return a * age**2 / 2.0 + j * age**3 / 6.0, a * age + j * age**2 / 2.0, a + j * age
 
 
 class HybridController:
@@ -284,15 +346,19 @@ class HybridController:
         cfg = self.config
         self._literal = cfg.control_mode is not ControlMode.HYBRID
         self._switch = SaccadeSwitch(
-            cfg.saccade_threshold, cfg.pursuit_threshold, math.inf if self._literal else cfg.handover_speed
+            cfg.saccade_threshold if self._literal else cfg.inner_saccade_threshold,
+            cfg.pursuit_threshold,
+            math.inf if self._literal else cfg.handover_speed,
         )
         self._inertia_scale = cfg.pursuit_inertia_scale if self._literal else cfg.inner_inertia_scale
         self._last_usable_model: AxisModel | None = None
+        self._reference = ReferenceCurve(cfg.sample_time, cfg.saccade_threshold)
 
     def reset(self) -> None:
-        """Forget the hysteresis state and the last usable model (e.g. after a camera swap)."""
+        """Forget the hysteresis state, the last usable model and the target's curve (e.g. after a camera swap)."""
         self._switch.saccade = False
         self._last_usable_model = None
+        self._reference = ReferenceCurve(self.config.sample_time, self.config.saccade_threshold)
 
     def step(
         self,
@@ -322,6 +388,8 @@ class HybridController:
         )
         if model_used is None or not inputs_ok:
             return _safe_output(self._switch.saccade)
+        if not self._literal:
+            self._reference.update(target)
         out = self._control(target, state, model_used, torque_constant, max_current, previous_commands)
         if not _finite(out.current, out.sliding_variable, out.gain.value):
             return _safe_output(self._switch.saccade)
@@ -376,8 +444,10 @@ class HybridController:
             return _Situation(state, target, state.position - target.position, state.velocity, gain)
         # The current computed now starts to act once the commands in flight have: predict to then.
         predicted = predict_state(state, model, torque_constant, previous_commands, cfg.sample_time)
+        # Ahead to when the current acts, along the curve the frames sample, not along the ramp.
         lead = cfg.delay_samples * cfg.sample_time
-        ahead = Target(target.position + target.rate * lead, target.rate)
+        bend, bend_rate, acceleration = self._reference.bend(lead)
+        ahead = Target(target.position + target.rate * lead + bend, target.rate + bend_rate)
         gain = braking_switching_gain(
             model,
             max_torque,
@@ -387,9 +457,11 @@ class HybridController:
             safety_factor=cfg.switching_safety_factor,
             min_fraction=cfg.min_switching_gain_fraction,
             friction_share=cfg.friction_braking_share,
+            disturbance=predicted.disturbance_torque,
         )
         # The line is drawn in the target's frame, so that a ramping target is met at its speed.
-        return _Situation(predicted, ahead, predicted.position - ahead.position, predicted.velocity - ahead.rate, gain)
+        return _Situation(predicted, ahead, predicted.position - ahead.position, predicted.velocity - ahead.rate, gain,
+                          acceleration)
 
     def _choose_law(self, position_error: float, relative_speed: float) -> ActiveLaw:
         mode = self.config.control_mode
@@ -427,7 +499,8 @@ class HybridController:
             velocity=now.state.velocity,
             disturbance_torque=now.state.disturbance_torque,
             torque_constant=torque_constant,
-            feedforward=disturbance_feedforward(model, torque_constant, now.state.position, coulomb_direction),  # (9)
+            feedforward=disturbance_feedforward(model, torque_constant, now.state.position, coulomb_direction)  # (9)
+            + model.inertia * now.acceleration / torque_constant,
         )
 
 

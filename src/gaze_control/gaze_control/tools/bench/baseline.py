@@ -128,6 +128,6 @@ def baseline(setup: LoopSetup, script: TargetScript) -> tuple[list[SaccadeReport
         control = variant.control(setup.controller)
         record = run_loop(setup, control, references(script, variant.planner(setup.axis), setup.sample_time))
         rows += saccade_reports(script, JOINT, record.samples(setup.sample_time), setup.axis, plant=setup.plant,
-                                mode=variant.mode)
+                                mode=variant.mode, sample_time=setup.sample_time, delay_samples=setup.delay_samples)
         records[variant.mode] = record
     return rows, records

@@ -14,12 +14,12 @@ from std_msgs.msg import Int8MultiArray
 from gaze_control.io.bags import read_ros_messages
 from gaze_control.io.series import TargetSignal, read_bag
 from gaze_control.nodes.estimator_schema import PARAMETER_ESTIMATOR_SCHEMA
-from gaze_control.tools.experiments.plan import Run
+from gaze_control.tools.experiments.plan import Pursuit, Run
 from gaze_control.tools.experiments.saccades import SaccadeReport, Samples, bag_samples, saccade_reports
 from gaze_msgs_py import contract
 from gaze_msgs_py.parameters import load_node_values
 from gaze_sim.axis import AxisConfig
-from gaze_sim.schema import load_axis_configs
+from gaze_sim.schema import load_axis_configs, load_values
 
 
 @dataclass
@@ -36,6 +36,7 @@ class RunReport:
     mode_switches: int | None = None  # sliding -> state space and back, whole experiment part
     figures: list[str] = field(default_factory=list)
     reconvergence_s: float | None = None  # camera-swap: the same for the new inertia, from the swap
+    pursuit_sine_rms_deg: float | None = None  # pursuit: to the sine the frames sample, not their ramps
 
 
 def convergence_time(bag: Path, inertia: float, params: Sequence[Path], *, start: float = 0.0,
@@ -71,8 +72,10 @@ def analyse(run: Run, bag: Path) -> RunReport:
     report = RunReport(run.label, run.plant, run.mode, str(bag),
                        convergence_time(bag, pan.plant.inertia, run.params, end=swap))
     samples = bag_samples(series, "pan")
+    sample_time, delay = _sample_time(run.params), _actuation_delay(run.params)
     report.saccades = saccade_reports(run.script, "pan", samples, pan, plant=run.plant, mode=run.mode,
-                                      after=run.measured_from, before=swap)
+                                      after=run.measured_from, before=swap, sample_time=sample_time,
+                                      delay_samples=delay)
     if run.swap_to is not None:
         # The swap sets the plant's fields only; the drive (current limit, encoder) stays the run's.
         swapped = replace(pan, plant=load_axis_configs(run.swap_to)["pan"].plant)
@@ -80,13 +83,18 @@ def analyse(run: Run, bag: Path) -> RunReport:
         report.reconvergence_s = None if again is None else again - run.swap_time
         report.saccades += saccade_reports(run.script, "pan", samples, swapped,
                                            plant=f"{run.plant}->{run.swap_to.stem}", mode=run.mode,
-                                           after=max(run.measured_from, swap))
+                                           after=max(run.measured_from, swap), sample_time=sample_time,
+                                           delay_samples=delay)
     _pursuit_and_modes(run, samples.between(run.measured_from, run.script.duration), bag, report)
     return report
 
 
 def _sample_time(params: Sequence[Path]) -> float:
     return float(load_node_values(PARAMETER_ESTIMATOR_SCHEMA, "parameter_estimator", *params)["sample_time"])
+
+
+def _actuation_delay(params: Sequence[Path]) -> int:
+    return int(load_values(*params)["actuation_delay"])
 
 
 def _pursuit_and_modes(run: Run, samples: Samples, bag: Path, report: RunReport) -> None:
@@ -98,9 +106,12 @@ def _pursuit_and_modes(run: Run, samples: Samples, bag: Path, report: RunReport)
         targets = TargetSignal(np.array([s.time for s in ramps]), np.array([s.targets["pan"].position for s in ramps]),
                                np.array([s.targets["pan"].rate for s in ramps]))
         reference = targets.at(times)
-        tail = times >= run.measured_from + 2.0  # after the first period of the 0.5 Hz sine
+        sine = run.pursuit or Pursuit()
+        tail = times >= run.measured_from + 1.0 / sine.frequency  # after the first period
         if tail.any():
             report.pursuit_rms_deg = math.degrees(float(np.sqrt(np.mean((positions[tail] - reference[tail]) ** 2))))
+            curve = sine.amplitude * np.sin(2.0 * math.pi * sine.frequency * (times[tail] - run.measured_from))
+            report.pursuit_sine_rms_deg = math.degrees(float(np.sqrt(np.mean((positions[tail] - curve) ** 2))))
     # One controller_mode message per sample from sample 0 on: dated by their order, exactly.
     modes = [cast(Int8MultiArray, m.message).data[0] for m in read_ros_messages(bag, [contract.CONTROLLER_MODE])]
     if modes:

@@ -41,6 +41,30 @@ class Run:
     measured_from: float  # [s] the experiment proper starts here
     swap_to: Path | None = None
     swap_time: float = 0.0
+    encoder_counts: int | None = None  # both joints' encoder, for the driver and the state estimator
+    position_noise: float | None = None  # [rad], likewise
+    torque_step: tuple[float, float] | None = None  # (sim time [s], pan's external torque [N m] from then)
+    pursuit: Pursuit | None = None  # the pursuit experiment's sine
+
+
+@dataclass(frozen=True)
+class Pursuit:
+    """The pursuit experiment's sine of pan, given as position plus rate frames."""
+
+    amplitude: float = math.radians(20.0)  # [rad]
+    frequency: float = 0.5  # [Hz]
+    frame_period: float = 0.01  # [s] between the frames (a tracker's frame rate)
+    periods: int = 3
+
+
+@dataclass(frozen=True)
+class Variation:
+    """What a run changes beyond the parameter files (the cases of issue 12)."""
+
+    encoder_counts: int | None = None
+    position_noise: float | None = None  # [rad]
+    torque_step: tuple[float, float] | None = None  # ([s] after the warm-up, [N m])
+    pursuit: Pursuit | None = None
 
 
 def warm_up() -> TargetScript:
@@ -62,24 +86,30 @@ def after_warm_up(script: TargetScript) -> tuple[TargetScript, float]:
     return TargetScript((*head.steps, *steps), head.duration + script.duration), head.duration
 
 
-def experiment_script(name: str, amplitudes: Sequence[float]) -> TargetScript:
+def experiment_script(name: str, amplitudes: Sequence[float], pursuit: Pursuit | None = None) -> TargetScript:
     """The targets of experiment `name` (pan only), from t = 0."""
     if name in ("saccades", "camera-swap"):
         repeat = 1 if name == "saccades" else 4
         return saccade_script("pan", [a for a in amplitudes for _ in range(repeat)], start=0.0, dwell=DWELL)
     if name == "sawtooth":
         return sawtooth_script("pan", start=0.0, rate=math.radians(20.0), jump=math.radians(20.0), teeth=4)
-    return sine_script("pan", start=0.0, amplitude=math.radians(20.0), frequency=0.5, periods=3)
+    sine = pursuit or Pursuit()
+    return sine_script("pan", start=0.0, amplitude=sine.amplitude, frequency=sine.frequency, periods=sine.periods,
+                       update_period=sine.frame_period)
 
 
 def plan(name: str, params: Sequence[Path], amplitudes: Sequence[float], modes: Sequence[str],
-         swap_to: Path | None) -> list[Run]:
+         swap_to: Path | None, variation: Variation | None = None) -> list[Run]:
     """One run per control mode; the last parameter file names the plant."""
     plant = params[-1].stem
-    script, start = after_warm_up(experiment_script(name, amplitudes))
+    change = variation or Variation()
+    pursuit = change.pursuit if name == "pursuit" else None
+    script, start = after_warm_up(experiment_script(name, amplitudes, pursuit))
+    step = None if change.torque_step is None else (start + change.torque_step[0], change.torque_step[1])
     runs = []
     for mode in modes:
         swap_time = start + 1.0 if name == "camera-swap" else 0.0
         target_plant = swap_to if name == "camera-swap" else None
-        runs.append(Run(f"{name}-{plant}-{mode}", plant, mode, tuple(params), script, start, target_plant, swap_time))
+        runs.append(Run(f"{name}-{plant}-{mode}", plant, mode, tuple(params), script, start, target_plant, swap_time,
+                        change.encoder_counts, change.position_noise, step, pursuit))
     return runs

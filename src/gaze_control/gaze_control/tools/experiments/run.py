@@ -24,7 +24,7 @@ from gaze_control.io.target_script import (
 )
 from gaze_control.tools.bringup import Suite
 from gaze_control.tools.experiments.analysis import RunReport, analyse
-from gaze_control.tools.experiments.plan import ExperimentError, Run, plan
+from gaze_control.tools.experiments.plan import ExperimentError, Run, Variation, plan
 from gaze_control.tools.plots import write_figures
 from gaze_control.tools.suite_nodes import SUITE, in_process_nodes
 from gaze_msgs_py import contract
@@ -38,8 +38,9 @@ from gaze_sim.schema import PLANT_FIELDS, load_values
 class _Swapper(Node):
     """At `time` of sim time, sets the simulator's plant parameters to those of `values`."""
 
-    def __init__(self, values: dict[str, Parameter], at: float, **kwargs: Unpack[NodeOptions]) -> None:
-        super().__init__("gaze_experiment_swap", **kwargs)
+    def __init__(self, values: dict[str, Parameter], at: float, name: str = "gaze_experiment_swap",
+                 **kwargs: Unpack[NodeOptions]) -> None:
+        super().__init__(name, **kwargs)
         self._plant_parameters = list(values.values())  # not _parameters: rclpy's Node keeps its own there
         self._at_ns = round(at * 1e9)
         self._client = self.create_client(SetParameters, "/gaze_sim/set_parameters")
@@ -60,12 +61,20 @@ def _swap_parameters(path: Path) -> dict[str, Parameter]:
             for j in JOINTS for name in PLANT_FIELDS}
 
 
-def _run_file(directory: Path, mode: str, js_readers: int, end_time: float) -> Path:
-    """This run's own settings, given last: the control mode, the simulator's start gate and end."""
-    path = directory / f"run_{mode}.yaml"
-    path.write_text(f"gaze_controller:\n  ros__parameters:\n    control_mode: {mode}\n"
+def _run_file(directory: Path, run: Run, js_readers: int) -> Path:
+    """This run's own settings, given last: the control mode, the simulator's start gate and end.
+
+    And an encoder (--encoder-counts, --position-noise) for every node that declares one: the
+    driver and the state estimator.
+    """
+    path = directory / f"run_{run.mode}.yaml"
+    encoder = {name: value for name, value in (("encoder_counts", run.encoder_counts),
+                                                ("position_noise", run.position_noise)) if value is not None}
+    shared = "".join(f"    {joint}: {{{', '.join(f'{k}: {v!r}' for k, v in encoder.items())}}}\n" for joint in JOINTS)
+    path.write_text((f"/**:\n  ros__parameters:\n{shared}" if encoder else "")
+                    + f"gaze_controller:\n  ros__parameters:\n    control_mode: {run.mode}\n"
                     f"gaze_sim:\n  ros__parameters:\n    wait_for_subscribers: {js_readers}\n"
-                    f"    end_time: {end_time}\n")
+                    f"    end_time: {run.script.duration}\n")
     return path
 
 
@@ -83,9 +92,9 @@ def execute(run: Run, bag: Path, *, in_process: bool, wall_timeout: float = 900.
     estimators, the scheduler, the recorder, the swapper) has matched: in lockstep the loop would
     otherwise run ahead of a recorder or a target topic still in discovery.
     """
-    js_readers = 4 + (run.swap_to is not None)
+    js_readers = 4 + (run.swap_to is not None) + (run.torque_step is not None)
     with tempfile.TemporaryDirectory() as scratch:
-        params = [*run.params, _run_file(Path(scratch), run.mode, js_readers, run.script.duration)]
+        params = [*run.params, _run_file(Path(scratch), run, js_readers)]
         others = tuple(entry for entry in SUITE if entry.name != "gaze_sim")
         simulator = tuple(entry for entry in SUITE if entry.name == "gaze_sim")
         suites = [] if in_process else [Suite(params, lockstep=True, entries=others),
@@ -101,6 +110,10 @@ def execute(run: Run, bag: Path, *, in_process: bool, wall_timeout: float = 900.
             nodes += [recorder_node, scheduler]
             if run.swap_to is not None:
                 nodes.append(_Swapper(_swap_parameters(run.swap_to), run.swap_time, context=context))
+            if run.torque_step is not None:
+                at, torque = run.torque_step
+                push = {"pan.external_torque": Parameter("pan.external_torque", value=float(torque))}
+                nodes.append(_Swapper(push, at, "gaze_experiment_torque_step", context=context))
             if in_process:
                 nodes += in_process_nodes(context, params).values()
             for node in nodes:
@@ -172,10 +185,11 @@ def _spin_script(run: Run, scheduler: TargetScheduler, executor: Executor, suite
 
 
 def run_all(name: str, params: Sequence[Path], amplitudes: Sequence[float], modes: Sequence[str], bag_dir: Path,
-            out: Path, *, in_process: bool, swap_to: Path | None = None) -> list[RunReport]:
+            out: Path, *, in_process: bool, swap_to: Path | None = None,
+            variation: Variation | None = None) -> list[RunReport]:
     """Plan, run, analyse and draw every run of experiment `name`; a bag that exists already is refused."""
     reports = []
-    for run in plan(name, [p.resolve() for p in params], amplitudes, modes, swap_to):
+    for run in plan(name, [p.resolve() for p in params], amplitudes, modes, swap_to, variation):
         bag = bag_dir / run.label
         if bag.exists():
             raise ExperimentError(f"{bag}: exists already; choose another --bag directory or remove it")

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gaze_control.core.analysis.minimum_time import minimum_time
-from gaze_control.core.analysis.saccade_metrics import saccade_metrics
+from gaze_control.core.analysis.minimum_time import achievable_settle_time, minimum_time
+from gaze_control.core.analysis.saccade_metrics import SETTLE_BAND, saccade_metrics
 from gaze_control.io.series import BagSeries
 from gaze_control.io.target_script import TargetScript
 from gaze_control.tools.true_plant import true_model
@@ -60,15 +60,23 @@ class SaccadeReport:
     overshoot_deg: float
     sign_switches: int  # of the commanded current until settled
     settled: bool
+    achievable_ms: float = math.nan  # what an ideal bang-bang scores with the loop's delay, band and grid
+
+    @property
+    def achievable_ratio(self) -> float:
+        """settle_ms to the achievable bound (the ratio to the rest-to-rest bound is `ratio`)."""
+        return self.settle_ms / self.achievable_ms
 
 
 def saccade_reports(script: TargetScript, joint: str, samples: Samples, axis: AxisConfig, *, plant: str,
-                    mode: str, after: float = 0.0, before: float = math.inf) -> list[SaccadeReport]:
+                    mode: str, after: float = 0.0, before: float = math.inf, sample_time: float = 0.001,
+                    delay_samples: int = 1) -> list[SaccadeReport]:
     """The saccades of `joint` between -A and +A whose target (at rest) acts in [`after`, `before`).
 
     A step's window runs to the joint's next step (or the script's end); the move from the parked
     0 to -A only positions the head and is left out. `axis` is the true plant the bound is
-    computed for; `plant` and `mode` label the rows.
+    computed for; `plant` and `mode` label the rows. `sample_time` and `delay_samples` (the
+    actuation delay) give the achievable bound beside the rest-to-rest one.
     """
     steps = [step for step in script.steps if joint in step.targets]
     model = true_model(axis.plant)
@@ -84,9 +92,11 @@ def saccade_reports(script: TargetScript, joint: str, samples: Samples, axis: Ax
             m = saccade_metrics(window.times.tolist(), window.positions.tolist(), window.currents.tolist(),
                                 start=previous, goal=goal, step_time=step.time)
             bound = minimum_time(model, axis.plant.torque_constant, axis.max_current, previous, goal)
+            achievable = achievable_settle_time(model, axis.plant.torque_constant, axis.max_current, previous, goal,
+                                                sample_time=sample_time, delay_samples=delay_samples, band=SETTLE_BAND)
             reports.append(SaccadeReport(
                 plant, mode, joint, step.time, round(abs(math.degrees(goal - previous)) / 2.0, 2),
                 "+" if goal > previous else "-", m.settle_time * 1e3, bound * 1e3, m.settle_time / bound,
-                math.degrees(m.overshoot), m.sign_switches_until_settled, m.settled))
+                math.degrees(m.overshoot), m.sign_switches_until_settled, m.settled, achievable * 1e3))
         previous = goal
     return reports
