@@ -22,6 +22,7 @@ setup(
             "parameter_estimator = gaze_control.nodes.parameter_estimator_node:main",
             "state_estimator = gaze_control.nodes.state_estimator_node:main",
             "gaze_controller = gaze_control.nodes.controller_node:main",
+            "gaze_vision = gaze_control.nodes.vision_targets_node:main",
             "gaze-experiment = gaze_control.tools.experiments:main",
             "gaze-plot = gaze_control.tools.plot_cli:main",
             "gaze-bag = gaze_control.tools.bag_cli:main",

@@ -19,10 +19,11 @@ from dataclasses import dataclass
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, Header, Int8MultiArray, MultiArrayDimension, MultiArrayLayout
+from std_msgs.msg import Bool, Float64MultiArray, Header, Int8MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from gaze_msgs_py.errors import InvalidMessage
 
@@ -36,6 +37,11 @@ STATE_ESTIMATE = f"{NAMESPACE}/state_estimate"
 PARAMETER_ESTIMATES = f"{NAMESPACE}/parameter_estimates"
 CONTROLLER_MODE = f"{NAMESPACE}/controller_mode"
 CLOCK = "/clock"
+# The head as a vision system (issue 13; messages in gaze_msgs_py.vision_contract).
+LOOK_AT = f"{NAMESPACE}/look_at"
+IMAGE_TARGET = f"{NAMESPACE}/image_target"
+GAZE_EVENTS = f"{NAMESPACE}/gaze_events"
+GAZE_SETTLED = f"{NAMESPACE}/gaze_settled"
 DIAGNOSTICS = "/diagnostics"
 
 # The loop's topics keep their last samples for late joiners (transient local): a node that
@@ -57,6 +63,15 @@ TARGET_QOS = QoSProfile(
 )
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# Events come in bursts (a saccade of both joints); a volatile reader matches `ros2 topic echo`.
+EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# Latched: the last value for every late joiner (`ros2 topic echo --qos-durability transient_local`).
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 
 TOPIC_TYPES = {
     JOINT_STATES: JointState,
@@ -67,6 +82,10 @@ TOPIC_TYPES = {
     CONTROLLER_MODE: Int8MultiArray,
     CLOCK: Clock,
     DIAGNOSTICS: DiagnosticArray,
+    LOOK_AT: PointStamped,
+    IMAGE_TARGET: PointStamped,
+    GAZE_EVENTS: DiagnosticArray,
+    GAZE_SETTLED: Bool,
 }
 
 # The QoS each topic is published with.
@@ -79,6 +98,10 @@ TOPIC_QOS: dict[str, QoSProfile] = {
     CONTROLLER_MODE: LOOP_QOS,
     CLOCK: CLOCK_QOS,
     DIAGNOSTICS: DIAGNOSTICS_QOS,
+    LOOK_AT: TARGET_QOS,
+    IMAGE_TARGET: TARGET_QOS,
+    GAZE_EVENTS: EVENTS_QOS,
+    GAZE_SETTLED: LATCHED_QOS,
 }
 
 MODE_STATE_SPACE = 0  # pursuit
@@ -365,3 +388,8 @@ def diagnostic_array(stamp_ns: int, statuses: Sequence[DiagnosticStatus]) -> Dia
 
 def _header(stamp_ns: int) -> Header:
     return Header(stamp=stamp_from_ns(stamp_ns))
+
+
+def stamp_header(stamp_ns: int, frame_id: str = "") -> Header:
+    """A header stamped `stamp_ns`, in frame `frame_id`."""
+    return Header(stamp=stamp_from_ns(stamp_ns), frame_id=frame_id)

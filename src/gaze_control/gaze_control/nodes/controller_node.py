@@ -6,7 +6,8 @@ stamped t_k, /head/controller_mode, and diagnostics (mode, s, alpha, estimates i
 of sample k is the parameter-estimate message k // P (gaze_msgs_py.lockstep); with `lockstep`
 it waits for it. A state estimate older than `state_timeout` (by the node's clock, sim time under
 the simulator) gives 0 A; so does a stop. Targets beyond the joint limits are clamped, with a
-warning; bad targets are refused and the last valid one kept.
+warning; bad targets are refused and the last valid one kept. Gaze events and the settled flag
+(/head/gaze_events, /head/gaze_settled) come from nodes.vision_events.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from gaze_control.core.model import AxisModel
 from gaze_control.nodes.controller_schema import NODE_NAME, SCHEMA, check, hybrid_config
 from gaze_control.nodes.estimator_schema import initial_model
 from gaze_control.nodes.node_inputs import parse_estimates_or_nan
+from gaze_control.nodes.vision_events import GazeEventPublisher
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget, TargetBook
 from gaze_msgs_py.errors import InvalidMessage
@@ -61,6 +63,7 @@ class GazeController(Node):
                                  contract.LOOP_QOS)
         self.create_subscription(JointState, contract.STATE_ESTIMATE, self._on_state, contract.LOOP_QOS)
         self.create_timer(float(self._values["state_timeout"]), self._check_state_age)
+        self._events = GazeEventPublisher(self, self._values)  # /head/gaze_events, /head/gaze_settled
 
     # --- parameters -----------------------------------------------------------------------------
 
@@ -86,10 +89,12 @@ class GazeController(Node):
         except InvalidMessage as error:
             self.get_logger().warning(f"gaze target refused, keeping the last valid one: {error}")
             self._report_event(DiagnosticStatus.WARN, f"gaze target refused: {error}")
+            self._events.target("target_refused", self._last_state_ns or 0, str(error))
             return
         for warning in warnings:
             self.get_logger().warning(warning)
             self._report_event(DiagnosticStatus.WARN, warning)
+            self._events.target("target_clamped", self._last_state_ns or 0, warning)
 
     def _on_estimates(self, msg: Float64MultiArray) -> None:
         # A refused message counts all the same (pairing by order); the core falls back on its last usable model.
@@ -147,6 +152,7 @@ class GazeController(Node):
             self._in_flight[joint].append(currents[joint])
         self._command_pub.publish(contract.current_command_message(stamp, currents))
         self._mode_pub.publish(contract.controller_mode_message({j: int(o.mode) for j, o in self._last.items()}))
+        self._events.sample(stamp, targets, states, self._last, self._models, self._values)
         events = [f"{j}: {flag}" for j, o in self._last.items()
                   for flag in ("fallback", "stale_model") if getattr(o, flag)]
         if stale:
@@ -162,7 +168,9 @@ class GazeController(Node):
         now = self.get_clock().now().nanoseconds
         if now - self._last_state_ns > float(self._values["state_timeout"]) * 1e9:
             self._command_pub.publish(contract.current_command_message(now, {joint: 0.0 for joint in JOINTS}))
-            self._report_event(DiagnosticStatus.ERROR, f"no state estimate for {(now - self._last_state_ns) * 1e-9:.3f} s: 0 A")
+            reason = f"no state estimate for {(now - self._last_state_ns) * 1e-9:.3f} s: 0 A"
+            self._report_event(DiagnosticStatus.ERROR, reason)
+            self._events.stale(now, reason)
 
     # --- diagnostics and stop --------------------------------------------------------------------
 

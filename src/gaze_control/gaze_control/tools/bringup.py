@@ -42,6 +42,7 @@ SUITE: tuple[NodeEntry, ...] = (
               has_lockstep=False),
     NodeEntry("state_estimator", "gaze_control.nodes.state_estimator_node", "StateEstimatorNode"),
     NodeEntry("gaze_controller", "gaze_control.nodes.controller_node", "GazeController"),
+    NodeEntry("gaze_vision", "gaze_control.nodes.vision_targets_node", "VisionTargets", has_lockstep=False),
 )
 
 

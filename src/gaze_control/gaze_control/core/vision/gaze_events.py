@@ -37,6 +37,7 @@ TARGET_REFUSED = "target_refused"
 FAULT = "fault"
 KINDS = (SACCADE_STARTED, SACCADE_DONE, PURSUIT_STARTED, TARGET_CLAMPED, TARGET_REFUSED, LIMIT_REACHED, FAULT)
 
+_UNSETTLE_FACTOR = 3.0  # a settled joint is unsettled above this multiple of settle_speed
 MinimumTime = Callable[[str, float, float], float]  # (joint, from, to) -> [s]
 
 
@@ -106,7 +107,9 @@ class _JointDetector:
         error = s.position - s.target_position
         relative_speed = s.velocity - s.target_rate
         in_band = abs(error) <= c.settle_band
-        self.settled = in_band and abs(relative_speed) < c.settle_speed
+        # Hysteresis on the speed: near rest the estimated speed is noise around a few hundredths of a rad/s.
+        speed_limit = c.settle_speed * (_UNSETTLE_FACTOR if self.settled else 1.0)
+        self.settled = in_band and abs(relative_speed) < speed_limit
         jumped = self.saccade is not None and abs(s.target_position - self.saccade.goal) > c.saccade_threshold
         if (self.saccade is None and abs(error) > c.saccade_threshold) or jumped:
             events.append(self._start(stamp_ns, s, minimum_time))
