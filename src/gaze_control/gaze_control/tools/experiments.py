@@ -3,6 +3,7 @@
     gaze-experiment saccades [--params FILE ...] [--bag DIR] [--out DIR] [--amplitudes 10,20,30]
                              [--modes hybrid,paper,state_space] [--in-process]
     gaze-experiment sawtooth | pursuit | camera-swap [--swap-to FILE]
+    gaze-experiment visual-pursuit [...]   (tools/visual_pursuit.py, its own options)
 
 Each run brings the suite up on the lockstep simulator (its own processes unless --in-process),
 lets the estimators converge on warm-up saccades of both joints from their initial guesses,
@@ -465,6 +466,11 @@ def run_all(name: str, params: Sequence[Path], amplitudes: Sequence[float], mode
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["visual-pursuit"]:
+        from gaze_control.tools.visual_pursuit import main as visual_pursuit  # imports this module
+
+        return visual_pursuit(argv[1:])
     options = parse_args(argv)
     try:
         reports = run_all(options.name, options.params, options.amplitudes, options.modes, options.bag,

@@ -28,7 +28,10 @@ class TargetMotionError(GazeError, ValueError):
 class TargetMotionConfig:
     """Tuning; every value is checked on construction."""
 
-    acceleration_density: float = 2.0  # q: spectral density of the target's angular acceleration [rad^2/s^3]
+    # q: spectral density of the target's angular acceleration [rad^2/s^3]. Small q smooths 0.5 px of
+    # tele noise at 30 Hz (q T^3 ~ r) at the price of lag on accelerating targets; measured in the
+    # visual-pursuit experiment: sweep at 20 deg/s 1.4 px RMS with 1e-3, 2.2 px with 1e-2, 2.9 px with 2.
+    acceleration_density: float = 1e-3
     gate: float = math.radians(2.0)  # innovation [rad] beyond which a detection is a new object
     lost_after: float = 0.3  # [s] without detections: the next one is a new object
     initial_rate_std: float = 1.0  # [rad/s] uncertainty of the rate of a new object
