@@ -14,7 +14,9 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
+from gaze_control.io.bags import read_ros_messages
 from gaze_control.io.target_script import TargetScript, TargetStep, saccade_script
+from gaze_control.tools import experiments
 from gaze_msgs_py import contract, vision_contract
 from gaze_msgs_py.contract import GazeTarget
 from gaze_sim.schema import load_axis_configs
@@ -76,3 +78,24 @@ def test_every_saccade_has_one_start_and_one_done_with_the_reports_settle_time(r
         assert 0.05 < event.number("minimum_time") < 0.2  # of the estimates of the moment
     assert listener.settled[-1][1] is True
     assert [value for _, value in listener.settled] == [True, False] * len(started) + [True]
+
+
+def test_gaze_experiment_saccades_records_the_events_with_the_reports_settle_times(
+        domain_id: int, tmp_path, monkeypatch) -> None:  # noqa: ANN001
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
+    (report,) = experiments.run_all("saccades", list(experiments.DEFAULT_PARAMS), [math.radians(10.0)], ["hybrid"],
+                                    tmp_path / "bags", tmp_path / "out", in_process=True)
+    events = [e for m in read_ros_messages(report.bag, [contract.GAZE_EVENTS])
+              for e in vision_contract.parse_gaze_events(m.message)]
+    pan = [e for e in events if e.joint == "pan"]
+    started = [e for e in pan if e.kind == "saccade_started"]
+    done = [e for e in pan if e.kind == "saccade_done"]
+    run = experiments.plan("saccades", list(experiments.DEFAULT_PARAMS), [math.radians(10.0)], ["hybrid"], None)[0]
+    moves = [s for s in run.script.steps if "pan" in s.targets]
+    assert [round(e.stamp_ns * 1e-6) for e in started] == [round(s.time * 1e3) for s in moves]
+    assert len(done) == len(started)  # every one settled before the next
+    assert len(report.saccades) == 2
+    for saccade in report.saccades:
+        (start,) = [e for e in started if round(e.stamp_ns * 1e-6) == round(saccade.time * 1e3)]
+        (end,) = [e for e in done if start.stamp_ns < e.stamp_ns < start.stamp_ns + 0.4e9]
+        assert abs(end.number("settle_time") * 1e3 - saccade.settle_ms) < 1e-6, (end, saccade)
