@@ -29,3 +29,7 @@ gaze_sim:
       position_noise: 0.0
       lower_limit: -0.7854
       upper_limit: 0.7854
+# The 5c payload's cameras (config/cameras_5c.yaml) for the gaze_vision node.
+gaze_vision:
+  ros__parameters:
+    cameras_file: cameras_5c.yaml

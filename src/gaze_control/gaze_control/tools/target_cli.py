@@ -1,6 +1,7 @@
 """`gaze-target`: send the head one gaze target, and return once it was delivered.
 
     gaze-target --pan 10 --tilt -5 [--pan-rate 20] [--tilt-rate 0] [--radians] [--wait 5] [--print-ros2]
+    gaze-target --look-at X Y Z [--camera NAME] | --pixel U V --camera NAME   (tools/vision_target_cli.py)
 
 Degrees and deg/s by default (converted to the contract's radians here, once), rad and rad/s
 with --radians. It waits for a subscriber on /head/gaze_target (at most --wait seconds), publishes
@@ -18,7 +19,6 @@ from collections.abc import Mapping, Sequence
 
 from rclpy.duration import Duration
 from rclpy.utilities import remove_ros_args
-from sensor_msgs.msg import JointState
 
 from gaze_control.tools.bag_cli import non_negative_number, ros_node
 from gaze_msgs_py import contract
@@ -74,28 +74,32 @@ class DeliveryError(GazeError):
     """The target reached no subscriber."""
 
 
-def deliver(message: JointState, wait: float, ros_args: Sequence[str]) -> int:
+def deliver(message: object, wait: float, ros_args: Sequence[str], *, topic: str = contract.GAZE_TARGET) -> int:
     """Publish once a subscriber matched, and wait for its acknowledgement; the subscriber count."""
     with ros_node("gaze_target", ros_args) as (node, stop):
-        publisher = node.create_publisher(JointState, contract.GAZE_TARGET, contract.TARGET_QOS)
+        publisher = node.create_publisher(type(message), topic, contract.TARGET_QOS)
         deadline = time.monotonic() + wait
         while publisher.get_subscription_count() == 0 and time.monotonic() < deadline and not stop():
             time.sleep(0.01)
         if stop():
             raise DeliveryError("stopped before anybody subscribed; nothing sent")
         if publisher.get_subscription_count() == 0:
-            raise DeliveryError(f"nobody subscribes {contract.GAZE_TARGET} (waited {wait:g} s): "
-                                "is the controller running, with this ROS_DOMAIN_ID?")
+            raise DeliveryError(f"nobody subscribes {topic} (waited {wait:g} s): "
+                                "is the suite running, with this ROS_DOMAIN_ID?")
         publisher.publish(message)
         acknowledge_within = max(1.0, deadline - time.monotonic())
         if not publisher.wait_for_all_acked(Duration(nanoseconds=round(acknowledge_within * 1e9))):
-            raise DeliveryError(f"the target was not acknowledged on {contract.GAZE_TARGET} "
+            raise DeliveryError(f"the target was not acknowledged on {topic} "
                                 f"within {acknowledge_within:.1f} s")
         return publisher.get_subscription_count()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     full = list(sys.argv if argv is None else argv)
+    if {"--look-at", "--pixel"} & set(full):
+        from gaze_control.tools.vision_target_cli import main as vision_target  # its own options
+
+        return vision_target(full)
     parser = build_parser()
     options = parser.parse_args(remove_ros_args(full)[1:])
     targets = targets_from(options)
