@@ -57,3 +57,30 @@ def test_bad_detections_are_refused(stamp: float, direction: tuple[float, float]
 def test_a_bad_config_names_the_field() -> None:
     with pytest.raises(ValueError, match="gate = -1.0"):
         TargetMotionConfig(gate=-1.0)
+
+
+def target_error_rms(truth, config: TargetMotionConfig) -> float:  # noqa: ANN001
+    """RMS [rad] of the target the controller follows (position moved on at the rate) after 1 s."""
+    estimator = TargetMotionEstimator(config)
+    rng = np.random.default_rng(0)
+    errors = []
+    for k in range(180):
+        t = k * FRAME
+        estimate = estimator.update(t, (truth(t) + rng.normal(0, STD), 0.0), STD)
+        if t > 1.0:
+            errors += [estimate.position[0] + estimate.rate[0] * tau - truth(t + tau)
+                       for tau in np.linspace(0, FRAME, 10, endpoint=False)]
+    return float(np.sqrt(np.mean(np.square(errors))))
+
+
+def test_the_adaptive_process_noise_follows_a_sine_better_and_a_sweep_as_well() -> None:
+    def sine(t: float) -> float:
+        return math.radians(10.0) * math.sin(math.pi * t)
+
+    def sweep(t: float) -> float:
+        return math.radians(20.0) * t
+
+    fixed, adaptive = TargetMotionConfig(max_adaptation=1.0), TargetMotionConfig(max_adaptation=100.0)
+    assert target_error_rms(sine, adaptive) < 0.7 * target_error_rms(sine, fixed)
+    assert target_error_rms(sweep, adaptive) == pytest.approx(target_error_rms(sweep, fixed), rel=0.05)
+    assert target_error_rms(sweep, adaptive) < 1.5 * STD  # 0.7 px of the tele camera

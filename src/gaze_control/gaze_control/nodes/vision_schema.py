@@ -37,6 +37,9 @@ SCHEMA = [
     ParameterSpec("acceleration_density", _MOTION.acceleration_density,
                   "spectral density of the target's angular acceleration (Kalman process noise)", "rad^2/s^3",
                   1e-6, 1e4),
+    ParameterSpec("max_adaptation", _MOTION.max_adaptation,
+                  "the process noise is raised up to this factor while the innovations are too large (1: off)", "",
+                  1.0, 1e6),
     ParameterSpec("compensate_latency", True, "turn a detection with the joint angles at its capture stamp and "
                   "date its target there (false: the angles and time of its arrival)"),
     ParameterSpec("history", 1.0, "joint angles kept for detections this old", "s", 0.05, 10.0),
@@ -47,7 +50,8 @@ SCHEMA = [
 def motion_config(values: Mapping[str, Value]) -> TargetMotionConfig:
     """The target motion estimator's config."""
     return TargetMotionConfig(acceleration_density=float(values["acceleration_density"]),
-                              gate=float(values["gate"]), lost_after=float(values["lost_after"]))
+                              gate=float(values["gate"]), lost_after=float(values["lost_after"]),
+                              max_adaptation=float(values["max_adaptation"]))
 
 
 def cameras_path(name: str) -> Path:

@@ -69,7 +69,7 @@ class VisionTargets(Node):
 
     def _apply(self, values: Mapping[str, Value], changed: set[str]) -> None:
         self._values = dict(values)
-        if changed & {"gate", "lost_after", "acceleration_density"}:
+        if changed & {"gate", "lost_after", "acceleration_density", "max_adaptation"}:
             self._motion = TargetMotionEstimator(motion_config(values))
 
     @property

@@ -5,7 +5,9 @@ time of its image. Per joint a constant-velocity Kalman filter (white-accelerati
 state x = (phi_ref, phi_dot_ref)) turns these into the position-plus-rate target the controller
 follows between frames. A detection farther than `gate` from the prediction, or the first one
 after `lost_after` without any, is a new object: the filter restarts there at rest, so the head
-makes a saccade to it rather than a pursuit.
+makes a saccade to it rather than a pursuit. While the innovations are larger than the filter
+expects (a running mean of the normalised innovation squared above 1), the target accelerates more
+than q allows and q is raised by that factor, up to `max_adaptation` (adaptive process noise).
 """
 
 from __future__ import annotations
@@ -20,6 +22,9 @@ from gaze_msgs_py.errors import GazeError, ParameterValueError
 __all__ = ["TargetMotionConfig", "TargetMotionEstimate", "TargetMotionEstimator", "TargetMotionError"]
 
 
+_NIS_WEIGHT = 0.2  # of the newest detection in the running mean of the NIS (about 5 frames)
+
+
 class TargetMotionError(GazeError, ValueError):
     """A detection the estimator cannot use (not finite, or older than the last one)."""
 
@@ -29,11 +34,13 @@ class TargetMotionConfig:
     """Tuning; every value is checked on construction."""
 
     # q: spectral density of the target's angular acceleration [rad^2/s^3]. Small q smooths 0.5 px of
-    # tele noise at 30 Hz (q T^3 ~ r) at the price of lag on accelerating targets; measured in the
-    # visual-pursuit experiment: sweep at 20 deg/s 1.4 px RMS with 1e-3, 2.2 px with 1e-2, 2.9 px with 2.
+    # tele noise at 30 Hz (q T^3 ~ r) at the price of lag on accelerating targets, which the adaptation
+    # below takes back; measured in the visual-pursuit experiment (3c, before the adaptation): sweep at
+    # 20 deg/s 1.4 px RMS with 1e-3, 2.2 px with 1e-2, 2.9 px with 2.
     acceleration_density: float = 1e-3
     gate: float = math.radians(2.0)  # innovation [rad] beyond which a detection is a new object
     lost_after: float = 0.3  # [s] without detections: the next one is a new object
+    max_adaptation: float = 100.0  # q is raised up to this factor while the innovations are too large
     initial_rate_std: float = 1.0  # [rad/s] uncertainty of the rate of a new object
 
     def __post_init__(self) -> None:
@@ -41,6 +48,8 @@ class TargetMotionConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ParameterValueError(f"{name} = {value}; allowed: a finite number > 0")
+        if not (math.isfinite(self.max_adaptation) and self.max_adaptation >= 1.0):
+            raise ParameterValueError(f"max_adaptation = {self.max_adaptation}; allowed: a finite number >= 1")
 
 
 @dataclass(frozen=True)
@@ -62,6 +71,7 @@ class TargetMotionEstimator:
         self._stamp: float | None = None
         self._x = np.zeros((2, 2))  # row per joint: (position, rate)
         self._p = np.zeros((2, 2, 2))  # covariance per joint
+        self._nis = np.ones(2)  # running mean of the normalised innovation squared, per joint (1 if the model fits)
 
     def reset(self) -> None:
         """Forget the object: the next detection is a new one."""
@@ -81,16 +91,21 @@ class TargetMotionEstimator:
             return self._restart(stamp, z, r)
         dt = stamp - self._stamp
         f = np.array([[1.0, dt], [0.0, 1.0]])
+        # Adaptive process noise (after Mehra): while the innovations are larger than the filter
+        # expects, the target accelerates more than q allows; q is raised by their mean excess.
+        scale = np.clip(self._nis, 1.0, self.config.max_adaptation)
         q = self.config.acceleration_density * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
         predicted_x = self._x @ f.T
-        predicted_p = f @ self._p @ f.T + q
+        predicted_p = f @ self._p @ f.T + scale[:, None, None] * q
         innovation = z - predicted_x[:, 0]
         distance = float(np.hypot(*innovation))
         if distance > self.config.gate:
             return self._restart(stamp, z, r)
         for joint in range(2):
             p = predicted_p[joint]
-            gain = p[:, 0] / (p[0, 0] + r)  # H = (1, 0)
+            s = p[0, 0] + r  # innovation variance, H = (1, 0)
+            self._nis[joint] = (1.0 - _NIS_WEIGHT) * self._nis[joint] + _NIS_WEIGHT * innovation[joint] ** 2 / s
+            gain = p[:, 0] / s
             self._x[joint] = predicted_x[joint] + gain * innovation[joint]
             self._p[joint] = p - np.outer(gain, p[0, :])
         self._stamp = stamp
@@ -100,6 +115,7 @@ class TargetMotionEstimator:
         self._stamp = stamp
         self._x = np.column_stack([z, np.zeros(2)])
         self._p = np.array([np.diag([r, self.config.initial_rate_std**2])] * 2)
+        self._nis = np.ones(2)
         return self._estimate(True, 0.0)
 
     def _estimate(self, new_object: bool, innovation: float) -> TargetMotionEstimate:
