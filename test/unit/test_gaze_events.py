@@ -86,3 +86,12 @@ def test_not_settled_while_moving_in_the_band() -> None:
     assert not detector.settled
     detector.step(T_NS, {"pan": sample(0.0, 0.0, 0.0), "tilt": sample(0.0, 0.0)}, no_bound)
     assert detector.settled
+
+
+def test_a_target_that_jumps_onto_the_head_during_a_saccade_starts_no_new_one() -> None:
+    detector = GazeEventDetector(["pan"])
+    assert [e.kind for e in detector.step(0, {"pan": sample(0.2, 0.0, 1.0)}, no_bound)] == ["saccade_started"]
+    assert detector.step(T_NS, {"pan": sample(0.05, 0.05, 1.0)}, no_bound) == []  # moved > eps_u, error 0
+    events = [e for k in range(2, 40) for e in detector.step(k * T_NS, {"pan": sample(0.05, 0.05, 0.0)}, no_bound)]
+    assert [e.kind for e in events] == ["saccade_done"]
+    assert events[0].values["settle_time"] == pytest.approx(0.001)

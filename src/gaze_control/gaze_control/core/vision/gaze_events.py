@@ -111,7 +111,8 @@ class _JointDetector:
         speed_limit = c.settle_speed * (_UNSETTLE_FACTOR if self.settled else 1.0)
         self.settled = in_band and abs(relative_speed) < speed_limit
         jumped = self.saccade is not None and abs(s.target_position - self.saccade.goal) > c.saccade_threshold
-        if (self.saccade is None and abs(error) > c.saccade_threshold) or jumped:
+        # A target that jumps during a saccade starts the next one; onto the head, the saccade goes on.
+        if (self.saccade is None or jumped) and abs(error) > c.saccade_threshold:
             events.append(self._start(stamp_ns, s, minimum_time))
         if self.saccade is not None:
             events += self._follow(stamp_ns, s, error, in_band)
