@@ -149,7 +149,7 @@ def test_bad_targets_are_refused_with_a_reason_and_camera_info_is_latched(ros_co
             p.get_subscription_count() > 0 for p in publishers.values()) and joint_states.get_subscription_count())
         joint_states.publish(contract.joint_states_message(
             1_000_000, {j: contract.JointSample(0.0, 0.0) for j in contract.JOINTS}))
-        spin_until(executor, lambda: vision._history.newest is not None)  # noqa: SLF001
+        spin_until(executor, lambda: vision._history.newest is not None)
         for topic, frame, point, _ in BAD:
             publishers[topic].publish(vision_contract.point_target_message(frame, point))
         spin_until(executor, lambda: len(listener.refusals) == len(BAD))

@@ -84,5 +84,5 @@ def check(values: Mapping[str, Value]) -> None:
         except KinematicsError as error:
             raise ParameterValueError(f"look_at_camera: {error}") from None
     for joint in JOINTS:
-        if not values[f"{joint}.lower_limit"] < values[f"{joint}.upper_limit"]:
+        if not float(values[f"{joint}.lower_limit"]) < float(values[f"{joint}.upper_limit"]):
             raise ParameterValueError(f"{joint}.lower_limit must be below {joint}.upper_limit")

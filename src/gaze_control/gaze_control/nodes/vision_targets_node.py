@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Mapping
+from typing import Unpack
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -29,12 +30,13 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, JointState
 
 from gaze_control.core.vision.joint_history import JointHistory, OutsideHistory
-from gaze_control.core.vision.kinematics import KinematicsError, camera_pose, look_at, pixel_ray
+from gaze_control.core.vision.kinematics import Camera, KinematicsError, camera_pose, look_at, pixel_ray
 from gaze_control.core.vision.target_motion import TargetMotionError, TargetMotionEstimator
 from gaze_control.nodes.vision_schema import NODE_NAME, SCHEMA, check, load_cameras, motion_config
 from gaze_msgs_py import contract, vision_contract
 from gaze_msgs_py.contract import GazeTarget
 from gaze_msgs_py.errors import GazeError, InvalidMessage
+from gaze_msgs_py.node_options import NodeOptions
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
 from gaze_msgs_py.vision_contract import HEAD_BASE, PointTarget
@@ -47,7 +49,7 @@ class TargetRefused(GazeError, ValueError):
 class VisionTargets(Node):
     """Look-at points and image detections in, gaze targets out."""
 
-    def __init__(self, **kwargs: object) -> None:
+    def __init__(self, **kwargs: Unpack[NodeOptions]) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._values = declare_schema(self, SCHEMA, self._apply, check)
         self._geometry = load_cameras(str(self._values["cameras_file"]))
@@ -126,7 +128,7 @@ class VisionTargets(Node):
 
     # --- geometry -------------------------------------------------------------------------------
 
-    def _camera(self, name: str, topic: str):  # noqa: ANN202 - a kinematics.Camera
+    def _camera(self, name: str, topic: str) -> Camera:
         try:
             return self._geometry.camera(name)
         except KinematicsError as error:

@@ -30,6 +30,7 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Unpack
 
 import numpy as np
 import rclpy
@@ -51,7 +52,9 @@ from gaze_control.tools.experiments import DEFAULT_PARAMS, warm_up
 from gaze_control.tools.true_plant import true_model
 from gaze_msgs_py import contract, vision_contract
 from gaze_msgs_py.errors import GazeError
+from gaze_msgs_py.node_options import NodeOptions
 from gaze_msgs_py.runtime import make_executor
+from gaze_sim.axis import AxisConfig
 from gaze_sim.schema import load_axis_configs
 
 SEGMENT_KINDS = ("new", "sweep", "sine", "walk")
@@ -195,7 +198,7 @@ class SimulatedTracker(Node):
     """Sees the object from the head's joint states and publishes its detections late, as a camera would."""
 
     def __init__(self, geometry: HeadGeometry, path: ObjectPath, config: TrackerConfig, log: VisualLog,
-                 **kwargs: object) -> None:
+                 **kwargs: Unpack[NodeOptions]) -> None:
         super().__init__("gaze_simulated_tracker", **kwargs)
         self._geometry = geometry
         self._path = path
@@ -416,15 +419,16 @@ def analyse(log: VisualLog, path: ObjectPath, run: VisualRun) -> list[SegmentRep
     return reports
 
 
-def _new_object(report: SegmentReport, log: VisualLog, path: ObjectPath, geometry: HeadGeometry, pan,  # noqa: ANN001
+def _new_object(report: SegmentReport, log: VisualLog, path: ObjectPath, geometry: HeadGeometry, pan: AxisConfig,
                 start: float, end: float, frame: float, times: np.ndarray, px: np.ndarray) -> SegmentReport:
     arrivals = [arrived for capture, arrived in log.arrivals if start - 1e-9 <= capture < end]
     if not arrivals:
         return report
     first = arrivals[0]
     settled = _settled_after(log, first, end)
-    previous = path.point(geometry, start - 1e-3)
-    goal = look_at(geometry, geometry.default_camera, path.point(geometry, start))[0]
+    previous, new = path.point(geometry, start - 1e-3), path.point(geometry, start)
+    assert new is not None  # the segment runs at its start
+    goal = look_at(geometry, geometry.default_camera, new)[0]
     origin = 0.0 if previous is None else look_at(geometry, geometry.default_camera, previous)[0]
     bound = minimum_time(true_model(pan.plant), pan.plant.torque_constant, pan.max_current, origin, goal)
     error = None

@@ -65,7 +65,8 @@ def rot_z(angle: float) -> np.ndarray:
 
 def rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll): the fixed-axis roll-pitch-yaw of URDF and tf2."""
-    return rot_z(yaw) @ rot_y(pitch) @ rot_x(roll)
+    rotation: np.ndarray = rot_z(yaw) @ rot_y(pitch) @ rot_x(roll)
+    return rotation
 
 
 @dataclass(frozen=True)
@@ -77,11 +78,13 @@ class Pose:
 
     def apply(self, point: Sequence[float] | np.ndarray) -> np.ndarray:
         """A child-frame point in the parent frame."""
-        return self.rotation @ np.asarray(point, dtype=float) + self.translation
+        result: np.ndarray = self.rotation @ np.asarray(point, dtype=float) + self.translation
+        return result
 
     def inverse_apply(self, point: Sequence[float] | np.ndarray) -> np.ndarray:
         """A parent-frame point in the child frame."""
-        return self.rotation.T @ (np.asarray(point, dtype=float) - self.translation)
+        result: np.ndarray = self.rotation.T @ (np.asarray(point, dtype=float) - self.translation)
+        return result
 
     def compose(self, child: Pose) -> Pose:
         """The pose of `child`'s frame (given in this one) in this pose's parent frame."""
@@ -180,7 +183,8 @@ def project(camera: Camera, point: Sequence[float] | np.ndarray) -> tuple[float,
 def pixel_ray(camera: Camera, u: float, v: float) -> np.ndarray:
     """The unit ray of pixel (u, v) in the camera's optical frame (inverse pinhole)."""
     ray = np.array([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, 1.0])
-    return ray / np.linalg.norm(ray)
+    unit: np.ndarray = ray / np.linalg.norm(ray)
+    return unit
 
 
 def angles_to_pixel(geometry: HeadGeometry, camera: str, pan: float, tilt: float,
@@ -249,6 +253,23 @@ def look_at(geometry: HeadGeometry, camera: str, point: Sequence[float] | np.nda
 _CAMERA_FIELDS = ("translation", "rotation_rpy", "fx", "fy", "cx", "cy", "width", "height")
 
 
+def _triple(values: object, field: str) -> tuple[float, float, float]:
+    if not isinstance(values, (list, tuple)) or len(values) != 3:
+        raise KinematicsError(f"{field} = {values!r}; allowed: 3 numbers")
+    try:
+        x, y, z = (float(v) for v in values)
+    except (TypeError, ValueError):
+        raise KinematicsError(f"{field} = {values!r}; allowed: 3 numbers") from None
+    return (x, y, z)
+
+
+def _number(entry: Mapping[str, object], field: str, name: str) -> float:
+    value = entry[field]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise KinematicsError(f"cameras.{name}.{field} = {value!r}; allowed: a number")
+    return float(value)
+
+
 def _camera_from_mapping(name: str, entry: object) -> Camera:
     if not isinstance(entry, Mapping):
         raise KinematicsError(f"cameras.{name}: expected a mapping with {', '.join(_CAMERA_FIELDS)}")
@@ -257,15 +278,12 @@ def _camera_from_mapping(name: str, entry: object) -> Camera:
     if missing or unknown:
         raise KinematicsError(f"cameras.{name}: missing {missing}, unknown {unknown}; "
                               f"fields: {', '.join(_CAMERA_FIELDS)}")
-    try:
-        return Camera(name, tuple(float(c) for c in entry["translation"]),  # type: ignore[arg-type]
-                      tuple(float(c) for c in entry["rotation_rpy"]),  # type: ignore[arg-type]
-                      float(entry["fx"]), float(entry["fy"]), float(entry["cx"]), float(entry["cy"]),
-                      int(entry["width"]), int(entry["height"]))
-    except (TypeError, ValueError) as error:
-        if isinstance(error, KinematicsError):
-            raise
-        raise KinematicsError(f"cameras.{name}: {error}") from None
+    width, height = entry["width"], entry["height"]
+    if not isinstance(width, int) or not isinstance(height, int):
+        raise KinematicsError(f"cameras.{name}: width = {width!r}, height = {height!r}; allowed: integers [px]")
+    return Camera(name, _triple(entry["translation"], f"cameras.{name}.translation"),
+                  _triple(entry["rotation_rpy"], f"cameras.{name}.rotation_rpy"), _number(entry, "fx", name),
+                  _number(entry, "fy", name), _number(entry, "cx", name), _number(entry, "cy", name), width, height)
 
 
 def geometry_from_mapping(document: Mapping[str, object]) -> HeadGeometry:
@@ -276,10 +294,8 @@ def geometry_from_mapping(document: Mapping[str, object]) -> HeadGeometry:
     head, cameras = document.get("head"), document.get("cameras")
     if not isinstance(head, Mapping) or not isinstance(cameras, Mapping):
         raise KinematicsError("a cameras file has two mappings: head (tilt_axis, default_camera) and cameras")
-    try:
-        tilt_axis = tuple(float(c) for c in head["tilt_axis"])  # type: ignore[union-attr]
-        default_camera = str(head["default_camera"])
-    except (KeyError, TypeError, ValueError) as error:
-        raise KinematicsError(f"head: needs tilt_axis (3 numbers [m]) and default_camera: {error}") from None
-    return HeadGeometry(tilt_axis, {str(n): _camera_from_mapping(str(n), e) for n, e in cameras.items()},  # type: ignore[arg-type]
-                        default_camera)
+    if "tilt_axis" not in head or "default_camera" not in head:
+        raise KinematicsError("head: needs tilt_axis (3 numbers [m]) and default_camera (a camera's name)")
+    return HeadGeometry(_triple(head["tilt_axis"], "head.tilt_axis"),
+                        {str(n): _camera_from_mapping(str(n), e) for n, e in cameras.items()},
+                        str(head["default_camera"]))
