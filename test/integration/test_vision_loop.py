@@ -18,6 +18,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import CameraInfo, JointState
 from std_msgs.msg import Bool
 
+from gaze_control.core.analysis.saccade_metrics import SETTLE_BAND
 from gaze_control.core.vision.kinematics import angles_to_pixel
 from gaze_control.io.target_script import TargetScheduler
 from gaze_control.nodes.vision_schema import load_cameras
@@ -99,7 +100,11 @@ def test_visual_pursuit_centres_a_new_object_and_follows_a_sweep() -> None:
     new = reports["new object 15 deg"]
     assert new.frames_lost == 0 and new.frames_by_camera.get("wide_left", 0) >= 1  # seen first in the wide camera
     assert new.settled_after is not None and new.settled_after <= new.settle_bound, new
-    assert new.error_at_settled_px is not None and new.error_at_settled_px <= 5.0, new  # 0.06 deg: in the band
+    # centred: within the settle band of a target that came from one wide-camera detection (its noise, 3 sigma)
+    geometry = load_cameras("cameras_3c.yaml")
+    tele, wide = geometry.camera("tele"), geometry.camera("wide_left")
+    centred = SETTLE_BAND * tele.fx + 3 * run.tracker.pixel_noise * tele.fx / wide.fx
+    assert new.error_at_settled_px is not None and new.error_at_settled_px <= centred, new
     sweep = reports["sweep 20 deg/s"]
     assert sweep.frames_lost == 0
     assert sweep.rms_px <= 2.0, sweep
