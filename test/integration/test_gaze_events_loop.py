@@ -17,6 +17,7 @@ from std_msgs.msg import Bool
 from gaze_control.io.bags import read_ros_messages
 from gaze_control.io.target_script import TargetScript, TargetStep, saccade_script
 from gaze_control.tools import experiments
+from gaze_control.tools.config_files import config_file
 from gaze_msgs_py import contract, vision_contract
 from gaze_msgs_py.contract import GazeTarget
 from gaze_sim.schema import load_axis_configs
@@ -63,17 +64,16 @@ def test_every_saccade_has_one_start_and_one_done_with_the_reports_settle_time(r
         head.close()
         listener.destroy_node()
     pan = load_axis_configs(CONFIG / "head_3c.yaml")["pan"]
-    rows = saccade_rows(recording, script, "pan", pan.plant, pan.max_current)
+    rows = saccade_rows(recording, script, "pan", pan)
     started, done = listener.of_kind("saccade_started"), listener.of_kind("saccade_done")
-    assert len(rows) == 6  # 0 -> -10 is no row (no previous target); -10 +10 -10 -20 +20 -20 0
+    assert len(rows) == 4  # the saccades between -A and +A: -10 -> +10 -> -10, -20 -> +20 -> -20
     assert [round(e.stamp_ns * 1e-6) for e in started] == [round(s.time * 1e3) for s in script.steps]
     assert len(done) == len(started)
     for row in rows:
-        (event,) = [e for e in done if abs(e.stamp_ns * 1e-9 - row.time - row.metrics.settle_time) < 0.02]
+        (event,) = [e for e in done if abs(e.stamp_ns * 1e-9 - row.time - row.settle_ms * 1e-3) < 0.02]
         # the same sample (settle times are whole samples; the two sums differ in the last bit)
-        assert round(event.number("settle_time") * 1e3) == round(row.metrics.settle_time * 1e3), row
-        assert abs(event.number("settle_time") - row.metrics.settle_time) < 1e-9, row
-        assert math.isclose(event.number("overshoot"), row.metrics.overshoot, abs_tol=math.radians(0.01)), row
+        assert abs(event.number("settle_time") * 1e3 - row.settle_ms) < 1e-6, row
+        assert math.isclose(math.degrees(event.number("overshoot")), row.overshoot_deg, abs_tol=0.01), row
     for event in started[1:]:
         assert 0.05 < event.number("minimum_time") < 0.2  # of the estimates of the moment
     assert listener.settled[-1][1] is True
@@ -83,14 +83,15 @@ def test_every_saccade_has_one_start_and_one_done_with_the_reports_settle_time(r
 def test_gaze_experiment_saccades_records_the_events_with_the_reports_settle_times(
         domain_id: int, tmp_path, monkeypatch) -> None:  # noqa: ANN001
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
-    (report,) = experiments.run_all("saccades", list(experiments.DEFAULT_PARAMS), [math.radians(10.0)], ["hybrid"],
+    params = [config_file("suite.yaml"), config_file("head_3c.yaml")]
+    (report,) = experiments.run_all("saccades", params, [math.radians(10.0)], ["hybrid"],
                                     tmp_path / "bags", tmp_path / "out", in_process=True)
     events = [e for m in read_ros_messages(report.bag, [contract.GAZE_EVENTS])
               for e in vision_contract.parse_gaze_events(m.message)]
     pan = [e for e in events if e.joint == "pan"]
     started = [e for e in pan if e.kind == "saccade_started"]
     done = [e for e in pan if e.kind == "saccade_done"]
-    run = experiments.plan("saccades", list(experiments.DEFAULT_PARAMS), [math.radians(10.0)], ["hybrid"], None)[0]
+    run = experiments.plan("saccades", params, [math.radians(10.0)], ["hybrid"], None)[0]
     moves = [s for s in run.script.steps if "pan" in s.targets]
     assert [round(e.stamp_ns * 1e-6) for e in started] == [round(s.time * 1e3) for s in moves]
     assert len(done) == len(started)  # every one settled before the next

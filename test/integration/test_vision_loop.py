@@ -24,7 +24,7 @@ from gaze_control.io.target_script import TargetScheduler
 from gaze_control.nodes.vision_schema import load_cameras
 from gaze_control.nodes.vision_targets_node import VisionTargets
 from gaze_control.tools import visual_pursuit
-from gaze_control.tools.experiments import warm_up
+from gaze_control.tools.experiments.plan import warm_up
 from gaze_msgs_py import contract, vision_contract
 
 from conftest import CONFIG

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, TypeVar
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -27,6 +28,12 @@ from std_msgs.msg import Bool, Float64MultiArray, Header, Int8MultiArray, MultiA
 
 from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.wire import PARAMETERS as PARAMETERS  # re-exported: the wire order
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    # A number, or numpy's element-wise numbers (figures and analyses of recorded targets).
+    Value = TypeVar("Value", float, np.ndarray)
 
 NAMESPACE = "/head"
 JOINTS: tuple[str, ...] = ("pan", "tilt")
@@ -233,6 +240,14 @@ class GazeTarget:
     rate: float = 0.0  # [rad/s]
 
 
+def ramp_position(position: Value, rate: Value, elapsed_ns: Value) -> Value:
+    """Where a target [rad] with a rate [rad/s] stands `elapsed_ns` after the sample it took effect at.
+
+    The ramp of TargetBook, before any joint limit; element-wise on arrays.
+    """
+    return position + rate * elapsed_ns * 1e-9
+
+
 def gaze_target_message(targets: Mapping[str, GazeTarget], stamp_ns: int = 0) -> JointState:
     """The gaze_target message; a stamp of 0 means at once, a later stamp from that sample on."""
     names = list(targets)
@@ -313,7 +328,7 @@ class TargetBook:
         if target.rate == 0.0 or since is None:
             return target
         lower, upper = self._limits[joint]
-        position = target.position + target.rate * (stamp_ns - since) * 1e-9
+        position = ramp_position(target.position, target.rate, stamp_ns - since)
         if not lower <= position <= upper:
             return GazeTarget(min(max(position, lower), upper), 0.0)
         return GazeTarget(position, target.rate)

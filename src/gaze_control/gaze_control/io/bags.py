@@ -50,7 +50,7 @@ from gaze_msgs_py import contract
 from gaze_msgs_py.errors import GazeError, ParameterValueError
 
 __all__ = [
-    "BagError", "BagNotFound", "UnreadableBag", "UnknownTopic", "MissingMessages",
+    "BagError", "BagNotFound", "UnreadableBag", "UnknownTopic", "MissingMessages", "UnexpectedType",
     "STORAGES", "DEFAULT_STORAGE", "TYPESTORE",
     "BagRecorder", "spin_until_quiet", "BagPlayer", "BagMessage", "BagTopic", "BagSummary",
     "record_topics", "playback_topics", "summarize", "read_raw", "read_messages", "read_ros_messages",
@@ -86,6 +86,10 @@ class UnknownTopic(BagError, ValueError):
 
 class MissingMessages(BagError):
     """The bag lacks messages a command needs (e.g. joint states for the estimator)."""
+
+
+class UnexpectedType(BagError):
+    """A topic of the bag has another message type than the contract's."""
 
 
 # --- types and QoS -----------------------------------------------------------------------------

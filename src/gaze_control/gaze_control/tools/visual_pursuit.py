@@ -47,8 +47,9 @@ from gaze_control.core.vision.kinematics import HeadGeometry, KinematicsError, c
 from gaze_control.io.bags import BagRecorder, spin_until_quiet
 from gaze_control.io.target_script import TargetScheduler
 from gaze_control.nodes.vision_schema import load_cameras
-from gaze_control.tools.bringup import SUITE
-from gaze_control.tools.experiments import DEFAULT_PARAMS, warm_up
+from gaze_control.tools.config_files import config_file
+from gaze_control.tools.experiments.plan import warm_up
+from gaze_control.tools.suite_nodes import in_process_nodes
 from gaze_control.tools.true_plant import true_model
 from gaze_msgs_py import contract, vision_contract
 from gaze_msgs_py.errors import GazeError
@@ -278,20 +279,8 @@ def suite_nodes(context: Context, params: Sequence[Path], vision: Sequence[Param
 
     The simulator holds tick 0 for `js_readers` readers of the joint states.
     """
-    cli = ["--ros-args", *[a for p in params for a in ("--params-file", str(p))]]
-    nodes = []
-    for entry in SUITE:
-        overrides = []
-        if entry.uses_sim_time:
-            overrides.append(Parameter("use_sim_time", value=True))
-        if entry.has_lockstep:
-            overrides.append(Parameter("lockstep", value=True))
-        if entry.name == "gaze_sim":
-            overrides.append(Parameter("wait_for_subscribers", value=js_readers))
-        if entry.name == "gaze_vision":
-            overrides += list(vision)
-        nodes.append(entry.load()(context=context, cli_args=cli, parameter_overrides=overrides))
-    return nodes
+    overrides = {"gaze_sim": [Parameter("wait_for_subscribers", value=js_readers)], "gaze_vision": list(vision)}
+    return list(in_process_nodes(context, params, overrides=overrides).values())
 
 
 def _suite_readers() -> int:
@@ -499,13 +488,17 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--bag", type=Path, default=Path("out/bags"), help="directory for the bag")
     parser.add_argument("--out", type=Path, default=Path("out/report"), help="directory for the report")
     options = parser.parse_args(argv)
-    options.params = [p.resolve() for p in (options.params or DEFAULT_PARAMS)]
+    try:
+        defaults = [config_file("suite.yaml"), config_file("head_3c.yaml")]
+    except GazeError as error:
+        parser.error(str(error))
+    options.params = [p.resolve() for p in (options.params or defaults)]
     for p in options.params:
         if not p.is_file():
             parser.error(f"{p}: no such file")
     if options.cameras is None:
-        options.cameras = DEFAULT_PARAMS[0].parent / ("cameras_5c.yaml" if "5c" in options.params[-1].name
-                                                      else "cameras_3c.yaml")
+        options.cameras = defaults[0].parent / ("cameras_5c.yaml" if "5c" in options.params[-1].name
+                                                else "cameras_3c.yaml")
     for name, low, high in (("latency", 0.0, 1.0), ("noise", 0.0, 100.0), ("frame_rate", 1.0, 1000.0)):
         value = getattr(options, name)
         if not (math.isfinite(value) and low <= value <= high):
