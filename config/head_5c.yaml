@@ -34,3 +34,7 @@ gaze_sim:
       max_current: 10.0
       lower_limit: -0.7854
       upper_limit: 0.7854
+# The 5c payload's cameras (config/cameras_5c.yaml) for the gaze_vision node.
+gaze_vision:
+  ros__parameters:
+    cameras_file: cameras_5c.yaml
