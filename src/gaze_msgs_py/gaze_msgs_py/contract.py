@@ -20,10 +20,11 @@ from typing import TYPE_CHECKING, TypeVar
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, Header, Int8MultiArray, MultiArrayDimension, MultiArrayLayout
+from std_msgs.msg import Bool, Float64MultiArray, Header, Int8MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.wire import PARAMETERS as PARAMETERS  # re-exported: the wire order
@@ -44,6 +45,11 @@ STATE_ESTIMATE = f"{NAMESPACE}/state_estimate"
 PARAMETER_ESTIMATES = f"{NAMESPACE}/parameter_estimates"
 CONTROLLER_MODE = f"{NAMESPACE}/controller_mode"
 CLOCK = "/clock"
+# The head as a vision system (issue 13; messages in gaze_msgs_py.vision_contract).
+LOOK_AT = f"{NAMESPACE}/look_at"
+IMAGE_TARGET = f"{NAMESPACE}/image_target"
+GAZE_EVENTS = f"{NAMESPACE}/gaze_events"
+GAZE_SETTLED = f"{NAMESPACE}/gaze_settled"
 DIAGNOSTICS = "/diagnostics"
 
 # The loop's topics keep their last samples for late joiners (transient local): a node that
@@ -65,6 +71,15 @@ TARGET_QOS = QoSProfile(
 )
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# Events come in bursts (a saccade of both joints); a volatile reader matches `ros2 topic echo`.
+EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# Latched: the last value for every late joiner (`ros2 topic echo --qos-durability transient_local`).
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 
 TOPIC_TYPES = {
     JOINT_STATES: JointState,
@@ -75,6 +90,10 @@ TOPIC_TYPES = {
     CONTROLLER_MODE: Int8MultiArray,
     CLOCK: Clock,
     DIAGNOSTICS: DiagnosticArray,
+    LOOK_AT: PointStamped,
+    IMAGE_TARGET: PointStamped,
+    GAZE_EVENTS: DiagnosticArray,
+    GAZE_SETTLED: Bool,
 }
 
 # The QoS each topic is published with.
@@ -87,6 +106,10 @@ TOPIC_QOS: dict[str, QoSProfile] = {
     CONTROLLER_MODE: LOOP_QOS,
     CLOCK: CLOCK_QOS,
     DIAGNOSTICS: DIAGNOSTICS_QOS,
+    LOOK_AT: TARGET_QOS,
+    IMAGE_TARGET: TARGET_QOS,
+    GAZE_EVENTS: EVENTS_QOS,
+    GAZE_SETTLED: LATCHED_QOS,
 }
 
 MODE_STATE_SPACE = 0  # pursuit
@@ -179,12 +202,11 @@ class JointSample:
 def joint_states_message(stamp_ns: int, samples: Mapping[str, JointSample]) -> JointState:
     """The joint_states message of one sample, positions in `position`, applied currents in `effort`."""
     names = list(samples)
-    return JointState(
-        header=_header(stamp_ns),
+    return _stamped(JointState(
         name=names,
         position=[samples[n].position for n in names],
         effort=[samples[n].applied_current for n in names],
-    )
+    ), stamp_ns)
 
 
 def parse_joint_states(msg: JointState) -> dict[str, JointSample]:
@@ -198,7 +220,7 @@ def parse_joint_states(msg: JointState) -> dict[str, JointSample]:
 def current_command_message(stamp_ns: int, currents: Mapping[str, float]) -> JointState:
     """The current command of one sample, currents [A] by joint in `effort`."""
     names = list(currents)
-    return JointState(header=_header(stamp_ns), name=names, effort=[float(currents[n]) for n in names])
+    return _stamped(JointState(name=names, effort=[float(currents[n]) for n in names]), stamp_ns)
 
 
 def parse_current_command(msg: JointState) -> dict[str, float]:
@@ -228,12 +250,11 @@ def ramp_position(position: Value, rate: Value, elapsed_ns: Value) -> Value:
 def gaze_target_message(targets: Mapping[str, GazeTarget], stamp_ns: int = 0) -> JointState:
     """The gaze_target message; a stamp of 0 means at once, a later stamp from that sample on."""
     names = list(targets)
-    return JointState(
-        header=_header(stamp_ns),
+    return _stamped(JointState(
         name=names,
         position=[targets[n].position for n in names],
         velocity=[targets[n].rate for n in names],
-    )
+    ), stamp_ns)
 
 
 def parse_gaze_target(
@@ -325,13 +346,12 @@ class JointEstimate:
 def state_estimate_message(stamp_ns: int, estimates: Mapping[str, JointEstimate]) -> JointState:
     """The state_estimate message: position, velocity and disturbance torque (in `effort`) by joint."""
     names = list(estimates)
-    return JointState(
-        header=_header(stamp_ns),
+    return _stamped(JointState(
         name=names,
         position=[estimates[n].position for n in names],
         velocity=[estimates[n].velocity for n in names],
         effort=[estimates[n].disturbance_torque for n in names],
-    )
+    ), stamp_ns)
 
 
 def parse_state_estimate(msg: JointState) -> dict[str, JointEstimate]:
@@ -400,8 +420,23 @@ def diagnostic_status(
 
 def diagnostic_array(stamp_ns: int, statuses: Sequence[DiagnosticStatus]) -> DiagnosticArray:
     """The diagnostics message of the sample stamped `stamp_ns`."""
-    return DiagnosticArray(header=_header(stamp_ns), status=list(statuses))
+    return _stamped(DiagnosticArray(status=list(statuses)), stamp_ns)
 
 
-def _header(stamp_ns: int) -> Header:
-    return Header(stamp=stamp_from_ns(stamp_ns))
+StampedMessage = TypeVar("StampedMessage", JointState, DiagnosticArray)
+
+
+def _stamped(msg: StampedMessage, stamp_ns: int) -> StampedMessage:
+    """`msg` with its header stamped in place.
+
+    The loop builds several messages a sample, and a header or stamp passed to a generated
+    constructor costs a default one built and dropped first.
+    """
+    stamp = msg.header.stamp
+    stamp.sec, stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    return msg
+
+
+def stamp_header(stamp_ns: int, frame_id: str = "") -> Header:
+    """A header stamped `stamp_ns`, in frame `frame_id`."""
+    return Header(stamp=stamp_from_ns(stamp_ns), frame_id=frame_id)

@@ -45,7 +45,9 @@ def _kalman(name: str, description: str) -> ParameterSpec:
 SAMPLE_TIME = ParameterSpec.ranged("sample_time", 0.001, "sample time T of the driver", model.SAMPLE_TIME,
                                    read_only=True)
 DIAGNOSTICS_PERIOD = ParameterSpec("diagnostics_period", 0.5, "sim time between diagnostics", "s", 0.001, 60.0)
-PUBLISH_PERIOD = ParameterSpec("estimates_period", 1, "publish the parameter estimates every this many samples",
+# 10 samples: the estimates move on a time scale of seconds, and a message fewer per sample is
+# about a tenth of the loop's cost (gaze_control.tools.bench). Every node reads the same default.
+PUBLISH_PERIOD = ParameterSpec("estimates_period", 10, "publish the parameter estimates every this many samples",
                                "samples", 1, 100000, read_only=True)
 TORQUE_CONSTANT = ParameterSpec.ranged("torque_constant", 0.51, "k_m, motor torque constant (datasheet)",
                                        model.TORQUE_CONSTANT)

@@ -5,6 +5,7 @@
     gaze-experiment sawtooth | pursuit | camera-swap [--swap-to FILE]
     cases of issue 12: [--encoder-counts N] [--position-noise RAD] [--torque-step TIME:NM]
                        pursuit [--frequency HZ] [--amplitudes DEG] [--frame-rate HZ]
+    gaze-experiment visual-pursuit [...]   (tools/visual_pursuit.py, its own options)
 
 Each run brings the suite up on the lockstep simulator (its own processes unless --in-process),
 lets the estimators converge on warm-up saccades of both joints from their initial guesses,
@@ -107,6 +108,11 @@ def _variation(parser: argparse.ArgumentParser, options: argparse.Namespace) -> 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of gaze-experiment: 0 on success, 2 on a suite error (printed)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["visual-pursuit"]:
+        from gaze_control.tools.visual_pursuit import main as visual_pursuit  # imports the experiments
+
+        return visual_pursuit(argv[1:])
     options = parse_args(argv)
     try:
         reports = run_all(options.name, options.params, options.amplitudes, options.modes, options.bag,
