@@ -6,6 +6,7 @@ from collections.abc import Sequence
 
 from gaze_control.nodes.controller_schema import SCHEMA as CONTROLLER_SCHEMA
 from gaze_control.nodes.estimator_schema import PARAMETER_ESTIMATOR_SCHEMA, STATE_ESTIMATOR_SCHEMA
+from gaze_control.nodes.vision_schema import SCHEMA as VISION_SCHEMA
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.parameters import ParameterSpec
 from gaze_sim.schema import SCHEMA as SIM_SCHEMA
@@ -15,6 +16,7 @@ NODE_SCHEMAS: dict[str, Sequence[ParameterSpec]] = {
     "parameter_estimator": PARAMETER_ESTIMATOR_SCHEMA,
     "state_estimator": STATE_ESTIMATOR_SCHEMA,
     "gaze_controller": CONTROLLER_SCHEMA,
+    "gaze_vision": VISION_SCHEMA,
 }
 
 
