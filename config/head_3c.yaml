@@ -2,6 +2,12 @@
 # (same motor and gear, less inertia about the pitch axis, gravity as its unbalance torque,
 # held at rest by the gear's Coulomb friction when unpowered).
 # Later files given to gaze-bringup override earlier ones.
+# The head's limits are the driver's and every node's (`/**`): the simulator's end stops and
+# current saturation, the controller's target clamps (position, rate) and current saturation.
+/**:
+  ros__parameters:
+    pan: {lower_limit: -1.5708, upper_limit: 1.5708, max_current: 10.0, max_rate: 8.0}
+    tilt: {lower_limit: -0.7854, upper_limit: 0.7854, max_current: 10.0, max_rate: 8.0}
 gaze_sim:
   ros__parameters:
     sample_time: 0.001
@@ -12,11 +18,8 @@ gaze_sim:
       coulomb_friction: 0.15
       unbalance_torque: 0.10
       torque_constant: 0.51
-      max_current: 10.0
       encoder_counts: 131072
       position_noise: 0.0
-      lower_limit: -1.5708
-      upper_limit: 1.5708
     tilt:
       inertia: 0.015
       viscous_friction: 0.04
@@ -24,8 +27,5 @@ gaze_sim:
       coulomb_friction: 0.15
       unbalance_torque: 0.12
       torque_constant: 0.51
-      max_current: 10.0
       encoder_counts: 131072
       position_noise: 0.0
-      lower_limit: -0.7854
-      upper_limit: 0.7854

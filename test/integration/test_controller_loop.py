@@ -146,3 +146,14 @@ def test_the_whole_loop_is_bit_for_bit_reproducible(domain_id: int) -> None:
     assert len(first.positions) == len(second.positions) > 900
     assert first.positions == second.positions and first.commands == second.commands
     assert first.states == second.states and first.estimates == second.estimates
+
+
+def test_a_tilt_target_past_the_limit_ends_at_the_limit_not_beyond(ros_context) -> None:  # noqa: ANN001
+    """Issue 10: tilt was driven to 60 deg, 15 deg past its limit (the controller had its own)."""
+    script = TargetScript((TargetStep(0.1, {"tilt": GazeTarget(math.radians(60.0))}),), 1.2)
+    head, recording = run(ros_context, "3c", script)
+    upper = load_axis_configs(CONFIG / "head_3c.yaml")["tilt"].upper_limit
+    tilt = [recording.positions[k]["tilt"] for k in sorted(recording.positions)]
+    count = 2.0 * math.pi / 131072
+    assert max(tilt) <= upper + count
+    assert abs(tilt[-1] - upper) <= 0.001, math.degrees(tilt[-1])  # the clamped target, reached

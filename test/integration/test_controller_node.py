@@ -24,13 +24,15 @@ MODEL = (0.026, 0.05, 0.2, 0.15, 0.1)
 class Loop:
     """Publishes clock, state estimates and parameter estimates; records commands and diagnostics."""
 
-    def __init__(self, context, **overrides) -> None:  # noqa: ANN001
+    def __init__(self, context, files: tuple[str, ...] = ("suite.yaml",), **overrides) -> None:  # noqa: ANN001
+        params = [arg for name in files for arg in ("--params-file", str(CONFIG / name))]
         self.controller = GazeController(
-            context=context, cli_args=["--ros-args", "--params-file", str(CONFIG / "suite.yaml")],
+            context=context, cli_args=["--ros-args", *params],
             parameter_overrides=[Parameter("use_sim_time", value=True),
                                  *[Parameter(k, value=v) for k, v in overrides.items()]])
         self.node = Node("loop_stand_in", context=context)
         self.commands: dict[int, dict[str, float]] = {}
+        self.command_log: list[tuple[int, dict[str, float]]] = []  # every command, in order
         self.modes: list[int] = []
         self.events: list[str] = []
         self.clock = self.node.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS)
@@ -53,15 +55,20 @@ class Loop:
                    and self.targets.get_subscription_count() > 0 and self.node.count_subscribers(contract.CLOCK) > 0)
 
     def _on_command(self, msg: JointState) -> None:
-        self.commands[contract.stamp_to_ns(msg.header.stamp) // 1_000_000] = contract.parse_current_command(msg)
+        k = contract.stamp_to_ns(msg.header.stamp) // 1_000_000
+        self.commands[k] = contract.parse_current_command(msg)
+        self.command_log.append((k, self.commands[k]))
 
-    def sample(self, k: int, position: float = 0.0, *, clock_ms: int | None = None) -> None:
-        """Sample k at rest at `position`; the sim clock at `clock_ms` (default k)."""
+    def sample(self, k: int, position: float = 0.0, *, clock_ms: int | None = None,
+               joints: tuple[str, ...] = contract.JOINTS, estimates: bool = True) -> None:
+        """Sample k of `joints` at rest at `position`; the sim clock at `clock_ms` (default k)."""
         self.clock.publish(contract.clock_message((k if clock_ms is None else clock_ms) * 1_000_000))
-        self.estimates.publish(contract.parameter_estimates_message({"pan": MODEL, "tilt": MODEL}))
+        if estimates:
+            self.estimates.publish(contract.parameter_estimates_message({"pan": MODEL, "tilt": MODEL}))
+        answered = len(self.command_log)
         self.states.publish(contract.state_estimate_message(k * 1_000_000, {
-            joint: contract.JointEstimate(position, 0.0, 0.0) for joint in contract.JOINTS}))
-        spin_until(self.executor, lambda: k in self.commands)
+            joint: contract.JointEstimate(position, 0.0, 0.0) for joint in joints}))
+        spin_until(self.executor, lambda: len(self.command_log) > answered and self.command_log[-1][0] == k)
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -125,5 +132,64 @@ def test_tuning_changes_at_run_time_and_bad_tuning_is_refused(ros_context) -> No
         loop.sample(20)
         spin_until(loop.executor, lambda: len(loop.modes) >= 21)
         assert loop.modes[-1] == 1  # the hybrid law starts a saccade from the next sample
+    finally:
+        loop.close()
+
+
+def test_a_partial_state_estimate_is_controlled_joint_by_joint(ros_context) -> None:  # noqa: ANN001
+    loop = Loop(ros_context)
+    try:
+        loop.sample(0, joints=("pan",))
+        assert loop.command_log[-1][0] == 0 and set(loop.command_log[-1][1]) == {"pan"}
+        loop.sample(0, joints=("tilt",), estimates=False)  # the other joint, same stamp: taken
+        assert loop.command_log[-1][0] == 0 and set(loop.command_log[-1][1]) == {"tilt"}
+        loop.sample(1)
+        assert set(loop.commands[1]) == {"pan", "tilt"}
+    finally:
+        loop.close()
+
+
+def test_a_state_estimate_from_the_future_is_refused_and_the_loop_goes_on(ros_context) -> None:  # noqa: ANN001
+    loop = Loop(ros_context)
+    try:
+        loop.sample(0)
+        loop.sample(1)
+        answered = len(loop.command_log)
+        loop.states.publish(contract.state_estimate_message(10**12, {  # 1000 s ahead: another head's
+            joint: contract.JointEstimate(0.0, 0.0, 0.0) for joint in contract.JOINTS}))
+        spin_until(loop.executor, lambda: any("refused sample 1000000 future" in e for e in loop.events))
+        for k in range(2, 5):
+            loop.sample(k)  # the genuine samples after it are answered
+        assert [k for k, _ in loop.command_log[answered:]] == [2, 3, 4]
+        for stale in (4, 1):  # a repeat and a late one: refused, counted
+            loop.states.publish(contract.state_estimate_message(stale * 1_000_000, {
+                joint: contract.JointEstimate(0.0, 0.0, 0.0) for joint in contract.JOINTS}))
+        loop.sample(5)
+        assert [k for k, _ in loop.command_log[answered:]] == [2, 3, 4, 5]
+        assert loop.controller._input.counts == {"invalid": 0, "empty": 0, "repeated": 1, "late": 1, "future": 1}
+    finally:
+        loop.close()
+
+
+def test_the_controller_takes_the_heads_limits_from_the_shared_section(ros_context) -> None:  # noqa: ANN001
+    loop = Loop(ros_context, files=("suite.yaml", "head_3c.yaml"))
+    try:
+        assert loop.controller.get_parameter("tilt.upper_limit").value == 0.7854
+        loop.sample(0)
+        loop.targets.publish(contract.gaze_target_message({"tilt": GazeTarget(math.radians(60.0))}))
+        spin_until(loop.executor, lambda: any("clamped to 0.7854" in e for e in loop.events))
+        refused = loop.controller.set_parameters([Parameter("tilt.upper_limit", value=1.5)])[0]
+        assert not refused.successful  # read-only: no node can come to disagree
+    finally:
+        loop.close()
+
+
+def test_a_target_rate_beyond_the_rate_limit_is_clamped_with_a_warning(ros_context) -> None:  # noqa: ANN001
+    loop = Loop(ros_context, files=("suite.yaml", "head_3c.yaml"))
+    try:
+        loop.sample(0)
+        loop.targets.publish(contract.gaze_target_message({"pan": GazeTarget(0.0, 1e3)}))  # deg/s typed as rad/s
+        spin_until(loop.executor, lambda: any("velocity[0] = 1000 rad/s" in e and "clamped to 8.0000" in e
+                                              for e in loop.events))
     finally:
         loop.close()

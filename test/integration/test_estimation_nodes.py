@@ -56,7 +56,12 @@ class Loop:
     """
 
     def __init__(self, context, plant: str, policy, *, parameter_estimator: bool = True) -> None:  # noqa: ANN001
-        self.sim = GazeSim(context=context, cli_args=args(plant), parameter_overrides=[Parameter("lockstep", value=True)])
+        # The full-current switching swings both joints up to 2.1 rad, past their end stops; stops
+        # out of the way keep the motion free (an inelastic hit is no motion to estimate from).
+        wide_stops = [Parameter(f"{joint}.{name}", value=value) for joint in JOINTS
+                      for name, value in (("lower_limit", -3.0), ("upper_limit", 3.0))]
+        self.sim = GazeSim(context=context, cli_args=args(plant),
+                           parameter_overrides=[Parameter("lockstep", value=True), *wide_stops])
         self.nodes: list = [self.sim]
         self.parameter_estimator = None
         if parameter_estimator:
@@ -219,9 +224,35 @@ def test_bad_samples_give_no_nan_and_no_jump_and_a_diagnostic(ros_context) -> No
         assert all(math.isfinite(v) for e in estimates for joint in e.values() for v in joint)
         messages = feeder.status_messages("state_estimator: input")
         assert any("missing_position" in m for m in messages)
-        assert any("repeated or out of order" in m for m in messages)
+        assert any("refused sample 150 repeated" in m for m in messages)
         assert any(m == "sample not used: invalid_input" for m in feeder.status_messages("parameter_estimator: pan"))
     finally:
         executor.shutdown()
         for n in (pe, se, node):
+            n.destroy_node()
+
+
+def test_a_driver_sending_each_joint_in_its_own_message_has_both_estimated(ros_context) -> None:  # noqa: ANN001
+    se = StateEstimatorNode(context=ros_context, cli_args=args("3c"))  # real time: no lockstep wait
+    feeder = Commander(ros_context, lambda t, s: {})
+    feeder.answering = False
+    states: list[tuple[int, set[str]]] = []
+    node = feeder.node
+    node.create_subscription(JointState, contract.STATE_ESTIMATE,
+                             lambda m: states.append((contract.stamp_to_ns(m.header.stamp) // 1_000_000,
+                                                      set(contract.parse_state_estimate(m)))), contract.LOOP_QOS)
+    publisher = node.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
+    executor = make_executor("events", ros_context)
+    for n in (se, node):
+        executor.add_node(n)
+    try:
+        spin_until(executor, lambda: publisher.get_subscription_count() >= 2)
+        for k in range(3):
+            for joint in JOINTS:  # one message per joint, both stamped t_k
+                publisher.publish(contract.joint_states_message(k * 1_000_000, {joint: contract.JointSample(0.1, 0.0)}))
+        spin_until(executor, lambda: len(states) >= 6)
+        assert states == [(k, {joint}) for k in range(3) for joint in JOINTS]
+    finally:
+        executor.shutdown()
+        for n in (se, node):
             n.destroy_node()

@@ -88,11 +88,26 @@ def test_current_pushing_beyond_a_limit_is_cut(ros_context) -> None:  # noqa: AN
     sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 4.0, "tilt": 0.0}, lockstep=True,
                                        pan__upper_limit=0.2)
     try:
-        spin_until(spinner, lambda: commander.samples and commander.samples[-1][1]["pan"].position >= 0.2)
+        at_stop = 0.2 - 2.0 * math.pi / 131072  # the end stop's reading, within one count
+        spin_until(spinner, lambda: commander.samples and commander.samples[-1][1]["pan"].position >= at_stop)
         reached = sim.tick
         spin_until(spinner, lambda: sim.tick >= reached + 3)
         assert commander.samples[-1][1]["pan"].applied_current == 0.0
         assert sim.axes["pan"].limit_active
+    finally:
+        tear_down(sim, commander, spinner)
+
+
+def test_an_axis_at_speed_stops_at_the_end_stop_with_an_error_diagnostic(ros_context) -> None:  # noqa: ANN001
+    sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 10.0, "tilt": 0.0}, lockstep=True,
+                                       pan__upper_limit=0.2)
+    try:
+        spin_until(spinner, lambda: any(m.startswith("hit the end stop") for m in
+                                        commander.status_messages("gaze_sim: pan")))
+        spin_until(spinner, lambda: sim.tick >= 300)
+        peak = max(samples["pan"].position for _, samples in commander.samples)
+        assert peak <= 0.2 + 2.0 * math.pi / 131072  # at most one encoder count: the axis stopped there
+        assert sim.axes["pan"].position == 0.2 and sim.axes["pan"].velocity == 0.0
     finally:
         tear_down(sim, commander, spinner)
 

@@ -71,3 +71,18 @@ def test_reference_plants_load_and_hold_the_notes_pan_values(name: str) -> None:
         assert p.coulomb_friction + abs(p.unbalance_torque) + p.spring * 1.0 < p.torque_constant * config.max_current
     tilt = configs["tilt"].plant
     assert abs(tilt.unbalance_torque) < tilt.coulomb_friction
+
+
+def test_an_axis_driven_into_an_end_stop_stops_there() -> None:
+    """Full current towards the limit, then braking current beyond it: the stop holds the axis."""
+    axis = SimulatedAxis(CONFIG_IDEAL, sample_time=1e-3, delay_samples=0, position=0.9)
+    hits = []
+    for _ in range(200):
+        axis.measure()
+        axis.advance(10.0)
+        hits.append(axis.end_stop_hit)
+        assert axis.position <= CONFIG_IDEAL.upper_limit
+    assert any(hits) and axis.position == CONFIG_IDEAL.upper_limit and axis.velocity == 0.0
+    axis.measure()
+    axis.advance(-10.0)  # back from the stop: free again
+    assert not axis.end_stop_hit and axis.position < CONFIG_IDEAL.upper_limit

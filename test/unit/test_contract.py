@@ -97,3 +97,49 @@ def test_the_wire_order_of_parameters_is_the_models() -> None:
 def test_controller_mode_is_one_int_per_joint_in_contract_order() -> None:
     msg = contract.controller_mode_message({"tilt": contract.MODE_SLIDING, "pan": contract.MODE_STATE_SPACE})
     assert list(msg.data) == [0, 1] and msg.layout.dim[0].label == "joint"
+
+
+def test_a_stamp_gate_takes_each_joints_next_sample_once() -> None:
+    gate = contract.StampGate(max_lead=5)
+    assert gate.admit(0, ["pan", "tilt"], 0).joints == {"pan", "tilt"}
+    assert gate.admit(1, ["pan"], 1).joints == {"pan"}
+    assert gate.admit(1, ["tilt"], 1).joints == {"tilt"}  # same stamp, the other joint: taken
+    assert gate.admit(1, ["pan", "tilt"], 1).refused == "repeated"
+    assert gate.admit(0, ["pan"], 1).refused == "late"
+    assert gate.admit(2, [], 2).refused == "empty"
+    assert gate.admit(2, ["pan", "tilt"], 2).joints == {"pan", "tilt"}
+    assert gate.refused == {"empty": 1, "repeated": 1, "late": 1, "future": 0}
+
+
+def test_a_message_from_the_future_is_refused_and_the_loop_goes_on() -> None:
+    gate = contract.StampGate(max_lead=5)
+    assert gate.admit(10, ["pan"], 10).joints == {"pan"}
+    assert gate.admit(1_000_000, ["pan"], 10).refused == "future"  # by the clock
+    assert gate.admit(11, ["pan"], 11).joints == {"pan"}  # the genuine next sample
+    assert gate.admit(14, ["pan"], 11).joints == {"pan"}  # a gap within the lead: samples lost
+    assert gate.refused["future"] == 1
+
+
+def test_without_a_clock_a_jump_needs_a_second_message_to_confirm_it() -> None:
+    gate = contract.StampGate(max_lead=5)
+    assert gate.admit(10, ["pan"], None).joints == {"pan"}
+    assert gate.admit(500, ["pan"], None).refused == "future"  # one stray message
+    assert gate.admit(11, ["pan"], None).joints == {"pan"}
+    assert gate.admit(900, ["pan"], None).refused == "future"
+    assert gate.admit(901, ["pan"], None).joints == {"pan"}  # a new timeline (a restarted driver)
+
+
+def test_a_sample_taken_before_the_clock_ran_is_forgotten_once_the_clock_shows_it_was_from_the_future() -> None:
+    gate = contract.StampGate(max_lead=5)
+    assert gate.admit(10**6, ["pan", "tilt"], None).joints == {"pan", "tilt"}  # the first message: foreign
+    assert gate.admit(3, ["pan", "tilt"], 3).joints == {"pan", "tilt"}  # the clock tells: resynchronised
+    assert gate.admit(4, ["pan", "tilt"], 4).joints == {"pan", "tilt"}
+
+
+def test_a_target_rate_beyond_the_rate_limit_is_refused_or_clamped_with_a_warning() -> None:
+    rates = {"pan": 8.0, "tilt": 8.0}
+    with pytest.raises(InvalidMessage, match=r"velocity\[0\] = 1000 rad/s is outside \[-8.0000, 8.0000\] rad/s"):
+        contract.parse_gaze_target(target(["pan"], [0.1], [1e3]), LIMITS, max_rates=rates)
+    book = TargetBook(LIMITS, {}, clamp=True, max_rates=rates)
+    warnings = book.update(target(["pan"], [0.1], [-1e3]))
+    assert book.at(0)["pan"] == GazeTarget(0.1, -8.0) and "clamped to -8.0000" in warnings[0]

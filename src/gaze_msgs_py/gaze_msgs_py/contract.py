@@ -81,6 +81,10 @@ TOPIC_QOS: dict[str, QoSProfile] = {
     DIAGNOSTICS: DIAGNOSTICS_QOS,
 }
 
+# How far ahead of a node's clock a loop message's stamp may be (delivery jitter of /clock
+# against the loop's topics); a later one is from another timeline and refused (StampGate).
+MAX_STAMP_LEAD = 0.05  # [s]
+
 MODE_STATE_SPACE = 0  # pursuit
 MODE_SLIDING = 1  # saccade
 
@@ -147,6 +151,76 @@ def _check_joint_fields(
     return [_check_array(getattr(msg, field), field, count, topic, optional=False, finite=finite) for field in fields]
 
 
+# --- which loop message to take: resynchronisation ------------------------------------------
+
+@dataclass(frozen=True)
+class Admission:
+    """What a StampGate made of one message: the joints to take (empty: refused, and why)."""
+
+    joints: frozenset[str]
+    refused: str = ""  # "", "empty", "repeated", "late", "future"
+
+
+class StampGate:
+    """Which loop messages a node takes: each joint's next sample once, none from the future.
+
+    A joint's message is taken when its sample index k is later than the last one taken for that
+    joint (samples may be lost in real time, so any later one will do); a second message of the
+    same sample carrying other joints is taken for those. Refused, and counted by reason: an
+    empty joint list, a repeat, a late (out of order) sample, and a sample more than `max_lead`
+    ahead of the node's clock (another head on the domain, a replayed bag, a clock jump). Without
+    a clock (None: none received yet), a jump of more than `max_lead` past the newest sample taken
+    is refused until a second message within `max_lead` after it confirms the new timeline. A
+    last sample that the clock later shows to be from the future is forgotten, so one bad message
+    can never make the node refuse the genuine ones after it (the loop resynchronises).
+    """
+
+    def __init__(self, max_lead: int) -> None:
+        if max_lead < 1:
+            raise ValueError(f"max_lead must be >= 1 samples, got {max_lead}")
+        self.max_lead = max_lead
+        self.refused: dict[str, int] = {"empty": 0, "repeated": 0, "late": 0, "future": 0}
+        self._last: dict[str, int] = {}
+        self._unconfirmed_jump: int | None = None
+
+    @property
+    def newest(self) -> int | None:
+        """The newest sample index taken, for any joint."""
+        return max(self._last.values(), default=None)
+
+    def admit(self, index: int, joints: Sequence[str], clock_index: int | None) -> Admission:
+        """Judge the message of sample `index` carrying `joints`; the taken ones are the joints' last.
+
+        `clock_index` is the node's clock as a sample index (None: no clock yet).
+        """
+        verdict = self._judge(index, joints, clock_index)
+        if verdict.refused:
+            self.refused[verdict.refused] += 1
+        else:
+            self._last.update({joint: index for joint in verdict.joints})
+        return verdict
+
+    def _judge(self, index: int, joints: Sequence[str], clock_index: int | None) -> Admission:
+        if not joints:
+            return Admission(frozenset(), "empty")
+        if clock_index is not None:
+            if index > clock_index + self.max_lead:
+                return Admission(frozenset(), "future")
+            self._last = {j: k for j, k in self._last.items() if k <= clock_index + self.max_lead}
+        fresh = frozenset(j for j in joints if j not in self._last or index > self._last[j])
+        if not fresh:
+            newest = max(self._last[j] for j in joints)
+            return Admission(frozenset(), "repeated" if index == newest else "late")
+        newest = self.newest
+        if clock_index is None and newest is not None and index > newest + self.max_lead:
+            confirmed = self._unconfirmed_jump is not None and 0 < index - self._unconfirmed_jump <= self.max_lead
+            if not confirmed:
+                self._unconfirmed_jump = index
+                return Admission(frozenset(), "future")
+        self._unconfirmed_jump = None
+        return Admission(fresh)
+
+
 # --- joint states (driver -> estimators) -------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -204,12 +278,14 @@ def gaze_target_message(targets: Mapping[str, GazeTarget], stamp_ns: int = 0) ->
 
 
 def parse_gaze_target(
-    msg: JointState, limits: Mapping[str, tuple[float, float]], *, clamp: bool = False
+    msg: JointState, limits: Mapping[str, tuple[float, float]], *, clamp: bool = False,
+    max_rates: Mapping[str, float] | None = None,
 ) -> tuple[dict[str, GazeTarget], list[str]]:
-    """Targets by joint (any subset, any order), and warnings about clamped positions.
+    """Targets by joint (any subset, any order), and warnings about clamped positions and rates.
 
-    A position beyond the joint's limits is refused, or with `clamp` moved onto the limit (and
-    reported in the warnings). Everything else that breaks the contract raises InvalidMessage.
+    A position beyond the joint's limits, or a rate faster than its `max_rates` entry, is
+    refused, or with `clamp` moved onto the limit (and reported in the warnings). Everything else
+    that breaks the contract raises InvalidMessage.
     """
     _check_names(msg.name, list(limits), GAZE_TARGET)
     count = len(msg.name)
@@ -229,6 +305,14 @@ def parse_gaze_target(
             warnings.append(f"{GAZE_TARGET}: position[{index}] = {position:.4f} rad is outside {allowed}; "
                             f"clamped to {clamped:.4f}")
             position = clamped
+        max_rate = math.inf if max_rates is None else max_rates[name]
+        if abs(rate) > max_rate:
+            allowed = f"[{-max_rate:.4f}, {max_rate:.4f}] rad/s for joint {name}"
+            if not clamp:
+                raise InvalidMessage(f"{GAZE_TARGET}: velocity[{index}] = {rate:.4g} rad/s is outside {allowed}")
+            warnings.append(f"{GAZE_TARGET}: velocity[{index}] = {rate:.4g} rad/s is outside {allowed}; "
+                            f"clamped to {math.copysign(max_rate, rate):.4f}")
+            rate = math.copysign(max_rate, rate)
         targets[name] = GazeTarget(position, rate)
     return targets, warnings
 
@@ -244,19 +328,20 @@ class TargetBook:
     """
 
     def __init__(self, limits: Mapping[str, tuple[float, float]], initial: Mapping[str, GazeTarget],
-                 *, clamp: bool = False) -> None:
+                 *, clamp: bool = False, max_rates: Mapping[str, float] | None = None) -> None:
         self._limits = dict(limits)
+        self._max_rates = None if max_rates is None else dict(max_rates)
         self._clamp = clamp
         self._pending: list[tuple[int, dict[str, GazeTarget]]] = []
         self._held: dict[str, tuple[GazeTarget, int | None]] = {j: (t, None) for j, t in initial.items()}
 
-    def set_limits(self, limits: Mapping[str, tuple[float, float]]) -> None:
-        """New joint limits, for the targets that come from now on."""
-        self._limits = dict(limits)
+    def hold(self, joint: str, target: GazeTarget) -> None:
+        """Hold `target` for a joint that has none yet (one first seen after the others)."""
+        self._held.setdefault(joint, (target, None))
 
     def update(self, msg: JointState) -> list[str]:
         """Take the message's targets (InvalidMessage if it is refused); return its warnings."""
-        targets, warnings = parse_gaze_target(msg, self._limits, clamp=self._clamp)
+        targets, warnings = parse_gaze_target(msg, self._limits, clamp=self._clamp, max_rates=self._max_rates)
         self._pending.append((stamp_to_ns(msg.header.stamp), targets))
         self._pending.sort(key=lambda entry: entry[0])
         return warnings

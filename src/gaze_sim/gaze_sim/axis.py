@@ -1,8 +1,9 @@
 """One simulated motor/encoder axis as a driver sees it, sample by sample (ROS-free).
 
 What the plant of eq. (5) does not model but a real drive does: current saturation, an actuation
-delay of whole samples, position limits that cut current pushing further out, and an encoder that
-quantises (plus optional Gaussian noise). The node and the closed-loop tests run this same class.
+delay of whole samples, position limits that cut current pushing further out, hard end stops at
+those limits (the axis stops there, whatever the current), and an encoder that quantises (plus
+optional Gaussian noise). The node and the closed-loop tests run this same class.
 
 Timing, per sample k at t_k = k * T:
   measure()          -> encoder reading of phi(t_k)
@@ -73,6 +74,7 @@ class SimulatedAxis:
         self.applied_current = 0.0  # over the last interval
         self.saturated = False  # the last applied current was clipped to max_current
         self.limit_active = False  # the last applied current was cut by a position limit
+        self.end_stop_hit = False  # the axis ran into an end stop over the last interval
         self._last_measurement = self.measure()
 
     @property
@@ -109,12 +111,24 @@ class SimulatedAxis:
         due = due if math.isfinite(due) else 0.0
         cfg = self.config
         clipped = saturate(due, cfg.max_current)
-        applied = limit_cut(clipped, self._last_measurement, cfg.lower_limit, cfg.upper_limit)
+        # An axis at a stop reads within half a count of the limit: that counts as at the limit.
+        margin = 0.5 * cfg.encoder_resolution
+        applied = limit_cut(clipped, self._last_measurement, cfg.lower_limit + margin, cfg.upper_limit - margin)
         self.saturated = clipped != due
         self.limit_active = applied != clipped
         self._plant.step(applied, self.sample_time)
+        self.end_stop_hit = self._end_stop()
         self.applied_current = applied
         return applied
+
+    def _end_stop(self) -> bool:
+        """A hard stop at each position limit: an axis that reached it rests there (an inelastic hit)."""
+        plant, cfg = self._plant, self.config
+        stopped_at = min(max(plant.position, cfg.lower_limit), cfg.upper_limit)
+        if stopped_at == plant.position:
+            return False
+        plant.position, plant.velocity = stopped_at, 0.0
+        return True
 
     def clear_pending(self) -> None:
         """Drop queued commands (shutdown, timeout): nothing already sent may act later."""

@@ -7,7 +7,8 @@ is deterministic and as fast as the loop allows. Real time: a wall-clock timer a
 whatever command is latest, and counts ticks whose command came late.
 
 Safety, whatever the controller does: current saturation, a command timeout (0 A), position
-limits (current pushing further out is cut), 0 A on shutdown.
+limits (current pushing further out is cut; hard end stops there, each hit an ERROR diagnostic),
+0 A on shutdown.
 """
 
 from __future__ import annotations
@@ -67,6 +68,7 @@ class GazeSim(Node):
         self._late_ticks = 0
         self._refused_commands = 0
         self._timed_out: set[str] = set()
+        self._at_stop: set[str] = set()  # joints that ran into an end stop on the last tick
         self._recent_timeouts: deque[bool] = deque(maxlen=_OVERRUN_WINDOW)
         self._overrun = False  # real time: the loop missed too many deadlines, 0 A
         self._on_time_ticks = 0
@@ -167,7 +169,9 @@ class GazeSim(Node):
         self._tick += 1
         self._last_advance_wall = time.monotonic()
         self._publish_sample()
-        if contract.periodic_sample(self._tick, float(self._values["diagnostics_period"]), self._sample_ns):
+        at_stop = {joint for joint, axis in self._axes.items() if axis.end_stop_hit}
+        new_hit, self._at_stop = bool(at_stop - self._at_stop), at_stop
+        if new_hit or contract.periodic_sample(self._tick, float(self._values["diagnostics_period"]), self._sample_ns):
             self._publish_diagnostics()
 
     def _advance_real_time(self) -> None:
@@ -243,6 +247,8 @@ class GazeSim(Node):
             level, message = DiagnosticStatus.ERROR, "loop misses its deadlines, 0 A"
         elif joint in self._timed_out:
             level, message = DiagnosticStatus.ERROR, "command timeout, 0 A"
+        elif axis.end_stop_hit:
+            level, message = DiagnosticStatus.ERROR, f"hit the end stop at {axis.position:.4f} rad"
         elif axis.limit_active:
             level, message = DiagnosticStatus.WARN, "at a position limit, current cut"
         elif axis.saturated:
@@ -253,6 +259,7 @@ class GazeSim(Node):
             "applied_current": f"{axis.applied_current:.4f}",
             "command_timeout": joint in self._timed_out,
             "limit_active": axis.limit_active,
+            "end_stop_hit": axis.end_stop_hit,
             "saturated": axis.saturated,
         }
         return contract.diagnostic_status(f"{NODE_NAME}: {joint}", level, message, values)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import ParameterValueError
+from gaze_msgs_py.limits import DRIVE_LIMITS, check_position_limits
 from gaze_msgs_py.parameters import ParameterSpec, Value, load_node_values, per_joint
 from gaze_sim.axis import AxisConfig
 from gaze_sim.plant import PlantParameters
@@ -45,11 +46,9 @@ AXIS = [
     ParameterSpec("external_torque", 0.0, "tau_ext, an unmodelled external torque (test input)", "N m",
                   -100.0, 100.0),
     ParameterSpec("torque_constant", 0.51, "k_m, motor torque constant (load side)", "N m/A", 1e-6, 100.0),
-    ParameterSpec("max_current", 10.0, "I_max, current saturation", "A", 0.0, 1000.0),
     ParameterSpec("encoder_counts", 131072, "encoder counts per revolution", "counts", 4, 2**30),
     ParameterSpec("position_noise", 0.0, "measurement noise std, before quantisation", "rad", 0.0, 0.1),
-    ParameterSpec("lower_limit", -1.5708, "lower position limit", "rad", -6.3, 6.3),
-    ParameterSpec("upper_limit", 1.5708, "upper position limit", "rad", -6.3, 6.3),
+    *DRIVE_LIMITS,
     ParameterSpec("initial_position", 0.0, "position at start-up", "rad", -6.3, 6.3, read_only=True),
 ]
 
@@ -60,10 +59,9 @@ PLANT_FIELDS = ("inertia", "viscous_friction", "spring", "coulomb_friction", "un
 
 
 def cross_check(values: Mapping[str, Value]) -> None:
+    check_position_limits(values, JOINTS)
     for joint in JOINTS:
         lower, upper = values[f"{joint}.lower_limit"], values[f"{joint}.upper_limit"]
-        if not lower < upper:
-            raise ParameterValueError(f"{joint}.lower_limit ({lower}) must be below {joint}.upper_limit ({upper})")
         initial = values[f"{joint}.initial_position"]
         if not lower <= initial <= upper:
             raise ParameterValueError(f"{joint}.initial_position {initial} is outside [{lower}, {upper}] rad")

@@ -5,8 +5,11 @@ Subscribes /head/gaze_target (position plus rate, any subset of joints), /head/s
 stamped t_k, /head/controller_mode, and diagnostics (mode, s, alpha, estimates in use). The model
 of sample k is the parameter-estimate message k // P (gaze_msgs_py.lockstep); with `lockstep`
 it waits for it. A state estimate older than `state_timeout` (by the node's clock, sim time under
-the simulator) gives 0 A; so does a stop. Targets beyond the joint limits are clamped, with a
-warning; bad targets are refused and the last valid one kept.
+the simulator) gives 0 A; so does a stop. Targets beyond the joint limits (position, rate: the
+head's, shared under `/**`) are clamped, with a warning; bad targets are refused and the last
+valid one kept. A state estimate may carry any subset of the joints: each joint is controlled
+from its own estimates. Only each joint's next sample is taken (StampGate): repeated, late and
+future stamps are refused, counted and reported, and the loop goes on with the next good one.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from gaze_control.core.control.hybrid import ActiveLaw, ControlOutput, HybridCon
 from gaze_control.core.model import AxisModel
 from gaze_control.nodes.controller_schema import NODE_NAME, SCHEMA, check, hybrid_config
 from gaze_control.nodes.estimator_schema import initial_model
-from gaze_control.nodes.node_inputs import parse_estimates_or_nan
+from gaze_control.nodes.node_inputs import LoopInput, parse_estimates_or_nan
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget, TargetBook
 from gaze_msgs_py.errors import InvalidMessage
@@ -48,7 +51,8 @@ class GazeController(Node):
         self._targets: TargetBook | None = None  # from the first state estimate: hold where the head is
         self._early_targets: list[JointState] = []
         self._pending: deque[tuple[int, dict[str, contract.JointEstimate]]] = deque()
-        self._last_state_ns: int | None = None
+        self._input = LoopInput(self, contract.STATE_ESTIMATE, self._sample_ns,
+                                lambda text: self._report_event(DiagnosticStatus.WARN, text))
         self._last: dict[str, ControlOutput] = {}
         self._models: Models = {}
         self._stopped = False
@@ -68,9 +72,7 @@ class GazeController(Node):
         return {j: (float(self._values[f"{j}.lower_limit"]), float(self._values[f"{j}.upper_limit"])) for j in JOINTS}
 
     def _apply(self, values: Mapping[str, Value], changed: set[str]) -> None:
-        self._values = dict(values)
-        if self._targets is not None and any(name.endswith("_limit") for name in changed):
-            self._targets.set_limits(self._limits())
+        self._values = dict(values)  # the limits are read-only: the TargetBook keeps its own
         if any("." not in name for name in changed):  # tuning or control_mode: new laws from the next sample
             self._controllers = {joint: HybridController(hybrid_config(values)) for joint in JOINTS}
             self.get_logger().info(f"control laws rebuilt: control_mode {values['control_mode']}")
@@ -100,19 +102,25 @@ class GazeController(Node):
         try:
             states = contract.parse_state_estimate(msg)
         except InvalidMessage as error:
-            self.get_logger().warning(f"state estimate refused: {error}")
+            self._input.invalid_message(error)
             return
-        stamp = contract.stamp_to_ns(msg.header.stamp)
-        if self._last_state_ns is not None and stamp <= self._last_state_ns:
-            return  # a repeat: answered already
-        self._last_state_ns = stamp
+        index = contract.sample_index(msg.header.stamp, self._sample_ns)
+        taken = self._input.admit(index, list(states))
+        if not taken:
+            return
+        states = {joint: state for joint, state in states.items() if joint in taken}
         if self._targets is None:
             self._start_targets(states)
-        self._pending.append((stamp, states))
+        assert self._targets is not None
+        for joint, state in states.items():
+            self._targets.hold(joint, GazeTarget(state.position))  # a joint's first estimate: hold it there
+        self._pending.append((index * self._sample_ns, states))
         self._drain()
 
     def _start_targets(self, states: Mapping[str, contract.JointEstimate]) -> None:
-        self._targets = TargetBook(self._limits(), {j: GazeTarget(states[j].position) for j in JOINTS}, clamp=True)
+        max_rates = {j: float(self._values[f"{j}.max_rate"]) for j in JOINTS}
+        self._targets = TargetBook(self._limits(), {j: GazeTarget(s.position) for j, s in states.items()},
+                                   clamp=True, max_rates=max_rates)
         early, self._early_targets = self._early_targets, []
         for msg in early:
             self._on_target(msg)
@@ -135,7 +143,7 @@ class GazeController(Node):
         age = self.get_clock().now().nanoseconds - stamp
         stale = age > float(self._values["state_timeout"]) * 1e9
         currents: dict[str, float] = {}
-        for joint in JOINTS:
+        for joint in states:
             output = self._controllers[joint].step(
                 Target(targets[joint].position, targets[joint].rate), states[joint], self._models[joint],
                 torque_constant=float(self._values[f"{joint}.torque_constant"]),
@@ -146,7 +154,8 @@ class GazeController(Node):
             currents[joint] = 0.0 if stale else output.current
             self._in_flight[joint].append(currents[joint])
         self._command_pub.publish(contract.current_command_message(stamp, currents))
-        self._mode_pub.publish(contract.controller_mode_message({j: int(o.mode) for j, o in self._last.items()}))
+        if len(self._last) == len(JOINTS):  # the mode message carries every joint
+            self._mode_pub.publish(contract.controller_mode_message({j: int(o.mode) for j, o in self._last.items()}))
         events = [f"{j}: {flag}" for j, o in self._last.items()
                   for flag in ("fallback", "stale_model") if getattr(o, flag)]
         if stale:
@@ -157,12 +166,14 @@ class GazeController(Node):
 
     def _check_state_age(self) -> None:
         """No state estimate for state_timeout: command 0 A (the driver's own timeout backs this up)."""
-        if self._last_state_ns is None or self._stopped:
+        newest = self._input.gate.newest
+        if newest is None or self._stopped:
             return
         now = self.get_clock().now().nanoseconds
-        if now - self._last_state_ns > float(self._values["state_timeout"]) * 1e9:
+        age = now - newest * self._sample_ns
+        if age > float(self._values["state_timeout"]) * 1e9:
             self._command_pub.publish(contract.current_command_message(now, {joint: 0.0 for joint in JOINTS}))
-            self._report_event(DiagnosticStatus.ERROR, f"no state estimate for {(now - self._last_state_ns) * 1e-9:.3f} s: 0 A")
+            self._report_event(DiagnosticStatus.ERROR, f"no state estimate for {age * 1e-9:.3f} s: 0 A")
 
     # --- diagnostics and stop --------------------------------------------------------------------
 
@@ -195,7 +206,7 @@ class GazeController(Node):
         if self._stopped:
             return
         self._stopped = True
-        stamp = self._last_state_ns or 0
+        stamp = (self._input.gate.newest or 0) * self._sample_ns
         if self.context.ok():
             self._command_pub.publish(contract.current_command_message(stamp, {joint: 0.0 for joint in JOINTS}))
         self.get_logger().info("stopped: 0 A commanded on every joint")

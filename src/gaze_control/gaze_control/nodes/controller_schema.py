@@ -14,7 +14,7 @@ from gaze_control.nodes.estimator_schema import (
     TORQUE_CONSTANT,
 )
 from gaze_msgs_py.contract import JOINTS
-from gaze_msgs_py.errors import ParameterValueError
+from gaze_msgs_py.limits import DRIVE_LIMITS, RATE_LIMIT, check_position_limits
 from gaze_msgs_py.parameters import ParameterSpec, Value, per_joint
 
 NODE_NAME = "gaze_controller"
@@ -45,9 +45,8 @@ TUNING = [
 
 AXIS = [
     TORQUE_CONSTANT,
-    ParameterSpec("max_current", 10.0, "I_max: every command is saturated to it", "A", 1e-3, 1000.0),
-    ParameterSpec("lower_limit", -1.5708, "lower position limit: targets below are clamped", "rad", -6.3, 6.3),
-    ParameterSpec("upper_limit", 1.5708, "upper position limit: targets above are clamped", "rad", -6.3, 6.3),
+    *DRIVE_LIMITS,
+    RATE_LIMIT,
     *INITIAL_MODEL,
 ]
 
@@ -79,6 +78,4 @@ def hybrid_config(values: Mapping[str, Value]) -> HybridConfig:
 
 def check(values: Mapping[str, Value]) -> None:
     hybrid_config(values)
-    for joint in JOINTS:
-        if not values[f"{joint}.lower_limit"] < values[f"{joint}.upper_limit"]:
-            raise ParameterValueError(f"{joint}.lower_limit must be below {joint}.upper_limit")
+    check_position_limits(values, JOINTS)

@@ -4,32 +4,23 @@ A refused message is logged as a warning (the same text in every node) and then 
 (a joint_states sample: nothing was measured) or, for parameter estimates, replaced by NaN models:
 the pairing of estimates with samples is by order (gaze_msgs_py.lockstep), so a refused message
 must still be counted, and the cores refuse a NaN model and keep their last usable one.
+A loop sample goes through a LoopInput: only each joint's next sample is taken (resynchronisation).
 """
 
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable, Sequence
 
 from rclpy.impl.rcutils_logger import RcutilsLogger
-from sensor_msgs.msg import JointState
+from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from gaze_control.core.model import AxisModel
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import InvalidMessage
-
-
-def parse_sample(
-    msg: JointState, sample_ns: int, logger: RcutilsLogger
-) -> tuple[int, dict[str, contract.JointSample]] | None:
-    """The sample index and joints of a joint_states message; None (logged) if it is refused."""
-    try:
-        samples = contract.parse_joint_states(msg)
-    except InvalidMessage as error:
-        logger.warning(f"joint states refused: {error}")
-        return None
-    return contract.sample_index(msg.header.stamp, sample_ns), samples
 
 
 def parse_estimates_or_nan(msg: Float64MultiArray, logger: RcutilsLogger) -> dict[str, AxisModel]:
@@ -40,3 +31,56 @@ def parse_estimates_or_nan(msg: Float64MultiArray, logger: RcutilsLogger) -> dic
         logger.warning(f"parameter estimates refused: {error}")
         estimates = {joint: (math.nan,) * len(contract.PARAMETERS) for joint in JOINTS}
     return {joint: AxisModel.from_sequence(values) for joint, values in estimates.items()}
+
+
+class LoopInput:
+    """A node's intake of one loop topic: the StampGate, and its refusals logged and reported.
+
+    A refused message is dropped and counted (`counts`, by reason); a warning with the counts is
+    logged and reported at most every `report_period` seconds of wall time, so a flood of bad
+    messages cannot flood the log and /diagnostics as well.
+    """
+
+    def __init__(self, node: Node, topic: str, sample_ns: int, report: Callable[[str], None],
+                 report_period: float = 0.2) -> None:
+        self._node = node
+        self._topic = topic
+        self._sample_ns = sample_ns
+        self._report = report
+        self._report_period = report_period
+        self._last_report = -math.inf
+        self.gate = contract.StampGate(max(1, round(contract.MAX_STAMP_LEAD * 1e9 / sample_ns)))
+        self.invalid = 0  # messages refused before the gate: malformed, NaN, unknown joints
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Refused messages so far, by reason."""
+        return {"invalid": self.invalid, **self.gate.refused}
+
+    def clock_index(self) -> int | None:
+        """The node's clock as a sample index; None before it runs (no /clock received yet)."""
+        now = self._node.get_clock().now().nanoseconds
+        return now // self._sample_ns if now > 0 else None
+
+    def admit(self, index: int, joints: Sequence[str]) -> frozenset[str]:
+        """The joints of sample `index` to take; empty (counted, reported) if the message is refused."""
+        verdict = self.gate.admit(index, joints, self.clock_index())
+        if verdict.refused:
+            self.refused(f"sample {index} {verdict.refused}")
+        return verdict.joints
+
+    def invalid_message(self, error: Exception) -> None:
+        """Count and report a message that breaks the contract."""
+        self.invalid += 1
+        self.refused(str(error))
+
+    def refused(self, why: str) -> None:
+        """Report a refused message, with the counts so far (throttled)."""
+        now = time.monotonic()
+        if now - self._last_report < self._report_period:
+            return
+        self._last_report = now
+        counts = ", ".join(f"{reason} {count}" for reason, count in self.counts.items() if count)
+        text = f"{self._topic}: refused {why}" + (f" (so far: {counts})" if counts else "")
+        self._node.get_logger().warning(text)
+        self._report(text)

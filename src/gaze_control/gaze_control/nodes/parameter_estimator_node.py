@@ -24,9 +24,10 @@ from gaze_control.nodes.estimator_schema import (
     check_parameter_estimator,
     parameter_estimator_config,
 )
-from gaze_control.nodes.node_inputs import parse_sample
+from gaze_control.nodes.node_inputs import LoopInput
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
+from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
 
@@ -42,7 +43,7 @@ class ParameterEstimatorNode(Node):
         self._estimators = {joint: self._new_estimator(joint) for joint in JOINTS}
         self._last: dict[str, ParameterEstimate] = {}
         self._last_rls: dict[str, RlsOutput] = {}  # the latest update's diagnostics, per joint
-        self._last_index: int | None = None
+        self._input = LoopInput(self, contract.JOINT_STATES, self._sample_ns, self._report_input)
         self._estimates_pub = self.create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES, contract.LOOP_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, contract.JOINT_STATES, self._on_sample, contract.LOOP_QOS)
@@ -65,24 +66,32 @@ class ParameterEstimatorNode(Node):
                 self.get_logger().info(f"{joint}: estimator restarted with new parameters")
 
     def _on_sample(self, msg: JointState) -> None:
-        parsed = parse_sample(msg, self._sample_ns, self.get_logger())
-        if parsed is None:
+        try:
+            samples = contract.parse_joint_states(msg)
+        except InvalidMessage as error:
+            self._input.invalid_message(error)
             return
-        index, samples = parsed
-        if index == self._last_index:
-            return  # a repeat: answered already
-        self._last_index = index
-        for joint, sample in samples.items():
+        index = contract.sample_index(msg.header.stamp, self._sample_ns)
+        newest = self._input.gate.newest
+        taken = self._input.admit(index, list(samples))
+        if not taken:
+            return
+        first_of_sample = newest is None or index > newest  # a sample's estimates go out once
+        for joint, sample in ((j, s) for j, s in samples.items() if j in taken):
             estimate = self._estimators[joint].update(index, sample.position, sample.applied_current)
             self._last[joint] = estimate
             if estimate.rls is not None:
                 self._last_rls[joint] = estimate.rls
-        if index % int(self._values["estimates_period"]) == 0:
+        if first_of_sample and index % int(self._values["estimates_period"]) == 0:
             self._estimates_pub.publish(contract.parameter_estimates_message(
                 {joint: self._estimators[joint].model.as_tuple() for joint in JOINTS}))
         refused = any(estimate.status in _REFUSED for estimate in self._last.values())
         if refused or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns):
             self._publish_diagnostics(index)
+
+    def _report_input(self, text: str) -> None:
+        status = contract.diagnostic_status(f"{NODE_NAME}: input", DiagnosticStatus.WARN, text, {})
+        self._diag_pub.publish(contract.diagnostic_array(self.get_clock().now().nanoseconds, [status]))
 
     def _publish_diagnostics(self, index: int) -> None:
         statuses = [self._joint_status(joint, estimate, self._last_rls.get(joint))

@@ -3,7 +3,9 @@
 Subscribes /head/joint_states and /head/parameter_estimates; publishes /head/state_estimate for
 every sample, stamped like it. The model of sample k is the parameter-estimate message k // P
 (gaze_msgs_py.lockstep); with `lockstep` the node waits for it, so the loop is reproducible.
-Before any estimate arrives (real time only) it uses the configured initial guesses.
+Before any estimate arrives (real time only) it uses the configured initial guesses. Only each
+joint's next sample is taken (StampGate): a driver may send the joints in separate messages of
+the same stamp; repeated, late and future stamps are refused, counted and reported.
 """
 
 from __future__ import annotations
@@ -25,9 +27,10 @@ from gaze_control.nodes.estimator_schema import (
     initial_model,
     kalman_config,
 )
-from gaze_control.nodes.node_inputs import parse_estimates_or_nan, parse_sample
+from gaze_control.nodes.node_inputs import LoopInput, parse_estimates_or_nan
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
+from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.lockstep import EstimatesPairing
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
@@ -48,7 +51,8 @@ class StateEstimatorNode(Node):
         self._pairing: EstimatesPairing[Models] = EstimatesPairing(
             int(self._values["estimates_period"]), lockstep=bool(self._values["lockstep"]))
         self._pending: deque[tuple[int, dict[str, contract.JointSample]]] = deque()
-        self._last_index: int | None = None
+        self._input = LoopInput(self, contract.JOINT_STATES, self._sample_ns,
+                                lambda text: self._report(self._input.gate.newest or 0, text))
         self._last: dict[str, StateEstimate] = {}
         self._estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
@@ -72,15 +76,16 @@ class StateEstimatorNode(Node):
         self._drain()
 
     def _on_sample(self, msg: JointState) -> None:
-        parsed = parse_sample(msg, self._sample_ns, self.get_logger())
-        if parsed is None:
+        try:
+            samples = contract.parse_joint_states(msg)
+        except InvalidMessage as error:
+            self._input.invalid_message(error)
             return
-        index, samples = parsed
-        if self._last_index is not None and index <= self._last_index:
-            self._report(index, f"sample {index} repeated or out of order: ignored")
+        index = contract.sample_index(msg.header.stamp, self._sample_ns)
+        taken = self._input.admit(index, list(samples))
+        if not taken:
             return
-        self._last_index = index
-        self._pending.append((index, samples))
+        self._pending.append((index, {joint: sample for joint, sample in samples.items() if joint in taken}))
         self._drain()
 
     def _drain(self) -> None:
@@ -98,7 +103,7 @@ class StateEstimatorNode(Node):
                                                           models[joint])
         self._estimate_pub.publish(contract.state_estimate_message(index * self._sample_ns, {
             joint: contract.JointEstimate(e.position, e.velocity, e.disturbance_torque)
-            for joint, e in self._last.items()}))
+            for joint, e in self._last.items() if joint in samples}))  # this sample's joints only
         unusual = [f"{joint}: {e.status.value}" for joint, e in self._last.items()
                    if e.status in _NOTEWORTHY or e.invalid_model or e.invalid_current]
         if unusual or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns):
