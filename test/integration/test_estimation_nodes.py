@@ -78,7 +78,7 @@ class Loop:
         self.models: dict[int, dict[str, tuple[float, ...]]] = {}
         self.states: dict[int, dict[str, contract.JointEstimate]] = {}
         node = self.commander.node
-        self._command_pub = node.create_publisher(JointState, contract.CURRENT_COMMAND, contract.LOOP_QOS)
+        self._command_pub = self.commander._pub  # one publisher: a second would make the driver hold 0 A
         node.create_subscription(JointState, contract.STATE_ESTIMATE, self._on_state, contract.LOOP_QOS)
         self.executor = make_executor("events", context)
         for n in [*self.nodes, node]:

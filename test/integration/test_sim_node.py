@@ -142,10 +142,14 @@ def test_out_of_range_parameters_are_refused_with_the_allowed_range(ros_context)
         result = sim.set_parameters([Parameter("pan.inertia", value=-1.0)])[0]
         assert not result.successful and "pan.inertia" in result.reason and "1e-06" in result.reason
         result = sim.set_parameters([Parameter("tilt.lower_limit", value=1.0)])[0]
-        assert not result.successful and "must be below tilt.upper_limit" in result.reason
+        assert not result.successful and "read-only parameter: tilt.lower_limit" in result.reason  # shared limits
         assert sim.axes["pan"].config.plant.inertia == 0.026
     finally:
         tear_down(sim, commander, spinner)
+    from gaze_msgs_py.errors import ParameterValueError
+
+    with pytest.raises(ParameterValueError, match="must be below tilt.upper_limit"):
+        GazeSim(context=ros_context, cli_args=PARAMS, parameter_overrides=[Parameter("tilt.lower_limit", value=1.0)])
 
 
 def test_a_bad_command_is_refused_and_the_joint_keeps_its_last_command(ros_context) -> None:  # noqa: ANN001
@@ -203,3 +207,61 @@ def _restamped(msg, offset_ns: int):  # noqa: ANN001, ANN202
 
     msg.header.stamp = contract.stamp_from_ns(max(0, contract.stamp_to_ns(msg.header.stamp) + offset_ns))
     return msg
+
+
+def test_a_second_publisher_of_commands_makes_the_driver_hold_zero_current(ros_context) -> None:  # noqa: ANN001
+    from sensor_msgs.msg import JointState
+
+    from gaze_msgs_py import contract
+
+    sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 2.0, "tilt": 0.0}, lockstep=True)
+    try:
+        spin_until(spinner, lambda: sim.tick >= 20 and commander.samples[-1][1]["pan"].applied_current == 2.0)
+        intruder = commander.node.create_publisher(JointState, contract.CURRENT_COMMAND, contract.LOOP_QOS)
+        spin_until(spinner, lambda: any("publishers on /head/current_command: 0 A" in m
+                                        for m in commander.status_messages("gaze_sim: driver")))
+        held_from = sim.tick
+        spin_until(spinner, lambda: sim.tick >= held_from + 20)
+        assert all(s["pan"].applied_current == 0.0 for stamp, s in commander.samples if stamp > held_from * 1_000_000)
+        commander.node.destroy_publisher(intruder)
+        spin_until(spinner, lambda: commander.samples[-1][1]["pan"].applied_current == 2.0)  # driving again
+    finally:
+        tear_down(sim, commander, spinner)
+
+
+def test_a_second_driver_on_the_domain_refuses_to_run(ros_context) -> None:  # noqa: ANN001
+    from gaze_msgs_py.errors import GazeError
+
+    sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 0.0, "tilt": 0.0}, lockstep=False,
+                                       driver_check_time=0.2)
+    second = GazeSim(context=ros_context, cli_args=PARAMS)  # a second bring-up's driver, just started
+    other = make_executor("events", ros_context)
+    other.add_node(second)
+    try:
+        spin_until(spinner, lambda: sim.tick >= 300)
+        with pytest.raises(GazeError, match="another driver publishes /head/joint_states"):
+            for _ in range(100):
+                other.spin_once(timeout_sec=0.05)
+                spinner.spin_once(timeout_sec=0.0)
+        ticks = sim.tick
+        spin_until(spinner, lambda: sim.tick >= ticks + 100)  # the first one runs on, reporting the intruder
+        assert "another driver publishes /head/joint_states" in commander.status_messages("gaze_sim: driver")
+    finally:
+        other.shutdown()
+        second.destroy_node()
+        tear_down(sim, commander, spinner)
+
+
+def test_a_command_stamped_for_a_tick_not_yet_published_is_refused(ros_context) -> None:  # noqa: ANN001
+    sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 1.0, "tilt": 0.0}, lockstep=False)
+    publish = commander._pub.publish  # noqa: SLF001 - the stand-in controller's own publisher
+    future = {"on": False}
+    commander._pub.publish = lambda msg: publish(  # noqa: SLF001
+        _restamped(msg, 10**9) if future["on"] else msg)
+    try:
+        spin_until(spinner, lambda: sim.tick >= 100 and commander.samples[-1][1]["pan"].applied_current == 1.0)
+        future["on"] = True
+        spin_until(spinner, lambda: "command timeout, 0 A" in commander.status_messages("gaze_sim: pan"))
+        assert sim._refused_stamps["future"] > 0  # noqa: SLF001
+    finally:
+        tear_down(sim, commander, spinner)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -98,3 +99,36 @@ def test_gaze_estimate_finds_the_true_plant_in_2_s_of_a_recorded_simulator(ros_c
         assert spring == pytest.approx(p.spring, abs=0.02), (joint, estimates[joint])
         assert coulomb == pytest.approx(p.coulomb_friction, abs=0.01), (joint, estimates[joint])
         assert unbalance == pytest.approx(p.unbalance_torque, abs=0.01), (joint, estimates[joint])
+
+
+def test_every_target_sent_reaches_the_recorder_too(ros_context, child_env, tmp_path: Path) -> None:  # noqa: ANN001
+    """Issue 10 item 7: five targets sent while a recorder runs are five targets in the bag."""
+    import signal
+
+    from gaze_control.io.bags import read_ros_messages
+
+    listener = Node("controller_stand_in", context=ros_context)
+    received: list[JointState] = []
+    listener.create_subscription(JointState, contract.GAZE_TARGET, received.append, contract.TARGET_QOS)
+    executor = make_executor("events", ros_context)
+    executor.add_node(listener)
+    bag = tmp_path / "session"
+    recorder = subprocess.Popen([str(BIN / "gaze-bag"), "record", "--out", str(bag), "--topics", contract.GAZE_TARGET],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=child_env)
+    try:
+        spin_until(executor, lambda: listener.count_subscribers(contract.GAZE_TARGET) >= 2, timeout=25.0)
+        for k in range(5):
+            sent = subprocess.run([str(BIN / "gaze-target"), "--pan", str(k), "--wait", "20", "--readers", "2"],
+                                  capture_output=True, text=True, env=child_env, timeout=60)
+            assert sent.returncode == 0, sent.stderr
+            assert "to 2 subscriber(s)" in sent.stdout
+        spin_until(executor, lambda: len(received) == 5, timeout=10.0)
+        recorder.send_signal(signal.SIGINT)
+        stdout, stderr = recorder.communicate(timeout=30)
+    finally:
+        recorder.kill()
+        executor.shutdown()
+        listener.destroy_node()
+    assert recorder.returncode == 0, stderr
+    recorded = [msg for topic, _, msg in read_ros_messages(bag) if topic == contract.GAZE_TARGET]
+    assert [round(math.degrees(m.position[0])) for m in recorded] == [0, 1, 2, 3, 4]

@@ -8,7 +8,10 @@ whatever command is latest, and counts ticks whose command came late.
 
 Safety, whatever the controller does: current saturation, a command timeout (0 A), position
 limits (current pushing further out is cut; hard end stops there, each hit an ERROR diagnostic),
-0 A on shutdown.
+0 A on shutdown. Commands stamped for a tick not yet published, repeated or older than the one
+held are refused and counted. The driver watches the graph: while more than one node publishes
+/head/current_command it holds 0 A (ERROR diagnostic); another driver on /head/joint_states is an
+ERROR, and a driver that finds one within `driver_check_time` of its start refuses to run.
 """
 
 from __future__ import annotations
@@ -20,19 +23,22 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.clock import Clock as RclClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
-from gaze_msgs_py.errors import InvalidMessage
+from gaze_msgs_py.errors import GazeError, InvalidMessage
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
 from gaze_sim.axis import SimulatedAxis
 from gaze_sim.schema import NODE_NAME, SCHEMA, axis_config, cross_check
 
 _OVERRUN_WINDOW = 50  # ticks
+_GRAPH_CHECK_PERIOD = 0.25  # [s] wall time between looks at who publishes the loop's topics
 
 
 @dataclass
@@ -67,6 +73,9 @@ class GazeSim(Node):
         self._answered_tick = -1  # the latest tick at which a command arrived
         self._late_ticks = 0
         self._refused_commands = 0
+        self._refused_stamps = {"future": 0, "stale": 0, "not_this_tick": 0}
+        self._commanders: list[str] = []  # the nodes of the current_command publishers, when more than one
+        self._other_drivers: list[str] = []
         self._timed_out: set[str] = set()
         self._at_stop: set[str] = set()  # joints that ran into an end stop on the last tick
         self._recent_timeouts: deque[bool] = deque(maxlen=_OVERRUN_WINDOW)
@@ -82,6 +91,7 @@ class GazeSim(Node):
         self.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS)
         self._wait_for = int(values["wait_for_subscribers"])
         self._start_timer = self.create_timer(0.02, self._start)
+        self.create_timer(_GRAPH_CHECK_PERIOD, self._check_graph, clock=RclClock(clock_type=ClockType.STEADY_TIME))
         self._start()
 
     def _start(self) -> None:
@@ -130,15 +140,23 @@ class GazeSim(Node):
         sample = stamp // self._sample_ns
         if self._lockstep:
             if stamp != self.now_ns:
-                return  # a repeat of an older tick's command, or one from outside the loop
+                self._refused_stamps["not_this_tick"] += 1  # a repeat, or one from outside the loop
+                return
             for joint, current in currents.items():
                 self._commands[joint] = _Command(current, sample)
             self._answered_tick = self._tick
             self._advance()
             return
-        if stamp == 0 or sample > self._tick:
-            sample = self._tick  # by hand (stamp 0) or from another clock: due after the delay from now
-        for joint, current in currents.items():
+        if stamp == 0:
+            sample = self._tick  # by hand: due after the delay from now
+        elif sample > self._tick:
+            self._refused_stamps["future"] += 1  # computed from a sample not yet published: another clock
+            return
+        fresh = {joint: current for joint, current in currents.items()
+                 if sample > max([self._commands[joint].sample, *self._queued[joint]])}
+        if len(fresh) < len(currents):
+            self._refused_stamps["stale"] += 1  # a repeat, or older than what the joint has
+        for joint, current in fresh.items():
             self._queued[joint][sample] = _Command(current, sample)
         self._answered_tick = self._tick
 
@@ -163,7 +181,7 @@ class GazeSim(Node):
             return
         if self._lockstep:
             for joint, axis in self._axes.items():
-                axis.advance(self._due_current(joint, self._tick))
+                axis.advance(0.0 if self._commanders else self._due_current(joint, self._tick))
         else:
             self._advance_real_time()
         self._tick += 1
@@ -188,7 +206,7 @@ class GazeSim(Node):
                 for sample in ready:
                     del queued[sample]
             late = late or self._commands[joint].sample != due_sample
-        currents = {joint: self._due_current(joint, due_sample) for joint in self._axes}
+        currents = {joint: 0.0 if self._commanders else self._due_current(joint, due_sample) for joint in self._axes}
         active = self._answered_tick >= 0  # a controller has answered at all
         if late and active:
             self._late_ticks += 1
@@ -220,6 +238,28 @@ class GazeSim(Node):
         }
         self._clock_pub.publish(contract.clock_message(stamp))
         self._state_pub.publish(contract.joint_states_message(stamp, samples))
+
+    def _check_graph(self) -> None:
+        """Who else publishes the loop's topics: a second commander means 0 A until it is gone;
+        another driver is an ERROR, and a reason not to start at all for a driver just started."""
+        commanders = _publisher_names(self, contract.CURRENT_COMMAND)
+        commanders = commanders if len(commanders) > 1 else []
+        others = _publisher_names(self, contract.JOINT_STATES)
+        if self.get_fully_qualified_name() in others:
+            others.remove(self.get_fully_qualified_name())  # this driver itself
+        changed = (commanders, others) != (self._commanders, self._other_drivers)
+        self._commanders, self._other_drivers = commanders, others
+        if commanders and changed:
+            self.get_logger().error(f"{len(commanders)} publishers on {contract.CURRENT_COMMAND} "
+                                    f"({', '.join(commanders)}): 0 A until one is left")
+        if others and time.monotonic() - self._wall_start < float(self._values["driver_check_time"]):
+            self.stop()
+            raise GazeError(f"another driver publishes {contract.JOINT_STATES} on this domain and namespace "
+                            f"({', '.join(others)}): refusing to run a second one")
+        if others and changed:
+            self.get_logger().error(f"another driver publishes {contract.JOINT_STATES}: {', '.join(others)}")
+        if changed:
+            self._publish_diagnostics()
 
     def _check_stall(self) -> None:
         waited = time.monotonic() - self._last_advance_wall
@@ -274,8 +314,16 @@ class GazeSim(Node):
             "late_rate": f"{self._late_ticks / max(self._tick, 1):.5f}",
             "overrun_fault": self._overrun,
             "refused_commands": self._refused_commands,
+            **{f"refused_stamps.{reason}": count for reason, count in self._refused_stamps.items()},
+            "commanders": ", ".join(self._commanders),
+            "other_drivers": ", ".join(self._other_drivers),
         }
-        if stalled_for:
+        if self._other_drivers:
+            level, message = DiagnosticStatus.ERROR, f"another driver publishes {contract.JOINT_STATES}"
+        elif self._commanders:
+            level = DiagnosticStatus.ERROR
+            message = f"{len(self._commanders)} publishers on {contract.CURRENT_COMMAND}: 0 A"
+        elif stalled_for:
             level = DiagnosticStatus.WARN
             message = f"waiting {stalled_for:.1f} s for the current command of tick {self._tick}"
         else:
@@ -293,6 +341,11 @@ class GazeSim(Node):
         self._stopped = True
         self._publish_diagnostics()
         self.get_logger().info(f"stopped at tick {self._tick}: current 0 A on every joint")
+
+
+def _publisher_names(node: Node, topic: str) -> list[str]:
+    """The fully qualified names of the nodes publishing `topic`, one entry per publisher."""
+    return [f"{info.node_namespace.rstrip('/')}/{info.node_name}" for info in node.get_publishers_info_by_topic(topic)]
 
 
 def main(args: list[str] | None = None) -> None:

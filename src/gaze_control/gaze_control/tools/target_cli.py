@@ -1,11 +1,18 @@
 """`gaze-target`: send the head one gaze target, and return once it was delivered.
 
-    gaze-target --pan 10 --tilt -5 [--pan-rate 20] [--tilt-rate 0] [--radians] [--wait 5] [--print-ros2]
+    gaze-target --pan 10 --tilt -5 [--pan-rate 20] [--tilt-rate 0] [--radians] [--wait 5] [--readers N]
+                [--print-ros2]
 
 Degrees and deg/s by default (converted to the contract's radians here, once), rad and rad/s
-with --radians. It waits for a subscriber on /head/gaze_target (at most --wait seconds), publishes
-and waits for the acknowledgement. Limits are the controller's to check; here only that the
-numbers are finite. --print-ros2 prints the same message as a `ros2 topic pub` line instead.
+with --radians. It waits (at most --wait seconds) until --readers subscribers on /head/gaze_target
+matched and so did every reader the ROS graph shows (a recorder too: a recorded session holds
+every target the head acted on), the counts unchanged for 1 s, publishes, and waits until every
+matched reader acknowledged it. Under load, discovering a reader can take seconds: a script that
+records gives --readers 2 (controller and recorder).
+Limits are the controller's to check; here only that the numbers are finite. --print-ros2 prints
+the same message as a `ros2 topic pub` line instead; note that a stock `ros2 topic pub --once`
+waits for one matched subscription only (`-w 1`) and lingers 0.1 s (`--keep-alive`), so a
+recorder that matches after the controller can miss it: give `-w` the number of readers.
 """
 
 from __future__ import annotations
@@ -14,9 +21,11 @@ import argparse
 import math
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
 
@@ -42,6 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--radians", action="store_true", help="angles in rad and rates in rad/s")
     parser.add_argument("--wait", type=non_negative_number, default=5.0, metavar="SECONDS",
                         help="wait this long at most for a subscriber and its acknowledgement (default 5)")
+    parser.add_argument("--readers", type=int, default=1, metavar="N",
+                        help="wait for at least N matched readers (default 1; 2 with a recorder)")
     parser.add_argument("--print-ros2", action="store_true",
                         help="print the equivalent `ros2 topic pub` line instead of publishing")
     return parser
@@ -74,18 +85,40 @@ class DeliveryError(GazeError):
     """The target reached no subscriber."""
 
 
-def deliver(message: JointState, wait: float, ros_args: Sequence[str]) -> int:
-    """Publish once a subscriber matched, and wait for its acknowledgement; the subscriber count."""
+# Readers of other processes enter the graph and match one by one, in milliseconds or, under
+# load, seconds apart: the counts must hold still this long before the target goes out.
+_SETTLE = 1.0  # [s]
+
+
+def _wait_for_readers(node: Node, publisher: Publisher, readers: int, deadline: float,
+                      stop: Callable[[], bool]) -> None:
+    """Until `readers` matched, every reader the graph shows matched, and both counts held still."""
+    counts, since = (-1, -1), time.monotonic()
+    while time.monotonic() < deadline and not stop():
+        now_counts = (publisher.get_subscription_count(), node.count_subscribers(contract.GAZE_TARGET))
+        if now_counts != counts:
+            counts, since = now_counts, time.monotonic()
+        matched, known = counts
+        if matched >= max(readers, 1) and matched >= known and time.monotonic() - since >= _SETTLE:
+            return
+        time.sleep(0.01)
+
+
+def deliver(message: JointState, wait: float, ros_args: Sequence[str], readers: int = 1) -> int:
+    """Publish once every reader matched, and wait for all their acknowledgements; the reader count."""
     with ros_node("gaze_target", ros_args) as (node, stop):
         publisher = node.create_publisher(JointState, contract.GAZE_TARGET, contract.TARGET_QOS)
         deadline = time.monotonic() + wait
-        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline and not stop():
-            time.sleep(0.01)
+        _wait_for_readers(node, publisher, readers, deadline, stop)
         if stop():
             raise DeliveryError("stopped before anybody subscribed; nothing sent")
         if publisher.get_subscription_count() == 0:
             raise DeliveryError(f"nobody subscribes {contract.GAZE_TARGET} (waited {wait:g} s): "
                                 "is the controller running, with this ROS_DOMAIN_ID?")
+        expected = max(readers, node.count_subscribers(contract.GAZE_TARGET))
+        if publisher.get_subscription_count() < expected:
+            print(f"gaze-target: warning: {publisher.get_subscription_count()} of {expected} reader(s) of "
+                  f"{contract.GAZE_TARGET} matched within {wait:g} s; the others miss this target", file=sys.stderr)
         publisher.publish(message)
         acknowledge_within = max(1.0, deadline - time.monotonic())
         if not publisher.wait_for_all_acked(Duration(nanoseconds=round(acknowledge_within * 1e9))):
@@ -105,7 +138,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(ros2_command(targets))
         return 0
     try:
-        subscribers = deliver(contract.gaze_target_message(targets), options.wait, full)
+        subscribers = deliver(contract.gaze_target_message(targets), options.wait, full, options.readers)
     except DeliveryError as error:
         print(f"gaze-target: error: {error}", file=sys.stderr)
         return 1
