@@ -163,3 +163,38 @@ def test_the_installed_commands_report_bad_bags_without_a_traceback(truncated_ba
         assert result.returncode == 2, result.stderr
         assert "Traceback" not in result.stderr and "error:" in result.stderr
     assert summarize(write_bag(tmp_path / "fine", contract.JOINT_STATES, 1)).message_count == 1
+
+
+def test_a_bag_with_a_missing_tick_is_refused_for_a_report(tmp_path) -> None:  # noqa: ANN001
+    """Issue 10 item 4: a report checks that every tick has its sample, and fails loudly if not."""
+    from gaze_control.io.bags import MissingMessages, TickAccount, check_every_tick
+    from gaze_msgs_py import contract
+
+    bag = tmp_path / "holes"
+    ticks = [k for k in range(50) if k not in (20, 21, 22, 40)]
+    _write_joint_states(bag, ticks)
+    with pytest.raises(MissingMessages, match=r"lacks 4 sample\(s\) in 2 gap\(s\): ticks 20..22, 40..40"):
+        check_every_tick(bag, 0.001)
+    complete = tmp_path / "complete"
+    _write_joint_states(complete, range(50))
+    assert check_every_tick(complete, 0.001) == 50
+    account = TickAccount(1_000_000)  # the recorder's count, from the serialized bytes
+    from rclpy.serialization import serialize_message
+    for k in ticks:
+        account.add(contract.JOINT_STATES, serialize_message(contract.joint_states_message(
+            k * 1_000_000, {"pan": contract.JointSample(0.0, 0.0)})))
+    assert account.missing() == {contract.JOINT_STATES: 4}
+
+
+def _write_joint_states(bag, ticks) -> None:  # noqa: ANN001
+    from rclpy.serialization import serialize_message
+    from rosbags.rosbag2 import Writer
+
+    from gaze_control.io.bags import TYPESTORE
+    from gaze_msgs_py import contract
+
+    with Writer(bag, version=9) as writer:
+        connection = writer.add_connection(contract.JOINT_STATES, "sensor_msgs/msg/JointState", typestore=TYPESTORE)
+        for k in ticks:
+            msg = contract.joint_states_message(k * 1_000_000, {"pan": contract.JointSample(0.0, 0.0)})
+            writer.write(connection, k * 1_000_000 + 1, serialize_message(msg))

@@ -29,7 +29,7 @@ from rclpy.duration import Duration
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 from rosbags.highlevel import AnyReader, AnyReaderError
@@ -52,7 +52,8 @@ from gaze_msgs_py.errors import GazeError, ParameterValueError
 __all__ = [
     "BagError", "BagNotFound", "UnreadableBag", "UnknownTopic", "MissingMessages",
     "STORAGES", "DEFAULT_STORAGE", "TYPESTORE",
-    "BagRecorder", "spin_until_quiet", "BagPlayer", "BagMessage", "BagTopic", "BagSummary",
+    "BagRecorder", "TickAccount", "check_every_tick", "spin_until_quiet",
+    "BagPlayer", "BagMessage", "BagTopic", "BagSummary",
     "record_topics", "playback_topics", "summarize", "read_raw", "read_messages", "read_ros_messages",
 ]
 
@@ -61,9 +62,9 @@ DEFAULT_STORAGE = "mcap"
 _BAG_VERSION = 9  # Jazzy's rosbag2 format: offered_qos_profiles as a YAML list
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
-# The recorder's reader history: DDS drops the oldest samples of a full keep-last reader, so it
-# must hold whatever arrives while one callback writes (the lockstep loop bursts at ~10 kHz).
-_RECORD_DEPTH = 1000
+# The recorder's readers keep all: DDS drops the oldest samples of a full keep-last reader, and
+# a recorder stalled by load (hundreds of ms, the lockstep loop at several kHz) overflowed 1000.
+_RECORD_DEPTH = 1000  # for the bag's metadata only: history is KEEP_ALL
 
 
 # --- errors ------------------------------------------------------------------------------------
@@ -151,8 +152,8 @@ def playback_qos(topic: str, offered: Sequence[Qos]) -> QoSProfile:
 
 def _recording_qos(topic: str) -> QoSProfile:
     qos = contract.TOPIC_QOS[topic]
-    return QoSProfile(history=qos.history, depth=max(qos.depth, _RECORD_DEPTH), reliability=qos.reliability,
-                      durability=qos.durability)
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=max(qos.depth, _RECORD_DEPTH),
+                      reliability=qos.reliability, durability=qos.durability)
 
 
 # --- recording ---------------------------------------------------------------------------------
@@ -190,12 +191,16 @@ class BagRecorder:
     `finally`, after `spin_until_quiet` where what is still in flight should go in too. A topic enters the bag with its first message, with the QoS its publishers offer
     then (the contract's where discovery does not tell).
 
+    Samples lost on the way are counted: `missing` holds, per stamped loop topic, the sample
+    indices between the first and the newest received that never came (a real-time recorder
+    that stalled past what DDS buffers); `gaze-bag record` reports them.
+
     Timestamps are receive times on the system clock (time.time_ns() in the callback), made
     strictly increasing so that readers, which order by time, keep the order of arrival.
     """
 
     def __init__(self, node: Node, path: Path | str, *, topics: Sequence[str] | None = None,
-                 storage: str = DEFAULT_STORAGE) -> None:
+                 storage: str = DEFAULT_STORAGE, sample_ns: int = 1_000_000) -> None:
         self.path = Path(path)
         self.topics = record_topics(topics)
         self.counts: dict[str, int] = dict.fromkeys(self.topics, 0)
@@ -203,6 +208,7 @@ class BagRecorder:
         self._writer: Writer | None = _open_writer(self.path, storage)
         self._connections: dict[str, Connection] = {}
         self._last_timestamp = 0
+        self._ticks = TickAccount(sample_ns)
         self._subscriptions: list[Subscription] = [
             node.create_subscription(contract.TOPIC_TYPES[topic], topic, partial(self._write, topic),
                                      _recording_qos(topic), raw=True)
@@ -221,6 +227,13 @@ class BagRecorder:
         connection = self._connections.get(topic) or self._add_connection(topic)
         self._writer.write(connection, timestamp, data)
         self.counts[topic] += 1
+        if topic in _TICKED_TOPICS:
+            self._ticks.add(topic, data)
+
+    @property
+    def missing(self) -> dict[str, int]:
+        """Per stamped loop topic: samples between the first and the newest received that never came."""
+        return self._ticks.missing()
 
     def _add_connection(self, topic: str) -> Connection:
         assert self._writer is not None
@@ -245,6 +258,62 @@ class BagRecorder:
     def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
                  trace: TracebackType | None) -> None:
         self.close()
+
+
+# The loop's topics with one message per sample, stamped t_k.
+_TICKED_TOPICS = (contract.JOINT_STATES, contract.STATE_ESTIMATE, contract.CURRENT_COMMAND)
+
+
+class TickAccount:
+    """Which samples k a stream of stamped loop messages covered (by stamp, repeats counted once)."""
+
+    def __init__(self, sample_ns: int) -> None:
+        self.sample_ns = sample_ns
+        self._seen: dict[str, set[int]] = {}
+
+    def add(self, topic: str, data: bytes) -> None:
+        """Count the serialized message `data` of `topic` by its header stamp, read straight from
+        the CDR bytes (the stamp leads a JointState) so the recorder does not deserialize it."""
+        if len(data) < 12 or data[1] not in (0, 1):
+            return  # not CDR: recorded, but a sample of no tick
+        sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+        self.add_stamp(topic, round((sec * 1_000_000_000 + nanosec) / self.sample_ns))
+
+    def add_stamp(self, topic: str, index: int) -> None:
+        """Count sample `index` of `topic` as received."""
+        self._seen.setdefault(topic, set()).add(index)
+
+    def ticks(self, topic: str) -> int:
+        """How many distinct samples of `topic` came."""
+        return len(self._seen.get(topic, ()))
+
+    def missing(self) -> dict[str, int]:
+        """Per topic, the samples between its first and newest that never came."""
+        return {topic: max(seen) - min(seen) + 1 - len(seen) for topic, seen in self._seen.items()}
+
+    def gaps(self, topic: str) -> list[tuple[int, int]]:
+        """The runs [first, last] of missing samples of `topic`."""
+        seen = sorted(self._seen.get(topic, ()))
+        return [(a + 1, b - 1) for a, b in zip(seen, seen[1:]) if b - a > 1]
+
+
+def check_every_tick(bag: Path | str, sample_time: float,
+                     topics: Sequence[str] = (contract.JOINT_STATES,)) -> int:
+    """The number of ticks of the bag; MissingMessages naming the gaps if a tick lacks its sample.
+
+    A report from a bag with holes would score the holes (slow or unsettled saccades): it must
+    not be made from one at all.
+    """
+    account = TickAccount(round(sample_time * 1e9))
+    for topic, _, message in read_ros_messages(bag, list(topics)):
+        account.add_stamp(topic, contract.sample_index(message.header.stamp, account.sample_ns))
+    for topic in topics:
+        gaps = account.gaps(topic)
+        if gaps:
+            lost = sum(b - a + 1 for a, b in gaps)
+            shown = ", ".join(f"{a}..{b}" for a, b in gaps[:5]) + (" ..." if len(gaps) > 5 else "")
+            raise MissingMessages(f"{bag}: {topic} lacks {lost} sample(s) in {len(gaps)} gap(s): ticks {shown}")
+    return account.ticks(topics[0])
 
 
 def spin_until_quiet(executor: Executor, recorder: BagRecorder, *, quiet: float = 0.2, limit: float = 5.0) -> None:

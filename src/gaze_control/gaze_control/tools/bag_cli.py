@@ -89,6 +89,10 @@ def record(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
                 executor.shutdown()
         counts = ", ".join(f"{topic} {count}" for topic, count in recorder.counts.items() if count)
         print(f"recorded {recorder.received} messages to {options.out}" + (f": {counts}" if counts else ""))
+        lost = {topic: count for topic, count in recorder.missing.items() if count}
+        if lost:
+            print("gaze-bag record: LOST samples (never received): "
+                  + ", ".join(f"{topic} {count}" for topic, count in lost.items()), file=sys.stderr)
     return 0
 
 

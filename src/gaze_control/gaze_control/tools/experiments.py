@@ -33,7 +33,7 @@ from sensor_msgs.msg import JointState
 from gaze_control.core.analysis.minimum_time import minimum_time
 from gaze_control.core.analysis.saccade_metrics import saccade_metrics
 from gaze_control.core.control.hybrid import ControlMode
-from gaze_control.io.bags import BagRecorder, read_ros_messages, spin_until_quiet
+from gaze_control.io.bags import BagRecorder, check_every_tick, read_ros_messages, spin_until_quiet
 from gaze_control.io.target_script import (
     TargetScheduler,
     TargetScript,
@@ -328,8 +328,11 @@ def convergence_time(bag: Path, inertia: float, params: Sequence[Path], *, start
 
 
 def analyse(run: Run, bag: Path) -> RunReport:
+    """The run's report; MissingMessages (no report at all) if a tick of the bag lacks its sample."""
+    heads = [p for p in run.params if "head" in p.name]
+    check_every_tick(bag, float(load_values(*heads)["sample_time"]))
     series = read_bag(bag)
-    configs = load_axis_configs(*[p for p in run.params if "head" in p.name])
+    configs = load_axis_configs(*heads)
     pan = configs["pan"]
     swap = run.swap_time if run.swap_to is not None else math.inf
     report = RunReport(run.label, run.plant, run.mode, str(bag),
