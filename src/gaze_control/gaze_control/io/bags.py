@@ -272,8 +272,11 @@ class TickAccount:
         self._seen: dict[str, set[int]] = {}
 
     def add(self, topic: str, data: bytes) -> None:
-        """Count the serialized message `data` of `topic` by its header stamp, read straight from
-        the CDR bytes (the stamp leads a JointState) so the recorder does not deserialize it."""
+        """Count the serialized message `data` of `topic` by its header stamp.
+
+        The stamp leads a JointState: read straight from the CDR bytes, the recorder need not
+        deserialize the message.
+        """
         if len(data) < 12 or data[1] not in (0, 1):
             return  # not CDR: recorded, but a sample of no tick
         sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
