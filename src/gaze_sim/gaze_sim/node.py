@@ -75,6 +75,8 @@ class GazeSim(Node):
         self._refused_commands = 0
         self._refused_stamps = {"future": 0, "stale": 0, "not_this_tick": 0}
         self._commanders: list[str] = []  # the nodes of the current_command publishers, when more than one
+        self._held_tick = False  # lockstep: the tick's command came while two commanders were there
+        self._resynced_ticks = 0  # lockstep: ticks advanced without their command (stall_resync)
         self._other_drivers: list[str] = []
         self._timed_out: set[str] = set()
         self._at_stop: set[str] = set()  # joints that ran into an end stop on the last tick
@@ -101,7 +103,8 @@ class GazeSim(Node):
         self.destroy_timer(self._start_timer)
         self._start_timer = None
         if self._lockstep:
-            self.create_timer(float(self._values["stall_warning"]), self._check_stall)
+            period = min(float(self._values["stall_warning"]), float(self._values["stall_resync"])) / 2.0
+            self.create_timer(period, self._check_stall, clock=RclClock(clock_type=ClockType.STEADY_TIME))
         else:
             self.create_timer(self._sample_ns * 1e-9, self._advance)
         self._last_advance_wall = time.monotonic()
@@ -130,6 +133,8 @@ class GazeSim(Node):
     def _on_command(self, msg: JointState) -> None:
         if self._stopped or self._start_timer is not None:
             return  # not started: no tick is waiting for a command
+        if not self._commanders and self.count_publishers(contract.CURRENT_COMMAND) > 1:
+            self._check_graph()  # a second commander, discovered before its first command: hold 0 A now
         try:
             currents = contract.parse_current_command(msg)
         except InvalidMessage as error:
@@ -141,6 +146,11 @@ class GazeSim(Node):
         if self._lockstep:
             if stamp != self.now_ns:
                 self._refused_stamps["not_this_tick"] += 1  # a repeat, or one from outside the loop
+                return
+            if self._commanders:
+                # Whose is it? Either way the tick waits (0 A) until one commander is left: the
+                # loop must not run ahead of its readers at an intruder's pace.
+                self._held_tick = True
                 return
             for joint, current in currents.items():
                 self._commands[joint] = _Command(current, sample)
@@ -260,11 +270,23 @@ class GazeSim(Node):
             self.get_logger().error(f"another driver publishes {contract.JOINT_STATES}: {', '.join(others)}")
         if changed:
             self._publish_diagnostics()
+        if self._held_tick and not commanders:
+            self._held_tick = False
+            for joint in JOINTS:
+                self._commands[joint] = _Command(0.0, self._tick)
+            self._advance()  # the held tick, at 0 A
 
     def _check_stall(self) -> None:
+        """Lockstep: warn of a stall; past `stall_resync`, once the loop has run, the tick goes on
+        without its command (lost on the way: a flooded reader), so the loop picks up again."""
         waited = time.monotonic() - self._last_advance_wall
-        if not self._stopped and waited >= float(self._values["stall_warning"]):
-            self._publish_diagnostics(stalled_for=waited)
+        if self._stopped or waited < float(self._values["stall_warning"]):
+            return
+        self._publish_diagnostics(stalled_for=waited)
+        if self._answered_tick >= 0 and not self._commanders and waited >= float(self._values["stall_resync"]):
+            self._resynced_ticks += 1
+            self.get_logger().error(f"no command for tick {self._tick} in {waited:.1f} s: going on without it")
+            self._advance()
 
     # --- parameters and diagnostics -------------------------------------------------------------
 
@@ -314,6 +336,7 @@ class GazeSim(Node):
             "late_rate": f"{self._late_ticks / max(self._tick, 1):.5f}",
             "overrun_fault": self._overrun,
             "refused_commands": self._refused_commands,
+            "resynced_ticks": self._resynced_ticks,
             **{f"refused_stamps.{reason}": count for reason, count in self._refused_stamps.items()},
             "commanders": ", ".join(self._commanders),
             "other_drivers": ", ".join(self._other_drivers),

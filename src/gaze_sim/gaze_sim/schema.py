@@ -28,6 +28,9 @@ GLOBAL = [
     ParameterSpec("diagnostics_period", 0.5, "sim time between diagnostics", "s", 0.001, 60.0),
     ParameterSpec("stall_warning", 2.0, "lockstep: wall time without the awaited command before a warning",
                   "s", 0.01, 3600.0),
+    ParameterSpec("stall_resync", 5.0, "lockstep: wall time without the awaited command (once the loop ran) "
+                  "after which the tick goes on without it (a lost message must not stop the loop for good)",
+                  "s", 0.01, 3600.0),
     ParameterSpec("substeps", 4, "RK4 sub-steps per sample", "", 1, 100, read_only=True),
     ParameterSpec("seed", 0, "seed of the position noise", "", 0, 2**31 - 1, read_only=True),
     ParameterSpec("end_time", 0.0, "stop ticking at this sim time (0: never), so a scripted run ends at the "

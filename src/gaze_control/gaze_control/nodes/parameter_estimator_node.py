@@ -44,6 +44,7 @@ class ParameterEstimatorNode(Node):
         self._last: dict[str, ParameterEstimate] = {}
         self._last_rls: dict[str, RlsOutput] = {}  # the latest update's diagnostics, per joint
         self._input = LoopInput(self, contract.JOINT_STATES, self._sample_ns, self._report_input)
+        self._published = 0  # parameter-estimate messages so far
         self._estimates_pub = self.create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES, contract.LOOP_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, contract.JOINT_STATES, self._on_sample, contract.LOOP_QOS)
@@ -77,14 +78,19 @@ class ParameterEstimatorNode(Node):
         if not taken:
             return
         first_of_sample = newest is None or index > newest  # a sample's estimates go out once
+        if newest is None:  # joined late (real time): the pairing counts from here
+            self._published = index // int(self._values["estimates_period"])
         for joint, sample in ((j, s) for j, s in samples.items() if j in taken):
             estimate = self._estimators[joint].update(index, sample.position, sample.applied_current)
             self._last[joint] = estimate
             if estimate.rls is not None:
                 self._last_rls[joint] = estimate.rls
-        if first_of_sample and index % int(self._values["estimates_period"]) == 0:
+        # Message m answers sample m P (pairing by order): one for every period begun up to this
+        # sample, so a sample lost on the way (a flooded reader) cannot shift the pairing for good.
+        while first_of_sample and self._published <= index // int(self._values["estimates_period"]):
             self._estimates_pub.publish(contract.parameter_estimates_message(
                 {joint: self._estimators[joint].model.as_tuple() for joint in JOINTS}))
+            self._published += 1
         refused = any(estimate.status in _REFUSED for estimate in self._last.values())
         if refused or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns):
             self._publish_diagnostics(index)
