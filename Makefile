@@ -8,7 +8,7 @@ PACKAGES := src/gaze_msgs_py src/gaze_sim src/gaze_control
 # Discovery stays on this machine unless the caller chose otherwise.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench faults clean
 
 $(STAMP): requirements.txt $(foreach p,$(PACKAGES),$(p)/setup.py)
 	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
@@ -27,3 +27,7 @@ clean:
 
 bench: $(STAMP)
 	$(VPY) -m gaze_control.tools.bench
+
+# The fault-injection suite: every case, its table written into the README.
+faults: $(STAMP)
+	$(VPY) -m gaze_control.tools.faults --readme README.md

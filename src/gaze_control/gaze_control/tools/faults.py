@@ -76,6 +76,7 @@ class Trace:
     ticks: TickAccount = field(default_factory=lambda: TickAccount(1_000_000))
 
     def after(self, tick: int) -> list[int]:
+        """The ticks from `tick` on that have a sample."""
         return [k for k in sorted(self.positions) if k >= tick]
 
 
@@ -120,14 +121,17 @@ class Harness:
 
     @property
     def tick(self) -> int:
+        """The newest tick seen."""
         return max(self.trace.positions, default=0)
 
     def spin_for(self, seconds: float) -> None:
+        """Spin for `seconds` of wall time."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.01)
 
     def spin_until(self, condition: Callable[[], bool], what: str, timeout: float = 30.0) -> None:
+        """Spin until `condition()`; FaultError naming `what` after `timeout` s."""
         deadline = time.monotonic() + timeout
         while not condition():
             if time.monotonic() > deadline:
@@ -135,6 +139,7 @@ class Harness:
             self.executor.spin_once(timeout_sec=0.01)
 
     def start(self) -> None:
+        """Bring the suite up, wait for the loop, hold the target until settled."""
         started = time.monotonic()
         self.suite.start()
         self.spin_until(lambda: self.trace.commands > 200, "the loop to run (current commands flowing)", 60.0)
@@ -145,22 +150,27 @@ class Harness:
         self.spin_for(max(1.5, _DRIVER_CHECK_TIME + 1.0 - (time.monotonic() - started)))
 
     def send_target(self, targets: dict[str, float]) -> None:
+        """Publish a gaze target [rad] per joint."""
         self.targets.publish(contract.gaze_target_message({j: GazeTarget(p) for j, p in targets.items()}))
 
     def publisher(self, topic: str, qos: QoSProfile) -> object:
+        """The injector's publisher on `topic` (one per topic, made on first use)."""
         if topic not in self._publishers:
             self._publishers[topic] = self.node.create_publisher(contract.TOPIC_TYPES[topic], topic, qos)
         return self._publishers[topic]
 
     def drop_publishers(self) -> None:
+        """Destroy the injector's publishers: the fault is over."""
         for publisher in self._publishers.values():
             self.node.destroy_publisher(publisher)
         self._publishers.clear()
 
     def child(self, name: str) -> object:
+        """The suite's child process of node `name`."""
         return next(child for child in self.suite.children if child.name == name)
 
     def close(self) -> None:
+        """Stop the suite's processes and this node."""
         self.suite.stop()
         self.executor.shutdown()
         self.node.destroy_node()
@@ -170,6 +180,8 @@ class Harness:
 
 @dataclass(frozen=True)
 class Case:
+    """One fault: how it is injected and the rule of what must happen."""
+
     name: str
     fault: str  # what is done
     must: str  # what must happen
@@ -182,6 +194,8 @@ class Case:
 
 @dataclass
 class Result:
+    """What was measured in one case."""
+
     case: Case
     peak_current: float = 0.0  # [A] after the fault
     time_to_zero_ms: float | None = None  # first tick with 0 A on every joint after the fault
@@ -194,6 +208,7 @@ class Result:
 
     @property
     def passed(self) -> bool:
+        """The case kept its rule (and recovered, where it must)."""
         return self.case.check(self) and (self.recovered or not self.case.recovers)
 
 
@@ -203,6 +218,7 @@ def _limits() -> dict[str, tuple[float, float]]:
 
 
 def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, float]) -> Result:
+    """The table's numbers for the ticks from `fault_tick` on."""
     trace = harness.trace
     ticks = trace.after(fault_tick)
     result = Result(case)
@@ -214,8 +230,9 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
     zero = next((k for k in ticks if all(trace.applied[k][j] == 0.0 for j in JOINTS)), None)
     result.time_to_zero_ms = None if zero is None else float(zero - fault_tick)
     result.past_target_deg = math.degrees(max(abs(trace.positions[k][j] - target[j]) for k in ticks for j in JOINTS))
-    result.past_limit_deg = math.degrees(max(max(trace.positions[k][j] - limits[j][1], limits[j][0] - trace.positions[k][j],
-                                                 0.0) for k in ticks for j in JOINTS))
+    result.past_limit_deg = math.degrees(max(
+        max(trace.positions[k][j] - limits[j][1], limits[j][0] - trace.positions[k][j], 0.0)
+        for k in ticks for j in JOINTS))
     seen = sorted(k for k in trace.positions if k >= fault_tick)
     result.lost = seen[-1] - seen[0] + 1 - len(seen)
     last = ticks[-300:]
@@ -352,6 +369,11 @@ def _zero_within(ms: float) -> Callable[[Result], bool]:
     return lambda result: result.time_to_zero_ms is not None and result.time_to_zero_ms <= ms
 
 
+def quick_cases() -> list[Case]:
+    """The cases `make test` runs too."""
+    return [case for case in _cases() if case.quick]
+
+
 def _cases() -> list[Case]:
     cases = []
     for kind in ("nan", "inf", "1e300", "empty", "wrong_length", "unknown_joint", "partial", "repeated",
@@ -396,6 +418,8 @@ def _cases() -> list[Case]:
 
 
 def run_case(case: Case, domain: int) -> Result:
+    """One case on a fresh suite on ROS domain `domain`."""
+    previous = os.environ.get("ROS_DOMAIN_ID")
     os.environ["ROS_DOMAIN_ID"] = str(domain)  # the suite's processes too
     context = Context()
     rclpy.init(context=context, domain_id=domain)
@@ -420,18 +444,23 @@ def run_case(case: Case, domain: int) -> Result:
         harness.close()
         rclpy.try_shutdown(context=context)
         shutil.rmtree(workdir, ignore_errors=True)
+        if previous is None:
+            os.environ.pop("ROS_DOMAIN_ID", None)
+        else:
+            os.environ["ROS_DOMAIN_ID"] = previous
 
 
 def table(results: Sequence[Result], load: str) -> str:
+    """The markdown table of `results`, with the load average under it."""
     def number(value: float | None, digits: int = 2) -> str:
         return "-" if value is None else f"{value:.{digits}f}"
 
-    rows = ["| fault | mode | what must happen | peak \\|I\\| after [A] | to 0 A [ms] | past target [deg] | past limit [deg] "
-            "| ticks lost | recovered | verdict | note |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = ["| fault | mode | what must happen | peak \\|I\\| after [A] | to 0 A [ms] | past target [deg] "
+            "| past limit [deg] | ticks lost | recovered | verdict | note |", "|---" * 11 + "|"]
     for r in results:
         mode = "lockstep" if r.case.lockstep else "real time"
-        rows.append(f"| {r.case.fault} | {mode} | {r.case.must} | {number(r.peak_current)} | {number(r.time_to_zero_ms, 0)} | "
-                    f"{number(r.past_target_deg)} | {number(r.past_limit_deg)} | {r.lost} | "
+        rows.append(f"| {r.case.fault} | {mode} | {r.case.must} | {number(r.peak_current)} | "
+                    f"{number(r.time_to_zero_ms, 0)} | {number(r.past_target_deg)} | {number(r.past_limit_deg)} | {r.lost} | "
                     f"{'yes' if r.recovered else 'no' if r.case.recovers else 'no (stopped, by design)'} | "
                     f"{'ok' if r.passed else 'FAILED'} | {r.note} |")
     rows.append("")
@@ -440,6 +469,7 @@ def table(results: Sequence[Result], load: str) -> str:
 
 
 def write_readme(path: Path, text: str) -> None:
+    """Put `text` between the README's faults markers."""
     readme = path.read_text()
     if _BEGIN not in readme or _END not in readme:
         raise FaultError(f"{path}: no {_BEGIN} ... {_END} section to write the table into")
@@ -448,6 +478,7 @@ def write_readme(path: Path, text: str) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the cases, print the table, write it into the README with --readme."""
     parser = argparse.ArgumentParser(prog="gaze-faults", description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="only the quick cases (those make test runs)")
     parser.add_argument("--cases", nargs="+", metavar="NAME", help="only the cases whose name contains one of these")
