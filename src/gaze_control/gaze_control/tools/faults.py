@@ -460,7 +460,8 @@ def table(results: Sequence[Result], load: str) -> str:
     for r in results:
         mode = "lockstep" if r.case.lockstep else "real time"
         rows.append(f"| {r.case.fault} | {mode} | {r.case.must} | {number(r.peak_current)} | "
-                    f"{number(r.time_to_zero_ms, 0)} | {number(r.past_target_deg)} | {number(r.past_limit_deg)} | {r.lost} | "
+                    f"{number(r.time_to_zero_ms, 0)} | {number(r.past_target_deg)} | {number(r.past_limit_deg)} | "
+                    f"{r.lost} | "
                     f"{'yes' if r.recovered else 'no' if r.case.recovers else 'no (stopped, by design)'} | "
                     f"{'ok' if r.passed else 'FAILED'} | {r.note} |")
     rows.append("")
