@@ -143,3 +143,17 @@ def test_a_target_rate_beyond_the_rate_limit_is_refused_or_clamped_with_a_warnin
     book = TargetBook(LIMITS, {}, clamp=True, max_rates=rates)
     warnings = book.update(target(["pan"], [0.1], [-1e3]))
     assert book.at(0)["pan"] == GazeTarget(0.1, -8.0) and "clamped to -8.0000" in warnings[0]
+
+
+def test_an_impossible_joint_state_reading_is_a_fault_like_nan() -> None:
+    msg = contract.joint_states_message(0, {"pan": contract.JointSample(1e300, 1e300),
+                                            "tilt": contract.JointSample(0.5, 2.0)})
+    samples = contract.parse_joint_states(msg)
+    assert math.isnan(samples["pan"].position) and math.isnan(samples["pan"].applied_current)
+    assert samples["tilt"] == contract.JointSample(0.5, 2.0)
+
+
+def test_a_target_beyond_a_full_turn_is_refused_even_when_clamping() -> None:
+    book = TargetBook(LIMITS, {}, clamp=True)
+    with pytest.raises(InvalidMessage, match=r"rad is outside \[-1.5000, 1.5000\] rad for joint pan$"):
+        book.update(target(["pan"], [1e300]))

@@ -241,10 +241,20 @@ def joint_states_message(stamp_ns: int, samples: Mapping[str, JointSample]) -> J
     )
 
 
+# Beyond these no head reads: a value past them is a fault of the reading, like NaN.
+_IMPOSSIBLE_POSITION = 100.0  # [rad]
+_IMPOSSIBLE_CURRENT = 1e4  # [A]
+
+
 def parse_joint_states(msg: JointState) -> dict[str, JointSample]:
-    """The sample's joints; values may be NaN/inf (an encoder fault): the estimators bridge them."""
+    """The sample's joints; values may be NaN/inf (an encoder fault): the estimators bridge them.
+
+    An impossible value (1e300) is such a fault too, and becomes NaN.
+    """
     positions, efforts = _check_joint_fields(msg, JOINT_STATES, ("position", "effort"), finite=False)
-    return {n: JointSample(p, e) for n, p, e in zip(msg.name, positions, efforts)}
+    return {n: JointSample(p if abs(p) <= _IMPOSSIBLE_POSITION else math.nan,
+                           e if abs(e) <= _IMPOSSIBLE_CURRENT else math.nan)
+            for n, p, e in zip(msg.name, positions, efforts)}
 
 
 # --- current command (controller -> driver) -----------------------------------------------------
@@ -284,7 +294,8 @@ def parse_gaze_target(
     """Targets by joint (any subset, any order), and warnings about clamped positions and rates.
 
     A position beyond the joint's limits, or a rate faster than its `max_rates` entry, is
-    refused, or with `clamp` moved onto the limit (and reported in the warnings). Everything else
+    refused, or with `clamp` moved onto the limit (and reported in the warnings); a position
+    beyond a full turn is no target at all (garbage, 1e300) and always refused. Everything else
     that breaks the contract raises InvalidMessage.
     """
     _check_names(msg.name, list(limits), GAZE_TARGET)
@@ -299,7 +310,7 @@ def parse_gaze_target(
         lower, upper = limits[name]
         if not lower <= position <= upper:
             allowed = f"[{lower:.4f}, {upper:.4f}] rad for joint {name}"
-            if not clamp:
+            if not clamp or abs(position) > 2.0 * math.pi:
                 raise InvalidMessage(f"{GAZE_TARGET}: position[{index}] = {position:.4f} rad is outside {allowed}")
             clamped = min(max(position, lower), upper)
             warnings.append(f"{GAZE_TARGET}: position[{index}] = {position:.4f} rad is outside {allowed}; "

@@ -237,15 +237,19 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
     result.lost = seen[-1] - seen[0] + 1 - len(seen)
     last = ticks[-300:]
     holding = all(abs(trace.positions[k][j] - target[j]) <= math.radians(0.5) for k in last for j in JOINTS)
+    # The loop answers its samples again: 200 commands within 5 s (a lockstep loop that lost a
+    # sample waits stall_resync for it first).
     commands_before = trace.commands
-    harness.spin_for(1.0)
-    flowing = trace.commands >= commands_before + 20  # the loop still answers its samples
+    deadline = time.monotonic() + 5.0
+    while trace.commands < commands_before + 200 and time.monotonic() < deadline:
+        harness.executor.spin_once(timeout_sec=0.01)
+    flowing = trace.commands >= commands_before + 200
     dead = [c.name for c in harness.suite.children if not c.running]
     result.recovered = holding and flowing and not dead
     if dead:
         result.note = f"exited: {', '.join(dead)}"
     if not flowing:
-        result.note = f"{trace.commands - commands_before} commands in 1 s after"
+        result.note = f"{trace.commands - commands_before} commands in 5 s after"
     result.errors = sorted(set(trace.errors))
     return result
 
@@ -488,11 +492,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     cases = [c for c in _cases() if (c.quick or not options.quick)
              and (not options.cases or any(part in c.name for part in options.cases))]
     domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
+    # SIGTERM unwinds like Ctrl-C, so that each case's suite is stopped on the way out.
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
     results = []
     for case in cases:
         print(f"gaze-faults: {case.name} ...", flush=True)
         results.append(run_case(case, domain))
-        print(f"gaze-faults: {case.name}: {'ok' if results[-1].passed else 'FAILED'}", flush=True)
+        print(f"gaze-faults: {case.name}: {'ok' if results[-1].passed else 'FAILED'}\n"
+              + table(results[-1:], "-").splitlines()[2], flush=True)
     text = table(results, " ".join(f"{v:.2f}" for v in os.getloadavg()))
     print(text)
     if options.readme:
