@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 from rcl_interfaces.srv import SetParameters
@@ -220,9 +221,11 @@ def test_a_second_publisher_of_commands_makes_the_driver_hold_zero_current(ros_c
         intruder = commander.node.create_publisher(JointState, contract.CURRENT_COMMAND, contract.LOOP_QOS)
         spin_until(spinner, lambda: any("publishers on /head/current_command: 0 A" in m
                                         for m in commander.status_messages("gaze_sim: driver")))
-        held_from = sim.tick
-        spin_until(spinner, lambda: sim.tick >= held_from + 20)
-        assert all(s["pan"].applied_current == 0.0 for stamp, s in commander.samples if stamp > held_from * 1_000_000)
+        held_at = sim.tick
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            spinner.spin_once(timeout_sec=0.01)
+        assert sim.tick <= held_at + 1  # lockstep: the tick waits (0 A) while two commanders publish
         commander.node.destroy_publisher(intruder)
         spin_until(spinner, lambda: commander.samples[-1][1]["pan"].applied_current == 2.0)  # driving again
     finally:
