@@ -166,7 +166,8 @@ def test_a_state_estimate_from_the_future_is_refused_and_the_loop_goes_on(ros_co
                 joint: contract.JointEstimate(0.0, 0.0, 0.0) for joint in contract.JOINTS}))
         loop.sample(5)
         assert [k for k, _ in loop.command_log[answered:]] == [2, 3, 4, 5]
-        assert loop.controller._input.counts == {"invalid": 0, "empty": 0, "repeated": 1, "late": 1, "future": 1}
+        assert loop.controller._input.counts == {"invalid": 0, "foreign": 0, "empty": 0, "repeated": 1, "late": 1,
+                                                 "future": 1}
     finally:
         loop.close()
 
@@ -191,5 +192,22 @@ def test_a_target_rate_beyond_the_rate_limit_is_clamped_with_a_warning(ros_conte
         loop.targets.publish(contract.gaze_target_message({"pan": GazeTarget(0.0, 1e3)}))  # deg/s typed as rad/s
         spin_until(loop.executor, lambda: any("velocity[0] = 1000 rad/s" in e and "clamped to 8.0000" in e
                                               for e in loop.events))
+    finally:
+        loop.close()
+
+
+def test_state_estimates_are_refused_while_a_second_node_publishes_them(ros_context) -> None:  # noqa: ANN001
+    loop = Loop(ros_context)
+    try:
+        loop.sample(0)
+        intruder = loop.node.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
+        answered = len(loop.command_log)
+        loop.states.publish(contract.state_estimate_message(1_000_000, {
+            joint: contract.JointEstimate(0.5, 0.0, 0.0) for joint in contract.JOINTS}))
+        spin_until(loop.executor, lambda: any("2 publishers on the topic" in e for e in loop.events))
+        assert len(loop.command_log) == answered  # not answered: whose estimate was it?
+        loop.node.destroy_publisher(intruder)
+        spin_until(loop.executor, lambda: loop.node.count_publishers(contract.STATE_ESTIMATE) == 1)
+        loop.sample(2)  # one publisher again: the loop goes on
     finally:
         loop.close()

@@ -51,11 +51,12 @@ class LoopInput:
         self._last_report = -math.inf
         self.gate = contract.StampGate(max(1, round(contract.MAX_STAMP_LEAD * 1e9 / sample_ns)))
         self.invalid = 0  # messages refused before the gate: malformed, NaN, unknown joints
+        self.foreign = 0  # messages refused because more than one node publishes the topic
 
     @property
     def counts(self) -> dict[str, int]:
         """Refused messages so far, by reason."""
-        return {"invalid": self.invalid, **self.gate.refused}
+        return {"invalid": self.invalid, "foreign": self.foreign, **self.gate.refused}
 
     def clock_index(self) -> int | None:
         """The node's clock as a sample index; None before it runs (no /clock received yet)."""
@@ -63,7 +64,16 @@ class LoopInput:
         return now // self._sample_ns if now > 0 else None
 
     def admit(self, index: int, joints: Sequence[str]) -> frozenset[str]:
-        """The joints of sample `index` to take; empty (counted, reported) if the message is refused."""
+        """The joints of sample `index` to take; empty (counted, reported) if the message is refused.
+
+        While more than one publisher is on the topic, every message is refused: without message
+        info (the events executor) nobody can tell the loop's from another head's or a replay's.
+        """
+        publishers = self._node.count_publishers(self._topic)
+        if publishers > 1:
+            self.foreign += 1
+            self.refused(f"sample {index}: {publishers} publishers on the topic, unknown which is the loop's")
+            return frozenset()
         verdict = self.gate.admit(index, joints, self.clock_index())
         if verdict.refused:
             self.refused(f"sample {index} {verdict.refused}")

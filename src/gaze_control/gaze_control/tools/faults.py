@@ -190,6 +190,7 @@ class Case:
     recovers: bool = True  # the loop must come back after it
     quick: bool = False
     lockstep: bool = True
+    zero_current: bool = False  # the rule is about the driver's current going to 0 A
 
 
 @dataclass
@@ -228,8 +229,9 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
         return result
     limits = _limits()
     result.peak_current = max(abs(trace.applied[k][j]) for k in ticks for j in JOINTS)
-    zero = next((k for k in ticks if all(trace.applied[k][j] == 0.0 for j in JOINTS)), None)
-    result.time_to_zero_ms = None if zero is None else float(zero - fault_tick)
+    if case.zero_current:
+        zero = next((k for k in ticks if all(trace.applied[k][j] == 0.0 for j in JOINTS)), None)
+        result.time_to_zero_ms = None if zero is None else float(zero - fault_tick)
     result.past_target_deg = math.degrees(max(abs(trace.positions[k][j] - target[j]) for k in ticks for j in JOINTS))
     result.past_limit_deg = math.degrees(max(
         max(trace.positions[k][j] - limits[j][1], limits[j][0] - trace.positions[k][j], 0.0)
@@ -414,7 +416,7 @@ def _cases() -> list[Case]:
                       _flood(contract.CURRENT_COMMAND, lambda k: contract.current_command_message(
                           k * 1_000_000, {j: 5.0 for j in JOINTS}), 1.0, 1000.0),
                       lambda r: r.past_limit_deg == 0.0 and any("publishers on /head/current_command" in e
-                                                                 for e in r.errors), quick=True))
+                                                                 for e in r.errors), quick=True, zero_current=True))
     cases.append(Case("param set out of range", "out-of-range `ros2 param set` on every node",
                       "refused, nothing changes", _param_set,
                       lambda r: all(ok for _, _, ok in getattr(r, "param_notes", [])) and _calm(r)))
@@ -424,7 +426,8 @@ def _cases() -> list[Case]:
                           if name != "parameter_estimator" else "the loop goes on with the last estimates",
                           _kill(name), _zero_within(5.0) if name != "parameter_estimator"
                           else (lambda r: r.past_limit_deg == 0.0),
-                          recovers=name == "parameter_estimator", lockstep=False))
+                          recovers=name == "parameter_estimator", lockstep=False,
+                          zero_current=name != "parameter_estimator"))
     return cases
 
 
