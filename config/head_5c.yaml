@@ -1,16 +1,29 @@
-# Reference plant "5c" (paper-notes.md): pan from the notes' table; tilt values are ours
+# Reference plant "5c" (docs/paper-reading.md): pan from the table there; tilt values are ours
 # (same motor and gear, less inertia about the pitch axis, gravity as its unbalance torque,
 # held at rest by the gear's Coulomb friction when unpowered).
-# Later files given to gaze-bringup override earlier ones.
-# The head's limits are the driver's and every node's (`/**`): the simulator's end stops and
-# current saturation, the controller's target clamps (position, rate) and current saturation.
+# The simulated hardware only: the gaze_sim section, and the encoder in /** (the driver and the
+# state estimator, whose measurement noise it gives, both read it); the sample time and what the
+# suite's nodes know come from suite.yaml, given before this file. Later files override earlier ones.
 /**:
   ros__parameters:
-    pan: {lower_limit: -1.5708, upper_limit: 1.5708, max_current: 10.0, max_rate: 8.0}
-    tilt: {lower_limit: -0.7854, upper_limit: 0.7854, max_current: 10.0, max_rate: 8.0}
+    pan:
+      encoder_counts: 131072
+      position_noise: 0.0
+      # The head's limits, every node's: the driver's end stops and current saturation, the
+      # controller's target clamps (position; max_rate for target rates) and current saturation.
+      lower_limit: -1.5708
+      upper_limit: 1.5708
+      max_current: 10.0
+      max_rate: 8.0
+    tilt:
+      encoder_counts: 131072
+      position_noise: 0.0
+      lower_limit: -0.7854
+      upper_limit: 0.7854
+      max_current: 10.0
+      max_rate: 8.0
 gaze_sim:
   ros__parameters:
-    sample_time: 0.001
     pan:
       inertia: 0.045
       viscous_friction: 0.07
@@ -18,8 +31,6 @@ gaze_sim:
       coulomb_friction: 0.20
       unbalance_torque: 0.20
       torque_constant: 0.51
-      encoder_counts: 131072
-      position_noise: 0.0
     tilt:
       inertia: 0.025
       viscous_friction: 0.05
@@ -27,5 +38,7 @@ gaze_sim:
       coulomb_friction: 0.20
       unbalance_torque: 0.18
       torque_constant: 0.51
-      encoder_counts: 131072
-      position_noise: 0.0
+# The 5c payload's cameras (config/cameras_5c.yaml) for the gaze_vision node.
+gaze_vision:
+  ros__parameters:
+    cameras_file: cameras_5c.yaml

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.context import Context
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -19,7 +21,7 @@ from gaze_sim.node import GazeSim
 from gaze_sim.schema import load_axis_configs
 
 from conftest import CONFIG
-from rostest_helpers import Commander, spin_until
+from rostest_helpers import Commander, Policy, spin_until
 
 SATURATION_TORQUE = 0.51 * 10.0  # k_m I_max of both reference plants
 
@@ -55,7 +57,7 @@ class Loop:
     still stands at tick k: its true state and the estimators' models are those of sample k.
     """
 
-    def __init__(self, context, plant: str, policy, *, parameter_estimator: bool = True) -> None:  # noqa: ANN001
+    def __init__(self, context: Context, plant: str, policy: Policy, *, parameter_estimator: bool = True) -> None:
         # The full-current switching swings both joints up to 2.1 rad, past their end stops; stops
         # out of the way keep the motion free (an inelastic hit is no motion to estimate from).
         wide_stops = [Parameter(f"{joint}.{name}", value=value) for joint in JOINTS
@@ -114,7 +116,7 @@ def torque_errors(estimate: tuple[float, ...], joint: str, plant: str) -> tuple[
 
 
 @pytest.mark.parametrize("plant", ["3c", "5c"])
-def test_estimates_converge_within_5_s_and_the_kalman_velocity_tracks(ros_context, plant: str) -> None:  # noqa: ANN001
+def test_estimates_converge_within_5_s_and_the_kalman_velocity_tracks(ros_context: Context, plant: str) -> None:
     loop = Loop(ros_context, plant, saccades)
     try:
         loop.run_until(5.0)
@@ -135,7 +137,7 @@ def test_estimates_converge_within_5_s_and_the_kalman_velocity_tracks(ros_contex
         loop.close()
 
 
-def test_a_camera_swap_is_tracked_again_within_3_s(ros_context) -> None:  # noqa: ANN001
+def test_a_camera_swap_is_tracked_again_within_3_s(ros_context: Context) -> None:
     loop = Loop(ros_context, "3c", saccades)
     five_c = load_axis_configs(CONFIG / "head_5c.yaml")["pan"].plant
     try:
@@ -152,7 +154,7 @@ def test_a_camera_swap_is_tracked_again_within_3_s(ros_context) -> None:  # noqa
         loop.close()
 
 
-def test_the_disturbance_estimate_follows_a_step_of_external_torque(ros_context) -> None:  # noqa: ANN001
+def test_the_disturbance_estimate_follows_a_step_of_external_torque(ros_context: Context) -> None:
     """With the true model as estimates (published in order, as the parameter estimator would)."""
     plant = load_axis_configs(CONFIG / "head_3c.yaml")
     true_model = {j: (c.plant.inertia, c.plant.viscous_friction, c.plant.spring, c.plant.coulomb_friction,
@@ -181,7 +183,7 @@ def test_the_disturbance_estimate_follows_a_step_of_external_torque(ros_context)
         loop.close()
 
 
-def test_bad_samples_give_no_nan_and_no_jump_and_a_diagnostic(ros_context) -> None:  # noqa: ANN001
+def test_bad_samples_give_no_nan_and_no_jump_and_a_diagnostic(ros_context: Context) -> None:
     estimator_args = args("3c")
     pe = ParameterEstimatorNode(context=ros_context, cli_args=estimator_args)
     se = StateEstimatorNode(context=ros_context, cli_args=estimator_args)  # real time: no lockstep wait
@@ -255,4 +257,45 @@ def test_a_driver_sending_each_joint_in_its_own_message_has_both_estimated(ros_c
     finally:
         executor.shutdown()
         for n in (se, node):
+            n.destroy_node()
+
+
+@pytest.mark.parametrize("shared", [True, False], ids=["encoder-shared", "driver-only"])
+def test_the_state_estimator_says_which_noise_it_uses_and_warns_when_the_innovations_disagree(
+    ros_context, shared: bool  # noqa: ANN001
+) -> None:
+    """A 14-bit encoder with noise, declared to both nodes or changed in the driver only.
+
+    Shared, it gives the filter its noise; in the driver only, the estimator keeps the 17-bit
+    noise and its innovations say so.
+    """
+    encoder = [Parameter("pan.encoder_counts", value=2**14), Parameter("pan.position_noise", value=1e-4)]
+    sim = GazeSim(context=ros_context, cli_args=args("3c"), parameter_overrides=[Parameter("lockstep", value=True),
+                                                                                  *encoder])
+    estimator = StateEstimatorNode(context=ros_context, cli_args=args("3c"),
+                                   parameter_overrides=encoder if shared else [])
+    commander = Commander(ros_context, saccades)
+    executor = make_executor("events", ros_context)
+    nodes = (sim, estimator, commander.node)
+    for n in nodes:
+        executor.add_node(n)
+    try:
+        spin_until(executor, lambda: len(commander.samples) >= 1600, timeout=120.0)
+        executor.spin_once(timeout_sec=0.1)
+        noise = [s for s in commander.statuses if s.name == "state_estimator: pan noise"]
+        assert noise, "no noise diagnostic of pan"
+        last = noise[-1]
+        values = {kv.key: kv.value for kv in last.values}
+        if shared:
+            assert last.level == DiagnosticStatus.OK
+            expected = math.hypot(2.0 * math.pi / 2**14 / math.sqrt(12.0), 1e-4)
+            assert float(values["measurement_std"]) == pytest.approx(expected, rel=1e-3)
+            assert "encoder: 16384 counts" in values["source"]
+        else:
+            assert last.level == DiagnosticStatus.WARN
+            assert "noisier than measurement_std" in last.message
+            assert float(values["gated_share"]) > 0.05  # most innovations beyond 6 std of the 17-bit noise
+    finally:
+        executor.shutdown()
+        for n in nodes:
             n.destroy_node()

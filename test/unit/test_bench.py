@@ -11,20 +11,11 @@ import numpy as np
 import pytest
 
 from gaze_control.io.target_script import saccade_script
-from gaze_control.tools.bench import (
-    HOLD,
-    SUITE_PARAMS,
-    VARIANTS,
-    Limits,
-    LoopSetup,
-    baseline,
-    loop_setup,
-    reachable_limits,
-    saccade_table,
-    time_optimal_move,
-    timed_calls,
-    timing,
-)
+from gaze_control.tools.bench.baseline import VARIANTS, Limits, baseline, reachable_limits, time_optimal_move
+from gaze_control.tools.bench.loop import LoopSetup, loop_setup
+from gaze_control.tools.bench.report import saccade_table
+from gaze_control.tools.bench.settings import HOLD
+from gaze_control.tools.bench.timing import timed_calls, timing
 from gaze_control.tools.experiments import DWELL, SaccadeReport
 
 from conftest import CONFIG
@@ -35,7 +26,7 @@ AMPLITUDE = math.radians(10.0)
 
 @pytest.fixture(scope="module")
 def setup_3c() -> LoopSetup:
-    return loop_setup([SUITE_PARAMS, CONFIG / "head_3c.yaml"])
+    return loop_setup([CONFIG / "suite.yaml", CONFIG / "head_3c.yaml"])
 
 
 @pytest.mark.parametrize("start, goal", [(-AMPLITUDE, AMPLITUDE), (AMPLITUDE, -AMPLITUDE), (0.0, -3 * AMPLITUDE)])
@@ -77,6 +68,6 @@ def test_the_timing_function_returns_positive_times_and_the_results() -> None:
 
 
 def test_baseline_rows_print_in_the_experiments_table_format() -> None:
-    row = SaccadeReport("head_3c", "ruckig+inner", "pan", 1.0, 10.0, "+", 112.0, 84.4, 1.327, 0.363, 4, True)
+    row = SaccadeReport("head_3c", "ruckig+inner", "pan", 1.0, 10.0, "+", 112.0, 84.4, 1.327, 0.363, 4, True, 83.0)
     table = saccade_table([row])
-    assert table.splitlines()[2] == "| head_3c | ruckig+inner | 10 | + | 112 | 84.4 | 1.327 | 0.363 | 4 |"
+    assert table.splitlines()[2] == "| head_3c | ruckig+inner | 10 | + | 112 | 84.4 | 1.327 | 83 | 1.349 | 0.363 | 4 |"

@@ -26,6 +26,7 @@ from gaze_control.core.control.hybrid import (
     ControlOutput,
     HybridConfig,
     HybridController,
+    ReferenceCurve,
     SaccadeSwitch,
     StateLike,
     Target,
@@ -159,12 +160,34 @@ def test_saccades_are_fast_and_clean(states: str, plant: str, amplitude_deg: flo
 
 
 @pytest.mark.parametrize("plant", sorted(PLANTS))
+@pytest.mark.parametrize("step_deg", [0.1, 0.2, 0.5, 1.0])
+def test_small_steps_are_saccades_too(plant: str, step_deg: float) -> None:
+    result = saccade(plant, 0.0, math.radians(step_deg), states="kalman")
+    assert result.overshoot <= SETTLE_BAND
+    assert result.settle_time <= 1.3 * result.minimum_time
+
+
+@pytest.mark.parametrize("plant", sorted(PLANTS))
 @pytest.mark.parametrize("external_torque", [0.5, -0.5])
 def test_an_unmodelled_torque_is_taken_up_by_the_disturbance_estimate(plant: str, external_torque: float) -> None:
     """A tenth of the motor's torque that no parameter explains: tau_d_hat of the Kalman filter."""
     amplitude = math.radians(30.0)
     result = saccade(plant, amplitude, -amplitude, states="kalman", external_torque=external_torque)
     assert result.overshoot <= SETTLE_BAND
+    assert result.settle_time <= 1.15 * result.minimum_time
+
+
+@pytest.mark.parametrize("plant", sorted(PLANTS))
+@pytest.mark.parametrize("external_torque", [1.0, -1.0])
+@pytest.mark.parametrize("direction", [1, -1], ids=["up", "down"])
+def test_a_constant_torque_that_hinders_braking_is_braked_against(
+    plant: str, external_torque: float, direction: int
+) -> None:
+    """A fifth of the motor's torque: once tau_d_hat holds it, the switching line counts it."""
+    amplitude = math.radians(30.0)
+    result = saccade(plant, -direction * amplitude, direction * amplitude, states="kalman",
+                     external_torque=external_torque)
+    assert result.overshoot <= math.radians(0.02)
     assert result.settle_time <= 1.15 * result.minimum_time
 
 
@@ -192,7 +215,54 @@ def test_smooth_pursuit_of_a_sine_stays_in_state_space_control(states: str, plan
     errors = [trace.positions[k] - sine(k + 1).position for k in range(2000, samples - 1)]
     rms = math.sqrt(sum(e * e for e in errors) / len(errors))
     assert rms <= SETTLE_BAND
-    assert ActiveLaw.SACCADE not in trace.modes
+    # From rest the sine's rate is caught up with by a short saccade; then pursuit only.
+    assert ActiveLaw.SACCADE not in trace.modes[100:]
+
+
+def framed_sine(amplitude: float, frequency: float, frame_samples: int) -> Reference:
+    """A tracker's frames of amplitude * sin(2 pi f t): position plus rate, a ramp in between."""
+    omega = 2.0 * math.pi * frequency
+
+    def target(k: int) -> Target:
+        frame = k // frame_samples * frame_samples * SAMPLE_TIME
+        age = k % frame_samples * SAMPLE_TIME
+        rate = amplitude * omega * math.cos(omega * frame)
+        return Target(amplitude * math.sin(omega * frame) + rate * age, rate)
+
+    return target
+
+
+@pytest.mark.parametrize("plant", sorted(PLANTS))
+@pytest.mark.parametrize(("amplitude_deg", "frequency", "limit_deg"), [(20.0, 1.0, 0.02), (10.0, 2.0, 0.05)])
+@pytest.mark.parametrize("frame_samples", [1, 10, 33], ids=["1kHz", "100Hz", "30Hz"])
+def test_pursuit_follows_the_sine_the_frames_sample_with_acceleration_feedforward(
+    plant: str, amplitude_deg: float, frequency: float, limit_deg: float, frame_samples: int
+) -> None:
+    amplitude, omega = math.radians(amplitude_deg), 2.0 * math.pi * frequency
+    trace = run_loop(plant, framed_sine(amplitude, frequency, frame_samples), 3000, start=0.0, states="kalman")
+    # positions[k] is at t_{k+1}; the error is to the sine itself, not to the ramps between frames.
+    errors = [trace.positions[k] - amplitude * math.sin(omega * (k + 1) * SAMPLE_TIME) for k in range(1000, 2999)]
+    assert math.degrees(math.sqrt(sum(e * e for e in errors) / len(errors))) <= limit_deg
+    if frame_samples <= 10:  # at 30 Hz the extrapolation over a frame may err beyond eps_u at 2 Hz
+        assert ActiveLaw.SACCADE not in trace.modes[1000:]
+
+
+def test_the_reference_curve_recovers_the_acceleration_of_framed_motion_and_drops_it_on_a_jump() -> None:
+    curve = ReferenceCurve(SAMPLE_TIME, math.radians(1.0))
+    acceleration, frames = 12.0, 20  # a parabola phi = a t^2 / 2 in frames of 20 samples
+
+    def parabola(k: int) -> Target:
+        start = k // frames * frames * SAMPLE_TIME
+        return Target(acceleration * start**2 / 2.0 + acceleration * start * (k % frames) * SAMPLE_TIME,
+                      acceleration * start)
+
+    for k in range(1, 101):
+        curve.update(parabola(k))
+    assert curve.bend(0.0)[2] == pytest.approx(acceleration)
+    age = 0.0  # k = 100 starts a frame: the bend grows from 0 along the parabola
+    assert curve.bend(0.005)[:2] == pytest.approx((acceleration * (age + 0.005) ** 2 / 2.0, acceleration * 0.005))
+    curve.update(Target(1.0, 0.0))  # a saccade target far off the ramp
+    assert curve.bend(0.005) == (0.0, 0.0, 0.0)
 
 
 @pytest.mark.parametrize("states", STATE_SOURCES)
@@ -364,14 +434,15 @@ def test_a_wrong_number_of_commands_in_flight_is_refused() -> None:
 @pytest.mark.parametrize(
     "changes, message",
     [
-        ({"sample_time": 0.0}, r"sample_time must be in \(0.0, 1.0\], got 0.0"),
-        ({"delay_samples": -1}, r"delay_samples must be in \[0, 10\], got -1"),
-        ({"delay_samples": 1.5}, r"delay_samples must be an integer in \[0, 10\], got 1.5"),
-        ({"switching_safety_factor": 1.0}, r"switching_safety_factor must be in \(0.0, 1.0\), got 1.0"),
-        ({"damping": 1.0}, r"damping must be in \(1.0, 10.0\], got 1.0"),
-        ({"inner_inertia_scale": math.nan}, r"inner_inertia_scale must be a finite number in .*, got nan"),
-        ({"pursuit_threshold": 0.03, "saccade_threshold": 0.02}, r"pursuit_threshold must be < saccade_threshold"),
-        ({"control_mode": "fuzzy"}, r"control_mode must be one of hybrid, paper, .*, got 'fuzzy'"),
+        ({"sample_time": 0.0}, r"sample_time = 0.0 is out of range: allowed \[0.0001, 0.1\] s"),
+        ({"delay_samples": -1}, r"delay_samples = -1 is out of range: allowed integers in \[0, 10\] samples"),
+        ({"delay_samples": 1.5}, r"delay_samples = 1.5 is out of range: allowed integers in \[0, 10\] samples"),
+        ({"switching_safety_factor": 1.0}, r"switching_safety_factor = 1.0 is out of range: allowed \[0.001, 0.999\]"),
+        ({"damping": 1.0}, r"damping = 1.0 is out of range: allowed \[1.001, 10\]"),
+        ({"inner_inertia_scale": math.nan}, r"inner_inertia_scale = nan is out of range: allowed \[0.001, 100\] s/"),
+        ({"pursuit_threshold": 0.03, "saccade_threshold": 0.02},
+         r"pursuit_threshold = 0.03 is out of range: allowed < saccade_threshold = 0.02 rad"),
+        ({"control_mode": "fuzzy"}, r"control_mode = 'fuzzy' is out of range: allowed one of hybrid, paper, "),
     ],
 )
 def test_bad_configuration_is_refused_naming_field_value_and_range(changes: dict[str, object], message: str) -> None:

@@ -16,15 +16,24 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, TypeVar
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, Header, Int8MultiArray, MultiArrayDimension, MultiArrayLayout
+from std_msgs.msg import Bool, Float64MultiArray, Header, Int8MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from gaze_msgs_py.errors import InvalidMessage
+from gaze_msgs_py.wire import PARAMETERS as PARAMETERS  # re-exported: the wire order
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    # A number, or numpy's element-wise numbers (figures and analyses of recorded targets).
+    Value = TypeVar("Value", float, np.ndarray)
 
 NAMESPACE = "/head"
 JOINTS: tuple[str, ...] = ("pan", "tilt")
@@ -36,6 +45,11 @@ STATE_ESTIMATE = f"{NAMESPACE}/state_estimate"
 PARAMETER_ESTIMATES = f"{NAMESPACE}/parameter_estimates"
 CONTROLLER_MODE = f"{NAMESPACE}/controller_mode"
 CLOCK = "/clock"
+# The head as a vision system (issue 13; messages in gaze_msgs_py.vision_contract).
+LOOK_AT = f"{NAMESPACE}/look_at"
+IMAGE_TARGET = f"{NAMESPACE}/image_target"
+GAZE_EVENTS = f"{NAMESPACE}/gaze_events"
+GAZE_SETTLED = f"{NAMESPACE}/gaze_settled"
 DIAGNOSTICS = "/diagnostics"
 
 # The loop's topics keep their last samples for late joiners (transient local): a node that
@@ -57,6 +71,15 @@ TARGET_QOS = QoSProfile(
 )
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# Events come in bursts (a saccade of both joints); a volatile reader matches `ros2 topic echo`.
+EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# Latched: the last value for every late joiner (`ros2 topic echo --qos-durability transient_local`).
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 
 TOPIC_TYPES = {
     JOINT_STATES: JointState,
@@ -67,6 +90,10 @@ TOPIC_TYPES = {
     CONTROLLER_MODE: Int8MultiArray,
     CLOCK: Clock,
     DIAGNOSTICS: DiagnosticArray,
+    LOOK_AT: PointStamped,
+    IMAGE_TARGET: PointStamped,
+    GAZE_EVENTS: DiagnosticArray,
+    GAZE_SETTLED: Bool,
 }
 
 # The QoS each topic is published with.
@@ -79,6 +106,10 @@ TOPIC_QOS: dict[str, QoSProfile] = {
     CONTROLLER_MODE: LOOP_QOS,
     CLOCK: CLOCK_QOS,
     DIAGNOSTICS: DIAGNOSTICS_QOS,
+    LOOK_AT: TARGET_QOS,
+    IMAGE_TARGET: TARGET_QOS,
+    GAZE_EVENTS: EVENTS_QOS,
+    GAZE_SETTLED: LATCHED_QOS,
 }
 
 # How far ahead of a node's clock a loop message's stamp may be (delivery jitter of /clock
@@ -92,26 +123,35 @@ MODE_SLIDING = 1  # saccade
 # --- time -------------------------------------------------------------------------------------
 
 def stamp_from_ns(nanoseconds: int) -> Time:
+    """A ROS time stamp from nanoseconds."""
     return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
 
 
 def stamp_to_ns(stamp: Time) -> int:
+    """Nanoseconds from a ROS time stamp."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def periodic_sample(index: int, period: float, sample_ns: int) -> bool:
-    """Whether sample `index` is one of those every `period` [s] (at least every sample), counted
-    from sample 0, so that periodic diagnostics go out at the same samples on every run."""
+    """Whether sample `index` is one of those every `period` [s] (at least every sample), counted from sample 0.
+
+    So periodic diagnostics go out at the same samples on every run.
+    """
     return index % max(1, round(period * 1e9 / sample_ns)) == 0
 
 
-def sample_index(stamp: Time, sample_ns: int) -> int:
-    """The index k of the sample stamped t_k = k T, T = `sample_ns`; rounded, so a stamp a little
-    off the grid still names its sample."""
-    return round(stamp_to_ns(stamp) / sample_ns)
+def sample_index(stamp_ns: int, sample_ns: int) -> int:
+    """The index k of the sample stamped t_k = k T, T = `sample_ns`: the nearest sample.
+
+    A stamp a little off the grid (e.g. one that went through float seconds) still names its
+    sample; a half-way stamp counts for the later one. Integer arithmetic, exact for any stamp.
+    The one rule of every node, the simulator and the tools.
+    """
+    return (stamp_ns + sample_ns // 2) // sample_ns
 
 
 def clock_message(nanoseconds: int) -> Clock:
+    """The /clock message for sim time `nanoseconds`."""
     return Clock(clock=stamp_from_ns(nanoseconds))
 
 
@@ -143,9 +183,11 @@ def _check_array(
 def _check_joint_fields(
     msg: JointState, topic: str, fields: Sequence[str], *, finite: bool = True
 ) -> list[list[float]]:
-    """A loop message's names checked against JOINTS, then each of its `fields` (all required, one
-    entry per name), in that order. The field's name is both the attribute read and the one the
-    error names, so the two cannot disagree."""
+    """A loop message's names checked against JOINTS, then each of its `fields`, in that order.
+
+    All fields are required, one entry per name. The field's name is both the attribute read and the
+    one the error names, so the two cannot disagree.
+    """
     _check_names(msg.name, JOINTS, topic)
     count = len(msg.name)
     return [_check_array(getattr(msg, field), field, count, topic, optional=False, finite=finite) for field in fields]
@@ -232,13 +274,13 @@ class JointSample:
 
 
 def joint_states_message(stamp_ns: int, samples: Mapping[str, JointSample]) -> JointState:
+    """The joint_states message of one sample, positions in `position`, applied currents in `effort`."""
     names = list(samples)
-    return JointState(
-        header=_header(stamp_ns),
+    return _stamped(JointState(
         name=names,
         position=[samples[n].position for n in names],
         effort=[samples[n].applied_current for n in names],
-    )
+    ), stamp_ns)
 
 
 # Beyond these no head reads: a value past them is a fault of the reading, like NaN.
@@ -260,11 +302,13 @@ def parse_joint_states(msg: JointState) -> dict[str, JointSample]:
 # --- current command (controller -> driver) -----------------------------------------------------
 
 def current_command_message(stamp_ns: int, currents: Mapping[str, float]) -> JointState:
+    """The current command of one sample, currents [A] by joint in `effort`."""
     names = list(currents)
-    return JointState(header=_header(stamp_ns), name=names, effort=[float(currents[n]) for n in names])
+    return _stamped(JointState(name=names, effort=[float(currents[n]) for n in names]), stamp_ns)
 
 
 def parse_current_command(msg: JointState) -> dict[str, float]:
+    """Currents [A] by joint, or InvalidMessage naming the field that breaks the contract."""
     (efforts,) = _check_joint_fields(msg, CURRENT_COMMAND, ("effort",))
     return dict(zip(msg.name, efforts))
 
@@ -273,18 +317,28 @@ def parse_current_command(msg: JointState) -> dict[str, float]:
 
 @dataclass(frozen=True)
 class GazeTarget:
+    """A joint's gaze target: a position and the rate at which it moves on (a ramp)."""
+
     position: float  # [rad]
     rate: float = 0.0  # [rad/s]
 
 
+def ramp_position(position: Value, rate: Value, elapsed_ns: Value) -> Value:
+    """Where a target [rad] with a rate [rad/s] stands `elapsed_ns` after the sample it took effect at.
+
+    The ramp of TargetBook, before any joint limit; element-wise on arrays.
+    """
+    return position + rate * elapsed_ns * 1e-9
+
+
 def gaze_target_message(targets: Mapping[str, GazeTarget], stamp_ns: int = 0) -> JointState:
+    """The gaze_target message; a stamp of 0 means at once, a later stamp from that sample on."""
     names = list(targets)
-    return JointState(
-        header=_header(stamp_ns),
+    return _stamped(JointState(
         name=names,
         position=[targets[n].position for n in names],
         velocity=[targets[n].rate for n in names],
-    )
+    ), stamp_ns)
 
 
 def parse_gaze_target(
@@ -368,7 +422,7 @@ class TargetBook:
         if target.rate == 0.0 or since is None:
             return target
         lower, upper = self._limits[joint]
-        position = target.position + target.rate * (stamp_ns - since) * 1e-9
+        position = ramp_position(target.position, target.rate, stamp_ns - since)
         if not lower <= position <= upper:
             return GazeTarget(min(max(position, lower), upper), 0.0)
         return GazeTarget(position, target.rate)
@@ -378,30 +432,33 @@ class TargetBook:
 
 @dataclass(frozen=True)
 class JointEstimate:
+    """One joint of the state estimate: position, velocity and disturbance torque."""
+
     position: float  # [rad]
     velocity: float  # [rad/s]
     disturbance_torque: float  # tau_d [N m]
 
 
 def state_estimate_message(stamp_ns: int, estimates: Mapping[str, JointEstimate]) -> JointState:
+    """The state_estimate message: position, velocity and disturbance torque (in `effort`) by joint."""
     names = list(estimates)
-    return JointState(
-        header=_header(stamp_ns),
+    return _stamped(JointState(
         name=names,
         position=[estimates[n].position for n in names],
         velocity=[estimates[n].velocity for n in names],
         effort=[estimates[n].disturbance_torque for n in names],
-    )
+    ), stamp_ns)
 
 
 def parse_state_estimate(msg: JointState) -> dict[str, JointEstimate]:
+    """The state estimate by joint, or InvalidMessage naming the field that breaks the contract."""
     positions, velocities, torques = _check_joint_fields(msg, STATE_ESTIMATE, ("position", "velocity", "effort"))
     return {n: JointEstimate(p, v, t) for n, p, v, t in zip(msg.name, positions, velocities, torques)}
 
 
 # --- parameter estimates (parameter estimator -> state estimator, controller) -------------------
 
-PARAMETERS: tuple[str, ...] = ("inertia", "viscous_friction", "spring", "coulomb_friction", "unbalance_torque")
+# PARAMETERS (from gaze_msgs_py.wire, ROS-free so the cores share it): the order of each joint's five values.
 
 
 def parameter_estimates_message(estimates: Mapping[str, Sequence[float]]) -> Float64MultiArray:
@@ -423,6 +480,7 @@ def parameter_estimates_message(estimates: Mapping[str, Sequence[float]]) -> Flo
 
 
 def parse_parameter_estimates(msg: Float64MultiArray) -> dict[str, tuple[float, ...]]:
+    """Parameters by joint (PARAMETERS order), or InvalidMessage naming the layout or field that is wrong."""
     width = len(PARAMETERS)
     dims = [(d.label, d.size) for d in msg.layout.dim]
     if dims != [("joint", len(JOINTS)), ("parameter", width)]:
@@ -446,6 +504,7 @@ def controller_mode_message(modes: Mapping[str, int]) -> Int8MultiArray:
 def diagnostic_status(
     name: str, level: bytes, message: str, values: Mapping[str, object], hardware_id: str = "gaze_head"
 ) -> DiagnosticStatus:
+    """One diagnostic status; each value goes out as its `str`."""
     return DiagnosticStatus(
         level=level,
         name=name,
@@ -456,8 +515,24 @@ def diagnostic_status(
 
 
 def diagnostic_array(stamp_ns: int, statuses: Sequence[DiagnosticStatus]) -> DiagnosticArray:
-    return DiagnosticArray(header=_header(stamp_ns), status=list(statuses))
+    """The diagnostics message of the sample stamped `stamp_ns`."""
+    return _stamped(DiagnosticArray(status=list(statuses)), stamp_ns)
 
 
-def _header(stamp_ns: int) -> Header:
-    return Header(stamp=stamp_from_ns(stamp_ns))
+StampedMessage = TypeVar("StampedMessage", JointState, DiagnosticArray)
+
+
+def _stamped(msg: StampedMessage, stamp_ns: int) -> StampedMessage:
+    """`msg` with its header stamped in place.
+
+    The loop builds several messages a sample, and a header or stamp passed to a generated
+    constructor costs a default one built and dropped first.
+    """
+    stamp = msg.header.stamp
+    stamp.sec, stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    return msg
+
+
+def stamp_header(stamp_ns: int, frame_id: str = "") -> Header:
+    """A header stamped `stamp_ns`, in frame `frame_id`."""
+    return Header(stamp=stamp_from_ns(stamp_ns), frame_id=frame_id)

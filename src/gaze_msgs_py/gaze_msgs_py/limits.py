@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from gaze_msgs_py.errors import ParameterValueError
 from gaze_msgs_py.parameters import ParameterSpec, Value
+from gaze_msgs_py.ranges import out_of_range
 
 # The driver's: its current saturation and end stops.
 DRIVE_LIMITS = [
@@ -29,6 +29,6 @@ RATE_LIMIT = ParameterSpec("max_rate", 8.0, "fastest target rate: faster ones ar
 def check_position_limits(values: Mapping[str, Value], joints: Sequence[str]) -> None:
     """ParameterValueError unless each joint's lower limit is below its upper limit."""
     for joint in joints:
-        lower, upper = values[f"{joint}.lower_limit"], values[f"{joint}.upper_limit"]
+        lower, upper = float(values[f"{joint}.lower_limit"]), float(values[f"{joint}.upper_limit"])
         if not lower < upper:
-            raise ParameterValueError(f"{joint}.lower_limit ({lower}) must be below {joint}.upper_limit ({upper})")
+            raise out_of_range(f"{joint}.lower_limit", lower, f"< {joint}.upper_limit = {upper} rad")

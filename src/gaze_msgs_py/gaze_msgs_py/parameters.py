@@ -9,6 +9,7 @@ valid values. The specs are plain data, so tests and the README table read them 
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -20,13 +21,18 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from gaze_msgs_py.errors import GazeError, ParameterValueError
+from gaze_msgs_py.ranges import Range, out_of_range
 
 Value = Union[bool, int, float, str]
 
 
 @dataclass(frozen=True)
 class ParameterSpec:
-    """One parameter: its default fixes the type (float parameters also accept integers)."""
+    """One parameter: its default fixes the type (float parameters also accept integers).
+
+    A parameter that sets a field of a core's config takes that field's range from the core's table
+    (`ranged`), so the node and the core cannot disagree about what is allowed.
+    """
 
     name: str
     default: Value
@@ -37,20 +43,33 @@ class ParameterSpec:
     choices: tuple[str, ...] = ()
     read_only: bool = False
 
+    @classmethod
+    def ranged(cls, name: str, default: Value, description: str, allowed: Range, *,
+               read_only: bool = False) -> ParameterSpec:
+        """The spec of a parameter whose range (and unit) is an entry of a core's range table."""
+        if allowed.low_open or allowed.high_open:
+            raise ValueError(f"{name}: a parameter range is closed (as ROS 2 ranges are), got {allowed}")
+        return cls(name, default, description, allowed.unit, allowed.low, allowed.high, read_only=read_only)
+
+    @property
+    def range(self) -> Range | None:
+        """The allowed range of a number, None when any value of the type is."""
+        if self.minimum is None and self.maximum is None:
+            return None
+        integer = isinstance(self.default, int) and not isinstance(self.default, bool)
+        return Range(self.minimum, self.maximum, self.unit, integer=integer)
+
     def allowed(self) -> str:
+        """What is allowed, as the errors and the README tables say it."""
         if self.choices:
             return "one of " + ", ".join(self.choices)
-        unit = f" {self.unit}" if self.unit else ""
-        if self.minimum is not None and self.maximum is not None:
-            return f"[{self.minimum:g}, {self.maximum:g}]{unit}"
-        if self.minimum is not None:
-            return f">= {self.minimum:g}{unit}"
-        if self.maximum is not None:
-            return f"<= {self.maximum:g}{unit}"
+        allowed_range = self.range
+        if allowed_range is not None:
+            return str(allowed_range)
         return f"any {type(self.default).__name__}"
 
     def check(self, value: object) -> Value:
-        """The value converted to the spec's type, or ParameterValueError naming field and range."""
+        """The value converted to the spec's type, or ParameterValueError naming field, value and range."""
         kind = type(self.default)
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
@@ -58,18 +77,15 @@ class ParameterSpec:
             raise ParameterValueError(
                 f"{self.name}: expected a {kind.__name__}, got {value!r} ({type(value).__name__})"
             )
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ParameterValueError(f"{self.name}: {value} is not finite; allowed {self.allowed()}")
-        if self.choices and value not in self.choices:
-            raise ParameterValueError(f"{self.name}: {value!r} is not {self.allowed()}")
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            too_low = self.minimum is not None and value < self.minimum
-            too_high = self.maximum is not None and value > self.maximum
-            if too_low or too_high:
-                raise ParameterValueError(f"{self.name}: {value:g} is outside the allowed range {self.allowed()}")
+        allowed_range = self.range
+        if allowed_range is not None:
+            allowed_range.check(self.name, value)
+        elif (self.choices and value not in self.choices) or (isinstance(value, float) and not math.isfinite(value)):
+            raise out_of_range(self.name, value, self.allowed())
         return value
 
     def descriptor(self) -> ParameterDescriptor:
+        """The rclpy descriptor: description with unit and allowed range, and the range itself."""
         unit = f" [{self.unit}]" if self.unit else ""
         descriptor = ParameterDescriptor(
             name=self.name,
@@ -96,6 +112,7 @@ def per_joint(joints: Iterable[str], specs: Iterable[ParameterSpec]) -> list[Par
 
 
 def schema_defaults(schema: Sequence[ParameterSpec]) -> dict[str, Value]:
+    """Each parameter's default by name."""
     return {spec.name: spec.default for spec in schema}
 
 
@@ -133,40 +150,59 @@ def _read_parameter_file(path: Path) -> Mapping[str, object]:
     return document
 
 
-def _section(document: Mapping[str, object], key: str) -> dict[str, object]:
-    section = document.get(key)
-    parameters = section.get("ros__parameters") if isinstance(section, Mapping) else None
-    return _flatten(parameters) if isinstance(parameters, Mapping) else {}
+def _sections(path: Path) -> dict[str, dict[str, object]]:
+    """The file's sections, each as written (`/**`, `node`, `/node`, ...), with flat parameter names."""
+    sections = {}
+    for key, section in _read_parameter_file(path).items():
+        parameters = section.get("ros__parameters") if isinstance(section, Mapping) else None
+        if isinstance(parameters, Mapping):
+            sections[str(key)] = _flatten(parameters)
+    return sections
 
 
-def _node_section(path: Path, schema: Sequence[ParameterSpec], node_name: str) -> dict[str, object]:
-    """One file's values for the node, from its `/**`, `node` and `/node` sections.
+def addresses(section: str, node_name: str) -> bool:
+    """Whether a section of a parameter file addresses the node `node_name` (in the root namespace).
 
-    The `/**` section addresses every node, and each takes only the names it declares (as rclpy
-    does); in the node's own sections an unknown name is a typo and refused.
+    rclpy's rule: `/*` stands for one level of the node's name and `/**` for any number, so `/**`
+    addresses every node; a name without its leading slash addresses the same node.
     """
-    document = _read_parameter_file(path)
-    known = {spec.name for spec in schema}
-    values = {name: value for name, value in _section(document, "/**").items() if name in known}
-    for key in (node_name, f"/{node_name}"):
-        values.update(_section(document, key))
-    values.pop("use_sim_time", None)  # every node has it; no schema lists it
+    pattern = section if section.startswith("/") else f"/{section}"
+    return re.fullmatch(pattern.replace("/*", r"(/\w+)"), f"/{node_name}") is not None
+
+
+def _checked(schema: Sequence[ParameterSpec], values: dict[str, object], where: str) -> dict[str, object]:
     try:
         check_values(schema, values)
     except ParameterValueError as error:
-        raise ParameterValueError(f"{path}: {node_name}: {error}") from None
+        raise ParameterValueError(f"{where}: {error}") from None
     return values
 
 
 def load_node_values(schema: Sequence[ParameterSpec], node_name: str, *files: Path | str) -> dict[str, Value]:
-    """A node's values from ROS 2 YAML parameter files (later files override earlier), checked.
+    """A node's values from ROS 2 YAML parameter files, checked, merged the way rclpy merges them.
 
-    ROS-free, for tools that run a node's core offline. Errors name the file of a bad value.
+    ROS-free, for tools that run a node's core offline. Each section that addresses the node counts
+    (`/**`, `node`, `/node`, ...). A later file overrides an earlier one within the same section;
+    the sections then apply in the order their names first appear over all the files, the later
+    one winning. So with `/**` first in the first file (as in config/suite.yaml), every node's own
+    section overrides it. A wildcard section gives each node only the names it declares (as rclpy
+    does); in a section naming the node, an unknown name is a typo and refused. Errors name the
+    file and section of a bad value.
     """
-    values: dict[str, object] = {}
-    for path in files:
-        values.update(_node_section(Path(path), schema, node_name))
-    return check_values(schema, values)
+    known = {spec.name for spec in schema}
+    merged: dict[str, dict[str, object]] = {}  # in order of first appearance
+    for path in map(Path, files):
+        for section, values in _sections(path).items():
+            if not addresses(section, node_name):
+                continue
+            values.pop("use_sim_time", None)  # every node has it; no schema lists it
+            if "*" in section:
+                values = {name: value for name, value in values.items() if name in known}
+            merged.setdefault(section, {}).update(_checked(schema, values, f"{path}: {section}"))
+    result: dict[str, object] = {}
+    for section_values in merged.values():
+        result.update(section_values)
+    return check_values(schema, result)
 
 
 CrossCheck = Callable[[Mapping[str, Value]], None]

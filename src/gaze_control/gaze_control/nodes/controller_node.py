@@ -10,6 +10,7 @@ head's, shared under `/**`) are clamped, with a warning; bad targets are refused
 valid one kept. A state estimate may carry any subset of the joints: each joint is controlled
 from its own estimates. Only each joint's next sample is taken (StampGate): repeated, late and
 future stamps are refused, counted and reported, and the loop goes on with the next good one.
+(/head/gaze_events, /head/gaze_settled) come from nodes.vision_events (gaze events and settled flag).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from __future__ import annotations
 import sys
 from collections import deque
 from collections.abc import Mapping
+from typing import Unpack
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
@@ -28,10 +30,12 @@ from gaze_control.core.model import AxisModel
 from gaze_control.nodes.controller_schema import NODE_NAME, SCHEMA, check, hybrid_config
 from gaze_control.nodes.estimator_schema import initial_model
 from gaze_control.nodes.node_inputs import LoopInput, parse_estimates_or_nan
+from gaze_control.nodes.vision_events import GazeEventPublisher
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget, TargetBook
 from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.lockstep import EstimatesPairing
+from gaze_msgs_py.node_options import NodeOptions
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
 
@@ -39,7 +43,9 @@ Models = dict[str, AxisModel]
 
 
 class GazeController(Node):
-    def __init__(self, **kwargs: object) -> None:
+    """The `gaze_controller` node: the hybrid controller of each joint, run on every state estimate."""
+
+    def __init__(self, **kwargs: Unpack[NodeOptions]) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._values = declare_schema(self, SCHEMA, self._apply, check)
         self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
@@ -65,6 +71,7 @@ class GazeController(Node):
                                  contract.LOOP_QOS)
         self.create_subscription(JointState, contract.STATE_ESTIMATE, self._on_state, contract.LOOP_QOS)
         self.create_timer(float(self._values["state_timeout"]), self._check_state_age)
+        self._events = GazeEventPublisher(self, self._values)  # /head/gaze_events, /head/gaze_settled
 
     # --- parameters -----------------------------------------------------------------------------
 
@@ -88,10 +95,12 @@ class GazeController(Node):
         except InvalidMessage as error:
             self.get_logger().warning(f"gaze target refused, keeping the last valid one: {error}")
             self._report_event(DiagnosticStatus.WARN, f"gaze target refused: {error}")
+            self._events.target("target_refused", (self._input.gate.newest or 0) * self._sample_ns, str(error))
             return
         for warning in warnings:
             self.get_logger().warning(warning)
             self._report_event(DiagnosticStatus.WARN, warning)
+            self._events.target("target_clamped", (self._input.gate.newest or 0) * self._sample_ns, warning)
 
     def _on_estimates(self, msg: Float64MultiArray) -> None:
         # A refused message counts all the same (pairing by order); the core falls back on its last usable model.
@@ -104,7 +113,7 @@ class GazeController(Node):
         except InvalidMessage as error:
             self._input.invalid_message(error)
             return
-        index = contract.sample_index(msg.header.stamp, self._sample_ns)
+        index = contract.sample_index(contract.stamp_to_ns(msg.header.stamp), self._sample_ns)
         taken = self._input.admit(index, list(states))
         if not taken:
             return
@@ -130,7 +139,7 @@ class GazeController(Node):
     def _drain(self) -> None:
         while self._pending and not self._stopped:
             stamp, states = self._pending[0]
-            models = self._pairing.for_sample(stamp // self._sample_ns)
+            models = self._pairing.for_sample(contract.sample_index(stamp, self._sample_ns))
             if models is None and self._pairing.lockstep:
                 return  # lockstep: wait for this sample's estimates
             self._pending.popleft()
@@ -156,12 +165,13 @@ class GazeController(Node):
         self._command_pub.publish(contract.current_command_message(stamp, currents))
         if len(self._last) == len(JOINTS):  # the mode message carries every joint
             self._mode_pub.publish(contract.controller_mode_message({j: int(o.mode) for j, o in self._last.items()}))
+        self._events.sample(stamp, targets, states, self._last, self._models, self._values)
         events = [f"{j}: {flag}" for j, o in self._last.items()
                   for flag in ("fallback", "stale_model") if getattr(o, flag)]
         if stale:
             events.append(f"state estimate {age * 1e-9:.3f} s old: 0 A")
         period = float(self._values["diagnostics_period"])
-        if events or contract.periodic_sample(stamp // self._sample_ns, period, self._sample_ns):
+        if events or contract.periodic_sample(contract.sample_index(stamp, self._sample_ns), period, self._sample_ns):
             self._publish_diagnostics(stamp, "; ".join(events))
 
     def _check_state_age(self) -> None:
@@ -173,7 +183,9 @@ class GazeController(Node):
         age = now - newest * self._sample_ns
         if age > float(self._values["state_timeout"]) * 1e9:
             self._command_pub.publish(contract.current_command_message(now, {joint: 0.0 for joint in JOINTS}))
-            self._report_event(DiagnosticStatus.ERROR, f"no state estimate for {age * 1e-9:.3f} s: 0 A")
+            reason = f"no state estimate for {age * 1e-9:.3f} s: 0 A"
+            self._report_event(DiagnosticStatus.ERROR, reason)
+            self._events.stale(now, reason)
 
     # --- diagnostics and stop --------------------------------------------------------------------
 
@@ -213,6 +225,7 @@ class GazeController(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    """Run the `gaze_controller` node."""
     sys.exit(run_nodes([GazeController], args=args, description=__doc__.splitlines()[0]))
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import sys
 from collections import deque
 from collections.abc import Mapping
+from typing import Unpack
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
@@ -32,10 +33,13 @@ from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.lockstep import EstimatesPairing
+from gaze_msgs_py.node_options import NodeOptions
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
 
 NODE_NAME = "state_estimator"
+# A right measurement noise gates almost nothing at 6 std; a share above this says it is too small.
+_GATED_SHARE_WARNING = 0.05
 _NOTEWORTHY = (KalmanStatus.GATED, KalmanStatus.MISSING_POSITION, KalmanStatus.REPEATED_SAMPLE,
                KalmanStatus.OUT_OF_ORDER)
 
@@ -43,7 +47,9 @@ Models = dict[str, AxisModel]
 
 
 class StateEstimatorNode(Node):
-    def __init__(self, **kwargs: object) -> None:
+    """The `state_estimator` node: one Kalman filter per joint, fed by joint_states and the parameter estimates."""
+
+    def __init__(self, **kwargs: Unpack[NodeOptions]) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._values = declare_schema(self, STATE_ESTIMATOR_SCHEMA, self._apply, check_state_estimator)
         self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
@@ -54,6 +60,7 @@ class StateEstimatorNode(Node):
         self._input = LoopInput(self, contract.JOINT_STATES, self._sample_ns,
                                 lambda text: self._report(self._input.gate.newest or 0, text))
         self._last: dict[str, StateEstimate] = {}
+        self._noise_warned: set[str] = set()
         self._estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
@@ -81,7 +88,7 @@ class StateEstimatorNode(Node):
         except InvalidMessage as error:
             self._input.invalid_message(error)
             return
-        index = contract.sample_index(msg.header.stamp, self._sample_ns)
+        index = contract.sample_index(contract.stamp_to_ns(msg.header.stamp), self._sample_ns)
         taken = self._input.admit(index, list(samples))
         if not taken:
             return
@@ -111,6 +118,7 @@ class StateEstimatorNode(Node):
 
     def _report(self, index: int, event: str) -> None:
         statuses = [self._joint_status(joint, e) for joint, e in self._last.items()]
+        statuses += [self._noise_status(joint) for joint in self._last]
         if event:
             statuses.append(contract.diagnostic_status(f"{NODE_NAME}: input", DiagnosticStatus.WARN, event, {}))
         self._diag_pub.publish(contract.diagnostic_array(index * self._sample_ns, statuses))
@@ -125,7 +133,31 @@ class StateEstimatorNode(Node):
         return contract.diagnostic_status(f"{NODE_NAME}: {joint}", level, e.status.value, values)
 
 
+    def _noise_status(self, joint: str) -> DiagnosticStatus:
+        """What measurement noise the filter uses, and whether the innovations agree with it."""
+        kalman = self._filters[joint]
+        config, ratio, gated = kalman.config, kalman.innovation_ratio, kalman.gated_share
+        source = "measurement_noise (override)" if config.measurement_noise > 0.0 else (
+            f"encoder: {config.encoder_counts} counts, position_noise {config.position_noise:.3g} rad")
+        values = {"measurement_std": f"{config.measurement_std:.4g}", "source": source,
+                  "encoder_std": f"{config.encoder_std:.4g}", "innovation_ratio": f"{ratio:.3g}",
+                  "gated_share": f"{gated:.3g}"}
+        limit = float(self._values[f"{joint}.innovation_warning_ratio"])
+        if ratio > limit or gated > _GATED_SHARE_WARNING:
+            if joint not in self._noise_warned:
+                self._noise_warned.add(joint)
+                self.get_logger().warning(f"{joint}: innovations {ratio:.3g}x their expected variance: "
+                                          "the measurement noise is set too small, or the model is off")
+            message = (f"innovations {ratio:.3g}x their expected variance, {gated:.0%} gated: the position is "
+                       f"noisier than measurement_std {config.measurement_std:.3g} rad (check encoder_counts and "
+                       "position_noise), or the model is off")
+            return contract.diagnostic_status(f"{NODE_NAME}: {joint} noise", DiagnosticStatus.WARN, message, values)
+        message = f"measurement_std {config.measurement_std:.3g} rad from {source}"
+        return contract.diagnostic_status(f"{NODE_NAME}: {joint} noise", DiagnosticStatus.OK, message, values)
+
+
 def main(args: list[str] | None = None) -> None:
+    """Run the `state_estimator` node."""
     sys.exit(run_nodes([StateEstimatorNode], args=args, description=__doc__.splitlines()[0]))
 
 

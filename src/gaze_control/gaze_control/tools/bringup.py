@@ -1,17 +1,25 @@
 """`gaze-bringup`: start every node of the suite, watch them, stop them cleanly (no launch files).
 
-    gaze-bringup --params config/head_3c.yaml [--params more.yaml ...] [--lockstep] [--in-process]
+    gaze-bringup --params config/head_3c.yaml [--params more.yaml ...] [--lockstep]
+                 [--layout composed|isolated | --isolated | --in-process]
 
-Each node runs as its own process with `--ros-args --params-file FILE ...` (later files override
-earlier ones), or with --in-process all in this process on one executor. A child that dies is
-reported with its exit code and the rest are stopped; Ctrl-C stops all, the driver last, so the
-head's current is zero when it goes.
+Where the nodes run (each stays its own node, with its name and `--ros-args --params-file FILE
+...`, later files overriding earlier ones):
+- `--layout composed` (the default): all four nodes in one child process on one executor, as a
+  ROS 2 component container holds them; messages between them skip the inter-process hop, which
+  is what holds 1 kHz in real time on two cores;
+- `--layout isolated` (or `--isolated`): one child process per node;
+- `--in-process`: all in this process, no supervisor.
+A child that dies is reported with its exit code and the rest are stopped; Ctrl-C or SIGTERM
+stops all, the driver last, so the head's current is zero when it goes. The children die with
+the bring-up however it ends (SIGKILL included). Where a driver already publishes the joint
+states on this ROS domain, the bring-up refuses to start a second one.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
+import os
 import signal
 import sys
 import time
@@ -19,75 +27,88 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+
 from gaze_control.tools.processes import Child, first_exited, start_child, stop_children
-from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, NodeFactory, run_nodes
+from gaze_control.tools.suite_nodes import SUITE, NodeEntry, node_factories, ros_arguments
+from gaze_msgs_py import contract
+from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, run_nodes
+
+CONTAINER = "gaze_head"  # the process of the composed layout
+LAYOUTS = ("composed", "isolated")
+DEFAULT_LAYOUT = "composed"
+# Real time: the loop's processes run SCHED_FIFO where permitted, as real-time drivers do; the
+# rest of the machine then yields to a 1 kHz loop instead of delaying it by whole time slices.
+DEFAULT_PRIORITY = 20
 
 
-@dataclass(frozen=True)
-class NodeEntry:
-    name: str
-    module: str  # runs alone as `python -m module`
-    factory: str  # the Node class in that module
-    uses_sim_time: bool = True
-    has_lockstep: bool = True  # the node waits for its inputs of each sample in lockstep
-
-    def load(self) -> NodeFactory:
-        return getattr(importlib.import_module(self.module), self.factory)
+def processes(layout: str, entries: Sequence[NodeEntry] = SUITE) -> list[tuple[NodeEntry, ...]]:
+    """The nodes of each process of a layout, in start order."""
+    if layout == "composed":
+        return [tuple(entries)]
+    if layout == "isolated":
+        return [(entry,) for entry in entries]
+    raise ValueError(f"layout {layout!r} is not one of {', '.join(LAYOUTS)}")
 
 
-# In start order: the driver first (it owns the clock), so it also stops last.
-SUITE: tuple[NodeEntry, ...] = (
-    NodeEntry("gaze_sim", "gaze_sim.node", "GazeSim", uses_sim_time=False),
-    NodeEntry("parameter_estimator", "gaze_control.nodes.parameter_estimator_node", "ParameterEstimatorNode",
-              has_lockstep=False),
-    NodeEntry("state_estimator", "gaze_control.nodes.state_estimator_node", "StateEstimatorNode"),
-    NodeEntry("gaze_controller", "gaze_control.nodes.controller_node", "GazeController"),
-)
-
-
-def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool) -> list[str]:
-    arguments = ["--ros-args"]
-    for path in params:
-        arguments += ["--params-file", str(path)]
-    if entry.uses_sim_time:
-        arguments += ["-p", "use_sim_time:=true"]
-    if entry.has_lockstep and lockstep:
-        arguments += ["-p", "lockstep:=true"]
-    return arguments
+def process_argv(group: Sequence[NodeEntry], params: Sequence[Path], lockstep: bool, executor: str,
+                 priority: int = 0) -> list[str]:
+    """The command line of a child: a node's own module alone, or this module holding several."""
+    runtime = ["--executor", executor, "--realtime-priority", str(priority)]
+    if len(group) == 1:
+        (entry,) = group
+        return [sys.executable, "-m", entry.module, *runtime, *ros_arguments(entry, params, lockstep)]
+    options = [a for path in params for a in ("--params", str(path))]
+    return [sys.executable, "-m", "gaze_control.tools.bringup", "--in-process",
+            "--nodes", ",".join(entry.name for entry in group), *runtime, *options,
+            *(["--lockstep"] if lockstep else [])]
 
 
 @dataclass
 class Suite:
-    """The suite's nodes as child processes: start, watch, stop."""
+    """The suite's nodes as child processes (grouped by `layout`): start, watch, stop."""
 
     params: Sequence[Path]
     lockstep: bool = False
     executor: str = DEFAULT_EXECUTOR
     entries: Sequence[NodeEntry] = SUITE
+    layout: str = "isolated"
+    priority: int = 0  # SCHED_FIFO priority of the children (0: normal scheduling)
 
     def __post_init__(self) -> None:
         self.children: list[Child] = []
+        self.groups = processes(self.layout, self.entries)
 
     def start(self) -> None:
-        for entry in self.entries:
-            argv = [sys.executable, "-m", entry.module, "--executor", self.executor,
-                    *ros_arguments(entry, self.params, self.lockstep)]
-            self.children.append(start_child(entry.name, argv))
+        """Start every process of the layout, in order (the driver's first)."""
+        for group in self.groups:
+            name = group[0].name if len(group) == 1 else CONTAINER
+            argv = process_argv(group, self.params, self.lockstep, self.executor, self.priority)
+            self.children.append(start_child(name, argv))
+
+    def describe(self) -> str:
+        """Each child with its pid, and the nodes it holds where it holds several."""
+        return ", ".join(
+            f"{child.name}{'' if len(group) == 1 else ' [' + ', '.join(e.name for e in group) + ']'} "
+            f"(pid {child.process.pid})" for child, group in zip(self.children, self.groups))
 
     def dead_child(self) -> Child | None:
+        """The first child that has exited, if any."""
         return first_exited(self.children)
 
     def stop(self) -> dict[str, int]:
+        """Stop every child (the driver last); their exit codes by name."""
         return stop_children(self.children)
 
 
-def run_in_process(params: Sequence[Path], lockstep: bool, executor: str) -> int:
-    factories = []
-    for entry in SUITE:
-        cls = entry.load()
-        cli_args = ros_arguments(entry, params, lockstep)
-        factories.append(lambda cls=cls, cli_args=cli_args: cls(cli_args=cli_args))
-    return run_nodes(factories, args=[sys.argv[0], "--executor", executor], description="gaze suite")
+def run_in_process(params: Sequence[Path], lockstep: bool, executor: str,
+                   entries: Sequence[NodeEntry] = SUITE, priority: int = 0) -> int:
+    """The nodes in this process on one executor until Ctrl-C/SIGTERM; the exit status."""
+    factories = node_factories(params, lockstep=lockstep, entries=entries)
+    runtime = ["--executor", executor, "--realtime-priority", str(priority)]
+    return run_nodes(factories, args=[sys.argv[0], *runtime], description="gaze suite")
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -95,10 +116,18 @@ def _interrupt(signum: int, frame: object) -> None:
 
 
 def supervise(suite: Suite) -> int:
+    """Start the suite's processes and watch them until one dies or we are stopped; the exit status."""
+    # Both set explicitly: started with `&` from a script, SIGINT would be ignored.
+    signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
-    suite.start()
-    names = ", ".join(f"{child.name} (pid {child.process.pid})" for child in suite.children)
-    print(f"gaze-bringup: started {names} ({'lockstep' if suite.lockstep else 'real time'})", flush=True)
+    try:
+        suite.start()
+    except KeyboardInterrupt:
+        print("gaze-bringup: stopping", flush=True)
+        suite.stop()
+        return 0
+    mode = "lockstep" if suite.lockstep else "real time"
+    print(f"gaze-bringup: started {suite.describe()} ({mode}, layout {suite.layout})", flush=True)
     status = 0
     try:
         while (dead := suite.dead_child()) is None:
@@ -114,26 +143,81 @@ def supervise(suite: Suite) -> int:
     return status
 
 
+def running_driver(timeout: float = 1.0) -> str | None:
+    """The node already publishing the joint states on this domain, if any.
+
+    Discovery takes a moment: the graph is watched for `timeout` s (it fills in without spinning).
+    """
+    context = Context()
+    rclpy.init(context=context, args=[])
+    try:
+        node = Node("gaze_bringup_probe", context=context)
+        deadline = time.monotonic() + timeout
+        try:
+            while time.monotonic() < deadline:
+                publishers = node.get_publishers_info_by_topic(contract.JOINT_STATES)
+                if publishers:  # the node's name may not be discovered yet
+                    name = publishers[0].node_name
+                    known = not name.startswith("_NODE_NAME_UNKNOWN")
+                    return f"{publishers[0].node_namespace.rstrip('/')}/{name}" if known else "a node"
+                time.sleep(0.05)
+            return None
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The command line; every parameter file must exist."""
     parser = argparse.ArgumentParser(prog="gaze-bringup", description=__doc__.splitlines()[0])
     parser.add_argument("--params", action="append", type=Path, required=True, metavar="FILE",
                         help="ROS 2 YAML parameter file; repeat it, later files override earlier ones")
     parser.add_argument("--lockstep", action="store_true", help="lockstep simulator (deterministic)")
-    parser.add_argument("--in-process", action="store_true", help="all nodes in this process, one executor")
+    placement = parser.add_mutually_exclusive_group()
+    placement.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT,
+                           help="nodes per child process: all in one (composed, the default) or one each (isolated)")
+    placement.add_argument("--isolated", dest="layout", action="store_const", const="isolated",
+                           help="one process per node (--layout isolated)")
+    placement.add_argument("--in-process", action="store_true", help="all nodes in this process, one executor")
+    parser.add_argument("--nodes", type=_node_names, default=SUITE, metavar="NAME,...",
+                        help="with --in-process: only these nodes of the suite (a composed layout's container)")
     parser.add_argument("--executor", choices=sorted(EXECUTORS), default=DEFAULT_EXECUTOR)
+    parser.add_argument("--realtime-priority", type=int, default=DEFAULT_PRIORITY, metavar="N",
+                        help=f"real time only: SCHED_FIFO priority of the node processes where permitted (default "
+                        f"{DEFAULT_PRIORITY}; 0: normal scheduling). Lockstep always runs with normal scheduling")
     options = parser.parse_args(argv)
+    if not 0 <= options.realtime_priority <= 99:
+        parser.error(f"--realtime-priority {options.realtime_priority}: allowed 0 (normal scheduling) to 99")
     for path in options.params:
         if not path.is_file():
             parser.error(f"--params {path}: no such file")
     return options
 
 
+def _node_names(text: str) -> tuple[NodeEntry, ...]:
+    by_name = {entry.name: entry for entry in SUITE}
+    unknown = [name for name in text.split(",") if name not in by_name]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown node(s) {unknown}; the suite's: {', '.join(by_name)}")
+    return tuple(by_name[name] for name in text.split(","))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of `gaze-bringup`."""
     options = parse_args(argv)
     params = [path.resolve() for path in options.params]
+    whole_suite = tuple(options.nodes) == SUITE  # a container of ours was checked by its supervisor
+    if whole_suite and (driver := running_driver()) is not None:
+        domain = os.environ.get("ROS_DOMAIN_ID", "0")
+        print(f"gaze-bringup: a driver runs already on ROS_DOMAIN_ID {domain} ({driver} publishes "
+              f"{contract.JOINT_STATES}): not starting a second one", file=sys.stderr)
+        return 2
+    # Lockstep runs flat out: at real-time priority it would take a whole core from everything else.
+    priority = 0 if options.lockstep else options.realtime_priority
     if options.in_process:
-        return run_in_process(params, options.lockstep, options.executor)
-    return supervise(Suite(params, options.lockstep, options.executor))
+        return run_in_process(params, options.lockstep, options.executor, options.nodes, priority)
+    return supervise(Suite(params, options.lockstep, options.executor, layout=options.layout, priority=priority))
 
 
 if __name__ == "__main__":

@@ -104,7 +104,7 @@ class Harness:
             samples = contract.parse_joint_states(msg)
         except InvalidMessage:
             return  # an injected one
-        k = contract.sample_index(msg.header.stamp, 1_000_000)
+        k = contract.sample_index(contract.stamp_to_ns(msg.header.stamp), 1_000_000)
         # The driver's samples only: an injected one is partial, not finite, far off the tick, or second.
         plausible = all(math.isfinite(s.position) and abs(s.position) < 2.0 * math.pi for s in samples.values())
         near = not self.trace.positions or abs(k - self.tick) < 1000

@@ -13,6 +13,8 @@ from pathlib import Path
 
 # The ROS wheels re-exec Python with these set; a child must bootstrap its own environment.
 _WHEELS_MARKER = "_ROS_WHEELS_BOOTSTRAP_COMPLETE"
+# The supervisor's pid, for its children: they die with it (gaze_msgs_py.runtime.die_with_supervisor).
+SUPERVISOR_ENV = "GAZE_SUPERVISOR_PID"
 
 
 def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
@@ -38,18 +40,28 @@ def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
 
 @dataclass
 class Child:
+    """A started child process of the suite, by node name."""
+
     name: str
     process: subprocess.Popen[bytes]
 
     @property
     def running(self) -> bool:
+        """Whether the process has not exited yet."""
         return self.process.poll() is None
 
 
 def start_child(name: str, argv: Sequence[str], env: Mapping[str, str] | None = None) -> Child:
-    # Its own process group: a Ctrl-C on the terminal reaches the supervisor only, which then
-    # stops the children in order (so the driver zeroes its current last).
-    process = subprocess.Popen(list(argv), env=child_environment(env), start_new_session=True)
+    """Start a child in its own session, told our pid so that it dies with us.
+
+    Its own session: a Ctrl-C on the terminal reaches the supervisor only, which then stops the
+    children in order (so the driver zeroes its current last). Out of the terminal's reach, the
+    child dies with us however we end (SIGKILL included): gaze_msgs_py.runtime.die_with_supervisor,
+    called by every node process, arranges it.
+    """
+    environment = child_environment(env)
+    environment[SUPERVISOR_ENV] = str(os.getpid())
+    process = subprocess.Popen(list(argv), env=environment, start_new_session=True)
     return Child(name, process)
 
 
@@ -74,4 +86,5 @@ def stop_children(children: Sequence[Child], timeout: float = 10.0) -> dict[str,
 
 
 def first_exited(children: Sequence[Child]) -> Child | None:
+    """The first child that has exited, if any."""
     return next((child for child in children if not child.running), None)

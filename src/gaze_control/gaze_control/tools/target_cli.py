@@ -2,6 +2,7 @@
 
     gaze-target --pan 10 --tilt -5 [--pan-rate 20] [--tilt-rate 0] [--radians] [--wait 5] [--readers N]
                 [--print-ros2]
+    gaze-target --look-at X Y Z [--camera NAME] | --pixel U V --camera NAME   (tools/vision_target_cli.py)
 
 Degrees and deg/s by default (converted to the contract's radians here, once), rad and rad/s
 with --radians. It waits (at most --wait seconds) until --readers subscribers on /head/gaze_target
@@ -27,7 +28,6 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.utilities import remove_ros_args
-from sensor_msgs.msg import JointState
 
 from gaze_control.tools.bag_cli import non_negative_number, ros_node
 from gaze_msgs_py import contract
@@ -43,6 +43,7 @@ def _finite(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The `gaze-target` command line."""
     parser = argparse.ArgumentParser(prog="gaze-target", description=__doc__.splitlines()[0])
     for joint in JOINTS:
         parser.add_argument(f"--{joint}", type=_finite, metavar="ANGLE", help=f"{joint} position [deg]")
@@ -77,6 +78,7 @@ def ros2_command(targets: Mapping[str, GazeTarget]) -> str:
 
 
 def describe(targets: Mapping[str, GazeTarget]) -> str:
+    """The targets in words, in degrees and radians."""
     return ", ".join(f"{joint} {math.degrees(t.position):.3f} deg ({t.position:.4f} rad) "
                      f"at {math.degrees(t.rate):.3f} deg/s" for joint, t in targets.items())
 
@@ -90,12 +92,12 @@ class DeliveryError(GazeError):
 _SETTLE = 1.0  # [s]
 
 
-def _wait_for_readers(node: Node, publisher: Publisher, readers: int, deadline: float,
+def _wait_for_readers(node: Node, publisher: Publisher, topic: str, readers: int, deadline: float,
                       stop: Callable[[], bool]) -> None:
     """Until `readers` matched, every reader the graph shows matched, and both counts held still."""
     counts, since = (-1, -1), time.monotonic()
     while time.monotonic() < deadline and not stop():
-        now_counts = (publisher.get_subscription_count(), node.count_subscribers(contract.GAZE_TARGET))
+        now_counts = (publisher.get_subscription_count(), node.count_subscribers(topic))
         if now_counts != counts:
             counts, since = now_counts, time.monotonic()
         matched, known = counts
@@ -104,31 +106,37 @@ def _wait_for_readers(node: Node, publisher: Publisher, readers: int, deadline: 
         time.sleep(0.01)
 
 
-def deliver(message: JointState, wait: float, ros_args: Sequence[str], readers: int = 1) -> int:
+def deliver(message: object, wait: float, ros_args: Sequence[str], readers: int = 1, *,
+            topic: str = contract.GAZE_TARGET) -> int:
     """Publish once every reader matched, and wait for all their acknowledgements; the reader count."""
     with ros_node("gaze_target", ros_args) as (node, stop):
-        publisher = node.create_publisher(JointState, contract.GAZE_TARGET, contract.TARGET_QOS)
+        publisher = node.create_publisher(type(message), topic, contract.TARGET_QOS)
         deadline = time.monotonic() + wait
-        _wait_for_readers(node, publisher, readers, deadline, stop)
+        _wait_for_readers(node, publisher, topic, readers, deadline, stop)
         if stop():
             raise DeliveryError("stopped before anybody subscribed; nothing sent")
         if publisher.get_subscription_count() == 0:
-            raise DeliveryError(f"nobody subscribes {contract.GAZE_TARGET} (waited {wait:g} s): "
-                                "is the controller running, with this ROS_DOMAIN_ID?")
-        expected = max(readers, node.count_subscribers(contract.GAZE_TARGET))
+            raise DeliveryError(f"nobody subscribes {topic} (waited {wait:g} s): "
+                                "is the suite running, with this ROS_DOMAIN_ID?")
+        expected = max(readers, node.count_subscribers(topic))
         if publisher.get_subscription_count() < expected:
             print(f"gaze-target: warning: {publisher.get_subscription_count()} of {expected} reader(s) of "
-                  f"{contract.GAZE_TARGET} matched within {wait:g} s; the others miss this target", file=sys.stderr)
+                  f"{topic} matched within {wait:g} s; the others miss this target", file=sys.stderr)
         publisher.publish(message)
         acknowledge_within = max(1.0, deadline - time.monotonic())
         if not publisher.wait_for_all_acked(Duration(nanoseconds=round(acknowledge_within * 1e9))):
-            raise DeliveryError(f"the target was not acknowledged on {contract.GAZE_TARGET} "
+            raise DeliveryError(f"the target was not acknowledged on {topic} "
                                 f"within {acknowledge_within:.1f} s")
         return publisher.get_subscription_count()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """`gaze-target`: send the target (or print the ros2 line); the exit code."""
     full = list(sys.argv if argv is None else argv)
+    if {"--look-at", "--pixel"} & set(full):
+        from gaze_control.tools.vision_target_cli import main as vision_target  # its own options
+
+        return vision_target(full)
     parser = build_parser()
     options = parser.parse_args(remove_ros_args(full)[1:])
     targets = targets_from(options)

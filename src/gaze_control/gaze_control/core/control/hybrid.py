@@ -21,7 +21,10 @@ Control modes:
                 - pursuit takes over only once error AND relative speed are small, i.e. in a state
                   the stiff inner state-space law holds without overshoot;
                 - Coulomb feedforward follows a softened sign of the motion the law asks for, not
-                  sgn(phi_dot_hat), whose sign is noise at rest.
+                  sgn(phi_dot_hat), whose sign is noise at rest;
+                - a target given frame by frame as position plus rate is followed along the curve
+                  the frames sample (ReferenceCurve), with its acceleration fed forward, J_hat
+                  phi_ddot_ref / k_m, in the pursuit law (19).
 """
 
 from __future__ import annotations
@@ -40,14 +43,17 @@ from gaze_control.core.control.sliding_mode import (
     sliding_variable,
     switching_gain,
 )
-from gaze_control.core.control.state_space import (
+from gaze_control.core.control.state_space import natural_frequency, state_space_current, state_space_gains
+from gaze_control.core.model import (
+    DELAY_SAMPLES,
+    SAMPLE_TIME,
+    AxisModel,
+    axis_torque,
+    current_for_torque,
     disturbance_feedforward,
-    natural_frequency,
-    state_space_current,
-    state_space_gains,
 )
-from gaze_control.core.model import AxisModel
 from gaze_msgs_py.errors import ParameterValueError
+from gaze_msgs_py.ranges import Range, check_fields, out_of_range
 
 __all__ = [
     "ActiveLaw",
@@ -55,8 +61,10 @@ __all__ = [
     "ControlMode",
     "ControlOutput",
     "ControllerConfigError",
+    "HYBRID_RANGES",
     "HybridConfig",
     "HybridController",
+    "ReferenceCurve",
     "SaccadeSwitch",
     "StateLike",
     "Target",
@@ -69,6 +77,8 @@ class ControllerConfigError(ParameterValueError):
 
 
 class ControlMode(str, Enum):
+    """Which laws the controller runs (module docstring)."""
+
     HYBRID = "hybrid"
     PAPER = "paper"
     STATE_SPACE = "state_space"
@@ -76,18 +86,23 @@ class ControlMode(str, Enum):
 
 
 class ActiveLaw(IntEnum):
+    """The law that produced a command; its value is the wire's controller mode."""
+
     PURSUIT = 0  # state-space control
     SACCADE = 1  # sliding-mode control
 
 
 @dataclass(frozen=True)
 class HybridConfig:
-    """Tuning of one axis' controller; every value is checked against its range on construction."""
+    """Tuning of one axis' controller; every value is checked against HYBRID_RANGES on construction."""
 
     control_mode: ControlMode = ControlMode.HYBRID
     sample_time: float = 0.001  # T [s]
     delay_samples: int = 1  # actuation delay the prediction covers [samples] (hybrid)
-    saccade_threshold: float = math.radians(1.0)  # eps_u of V-C [rad]
+    saccade_threshold: float = math.radians(1.0)  # eps_u of V-C [rad] (paper, sliding_mode)
+    # eps_u of the hybrid [rad]: its saccade law is the faster one down to steps of about a settle
+    # band (a linear law took 1.8-2.2x the bound for 0.4-1 deg), so it starts saccades from there.
+    inner_saccade_threshold: float = math.radians(0.06)
     pursuit_threshold: float = math.radians(0.02)  # eps_l of V-C [rad]
     handover_speed: float = 0.05  # |phi_dot - phi_dot_ref| below which pursuit may take over [rad/s] (hybrid)
     switching_safety_factor: float = 0.85  # eta of (39): the share of the braking torque the line uses
@@ -103,60 +118,37 @@ class HybridConfig:
             ControlMode(self.control_mode)
         except ValueError:
             modes = ", ".join(m.value for m in ControlMode)
-            raise ControllerConfigError(f"control_mode must be one of {modes}, got {self.control_mode!r}") from None
+            raise out_of_range("control_mode", self.control_mode, f"one of {modes}", ControllerConfigError) from None
         object.__setattr__(self, "control_mode", ControlMode(self.control_mode))
-        for name, allowed in _RANGES.items():
-            _check_range(name, getattr(self, name), allowed)
-        if not self.pursuit_threshold < self.saccade_threshold:
-            raise ControllerConfigError(
-                f"pursuit_threshold must be < saccade_threshold ({self.saccade_threshold} rad), "
-                f"got {self.pursuit_threshold} rad"
-            )
+        check_fields(self, HYBRID_RANGES, error=ControllerConfigError)
+        for name in ("saccade_threshold", "inner_saccade_threshold"):
+            if not self.pursuit_threshold < getattr(self, name):
+                allowed = f"< {name} = {getattr(self, name):g} rad"
+                raise out_of_range("pursuit_threshold", self.pursuit_threshold, allowed, ControllerConfigError)
 
 
-class _Range(NamedTuple):
-    low: float
-    high: float
-    low_open: bool = False
-    high_open: bool = False
-    integer: bool = False
-
-    def __str__(self) -> str:
-        return f"{'(' if self.low_open else '['}{self.low}, {self.high}{')' if self.high_open else ']'}"
-
-    def contains(self, value: float) -> bool:
-        above_low = value > self.low if self.low_open else value >= self.low
-        below_high = value < self.high if self.high_open else value <= self.high
-        return above_low and below_high
-
-
-_RANGES = {
-    "sample_time": _Range(0.0, 1.0, low_open=True),
-    "delay_samples": _Range(0, 10, integer=True),
-    "saccade_threshold": _Range(0.0, math.pi, low_open=True),
-    "pursuit_threshold": _Range(0.0, math.pi, low_open=True),
-    "handover_speed": _Range(0.0, 100.0, low_open=True),
-    "switching_safety_factor": _Range(0.0, 1.0, low_open=True, high_open=True),
-    "min_switching_gain_fraction": _Range(0.0, 1.0, low_open=True, high_open=True),
-    "damping": _Range(1.0, 10.0, low_open=True),
-    "pursuit_inertia_scale": _Range(0.0, 100.0, low_open=True),
-    "inner_inertia_scale": _Range(0.0, 100.0, low_open=True),
-    "coulomb_sign_width": _Range(0.0, 10.0),
-    "friction_braking_share": _Range(0.0, 1.0),
+# The range of each field of HybridConfig; the controller node's schema takes its ranges from here.
+HYBRID_RANGES = {
+    "sample_time": SAMPLE_TIME,
+    "delay_samples": DELAY_SAMPLES,
+    "saccade_threshold": Range(1e-6, math.pi, "rad"),
+    "inner_saccade_threshold": Range(1e-6, math.pi, "rad"),
+    "pursuit_threshold": Range(1e-7, math.pi, "rad"),
+    "handover_speed": Range(1e-6, 100.0, "rad/s"),
+    "switching_safety_factor": Range(1e-3, 0.999),
+    "min_switching_gain_fraction": Range(1e-4, 0.999),
+    "damping": Range(1.001, 10.0),
+    "pursuit_inertia_scale": Range(1e-3, 100.0, "s/sqrt(kg m^2)"),
+    "inner_inertia_scale": Range(1e-3, 100.0, "s/sqrt(kg m^2)"),
+    "coulomb_sign_width": Range(0.0, 10.0, "rad/s"),
+    "friction_braking_share": Range(0.0, 1.0),
 }
-
-
-def _check_range(name: str, value: object, allowed: _Range) -> None:
-    if allowed.integer and not (isinstance(value, int) and not isinstance(value, bool)):
-        raise ControllerConfigError(f"{name} must be an integer in {allowed}, got {value!r}")
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ControllerConfigError(f"{name} must be a finite number in {allowed}, got {value!r}")
-    if not allowed.contains(value):
-        raise ControllerConfigError(f"{name} must be in {allowed}, got {value}")
 
 
 @dataclass(frozen=True)
 class Target:
+    """The gaze target of one axis at one sample."""
+
     position: float  # phi_ref [rad]
     rate: float = 0.0  # phi_dot_ref [rad/s]
 
@@ -165,13 +157,19 @@ class StateLike(Protocol):
     """What `step` reads of a state estimate; kalman.StateEstimate and AxisState both are one."""
 
     @property
-    def position(self) -> float: ...  # phi_hat [rad]
+    def position(self) -> float:
+        """The position estimate phi_hat [rad]."""
+        ...
 
     @property
-    def velocity(self) -> float: ...  # phi_dot_hat [rad/s]
+    def velocity(self) -> float:
+        """The velocity estimate phi_dot_hat [rad/s]."""
+        ...
 
     @property
-    def disturbance_torque(self) -> float: ...  # tau_d_hat of (12) [N m]
+    def disturbance_torque(self) -> float:
+        """The disturbance torque estimate tau_d_hat of (12) [N m]."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -185,6 +183,8 @@ class AxisState:
 
 @dataclass(frozen=True)
 class ControlOutput:
+    """One sample's command and what produced it."""
+
     current: float  # command [A], within [-max_current, max_current], never NaN
     mode: ActiveLaw  # law that produced it
     sliding_variable: float  # s of (38) [rad^2/s^2] for the state the laws acted on (0 on fallback)
@@ -225,13 +225,7 @@ def predict_state(
     position, velocity = state.position, state.velocity
     stiction_step = model.coulomb_friction * sample_time / model.inertia
     for current in currents:
-        torque = (
-            torque_constant * current
-            - model.viscous_friction * velocity
-            - model.spring * position
-            - model.unbalance_torque * math.cos(position)
-            - state.disturbance_torque
-        )
+        torque = axis_torque(model, torque_constant, current, position, velocity, 0.0, state.disturbance_torque)
         free_velocity = velocity + torque * sample_time / model.inertia
         new_velocity = free_velocity - math.copysign(min(abs(free_velocity), stiction_step), free_velocity)
         position += 0.5 * (velocity + new_velocity) * sample_time
@@ -245,15 +239,8 @@ def _current_for_acceleration(
     """The current [A] that gives `acceleration` from `state` over the next sample, by model (5)."""
     mid_velocity = state.velocity + 0.5 * acceleration * sample_time
     coulomb_direction = _soft_sign(mid_velocity, 0.0)
-    torque = (
-        model.inertia * acceleration
-        + model.viscous_friction * mid_velocity
-        + model.spring * state.position
-        + model.coulomb_friction * coulomb_direction
-        + model.unbalance_torque * math.cos(state.position)
-        + state.disturbance_torque
-    )
-    return torque / torque_constant
+    return current_for_torque(model, torque_constant, model.inertia * acceleration, state.position, mid_velocity,
+                              coulomb_direction, state.disturbance_torque)
 
 
 def _soft_sign(value: float, width: float) -> float:
@@ -289,6 +276,7 @@ class _Situation(NamedTuple):
     position_error: float  # e1 of (25) [rad]
     line_velocity: float  # e2 of (25): phi_dot, or phi_dot - phi_dot_ref in the target's frame [rad/s]
     gain: SwitchingGain
+    acceleration: float = 0.0  # phi_ddot_ref [rad/s^2] (hybrid)
 
 
 class _LawOutput(NamedTuple):
@@ -296,6 +284,58 @@ class _LawOutput(NamedTuple):
     law: ActiveLaw
     sliding_variable: float
     gain: SwitchingGain
+
+
+class ReferenceCurve:
+    """The motion a target stream samples, frame by frame, beyond the ramp between frames (hybrid).
+
+    A tracker publishes position and rate at its frame rate, and the target is a ramp in between,
+    which lags a curving motion by a tau^2 / 2 after tau into a frame. At each new frame (the rate
+    changes) the cubic through the last two frames' positions and rates (Hermite) gives the
+    acceleration and jerk at the new one, and so the curve the ramp should bend along. Only within
+    a stream of frames, i.e. after two intervals of about the same length: the first frame of a
+    motion from a hold is a step of the rate, which the cubic would read as a violent bend. A target
+    that jumps off the ramp (a new saccade target) has none; nor does one whose rate stopped
+    changing for two frame intervals. The bend is extrapolated at most one interval ahead.
+    """
+
+    def __init__(self, sample_time: float, jump: float) -> None:
+        self._sample_time = sample_time
+        self._jump = jump
+        self._last: Target | None = None  # at the start of the present frame
+        self._since = 0  # samples since the present frame began
+        self._interval = 0  # samples between the last two frames
+        self._acceleration = 0.0  # [rad/s^2] at the start of the present frame
+        self._jerk = 0.0  # [rad/s^3]
+
+    def update(self, target: Target) -> None:
+        """Feed the target of this sample (position, rate as the ramp gives them)."""
+        self._since += 1
+        last = self._last
+        if last is None or target.rate != last.rate:
+            if last is not None and abs(self._since - self._interval) <= max(1, self._interval // 2):
+                self._fit(last, target, self._since * self._sample_time)
+            else:
+                self._acceleration = self._jerk = 0.0
+            self._interval, self._since = self._since, 0
+            self._last = target
+        elif self._since > 2 * self._interval:
+            self._acceleration = self._jerk = 0.0
+
+    def _fit(self, last: Target, now: Target, interval: float) -> None:
+        shortfall = now.position - last.position - last.rate * interval  # D of the Hermite cubic
+        if abs(shortfall) >= self._jump:
+            self._acceleration = self._jerk = 0.0
+            return
+        rate_change = now.rate - last.rate
+        self._acceleration = (4.0 * rate_change * interval - 6.0 * shortfall) / interval**2
+        self._jerk = 6.0 * (rate_change * interval - 2.0 * shortfall) / interval**3
+
+    def bend(self, lead: float) -> tuple[float, float, float]:
+        """Position [rad] and rate [rad/s] beyond the ramp, and phi_ddot_ref [rad/s^2], `lead` [s] from now."""
+        age = min(self._since * self._sample_time + lead, self._interval * self._sample_time)
+        a, j = self._acceleration, self._jerk
+        return a * age**2 / 2.0 + j * age**3 / 6.0, a * age + j * age**2 / 2.0, a + j * age
 
 
 class HybridController:
@@ -306,15 +346,19 @@ class HybridController:
         cfg = self.config
         self._literal = cfg.control_mode is not ControlMode.HYBRID
         self._switch = SaccadeSwitch(
-            cfg.saccade_threshold, cfg.pursuit_threshold, math.inf if self._literal else cfg.handover_speed
+            cfg.saccade_threshold if self._literal else cfg.inner_saccade_threshold,
+            cfg.pursuit_threshold,
+            math.inf if self._literal else cfg.handover_speed,
         )
         self._inertia_scale = cfg.pursuit_inertia_scale if self._literal else cfg.inner_inertia_scale
         self._last_usable_model: AxisModel | None = None
+        self._reference = ReferenceCurve(cfg.sample_time, cfg.saccade_threshold)
 
     def reset(self) -> None:
-        """Forget the hysteresis state and the last usable model (e.g. after a camera swap)."""
+        """Forget the hysteresis state, the last usable model and the target's curve (e.g. after a camera swap)."""
         self._switch.saccade = False
         self._last_usable_model = None
+        self._reference = ReferenceCurve(self.config.sample_time, self.config.saccade_threshold)
 
     def step(
         self,
@@ -344,6 +388,8 @@ class HybridController:
         )
         if model_used is None or not inputs_ok:
             return _safe_output(self._switch.saccade)
+        if not self._literal:
+            self._reference.update(target)
         out = self._control(target, state, model_used, torque_constant, max_current, previous_commands)
         if not _finite(out.current, out.sliding_variable, out.gain.value):
             return _safe_output(self._switch.saccade)
@@ -398,8 +444,10 @@ class HybridController:
             return _Situation(state, target, state.position - target.position, state.velocity, gain)
         # The current computed now starts to act once the commands in flight have: predict to then.
         predicted = predict_state(state, model, torque_constant, previous_commands, cfg.sample_time)
+        # Ahead to when the current acts, along the curve the frames sample, not along the ramp.
         lead = cfg.delay_samples * cfg.sample_time
-        ahead = Target(target.position + target.rate * lead, target.rate)
+        bend, bend_rate, acceleration = self._reference.bend(lead)
+        ahead = Target(target.position + target.rate * lead + bend, target.rate + bend_rate)
         gain = braking_switching_gain(
             model,
             max_torque,
@@ -409,9 +457,11 @@ class HybridController:
             safety_factor=cfg.switching_safety_factor,
             min_fraction=cfg.min_switching_gain_fraction,
             friction_share=cfg.friction_braking_share,
+            disturbance=predicted.disturbance_torque,
         )
         # The line is drawn in the target's frame, so that a ramping target is met at its speed.
-        return _Situation(predicted, ahead, predicted.position - ahead.position, predicted.velocity - ahead.rate, gain)
+        return _Situation(predicted, ahead, predicted.position - ahead.position, predicted.velocity - ahead.rate, gain,
+                          acceleration)
 
     def _choose_law(self, position_error: float, relative_speed: float) -> ActiveLaw:
         mode = self.config.control_mode
@@ -449,7 +499,8 @@ class HybridController:
             velocity=now.state.velocity,
             disturbance_torque=now.state.disturbance_torque,
             torque_constant=torque_constant,
-            feedforward=disturbance_feedforward(model, torque_constant, now.state.position, coulomb_direction),  # (9)
+            feedforward=disturbance_feedforward(model, torque_constant, now.state.position, coulomb_direction)  # (9)
+            + model.inertia * now.acceleration / torque_constant,
         )
 
 

@@ -28,13 +28,15 @@ from enum import Enum
 
 import numpy as np
 
-from gaze_control.core.model import AxisModel
-from gaze_msgs_py.errors import ParameterValueError
+from gaze_control.core.model import SAMPLE_TIME, TORQUE_CONSTANT, AxisModel, disturbance_feedforward
+from gaze_msgs_py.ranges import Range, check_fields
 
 __all__ = [
+    "KALMAN_RANGES",
     "KalmanConfig",
     "KalmanStatus",
     "StateEstimate",
+    "InnovationPower",
     "KalmanFilter",
     "discrete_model",
     "feedforward_current",
@@ -43,16 +45,17 @@ __all__ = [
 _STATES = 4  # phi, phi_dot, tau_d, tau_d_dot of (13); C = (1, 0, 0, 0) of (14)
 
 
-def _require_positive(name: str, value: float, unit: str) -> None:
-    if not (math.isfinite(value) and value > 0.0):
-        raise ParameterValueError(f"{name} = {value!r} is out of range: allowed > 0 {unit}")
-
-
 @dataclass(frozen=True)
 class KalmanConfig:
+    """Noise model, gates and initial uncertainty of the filter; checked against KALMAN_RANGES."""
+
     torque_constant: float  # k_m [N m/A]
-    # Std of the position measurement [rad]: one 17-bit count / sqrt(12) (quantisation).
-    measurement_noise: float = 2.0 * math.pi / 2**17 / math.sqrt(12.0)
+    # The encoder as the driver declares it: counts per revolution and the std of its noise
+    # before quantisation [rad]. They give the measurement noise (measurement_std).
+    encoder_counts: int = 2**17
+    position_noise: float = 0.0
+    # Std of the position measurement [rad] if > 0: overrides what the encoder gives.
+    measurement_noise: float = 0.0
     # White torque noise on the velocity [N m/sqrt(Hz)]: what no state models, e.g. Coulomb
     # friction switching at a reversal a sample before the filter's sgn does.
     torque_noise: float = 0.02
@@ -64,6 +67,8 @@ class KalmanConfig:
     coulomb_speed_threshold: float = 0.05
     innovation_gate: float = 6.0  # standard deviations of the innovation
     max_rejected_samples: int = 3
+    # Samples over which the innovations are averaged to check measurement_std (innovation_ratio).
+    innovation_window: int = 1000
     # Std of the error of the held current during missing samples [A]: I_max / sqrt(3), a
     # current anywhere in [-I_max, I_max], for I_max = 10 A.
     gap_current_uncertainty: float = 5.8
@@ -73,22 +78,43 @@ class KalmanConfig:
     initial_disturbance_rate_std: float = 10.0  # [N m/s]
 
     def __post_init__(self) -> None:
-        _require_positive("torque_constant", self.torque_constant, "N m/A")
-        _require_positive("measurement_noise", self.measurement_noise, "rad")
-        _require_positive("torque_noise", self.torque_noise, "N m/sqrt(Hz)")
-        _require_positive("disturbance_noise", self.disturbance_noise, "N m/s^2/sqrt(Hz)")
-        _require_positive("coulomb_speed_threshold", self.coulomb_speed_threshold, "rad/s")
-        _require_positive("innovation_gate", self.innovation_gate, "standard deviations")
-        _require_positive("gap_current_uncertainty", self.gap_current_uncertainty, "A")
-        _require_positive("initial_velocity_std", self.initial_velocity_std, "rad/s")
-        _require_positive("initial_disturbance_std", self.initial_disturbance_std, "N m")
-        _require_positive("initial_disturbance_rate_std", self.initial_disturbance_rate_std, "N m/s")
-        for name in ("max_rejected_samples", "max_gap_samples"):
-            if getattr(self, name) < 1:
-                raise ParameterValueError(f"{name} = {getattr(self, name)!r} is out of range: allowed >= 1 samples")
+        check_fields(self, KALMAN_RANGES)
+
+    @property
+    def encoder_std(self) -> float:
+        """Std of the encoder reading [rad]: one count / sqrt(12) of quantisation plus the noise."""
+        count = 2.0 * math.pi / self.encoder_counts
+        return math.sqrt(count**2 / 12.0 + self.position_noise**2)
+
+    @property
+    def measurement_std(self) -> float:
+        """Std of the position measurement the filter uses [rad]: the override, else the encoder's."""
+        return self.measurement_noise if self.measurement_noise > 0.0 else self.encoder_std
+
+
+# The range of each field of KalmanConfig; the state estimator node's schema takes its ranges from here.
+KALMAN_RANGES = {
+    "torque_constant": TORQUE_CONSTANT,
+    "encoder_counts": Range(4, 2**30, "counts", integer=True),
+    "position_noise": Range(0.0, 0.1, "rad"),
+    "measurement_noise": Range(0.0, 1.0, "rad"),  # 0: the encoder's (measurement_std)
+    "torque_noise": Range(1e-9, 1e3, "N m/sqrt(Hz)"),
+    "disturbance_noise": Range(1e-9, 1e6, "N m/s^2/sqrt(Hz)"),
+    "coulomb_speed_threshold": Range(1e-9, 100.0, "rad/s"),
+    "innovation_gate": Range(1e-3, 1e3, "std"),
+    "max_rejected_samples": Range(1, 1000, "samples", integer=True),
+    "gap_current_uncertainty": Range(1e-9, 1e3, "A"),
+    "max_gap_samples": Range(1, 10**7, "samples", integer=True),
+    "innovation_window": Range(1, 10**7, "samples", integer=True),
+    "initial_velocity_std": Range(0.0, None, "rad/s", low_open=True),
+    "initial_disturbance_std": Range(0.0, None, "N m", low_open=True),
+    "initial_disturbance_rate_std": Range(0.0, None, "N m/s", low_open=True),
+}
 
 
 class KalmanStatus(Enum):
+    """What the filter did with a sample."""
+
     CORRECTED = "corrected"  # predicted and corrected with the measurement
     GATED = "gated"  # the measurement was an outlier: predicted only
     MISSING_POSITION = "missing_position"  # NaN/inf position: predicted only
@@ -100,6 +126,8 @@ class KalmanStatus(Enum):
 
 @dataclass(frozen=True)
 class StateEstimate:
+    """The filter's estimate after one sample, with its diagnostics."""
+
     position: float  # phi_hat [rad]
     velocity: float  # phi_dot_hat [rad/s]
     disturbance_torque: float  # tau_d_hat [N m], positive when it brakes positive motion (12)
@@ -113,6 +141,7 @@ class StateEstimate:
 
     @property
     def gated(self) -> bool:
+        """The measurement was refused as an outlier."""
         return self.status is KalmanStatus.GATED
 
 
@@ -139,7 +168,7 @@ def feedforward_current(
 ) -> float:
     """I_ff of (9), with sgn(phi_dot) taken as 0 below speed_threshold."""
     direction = math.copysign(1.0, velocity) if abs(velocity) >= speed_threshold else 0.0
-    return (model.coulomb_friction * direction + model.unbalance_torque * math.cos(position)) / torque_constant
+    return disturbance_feedforward(model, torque_constant, position, direction)
 
 
 def _ramp_noise(density: float, sample_time: float) -> np.ndarray:
@@ -148,9 +177,49 @@ def _ramp_noise(density: float, sample_time: float) -> np.ndarray:
     return density**2 * np.array([[t**3 / 3.0, t**2 / 2.0], [t**2 / 2.0, t]])
 
 
+class InnovationPower:
+    """Exponential averages of the squared innovation and of its variance expected by the filter.
+
+    Their ratio tests measurement_std online: with too small a measurement noise the filter trusts
+    each reading, P stays small and the innovations exceed their predicted spread many times over
+    (a 14-bit encoder taken for 17 bits: about 60x). Gated samples count as at the gate, so that a
+    glitch weighs no more than an outlier; their share is kept too, since with too small a noise
+    many samples are gated (a 14-bit encoder with 1e-4 rad of noise taken for 17 bits: 40 %).
+    """
+
+    def __init__(self, window: int) -> None:
+        self._weight = 1.0 / window
+        self._window = window
+        self._count = 0
+        self._observed = 0.0
+        self._expected = 0.0
+        self._gated = 0.0
+
+    def add(self, squared_innovation: float, expected_variance: float, *, gated: bool = False) -> None:
+        """One measured sample: nu^2 [rad^2], its variance P_00 + R expected by the filter, gated or not."""
+        self._count += 1
+        self._observed += self._weight * (squared_innovation - self._observed)
+        self._expected += self._weight * (expected_variance - self._expected)
+        self._gated += self._weight * (float(gated) - self._gated)
+
+    @property
+    def gated_share(self) -> float:
+        """Share of the recent samples gated as outliers; NaN until `window` samples were added."""
+        return self._gated if self._count >= self._window else math.nan
+
+    @property
+    def ratio(self) -> float:
+        """Observed over expected innovation power; NaN until `window` samples were added."""
+        if self._count < self._window or self._expected <= 0.0:
+            return math.nan
+        return self._observed / self._expected
+
+
 class KalmanFilter:
+    """The state estimator of one axis: `step` once per driver sample (module docstring)."""
+
     def __init__(self, config: KalmanConfig, *, sample_time: float) -> None:
-        _require_positive("sample_time", sample_time, "s")
+        SAMPLE_TIME.check("sample_time", sample_time)
         self.config = config
         self.sample_time = sample_time
         self._state = np.zeros(_STATES)
@@ -160,7 +229,23 @@ class KalmanFilter:
         self._model: AxisModel | None = None
         self._current = 0.0  # last valid applied current, held through gaps
         self._rejected_in_row = 0
+        self._innovation_power = InnovationPower(config.innovation_window)
         self._last_estimate = self._estimate(KalmanStatus.UNINITIALIZED)
+        # A, B and Q of the model last used: estimates change slowly, most samples reuse them.
+        self._discrete: tuple[AxisModel, np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    @property
+    def innovation_ratio(self) -> float:
+        """Mean squared innovation over the variance the filter expects; NaN until a window is full.
+
+        About 1 when measurement_std is right, far above when the sensor is noisier than assumed.
+        """
+        return self._innovation_power.ratio
+
+    @property
+    def gated_share(self) -> float:
+        """Share of the recent measurements gated as outliers (about 0 when the noise is right)."""
+        return self._innovation_power.gated_share
 
     def step(self, index: int, position: float, applied_current: float, model: AxisModel) -> StateEstimate:
         """One driver sample: index k, phi_k [rad], current over (t_{k-1}, t_k] [A], model estimate."""
@@ -210,7 +295,7 @@ class KalmanFilter:
     def _initial_covariance(self) -> np.ndarray:
         cfg = self.config
         stds = (cfg.initial_velocity_std, cfg.initial_disturbance_std, cfg.initial_disturbance_rate_std)
-        return np.diag(np.square((cfg.measurement_noise, *stds)))
+        return np.diag(np.square((cfg.measurement_std, *stds)))
 
     def _bridge(self, gap: int) -> None:
         """Predict through missing samples with the last current held.
@@ -234,7 +319,7 @@ class KalmanFilter:
         """x_k|k-1 = A x + B u_bar, u_bar = I - I_ff (9), (13), (15); returns A, B."""
         assert self._model is not None
         cfg, model = self.config, self._model
-        a, b = discrete_model(model, torque_constant=cfg.torque_constant, sample_time=self.sample_time)
+        a, b, process_noise = self._discretized(model)
         feedforward = feedforward_current(
             model,
             position=float(self._state[0]),
@@ -243,10 +328,18 @@ class KalmanFilter:
             speed_threshold=cfg.coulomb_speed_threshold,
         )
         state = a @ self._state + b * (current - feedforward)
-        covariance = a @ self._covariance @ a.T + self._process_noise(model)
+        covariance = a @ self._covariance @ a.T + process_noise
         if np.all(np.isfinite(state)) and np.all(np.isfinite(covariance)):
             self._state, self._covariance = state, 0.5 * (covariance + covariance.T)
         return a, b
+
+    def _discretized(self, model: AxisModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A, B of (16) and the process noise for `model`, computed once per distinct model."""
+        if self._discrete is None or self._discrete[0] != model:
+            a, b = discrete_model(model, torque_constant=self.config.torque_constant, sample_time=self.sample_time)
+            self._discrete = (model, a, b, self._process_noise(model))
+        _, a, b, process_noise = self._discrete
+        return a, b, process_noise
 
     def _process_noise(self, model: AxisModel) -> np.ndarray:
         noise = np.zeros((_STATES, _STATES))
@@ -256,16 +349,21 @@ class KalmanFilter:
 
     def _correct(self, position: float, *, predictions: int) -> StateEstimate:
         innovation = position - float(self._state[0])
-        innovation_variance = float(self._covariance[0, 0]) + self.config.measurement_noise**2
+        innovation_variance = float(self._covariance[0, 0]) + self.config.measurement_std**2
         normalized = innovation / math.sqrt(innovation_variance)
         if abs(normalized) > self.config.innovation_gate:
+            # Clipped at the gate, so that a glitch weighs like an outlier, not like its size.
+            self._innovation_power.add(self.config.innovation_gate**2 * innovation_variance, innovation_variance,
+                                       gated=True)
             if self._rejected_in_row < self.config.max_rejected_samples:
                 self._rejected_in_row += 1
                 return self._estimate(KalmanStatus.GATED, innovation, normalized, predictions)
             # Outliers in a row: the state is off, not the sensor. Re-acquire with the initial
             # uncertainty rather than creep towards the measurements with the small gain of P.
             self._covariance += self._initial_covariance()
-            innovation_variance = float(self._covariance[0, 0]) + self.config.measurement_noise**2
+            innovation_variance = float(self._covariance[0, 0]) + self.config.measurement_std**2
+        else:
+            self._innovation_power.add(innovation**2, innovation_variance)
         self._rejected_in_row = 0
         gain = self._covariance[:, 0] / innovation_variance
         self._state = self._state + gain * innovation
