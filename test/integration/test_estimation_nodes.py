@@ -270,8 +270,10 @@ def test_the_state_estimator_says_which_noise_it_uses_and_warns_when_the_innovat
     noise and its innovations say so.
     """
     encoder = [Parameter("pan.encoder_counts", value=2**14), Parameter("pan.position_noise", value=1e-4)]
+    wide_stops = [Parameter(f"{joint}.{name}", value=value) for joint in JOINTS  # the saccades pass +-90 deg
+                  for name, value in (("lower_limit", -3.0), ("upper_limit", 3.0))]
     sim = GazeSim(context=ros_context, cli_args=args("3c"), parameter_overrides=[Parameter("lockstep", value=True),
-                                                                                  *encoder])
+                                                                                  *encoder, *wide_stops])
     estimator = StateEstimatorNode(context=ros_context, cli_args=args("3c"),
                                    parameter_overrides=encoder if shared else [])
     commander = Commander(ros_context, saccades)

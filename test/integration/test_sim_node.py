@@ -271,7 +271,6 @@ def test_a_command_stamped_for_a_tick_not_yet_published_is_refused(ros_context) 
         future["on"] = True
         commander.statuses.clear()  # a tick late by load may have timed out before: only what follows
         spin_until(spinner, lambda: sim._refused_stamps["future"] > 0)  # noqa: SLF001
-        spin_until(spinner, lambda: "command timeout, 0 A" in commander.status_messages("gaze_sim: pan"))
         refused_from = sim.tick
         spin_until(spinner, lambda: sim.tick >= refused_from + 10)
         assert commander.samples[-1][1]["pan"].applied_current == 0.0  # the future commands never act

@@ -100,6 +100,7 @@ class GazeSim(Node):
         self._on_time_ticks = 0
         self._stopped = False
         self._last_advance_wall = time.monotonic()
+        self._started_wall = time.monotonic()  # for driver_check_time
         self._schedule_ns = (0, 0)  # real time: (tick, monotonic ns) the wall-clock schedule counts from
         self._skipped_ticks = 0
         # This diagnostics period's publish times of the samples and arrival times of their
@@ -313,7 +314,7 @@ class GazeSim(Node):
         if commanders and changed:
             self.get_logger().error(f"{len(commanders)} publishers on {contract.CURRENT_COMMAND} "
                                     f"({', '.join(commanders)}): 0 A until one is left")
-        if others and time.monotonic() - self._wall_start < float(self._values["driver_check_time"]):
+        if others and time.monotonic() - self._started_wall < float(self._values["driver_check_time"]):
             self.stop()
             raise GazeError(f"another driver publishes {contract.JOINT_STATES} on this domain and namespace "
                             f"({', '.join(others)}): refusing to run a second one")

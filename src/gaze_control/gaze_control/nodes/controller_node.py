@@ -165,7 +165,8 @@ class GazeController(Node):
         self._command_pub.publish(contract.current_command_message(stamp, currents))
         if len(self._last) == len(JOINTS):  # the mode message carries every joint
             self._mode_pub.publish(contract.controller_mode_message({j: int(o.mode) for j, o in self._last.items()}))
-        self._events.sample(stamp, targets, states, self._last, self._models, self._values)
+        if set(states) == set(JOINTS):  # gaze events judge whole samples
+            self._events.sample(stamp, targets, states, self._last, self._models, self._values)
         events = [f"{j}: {flag}" for j, o in self._last.items()
                   for flag in ("fallback", "stale_model") if getattr(o, flag)]
         if stale:
