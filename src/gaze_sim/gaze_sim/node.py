@@ -302,8 +302,11 @@ class GazeSim(Node):
             self._published_ns[self._tick] = time.monotonic_ns()
 
     def _check_graph(self) -> None:
-        """Who else publishes the loop's topics: a second commander means 0 A until it is gone;
-        another driver is an ERROR, and a reason not to start at all for a driver just started."""
+        """Who else publishes the loop's topics.
+
+        A second commander means 0 A until it is gone; another driver is an ERROR, and a reason
+        not to start at all for a driver just started.
+        """
         commanders = _publisher_names(self, contract.CURRENT_COMMAND)
         commanders = commanders if len(commanders) > 1 else []
         others = _publisher_names(self, contract.JOINT_STATES)
@@ -329,8 +332,11 @@ class GazeSim(Node):
             self._advance()  # the held tick, at 0 A
 
     def _check_stall(self) -> None:
-        """Lockstep: warn of a stall; past `stall_resync`, once the loop has run, the tick goes on
-        without its command (lost on the way: a flooded reader), so the loop picks up again."""
+        """Lockstep: warn of a stall; past `stall_resync` the tick goes on without its command.
+
+        Only once the loop has run: a command lost on the way (a flooded reader) must not stop
+        the loop for good.
+        """
         waited = time.monotonic() - self._last_advance_wall
         if self._stopped or waited < float(self._values["stall_warning"]):
             return
