@@ -9,9 +9,19 @@
     pan:
       encoder_counts: 131072
       position_noise: 0.0
+      # The head's limits, every node's: the driver's end stops and current saturation, the
+      # controller's target clamps (position; max_rate for target rates) and current saturation.
+      lower_limit: -1.5708
+      upper_limit: 1.5708
+      max_current: 10.0
+      max_rate: 8.0
     tilt:
       encoder_counts: 131072
       position_noise: 0.0
+      lower_limit: -0.7854
+      upper_limit: 0.7854
+      max_current: 10.0
+      max_rate: 8.0
 gaze_sim:
   ros__parameters:
     pan:
@@ -21,9 +31,6 @@ gaze_sim:
       coulomb_friction: 0.15
       unbalance_torque: 0.10
       torque_constant: 0.51
-      max_current: 10.0
-      lower_limit: -1.5708
-      upper_limit: 1.5708
     tilt:
       inertia: 0.015
       viscous_friction: 0.04
@@ -31,6 +38,3 @@ gaze_sim:
       coulomb_friction: 0.15
       unbalance_torque: 0.12
       torque_constant: 0.51
-      max_current: 10.0
-      lower_limit: -0.7854
-      upper_limit: 0.7854

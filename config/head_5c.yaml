@@ -9,9 +9,19 @@
     pan:
       encoder_counts: 131072
       position_noise: 0.0
+      # The head's limits, every node's: the driver's end stops and current saturation, the
+      # controller's target clamps (position; max_rate for target rates) and current saturation.
+      lower_limit: -1.5708
+      upper_limit: 1.5708
+      max_current: 10.0
+      max_rate: 8.0
     tilt:
       encoder_counts: 131072
       position_noise: 0.0
+      lower_limit: -0.7854
+      upper_limit: 0.7854
+      max_current: 10.0
+      max_rate: 8.0
 gaze_sim:
   ros__parameters:
     pan:
@@ -21,9 +31,6 @@ gaze_sim:
       coulomb_friction: 0.20
       unbalance_torque: 0.20
       torque_constant: 0.51
-      max_current: 10.0
-      lower_limit: -1.5708
-      upper_limit: 1.5708
     tilt:
       inertia: 0.025
       viscous_friction: 0.05
@@ -31,9 +38,6 @@ gaze_sim:
       coulomb_friction: 0.20
       unbalance_torque: 0.18
       torque_constant: 0.51
-      max_current: 10.0
-      lower_limit: -0.7854
-      upper_limit: 0.7854
 # The 5c payload's cameras (config/cameras_5c.yaml) for the gaze_vision node.
 gaze_vision:
   ros__parameters:

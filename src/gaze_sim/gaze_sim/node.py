@@ -12,7 +12,11 @@ arrival times): ticks per second, late commands and their rate, latency percenti
 last diagnostics period. Timeouts and late commands are logged one line a second, with a count.
 
 Safety, whatever the controller does: current saturation, a command timeout (0 A), position
-limits (current pushing further out is cut), 0 A on shutdown.
+limits (current pushing further out is cut; hard end stops there, each hit an ERROR diagnostic),
+0 A on shutdown. Commands stamped for a tick not yet published, repeated or older than the one
+held are refused and counted. The driver watches the graph: while more than one node publishes
+/head/current_command it holds 0 A (ERROR diagnostic); another driver on /head/joint_states is an
+ERROR, and a driver that finds one within `driver_check_time` of its start refuses to run.
 """
 
 from __future__ import annotations
@@ -25,6 +29,8 @@ from dataclasses import dataclass
 from typing import Unpack
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.clock import Clock as RclClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock
@@ -32,7 +38,7 @@ from sensor_msgs.msg import JointState
 
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
-from gaze_msgs_py.errors import InvalidMessage
+from gaze_msgs_py.errors import GazeError, InvalidMessage
 from gaze_msgs_py.loop_timing import LoopTiming, loop_timing
 from gaze_msgs_py.node_options import NodeOptions
 from gaze_msgs_py.parameters import Value, declare_schema
@@ -41,6 +47,7 @@ from gaze_sim.axis import SimulatedAxis
 from gaze_sim.schema import NODE_NAME, SCHEMA, axis_config, cross_check
 
 _OVERRUN_WINDOW = 50  # ticks
+_GRAPH_CHECK_PERIOD = 0.25  # [s] wall time between looks at who publishes the loop's topics
 # Real time: the wall clock sets the ticks, not the timer's callbacks (rclpy's timers drift and
 # skip: an idle 1 kHz timer of the events executor fires about 940 times a second here). Each
 # callback makes the ticks that are due, up to this many behind; a longer stall (the process
@@ -81,12 +88,19 @@ class GazeSim(Node):
         self._tick = 0
         self._answered_tick = -1  # the latest tick at which a command arrived
         self._refused_commands = 0
+        self._refused_stamps = {"future": 0, "stale": 0, "not_this_tick": 0}
+        self._commanders: list[str] = []  # the nodes of the current_command publishers, when more than one
+        self._held_tick = False  # lockstep: the tick's command came while two commanders were there
+        self._resynced_ticks = 0  # lockstep: ticks advanced without their command (stall_resync)
+        self._other_drivers: list[str] = []
         self._timed_out: set[str] = set()
+        self._at_stop: set[str] = set()  # joints that ran into an end stop on the last tick
         self._recent_timeouts: deque[bool] = deque(maxlen=_OVERRUN_WINDOW)
         self._overrun = False  # real time: the loop missed too many deadlines, 0 A
         self._on_time_ticks = 0
         self._stopped = False
         self._last_advance_wall = time.monotonic()
+        self._started_wall = time.monotonic()  # for driver_check_time
         self._schedule_ns = (0, 0)  # real time: (tick, monotonic ns) the wall-clock schedule counts from
         self._skipped_ticks = 0
         # This diagnostics period's publish times of the samples and arrival times of their
@@ -106,6 +120,7 @@ class GazeSim(Node):
         self.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS)
         self._wait_for = int(values["wait_for_subscribers"])
         self._start_timer: Timer | None = self.create_timer(0.02, self._start)
+        self.create_timer(_GRAPH_CHECK_PERIOD, self._check_graph, clock=RclClock(clock_type=ClockType.STEADY_TIME))
         self._start()
 
     def _start(self) -> None:
@@ -115,7 +130,8 @@ class GazeSim(Node):
         self.destroy_timer(self._start_timer)
         self._start_timer = None
         if self._lockstep:
-            self.create_timer(float(self._values["stall_warning"]), self._check_stall)
+            period = min(float(self._values["stall_warning"]), float(self._values["stall_resync"])) / 2.0
+            self.create_timer(period, self._check_stall, clock=RclClock(clock_type=ClockType.STEADY_TIME))
         else:
             self.create_timer(self._sample_ns * 1e-9, self._on_timer)
         self._last_advance_wall = time.monotonic()
@@ -144,6 +160,8 @@ class GazeSim(Node):
     def _on_command(self, msg: JointState) -> None:
         if self._stopped or self._start_timer is not None:
             return  # not started: no tick is waiting for a command
+        if not self._commanders and self.count_publishers(contract.CURRENT_COMMAND) > 1:
+            self._check_graph()  # a second commander, discovered before its first command: hold 0 A now
         try:
             currents = contract.parse_current_command(msg)
         except InvalidMessage as error:
@@ -155,15 +173,28 @@ class GazeSim(Node):
         self._arrived_ns.setdefault(sample, time.monotonic_ns())
         if self._lockstep:
             if stamp != self.now_ns:
-                return  # a repeat of an older tick's command, or one from outside the loop
+                self._refused_stamps["not_this_tick"] += 1  # a repeat, or one from outside the loop
+                return
+            if self._commanders:
+                # Whose is it? Either way the tick waits (0 A) until one commander is left: the
+                # loop must not run ahead of its readers at an intruder's pace.
+                self._held_tick = True
+                return
             for joint, current in currents.items():
                 self._commands[joint] = _Command(current, sample)
             self._answered_tick = self._tick
             self._advance()
             return
-        if stamp == 0 or sample > self._tick:
-            sample = self._tick  # by hand (stamp 0) or from another clock: due after the delay from now
-        for joint, current in currents.items():
+        if stamp == 0:
+            sample = self._tick  # by hand: due after the delay from now
+        elif sample > self._tick:
+            self._refused_stamps["future"] += 1  # computed from a sample not yet published: another clock
+            return
+        fresh = {joint: current for joint, current in currents.items()
+                 if sample > max([self._commands[joint].sample, *self._queued[joint]])}
+        if len(fresh) < len(currents):
+            self._refused_stamps["stale"] += 1  # a repeat, or older than what the joint has
+        for joint, current in fresh.items():
             self._queued[joint][sample] = _Command(current, sample)
         self._answered_tick = self._tick
 
@@ -188,13 +219,15 @@ class GazeSim(Node):
             return
         if self._lockstep:
             for joint, axis in self._axes.items():
-                axis.advance(self._due_current(joint, self._tick))
+                axis.advance(0.0 if self._commanders else self._due_current(joint, self._tick))
         else:
             self._advance_real_time()
         self._tick += 1
         self._last_advance_wall = time.monotonic()
         self._publish_sample()
-        if contract.periodic_sample(self._tick, float(self._values["diagnostics_period"]), self._sample_ns):
+        at_stop = {joint for joint, axis in self._axes.items() if axis.end_stop_hit}
+        new_hit, self._at_stop = bool(at_stop - self._at_stop), at_stop
+        if new_hit or contract.periodic_sample(self._tick, float(self._values["diagnostics_period"]), self._sample_ns):
             self._publish_diagnostics()
 
     def _on_timer(self) -> None:
@@ -229,7 +262,7 @@ class GazeSim(Node):
                 for sample in ready:
                     del queued[sample]
             late = late or self._commands[joint].sample != due_sample
-        currents = {joint: self._due_current(joint, due_sample) for joint in self._axes}
+        currents = {joint: 0.0 if self._commanders else self._due_current(joint, due_sample) for joint in self._axes}
         active = self._answered_tick >= 0  # a controller has answered at all
         if late and active:
             self._warn_late(f"the command of sample {due_sample} is late: the last one before it acts")
@@ -268,10 +301,50 @@ class GazeSim(Node):
         if self._answered_tick >= 0:  # before any controller answers there is nothing to time
             self._published_ns[self._tick] = time.monotonic_ns()
 
+    def _check_graph(self) -> None:
+        """Who else publishes the loop's topics.
+
+        A second commander means 0 A until it is gone; another driver is an ERROR, and a reason
+        not to start at all for a driver just started.
+        """
+        commanders = _publisher_names(self, contract.CURRENT_COMMAND)
+        commanders = commanders if len(commanders) > 1 else []
+        others = _publisher_names(self, contract.JOINT_STATES)
+        if self.get_fully_qualified_name() in others:
+            others.remove(self.get_fully_qualified_name())  # this driver itself
+        changed = (commanders, others) != (self._commanders, self._other_drivers)
+        self._commanders, self._other_drivers = commanders, others
+        if commanders and changed:
+            self.get_logger().error(f"{len(commanders)} publishers on {contract.CURRENT_COMMAND} "
+                                    f"({', '.join(commanders)}): 0 A until one is left")
+        if others and time.monotonic() - self._started_wall < float(self._values["driver_check_time"]):
+            self.stop()
+            raise GazeError(f"another driver publishes {contract.JOINT_STATES} on this domain and namespace "
+                            f"({', '.join(others)}): refusing to run a second one")
+        if others and changed:
+            self.get_logger().error(f"another driver publishes {contract.JOINT_STATES}: {', '.join(others)}")
+        if changed:
+            self._publish_diagnostics()
+        if self._held_tick and not commanders:
+            self._held_tick = False
+            for joint in JOINTS:
+                self._commands[joint] = _Command(0.0, self._tick)
+            self._advance()  # the held tick, at 0 A
+
     def _check_stall(self) -> None:
+        """Lockstep: warn of a stall; past `stall_resync` the tick goes on without its command.
+
+        Only once the loop has run: a command lost on the way (a flooded reader) must not stop
+        the loop for good.
+        """
         waited = time.monotonic() - self._last_advance_wall
-        if not self._stopped and waited >= float(self._values["stall_warning"]):
-            self._publish_diagnostics(stalled_for=waited)
+        if self._stopped or waited < float(self._values["stall_warning"]):
+            return
+        self._publish_diagnostics(stalled_for=waited)
+        if self._answered_tick >= 0 and not self._commanders and waited >= float(self._values["stall_resync"]):
+            self._resynced_ticks += 1
+            self.get_logger().error(f"no command for tick {self._tick} in {waited:.1f} s: going on without it")
+            self._advance()
 
     # --- parameters and diagnostics -------------------------------------------------------------
 
@@ -306,6 +379,8 @@ class GazeSim(Node):
             level, message = DiagnosticStatus.ERROR, "loop misses its deadlines, 0 A"
         elif joint in self._timed_out:
             level, message = DiagnosticStatus.ERROR, "command timeout, 0 A"
+        elif axis.end_stop_hit:
+            level, message = DiagnosticStatus.ERROR, f"hit the end stop at {axis.position:.4f} rad"
         elif axis.limit_active:
             level, message = DiagnosticStatus.WARN, "at a position limit, current cut"
         elif axis.saturated:
@@ -316,6 +391,7 @@ class GazeSim(Node):
             "applied_current": f"{axis.applied_current:.4f}",
             "command_timeout": joint in self._timed_out,
             "limit_active": axis.limit_active,
+            "end_stop_hit": axis.end_stop_hit,
             "saturated": axis.saturated,
         }
         return contract.diagnostic_status(f"{NODE_NAME}: {joint}", level, message, values)
@@ -337,8 +413,17 @@ class GazeSim(Node):
             "overrun_fault": self._overrun,
             "skipped_ticks": self._skipped_ticks,
             "refused_commands": self._refused_commands,
+            "resynced_ticks": self._resynced_ticks,
+            **{f"refused_stamps.{reason}": count for reason, count in self._refused_stamps.items()},
+            "commanders": ", ".join(self._commanders),
+            "other_drivers": ", ".join(self._other_drivers),
         }
-        if stalled_for:
+        if self._other_drivers:
+            level, message = DiagnosticStatus.ERROR, f"another driver publishes {contract.JOINT_STATES}"
+        elif self._commanders:
+            level = DiagnosticStatus.ERROR
+            message = f"{len(self._commanders)} publishers on {contract.CURRENT_COMMAND}: 0 A"
+        elif stalled_for:
             level = DiagnosticStatus.WARN
             message = f"waiting {stalled_for:.1f} s for the current command of tick {self._tick}"
         else:
@@ -356,6 +441,11 @@ class GazeSim(Node):
         self._stopped = True
         self._publish_diagnostics()
         self.get_logger().info(f"stopped at tick {self._tick}: current 0 A on every joint")
+
+
+def _publisher_names(node: Node, topic: str) -> list[str]:
+    """The fully qualified names of the nodes publishing `topic`, one entry per publisher."""
+    return [f"{info.node_namespace.rstrip('/')}/{info.node_name}" for info in node.get_publishers_info_by_topic(topic)]
 
 
 def main(args: list[str] | None = None) -> None:

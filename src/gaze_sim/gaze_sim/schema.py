@@ -7,6 +7,7 @@ from pathlib import Path
 
 from gaze_control.core.model import DELAY_SAMPLES, SAMPLE_TIME
 from gaze_msgs_py.contract import JOINTS
+from gaze_msgs_py.limits import DRIVE_LIMITS, check_position_limits
 from gaze_msgs_py.parameters import ParameterSpec, Value, load_node_values, per_joint
 from gaze_msgs_py.ranges import out_of_range
 from gaze_sim.axis import AxisConfig
@@ -35,10 +36,16 @@ GLOBAL = [
                   "s", 1e-4, 1.0),
     ParameterSpec("stall_warning", 2.0, "lockstep: wall time without the awaited command before a warning",
                   "s", 0.01, 3600.0),
+    ParameterSpec("stall_resync", 5.0, "lockstep: wall time without the awaited command (once the loop ran) "
+                  "after which the tick goes on without it (a lost message must not stop the loop for good)",
+                  "s", 0.01, 3600.0),
     ParameterSpec("substeps", 4, "RK4 sub-steps per sample", "", 1, 100, read_only=True),
     ParameterSpec("seed", 0, "seed of the position noise", "", 0, 2**31 - 1, read_only=True),
     ParameterSpec("end_time", 0.0, "stop ticking at this sim time (0: never), so a scripted run ends at the "
                   "same tick every time", "s", 0.0, 1e6, read_only=True),
+    ParameterSpec("driver_check_time", 2.0, "a driver that finds another one on /head/joint_states within this "
+                  "wall time of its start refuses to run (later: an ERROR diagnostic)", "s", 0.0, 60.0,
+                  read_only=True),
     ParameterSpec("wait_for_subscribers", 0, "hold tick 0 until this many joint_states readers matched "
                   "(a scripted run must not start before its recorder listens)", "", 0, 100, read_only=True),
 ]
@@ -51,11 +58,9 @@ AXIS = [
     _plant("unbalance_torque", 0.1, "tau_u, unbalance torque amplitude (times cos(phi))"),
     _plant("external_torque", 0.0, "tau_ext, an unmodelled external torque (test input)"),
     _plant("torque_constant", 0.51, "k_m, motor torque constant (load side)"),
-    ParameterSpec("max_current", 10.0, "I_max, current saturation", "A", 0.0, 1000.0),
     ParameterSpec("encoder_counts", 131072, "encoder counts per revolution", "counts", 4, 2**30),
     ParameterSpec("position_noise", 0.0, "measurement noise std, before quantisation", "rad", 0.0, 0.1),
-    ParameterSpec("lower_limit", -1.5708, "lower position limit", "rad", -6.3, 6.3),
-    ParameterSpec("upper_limit", 1.5708, "upper position limit", "rad", -6.3, 6.3),
+    *DRIVE_LIMITS,
     ParameterSpec("initial_position", 0.0, "position at start-up", "rad", -6.3, 6.3, read_only=True),
 ]
 
@@ -66,10 +71,9 @@ PLANT_FIELDS = tuple(PLANT_RANGES)  # the parameters of PlantParameters
 
 def cross_check(values: Mapping[str, Value]) -> None:
     """The rules that span parameters: each joint's limits and initial position (ParameterValueError)."""
+    check_position_limits(values, JOINTS)
     for joint in JOINTS:
         lower, upper = float(values[f"{joint}.lower_limit"]), float(values[f"{joint}.upper_limit"])
-        if not lower < upper:
-            raise out_of_range(f"{joint}.lower_limit", lower, f"< {joint}.upper_limit = {upper} rad")
         initial = float(values[f"{joint}.initial_position"])
         if not lower <= initial <= upper:
             raise out_of_range(f"{joint}.initial_position", initial, f"[{lower}, {upper}] rad (the limits)")

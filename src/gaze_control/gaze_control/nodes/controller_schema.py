@@ -14,8 +14,8 @@ from gaze_control.nodes.estimator_schema import (
     TORQUE_CONSTANT,
 )
 from gaze_msgs_py.contract import JOINTS
+from gaze_msgs_py.limits import DRIVE_LIMITS, RATE_LIMIT, check_position_limits
 from gaze_msgs_py.parameters import ParameterSpec, Value, per_joint
-from gaze_msgs_py.ranges import out_of_range
 
 NODE_NAME = "gaze_controller"
 _DEFAULTS = HybridConfig()
@@ -43,9 +43,8 @@ TUNING = [
 
 AXIS = [
     TORQUE_CONSTANT,
-    ParameterSpec("max_current", 10.0, "I_max: every command is saturated to it", "A", 1e-3, 1000.0),
-    ParameterSpec("lower_limit", -1.5708, "lower position limit: targets below are clamped", "rad", -6.3, 6.3),
-    ParameterSpec("upper_limit", 1.5708, "upper position limit: targets above are clamped", "rad", -6.3, 6.3),
+    *DRIVE_LIMITS,
+    RATE_LIMIT,
     *INITIAL_MODEL,
 ]
 
@@ -78,7 +77,4 @@ def hybrid_config(values: Mapping[str, Value]) -> HybridConfig:
 def check(values: Mapping[str, Value]) -> None:
     """The rules that span parameters: the core's config and each joint's limits (ParameterValueError)."""
     hybrid_config(values)
-    for joint in JOINTS:
-        lower, upper = float(values[f"{joint}.lower_limit"]), float(values[f"{joint}.upper_limit"])
-        if not lower < upper:
-            raise out_of_range(f"{joint}.lower_limit", lower, f"< {joint}.upper_limit = {upper} rad")
+    check_position_limits(values, JOINTS)

@@ -11,7 +11,7 @@ from typing import cast
 import numpy as np
 from std_msgs.msg import Int8MultiArray
 
-from gaze_control.io.bags import read_ros_messages
+from gaze_control.io.bags import check_every_tick, read_ros_messages
 from gaze_control.io.series import TargetSignal, read_bag
 from gaze_control.nodes.estimator_schema import PARAMETER_ESTIMATOR_SCHEMA
 from gaze_control.tools.experiments.plan import Pursuit, Run
@@ -65,7 +65,8 @@ def true_axis(params: Sequence[Path], joint: str) -> AxisConfig:
 
 
 def analyse(run: Run, bag: Path) -> RunReport:
-    """The report of `run`, computed from its bag."""
+    """The report of `run`, computed from its bag; MissingMessages (no report) if a tick lacks its sample."""
+    check_every_tick(bag, _sample_time(run.params))
     series = read_bag(bag)
     pan = true_axis(run.params, "pan")
     swap = run.swap_time if run.swap_to is not None else math.inf
