@@ -262,15 +262,15 @@ def test_a_second_driver_on_the_domain_refuses_to_run(ros_context) -> None:  # n
 
 def test_a_command_stamped_for_a_tick_not_yet_published_is_refused(ros_context) -> None:  # noqa: ANN001
     sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 1.0, "tilt": 0.0}, lockstep=False)
-    publish = commander._pub.publish  # noqa: SLF001 - the stand-in controller's own publisher
+    publish = commander._pub.publish
     future = {"on": False}
-    commander._pub.publish = lambda msg: publish(  # noqa: SLF001
+    commander._pub.publish = lambda msg: publish(
         _restamped(msg, 10**9) if future["on"] else msg)
     try:
         spin_until(spinner, lambda: sim.tick >= 100 and commander.samples[-1][1]["pan"].applied_current == 1.0)
         future["on"] = True
         commander.statuses.clear()  # a tick late by load may have timed out before: only what follows
-        spin_until(spinner, lambda: sim._refused_stamps["future"] > 0)  # noqa: SLF001
+        spin_until(spinner, lambda: sim._refused_stamps["future"] > 0)
         refused_from = sim.tick
         spin_until(spinner, lambda: sim.tick >= refused_from + 10)
         assert commander.samples[-1][1]["pan"].applied_current == 0.0  # the future commands never act

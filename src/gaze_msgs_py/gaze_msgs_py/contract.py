@@ -253,8 +253,8 @@ class StampGate:
         if not fresh:
             newest = max(self._last[j] for j in joints)
             return Admission(frozenset(), "repeated" if index == newest else "late")
-        newest = self.newest
-        if clock_index is None and newest is not None and index > newest + self.max_lead:
+        latest = self.newest
+        if clock_index is None and latest is not None and index > latest + self.max_lead:
             confirmed = self._unconfirmed_jump is not None and 0 < index - self._unconfirmed_jump <= self.max_lead
             if not confirmed:
                 self._unconfirmed_jump = index

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from functools import lru_cache, partial
 from pathlib import Path
 from types import TracebackType
-from typing import Final, NamedTuple
+from typing import Final, NamedTuple, cast
 
 import apsw
 from rclpy.duration import Duration
@@ -45,6 +45,7 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import ReaderError, StoragePlugin, Writer, WriterError
 from rosbags.typesys import Stores, get_typestore
+from sensor_msgs.msg import JointState
 
 from gaze_msgs_py import contract
 from gaze_msgs_py.errors import GazeError, ParameterValueError
@@ -316,7 +317,8 @@ def check_every_tick(bag: Path | str, sample_time: float,
     """
     account = TickAccount(round(sample_time * 1e9))
     for topic, _, message in read_ros_messages(bag, list(topics)):
-        account.add_stamp(topic, contract.sample_index(contract.stamp_to_ns(message.header.stamp), account.sample_ns))
+        stamped = cast(JointState, message)  # every topic it is asked for is stamped (JointState-like)
+        account.add_stamp(topic, contract.sample_index(contract.stamp_to_ns(stamped.header.stamp), account.sample_ns))
     for topic in topics:
         gaps = account.gaps(topic)
         if gaps:

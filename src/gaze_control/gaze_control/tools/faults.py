@@ -448,7 +448,7 @@ def run_case(case: Case, domain: int) -> Result:
         harness.spin_for(1.5 + _STALL_RESYNC)
         result = measure(case, harness, harness.fault_tick, target)
         if hasattr(harness, "param_notes"):
-            result.param_notes = harness.param_notes  # type: ignore[attr-defined]
+            result.param_notes = harness.param_notes
             result.note = ", ".join(f"{node} {name}: {'refused' if ok else 'CHANGED'}"
                                     for node, name, ok in harness.param_notes)
         if hasattr(harness, "sent"):
