@@ -46,6 +46,7 @@ _OVERRUN_WINDOW = 50  # ticks
 # callback makes the ticks that are due, up to this many behind; a longer stall (the process
 # stopped) restarts the schedule, counted as skipped ticks.
 _MAX_CATCH_UP = 50  # ticks
+_START_GRACE = 0.5  # [s] of the first commands in real time before the overrun watch starts
 
 
 @dataclass
@@ -85,6 +86,7 @@ class GazeSim(Node):
         self._recent_timeouts: deque[bool] = deque(maxlen=_OVERRUN_WINDOW)
         self._overrun = False  # real time: the loop missed too many deadlines, 0 A
         self._on_time_ticks = 0
+        self._first_answer_tick: int | None = None  # real time: the tick the overrun watch counts from
         self._stopped = False
         self._last_advance_wall = time.monotonic()
         self._schedule_ns = (0, 0)  # real time: (tick, monotonic ns) the wall-clock schedule counts from
@@ -242,8 +244,16 @@ class GazeSim(Node):
 
         Such a loop would let single stale bangs through and no braking after them: past
         `overrun_fault_ratio` of timed-out ticks (over the last 50) the driver holds 0 A until
-        commands have come on time for `overrun_recovery` seconds.
+        commands have come on time for `overrun_recovery` seconds. The watch starts
+        _START_GRACE after the first command: while the nodes start (first callbacks, matching)
+        the per-joint command timeout alone gives 0 A.
         """
+        if self._answered_tick < 0:
+            return  # no controller yet
+        if self._first_answer_tick is None:
+            self._first_answer_tick = self._tick
+        if (self._tick - self._first_answer_tick) * self._sample_ns * 1e-9 < _START_GRACE:
+            return
         self._recent_timeouts.append(timed_out)
         if not self._overrun:
             if sum(self._recent_timeouts) > float(self._values["overrun_fault_ratio"]) * _OVERRUN_WINDOW:

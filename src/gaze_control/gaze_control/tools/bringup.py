@@ -34,7 +34,7 @@ from rclpy.node import Node
 from gaze_control.tools.processes import Child, first_exited, start_child, stop_children
 from gaze_control.tools.suite_nodes import SUITE, NodeEntry, node_factories, ros_arguments
 from gaze_msgs_py import contract
-from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, run_nodes
+from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, SUPERVISOR_ENV, run_nodes
 
 CONTAINER = "gaze_head"  # the process of the composed layout
 LAYOUTS = ("composed", "isolated")
@@ -143,7 +143,7 @@ def supervise(suite: Suite) -> int:
     return status
 
 
-def running_driver(timeout: float = 1.0) -> str | None:
+def running_driver(timeout: float = 2.0) -> str | None:
     """The node already publishing the joint states on this domain, if any.
 
     Discovery takes a moment: the graph is watched for `timeout` s (it fills in without spinning).
@@ -207,8 +207,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `gaze-bringup`."""
     options = parse_args(argv)
     params = [path.resolve() for path in options.params]
-    whole_suite = tuple(options.nodes) == SUITE  # a container of ours was checked by its supervisor
-    if whole_suite and (driver := running_driver()) is not None:
+    # A child of a supervisor (a composed layout's container) was checked by it already.
+    checked = SUPERVISOR_ENV in os.environ
+    if not checked and tuple(options.nodes) == SUITE and (driver := running_driver()) is not None:
         domain = os.environ.get("ROS_DOMAIN_ID", "0")
         print(f"gaze-bringup: a driver runs already on ROS_DOMAIN_ID {domain} ({driver} publishes "
               f"{contract.JOINT_STATES}): not starting a second one", file=sys.stderr)

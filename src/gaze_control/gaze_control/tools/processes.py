@@ -11,10 +11,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from gaze_msgs_py.runtime import SUPERVISOR_ENV
+
 # The ROS wheels re-exec Python with these set; a child must bootstrap its own environment.
 _WHEELS_MARKER = "_ROS_WHEELS_BOOTSTRAP_COMPLETE"
-# The supervisor's pid, for its children: they die with it (gaze_msgs_py.runtime.die_with_supervisor).
-SUPERVISOR_ENV = "GAZE_SUPERVISOR_PID"
 
 
 def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
