@@ -41,11 +41,6 @@ from gaze_sim.axis import SimulatedAxis
 from gaze_sim.schema import NODE_NAME, SCHEMA, axis_config, cross_check
 
 _OVERRUN_WINDOW = 50  # ticks
-# Real time: the wall clock sets the ticks, not the timer's callbacks (rclpy's timers drift and
-# skip: an idle 1 kHz timer of the events executor fires about 940 times a second here). Each
-# callback makes the ticks that are due, up to this many behind; a longer stall (the process
-# stopped) restarts the schedule, counted as skipped ticks.
-_MAX_CATCH_UP = 50  # ticks
 _START_GRACE = 0.5  # [s] of the first commands in real time before the overrun watch starts
 
 
@@ -89,8 +84,6 @@ class GazeSim(Node):
         self._first_answer_tick: int | None = None  # real time: the tick the overrun watch counts from
         self._stopped = False
         self._last_advance_wall = time.monotonic()
-        self._schedule_ns = (0, 0)  # real time: (tick, monotonic ns) the wall-clock schedule counts from
-        self._skipped_ticks = 0
         # This diagnostics period's publish times of the samples and arrival times of their
         # commands [monotonic ns]; the judged totals of the periods before.
         self._published_ns: dict[int, int] = {}
@@ -100,7 +93,6 @@ class GazeSim(Node):
         self._late_commands = 0
         self._warn_timeout = ThrottledWarning(self.get_logger())
         self._warn_late = ThrottledWarning(self.get_logger())
-        self._warn_stall = ThrottledWarning(self.get_logger())
 
         self._clock_pub = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS)
         self._state_pub = self.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
@@ -119,9 +111,11 @@ class GazeSim(Node):
         if self._lockstep:
             self.create_timer(float(self._values["stall_warning"]), self._check_stall)
         else:
-            self.create_timer(self._sample_ns * 1e-9, self._on_timer)
+            # rclpy's timer, not a wall-clock schedule with catch-up: the loop costs about 0.9 ms a
+            # tick of CPU in real time here, and catching up on the ticks the timer drops (an idle
+            # 1 kHz events-executor timer fires ~940 times a second) saturates it (see make bench).
+            self.create_timer(self._sample_ns * 1e-9, self._advance)
         self._last_advance_wall = time.monotonic()
-        self._schedule_ns = (self._tick, time.monotonic_ns())
         self._publish_sample()
 
     # --- time ---------------------------------------------------------------------------------
@@ -198,22 +192,6 @@ class GazeSim(Node):
         self._publish_sample()
         if contract.periodic_sample(self._tick, float(self._values["diagnostics_period"]), self._sample_ns):
             self._publish_diagnostics()
-
-    def _on_timer(self) -> None:
-        """Real time: make every tick the wall clock has reached since the schedule's start."""
-        first_tick, start_ns = self._schedule_ns
-        due = first_tick + (time.monotonic_ns() - start_ns) // self._sample_ns
-        if due - self._tick > _MAX_CATCH_UP:
-            self._skipped_ticks += due - self._tick - 1
-            self._warn_stall(f"the driver fell {(due - self._tick) * self._sample_ns * 1e-9:.3f} s behind the wall "
-                             "clock: schedule restarted")
-            self._schedule_ns = (self._tick + 1, time.monotonic_ns())
-            due = self._tick + 1
-        while self._tick < due and not self._stopped:
-            before = self._tick
-            self._advance()
-            if self._tick == before:  # the end time: no more ticks
-                return
 
     def _advance_real_time(self) -> None:
         """Over (t_k, t_k+1] the command computed from sample k - delay acts, chosen by its stamp.
@@ -345,7 +323,6 @@ class GazeSim(Node):
             "latency_p99_ms": f"{window.latency_p99 * 1e3:.3f}",
             "latency_max_ms": f"{window.latency_max * 1e3:.3f}",
             "overrun_fault": self._overrun,
-            "skipped_ticks": self._skipped_ticks,
             "refused_commands": self._refused_commands,
         }
         if stalled_for:
