@@ -34,7 +34,7 @@ from rclpy.node import Node
 from gaze_control.tools.processes import Child, first_exited, start_child, stop_children
 from gaze_control.tools.suite_nodes import SUITE, NodeEntry, node_factories, ros_arguments
 from gaze_msgs_py import contract
-from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, SUPERVISOR_ENV, run_nodes
+from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, die_with_supervisor, run_nodes
 
 CONTAINER = "gaze_head"  # the process of the composed layout
 LAYOUTS = ("composed", "isolated")
@@ -207,9 +207,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `gaze-bringup`."""
     options = parse_args(argv)
     params = [path.resolve() for path in options.params]
-    # A child of a supervisor (a composed layout's container) was checked by it already.
-    checked = SUPERVISOR_ENV in os.environ
-    if not checked and tuple(options.nodes) == SUITE and (driver := running_driver()) is not None:
+    die_with_supervisor()  # a container: from now on, also while it looks for a driver below
+    # A composed layout's container looks again: discovery may not have shown its supervisor the driver yet.
+    if tuple(options.nodes) == SUITE and (driver := running_driver()) is not None:
         domain = os.environ.get("ROS_DOMAIN_ID", "0")
         print(f"gaze-bringup: a driver runs already on ROS_DOMAIN_ID {domain} ({driver} publishes "
               f"{contract.JOINT_STATES}): not starting a second one", file=sys.stderr)
