@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 from rclpy.context import Context
 
+from gaze_control.tools.suite_nodes import SUITE
 from gaze_msgs_py.runtime import make_executor
 
 from conftest import CONFIG
@@ -138,7 +139,7 @@ def test_the_isolated_layout_starts_one_process_per_node_and_stops_cleanly(
     process, log = start_bringup(tmp_path, child_env, "--params", str(CONFIG / "suite.yaml"), "--isolated")
     try:
         pids = child_pids(log, process)
-        assert len(pids) == 4 and process.pid not in pids
+        assert len(pids) == len(SUITE) and process.pid not in pids
         spinner = make_executor("events", ros_context)
         from rclpy.node import Node
 
