@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 
 from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.node import Node
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from gaze_control.core.model import AxisModel
@@ -78,6 +79,15 @@ class LoopInput:
         if verdict.refused:
             self.refused(f"sample {index} {verdict.refused}")
         return verdict.joints
+
+    def parse_joint_states(self, msg: JointState) -> tuple[int, dict[str, contract.JointSample]] | None:
+        """The sample index and the joints of a joint_states message; None (counted, reported) if it is malformed."""
+        try:
+            samples = contract.parse_joint_states(msg)
+        except InvalidMessage as error:
+            self.invalid_message(error)
+            return None
+        return contract.sample_index(contract.stamp_to_ns(msg.header.stamp), self._sample_ns), samples
 
     def invalid_message(self, error: Exception) -> None:
         """Count and report a message that breaks the contract."""

@@ -31,7 +31,6 @@ from gaze_control.nodes.estimator_schema import (
 from gaze_control.nodes.node_inputs import LoopInput, parse_estimates_or_nan
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
-from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.lockstep import EstimatesPairing
 from gaze_msgs_py.node_options import NodeOptions
 from gaze_msgs_py.parameters import Value, declare_schema
@@ -83,12 +82,10 @@ class StateEstimatorNode(Node):
         self._drain()
 
     def _on_sample(self, msg: JointState) -> None:
-        try:
-            samples = contract.parse_joint_states(msg)
-        except InvalidMessage as error:
-            self._input.invalid_message(error)
+        parsed = self._input.parse_joint_states(msg)
+        if parsed is None:
             return
-        index = contract.sample_index(contract.stamp_to_ns(msg.header.stamp), self._sample_ns)
+        index, samples = parsed
         taken = self._input.admit(index, list(samples))
         if not taken:
             return
