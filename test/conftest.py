@@ -63,6 +63,13 @@ def ros_context(domain_id: int) -> Iterator[Context]:
 
 @pytest.fixture
 def child_env(domain_id: int) -> dict[str, str]:
-    """The environment for a child process that must share this test's domain."""
-    return {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    """The environment for a child process that must share this test's domain.
+
+    The test run is its supervisor: a bring-up or node started with it dies with pytest, also when
+    pytest is killed, instead of running on unsupervised and loading the machine.
+    """
+    from gaze_msgs_py.runtime import SUPERVISOR_ENV
+
+    return {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+            SUPERVISOR_ENV: str(os.getpid())}
 

@@ -39,6 +39,17 @@ def child_pids(log: Path, process: subprocess.Popen) -> list[int]:
     return [int(pid) for pid in re.findall(r"\(pid (\d+)\)", wait_for_text(log, STARTED, process).group(1))]
 
 
+def interrupt(process: subprocess.Popen, log: Path, timeout: float = 30.0) -> int:
+    """SIGINT, then the exit code; a bring-up still there after `timeout` is killed (never left running) and fails."""
+    process.send_signal(signal.SIGINT)
+    try:
+        return process.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+        pytest.fail(f"the bring-up did not stop within {timeout} s of SIGINT:\n{log.read_text()}")
+
+
 def alive(pid: int) -> bool:
     """Running (a zombie nobody reaped yet has ended)."""
     try:
@@ -106,8 +117,7 @@ def test_bringup_steers_the_head_to_a_target_and_stops_cleanly_on_ctrl_c(
         positions = steer_head(ros_context, 0.1)
         assert max(positions) < 0.1 + math.radians(0.5)  # no wild move on the way
     finally:
-        process.send_signal(signal.SIGINT)
-        assert process.wait(timeout=30) == 0, log.read_text()
+        assert interrupt(process, log) == 0, log.read_text()
     text = log.read_text()
     assert "current 0 A on every joint" in text and "0 A commanded on every joint" in text
     if "--isolated" in mode:
@@ -125,8 +135,7 @@ def test_the_default_real_time_bringup_reaches_a_target_from_another_process_wit
         positions = steer_head(ros_context, 0.1745, reports)  # 10 deg, what the issue's user sent
         assert max(positions) < 0.1745 + math.radians(0.5)
     finally:
-        process.send_signal(signal.SIGINT)
-        assert process.wait(timeout=30) == 0, log.read_text()
+        assert interrupt(process, log) == 0, log.read_text()
     text = log.read_text()
     assert reports and all(report["mode"] == "real time" for report in reports)
     assert not any(report["overrun_fault"] == "True" for report in reports), reports
@@ -150,8 +159,7 @@ def test_the_isolated_layout_starts_one_process_per_node_and_stops_cleanly(
         spinner.shutdown()
         node.destroy_node()
     finally:
-        process.send_signal(signal.SIGINT)
-        assert process.wait(timeout=30) == 0, log.read_text()
+        assert interrupt(process, log) == 0, log.read_text()
     assert "stopped gaze_sim (0), parameter_estimator (0), state_estimator (0), gaze_controller (0)" in log.read_text()
     assert not any(alive(pid) for pid in pids)
 
@@ -172,8 +180,7 @@ def test_sigkill_of_the_bringup_leaves_no_node_process_after_2_s(child_env, tmp_
 def test_a_bringup_started_with_sigint_ignored_still_stops_on_sigint(child_env, tmp_path) -> None:  # noqa: ANN001
     process, log = start_bringup(tmp_path, child_env, "--lockstep", command=SIGINT_IGNORED)
     pids = child_pids(log, process)
-    process.send_signal(signal.SIGINT)
-    assert process.wait(timeout=30) == 0, log.read_text()
+    assert interrupt(process, log) == 0, log.read_text()
     assert "gaze-bringup: stopping" in log.read_text()
     assert not any(alive(pid) for pid in pids)
 

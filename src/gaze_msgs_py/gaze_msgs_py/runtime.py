@@ -43,6 +43,18 @@ _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 # Our own signal for "the supervisor died": the nodes zero their outputs and the process ends at
 # once, without the orderly teardown a SIGTERM gets (nobody waits for it, and it must be gone fast).
 ORPHANED_SIGNAL = signal.SIGUSR1
+# Looked up once: a forked child of a process with threads (DDS has them) must not load libraries.
+_prctl = ctypes.CDLL(None, use_errno=True).prctl if sys.platform.startswith("linux") else None
+
+
+def signal_on_parent_death() -> None:
+    """ORPHANED_SIGNAL to this process when its parent ends (Linux; kept across exec, SIGKILL included).
+
+    Safe between fork and exec (a child's `preexec_fn`): the default action of the signal ends a
+    child still importing, before any handler of ours exists.
+    """
+    if _prctl is not None:
+        _prctl(_PR_SET_PDEATHSIG, ORPHANED_SIGNAL, 0, 0, 0)
 
 
 def die_with_supervisor() -> int | None:
@@ -56,9 +68,7 @@ def die_with_supervisor() -> int | None:
     if not text:
         return None
     supervisor = int(text)
-    if sys.platform.startswith("linux"):
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, ORPHANED_SIGNAL, 0, 0, 0)
+    signal_on_parent_death()
     if os.getppid() != supervisor:
         sys.exit(f"the supervisor (pid {supervisor}) is gone: not starting")
     return supervisor

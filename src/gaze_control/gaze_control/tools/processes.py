@@ -11,7 +11,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from gaze_msgs_py.runtime import SUPERVISOR_ENV
+from gaze_msgs_py.runtime import SUPERVISOR_ENV, signal_on_parent_death
 
 # The ROS wheels re-exec Python with these set; a child must bootstrap its own environment.
 _WHEELS_MARKER = "_ROS_WHEELS_BOOTSTRAP_COMPLETE"
@@ -35,6 +35,8 @@ def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
         else:
             env.pop("LD_LIBRARY_PATH", None)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    # Our own supervisor is not the child's: start_child names us; any other child has none.
+    env.pop(SUPERVISOR_ENV, None)
     return env
 
 
@@ -56,13 +58,22 @@ def start_child(name: str, argv: Sequence[str], env: Mapping[str, str] | None = 
 
     Its own session: a Ctrl-C on the terminal reaches the supervisor only, which then stops the
     children in order (so the driver zeroes its current last). Out of the terminal's reach, the
-    child dies with us however we end (SIGKILL included): gaze_msgs_py.runtime.die_with_supervisor,
-    called by every node process, arranges it.
+    child dies with us however we end (SIGKILL included), from its fork on, while it still imports
+    too; gaze_msgs_py.runtime.die_with_supervisor, called by every node process, checks it again.
     """
     environment = child_environment(env)
-    environment[SUPERVISOR_ENV] = str(os.getpid())
-    process = subprocess.Popen(list(argv), env=environment, start_new_session=True)
+    supervisor = os.getpid()
+    environment[SUPERVISOR_ENV] = str(supervisor)
+    process = subprocess.Popen(list(argv), env=environment, start_new_session=True,
+                               preexec_fn=lambda: _die_with(supervisor))
     return Child(name, process)
+
+
+def _die_with(supervisor: int) -> None:
+    """In the forked child: die with the supervisor from the start, also while still importing."""
+    signal_on_parent_death()
+    if os.getppid() != supervisor:  # it died between fork and prctl
+        os._exit(1)
 
 
 def stop_children(children: Sequence[Child], timeout: float = 10.0) -> dict[str, int]:
