@@ -22,7 +22,7 @@
       upper_limit: 0.7854
       max_current: 10.0
       max_rate: 8.0
-gaze_sim:
+/**/gaze_sim:
   ros__parameters:
     pan:
       inertia: 0.026

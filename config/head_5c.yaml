@@ -22,7 +22,7 @@
       upper_limit: 0.7854
       max_current: 10.0
       max_rate: 8.0
-gaze_sim:
+/**/gaze_sim:
   ros__parameters:
     pan:
       inertia: 0.045
@@ -39,6 +39,6 @@ gaze_sim:
       unbalance_torque: 0.18
       torque_constant: 0.51
 # The 5c payload's cameras (config/cameras_5c.yaml) for the gaze_vision node.
-gaze_vision:
+/**/gaze_vision:
   ros__parameters:
     cameras_file: cameras_5c.yaml

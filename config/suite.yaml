@@ -22,7 +22,7 @@
       lower_limit: -0.7854
       upper_limit: 0.7854
       initial: {inertia: 0.02, viscous_friction: 0.045, spring: 0.08, coulomb_friction: 0.18, unbalance_torque: 0.15}
-parameter_estimator:
+/**/parameter_estimator:
   ros__parameters:
     pan:
       forgetting_factor: 0.998

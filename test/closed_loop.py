@@ -48,7 +48,7 @@ class Recording:
 
 class _Recorder(Node):
     def __init__(self, recording: Recording, sample_ns: int, **kwargs: object) -> None:
-        super().__init__("gaze_loop_recorder", **kwargs)
+        super().__init__("gaze_loop_recorder", namespace=contract.DEFAULT_NAMESPACE, **kwargs)
         self._recording = recording
         self._sample_ns = sample_ns
         qos = contract.LOOP_QOS

@@ -41,7 +41,7 @@ class Commander:
 
         from gaze_msgs_py import contract
 
-        self.node = Node("commander", context=context)
+        self.node = Node("commander", context=context, namespace=contract.DEFAULT_NAMESPACE)
         self.policy = policy
         self.answering = True
         self.samples: list[tuple[int, dict]] = []

@@ -28,22 +28,23 @@ from gaze_msgs_py.runtime import make_executor
 from rostest_helpers import spin_until
 
 BIN = Path(sys.executable).parent
+# The head's topics by the absolute names a bag keeps.
+STATES, ESTIMATES, COMMAND, TARGET, STATE, MODE = (contract.topic(name) for name in (
+    contract.JOINT_STATES, contract.PARAMETER_ESTIMATES, contract.CURRENT_COMMAND, contract.GAZE_TARGET,
+    contract.STATE_ESTIMATE, contract.CONTROLLER_MODE))
 # Published before the recorder exists: it gets them only through transient local durability.
-EARLY = [(contract.JOINT_STATES, contract.joint_states_message(k * 1_000_000, {"pan": JointSample(0.01 * k, 0.5)}))
+EARLY = [(STATES, contract.joint_states_message(k * 1_000_000, {"pan": JointSample(0.01 * k, 0.5)}))
          for k in range(3)] + [
-    (contract.PARAMETER_ESTIMATES, contract.parameter_estimates_message(
+    (ESTIMATES, contract.parameter_estimates_message(
         {"pan": (0.026, 0.05, 0.2, 0.15, 0.1), "tilt": (0.015, 0.04, 0.05, 0.15, 0.12)}))]
 LIVE = [
     (contract.CLOCK, contract.clock_message(3_000_000)),
-    (contract.JOINT_STATES, contract.joint_states_message(3_000_000, {"pan": JointSample(0.03, 0.5),
-                                                                      "tilt": JointSample(-0.2, -1.5)})),
-    (contract.CURRENT_COMMAND, contract.current_command_message(3_000_000, {"pan": 1.25, "tilt": -0.5})),
-    (contract.GAZE_TARGET, contract.gaze_target_message({"pan": GazeTarget(0.1745, 0.2),
-                                                         "tilt": GazeTarget(-0.0873)})),
-    (contract.STATE_ESTIMATE, contract.state_estimate_message(3_000_000,
-                                                              {"pan": contract.JointEstimate(0.03, 1.1, 0.02)})),
-    (contract.CONTROLLER_MODE, contract.controller_mode_message({"pan": contract.MODE_SLIDING,
-                                                                 "tilt": contract.MODE_STATE_SPACE})),
+    (STATES, contract.joint_states_message(3_000_000, {"pan": JointSample(0.03, 0.5),
+                                                      "tilt": JointSample(-0.2, -1.5)})),
+    (COMMAND, contract.current_command_message(3_000_000, {"pan": 1.25, "tilt": -0.5})),
+    (TARGET, contract.gaze_target_message({"pan": GazeTarget(0.1745, 0.2), "tilt": GazeTarget(-0.0873)})),
+    (STATE, contract.state_estimate_message(3_000_000, {"pan": contract.JointEstimate(0.03, 1.1, 0.02)})),
+    (MODE, contract.controller_mode_message({"pan": contract.MODE_SLIDING, "tilt": contract.MODE_STATE_SPACE})),
     (contract.DIAGNOSTICS, contract.diagnostic_array(3_000_000, [contract.diagnostic_status(
         "test: pan", b"\x01", "a warning", {"value": 1.5})])),
 ]
@@ -71,10 +72,10 @@ def plain_by_topic(messages: Sequence[tuple[str, object]], shapes: Sequence[tupl
 
 
 class Publishers:
-    """One publisher per contract topic, with the contract's QoS."""
+    """One publisher per contract topic of the head /head, with the contract's QoS, by absolute name."""
 
     def __init__(self, node: Node) -> None:
-        self.by_topic = {topic: node.create_publisher(kind, topic, contract.TOPIC_QOS[topic])
+        self.by_topic = {contract.topic(topic): node.create_publisher(kind, topic, contract.TOPIC_QOS[topic])
                          for topic, kind in contract.TOPIC_TYPES.items()}
 
     def publish(self, topic: str, message: object) -> None:
@@ -86,8 +87,8 @@ class Publishers:
 
 def record_known_messages(context: Context, bag: Path, storage: str = "mcap") -> None:
     """EARLY before the recorder starts, then LIVE one at a time, each once the last was written."""
-    source = Node("source", context=context)
-    recorder_node = Node("recorder", context=context)
+    source = Node("source", context=context, namespace=contract.DEFAULT_NAMESPACE)
+    recorder_node = Node("recorder", context=context, namespace=contract.DEFAULT_NAMESPACE)
     executor = make_executor("events", context)
     publishers = Publishers(source)
     try:
@@ -129,10 +130,10 @@ def test_a_recording_reads_back_the_same_messages_in_order_with_their_qos(
 
     summary = summarize(bag)
     assert summary.storage == storage and summary.message_count == len(EARLY + LIVE)
-    loop_qos = summary.topic(contract.JOINT_STATES).offered_qos
+    loop_qos = summary.topic(contract.topic(contract.JOINT_STATES)).offered_qos
     reliable_latched = (QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL)
     assert [(q.reliability, q.durability) for q in loop_qos] == [reliable_latched]
-    target_qos = summary.topic(contract.GAZE_TARGET).offered_qos
+    target_qos = summary.topic(contract.topic(contract.GAZE_TARGET)).offered_qos
     assert [(q.reliability, q.durability) for q in target_qos] == [(QosReliability.RELIABLE, QosDurability.VOLATILE)]
     metadata = (bag / "metadata.yaml").read_text()
     assert "offered_qos_profiles" in metadata and "durability: transient_local" in metadata
@@ -146,7 +147,7 @@ def test_the_mcap_library_reads_the_same_messages_as_rclpy_sent(ros_context: Con
                    make_reader(stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages(log_time_order=True)]
     sent = EARLY + LIVE
     assert plain_by_topic([(c.topic, m) for c, m in decoded], sent) == plain_by_topic(sent, sent)
-    joint_states = next(channel for channel, _ in decoded if channel.topic == contract.JOINT_STATES)
+    joint_states = next(channel for channel, _ in decoded if channel.topic == contract.topic(contract.JOINT_STATES))
     assert "durability: transient_local" in joint_states.metadata["offered_qos_profiles"]
 
 
@@ -160,8 +161,8 @@ def publish_and_record(executor: Executor, publishers: Publishers, recorder: Bag
 
 def record_in_two_parts(context: Context, bag: Path, pause: float) -> None:
     """LIVE[:3], a pause of `pause` s, LIVE[3:]: a bag with a gap for the player to reproduce."""
-    source = Node("source", context=context)
-    recorder_node = Node("recorder", context=context)
+    source = Node("source", context=context, namespace=contract.DEFAULT_NAMESPACE)
+    recorder_node = Node("recorder", context=context, namespace=contract.DEFAULT_NAMESPACE)
     executor = make_executor("events", context)
     publishers = Publishers(source)
     try:
@@ -185,11 +186,11 @@ def test_play_republishes_a_bag_into_live_subscribers_with_the_recorded_pause_ov
     recorded_pause, rate = 0.6, 4.0
     record_in_two_parts(ros_context, bag, recorded_pause)
     played = [(t, m) for t, m in LIVE if t != contract.CLOCK]  # /clock only when asked for
-    listener = Node("listener", context=ros_context)
+    listener = Node("listener", context=ros_context, namespace=contract.DEFAULT_NAMESPACE)
     received: list[tuple[float, str, object]] = []
     for topic, kind in contract.TOPIC_TYPES.items():
-        listener.create_subscription(kind, topic, lambda m, t=topic: received.append((time.monotonic(), t, m)),
-                                     contract.TOPIC_QOS[topic])
+        listener.create_subscription(kind, topic, lambda m, t=contract.topic(topic): received.append(
+            (time.monotonic(), t, m)), contract.TOPIC_QOS[topic])
     executor = make_executor("events", ros_context)
     executor.add_node(listener)
     # discovery of a new process takes from 0.1 s to a few s here: wait for the listener, not a guess
@@ -218,7 +219,7 @@ def test_gaze_bag_record_stopped_by_sigint_leaves_a_complete_bag(
     log = tmp_path / "record.log"
     recorder = subprocess.Popen([str(BIN / "gaze-bag"), "record", "--out", str(bag)],
                                 stdout=log.open("w"), stderr=subprocess.STDOUT, env=child_env)
-    source = Node("source", context=ros_context)
+    source = Node("source", context=ros_context, namespace=contract.DEFAULT_NAMESPACE)
     publishers = Publishers(source)
     executor = make_executor("events", ros_context)
     executor.add_node(source)
@@ -242,6 +243,6 @@ def test_gaze_bag_record_stopped_by_sigint_leaves_a_complete_bag(
     assert status == 0, log.read_text()
     read = [(m.topic, m.message) for m in read_ros_messages(bag)]
     assert [(t, m) for t, m in read if t == contract.DIAGNOSTICS] == sent
-    targets = [m for t, m in read if t == contract.GAZE_TARGET]
+    targets = [m for t, m in read if t == contract.topic(contract.GAZE_TARGET)]
     assert len(targets) == 1 and list(targets[0].position) == pytest.approx([0.174533, -0.087266], abs=1e-6)
     assert "recorded 201 messages" in log.read_text()

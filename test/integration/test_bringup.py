@@ -70,14 +70,14 @@ def steer_head(context: Context, target: float, driver_reports: list[dict[str, s
 
     from gaze_msgs_py import contract
 
-    node = Node("user", context=context)
+    node = Node("user", context=context, namespace=contract.DEFAULT_NAMESPACE)
     positions: list[float] = []
     node.create_subscription(JointState, contract.JOINT_STATES,
                              lambda m: positions.append(contract.parse_joint_states(m)["pan"].position),
                              contract.LOOP_QOS)
     if driver_reports is not None:
         node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, lambda m: driver_reports.extend(
-            {kv.key: kv.value for kv in s.values} for s in m.status if s.name == "gaze_sim: driver"),
+            {kv.key: kv.value for kv in s.values} for s in m.status if s.name == "head/gaze_sim: driver"),
             contract.DIAGNOSTICS_QOS)
     publisher = node.create_publisher(JointState, contract.GAZE_TARGET, 10)
     spinner = make_executor("events", context)
@@ -189,7 +189,7 @@ def test_a_dead_child_is_reported_with_its_exit_code_and_the_rest_stopped(
 
 def test_a_bad_parameter_file_stops_the_suite_with_a_clear_error(child_env: dict[str, str], tmp_path: Path) -> None:
     bad = tmp_path / "bad.yaml"
-    bad.write_text("gaze_sim:\n  ros__parameters:\n    pan:\n      inertia: -1.0\n")
+    bad.write_text("/**/gaze_sim:\n  ros__parameters:\n    pan:\n      inertia: -1.0\n")
     log = tmp_path / "bringup.log"
     process = subprocess.run(
         [*BRINGUP, "--params", str(bad)],
@@ -215,7 +215,7 @@ def test_a_second_bringup_on_a_domain_with_a_running_driver_refuses_to_start(ros
     from gaze_msgs_py import contract
 
     first, log = start_bringup(tmp_path, child_env, "--lockstep")
-    node = Node("graph_watch", context=ros_context)
+    node = Node("graph_watch", context=ros_context, namespace=contract.DEFAULT_NAMESPACE)
     try:
         child_pids(log, first)
         spinner = make_executor("events", ros_context)

@@ -32,7 +32,7 @@ class Loop:
             context=context, cli_args=["--ros-args", *params],
             parameter_overrides=[Parameter("use_sim_time", value=True),
                                  *[Parameter(k, value=v) for k, v in overrides.items()]])
-        self.node = Node("loop_stand_in", context=context)
+        self.node = Node("loop_stand_in", context=context, namespace=contract.DEFAULT_NAMESPACE)
         self.commands: dict[int, dict[str, float]] = {}
         self.command_log: list[tuple[int, dict[str, float]]] = []  # every command, in order
         self.modes: list[int] = []
@@ -48,7 +48,7 @@ class Loop:
         from diagnostic_msgs.msg import DiagnosticArray
         self.node.create_subscription(
             DiagnosticArray, contract.DIAGNOSTICS,
-            lambda m: self.events.extend(s.message for s in m.status if s.name == "gaze_controller: event"),
+            lambda m: self.events.extend(s.message for s in m.status if s.name == "head/gaze_controller: event"),
             contract.DIAGNOSTICS_QOS)
         self.executor = make_executor("events", context)
         self.executor.add_node(self.controller)

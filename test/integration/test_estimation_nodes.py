@@ -224,10 +224,11 @@ def test_bad_samples_give_no_nan_and_no_jump_and_a_diagnostic(ros_context: Conte
         largest_true_step = max(abs(position(k + 1) - position(k)) for k in range(399))
         assert max(steps) < 55 * largest_true_step  # across the gap, the filter bridged it smoothly
         assert all(math.isfinite(v) for e in estimates for joint in e.values() for v in joint)
-        messages = feeder.status_messages("state_estimator: input")
+        messages = feeder.status_messages("head/state_estimator: input")
         assert any("missing_position" in m for m in messages)
         assert any("refused sample 150 repeated" in m for m in messages)
-        assert any(m == "sample not used: invalid_input" for m in feeder.status_messages("parameter_estimator: pan"))
+        assert any(m == "sample not used: invalid_input"
+                   for m in feeder.status_messages("head/parameter_estimator: pan"))
     finally:
         executor.shutdown()
         for n in (pe, se, node):
@@ -284,7 +285,7 @@ def test_the_state_estimator_says_which_noise_it_uses_and_warns_when_the_innovat
     try:
         spin_until(executor, lambda: len(commander.samples) >= 1600, timeout=120.0)
         executor.spin_once(timeout_sec=0.1)
-        noise = [s for s in commander.statuses if s.name == "state_estimator: pan noise"]
+        noise = [s for s in commander.statuses if s.name == "head/state_estimator: pan noise"]
         assert noise, "no noise diagnostic of pan"
         last = noise[-1]
         values = {kv.key: kv.value for kv in last.values}

@@ -25,7 +25,7 @@ def bag_series(bag: Path, topic: str) -> tuple[np.ndarray, np.ndarray]:
     """Sample times [s] and pan values straight from the bag (position, or effort for commands)."""
     rows = [(contract.stamp_to_ns(m.message.header.stamp) * 1e-9,
              m.message.effort[0] if topic == contract.CURRENT_COMMAND else m.message.position[0])
-            for m in read_ros_messages(bag, [topic])]
+            for m in read_ros_messages(bag, [contract.topic(topic)])]
     times, values = zip(*rows)
     return np.array(times), np.array(values)
 

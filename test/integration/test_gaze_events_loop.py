@@ -32,7 +32,7 @@ class EventListener(Node):
     """Every gaze event and settled flag; a joint-states reader so the simulator waits for it."""
 
     def __init__(self, **kwargs: object) -> None:
-        super().__init__("gaze_event_listener", **kwargs)
+        super().__init__("gaze_event_listener", namespace=contract.DEFAULT_NAMESPACE, **kwargs)
         self.events: list[vision_contract.GazeEventRecord] = []
         self.settled: list[tuple[int, bool]] = []  # (last sample seen, value)
         self._last_ns = 0
@@ -86,7 +86,7 @@ def test_gaze_experiment_saccades_records_the_events_with_the_reports_settle_tim
     params = [config_file("suite.yaml"), config_file("head_3c.yaml")]
     (report,) = experiments.run_all("saccades", params, [math.radians(10.0)], ["hybrid"],
                                     tmp_path / "bags", tmp_path / "out", in_process=True)
-    events = [e for m in read_ros_messages(report.bag, [contract.GAZE_EVENTS])
+    events = [e for m in read_ros_messages(report.bag, [contract.topic(contract.GAZE_EVENTS)])
               for e in vision_contract.parse_gaze_events(m.message)]
     pan = [e for e in events if e.joint == "pan"]
     started = [e for e in pan if e.kind == "saccade_started"]

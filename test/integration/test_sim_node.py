@@ -82,7 +82,7 @@ def test_a_joint_without_fresh_commands_gets_zero_current_and_a_diagnostic(ros_c
     sim, commander, spinner = bring_up(ros_context, pan_only_after_100_ms, lockstep=True, command_timeout=0.05)
     try:
         spin_until(spinner, lambda: sim.tick >= 300)
-        spin_until(spinner, lambda: "command timeout, 0 A" in commander.status_messages("gaze_sim: tilt"))
+        spin_until(spinner, lambda: "command timeout, 0 A" in commander.status_messages("head/gaze_sim: tilt"))
         efforts = {stamp // 1_000_000: effort for stamp, _, effort in commander.trace()}
         assert efforts[120] == (1.0, 1.0)  # the last tilt command still acts within the timeout
         assert efforts[160] == (1.0, 0.0) and efforts[299] == (1.0, 0.0)
@@ -109,7 +109,7 @@ def test_an_axis_at_speed_stops_at_the_end_stop_with_an_error_diagnostic(ros_con
                                        pan__upper_limit=0.2)
     try:
         spin_until(spinner, lambda: any(m.startswith("hit the end stop") for m in
-                                        commander.status_messages("gaze_sim: pan")))
+                                        commander.status_messages("head/gaze_sim: pan")))
         spin_until(spinner, lambda: sim.tick >= 300)
         peak = max(samples["pan"].position for _, samples in commander.samples)
         assert peak <= 0.2 + 2.0 * math.pi / 131072  # at most one encoder count: the axis stopped there
@@ -120,7 +120,7 @@ def test_an_axis_at_speed_stops_at_the_end_stop_with_an_error_diagnostic(ros_con
 
 def test_a_camera_swap_by_parameter_acts_from_the_next_tick(ros_context: Context) -> None:
     sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 2.0, "tilt": 0.0}, lockstep=True)
-    client = commander.node.create_client(SetParameters, "/gaze_sim/set_parameters")
+    client = commander.node.create_client(SetParameters, "gaze_sim/set_parameters")
     try:
         spin_until(spinner, lambda: sim.tick >= 50 and client.service_is_ready())
         request = SetParameters.Request(parameters=[Parameter("pan.inertia", value=0.045).to_parameter_msg()])
@@ -178,7 +178,7 @@ def test_real_time_mode_ticks_on_the_wall_clock_and_times_out_a_silent_controlle
         assert any(effort == (1.0, -1.0) for _, _, effort in commander.trace())
         commander.answering = False
         commander.statuses.clear()  # a tick late by jitter may have timed out before: only what follows
-        spin_until(spinner, lambda: "command timeout, 0 A" in commander.status_messages("gaze_sim: pan"))
+        spin_until(spinner, lambda: "command timeout, 0 A" in commander.status_messages("head/gaze_sim: pan"))
         silent_from = sim.tick
         spin_until(spinner, lambda: sim.tick >= silent_from + 5)
         assert commander.samples[-1][1]["pan"].applied_current == 0.0
@@ -197,7 +197,7 @@ def test_a_loop_that_misses_its_deadlines_latches_zero_current_until_on_time_aga
     publish = commander._pub.publish  # the stand-in controller's own publisher, delayed here
     commander._pub.publish = lambda msg: publish(_restamped(msg, -delay["samples"] * 1_000_000))
     try:
-        spin_until(spinner, lambda: "loop misses its deadlines, 0 A" in commander.status_messages("gaze_sim: pan"))
+        spin_until(spinner, lambda: "loop misses its deadlines, 0 A" in commander.status_messages("head/gaze_sim: pan"))
         faulted_from = sim.tick
         spin_until(spinner, lambda: sim.tick >= faulted_from + 20)
         assert all(effort[0] == 0.0 for stamp, _, effort in commander.trace() if stamp > faulted_from * 1_000_000)
@@ -225,7 +225,7 @@ def test_a_second_publisher_of_commands_makes_the_driver_hold_zero_current(ros_c
         spin_until(spinner, lambda: sim.tick >= 20 and commander.samples[-1][1]["pan"].applied_current == 2.0)
         intruder = commander.node.create_publisher(JointState, contract.CURRENT_COMMAND, contract.LOOP_QOS)
         spin_until(spinner, lambda: any("publishers on /head/current_command: 0 A" in m
-                                        for m in commander.status_messages("gaze_sim: driver")))
+                                        for m in commander.status_messages("head/gaze_sim: driver")))
         held_at = sim.tick
         end = time.monotonic() + 0.5
         while time.monotonic() < end:
@@ -253,7 +253,7 @@ def test_a_second_driver_on_the_domain_refuses_to_run(ros_context) -> None:  # n
                 spinner.spin_once(timeout_sec=0.0)
         ticks = sim.tick
         spin_until(spinner, lambda: sim.tick >= ticks + 100)  # the first one runs on, reporting the intruder
-        assert "another driver publishes /head/joint_states" in commander.status_messages("gaze_sim: driver")
+        assert "another driver publishes /head/joint_states" in commander.status_messages("head/gaze_sim: driver")
     finally:
         other.shutdown()
         second.destroy_node()

@@ -26,7 +26,7 @@ BIN = Path(sys.executable).parent
 
 
 def test_gaze_target_delivers_one_target_in_radians(ros_context: Context, child_env: dict[str, str]) -> None:
-    listener = Node("controller_stand_in", context=ros_context)
+    listener = Node("controller_stand_in", context=ros_context, namespace=contract.DEFAULT_NAMESPACE)
     received: list[JointState] = []
     listener.create_subscription(JointState, contract.GAZE_TARGET, received.append, contract.TARGET_QOS)
     executor = make_executor("events", ros_context)
@@ -67,13 +67,14 @@ def record_simulator(context: Context, bag: Path, samples: int) -> None:
     sim = GazeSim(context=context, cli_args=["--ros-args", "--params-file", str(CONFIG / "head_3c.yaml")],
                   parameter_overrides=[Parameter("lockstep", value=True)])
     commander = Commander(context, saccades)
-    recorder_node = Node("recorder", context=context)
+    recorder_node = Node("recorder", context=context, namespace=contract.DEFAULT_NAMESPACE)
     executor = make_executor("events", context)
     try:
         with BagRecorder(recorder_node, bag, topics=[contract.JOINT_STATES, contract.CURRENT_COMMAND]) as recorder:
             for node in (sim, commander.node, recorder_node):
                 executor.add_node(node)
-            spin_until(executor, lambda: recorder.counts[contract.JOINT_STATES] >= samples, timeout=60.0)
+            states = contract.topic(contract.JOINT_STATES)
+            spin_until(executor, lambda: recorder.counts[states] >= samples, timeout=60.0)
     finally:
         executor.shutdown()
         for node in (sim, commander.node, recorder_node):
@@ -110,7 +111,7 @@ def test_every_target_sent_reaches_the_recorder_too(ros_context, child_env, tmp_
 
     from gaze_control.io.bags import read_ros_messages
 
-    listener = Node("controller_stand_in", context=ros_context)
+    listener = Node("controller_stand_in", context=ros_context, namespace=contract.DEFAULT_NAMESPACE)
     received: list[JointState] = []
     listener.create_subscription(JointState, contract.GAZE_TARGET, received.append, contract.TARGET_QOS)
     executor = make_executor("events", ros_context)
@@ -133,5 +134,5 @@ def test_every_target_sent_reaches_the_recorder_too(ros_context, child_env, tmp_
         executor.shutdown()
         listener.destroy_node()
     assert recorder.returncode == 0, stderr
-    recorded = [msg for topic, _, msg in read_ros_messages(bag) if topic == contract.GAZE_TARGET]
+    recorded = [msg for topic, _, msg in read_ros_messages(bag) if topic == contract.topic(contract.GAZE_TARGET)]
     assert [round(math.degrees(m.position[0])) for m in recorded] == [0, 1, 2, 3, 4]

@@ -38,7 +38,7 @@ class LookAtProbe(Node):
     """Sends one look-at point at `at` [s] of sim time; records the joint angles and gaze_settled."""
 
     def __init__(self, frame: str, point: tuple[float, float, float], at: float, **kwargs: object) -> None:
-        super().__init__("gaze_look_at_probe", **kwargs)
+        super().__init__("gaze_look_at_probe", namespace=contract.DEFAULT_NAMESPACE, **kwargs)
         self._message = vision_contract.point_target_message(frame, point)
         self._at = at
         self.sent_at: float | None = None
@@ -114,7 +114,7 @@ def test_visual_pursuit_centres_a_new_object_and_follows_a_sweep() -> None:
 
 class Listener(Node):
     def __init__(self, **kwargs: object) -> None:
-        super().__init__("gaze_vision_listener", **kwargs)
+        super().__init__("gaze_vision_listener", namespace=contract.DEFAULT_NAMESPACE, **kwargs)
         self.targets: list[JointState] = []
         self.refusals: list[str] = []
         self.infos: dict[str, CameraInfo] = {}
@@ -141,7 +141,7 @@ BAD = [
 
 def test_bad_targets_are_refused_with_a_reason_and_camera_info_is_latched(ros_context) -> None:  # noqa: ANN001
     vision = VisionTargets(context=ros_context)
-    source = Node("gaze_vision_source", context=ros_context)
+    source = Node("gaze_vision_source", context=ros_context, namespace=contract.DEFAULT_NAMESPACE)
     joint_states = source.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
     publishers = {topic: source.create_publisher(PointStamped, topic, contract.TARGET_QOS)
                   for topic in (contract.LOOK_AT, contract.IMAGE_TARGET)}

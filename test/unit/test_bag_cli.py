@@ -34,7 +34,7 @@ def joint_state(stamp_ns: int, positions: dict[str, float]) -> object:
 def write_bag(path: Path, topic: str, count: int, storage: str = "mcap") -> Path:
     """`count` joint states on `topic`, sample k stamped k ms, received k ms after 1 s."""
     with Writer(path, version=9, storage_plugin=STORAGES[storage]) as writer:
-        connection = writer.add_connection(topic, JOINT_STATE, typestore=TYPESTORE)
+        connection = writer.add_connection(contract.topic(topic), JOINT_STATE, typestore=TYPESTORE)
         for k in range(count):
             data = TYPESTORE.serialize_cdr(joint_state(k * 1_000_000, {"pan": 0.0, "tilt": 0.0}), JOINT_STATE)
             writer.write(connection, 10**9 + k * 1_000_000, data)
@@ -108,7 +108,7 @@ def test_an_unknown_topic_is_named_with_those_there_are(
     argv = ["gaze-bag", "play", str(joint_states_bag), "--topics", "/head/nope"]
     status, _, err = run_main(bag_cli.main, argv, capsys)
     assert status == 2
-    assert f"{joint_states_bag}: has no topic /head/nope; it has {contract.JOINT_STATES}" in err
+    assert f"{joint_states_bag}: has no topic /head/nope; it has {contract.topic(contract.JOINT_STATES)}" in err
     status, _, err = run_main(bag_cli.main, ["gaze-bag", "record", "--out", "x", "--topics", "/head/nope"], capsys)
     assert status == 2 and "topic /head/nope is not in the contract; recordable: /head/joint_states" in err
 
@@ -117,7 +117,8 @@ def test_gaze_estimate_needs_joint_states(tmp_path: Path, capsys: pytest.Capture
     bag = write_bag(tmp_path / "targets", contract.GAZE_TARGET, 3)
     status, out, err = run_main(estimate_cli.main, ["gaze-estimate", str(bag)], capsys)
     assert status == 2 and out == ""
-    assert f"{bag}: has no {contract.JOINT_STATES}; gaze-estimate needs the driver's joint states" in err
+    states = contract.topic(contract.JOINT_STATES)
+    assert f"{bag}: has no {states}; gaze-estimate needs the driver's joint states" in err
 
 
 def test_gaze_estimate_prints_a_table_every_period_of_sample_time(
@@ -135,10 +136,10 @@ def test_gaze_estimate_names_a_bad_parameter_file(
                                                   str(tmp_path / "none.yaml")], capsys)
     assert status == 2 and f"{tmp_path / 'none.yaml'}: no such parameter file" in err
     bad = tmp_path / "bad.yaml"
-    bad.write_text("parameter_estimator:\n  ros__parameters:\n    pan:\n      forgetting_factor: 2.0\n")
+    bad.write_text("/**/parameter_estimator:\n  ros__parameters:\n    pan:\n      forgetting_factor: 2.0\n")
     status, _, err = run_main(estimate_cli.main, ["gaze-estimate", str(joint_states_bag), "--params", str(bad)], capsys)
     assert status == 2
-    assert f"{bad}: parameter_estimator: pan.forgetting_factor = 2.0 is out of range: allowed [0.9, 1]" in err
+    assert f"{bad}: /**/parameter_estimator: pan.forgetting_factor = 2.0 is out of range: allowed [0.9, 1]" in err
 
 
 @pytest.mark.parametrize("argv", [
@@ -204,7 +205,8 @@ def _write_joint_states(bag, ticks) -> None:  # noqa: ANN001
     from gaze_msgs_py import contract
 
     with Writer(bag, version=9) as writer:
-        connection = writer.add_connection(contract.JOINT_STATES, "sensor_msgs/msg/JointState", typestore=TYPESTORE)
+        connection = writer.add_connection(contract.topic(contract.JOINT_STATES), "sensor_msgs/msg/JointState",
+                                           typestore=TYPESTORE)
         for k in ticks:
             msg = contract.joint_states_message(k * 1_000_000, {"pan": contract.JointSample(0.0, 0.0)})
             writer.write(connection, k * 1_000_000 + 1, serialize_message(msg))

@@ -32,5 +32,5 @@ def test_the_bound_is_that_of_the_given_plant_file_under_any_name(plant: str, ex
 
 def test_a_plant_given_in_a_later_file_overrides_the_earlier_one(tmp_path: Path) -> None:
     override = tmp_path / "heavier.yaml"
-    override.write_text("gaze_sim:\n  ros__parameters:\n    pan:\n      inertia: 0.045\n")
+    override.write_text("/**/gaze_sim:\n  ros__parameters:\n    pan:\n      inertia: 0.045\n")
     assert true_axis([CONFIG / "suite.yaml", CONFIG / "head_3c.yaml", override], "pan").plant.inertia == 0.045

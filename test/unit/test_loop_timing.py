@@ -83,7 +83,8 @@ def write_bag(path: Path) -> None:
     records += [(t, contract.CURRENT_COMMAND, contract.current_command_message(
         k * SAMPLE_NS, dict.fromkeys(contract.JOINTS, 1.0))) for k, t in commands.items()]
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        connections = {topic: writer.add_connection(topic, "sensor_msgs/msg/JointState", typestore=TYPESTORE)
+        connections = {topic: writer.add_connection(contract.topic(topic), "sensor_msgs/msg/JointState",
+                                                    typestore=TYPESTORE)
                        for topic in (contract.JOINT_STATES, contract.CURRENT_COMMAND)}
         for time_ns, topic, message in sorted(records, key=lambda record: record[0]):
             writer.write(connections[topic], time_ns, serialize_message(message))

@@ -11,11 +11,12 @@ import pytest
 from rclpy.context import Context
 from rclpy.node import Node
 
-from gaze_msgs_py.errors import ParameterValueError
-from gaze_msgs_py.parameters import ParameterSpec, addresses, load_node_values
+from gaze_msgs_py.errors import GazeError, ParameterValueError
+from gaze_msgs_py.parameters import ParameterSpec, addresses, load_node_values, misplaced_sections
 
 SCHEMA = [ParameterSpec("x", 0, "x", "", -100, 100), ParameterSpec("y", 0, "y", "", -100, 100)]
 NODE = "probe"
+ROOT = "/"  # the probe node runs in the root namespace; the suite's nodes in /head
 
 FILES = {
     "shared_then_node": "/**:\n  ros__parameters: {x: 1, y: 1}\nprobe:\n  ros__parameters: {x: 2}\n",
@@ -52,7 +53,7 @@ def write(tmp_path: Path, names: list[str]) -> list[Path]:
 def test_the_offline_values_are_those_the_node_gets(names: list[str], expected: dict[str, int],
                                                       tmp_path: Path, ros_context: Context) -> None:
     paths = write(tmp_path, names)
-    assert load_node_values(SCHEMA, NODE, *paths) == expected
+    assert load_node_values(SCHEMA, NODE, *paths, namespace=ROOT) == expected
     files = [argument for path in paths for argument in ("--params-file", str(path))]
     node = Node(NODE, context=ros_context, cli_args=["--ros-args", *files])
     try:
@@ -66,24 +67,47 @@ def test_the_offline_values_are_those_the_node_gets(names: list[str], expected: 
                                                 ("/**/probe", True), ("other", False), ("/probe/x", False),
                                                 ("probes", False)])
 def test_which_sections_address_a_node(section: str, addressed: bool) -> None:
-    assert addresses(section, NODE) is addressed
+    assert addresses(section, NODE, ROOT) is addressed
 
 
 def test_a_shared_section_gives_a_node_only_its_own_names(tmp_path: Path) -> None:
     path = tmp_path / "shared.yaml"
     path.write_text("/**:\n  ros__parameters: {x: 4, gain: 2.0}\n")
-    assert load_node_values(SCHEMA, NODE, path) == {"x": 4, "y": 0}
+    assert load_node_values(SCHEMA, NODE, path, namespace=ROOT) == {"x": 4, "y": 0}
 
 
 def test_an_unknown_name_in_the_nodes_section_is_a_typo(tmp_path: Path) -> None:
     path = tmp_path / "typo.yaml"
     path.write_text("probe:\n  ros__parameters: {xx: 4}\n")
     with pytest.raises(ParameterValueError, match=r"typo.yaml: probe: unknown parameter\(s\) xx"):
-        load_node_values(SCHEMA, NODE, path)
+        load_node_values(SCHEMA, NODE, path, namespace=ROOT)
 
 
 def test_a_bad_shared_value_names_the_file_and_the_section(tmp_path: Path) -> None:
     path = tmp_path / "bad.yaml"
     path.write_text("/**:\n  ros__parameters: {y: 1000}\n")
     with pytest.raises(ParameterValueError, match=r"bad.yaml: /\*\*: y = 1000 is out of range"):
-        load_node_values(SCHEMA, NODE, path)
+        load_node_values(SCHEMA, NODE, path, namespace=ROOT)
+
+
+@pytest.mark.parametrize("section, addressed", [("/**", True), ("/**/probe", True), ("/head/probe", True),
+                                                ("/*/probe", True), ("probe", False), ("/probe", False),
+                                                ("/left_head/probe", False)])
+def test_which_sections_address_a_node_in_a_namespace(section: str, addressed: bool) -> None:
+    assert addresses(section, NODE, "/head") is addressed
+
+
+def test_a_section_that_misses_the_node_in_its_namespace_is_refused_not_ignored(
+        tmp_path: Path, ros_context: Context) -> None:
+    path = tmp_path / "root.yaml"
+    path.write_text("probe:\n  ros__parameters: {x: 4}\n/**/probe:\n  ros__parameters: {y: 7}\n")
+    node = Node(NODE, context=ros_context, namespace="/head", cli_args=["--ros-args", "--params-file", str(path)])
+    try:
+        node.declare_parameters("", [(spec.name, spec.default) for spec in SCHEMA])
+        assert {spec.name: node.get_parameter(spec.name).value for spec in SCHEMA} == {"x": 0, "y": 7}  # rclpy: silent
+    finally:
+        node.destroy_node()
+    with pytest.raises(GazeError, match=r"root.yaml: section 'probe' does not address /head/probe .* '/\*\*/probe'"):
+        load_node_values(SCHEMA, NODE, path, namespace="/head")
+    assert misplaced_sections(path, [NODE], "/head") == ["probe"]
+    assert misplaced_sections(path, [NODE], "/") == []

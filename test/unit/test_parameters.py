@@ -46,9 +46,9 @@ def test_every_config_file_is_valid_for_the_simulator() -> None:
 
 def test_later_files_override_earlier(tmp_path: Path) -> None:
     override = tmp_path / "override.yaml"
-    override.write_text("gaze_sim:\n  ros__parameters:\n    pan:\n      inertia: 0.03\n")
+    override.write_text("/**/gaze_sim:\n  ros__parameters:\n    pan:\n      inertia: 0.03\n")
     assert load_values(CONFIG / "head_3c.yaml", override)["pan.inertia"] == 0.03
     bad = tmp_path / "bad.yaml"
-    bad.write_text("gaze_sim:\n  ros__parameters:\n    pan:\n      upper_limit: -2.0\n")
+    bad.write_text("/**/gaze_sim:\n  ros__parameters:\n    pan:\n      upper_limit: -2.0\n")
     with pytest.raises(ParameterValueError, match=r"pan.lower_limit = .* allowed < pan.upper_limit = -2.0"):
         load_values(CONFIG / "head_3c.yaml", bad)

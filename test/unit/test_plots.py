@@ -170,7 +170,7 @@ def write_bag(path: Path, run: Recording, *, storage: StoragePlugin = StoragePlu
         connections = {}
         for topic, log_ns, message in kept:
             if topic not in connections:
-                connections[topic] = writer.add_connection(topic, message.__msgtype__, typestore=TYPES)
+                connections[topic] = writer.add_connection(contract.topic(topic), message.__msgtype__, typestore=TYPES)
             writer.write(connections[topic], log_ns, TYPES.serialize_cdr(message, message.__msgtype__))
     return path
 
@@ -227,7 +227,7 @@ def test_targets_hold_from_their_stamp_or_from_when_a_hand_target_arrived(mcap_b
     tilt = series.targets["tilt"]
     np.testing.assert_allclose(tilt.time, [0.050, 0.250], atol=1e-12)
     np.testing.assert_allclose(tilt.rate, [0.0, 0.2])
-    assert series.refused == {contract.GAZE_TARGET: 1}
+    assert series.refused == {contract.topic(contract.GAZE_TARGET): 1}
 
 
 def test_the_target_signal_holds_steps_and_ramps() -> None:
@@ -342,7 +342,7 @@ def test_a_contract_topic_of_another_type_is_a_clear_error(run: Recording, tmp_p
     with Writer(tmp_path / "wrong", version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         for topic, msgtype, message in [(contract.JOINT_STATES, "sensor_msgs/msg/JointState", states),
                                         (contract.CONTROLLER_MODE, "std_msgs/msg/String", String(data="sliding"))]:
-            connection = writer.add_connection(topic, msgtype, typestore=TYPES)
+            connection = writer.add_connection(contract.topic(topic), msgtype, typestore=TYPES)
             writer.write(connection, WALL_START_NS, TYPES.serialize_cdr(message, msgtype))
     with pytest.raises(UnexpectedType, match="/head/controller_mode has type std_msgs/msg/String, expected "
                                              "std_msgs/msg/Int8MultiArray"):

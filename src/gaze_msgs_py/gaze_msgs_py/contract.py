@@ -21,12 +21,15 @@ from typing import TYPE_CHECKING, TypeVar
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped
+from rclpy.exceptions import InvalidNamespaceException
+from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.validate_namespace import validate_namespace
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, Header, Int8MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from gaze_msgs_py.errors import InvalidMessage
+from gaze_msgs_py.errors import InvalidMessage, InvalidName
 from gaze_msgs_py.wire import PARAMETERS as PARAMETERS  # re-exported: the wire order
 
 if TYPE_CHECKING:
@@ -35,21 +38,26 @@ if TYPE_CHECKING:
     # A number, or numpy's element-wise numbers (figures and analyses of recorded targets).
     Value = TypeVar("Value", float, np.ndarray)
 
-NAMESPACE = "/head"
 JOINTS: tuple[str, ...] = ("pan", "tilt")
 
-JOINT_STATES = f"{NAMESPACE}/joint_states"
-CURRENT_COMMAND = f"{NAMESPACE}/current_command"
-GAZE_TARGET = f"{NAMESPACE}/gaze_target"
-STATE_ESTIMATE = f"{NAMESPACE}/state_estimate"
-PARAMETER_ESTIMATES = f"{NAMESPACE}/parameter_estimates"
-CONTROLLER_MODE = f"{NAMESPACE}/controller_mode"
+# Topic names resolve the ROS way: the head's topics are relative, so they live in the namespace
+# of the node that uses them (`--ros-args -r __ns:=/left_head`, or a single-topic remap, moves
+# them); every node of the suite runs in DEFAULT_NAMESPACE unless the user chose another. /clock
+# and /diagnostics stay global, as ROS tools expect. Tools that need an absolute name (bags,
+# recorders, CLIs) get it from `topic`.
+DEFAULT_NAMESPACE = "/head"
+JOINT_STATES = "joint_states"
+CURRENT_COMMAND = "current_command"
+GAZE_TARGET = "gaze_target"
+STATE_ESTIMATE = "state_estimate"
+PARAMETER_ESTIMATES = "parameter_estimates"
+CONTROLLER_MODE = "controller_mode"
 CLOCK = "/clock"
 # The head as a vision system (issue 13; messages in gaze_msgs_py.vision_contract).
-LOOK_AT = f"{NAMESPACE}/look_at"
-IMAGE_TARGET = f"{NAMESPACE}/image_target"
-GAZE_EVENTS = f"{NAMESPACE}/gaze_events"
-GAZE_SETTLED = f"{NAMESPACE}/gaze_settled"
+LOOK_AT = "look_at"
+IMAGE_TARGET = "image_target"
+GAZE_EVENTS = "gaze_events"
+GAZE_SETTLED = "gaze_settled"
 DIAGNOSTICS = "/diagnostics"
 
 # The loop's topics keep their last samples for late joiners (transient local): a node that
@@ -115,6 +123,77 @@ TOPIC_QOS: dict[str, QoSProfile] = {
 # How far ahead of a node's clock a loop message's stamp may be (delivery jitter of /clock
 # against the loop's topics); a later one is from another timeline and refused (StampGate).
 MAX_STAMP_LEAD = 0.05  # [s]
+
+# --- names ------------------------------------------------------------------------------------
+
+def namespace_name(name: str) -> str:
+    """`name` as an absolute ROS namespace (`left_head` -> `/left_head`); InvalidName if it is not one."""
+    text = name if name.startswith("/") else f"/{name}"
+    text = text.rstrip("/") or "/"
+    try:
+        validate_namespace(text)
+    except InvalidNamespaceException:
+        raise InvalidName(f"namespace {name!r}: allowed: names of letters, digits and _ (not leading with a "
+                          "digit) separated by /, e.g. left_head") from None
+    return text
+
+
+def topic(name: str, namespace: str = DEFAULT_NAMESPACE) -> str:
+    """The absolute name of the contract topic `name` in the head `namespace` ("/head/joint_states").
+
+    A global topic (/clock, /diagnostics) stays what it is.
+    """
+    if name.startswith("/"):
+        return name
+    base = namespace_name(namespace)
+    return f"{base.rstrip('/')}/{name}"
+
+
+def split_topic(absolute: str) -> tuple[str, str] | None:
+    """(namespace, contract name) of an absolute name of a contract topic; None for any other topic.
+
+    `/left_head/joint_states` -> ("/left_head", "joint_states"); `/clock` -> ("/", "/clock").
+    """
+    if absolute in TOPIC_TYPES:
+        return "/", absolute
+    head, _, name = absolute.rpartition("/")
+    if name not in TOPIC_TYPES or not absolute.startswith("/"):
+        return None
+    return head or "/", name
+
+
+def contract_name(name: str) -> str | None:
+    """The contract's name of a topic given by its contract name or its absolute name in any head; None if foreign."""
+    found = split_topic(name) if name.startswith("/") else ("", name)
+    return found[1] if found is not None and found[1] in TOPIC_TYPES else None
+
+
+def topic_type(name: str) -> type:
+    """The message type of a contract topic (see contract_name); KeyError for a foreign topic."""
+    return TOPIC_TYPES[_known(name)]
+
+
+def topic_qos(name: str) -> QoSProfile:
+    """The QoS of a contract topic (see contract_name); KeyError for a foreign topic."""
+    return TOPIC_QOS[_known(name)]
+
+
+def _known(name: str) -> str:
+    found = contract_name(name)
+    if found is None:
+        raise KeyError(f"{name} is not a topic of the contract")
+    return found
+
+
+def status_prefix(namespace: str, node_name: str) -> str:
+    """The start of a node's diagnostic status names: `head/gaze_sim`, so two heads' are told apart."""
+    return f"{namespace_name(namespace).rstrip('/')}/{node_name}".lstrip("/")
+
+
+def status_name(node: Node, item: str) -> str:
+    """The name of one of `node`'s diagnostic statuses: `head/gaze_sim: pan`."""
+    return f"{status_prefix(node.get_namespace(), node.get_name())}: {item}"
+
 
 MODE_STATE_SPACE = 0  # pursuit
 MODE_SLIDING = 1  # saccade

@@ -11,3 +11,7 @@ class ParameterValueError(GazeError, ValueError):
 
 class InvalidMessage(GazeError, ValueError):
     """A message that breaks the wire contract; the message names the field and the allowed range."""
+
+
+class InvalidName(GazeError, ValueError):
+    """A namespace or topic name that ROS does not allow; the message says what is allowed."""

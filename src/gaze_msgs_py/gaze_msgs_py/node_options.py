@@ -7,6 +7,8 @@ from typing import TypedDict
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
+from gaze_msgs_py.contract import DEFAULT_NAMESPACE
+
 
 class NodeOptions(TypedDict, total=False):
     """`Node.__init__`'s keyword arguments (rclpy 7.1), for `**kwargs: Unpack[NodeOptions]`."""
@@ -21,3 +23,14 @@ class NodeOptions(TypedDict, total=False):
     allow_undeclared_parameters: bool
     automatically_declare_parameters_from_overrides: bool
     enable_logger_service: bool
+
+
+def in_head_namespace(options: NodeOptions) -> NodeOptions:
+    """`options` with the head's default namespace where the caller gave none.
+
+    Every node of the suite and of its tools is in the head's namespace (its topics are relative);
+    a `__ns:=` remap on the command line still moves it, as it moves any ROS node.
+    """
+    placed = options.copy()
+    placed["namespace"] = options.get("namespace") or DEFAULT_NAMESPACE
+    return placed

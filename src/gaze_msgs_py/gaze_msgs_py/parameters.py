@@ -20,6 +20,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from gaze_msgs_py.contract import DEFAULT_NAMESPACE, namespace_name
 from gaze_msgs_py.errors import GazeError, ParameterValueError
 from gaze_msgs_py.ranges import Range, out_of_range
 
@@ -160,14 +161,33 @@ def _sections(path: Path) -> dict[str, dict[str, object]]:
     return sections
 
 
-def addresses(section: str, node_name: str) -> bool:
-    """Whether a section of a parameter file addresses the node `node_name` (in the root namespace).
+def addresses(section: str, node_name: str, namespace: str = DEFAULT_NAMESPACE) -> bool:
+    """Whether a section of a parameter file addresses the node `node_name` in `namespace`.
 
-    rclpy's rule: `/*` stands for one level of the node's name and `/**` for any number, so `/**`
-    addresses every node; a name without its leading slash addresses the same node.
+    rclpy's rule, on the node's fully qualified name: `/*` stands for one level and `/**` for any
+    number, so `/**` addresses every node and `/**/gaze_sim` the driver in any namespace; a name
+    without its leading slash is absolute (`gaze_sim` addresses /gaze_sim only).
     """
     pattern = section if section.startswith("/") else f"/{section}"
-    return re.fullmatch(pattern.replace("/*", r"(/\w+)"), f"/{node_name}") is not None
+    fully_qualified = f"{namespace_name(namespace).rstrip('/')}/{node_name}"
+    return re.fullmatch(pattern.replace("/*", r"(/\w+)"), fully_qualified) is not None
+
+
+def misplaced_sections(path: Path | str, node_names: Iterable[str], namespace: str = DEFAULT_NAMESPACE) -> list[str]:
+    """The sections of a file that name one of the nodes but miss it in `namespace`.
+
+    rclpy ignores them without a word (`gaze_sim:` addresses /gaze_sim, not /head/gaze_sim): a
+    user's file written for the root namespace would silently change nothing.
+    """
+    names = set(node_names)
+    return [section for section in _sections(Path(path))
+            if section.rpartition("/")[2] in names and not addresses(section, section.rpartition("/")[2], namespace)]
+
+
+def _misplaced_error(path: Path, section: str, namespace: str) -> GazeError:
+    node = section.rpartition("/")[2]
+    return GazeError(f"{path}: section {section!r} does not address {namespace_name(namespace).rstrip('/')}/{node} "
+                     f"(a name without a wildcard is absolute); write '/**/{node}' for the node in any namespace")
 
 
 def _checked(schema: Sequence[ParameterSpec], values: dict[str, object], where: str) -> dict[str, object]:
@@ -178,7 +198,8 @@ def _checked(schema: Sequence[ParameterSpec], values: dict[str, object], where: 
     return values
 
 
-def load_node_values(schema: Sequence[ParameterSpec], node_name: str, *files: Path | str) -> dict[str, Value]:
+def load_node_values(schema: Sequence[ParameterSpec], node_name: str, *files: Path | str,
+                     namespace: str = DEFAULT_NAMESPACE) -> dict[str, Value]:
     """A node's values from ROS 2 YAML parameter files, checked, merged the way rclpy merges them.
 
     ROS-free, for tools that run a node's core offline. Each section that addresses the node counts
@@ -187,13 +208,16 @@ def load_node_values(schema: Sequence[ParameterSpec], node_name: str, *files: Pa
     one winning. So with `/**` first in the first file (as in config/suite.yaml), every node's own
     section overrides it. A wildcard section gives each node only the names it declares (as rclpy
     does); in a section naming the node, an unknown name is a typo and refused. Errors name the
-    file and section of a bad value.
+    file and section of a bad value; a section that names the node but misses it in `namespace`
+    (e.g. `gaze_sim:` for /head/gaze_sim) is refused too.
     """
     known = {spec.name for spec in schema}
     merged: dict[str, dict[str, object]] = {}  # in order of first appearance
     for path in map(Path, files):
         for section, values in _sections(path).items():
-            if not addresses(section, node_name):
+            if not addresses(section, node_name, namespace):
+                if section.rpartition("/")[2] == node_name:
+                    raise _misplaced_error(path, section, namespace)
                 continue
             values.pop("use_sim_time", None)  # every node has it; no schema lists it
             if "*" in section:

@@ -1,6 +1,6 @@
 """The wire contract of the head as a vision system: camera info, look-at and image targets, gaze events.
 
-Topics (names and QoS in gaze_msgs_py.contract):
+Topics (names and QoS in gaze_msgs_py.contract; in the head's namespace, /head by default):
   /head/cameras/<name>/camera_info  sensor_msgs/CameraInfo, latched: the camera's nominal intrinsics
                                     (frame_id = the camera's name, its optical frame).
   /head/look_at                     geometry_msgs/PointStamped: a point [m]; frame_id `head_base` or a
@@ -46,8 +46,8 @@ EVENT_LEVELS = {"saccade_started": DiagnosticStatus.OK, "saccade_done": Diagnost
 
 
 def camera_info_topic(camera: str) -> str:
-    """/head/cameras/<camera>/camera_info."""
-    return f"{contract.NAMESPACE}/cameras/{camera}/camera_info"
+    """cameras/<camera>/camera_info, relative: in the head's namespace."""
+    return f"cameras/{camera}/camera_info"
 
 
 def camera_info_message(camera: str, fx: float, fy: float, cx: float, cy: float, width: int, height: int) -> CameraInfo:

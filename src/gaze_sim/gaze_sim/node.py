@@ -40,7 +40,7 @@ from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import GazeError, InvalidMessage
 from gaze_msgs_py.loop_timing import LoopTiming, loop_timing
-from gaze_msgs_py.node_options import NodeOptions
+from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import ThrottledWarning, run_nodes
 from gaze_sim.axis import SimulatedAxis
@@ -61,7 +61,7 @@ class GazeSim(Node):
     """The simulated motor/encoder driver node: ticks the axes, publishes joint_states, applies current_command."""
 
     def __init__(self, **kwargs: Unpack[NodeOptions]) -> None:
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, **in_head_namespace(kwargs))
         values = declare_schema(self, SCHEMA, self._apply_parameters, cross_check)
         self._values = values
         self._sample_ns = round(float(values["sample_time"]) * 1e9)
@@ -111,7 +111,9 @@ class GazeSim(Node):
         self._clock_pub = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS)
         self._state_pub = self.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS)
+        commands = self.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS)
+        # The names as resolved in this node's namespace, remaps included: for the graph and the messages.
+        self._states_topic, self._command_topic = self._state_pub.topic_name, commands.topic_name
         self._wait_for = int(values["wait_for_subscribers"])
         self._start_timer: Timer | None = self.create_timer(0.02, self._start)
         self.create_timer(_GRAPH_CHECK_PERIOD, self._check_graph, clock=RclClock(clock_type=ClockType.STEADY_TIME))
@@ -156,7 +158,7 @@ class GazeSim(Node):
     def _on_command(self, msg: JointState) -> None:
         if self._stopped or self._start_timer is not None:
             return  # not started: no tick is waiting for a command
-        if not self._commanders and self.count_publishers(contract.CURRENT_COMMAND) > 1:
+        if not self._commanders and self.count_publishers(self._command_topic) > 1:
             self._check_graph()  # a second commander, discovered before its first command: hold 0 A now
         try:
             currents = contract.parse_current_command(msg)
@@ -295,22 +297,22 @@ class GazeSim(Node):
         A second commander means 0 A until it is gone; another driver is an ERROR, and a reason
         not to start at all for a driver just started.
         """
-        commanders = _publisher_names(self, contract.CURRENT_COMMAND)
+        commanders = _publisher_names(self, self._command_topic)
         commanders = commanders if len(commanders) > 1 else []
-        others = _publisher_names(self, contract.JOINT_STATES)
+        others = _publisher_names(self, self._states_topic)
         if self.get_fully_qualified_name() in others:
             others.remove(self.get_fully_qualified_name())  # this driver itself
         changed = (commanders, others) != (self._commanders, self._other_drivers)
         self._commanders, self._other_drivers = commanders, others
         if commanders and changed:
-            self.get_logger().error(f"{len(commanders)} publishers on {contract.CURRENT_COMMAND} "
+            self.get_logger().error(f"{len(commanders)} publishers on {self._command_topic} "
                                     f"({', '.join(commanders)}): 0 A until one is left")
         if others and time.monotonic() - self._started_wall < float(self._values["driver_check_time"]):
             self.stop()
-            raise GazeError(f"another driver publishes {contract.JOINT_STATES} on this domain and namespace "
+            raise GazeError(f"another driver publishes {self._states_topic} on this domain and namespace "
                             f"({', '.join(others)}): refusing to run a second one")
         if others and changed:
-            self.get_logger().error(f"another driver publishes {contract.JOINT_STATES}: {', '.join(others)}")
+            self.get_logger().error(f"another driver publishes {self._states_topic}: {', '.join(others)}")
         if changed:
             self._publish_diagnostics()
         if self._held_tick and not commanders:
@@ -382,7 +384,7 @@ class GazeSim(Node):
             "end_stop_hit": axis.end_stop_hit,
             "saturated": axis.saturated,
         }
-        return contract.diagnostic_status(f"{NODE_NAME}: {joint}", level, message, values)
+        return contract.diagnostic_status(contract.status_name(self, joint), level, message, values)
 
     def _driver_status(self, stalled_for: float) -> DiagnosticStatus:
         self._judge_timing()
@@ -406,16 +408,16 @@ class GazeSim(Node):
             "other_drivers": ", ".join(self._other_drivers),
         }
         if self._other_drivers:
-            level, message = DiagnosticStatus.ERROR, f"another driver publishes {contract.JOINT_STATES}"
+            level, message = DiagnosticStatus.ERROR, f"another driver publishes {self._states_topic}"
         elif self._commanders:
             level = DiagnosticStatus.ERROR
-            message = f"{len(self._commanders)} publishers on {contract.CURRENT_COMMAND}: 0 A"
+            message = f"{len(self._commanders)} publishers on {self._command_topic}: 0 A"
         elif stalled_for:
             level = DiagnosticStatus.WARN
             message = f"waiting {stalled_for:.1f} s for the current command of tick {self._tick}"
         else:
             level, message = DiagnosticStatus.OK, "running"
-        return contract.diagnostic_status(f"{NODE_NAME}: driver", level, message, values)
+        return contract.diagnostic_status(contract.status_name(self, "driver"), level, message, values)
 
     def stop(self) -> None:
         """Zero current from now on: nothing queued or received later acts any more."""

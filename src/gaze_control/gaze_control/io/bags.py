@@ -54,7 +54,7 @@ __all__ = [
     "BagError", "BagNotFound", "UnreadableBag", "UnknownTopic", "MissingMessages", "UnexpectedType",
     "STORAGES", "DEFAULT_STORAGE", "TYPESTORE",
     "BagRecorder", "TickAccount", "check_every_tick", "spin_until_quiet",
-    "BagPlayer", "BagMessage", "BagTopic", "BagSummary",
+    "BagPlayer", "Remap", "remapped", "BagMessage", "BagTopic", "BagSummary",
     "record_topics", "playback_topics", "summarize", "read_raw", "read_messages", "read_ros_messages",
 ]
 
@@ -142,7 +142,7 @@ def playback_qos(topic: str, offered: Sequence[Qos]) -> QoSProfile:
     History and depth are not told by discovery (recorded as unknown, 0), so they, and anything
     not agreed on, come from the contract for our topics (keep-last 10 for others).
     """
-    fallback = contract.TOPIC_QOS.get(topic, QoSProfile(depth=10))
+    fallback = contract.topic_qos(topic) if contract.contract_name(topic) else QoSProfile(depth=10)
     reliability = _agreed((q.reliability for q in offered), (QosReliability.RELIABLE, QosReliability.BEST_EFFORT))
     durability = _agreed((q.durability for q in offered), (QosDurability.TRANSIENT_LOCAL, QosDurability.VOLATILE))
     return QoSProfile(
@@ -156,22 +156,26 @@ def playback_qos(topic: str, offered: Sequence[Qos]) -> QoSProfile:
 
 
 def _recording_qos(topic: str) -> QoSProfile:
-    qos = contract.TOPIC_QOS[topic]
+    qos = contract.topic_qos(topic)
     return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=max(qos.depth, _RECORD_DEPTH),
                       reliability=qos.reliability, durability=qos.durability)
 
 
 # --- recording ---------------------------------------------------------------------------------
 
-def record_topics(topics: Sequence[str] | None) -> list[str]:
-    """The topics to record, in order without repeats: all of the contract by default."""
-    if topics is None:
-        return list(contract.TOPIC_TYPES)
-    unknown = [topic for topic in topics if topic not in contract.TOPIC_TYPES]
+def record_topics(topics: Sequence[str] | None, namespaces: Sequence[str] = (contract.DEFAULT_NAMESPACE,)) -> list[str]:
+    """The absolute names of the topics to record, in order without repeats.
+
+    By default every topic of the contract of each head in `namespaces` (the global ones once); a
+    relative name is a contract topic of each of those heads, an absolute one that of its own.
+    """
+    names = list(contract.TOPIC_TYPES) if topics is None else list(topics)
+    unknown = [name for name in names if contract.contract_name(name) is None]
     if unknown:
         raise UnknownTopic(f"topic {', '.join(unknown)} is not in the contract; recordable: "
-                           f"{', '.join(contract.TOPIC_TYPES)}")
-    return list(dict.fromkeys(topics))
+                           f"{', '.join(contract.topic(name, namespaces[0]) for name in contract.TOPIC_TYPES)} "
+                           "(or in another head's namespace)")
+    return list(dict.fromkeys(contract.topic(name, namespace) for namespace in namespaces for name in names))
 
 
 def _open_writer(path: Path, storage: str) -> Writer:
@@ -215,8 +219,9 @@ class BagRecorder:
         self._connections: dict[str, Connection] = {}
         self._last_timestamp = 0
         self._ticks = TickAccount(sample_ns)
+        self._ticked = {topic for topic in self.topics if contract.contract_name(topic) in _TICKED_TOPICS}
         self._subscriptions: list[Subscription] = [
-            node.create_subscription(contract.TOPIC_TYPES[topic], topic, partial(self._write, topic),
+            node.create_subscription(contract.topic_type(topic), topic, partial(self._write, topic),
                                      _recording_qos(topic), raw=True)
             for topic in self.topics
         ]
@@ -234,7 +239,7 @@ class BagRecorder:
         connection = self._connections.get(topic) or self._add_connection(topic)
         self._writer.write(connection, timestamp, data)
         self.counts[topic] += 1
-        if topic in _TICKED_TOPICS:
+        if topic in self._ticked:
             self._ticks.add(topic, data)
 
     @property
@@ -246,8 +251,8 @@ class BagRecorder:
         assert self._writer is not None
         offered = [info.qos_profile for info in self._node.get_publishers_info_by_topic(topic)]
         connection = self._writer.add_connection(
-            topic, type_name(contract.TOPIC_TYPES[topic]), typestore=TYPESTORE,
-            offered_qos_profiles=[bag_qos(profile) for profile in offered or [contract.TOPIC_QOS[topic]]])
+            topic, type_name(contract.topic_type(topic)), typestore=TYPESTORE,
+            offered_qos_profiles=[bag_qos(profile) for profile in offered or [contract.topic_qos(topic)]])
         self._connections[topic] = connection
         return connection
 
@@ -309,7 +314,7 @@ class TickAccount:
 
 
 def check_every_tick(bag: Path | str, sample_time: float,
-                     topics: Sequence[str] = (contract.JOINT_STATES,)) -> int:
+                     topics: Sequence[str] = (contract.topic(contract.JOINT_STATES),)) -> int:
     """The number of ticks of the bag; MissingMessages naming the gaps if a tick lacks its sample.
 
     A report from a bag with holes would score the holes (slow or unsettled saccades): it must
@@ -502,21 +507,33 @@ def playback_topics(summary: BagSummary, topics: Sequence[str] | None) -> list[B
     return [topic for topic in summary.topics if topic.name in topics]
 
 
+Remap = tuple[str, str]  # (from, to): a topic, or a namespace and everything in it
+
+
+def remapped(name: str, remaps: Sequence[Remap]) -> str:
+    """`name` after the first of `remaps` that matches it: `/left_head:=/head` moves /left_head/joint_states."""
+    for source, target in remaps:
+        if name == source or name.startswith(source.rstrip("/") + "/"):
+            return target.rstrip("/") + name[len(source.rstrip("/")):] if name != source else target
+    return name
+
+
 class BagPlayer:
     """Republishes a bag's messages (their recorded bytes) on `node`, timed as recorded / `rate`.
 
-    Topics as `playback_topics` chooses them. Publishing needs no spinning: the caller runs
-    `play_once` in its own thread.
+    Topics as `playback_topics` chooses them, each under its recorded name after `remaps` (a bag of
+    /left_head played to /head). Publishing needs no spinning: the caller runs `play_once` in its
+    own thread.
     """
 
     def __init__(self, node: Node, bag: Path | str, *, topics: Sequence[str] | None = None,
-                 rate: float = 1.0) -> None:
+                 rate: float = 1.0, remaps: Sequence[Remap] = ()) -> None:
         if not (math.isfinite(rate) and rate > 0.0):
             raise ParameterValueError(f"rate = {rate!r} is out of range: allowed > 0")
         self.summary = summarize(bag)
         self.rate = rate
         self.publishers: dict[str, Publisher] = {
-            topic.name: node.create_publisher(message_class(topic.type), topic.name,
+            topic.name: node.create_publisher(message_class(topic.type), remapped(topic.name, remaps),
                                               playback_qos(topic.name, topic.offered_qos))
             for topic in playback_topics(self.summary, topics)
         }
@@ -530,7 +547,8 @@ class BagPlayer:
         return self._without_subscribers()
 
     def _without_subscribers(self) -> list[str]:
-        return [topic for topic, publisher in self.publishers.items() if publisher.get_subscription_count() == 0]
+        return [publisher.topic_name for publisher in self.publishers.values()
+                if publisher.get_subscription_count() == 0]
 
     def play_once(self, should_stop: StopCheck) -> int:
         """One pass through the bag; the number of messages published (fewer after a stop)."""

@@ -91,6 +91,7 @@ class BagSeries:
     parameter_estimates: dict[str, Signal]  # rows of contract.PARAMETERS
     controller_mode: dict[str, Signal]  # contract.MODE_STATE_SPACE / MODE_SLIDING
     refused: dict[str, int] = field(default_factory=dict)  # topic -> messages that break the contract
+    namespace: str = contract.DEFAULT_NAMESPACE  # the head's, whose topics these are
 
     @property
     def joints(self) -> tuple[str, ...]:
@@ -135,34 +136,39 @@ class _SampleClock:
         return log_ns + self._offset0 + int(round(drift))
 
 
-def read_bag(path: Path | str) -> BagSeries:
-    """The contract topics of the bag at `path` (a rosbag2 directory, or its .mcap/.db3 file).
+def read_bag(path: Path | str, namespace: str = contract.DEFAULT_NAMESPACE) -> BagSeries:
+    """The contract topics of the head in `namespace` of the bag at `path` (a rosbag2 directory, or its .mcap/.db3).
 
-    Raises the bag errors of `gaze_control.io.bags`, naming the file: BagNotFound, UnreadableBag
-    (damaged or truncated), UnexpectedType (a contract topic of another type), MissingMessages (no
-    /head/joint_states: every figure and the time axis rest on them).
+    A bag of several heads holds each under its namespace; this reads one. Raises the bag errors
+    of `gaze_control.io.bags`, naming the file: BagNotFound, UnreadableBag (damaged or truncated),
+    UnexpectedType (a contract topic of another type), MissingMessages (no joint states of the head:
+    every figure and the time axis rest on them).
     """
     path = Path(path)
-    logged, topics = _read_messages(path)
+    names = {contract.topic(name, namespace): name for name in EXPECTED_TYPES}
+    logged, topics = _read_messages(path, names)
     if not logged.get(contract.JOINT_STATES):
         listed = ", ".join(sorted(topics)) or "none"
-        raise MissingMessages(f"{path}: has no messages on {contract.JOINT_STATES} (topics in the bag: {listed})")
-    return _series(path, logged)
+        raise MissingMessages(f"{path}: has no messages on {contract.topic(contract.JOINT_STATES, namespace)} "
+                              f"(topics in the bag: {listed})")
+    return _series(path, logged, namespace)
 
 
-def _read_messages(path: Path) -> tuple[dict[str, list[_Logged]], frozenset[str]]:
+def _read_messages(path: Path, names: dict[str, str]) -> tuple[dict[str, list[_Logged]], frozenset[str]]:
+    """The messages of the bag's topics among `names` (absolute -> contract name), by contract name."""
     summary = summarize(path)
-    wanted = [topic for topic in summary.topics if topic.name in EXPECTED_TYPES]
+    wanted = [topic for topic in summary.topics if topic.name in names]
     for topic in wanted:
-        if topic.type != EXPECTED_TYPES[topic.name]:
-            raise UnexpectedType(f"{path}: {topic.name} has type {topic.type}, expected {EXPECTED_TYPES[topic.name]}")
+        expected = EXPECTED_TYPES[names[topic.name]]
+        if topic.type != expected:
+            raise UnexpectedType(f"{path}: {topic.name} has type {topic.type}, expected {expected}")
     logged: dict[str, list[_Logged]] = {}
     for message in read_messages(path, [topic.name for topic in wanted]):
-        logged.setdefault(message.topic, []).append(_Logged(message.timestamp_ns, message.message))
+        logged.setdefault(names[message.topic], []).append(_Logged(message.timestamp_ns, message.message))
     return logged, frozenset(topic.name for topic in summary.topics)
 
 
-def _series(path: Path, logged: dict[str, list[_Logged]]) -> BagSeries:
+def _series(path: Path, logged: dict[str, list[_Logged]], namespace: str) -> BagSeries:
     clock = _clock_from_joint_states(logged[contract.JOINT_STATES])
     times = {topic: [_sample_time_ns(topic, entry, clock) for entry in entries] for topic, entries in logged.items()}
     origin = min(min(values) for values in times.values())
@@ -188,7 +194,8 @@ def _series(path: Path, logged: dict[str, list[_Logged]]) -> BagSeries:
         targets=targets,
         parameter_estimates=estimates,
         controller_mode=modes,
-        refused=refused,
+        refused={contract.topic(topic, namespace): count for topic, count in refused.items()},
+        namespace=namespace,
     )
 
 

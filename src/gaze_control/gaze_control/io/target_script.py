@@ -18,7 +18,7 @@ from sensor_msgs.msg import JointState
 
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import GazeTarget
-from gaze_msgs_py.node_options import NodeOptions
+from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,7 @@ class TargetScheduler(Node):
 
     def __init__(self, script: TargetScript, *, lead: float = 0.05, sample_time: float = 0.001,
                  **kwargs: Unpack[NodeOptions]) -> None:
-        super().__init__("gaze_target_script", **kwargs)
+        super().__init__("gaze_target_script", **in_head_namespace(kwargs))
         if script.steps and round(script.steps[0].time / sample_time) == 0:
             raise ValueError("a scripted target cannot be due at sample 0: a stamp of 0 means 'at once'")
         self._script = script

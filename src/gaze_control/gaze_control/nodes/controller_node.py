@@ -35,7 +35,7 @@ from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget, TargetBook
 from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.lockstep import EstimatesPairing
-from gaze_msgs_py.node_options import NodeOptions
+from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
 
@@ -46,7 +46,7 @@ class GazeController(Node):
     """The `gaze_controller` node: the hybrid controller of each joint, run on every state estimate."""
 
     def __init__(self, **kwargs: Unpack[NodeOptions]) -> None:
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, **in_head_namespace(kwargs))
         self._values = declare_schema(self, SCHEMA, self._apply, check)
         self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
         self._controllers = {joint: HybridController(hybrid_config(self._values)) for joint in JOINTS}
@@ -193,11 +193,12 @@ class GazeController(Node):
     def _publish_diagnostics(self, stamp: int, event: str) -> None:
         statuses = [self._joint_status(joint, output) for joint, output in self._last.items()]
         if event:
-            statuses.append(contract.diagnostic_status(f"{NODE_NAME}: event", DiagnosticStatus.WARN, event, {}))
+            statuses.append(contract.diagnostic_status(contract.status_name(self, "event"), DiagnosticStatus.WARN,
+                                                       event, {}))
         self._diag_pub.publish(contract.diagnostic_array(stamp, statuses))
 
     def _report_event(self, level: bytes, message: str) -> None:
-        status = contract.diagnostic_status(f"{NODE_NAME}: event", level, message, {})
+        status = contract.diagnostic_status(contract.status_name(self, "event"), level, message, {})
         self._diag_pub.publish(contract.diagnostic_array(self.get_clock().now().nanoseconds, [status]))
 
     def _joint_status(self, joint: str, output: ControlOutput) -> DiagnosticStatus:
@@ -212,7 +213,7 @@ class GazeController(Node):
         model = self._models.get(joint)
         if model is not None:
             values.update({f"estimate.{name}": f"{v:.5g}" for name, v in zip(contract.PARAMETERS, model.as_tuple())})
-        return contract.diagnostic_status(f"{NODE_NAME}: {joint}", level, mode, values)
+        return contract.diagnostic_status(contract.status_name(self, joint), level, mode, values)
 
     def stop(self) -> None:
         """0 A on every joint, then nothing more."""

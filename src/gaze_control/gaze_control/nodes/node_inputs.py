@@ -45,7 +45,7 @@ class LoopInput:
     def __init__(self, node: Node, topic: str, sample_ns: int, report: Callable[[str], None],
                  report_period: float = 0.2) -> None:
         self._node = node
-        self._topic = topic
+        self._topic = node.resolve_topic_name(topic)  # in the node's namespace, remaps included
         self._sample_ns = sample_ns
         self._report = report
         self._report_period = report_period

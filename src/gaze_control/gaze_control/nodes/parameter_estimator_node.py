@@ -28,7 +28,7 @@ from gaze_control.nodes.estimator_schema import (
 from gaze_control.nodes.node_inputs import LoopInput
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
-from gaze_msgs_py.node_options import NodeOptions
+from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
 
@@ -40,7 +40,7 @@ class ParameterEstimatorNode(Node):
     """The `parameter_estimator` node: one RLS parameter estimator per joint, fed by joint_states."""
 
     def __init__(self, **kwargs: Unpack[NodeOptions]) -> None:
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, **in_head_namespace(kwargs))
         self._values = declare_schema(self, PARAMETER_ESTIMATOR_SCHEMA, self._apply, check_parameter_estimator)
         self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
         self._estimators = {joint: self._new_estimator(joint) for joint in JOINTS}
@@ -97,7 +97,7 @@ class ParameterEstimatorNode(Node):
             self._publish_diagnostics(index)
 
     def _report_input(self, text: str) -> None:
-        status = contract.diagnostic_status(f"{NODE_NAME}: input", DiagnosticStatus.WARN, text, {})
+        status = contract.diagnostic_status(contract.status_name(self, "input"), DiagnosticStatus.WARN, text, {})
         self._diag_pub.publish(contract.diagnostic_array(self.get_clock().now().nanoseconds, [status]))
 
     def _publish_diagnostics(self, index: int) -> None:
@@ -105,8 +105,7 @@ class ParameterEstimatorNode(Node):
                     for joint, estimate in self._last.items()]
         self._diag_pub.publish(contract.diagnostic_array(index * self._sample_ns, statuses))
 
-    @staticmethod
-    def _joint_status(joint: str, estimate: ParameterEstimate, rls: RlsOutput | None) -> DiagnosticStatus:
+    def _joint_status(self, joint: str, estimate: ParameterEstimate, rls: RlsOutput | None) -> DiagnosticStatus:
         if estimate.status in _REFUSED:
             level, message = DiagnosticStatus.WARN, f"sample not used: {estimate.status.value}"
         elif estimate.converged:
@@ -118,7 +117,7 @@ class ParameterEstimatorNode(Node):
         if rls is not None:
             values.update(covariance_trace=f"{rls.covariance_trace:.4g}", excitation=f"{rls.excitation:.4g}",
                           inertia_relative_std=f"{rls.inertia_relative_std:.4g}")
-        return contract.diagnostic_status(f"{NODE_NAME}: {joint}", level, message, values)
+        return contract.diagnostic_status(contract.status_name(self, joint), level, message, values)
 
 
 def main(args: list[str] | None = None) -> None:

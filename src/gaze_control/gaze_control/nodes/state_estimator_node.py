@@ -32,7 +32,7 @@ from gaze_control.nodes.node_inputs import LoopInput, parse_estimates_or_nan
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.lockstep import EstimatesPairing
-from gaze_msgs_py.node_options import NodeOptions
+from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
 
@@ -49,7 +49,7 @@ class StateEstimatorNode(Node):
     """The `state_estimator` node: one Kalman filter per joint, fed by joint_states and the parameter estimates."""
 
     def __init__(self, **kwargs: Unpack[NodeOptions]) -> None:
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, **in_head_namespace(kwargs))
         self._values = declare_schema(self, STATE_ESTIMATOR_SCHEMA, self._apply, check_state_estimator)
         self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
         self._filters = {joint: self._new_filter(joint) for joint in JOINTS}
@@ -117,17 +117,17 @@ class StateEstimatorNode(Node):
         statuses = [self._joint_status(joint, e) for joint, e in self._last.items()]
         statuses += [self._noise_status(joint) for joint in self._last]
         if event:
-            statuses.append(contract.diagnostic_status(f"{NODE_NAME}: input", DiagnosticStatus.WARN, event, {}))
+            statuses.append(contract.diagnostic_status(contract.status_name(self, "input"), DiagnosticStatus.WARN,
+                                                       event, {}))
         self._diag_pub.publish(contract.diagnostic_array(index * self._sample_ns, statuses))
 
-    @staticmethod
-    def _joint_status(joint: str, e: StateEstimate) -> DiagnosticStatus:
+    def _joint_status(self, joint: str, e: StateEstimate) -> DiagnosticStatus:
         level = DiagnosticStatus.WARN if (e.status in _NOTEWORTHY or e.invalid_model) else DiagnosticStatus.OK
         values = {"status": e.status.value, "velocity": f"{e.velocity:.5g}",
                   "disturbance_torque": f"{e.disturbance_torque:.5g}",
                   "normalized_innovation": f"{e.normalized_innovation:.3g}",
                   "invalid_model": e.invalid_model, "invalid_current": e.invalid_current}
-        return contract.diagnostic_status(f"{NODE_NAME}: {joint}", level, e.status.value, values)
+        return contract.diagnostic_status(contract.status_name(self, joint), level, e.status.value, values)
 
 
     def _noise_status(self, joint: str) -> DiagnosticStatus:
@@ -148,9 +148,10 @@ class StateEstimatorNode(Node):
             message = (f"innovations {ratio:.3g}x their expected variance, {gated:.0%} gated: the position is "
                        f"noisier than measurement_std {config.measurement_std:.3g} rad (check encoder_counts and "
                        "position_noise), or the model is off")
-            return contract.diagnostic_status(f"{NODE_NAME}: {joint} noise", DiagnosticStatus.WARN, message, values)
-        message = f"measurement_std {config.measurement_std:.3g} rad from {source}"
-        return contract.diagnostic_status(f"{NODE_NAME}: {joint} noise", DiagnosticStatus.OK, message, values)
+            level = DiagnosticStatus.WARN
+        else:
+            level, message = DiagnosticStatus.OK, f"measurement_std {config.measurement_std:.3g} rad from {source}"
+        return contract.diagnostic_status(contract.status_name(self, f"{joint} noise"), level, message, values)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -40,6 +40,8 @@ class GazeEventPublisher:
         self._settled: bool | None = None
         self._faulty: set[str] = set()  # joints (or "head") with a fault reported and not yet cleared
         self._driver_faults: dict[str, str] = {}
+        # /diagnostics is global: only this head's driver counts.
+        self._driver = contract.status_prefix(node.get_namespace(), DRIVER) + ": "
         self._events_pub = node.create_publisher(DiagnosticArray, contract.GAZE_EVENTS, contract.EVENTS_QOS)
         self._settled_pub = node.create_publisher(Bool, contract.GAZE_SETTLED, contract.LATCHED_QOS)
         node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics, contract.DIAGNOSTICS_QOS)
@@ -87,7 +89,7 @@ class GazeEventPublisher:
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            if not status.name.startswith(DRIVER):
+            if not status.name.startswith(self._driver):
                 continue
             if status.level == DiagnosticStatus.ERROR and self._driver_faults.get(status.name) != status.message:
                 self._driver_faults[status.name] = status.message

@@ -36,7 +36,7 @@ from gaze_control.nodes.vision_schema import NODE_NAME, SCHEMA, check, load_came
 from gaze_msgs_py import contract, vision_contract
 from gaze_msgs_py.contract import GazeTarget
 from gaze_msgs_py.errors import GazeError, InvalidMessage
-from gaze_msgs_py.node_options import NodeOptions
+from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
 from gaze_msgs_py.vision_contract import HEAD_BASE, PointTarget
@@ -50,7 +50,7 @@ class VisionTargets(Node):
     """Look-at points and image detections in, gaze targets out."""
 
     def __init__(self, **kwargs: Unpack[NodeOptions]) -> None:
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, **in_head_namespace(kwargs))
         self._values = declare_schema(self, SCHEMA, self._apply, check)
         self._geometry = load_cameras(str(self._values["cameras_file"]))
         self._history = JointHistory(float(self._values["history"]))

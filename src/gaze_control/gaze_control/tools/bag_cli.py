@@ -1,12 +1,15 @@
 """`gaze-bag`: record, play and inspect rosbag2 bags of the gaze head.
 
-    gaze-bag record --out DIR [--topics T ...] [--storage mcap|sqlite3]
-    gaze-bag play DIR [--topics T ...] [--rate R] [--loop] [--wait SECONDS]
+    gaze-bag record --out DIR [--namespace NAME ...] [--topics T ...] [--storage mcap|sqlite3]
+    gaze-bag play DIR [--topics T ...] [--remap FROM:=TO ...] [--rate R] [--loop] [--wait SECONDS]
     gaze-bag info DIR
 
-`record` writes the contract's topics (all by default) as they arrive until Ctrl-C, SIGTERM or
-SIGHUP, then closes the bag: nothing received is lost. `play` republishes a bag's messages with
-their recorded timing divided by R and the recorded QoS; /clock only when asked for by --topics.
+`record` writes the contract's topics (all by default) of the head in --namespace (/head by
+default; repeat it for several heads, and a relative --topics name is taken in each) as they
+arrive until Ctrl-C, SIGTERM or SIGHUP, then closes the bag: nothing received is lost. The bag
+keeps the absolute names it saw. `play` republishes a bag's messages with their recorded timing
+divided by R and the recorded QoS; /clock only when asked for by --topics; --remap moves a topic
+or a whole namespace (`--remap /left_head:=/head`).
 A bad bag, topic or argument ends with a message naming it and exit code 2.
 """
 
@@ -33,12 +36,15 @@ from gaze_control.io.bags import (
     BagPlayer,
     BagRecorder,
     BagSummary,
+    Remap,
     playback_topics,
     record_topics,
     spin_until_quiet,
     summarize,
 )
-from gaze_msgs_py.errors import GazeError
+from gaze_control.tools.namespaces import namespace_argument
+from gaze_msgs_py import contract
+from gaze_msgs_py.errors import GazeError, InvalidName
 from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, make_executor
 
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)  # SIGHUP: the terminal went away
@@ -60,13 +66,14 @@ class StopRequest:
 
 
 @contextmanager
-def ros_node(name: str, ros_args: Sequence[str]) -> Iterator[tuple[Node, StopRequest]]:
-    """A node in a fresh rclpy context, our own stop-signal handling, clean shutdown."""
+def ros_node(name: str, ros_args: Sequence[str],
+             namespace: str = contract.DEFAULT_NAMESPACE) -> Iterator[tuple[Node, StopRequest]]:
+    """A node in the head's `namespace` in a fresh rclpy context, our own stop-signal handling, clean shutdown."""
     rclpy.init(args=list(ros_args), signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
     for stop_signal in _STOP_SIGNALS:
         signal.signal(stop_signal, stop.handle)
-    node = Node(name)
+    node = Node(name, namespace=namespace)
     try:
         yield node, stop
     finally:
@@ -76,7 +83,7 @@ def ros_node(name: str, ros_args: Sequence[str]) -> Iterator[tuple[Node, StopReq
 
 def record(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
     """`gaze-bag record`: write the topics into a new bag until stopped; the exit code."""
-    topics = record_topics(options.topics)  # refused before anything starts
+    topics = record_topics(options.topics, options.namespaces or [contract.DEFAULT_NAMESPACE])  # refused before start
     with ros_node("gaze_bag_recorder", ros_args) as (node, stop):
         executor = make_executor(DEFAULT_EXECUTOR)
         with BagRecorder(node, options.out, topics=topics, storage=options.storage) as recorder:
@@ -103,7 +110,7 @@ def play(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
     """`gaze-bag play`: publish the bag's messages as recorded (`--rate`, `--loop`) until stopped; the exit code."""
     playback_topics(summarize(options.bag), options.topics)  # refused before anything starts
     with ros_node("gaze_bag_player", ros_args) as (node, stop):
-        player = BagPlayer(node, options.bag, topics=options.topics, rate=options.rate)
+        player = BagPlayer(node, options.bag, topics=options.topics, rate=options.rate, remaps=options.remaps or ())
         lonely = player.wait_for_subscribers(options.wait, stop)
         if lonely and not stop.requested:
             print(f"note: no subscriber on {', '.join(lonely)} after {options.wait:g} s; playing anyway",
@@ -164,6 +171,17 @@ def non_negative_number(text: str) -> float:
     return value
 
 
+def remap_rule(text: str) -> Remap:
+    """Argument type: `FROM:=TO`, two absolute names (topics or namespaces)."""
+    source, separator, target = text.partition(":=")
+    if not separator:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected FROM:=TO, e.g. /left_head:=/head")
+    try:
+        return contract.namespace_name(source), contract.namespace_name(target)
+    except InvalidName as error:
+        raise argparse.ArgumentTypeError(f"{text!r}: {error}") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The `gaze-bag` command line: record, play and info."""
     parser = argparse.ArgumentParser(prog="gaze-bag", description=__doc__.splitlines()[0])
@@ -171,11 +189,15 @@ def build_parser() -> argparse.ArgumentParser:
     recorder = commands.add_parser("record", help="record live topics into a new bag")
     recorder.add_argument("--out", type=Path, required=True, help="the bag directory to create")
     recorder.add_argument("--topics", nargs="+", metavar="TOPIC", help="default: every topic of the contract")
+    recorder.add_argument("--namespace", dest="namespaces", action="append", type=namespace_argument, metavar="NAME",
+                          help=f"a head to record (repeatable; default {contract.DEFAULT_NAMESPACE})")
     recorder.add_argument("--storage", choices=sorted(STORAGES), default=DEFAULT_STORAGE)
     recorder.set_defaults(run=record)
     player = commands.add_parser("play", help="republish a bag's messages")
     player.add_argument("bag", type=Path, help="the bag directory (or its .mcap/.db3 file)")
     player.add_argument("--topics", nargs="+", metavar="TOPIC", help="default: every topic of the bag but /clock")
+    player.add_argument("--remap", dest="remaps", action="append", type=remap_rule, metavar="FROM:=TO",
+                        help="play a topic, or a namespace with its topics, under another name (repeatable)")
     player.add_argument("--rate", type=positive_number, default=1.0, help="speed factor on the recorded timing")
     player.add_argument("--loop", action="store_true", help="play again and again until Ctrl-C")
     player.add_argument("--wait", type=non_negative_number, default=5.0, metavar="SECONDS",

@@ -1,7 +1,7 @@
 """`gaze-bringup`: start every node of the suite, watch them, stop them cleanly (no launch files).
 
     gaze-bringup --params config/head_3c.yaml [--params more.yaml ...] [--lockstep]
-                 [--layout composed|isolated | --isolated | --in-process]
+                 [--layout composed|isolated | --isolated | --in-process] [--namespace left_head]
 
 Where the nodes run (each stays its own node, with its name and `--ros-args --params-file FILE
 ...`, later files overriding earlier ones):
@@ -12,8 +12,11 @@ Where the nodes run (each stays its own node, with its name and `--ros-args --pa
 - `--in-process`: all in this process, no supervisor.
 A child that dies is reported with its exit code and the rest are stopped; Ctrl-C or SIGTERM
 stops all, the driver last, so the head's current is zero when it goes. The children die with
-the bring-up however it ends (SIGKILL included). Where a driver already publishes the joint
-states on this ROS domain, the bring-up refuses to start a second one.
+the bring-up however it ends (SIGKILL included). Every node runs in the head's namespace,
+`--namespace` (`/head` by default; `-r __ns:=` on each node's command line, as for any ROS node),
+so several heads share a ROS domain. Where a driver already publishes the joint states of this
+namespace on this ROS domain, the bring-up refuses to start a second one; another namespace's
+driver is another head.
 """
 
 from __future__ import annotations
@@ -31,9 +34,11 @@ import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
 
+from gaze_control.tools.namespaces import add_namespace_option
 from gaze_control.tools.processes import Child, first_exited, start_child, stop_children
 from gaze_control.tools.suite_nodes import SUITE, NodeEntry, node_factories, ros_arguments
 from gaze_msgs_py import contract
+from gaze_msgs_py.parameters import misplaced_sections
 from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, die_with_supervisor, run_nodes
 
 CONTAINER = "gaze_head"  # the process of the composed layout
@@ -54,14 +59,14 @@ def processes(layout: str, entries: Sequence[NodeEntry] = SUITE) -> list[tuple[N
 
 
 def process_argv(group: Sequence[NodeEntry], params: Sequence[Path], lockstep: bool, executor: str,
-                 priority: int = 0) -> list[str]:
+                 priority: int = 0, namespace: str = contract.DEFAULT_NAMESPACE) -> list[str]:
     """The command line of a child: a node's own module alone, or this module holding several."""
     runtime = ["--executor", executor, "--realtime-priority", str(priority)]
     if len(group) == 1:
         (entry,) = group
-        return [sys.executable, "-m", entry.module, *runtime, *ros_arguments(entry, params, lockstep)]
+        return [sys.executable, "-m", entry.module, *runtime, *ros_arguments(entry, params, lockstep, namespace)]
     options = [a for path in params for a in ("--params", str(path))]
-    return [sys.executable, "-m", "gaze_control.tools.bringup", "--in-process",
+    return [sys.executable, "-m", "gaze_control.tools.bringup", "--in-process", "--namespace", namespace,
             "--nodes", ",".join(entry.name for entry in group), *runtime, *options,
             *(["--lockstep"] if lockstep else [])]
 
@@ -76,6 +81,7 @@ class Suite:
     entries: Sequence[NodeEntry] = SUITE
     layout: str = "isolated"
     priority: int = 0  # SCHED_FIFO priority of the children (0: normal scheduling)
+    namespace: str = contract.DEFAULT_NAMESPACE  # the head's
 
     def __post_init__(self) -> None:
         self.children: list[Child] = []
@@ -85,7 +91,7 @@ class Suite:
         """Start every process of the layout, in order (the driver's first)."""
         for group in self.groups:
             name = group[0].name if len(group) == 1 else CONTAINER
-            argv = process_argv(group, self.params, self.lockstep, self.executor, self.priority)
+            argv = process_argv(group, self.params, self.lockstep, self.executor, self.priority, self.namespace)
             self.children.append(start_child(name, argv))
 
     def describe(self) -> str:
@@ -104,9 +110,10 @@ class Suite:
 
 
 def run_in_process(params: Sequence[Path], lockstep: bool, executor: str,
-                   entries: Sequence[NodeEntry] = SUITE, priority: int = 0) -> int:
+                   entries: Sequence[NodeEntry] = SUITE, priority: int = 0,
+                   namespace: str = contract.DEFAULT_NAMESPACE) -> int:
     """The nodes in this process on one executor until Ctrl-C/SIGTERM; the exit status."""
-    factories = node_factories(params, lockstep=lockstep, entries=entries)
+    factories = node_factories(params, lockstep=lockstep, entries=entries, namespace=namespace)
     runtime = ["--executor", executor, "--realtime-priority", str(priority)]
     return run_nodes(factories, args=[sys.argv[0], *runtime], description="gaze suite")
 
@@ -127,7 +134,8 @@ def supervise(suite: Suite) -> int:
         suite.stop()
         return 0
     mode = "lockstep" if suite.lockstep else "real time"
-    print(f"gaze-bringup: started {suite.describe()} ({mode}, layout {suite.layout})", flush=True)
+    print(f"gaze-bringup: started {suite.describe()} ({mode}, layout {suite.layout}) in namespace {suite.namespace}",
+          flush=True)
     status = 0
     try:
         while (dead := suite.dead_child()) is None:
@@ -143,8 +151,8 @@ def supervise(suite: Suite) -> int:
     return status
 
 
-def running_driver(timeout: float = 2.0) -> str | None:
-    """The node already publishing the joint states on this domain, if any.
+def running_driver(namespace: str = contract.DEFAULT_NAMESPACE, timeout: float = 2.0) -> str | None:
+    """The node already publishing the joint states of the head in `namespace` on this domain, if any.
 
     Discovery takes a moment: the graph is watched for `timeout` s (it fills in without spinning).
     """
@@ -155,7 +163,7 @@ def running_driver(timeout: float = 2.0) -> str | None:
         deadline = time.monotonic() + timeout
         try:
             while time.monotonic() < deadline:
-                publishers = node.get_publishers_info_by_topic(contract.JOINT_STATES)
+                publishers = node.get_publishers_info_by_topic(contract.topic(contract.JOINT_STATES, namespace))
                 if publishers:  # the node's name may not be discovered yet
                     name = publishers[0].node_name
                     known = not name.startswith("_NODE_NAME_UNKNOWN")
@@ -183,6 +191,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--nodes", type=_node_names, default=SUITE, metavar="NAME,...",
                         help="with --in-process: only these nodes of the suite (a composed layout's container)")
     parser.add_argument("--executor", choices=sorted(EXECUTORS), default=DEFAULT_EXECUTOR)
+    add_namespace_option(parser, "the head the suite runs as")
     parser.add_argument("--realtime-priority", type=int, default=DEFAULT_PRIORITY, metavar="N",
                         help=f"real time only: SCHED_FIFO priority of the node processes where permitted (default "
                         f"{DEFAULT_PRIORITY}; 0: normal scheduling). Lockstep always runs with normal scheduling")
@@ -192,6 +201,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     for path in options.params:
         if not path.is_file():
             parser.error(f"--params {path}: no such file")
+        misplaced = misplaced_sections(path, [entry.name for entry in SUITE], options.namespace)
+        if misplaced:
+            parser.error(f"--params {path}: section(s) {', '.join(misplaced)} miss the nodes in {options.namespace} "
+                         "(a name without a wildcard is absolute): write /**/NODE to address the node in any namespace")
     return options
 
 
@@ -209,16 +222,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     params = [path.resolve() for path in options.params]
     die_with_supervisor()  # a container: from now on, also while it looks for a driver below
     # A composed layout's container looks again: discovery may not have shown its supervisor the driver yet.
-    if tuple(options.nodes) == SUITE and (driver := running_driver()) is not None:
+    if tuple(options.nodes) == SUITE and (driver := running_driver(options.namespace)) is not None:
         domain = os.environ.get("ROS_DOMAIN_ID", "0")
         print(f"gaze-bringup: a driver runs already on ROS_DOMAIN_ID {domain} ({driver} publishes "
-              f"{contract.JOINT_STATES}): not starting a second one", file=sys.stderr)
+              f"{contract.topic(contract.JOINT_STATES, options.namespace)}): not starting a second one",
+              file=sys.stderr)
         return 2
     # Lockstep runs flat out: at real-time priority it would take a whole core from everything else.
     priority = 0 if options.lockstep else options.realtime_priority
     if options.in_process:
-        return run_in_process(params, options.lockstep, options.executor, options.nodes, priority)
-    return supervise(Suite(params, options.lockstep, options.executor, layout=options.layout, priority=priority))
+        return run_in_process(params, options.lockstep, options.executor, options.nodes, priority, options.namespace)
+    return supervise(Suite(params, options.lockstep, options.executor, layout=options.layout, priority=priority,
+                           namespace=options.namespace))
 
 
 if __name__ == "__main__":

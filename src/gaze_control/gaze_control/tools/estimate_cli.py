@@ -29,6 +29,7 @@ from gaze_control.nodes.estimator_schema import (
 )
 from gaze_control.nodes.parameter_estimator_node import NODE_NAME
 from gaze_control.tools.bag_cli import positive_number
+from gaze_control.tools.namespaces import add_namespace_option
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import GazeError, InvalidMessage
@@ -38,9 +39,9 @@ HEADER = (f"{'t [s]':>8}  {'joint':<5}  {'J [kg m^2]':>11}  {'d [Nms/rad]':>11} 
           f"{'tau_c [N m]':>11}  {'tau_u [N m]':>11}  converged")
 
 
-def load_estimator_values(param_files: Sequence[Path]) -> dict[str, Value]:
-    """The parameter estimator's values from the parameter files, checked against its schema."""
-    values = load_node_values(PARAMETER_ESTIMATOR_SCHEMA, NODE_NAME, *param_files)
+def load_estimator_values(param_files: Sequence[Path], namespace: str = contract.DEFAULT_NAMESPACE) -> dict[str, Value]:
+    """The values the parameter estimator of the head in `namespace` gets from the files, checked against its schema."""
+    values = load_node_values(PARAMETER_ESTIMATOR_SCHEMA, NODE_NAME, *param_files, namespace=namespace)
     check_parameter_estimator(values)
     return values
 
@@ -90,12 +91,14 @@ class OfflineEstimation:
         return [EstimateRow(time, joint, estimate.model, estimate.converged) for joint, estimate in self.last.items()]
 
 
-def run(bag: Path, values: dict[str, Value], every: float, emit: Callable[[str], None] = print) -> OfflineEstimation:
-    """Feed the bag's joint states to the estimators, printing the table every `every` s; the estimation."""
+def run(bag: Path, values: dict[str, Value], every: float, emit: Callable[[str], None] = print,
+        namespace: str = contract.DEFAULT_NAMESPACE) -> OfflineEstimation:
+    """Feed the joint states of the head in `namespace` to the estimators, printing the table every `every` s."""
     estimation = OfflineEstimation(values)
+    topic = contract.topic(contract.JOINT_STATES, namespace)
     every_ns = round(every * 1e9)
     next_print = 0
-    for message in _joint_states(bag):
+    for message in _joint_states(bag, topic):
         msg = cast(JointState, message.message)  # read_ros_messages decodes into the topic's rclpy type
         try:
             samples = contract.parse_joint_states(msg)
@@ -109,16 +112,16 @@ def run(bag: Path, values: dict[str, Value], every: float, emit: Callable[[str],
             next_print = (stamp // every_ns + 1) * every_ns
             _emit_rows(emit, estimation.rows())
     if estimation.samples == 0:
-        raise MissingMessages(f"{bag}: no valid {contract.JOINT_STATES} message; gaze-estimate needs the "
+        raise MissingMessages(f"{bag}: no valid {topic} message; gaze-estimate needs the "
                               "driver's joint states")
     return estimation
 
 
-def _joint_states(bag: Path) -> Iterator[BagMessage]:
+def _joint_states(bag: Path, topic: str) -> Iterator[BagMessage]:
     try:
-        yield from read_ros_messages(bag, [contract.JOINT_STATES])
+        yield from read_ros_messages(bag, [topic])
     except UnknownTopic:
-        raise MissingMessages(f"{bag}: has no {contract.JOINT_STATES}; gaze-estimate needs the driver's "
+        raise MissingMessages(f"{bag}: has no {topic}; gaze-estimate needs the driver's "
                               "joint states (record them with gaze-bag record)") from None
 
 
@@ -130,11 +133,12 @@ def _emit_rows(emit: Callable[[str], None], rows: Iterable[EstimateRow]) -> None
 def build_parser() -> argparse.ArgumentParser:
     """The `gaze-estimate` command line."""
     parser = argparse.ArgumentParser(prog="gaze-estimate", description=__doc__.splitlines()[0])
-    parser.add_argument("bag", type=Path, help="a bag with /head/joint_states (directory or .mcap/.db3 file)")
+    parser.add_argument("bag", type=Path, help="a bag with the head's joint_states (directory or .mcap/.db3 file)")
     parser.add_argument("--params", type=Path, action="append", default=[], metavar="FILE",
                         help="ROS 2 parameter file with a parameter_estimator section (repeatable)")
     parser.add_argument("--every", type=positive_number, default=0.5, metavar="SECONDS",
                         help="print the estimates every this many seconds of sample time (default 0.5)")
+    add_namespace_option(parser, "the head whose joint states to read (a bag may hold several)")
     return parser
 
 
@@ -142,8 +146,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """`gaze-estimate`: print the estimates over the bag; the exit code."""
     options = build_parser().parse_args(sys.argv[1:] if argv is None else list(argv)[1:])
     try:
-        values = load_estimator_values(options.params)
-        estimation = run(options.bag, values, options.every)
+        values = load_estimator_values(options.params, options.namespace)
+        estimation = run(options.bag, values, options.every, namespace=options.namespace)
     except GazeError as error:
         print(f"gaze-estimate: error: {error}", file=sys.stderr)
         return 2

@@ -86,9 +86,9 @@ class Harness:
     def __init__(self, context: Context, *, lockstep: bool, workdir: Path) -> None:
         # A lost message stalls a lockstep loop until the driver resynchronises: sooner here.
         overrides = workdir / "faults.yaml"
-        overrides.write_text(f"gaze_sim:\n  ros__parameters:\n    stall_resync: {_STALL_RESYNC}\n")
+        overrides.write_text(f"/**/gaze_sim:\n  ros__parameters:\n    stall_resync: {_STALL_RESYNC}\n")
         self.suite = Suite([*(p.resolve() for p in PARAMS), overrides], lockstep=lockstep)
-        self.node = Node("fault_harness", context=context)
+        self.node = Node("fault_harness", context=context, namespace=contract.DEFAULT_NAMESPACE)
         self.trace = Trace()
         self.executor = make_executor("events", context)
         self.executor.add_node(self.node)

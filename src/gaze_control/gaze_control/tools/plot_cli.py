@@ -1,8 +1,8 @@
 """`gaze-plot BAG --out DIR`: the paper's figures (Figs. 3-6) from a recorded bag, one PNG each.
 
 Writes every figure the bag's topics allow, says which it skipped and why, and prints the paths
-of the PNGs. A bag that is missing, truncated or without /head/joint_states ends with a message
-naming the file and exit code 2.
+of the PNGs; --namespace picks the head in a bag of several. A bag that is missing, truncated or
+without the head's joint_states ends with a message naming the file and exit code 2.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from pathlib import Path
 
 from gaze_control.io.bags import BagError, MissingMessages
 from gaze_control.io.series import read_bag
+from gaze_control.tools.namespaces import add_namespace_option
 from gaze_control.tools.plots import write_figures
 from gaze_msgs_py import contract
 
@@ -24,8 +25,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """`gaze-plot`: write the figures the bag allows and print their paths; the exit code."""
     args = _parser().parse_args(argv)
     try:
-        series = read_bag(args.bag)
-        joints = _chosen_joints(args.joints, series.joints, args.bag)
+        series = read_bag(args.bag, args.namespace)
+        joints = _chosen_joints(args.joints, series.joints, args.bag, args.namespace)
     except BagError as err:
         print(f"gaze-plot: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -45,6 +46,7 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gaze-plot", description=__doc__.splitlines()[0])
     parser.add_argument("bag", type=Path, help="rosbag2 directory (MCAP or sqlite3), or its .mcap/.db3 file")
     parser.add_argument("--out", type=Path, required=True, help="directory for the PNGs (created if missing)")
+    add_namespace_option(parser, "the head whose topics to draw (a bag may hold several)")
     parser.add_argument("--joints", default=",".join(contract.JOINTS),
                         help="comma-separated joints to draw (default: %(default)s)")
     parser.add_argument("--torque-constant", type=_positive, default=0.51,
@@ -61,11 +63,12 @@ def _positive(text: str) -> float:
     return value
 
 
-def _chosen_joints(text: str, recorded: Sequence[str], bag: Path) -> list[str]:
+def _chosen_joints(text: str, recorded: Sequence[str], bag: Path, namespace: str) -> list[str]:
     chosen = [name.strip() for name in text.split(",") if name.strip()]
     unknown = [name for name in chosen if name not in recorded]
     if unknown or not chosen:
-        raise MissingMessages(f"{bag}: --joints {text!r}: {contract.JOINT_STATES} has joints {list(recorded)}, "
+        raise MissingMessages(f"{bag}: --joints {text!r}: {contract.topic(contract.JOINT_STATES, namespace)} has "
+                              f"joints {list(recorded)}, "
                            f"not {unknown or 'an empty list'}")
     return chosen
 

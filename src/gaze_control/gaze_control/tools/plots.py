@@ -227,7 +227,8 @@ def write_figures(
     skipped: list[str] = []
     for joint in joints:
         for spec in specs:
-            missing = [_SOURCES[name] for name in spec.needs if not series.has(name, joint)]
+            missing = [contract.topic(_SOURCES[name], series.namespace) for name in spec.needs
+                       if not series.has(name, joint)]
             if missing:
                 skipped.append(f"{spec.name}_{joint}: the bag has no {joint} data on {', '.join(missing)}")
                 continue

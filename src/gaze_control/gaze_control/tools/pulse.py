@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
-from gaze_msgs_py.node_options import NodeOptions
+from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.runtime import run_nodes
 
 
@@ -42,7 +42,7 @@ class PulseCommander(Node):
     """Answers every joint_states sample with the pulse's currents and prints the joint states."""
 
     def __init__(self, pulse: Pulse, *, emit: Callable[[str], None] = print, **kwargs: Unpack[NodeOptions]) -> None:
-        super().__init__("gaze_pulse", **kwargs)
+        super().__init__("gaze_pulse", **in_head_namespace(kwargs))
         self._pulse = pulse
         self._emit = emit
         self._last_stamp: int | None = None

@@ -17,6 +17,7 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from gaze_msgs_py.contract import DEFAULT_NAMESPACE
 from gaze_msgs_py.runtime import NodeFactory
 
 NodeOverrides = Mapping[str, Sequence[Parameter]]  # node name -> parameters that override every file
@@ -48,9 +49,14 @@ SUITE: tuple[NodeEntry, ...] = (
 )
 
 
-def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool) -> list[str]:
-    """`--ros-args`: the parameter files in order (later ones override), sim time and lockstep as it takes them."""
-    arguments = ["--ros-args"]
+def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool,
+                  namespace: str = DEFAULT_NAMESPACE) -> list[str]:
+    """`--ros-args`: the head's namespace, the parameter files in order (later ones override), sim time, lockstep.
+
+    The namespace as any ROS node takes it (`-r __ns:=`), so the command line is the stock one; sim
+    time and lockstep where the node takes them.
+    """
+    arguments = ["--ros-args", "-r", f"__ns:={namespace}"]
     for path in params:
         arguments += ["--params-file", str(path)]
     if entry.uses_sim_time:
@@ -61,16 +67,16 @@ def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool) -> l
 
 
 def node_factories(params: Sequence[Path], *, lockstep: bool, overrides: NodeOverrides | None = None,
-                   entries: Sequence[NodeEntry] = SUITE) -> list[NodeFactory]:
+                   entries: Sequence[NodeEntry] = SUITE, namespace: str = DEFAULT_NAMESPACE) -> list[NodeFactory]:
     """One factory per entry, in start order; each takes the Node's keyword arguments (e.g. `context`)."""
     overrides = overrides or {}
-    return [partial(entry.load(), cli_args=ros_arguments(entry, params, lockstep),
+    return [partial(entry.load(), cli_args=ros_arguments(entry, params, lockstep, namespace),
                     parameter_overrides=list(overrides.get(entry.name, ())))
             for entry in entries]
 
 
 def in_process_nodes(context: Context, params: Sequence[Path], *, lockstep: bool = True,
-                     overrides: NodeOverrides | None = None) -> dict[str, Node]:
-    """Every node of the suite in `context`, by name in start order."""
-    factories = node_factories(params, lockstep=lockstep, overrides=overrides)
+                     overrides: NodeOverrides | None = None, namespace: str = DEFAULT_NAMESPACE) -> dict[str, Node]:
+    """Every node of the suite in `context`, in the head's `namespace`, by name in start order."""
+    factories = node_factories(params, lockstep=lockstep, overrides=overrides, namespace=namespace)
     return {entry.name: factory(context=context) for entry, factory in zip(SUITE, factories, strict=True)}

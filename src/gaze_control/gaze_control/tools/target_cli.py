@@ -1,11 +1,12 @@
 """`gaze-target`: send the head one gaze target, and return once it was delivered.
 
     gaze-target --pan 10 --tilt -5 [--pan-rate 20] [--tilt-rate 0] [--radians] [--wait 5] [--readers N]
-                [--print-ros2]
+                [--print-ros2] [--namespace left_head]
     gaze-target --look-at X Y Z [--camera NAME] | --pixel U V --camera NAME   (tools/vision_target_cli.py)
 
 Degrees and deg/s by default (converted to the contract's radians here, once), rad and rad/s
-with --radians. It waits (at most --wait seconds) until --readers subscribers on /head/gaze_target
+with --radians; to the head in --namespace (/head by default). It waits (at most --wait seconds)
+until --readers subscribers on its gaze_target
 matched and so did every reader the ROS graph shows (a recorder too: a recorded session holds
 every target the head acted on), the counts unchanged for 1 s, publishes, and waits until every
 matched reader acknowledged it. Under load, discovering a reader can take seconds: a script that
@@ -30,6 +31,7 @@ from rclpy.publisher import Publisher
 from rclpy.utilities import remove_ros_args
 
 from gaze_control.tools.bag_cli import non_negative_number, ros_node
+from gaze_control.tools.namespaces import add_namespace_option
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget
 from gaze_msgs_py.errors import GazeError
@@ -56,6 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="wait for at least N matched readers (default 1; 2 with a recorder)")
     parser.add_argument("--print-ros2", action="store_true",
                         help="print the equivalent `ros2 topic pub` line instead of publishing")
+    add_namespace_option(parser)
     return parser
 
 
@@ -66,7 +69,7 @@ def targets_from(options: argparse.Namespace) -> dict[str, GazeTarget]:
             for joint in JOINTS if getattr(options, joint) is not None}
 
 
-def ros2_command(targets: Mapping[str, GazeTarget]) -> str:
+def ros2_command(targets: Mapping[str, GazeTarget], namespace: str = contract.DEFAULT_NAMESPACE) -> str:
     """The same target for `ros2 topic pub` on a stock install (the contract's QoS is its default)."""
     def numbers(values: Sequence[float]) -> str:
         return ", ".join(repr(round(value, 10)) for value in values)  # always with a point: YAML floats
@@ -74,7 +77,8 @@ def ros2_command(targets: Mapping[str, GazeTarget]) -> str:
     names = list(targets)
     body = (f"{{name: [{', '.join(names)}], position: [{numbers([targets[n].position for n in names])}], "
             f"velocity: [{numbers([targets[n].rate for n in names])}]}}")
-    return f'ros2 topic pub --once {contract.GAZE_TARGET} sensor_msgs/msg/JointState "{body}"'
+    topic = contract.topic(contract.GAZE_TARGET, namespace)
+    return f'ros2 topic pub --once {topic} sensor_msgs/msg/JointState "{body}"'
 
 
 def describe(targets: Mapping[str, GazeTarget]) -> str:
@@ -107,10 +111,11 @@ def _wait_for_readers(node: Node, publisher: Publisher, topic: str, readers: int
 
 
 def deliver(message: object, wait: float, ros_args: Sequence[str], readers: int = 1, *,
-            topic: str = contract.GAZE_TARGET) -> int:
-    """Publish once every reader matched, and wait for all their acknowledgements; the reader count."""
-    with ros_node("gaze_target", ros_args) as (node, stop):
+            topic: str = contract.GAZE_TARGET, namespace: str = contract.DEFAULT_NAMESPACE) -> int:
+    """Publish on `topic` of the head in `namespace` once every reader matched, wait for the acks; the readers."""
+    with ros_node("gaze_target", ros_args, namespace) as (node, stop):
         publisher = node.create_publisher(type(message), topic, contract.TARGET_QOS)
+        topic = publisher.topic_name  # resolved: in the node's namespace, remaps included
         deadline = time.monotonic() + wait
         _wait_for_readers(node, publisher, topic, readers, deadline, stop)
         if stop():
@@ -143,14 +148,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not targets:
         parser.error(f"give a target for at least one joint: {', '.join('--' + j for j in JOINTS)}")
     if options.print_ros2:
-        print(ros2_command(targets))
+        print(ros2_command(targets, options.namespace))
         return 0
     try:
-        subscribers = deliver(contract.gaze_target_message(targets), options.wait, full, options.readers)
+        subscribers = deliver(contract.gaze_target_message(targets), options.wait, full, options.readers,
+                              namespace=options.namespace)
     except DeliveryError as error:
         print(f"gaze-target: error: {error}", file=sys.stderr)
         return 1
-    print(f"sent {describe(targets)} to {subscribers} subscriber(s) of {contract.GAZE_TARGET}")
+    print(f"sent {describe(targets)} to {subscribers} subscriber(s) of "
+          f"{contract.topic(contract.GAZE_TARGET, options.namespace)}")
     return 0
 
 

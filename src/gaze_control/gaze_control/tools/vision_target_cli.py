@@ -1,12 +1,12 @@
 """`gaze-target --look-at` and `--pixel`: send the head a point to look at, or a pixel to centre.
 
-    gaze-target --look-at X Y Z [--camera NAME] [--wait 5] [--print-ros2]
-    gaze-target --pixel U V --camera NAME [--depth D] [--wait 5] [--print-ros2]
+    gaze-target --look-at X Y Z [--camera NAME] [--wait 5] [--print-ros2] [--namespace NAME]
+    gaze-target --pixel U V --camera NAME [--depth D] [--wait 5] [--print-ros2] [--namespace NAME]
 
 --look-at: a point [m] in head_base (x forward, y left, z up), or with --camera in that camera's
-optical frame (z along its axis, x right, y down), published on /head/look_at; gaze_vision
+optical frame (z along its axis, x right, y down), published on look_at of the head (/head/look_at); gaze_vision
 centres it on its look_at_camera. --pixel: the pixel (u, v) of an object seen by camera NAME now
-(stamp 0), with its depth along the optical axis if known, published on /head/image_target.
+(stamp 0), with its depth along the optical axis if known, published on its image_target.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from geometry_msgs.msg import PointStamped
 from rclpy.utilities import remove_ros_args
 
+from gaze_control.tools.namespaces import add_namespace_option
 from gaze_control.tools.target_cli import DeliveryError, _finite, deliver
 from gaze_msgs_py import contract, vision_contract
 
@@ -34,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--wait", type=_finite, default=5.0, metavar="SECONDS",
                         help="wait this long at most for a subscriber and its acknowledgement (default 5)")
     parser.add_argument("--print-ros2", action="store_true", help="print the equivalent `ros2 topic pub` line")
+    add_namespace_option(parser)
     return parser
 
 
@@ -64,13 +66,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--depth {options.depth}: allowed >= 0 m (0: unknown)")
     topic, message = message_from(options)
     if options.print_ros2:
-        print(ros2_command(topic, message))
+        print(ros2_command(contract.topic(topic, options.namespace), message))
         return 0
     try:
-        subscribers = deliver(message, max(options.wait, 0.0), full, topic=topic)
+        subscribers = deliver(message, max(options.wait, 0.0), full, topic=topic, namespace=options.namespace)
     except DeliveryError as error:
         print(f"gaze-target: error: {error}", file=sys.stderr)
         return 1
     p = message.point
-    print(f"sent ({p.x:g}, {p.y:g}, {p.z:g}) in {message.header.frame_id} to {subscribers} subscriber(s) of {topic}")
+    print(f"sent ({p.x:g}, {p.y:g}, {p.z:g}) in {message.header.frame_id} to {subscribers} subscriber(s) of "
+          f"{contract.topic(topic, options.namespace)}")
     return 0

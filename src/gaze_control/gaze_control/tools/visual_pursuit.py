@@ -53,7 +53,7 @@ from gaze_control.tools.suite_nodes import in_process_nodes
 from gaze_control.tools.true_plant import true_model
 from gaze_msgs_py import contract, vision_contract
 from gaze_msgs_py.errors import GazeError
-from gaze_msgs_py.node_options import NodeOptions
+from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.runtime import make_executor
 from gaze_sim.axis import AxisConfig
 from gaze_sim.schema import load_axis_configs
@@ -200,7 +200,7 @@ class SimulatedTracker(Node):
 
     def __init__(self, geometry: HeadGeometry, path: ObjectPath, config: TrackerConfig, log: VisualLog,
                  **kwargs: Unpack[NodeOptions]) -> None:
-        super().__init__("gaze_simulated_tracker", **kwargs)
+        super().__init__("gaze_simulated_tracker", **in_head_namespace(kwargs))
         self._geometry = geometry
         self._path = path
         self._config = config
@@ -326,7 +326,7 @@ def execute(run: VisualRun, bag: Path | None, *, wall_timeout: float = 900.0) ->
         nodes += [TargetScheduler(script, context=context), SimulatedTracker(geometry, path, run.tracker, log,
                                                                              context=context)]
         if bag is not None:
-            nodes.append(Node("gaze_visual_pursuit_recorder", context=context))
+            nodes.append(Node("gaze_visual_pursuit_recorder", context=context, namespace=contract.DEFAULT_NAMESPACE))
             recorder = BagRecorder(nodes[-1], bag)
             nodes[-1].bag_recorder = recorder  # type: ignore[attr-defined]
         vision = [Parameter("cameras_file", value=str(run.cameras)),

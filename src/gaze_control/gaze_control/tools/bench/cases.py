@@ -58,7 +58,7 @@ def default_cases() -> list[Case]:
 def _plant_file(plant: Path, work: Path, name: str, changes: dict[str, float], scale: float = 1.0) -> Path:
     """A copy of the plant file with pan's (and, scaled, tilt's) fields changed."""
     document = yaml.safe_load(plant.read_text())
-    joints = document["gaze_sim"]["ros__parameters"]
+    joints = document["/**/gaze_sim"]["ros__parameters"]
     for joint, values in joints.items():
         if not isinstance(values, dict):
             continue

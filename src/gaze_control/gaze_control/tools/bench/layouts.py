@@ -40,7 +40,7 @@ from gaze_msgs_py.errors import GazeError
 from gaze_msgs_py.loop_timing import LoopTiming
 from gaze_msgs_py.runtime import make_executor
 
-DRIVER_STATUS = "gaze_sim: driver"
+DRIVER_STATUS = f"{contract.status_prefix(contract.DEFAULT_NAMESPACE, 'gaze_sim')}: driver"
 LAYOUTS = {"composed (default)": [], "isolated": ["--isolated"]}
 
 
@@ -129,7 +129,7 @@ def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, 
     extra = []
     if lockstep:  # hold tick 0 for the recorder and the script, and stop at the script's end
         gate = work / f"{bag.name}.yaml"
-        gate.write_text(f"gaze_sim:\n  ros__parameters:\n    wait_for_subscribers: 4\n    end_time: {seconds}\n")
+        gate.write_text(f"/**/gaze_sim:\n  ros__parameters:\n    wait_for_subscribers: 4\n    end_time: {seconds}\n")
         extra.append(gate)
     context = Context()
     rclpy.init(context=context)
@@ -138,7 +138,7 @@ def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, 
     executor = make_executor("events", context)
     nodes: list[Node] = []
     try:
-        recorder_node = Node("gaze_loop_bench_recorder", context=context)
+        recorder_node = Node("gaze_loop_bench_recorder", context=context, namespace=contract.DEFAULT_NAMESPACE)
         recorder = BagRecorder(recorder_node, bag, topics=[contract.JOINT_STATES, contract.CURRENT_COMMAND])
 
         def on_diagnostics(msg: DiagnosticArray) -> None:
@@ -154,7 +154,7 @@ def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, 
             executor.add_node(node)
         process = _bringup(layout, lockstep, log, extra)
         deadline = time.monotonic() + 60.0
-        while recorder.counts[contract.JOINT_STATES] == 0:
+        while recorder.counts[contract.topic(contract.JOINT_STATES)] == 0:
             if process.poll() is not None or time.monotonic() > deadline:
                 raise BenchError(f"{name}: no joint states within 60 s:\n{log.read_text()}")
             executor.spin_once(timeout_sec=0.1)

@@ -38,10 +38,11 @@ def bag_timing(bag: Path) -> LoopTiming:
     """A run's timing as its recorder saw it: receive times of the samples and of their commands."""
     samples: dict[int, int] = {}
     commands: dict[int, int] = {}
-    for message in read_ros_messages(bag, [contract.JOINT_STATES, contract.CURRENT_COMMAND]):
+    topics = [contract.topic(contract.JOINT_STATES), contract.topic(contract.CURRENT_COMMAND)]
+    for message in read_ros_messages(bag, topics):
         msg = cast(JointState, message.message)  # read_ros_messages decodes into the topic's rclpy type
         index = contract.sample_index(contract.stamp_to_ns(msg.header.stamp), SAMPLE_NS)
-        seen = samples if message.topic == contract.JOINT_STATES else commands
+        seen = samples if message.topic == topics[0] else commands
         seen.setdefault(index, message.timestamp_ns)
     return loop_timing(samples, commands, DELAY)
 

@@ -49,7 +49,7 @@ def convergence_time(bag: Path, inertia: float, params: Sequence[Path], *, start
     values = load_node_values(PARAMETER_ESTIMATOR_SCHEMA, "parameter_estimator", *params)
     step = int(values["estimates_period"]) * float(values["sample_time"])
     inertias = np.array([contract.parse_parameter_estimates(m.message)["pan"][0]
-                         for m in read_ros_messages(bag, [contract.PARAMETER_ESTIMATES])])
+                         for m in read_ros_messages(bag, [contract.topic(contract.PARAMETER_ESTIMATES)])])
     times = np.arange(inertias.size) * step
     window = (times >= start) & (times < end)
     times, inertias = times[window], inertias[window]
@@ -114,7 +114,8 @@ def _pursuit_and_modes(run: Run, samples: Samples, bag: Path, report: RunReport)
             curve = sine.amplitude * np.sin(2.0 * math.pi * sine.frequency * (times[tail] - run.measured_from))
             report.pursuit_sine_rms_deg = math.degrees(float(np.sqrt(np.mean((positions[tail] - curve) ** 2))))
     # One controller_mode message per sample from sample 0 on: dated by their order, exactly.
-    modes = [cast(Int8MultiArray, m.message).data[0] for m in read_ros_messages(bag, [contract.CONTROLLER_MODE])]
+    modes = [cast(Int8MultiArray, m.message).data[0]
+             for m in read_ros_messages(bag, [contract.topic(contract.CONTROLLER_MODE)])]
     if modes:
         first = round(run.measured_from / _sample_time(run.params)) - 1  # the sample before the first target
         report.mode_switches = int(np.count_nonzero(np.diff(modes[first:]) != 0))

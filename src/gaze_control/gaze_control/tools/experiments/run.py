@@ -29,7 +29,7 @@ from gaze_control.tools.plots import write_figures
 from gaze_control.tools.suite_nodes import SUITE, in_process_nodes
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
-from gaze_msgs_py.node_options import NodeOptions
+from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.runtime import make_executor
 from gaze_sim.node import GazeSim
 from gaze_sim.schema import PLANT_FIELDS, load_values
@@ -40,10 +40,10 @@ class _Swapper(Node):
 
     def __init__(self, values: dict[str, Parameter], at: float, name: str = "gaze_experiment_swap",
                  **kwargs: Unpack[NodeOptions]) -> None:
-        super().__init__(name, **kwargs)
+        super().__init__(name, **in_head_namespace(kwargs))
         self._plant_parameters = list(values.values())  # not _parameters: rclpy's Node keeps its own there
         self._at_ns = round(at * 1e9)
-        self._client = self.create_client(SetParameters, "/gaze_sim/set_parameters")
+        self._client = self.create_client(SetParameters, "gaze_sim/set_parameters")  # the head's driver
         self.done = False
         self.create_subscription(JointState, contract.JOINT_STATES, self._on_sample, contract.LOOP_QOS)
 
@@ -72,8 +72,8 @@ def _run_file(directory: Path, run: Run, js_readers: int) -> Path:
                                                 ("position_noise", run.position_noise)) if value is not None}
     shared = "".join(f"    {joint}: {{{', '.join(f'{k}: {v!r}' for k, v in encoder.items())}}}\n" for joint in JOINTS)
     path.write_text((f"/**:\n  ros__parameters:\n{shared}" if encoder else "")
-                    + f"gaze_controller:\n  ros__parameters:\n    control_mode: {run.mode}\n"
-                    f"gaze_sim:\n  ros__parameters:\n    wait_for_subscribers: {js_readers}\n"
+                    + f"/**/gaze_controller:\n  ros__parameters:\n    control_mode: {run.mode}\n"
+                    f"/**/gaze_sim:\n  ros__parameters:\n    wait_for_subscribers: {js_readers}\n"
                     f"    end_time: {run.script.duration}\n")
     return path
 
@@ -104,7 +104,7 @@ def execute(run: Run, bag: Path, *, in_process: bool, wall_timeout: float = 900.
         nodes: list[Node] = []
         executor = make_executor("events", context)
         try:
-            recorder_node = Node("gaze_experiment_recorder", context=context)
+            recorder_node = Node("gaze_experiment_recorder", context=context, namespace=contract.DEFAULT_NAMESPACE)
             recorder = BagRecorder(recorder_node, bag)
             scheduler = TargetScheduler(run.script, context=context)
             nodes += [recorder_node, scheduler]
