@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 from rclpy.context import Context
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -26,6 +27,7 @@ from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.runtime import make_executor
 from gaze_sim.axis import AxisConfig
+from gaze_sim.tick_group import TickGroup
 
 
 @dataclass
@@ -48,7 +50,8 @@ class Recording:
 
 class _Recorder(Node):
     def __init__(self, recording: Recording, sample_ns: int, **kwargs: object) -> None:
-        super().__init__("gaze_loop_recorder", namespace=contract.DEFAULT_NAMESPACE, **kwargs)
+        kwargs.setdefault("namespace", contract.DEFAULT_NAMESPACE)
+        super().__init__("gaze_loop_recorder", **kwargs)
         self._recording = recording
         self._sample_ns = sample_ns
         qos = contract.LOOP_QOS
@@ -80,23 +83,25 @@ class InProcessHead:
     """sim + parameter_estimator + state_estimator + gaze_controller + script + recorder."""
 
     def __init__(self, context: Context, params: Sequence[Path], script: TargetScript, *,
-                 overrides: NodeOverrides | None = None, executor: str = "events") -> None:
+                 overrides: NodeOverrides | None = None, executor: str | Executor = "events",
+                 namespace: str = contract.DEFAULT_NAMESPACE, tick_group: TickGroup | None = None,
+                 readers: int = 4) -> None:
         overrides = dict(overrides or {})
-        # Tick 0 waits for its four readers (both estimators, the scheduler, the recorder): a
-        # reader that matched after the loop ran ahead would miss the first samples.
-        overrides["gaze_sim"] = [Parameter("wait_for_subscribers", value=4), *overrides.get("gaze_sim", ())]
-        suite = in_process_nodes(context, params, overrides=overrides)
+        # Tick 0 waits for its readers (both estimators, the scheduler, the recorder; more where the
+        # caller adds some): a reader that matched after the loop ran ahead would miss the first samples.
+        overrides["gaze_sim"] = [Parameter("wait_for_subscribers", value=readers), *overrides.get("gaze_sim", ())]
+        suite = in_process_nodes(context, params, overrides=overrides, namespace=namespace, tick_group=tick_group)
         self.sim = suite["gaze_sim"]
         self.parameter_estimator = suite["parameter_estimator"]
         self.state_estimator = suite["state_estimator"]
         self.controller = suite["gaze_controller"]
-        self.scheduler = TargetScheduler(script, context=context)
+        self.scheduler = TargetScheduler(script, context=context, namespace=namespace)
         self.recording = Recording()
         sample_ns = round(float(self.sim.get_parameter("sample_time").value) * 1e9)
-        self._recorder = _Recorder(self.recording, sample_ns, context=context)
+        self._recorder = _Recorder(self.recording, sample_ns, context=context, namespace=namespace)
         self.nodes: list[Node] = [self.sim, self.parameter_estimator, self.state_estimator, self.controller,
                                   self.scheduler, self._recorder]
-        self.executor = make_executor(executor, context)
+        self.executor = make_executor(executor, context) if isinstance(executor, str) else executor
         for node in self.nodes:
             self.executor.add_node(node)
 

@@ -17,6 +17,11 @@ limits (current pushing further out is cut; hard end stops there, each hit an ER
 held are refused and counted. The driver watches the graph: while more than one node publishes
 /head/current_command it holds 0 A (ERROR diagnostic); another driver on /head/joint_states is an
 ERROR, and a driver that finds one within `driver_check_time` of its start refuses to run.
+
+Its topics are relative: it runs in the head's namespace (/head by default, `-r __ns:=/left_head`
+moves it). /clock is global: one simulator per ROS domain owns it, and another node publishing
+/clock is an ERROR (two sim clocks would make every node's time jump). Several heads on one domain
+in lockstep run in one process on one clock (gaze_sim.heads: a TickGroup of their drivers).
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import ThrottledWarning, run_nodes
 from gaze_sim.axis import SimulatedAxis
 from gaze_sim.schema import NODE_NAME, SCHEMA, axis_config, cross_check
+from gaze_sim.tick_group import TickGroup
 
 _OVERRUN_WINDOW = 50  # ticks
 _GRAPH_CHECK_PERIOD = 0.25  # [s] wall time between looks at who publishes the loop's topics
@@ -60,12 +66,17 @@ class _Command:
 class GazeSim(Node):
     """The simulated motor/encoder driver node: ticks the axes, publishes joint_states, applies current_command."""
 
-    def __init__(self, **kwargs: Unpack[NodeOptions]) -> None:
+    def __init__(self, *, tick_group: TickGroup | None = None, **kwargs: Unpack[NodeOptions]) -> None:
         super().__init__(NODE_NAME, **in_head_namespace(kwargs))
         values = declare_schema(self, SCHEMA, self._apply_parameters, cross_check)
         self._values = values
         self._sample_ns = round(float(values["sample_time"]) * 1e9)
         self._lockstep = bool(values["lockstep"])
+        if tick_group is not None and not self._lockstep:
+            raise GazeError("a tick group drives heads in lockstep only (lockstep:=true); in real time each head's "
+                            "simulator owns the clock of its own ROS domain")
+        self._group = tick_group
+        owns_clock = tick_group is None or tick_group.join(self)
         self._axes = {
             joint: SimulatedAxis(
                 axis_config(values, joint),
@@ -89,6 +100,7 @@ class GazeSim(Node):
         self._held_tick = False  # lockstep: the tick's command came while two commanders were there
         self._resynced_ticks = 0  # lockstep: ticks advanced without their command (stall_resync)
         self._other_drivers: list[str] = []
+        self._other_clocks: list[str] = []  # nodes publishing /clock besides this driver's clock
         self._timed_out: set[str] = set()
         self._at_stop: set[str] = set()  # joints that ran into an end stop on the last tick
         self._recent_timeouts: deque[bool] = deque(maxlen=_OVERRUN_WINDOW)
@@ -108,7 +120,8 @@ class GazeSim(Node):
         self._warn_timeout = ThrottledWarning(self.get_logger())
         self._warn_late = ThrottledWarning(self.get_logger())
 
-        self._clock_pub = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS)
+        # In a tick group the first head's driver publishes the one /clock of all.
+        self._clock_pub = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS) if owns_clock else None
         self._state_pub = self.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         commands = self.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS)
@@ -181,7 +194,7 @@ class GazeSim(Node):
             for joint, current in currents.items():
                 self._commands[joint] = _Command(current, sample)
             self._answered_tick = self._tick
-            self._advance()
+            self._lockstep_advance()
             return
         if stamp == 0:
             sample = self._tick  # by hand: due after the delay from now
@@ -210,6 +223,17 @@ class GazeSim(Node):
         return command.current
 
     # --- the tick -----------------------------------------------------------------------------
+
+    def _lockstep_advance(self) -> None:
+        """The tick's command is there: advance, or in a tick group once every head has its command."""
+        if self._group is None:
+            self._advance()
+        else:
+            self._group.ready(self)
+
+    def advance(self) -> None:
+        """The next tick, with the commands this driver holds (its tick group calls it)."""
+        self._advance()
 
     def _advance(self) -> None:
         end_ns = round(float(self._values["end_time"]) * 1e9)
@@ -285,7 +309,8 @@ class GazeSim(Node):
         samples = {
             joint: contract.JointSample(axis.measure(), axis.applied_current) for joint, axis in self._axes.items()
         }
-        if contract.periodic_sample(self._tick, float(self._values["clock_period"]), self._sample_ns):
+        if self._clock_pub is not None and contract.periodic_sample(
+                self._tick, float(self._values["clock_period"]), self._sample_ns):
             self._clock_pub.publish(contract.clock_message(stamp))
         self._state_pub.publish(contract.joint_states_message(stamp, samples))
         if self._answered_tick >= 0:  # before any controller answers there is nothing to time
@@ -302,8 +327,15 @@ class GazeSim(Node):
         others = _publisher_names(self, self._states_topic)
         if self.get_fully_qualified_name() in others:
             others.remove(self.get_fully_qualified_name())  # this driver itself
-        changed = (commanders, others) != (self._commanders, self._other_drivers)
-        self._commanders, self._other_drivers = commanders, others
+        own_clock = (self if self._group is None else self._group.clock_owner).get_fully_qualified_name()
+        clocks = [name for name in _publisher_names(self, contract.CLOCK) if name != own_clock]
+        changed = (commanders, others, clocks) != (self._commanders, self._other_drivers, self._other_clocks)
+        clocks_changed = clocks != self._other_clocks
+        self._commanders, self._other_drivers, self._other_clocks = commanders, others, clocks
+        if clocks and clocks_changed:
+            self.get_logger().error(f"another node publishes {contract.CLOCK} on this domain ({', '.join(clocks)}): "
+                                    "two sim clocks make every node's time jump; run one simulator per domain "
+                                    "(several heads: gaze_sim.heads, one clock for all)")
         if commanders and changed:
             self.get_logger().error(f"{len(commanders)} publishers on {self._command_topic} "
                                     f"({', '.join(commanders)}): 0 A until one is left")
@@ -319,7 +351,7 @@ class GazeSim(Node):
             self._held_tick = False
             for joint in JOINTS:
                 self._commands[joint] = _Command(0.0, self._tick)
-            self._advance()  # the held tick, at 0 A
+            self._lockstep_advance()  # the held tick, at 0 A
 
     def _check_stall(self) -> None:
         """Lockstep: warn of a stall; past `stall_resync` the tick goes on without its command.
@@ -334,7 +366,7 @@ class GazeSim(Node):
         if self._answered_tick >= 0 and not self._commanders and waited >= float(self._values["stall_resync"]):
             self._resynced_ticks += 1
             self.get_logger().error(f"no command for tick {self._tick} in {waited:.1f} s: going on without it")
-            self._advance()
+            self._lockstep_advance()
 
     # --- parameters and diagnostics -------------------------------------------------------------
 
@@ -406,9 +438,13 @@ class GazeSim(Node):
             **{f"refused_stamps.{reason}": count for reason, count in self._refused_stamps.items()},
             "commanders": ", ".join(self._commanders),
             "other_drivers": ", ".join(self._other_drivers),
+            "other_clocks": ", ".join(self._other_clocks),
         }
         if self._other_drivers:
             level, message = DiagnosticStatus.ERROR, f"another driver publishes {self._states_topic}"
+        elif self._other_clocks:
+            level = DiagnosticStatus.ERROR
+            message = f"another node publishes {contract.CLOCK}: {', '.join(self._other_clocks)}"
         elif self._commanders:
             level = DiagnosticStatus.ERROR
             message = f"{len(self._commanders)} publishers on {self._command_topic}: 0 A"

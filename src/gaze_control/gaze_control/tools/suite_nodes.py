@@ -38,6 +38,7 @@ class NodeEntry:
         return getattr(importlib.import_module(self.module), self.factory)
 
 
+DRIVER = "gaze_sim"
 # In start order: the driver first (it owns the clock), so it also stops last.
 SUITE: tuple[NodeEntry, ...] = (
     NodeEntry("gaze_sim", "gaze_sim.node", "GazeSim", uses_sim_time=False),
@@ -67,16 +68,23 @@ def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool,
 
 
 def node_factories(params: Sequence[Path], *, lockstep: bool, overrides: NodeOverrides | None = None,
-                   entries: Sequence[NodeEntry] = SUITE, namespace: str = DEFAULT_NAMESPACE) -> list[NodeFactory]:
-    """One factory per entry, in start order; each takes the Node's keyword arguments (e.g. `context`)."""
+                   entries: Sequence[NodeEntry] = SUITE, namespace: str = DEFAULT_NAMESPACE,
+                   tick_group: object | None = None) -> list[NodeFactory]:
+    """One factory per entry, in start order; each takes the Node's keyword arguments (e.g. `context`).
+
+    `tick_group` (gaze_sim.tick_group.TickGroup) puts the driver on the clock it shares with other heads.
+    """
     overrides = overrides or {}
     return [partial(entry.load(), cli_args=ros_arguments(entry, params, lockstep, namespace),
-                    parameter_overrides=list(overrides.get(entry.name, ())))
+                    parameter_overrides=list(overrides.get(entry.name, ())),
+                    **({"tick_group": tick_group} if tick_group is not None and entry.name == DRIVER else {}))
             for entry in entries]
 
 
 def in_process_nodes(context: Context, params: Sequence[Path], *, lockstep: bool = True,
-                     overrides: NodeOverrides | None = None, namespace: str = DEFAULT_NAMESPACE) -> dict[str, Node]:
+                     overrides: NodeOverrides | None = None, namespace: str = DEFAULT_NAMESPACE,
+                     tick_group: object | None = None) -> dict[str, Node]:
     """Every node of the suite in `context`, in the head's `namespace`, by name in start order."""
-    factories = node_factories(params, lockstep=lockstep, overrides=overrides, namespace=namespace)
+    factories = node_factories(params, lockstep=lockstep, overrides=overrides, namespace=namespace,
+                               tick_group=tick_group)
     return {entry.name: factory(context=context) for entry, factory in zip(SUITE, factories, strict=True)}

@@ -1,0 +1,150 @@
+"""Two heads on one ROS domain: left_head (plant 3c) and right_head (plant 5c), one lockstep clock.
+
+Real nodes over real DDS in one process: each head's full suite in its namespace, both drivers in
+one TickGroup (the first publishes the one /clock), different saccades at the same time, and a
+bag of both heads recorded alongside. A second simulator's /clock on the domain is an ERROR.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.context import Context
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from gaze_control.io.bags import BagRecorder, read_ros_messages, record_topics, spin_until_quiet, summarize
+from gaze_control.io.target_script import TargetScript, TargetStep, saccade_script
+from gaze_msgs_py import contract
+from gaze_msgs_py.contract import GazeTarget
+from gaze_msgs_py.errors import GazeError
+from gaze_msgs_py.runtime import make_executor
+from gaze_sim.node import GazeSim
+from gaze_sim.schema import load_axis_configs
+from gaze_sim.tick_group import TickGroup
+
+from closed_loop import InProcessHead, saccade_rows
+from conftest import CONFIG
+from rostest_helpers import spin_until
+
+HEADS = {"/left_head": "3c", "/right_head": "5c"}
+# Of each head's joint states: both estimators, gaze_vision, the script, the head's recorder, the bag.
+READERS = 6
+WARM_UP = 1.3  # [s] of 20 deg saccades: the estimators converge from the initial guesses
+DWELL = 0.4
+
+
+def script(amplitudes_deg: tuple[float, ...]) -> TargetScript:
+    """Warm-up saccades, a move to 0, then saccades of `amplitudes_deg` (each +A and -A)."""
+    warm = saccade_script("pan", [math.radians(20.0)], start=0.1, dwell=DWELL)
+    tests = saccade_script("pan", [math.radians(a) for a in amplitudes_deg], start=0.0, dwell=DWELL)
+    offset = warm.duration + DWELL
+    park = TargetStep(warm.duration, {"pan": GazeTarget(0.0)})
+    shifted = tuple(TargetStep(step.time + offset, step.targets) for step in tests.steps)
+    return TargetScript((*warm.steps, park, *shifted), tests.duration + offset)
+
+
+AMPLITUDES = {"/left_head": (10.0, 25.0), "/right_head": (15.0, 30.0)}  # [deg], different targets at once
+SCRIPTS = {namespace: script(amplitudes) for namespace, amplitudes in AMPLITUDES.items()}
+
+
+def params(plant: str) -> list[Path]:
+    return [CONFIG / "suite.yaml", CONFIG / f"head_{plant}.yaml"]
+
+
+def head_namespaces(node: Node, topic: str, publishers: bool) -> set[str]:
+    infos = node.get_publishers_info_by_topic(topic) if publishers else node.get_subscriptions_info_by_topic(topic)
+    return {info.node_namespace for info in infos if info.node_name != "two_heads_bag"}
+
+
+def test_two_heads_on_one_domain_each_reach_their_own_targets(ros_context: Context, tmp_path: Path) -> None:
+    group = TickGroup()
+    executor = make_executor("events", ros_context)
+    bag = tmp_path / "both"
+    bag_node = Node("two_heads_bag", context=ros_context)  # in the root namespace: it records both heads
+    recorder = BagRecorder(bag_node, bag, topics=record_topics(None, list(HEADS)))
+    executor.add_node(bag_node)
+    heads = {namespace: InProcessHead(ros_context, params(plant), SCRIPTS[namespace], executor=executor,
+                                      namespace=namespace, tick_group=group, readers=READERS)
+             for namespace, plant in HEADS.items()}
+    try:
+        spin_until(executor, lambda: all(head.scheduler.finished for head in heads.values()), timeout=300.0)
+        for head in heads.values():
+            head.sim.stop()
+        spin_until_quiet(executor, recorder)
+        recorder.close()
+        graph = {namespace: {topic: (head_namespaces(bag_node, contract.topic(topic, namespace), True),
+                                     head_namespaces(bag_node, contract.topic(topic, namespace), False))
+                             for topic in (contract.JOINT_STATES, contract.CURRENT_COMMAND, contract.GAZE_TARGET,
+                                           contract.STATE_ESTIMATE, contract.PARAMETER_ESTIMATES)}
+                 for namespace in HEADS}
+        refused = {namespace: (head.state_estimator._input.counts, head.controller._input.counts)
+                   for namespace, head in heads.items()}
+        ticks = {namespace: head.sim.tick for namespace, head in heads.items()}
+    finally:
+        for head in heads.values():
+            head.close()
+        bag_node.destroy_node()
+
+    # One clock: both heads ticked together; each head's topics are its own nodes' only.
+    assert len(set(ticks.values())) == 1, ticks
+    for namespace, topics in graph.items():
+        for topic, (publishers, subscribers) in topics.items():
+            assert publishers == {namespace} and subscribers == {namespace}, (namespace, topic, publishers, subscribers)
+    for namespace, (state_input, control_input) in refused.items():
+        assert state_input["foreign"] == 0 and control_input["foreign"] == 0, (namespace, refused[namespace])
+        assert state_input["future"] == 0 and control_input["future"] == 0, (namespace, refused[namespace])
+
+    # Each head reaches its own targets with the usual saccade quality (against its own plant).
+    for namespace, plant in HEADS.items():
+        pan = load_axis_configs(CONFIG / f"head_{plant}.yaml")["pan"]
+        rows = saccade_rows(heads[namespace].recording, SCRIPTS[namespace], "pan", pan, after=WARM_UP + DWELL)
+        amplitudes = AMPLITUDES[namespace]
+        assert {(row.amplitude_deg, row.direction) for row in rows} == {(a, d) for a in amplitudes for d in "+-"}
+        for row in rows:
+            assert row.overshoot_deg <= 0.05 and row.ratio <= 1.15, (namespace, row)
+
+    # The bag holds both heads, each head's topics with that head's data only.
+    summary = summarize(bag)
+    for namespace, head in heads.items():
+        states = contract.topic(contract.JOINT_STATES, namespace)
+        assert (summary.topic(states) is not None and summary.topic(contract.topic(contract.CURRENT_COMMAND, namespace))
+                is not None), [topic.name for topic in summary.topics]
+        recorded = {contract.stamp_to_ns(m.message.header.stamp) // 1_000_000: tuple(m.message.position)
+                    for m in read_ros_messages(bag, [states]) if isinstance(m.message, JointState)}
+        own = {k: tuple(head.recording.positions[k].values()) for k in head.recording.positions}
+        assert recorded and all(own.get(k) == position for k, position in recorded.items()), namespace
+    left, right = (heads[namespace].recording.positions for namespace in HEADS)
+    assert any(left[k] != right[k] for k in left.keys() & right.keys())  # two plants, two scripts
+
+
+def test_a_second_simulator_publishing_clock_on_the_domain_is_an_error(ros_context: Context) -> None:
+    files = ["--params-file", str(CONFIG / "suite.yaml"), "--params-file", str(CONFIG / "head_3c.yaml")]
+    first = GazeSim(context=ros_context, cli_args=["--ros-args", "-r", "__ns:=/left_head", *files])
+    second = GazeSim(context=ros_context, cli_args=["--ros-args", "-r", "__ns:=/right_head", *files])
+    watcher = Node("clock_watch", context=ros_context)
+    errors: list[str] = []
+    watcher.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, lambda m: errors.extend(
+        f"{s.name}: {s.message}" for s in m.status if s.level == DiagnosticStatus.ERROR), contract.DIAGNOSTICS_QOS)
+    executor = make_executor("events", ros_context)
+    for node in (first, second, watcher):
+        executor.add_node(node)
+    try:
+        spin_until(executor, lambda: "left_head/gaze_sim: driver: another node publishes /clock: /right_head/gaze_sim"
+                   in errors and "right_head/gaze_sim: driver: another node publishes /clock: /left_head/gaze_sim"
+                   in errors, timeout=30.0)
+    finally:
+        for node in (first, second):
+            node.stop()
+        executor.shutdown()
+        for node in (first, second, watcher):
+            node.destroy_node()
+
+
+def test_a_tick_group_is_for_lockstep_only(ros_context: Context) -> None:
+    files = ["--params-file", str(CONFIG / "head_3c.yaml")]
+    with pytest.raises(GazeError, match="a tick group drives heads in lockstep only"):
+        GazeSim(context=ros_context, tick_group=TickGroup(), cli_args=["--ros-args", *files])
