@@ -8,6 +8,8 @@ bag of both heads recorded alongside. A second simulator's /clock on the domain 
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -148,3 +150,35 @@ def test_a_tick_group_is_for_lockstep_only(ros_context: Context) -> None:
     files = ["--params-file", str(CONFIG / "head_3c.yaml")]
     with pytest.raises(GazeError, match="a tick group drives heads in lockstep only"):
         GazeSim(context=ros_context, tick_group=TickGroup(), cli_args=["--ros-args", *files])
+
+
+def test_a_stock_namespace_remap_of_gaze_sim_puts_its_topics_under_it(
+        ros_context: Context, child_env: dict[str, str]) -> None:
+    """`ros2 run gaze_sim gaze_sim --ros-args -r __ns:=/left_head --params-file ...`, as a process of its own."""
+    files = ["--params-file", str(CONFIG / "suite.yaml"), "--params-file", str(CONFIG / "head_3c.yaml")]
+    driver = subprocess.Popen([sys.executable, "-m", "gaze_sim.node", "--ros-args", "-r", "__ns:=/left_head", *files],
+                              env=child_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    watcher = Node("namespace_watch", context=ros_context)
+    samples: list[JointState] = []
+    watcher.create_subscription(JointState, "/left_head/joint_states", samples.append, contract.LOOP_QOS)
+    executor = make_executor("events", ros_context)
+    executor.add_node(watcher)
+    try:
+        spin_until(executor, lambda: len(samples) >= 10, timeout=30.0)
+
+        def nodes() -> set[tuple[str, str]]:  # of the driver's topics, this watcher left out
+            topics = ("/left_head/joint_states", "/left_head/current_command")
+            infos = [info for topic in topics for info in watcher.get_publishers_info_by_topic(topic)
+                     + watcher.get_subscriptions_info_by_topic(topic)]
+            return {(info.node_namespace, info.node_name) for info in infos if info.node_name != "namespace_watch"}
+
+        # the graph names a node once its discovery data came (a moment after its topics' data)
+        spin_until(executor, lambda: nodes() == {("/left_head", "gaze_sim")}, timeout=30.0)
+        assert watcher.count_publishers("/head/joint_states") == 0
+        assert watcher.count_publishers(contract.CLOCK) == 1  # /clock stays global
+    finally:
+        driver.terminate()
+        _, stderr = driver.communicate(timeout=20)
+        executor.shutdown()
+        watcher.destroy_node()
+    assert driver.returncode == 0, stderr

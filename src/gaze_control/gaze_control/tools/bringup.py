@@ -2,6 +2,7 @@
 
     gaze-bringup --params config/head_3c.yaml [--params more.yaml ...] [--lockstep]
                  [--layout composed|isolated | --isolated | --in-process] [--namespace left_head]
+                 [--without-driver]
 
 Where the nodes run (each stays its own node, with its name and `--ros-args --params-file FILE
 ...`, later files overriding earlier ones):
@@ -16,7 +17,8 @@ the bring-up however it ends (SIGKILL included). Every node runs in the head's n
 `--namespace` (`/head` by default; `-r __ns:=` on each node's command line, as for any ROS node),
 so several heads share a ROS domain. Where a driver already publishes the joint states of this
 namespace on this ROS domain, the bring-up refuses to start a second one; another namespace's
-driver is another head.
+driver is another head. `--without-driver` leaves the driver out: it runs elsewhere, e.g. several
+heads' drivers on one lockstep clock (`python -m gaze_sim.heads`).
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from rclpy.node import Node
 
 from gaze_control.tools.namespaces import add_namespace_option
 from gaze_control.tools.processes import Child, first_exited, start_child, stop_children
-from gaze_control.tools.suite_nodes import SUITE, NodeEntry, node_factories, ros_arguments
+from gaze_control.tools.suite_nodes import DRIVER, SUITE, NodeEntry, node_factories, ros_arguments
 from gaze_msgs_py import contract
 from gaze_msgs_py.parameters import misplaced_sections
 from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, die_with_supervisor, run_nodes
@@ -192,6 +194,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help="with --in-process: only these nodes of the suite (a composed layout's container)")
     parser.add_argument("--executor", choices=sorted(EXECUTORS), default=DEFAULT_EXECUTOR)
     add_namespace_option(parser, "the head the suite runs as")
+    parser.add_argument("--without-driver", action="store_true",
+                        help="all nodes but gaze_sim: the head's driver runs elsewhere (python -m gaze_sim.heads)")
     parser.add_argument("--realtime-priority", type=int, default=DEFAULT_PRIORITY, metavar="N",
                         help=f"real time only: SCHED_FIFO priority of the node processes where permitted (default "
                         f"{DEFAULT_PRIORITY}; 0: normal scheduling). Lockstep always runs with normal scheduling")
@@ -222,7 +226,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     params = [path.resolve() for path in options.params]
     die_with_supervisor()  # a container: from now on, also while it looks for a driver below
     # A composed layout's container looks again: discovery may not have shown its supervisor the driver yet.
-    if tuple(options.nodes) == SUITE and (driver := running_driver(options.namespace)) is not None:
+    entries = tuple(entry for entry in options.nodes if not (options.without_driver and entry.name == DRIVER))
+    if entries == SUITE and (driver := running_driver(options.namespace)) is not None:
         domain = os.environ.get("ROS_DOMAIN_ID", "0")
         print(f"gaze-bringup: a driver runs already on ROS_DOMAIN_ID {domain} ({driver} publishes "
               f"{contract.topic(contract.JOINT_STATES, options.namespace)}): not starting a second one",
@@ -231,9 +236,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     # Lockstep runs flat out: at real-time priority it would take a whole core from everything else.
     priority = 0 if options.lockstep else options.realtime_priority
     if options.in_process:
-        return run_in_process(params, options.lockstep, options.executor, options.nodes, priority, options.namespace)
-    return supervise(Suite(params, options.lockstep, options.executor, layout=options.layout, priority=priority,
-                           namespace=options.namespace))
+        return run_in_process(params, options.lockstep, options.executor, entries, priority, options.namespace)
+    return supervise(Suite(params, options.lockstep, options.executor, entries, layout=options.layout,
+                           priority=priority, namespace=options.namespace))
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ from typing import Unpack
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from gaze_control.tools.namespaces import add_namespace_option
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
@@ -79,6 +80,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--start", type=float, default=0.02, help="pulse start [s, sim time]")
     parser.add_argument("--duration", type=float, default=0.05, help="pulse length [s]")
     parser.add_argument("--run-time", type=float, default=0.5, help="stop after this much sim time [s]")
+    add_namespace_option(parser, "the head to pulse")
     options, _ = parser.parse_known_args(argv)
     return options
 
@@ -92,8 +94,10 @@ def pulse_from_args(options: argparse.Namespace) -> Pulse:
 def main(argv: Sequence[str] | None = None) -> int:
     """`gaze-pulse`: run the pulse against a running simulator; the exit code."""
     argv = sys.argv if argv is None else list(argv)
-    pulse = pulse_from_args(parse_args(argv[1:]))
-    return run_nodes([lambda: PulseCommander(pulse)], args=argv[:1] + ["--ros-args", "-p", "use_sim_time:=true"])
+    options = parse_args(argv[1:])
+    pulse = pulse_from_args(options)
+    return run_nodes([lambda: PulseCommander(pulse, namespace=options.namespace)],
+                     args=argv[:1] + ["--ros-args", "-p", "use_sim_time:=true"])
 
 
 if __name__ == "__main__":

@@ -40,7 +40,7 @@ class RunReport:
 
 
 def convergence_time(bag: Path, inertia: float, params: Sequence[Path], *, start: float = 0.0,
-                     end: float = math.inf) -> float | None:
+                     end: float = math.inf, namespace: str = contract.DEFAULT_NAMESPACE) -> float | None:
     """Sim time in [start, end) from which J_hat of pan stays within 3 % of `inertia` until `end`.
 
     Message m of the estimates holds those after sample m * P (the pairing rule of the contract),
@@ -49,7 +49,7 @@ def convergence_time(bag: Path, inertia: float, params: Sequence[Path], *, start
     values = load_node_values(PARAMETER_ESTIMATOR_SCHEMA, "parameter_estimator", *params)
     step = int(values["estimates_period"]) * float(values["sample_time"])
     inertias = np.array([contract.parse_parameter_estimates(m.message)["pan"][0]
-                         for m in read_ros_messages(bag, [contract.topic(contract.PARAMETER_ESTIMATES)])])
+                         for m in read_ros_messages(bag, [contract.topic(contract.PARAMETER_ESTIMATES, namespace)])])
     times = np.arange(inertias.size) * step
     window = (times >= start) & (times < end)
     times, inertias = times[window], inertias[window]
@@ -64,14 +64,17 @@ def true_axis(params: Sequence[Path], joint: str) -> AxisConfig:
     return load_axis_configs(*params)[joint]
 
 
-def analyse(run: Run, bag: Path) -> RunReport:
-    """The report of `run`, computed from its bag; MissingMessages (no report) if a tick lacks its sample."""
-    check_every_tick(bag, _sample_time(run.params))
-    series = read_bag(bag)
+def analyse(run: Run, bag: Path, namespace: str = contract.DEFAULT_NAMESPACE) -> RunReport:
+    """The report of `run`, from the topics of the head in `namespace` of its bag.
+
+    MissingMessages (no report) if a tick lacks its sample.
+    """
+    check_every_tick(bag, _sample_time(run.params), (contract.topic(contract.JOINT_STATES, namespace),))
+    series = read_bag(bag, namespace)
     pan = true_axis(run.params, "pan")
     swap = run.swap_time if run.swap_to is not None else math.inf
     report = RunReport(run.label, run.plant, run.mode, str(bag),
-                       convergence_time(bag, pan.plant.inertia, run.params, end=swap))
+                       convergence_time(bag, pan.plant.inertia, run.params, end=swap, namespace=namespace))
     samples = bag_samples(series, "pan")
     sample_time, delay = _sample_time(run.params), _actuation_delay(run.params)
     report.saccades = saccade_reports(run.script, "pan", samples, pan, plant=run.plant, mode=run.mode,
@@ -80,13 +83,13 @@ def analyse(run: Run, bag: Path) -> RunReport:
     if run.swap_to is not None:
         # The swap sets the plant's fields only; the drive (current limit, encoder) stays the run's.
         swapped = replace(pan, plant=load_axis_configs(run.swap_to)["pan"].plant)
-        again = convergence_time(bag, swapped.plant.inertia, run.params, start=run.swap_time)
+        again = convergence_time(bag, swapped.plant.inertia, run.params, start=run.swap_time, namespace=namespace)
         report.reconvergence_s = None if again is None else again - run.swap_time
         report.saccades += saccade_reports(run.script, "pan", samples, swapped,
                                            plant=f"{run.plant}->{run.swap_to.stem}", mode=run.mode,
                                            after=max(run.measured_from, swap), sample_time=sample_time,
                                            delay_samples=delay)
-    _pursuit_and_modes(run, samples.between(run.measured_from, run.script.duration), bag, report)
+    _pursuit_and_modes(run, samples.between(run.measured_from, run.script.duration), bag, report, namespace)
     return report
 
 
@@ -98,7 +101,7 @@ def _actuation_delay(params: Sequence[Path]) -> int:
     return int(load_values(*params)["actuation_delay"])
 
 
-def _pursuit_and_modes(run: Run, samples: Samples, bag: Path, report: RunReport) -> None:
+def _pursuit_and_modes(run: Run, samples: Samples, bag: Path, report: RunReport, namespace: str) -> None:
     """The pursuit error of the pursuit experiment and the controller's mode changes, from `measured_from`."""
     times, positions = samples.times, samples.positions
     ramps = [s for s in run.script.steps if s.time >= run.measured_from and s.targets["pan"].rate != 0.0]
@@ -115,7 +118,7 @@ def _pursuit_and_modes(run: Run, samples: Samples, bag: Path, report: RunReport)
             report.pursuit_sine_rms_deg = math.degrees(float(np.sqrt(np.mean((positions[tail] - curve) ** 2))))
     # One controller_mode message per sample from sample 0 on: dated by their order, exactly.
     modes = [cast(Int8MultiArray, m.message).data[0]
-             for m in read_ros_messages(bag, [contract.topic(contract.CONTROLLER_MODE)])]
+             for m in read_ros_messages(bag, [contract.topic(contract.CONTROLLER_MODE, namespace)])]
     if modes:
         first = round(run.measured_from / _sample_time(run.params)) - 1  # the sample before the first target
         report.mode_switches = int(np.count_nonzero(np.diff(modes[first:]) != 0))

@@ -26,6 +26,7 @@ from gaze_control.tools.config_files import config_file
 from gaze_control.tools.experiments.plan import EXPERIMENTS, Pursuit, Variation
 from gaze_control.tools.experiments.report import markdown, write_report
 from gaze_control.tools.experiments.run import run_all
+from gaze_control.tools.namespaces import add_namespace_option
 from gaze_msgs_py.errors import GazeError
 
 
@@ -44,6 +45,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--swap-to", type=Path, default=None,
                         help="camera-swap: the plant to swap to (default config/head_5c.yaml)")
     parser.add_argument("--in-process", action="store_true", help="all nodes in this process")
+    add_namespace_option(parser, "the head the experiment's suite runs as")
     parser.add_argument("--encoder-counts", type=int, metavar="N",
                         help="every joint's encoder counts per revolution, for the driver and the state estimator")
     parser.add_argument("--position-noise", type=float, metavar="RAD",
@@ -117,7 +119,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         reports = run_all(options.name, options.params, options.amplitudes, options.modes, options.bag,
                           options.out, in_process=options.in_process, swap_to=options.swap_to,
-                          variation=options.variation)
+                          variation=options.variation, namespace=options.namespace)
     except GazeError as error:
         print(f"gaze-experiment: {error}", file=sys.stderr)
         return 2

@@ -17,7 +17,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from gaze_control.io.bags import BagRecorder, spin_until_quiet
+from gaze_control.io.bags import BagRecorder, record_topics, spin_until_quiet
 from gaze_control.io.series import read_bag
 from gaze_control.io.target_script import (
     TargetScheduler,
@@ -85,7 +85,8 @@ def _progress(label: str, now: float, total: float, started: float) -> None:
           end="", file=sys.stderr, flush=True)
 
 
-def execute(run: Run, bag: Path, *, in_process: bool, wall_timeout: float = 900.0) -> None:
+def execute(run: Run, bag: Path, *, in_process: bool, wall_timeout: float = 900.0,
+            namespace: str = contract.DEFAULT_NAMESPACE) -> None:
     """Bring the suite up, run the script while recording, stop everything; the bag is complete.
 
     The simulator starts last and holds tick 0 until every reader of the joint states (the
@@ -97,25 +98,26 @@ def execute(run: Run, bag: Path, *, in_process: bool, wall_timeout: float = 900.
         params = [*run.params, _run_file(Path(scratch), run, js_readers)]
         others = tuple(entry for entry in SUITE if entry.name != "gaze_sim")
         simulator = tuple(entry for entry in SUITE if entry.name == "gaze_sim")
-        suites = [] if in_process else [Suite(params, lockstep=True, entries=others),
-                                        Suite(params, lockstep=True, entries=simulator)]
+        suites = [] if in_process else [Suite(params, lockstep=True, entries=others, namespace=namespace),
+                                        Suite(params, lockstep=True, entries=simulator, namespace=namespace)]
         context = Context()
         rclpy.init(context=context)
         nodes: list[Node] = []
         executor = make_executor("events", context)
         try:
-            recorder_node = Node("gaze_experiment_recorder", context=context, namespace=contract.DEFAULT_NAMESPACE)
-            recorder = BagRecorder(recorder_node, bag)
-            scheduler = TargetScheduler(run.script, context=context)
+            recorder_node = Node("gaze_experiment_recorder", context=context, namespace=namespace)
+            recorder = BagRecorder(recorder_node, bag, topics=record_topics(None, [namespace]))
+            scheduler = TargetScheduler(run.script, context=context, namespace=namespace)
             nodes += [recorder_node, scheduler]
             if run.swap_to is not None:
-                nodes.append(_Swapper(_swap_parameters(run.swap_to), run.swap_time, context=context))
+                nodes.append(_Swapper(_swap_parameters(run.swap_to), run.swap_time, context=context,
+                                      namespace=namespace))
             if run.torque_step is not None:
                 at, torque = run.torque_step
                 push = {"pan.external_torque": Parameter("pan.external_torque", value=float(torque))}
-                nodes.append(_Swapper(push, at, "gaze_experiment_torque_step", context=context))
+                nodes.append(_Swapper(push, at, "gaze_experiment_torque_step", context=context, namespace=namespace))
             if in_process:
-                nodes += in_process_nodes(context, params).values()
+                nodes += in_process_nodes(context, params, namespace=namespace).values()
             for node in nodes:
                 executor.add_node(node)
             if suites:
@@ -186,16 +188,16 @@ def _spin_script(run: Run, scheduler: TargetScheduler, executor: Executor, suite
 
 def run_all(name: str, params: Sequence[Path], amplitudes: Sequence[float], modes: Sequence[str], bag_dir: Path,
             out: Path, *, in_process: bool, swap_to: Path | None = None,
-            variation: Variation | None = None) -> list[RunReport]:
+            variation: Variation | None = None, namespace: str = contract.DEFAULT_NAMESPACE) -> list[RunReport]:
     """Plan, run, analyse and draw every run of experiment `name`; a bag that exists already is refused."""
     reports = []
     for run in plan(name, [p.resolve() for p in params], amplitudes, modes, swap_to, variation):
         bag = bag_dir / run.label
         if bag.exists():
             raise ExperimentError(f"{bag}: exists already; choose another --bag directory or remove it")
-        execute(run, bag, in_process=in_process)
-        report = analyse(run, bag)
-        figures = write_figures(read_bag(bag), out / "figures" / run.label, joints=("pan",))
+        execute(run, bag, in_process=in_process, namespace=namespace)
+        report = analyse(run, bag, namespace)
+        figures = write_figures(read_bag(bag, namespace), out / "figures" / run.label, joints=("pan",))
         report.figures = [str(path) for path in figures.written]
         reports.append(report)
     return reports
