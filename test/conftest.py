@@ -1,7 +1,9 @@
 """Shared test fixtures: a private ROS domain and Context per test, spinning until a condition.
 
 Each test claims a ROS_DOMAIN_ID nobody else on this machine holds (an flock on a file per
-domain, released when the test ends), so concurrent test runs never hear each other.
+domain, released when the test ends), so concurrent test runs never hear each other, and no test
+leaves a process of its own running for the next ones (a suite left at real-time priority starves
+every later test).
 """
 
 from __future__ import annotations
@@ -9,6 +11,9 @@ from __future__ import annotations
 import fcntl
 import itertools
 import os
+import signal
+import time
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -26,6 +31,33 @@ _LOCK_DIR = Path(os.environ.get("GAZE_DOMAIN_LOCKS", "/tmp/gaze_head_domain_lock
 # 0 is everybody's default; ids above 101 are spread over so many ports that some clash.
 _DOMAINS = range(1, 101)
 _TESTS_SEEN = itertools.count()
+
+
+def _running_children() -> list[int]:
+    """This process's children that still run (zombies have ended)."""
+    children = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (FileNotFoundError, ProcessLookupError, IndexError):
+            continue
+        if int(fields[1]) == os.getpid() and fields[0] != "Z":
+            children.append(int(stat.parent.name))
+    return children
+
+
+@pytest.fixture(autouse=True)
+def no_process_left_behind() -> Iterator[None]:
+    """After each test, kill what it started and did not stop (its children die with it), and say so."""
+    yield
+    left = _running_children()
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    deadline = time.monotonic() + 5.0
+    while _running_children() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    if left:
+        warnings.warn(f"the test left {len(left)} process(es) running (pids {left}): killed", stacklevel=1)
 
 
 @pytest.fixture
