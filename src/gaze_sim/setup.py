@@ -18,5 +18,5 @@ setup(
     description="Simulated pan-tilt motor/encoder driver: the plant of eq. (5) with saturation and quantisation.",
     license="Apache-2.0",
     python_requires=">=3.10",
-    entry_points={"console_scripts": ["gaze_sim = gaze_sim.node:main"]},
+    entry_points={"console_scripts": ["gaze_sim = gaze_sim.node:main", "gaze_sim_heads = gaze_sim.heads:main"]},
 )

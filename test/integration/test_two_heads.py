@@ -16,9 +16,18 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
+from rosbags.rosbag2 import StoragePlugin, Writer
 from sensor_msgs.msg import JointState
 
-from gaze_control.io.bags import BagRecorder, read_ros_messages, record_topics, spin_until_quiet, summarize
+from gaze_control.io.bags import (
+    TYPESTORE,
+    BagRecorder,
+    read_ros_messages,
+    record_topics,
+    spin_until_quiet,
+    summarize,
+)
 from gaze_control.io.target_script import TargetScript, TargetStep, saccade_script
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import GazeTarget
@@ -182,3 +191,29 @@ def test_a_stock_namespace_remap_of_gaze_sim_puts_its_topics_under_it(
         executor.shutdown()
         watcher.destroy_node()
     assert driver.returncode == 0, stderr
+
+
+def test_a_bag_of_one_head_plays_into_another_by_a_namespace_remap(
+        ros_context: Context, child_env: dict[str, str], tmp_path: Path) -> None:
+    bag = tmp_path / "left"
+    target = contract.gaze_target_message({"pan": GazeTarget(0.2)})
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connection = writer.add_connection("/left_head/gaze_target", "sensor_msgs/msg/JointState", typestore=TYPESTORE)
+        writer.write(connection, 1_000_000_000, serialize_message(target))
+    listener = Node("default_head", context=ros_context, namespace=contract.DEFAULT_NAMESPACE)
+    received: list[JointState] = []
+    listener.create_subscription(JointState, contract.GAZE_TARGET, received.append, contract.TARGET_QOS)
+    executor = make_executor("events", ros_context)
+    executor.add_node(listener)
+    player = subprocess.Popen([sys.executable, "-m", "gaze_control.tools.bag_cli", "play", str(bag),
+                               "--remap", "/left_head", "/head", "--wait", "20"],
+                              env=child_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        spin_until(executor, lambda: len(received) == 1, timeout=30.0)
+        stdout, stderr = player.communicate(timeout=30)
+    finally:
+        player.kill()
+        executor.shutdown()
+        listener.destroy_node()
+    assert player.returncode == 0, stderr
+    assert list(received[0].position) == [0.2] and "played 1 messages" in stdout

@@ -43,7 +43,7 @@ GLOBAL = [
     ParameterSpec("seed", 0, "seed of the position noise", "", 0, 2**31 - 1, read_only=True),
     ParameterSpec("end_time", 0.0, "stop ticking at this sim time (0: never), so a scripted run ends at the "
                   "same tick every time", "s", 0.0, 1e6, read_only=True),
-    ParameterSpec("driver_check_time", 2.0, "a driver that finds another one on /head/joint_states within this "
+    ParameterSpec("driver_check_time", 2.0, "a driver that finds another one on its joint_states within this "
                   "wall time of its start refuses to run (later: an ERROR diagnostic)", "s", 0.0, 60.0,
                   read_only=True),
     ParameterSpec("wait_for_subscribers", 0, "hold tick 0 until this many joint_states readers matched "

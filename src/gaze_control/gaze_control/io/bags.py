@@ -511,7 +511,7 @@ Remap = tuple[str, str]  # (from, to): a topic, or a namespace and everything in
 
 
 def remapped(name: str, remaps: Sequence[Remap]) -> str:
-    """`name` after the first of `remaps` that matches it: `/left_head:=/head` moves /left_head/joint_states."""
+    """`name` after the first of `remaps` that matches it: (/left_head, /head) moves /left_head/joint_states."""
     for source, target in remaps:
         if name == source or name.startswith(source.rstrip("/") + "/"):
             return target.rstrip("/") + name[len(source.rstrip("/")):] if name != source else target

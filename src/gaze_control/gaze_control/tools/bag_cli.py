@@ -1,7 +1,7 @@
 """`gaze-bag`: record, play and inspect rosbag2 bags of the gaze head.
 
     gaze-bag record --out DIR [--namespace NAME ...] [--topics T ...] [--storage mcap|sqlite3]
-    gaze-bag play DIR [--topics T ...] [--remap FROM:=TO ...] [--rate R] [--loop] [--wait SECONDS]
+    gaze-bag play DIR [--topics T ...] [--remap FROM TO ...] [--rate R] [--loop] [--wait SECONDS]
     gaze-bag info DIR
 
 `record` writes the contract's topics (all by default) of the head in --namespace (/head by
@@ -9,7 +9,8 @@ default; repeat it for several heads, and a relative --topics name is taken in e
 arrive until Ctrl-C, SIGTERM or SIGHUP, then closes the bag: nothing received is lost. The bag
 keeps the absolute names it saw. `play` republishes a bag's messages with their recorded timing
 divided by R and the recorded QoS; /clock only when asked for by --topics; --remap moves a topic
-or a whole namespace (`--remap /left_head:=/head`).
+or a whole namespace (`--remap /left_head /head`; not FROM:=TO, which ROS takes for its own remap
+rule of one whole name).
 A bad bag, topic or argument ends with a message naming it and exit code 2.
 """
 
@@ -110,7 +111,8 @@ def play(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
     """`gaze-bag play`: publish the bag's messages as recorded (`--rate`, `--loop`) until stopped; the exit code."""
     playback_topics(summarize(options.bag), options.topics)  # refused before anything starts
     with ros_node("gaze_bag_player", ros_args) as (node, stop):
-        player = BagPlayer(node, options.bag, topics=options.topics, rate=options.rate, remaps=options.remaps or ())
+        remaps: list[Remap] = [(source, target) for source, target in options.remaps or ()]
+        player = BagPlayer(node, options.bag, topics=options.topics, rate=options.rate, remaps=remaps)
         lonely = player.wait_for_subscribers(options.wait, stop)
         if lonely and not stop.requested:
             print(f"note: no subscriber on {', '.join(lonely)} after {options.wait:g} s; playing anyway",
@@ -171,13 +173,10 @@ def non_negative_number(text: str) -> float:
     return value
 
 
-def remap_rule(text: str) -> Remap:
-    """Argument type: `FROM:=TO`, two absolute names (topics or namespaces)."""
-    source, separator, target = text.partition(":=")
-    if not separator:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected FROM:=TO, e.g. /left_head:=/head")
+def remap_rule(text: str) -> str:
+    """Argument type: one side of `--remap FROM TO`, a topic or namespace, made absolute."""
     try:
-        return contract.namespace_name(source), contract.namespace_name(target)
+        return contract.namespace_name(text)
     except InvalidName as error:
         raise argparse.ArgumentTypeError(f"{text!r}: {error}") from None
 
@@ -196,7 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
     player = commands.add_parser("play", help="republish a bag's messages")
     player.add_argument("bag", type=Path, help="the bag directory (or its .mcap/.db3 file)")
     player.add_argument("--topics", nargs="+", metavar="TOPIC", help="default: every topic of the bag but /clock")
-    player.add_argument("--remap", dest="remaps", action="append", type=remap_rule, metavar="FROM:=TO",
+    player.add_argument("--remap", dest="remaps", action="append", type=remap_rule, nargs=2, metavar=("FROM", "TO"),
                         help="play a topic, or a namespace with its topics, under another name (repeatable)")
     player.add_argument("--rate", type=positive_number, default=1.0, help="speed factor on the recorded timing")
     player.add_argument("--loop", action="store_true", help="play again and again until Ctrl-C")
