@@ -7,6 +7,8 @@ from rclpy.context import Context
 
 from gaze_control.io.bags import UnknownTopic, record_topics, remapped
 from gaze_control.nodes.controller_node import GazeController
+from gaze_control.tools.bringup import process_argv, processes
+from gaze_control.tools.suite_nodes import node_factories
 from gaze_msgs_py import contract
 from gaze_msgs_py.errors import InvalidName
 from gaze_sim.node import GazeSim
@@ -101,3 +103,15 @@ def test_every_node_is_in_the_head_namespace_unless_the_user_chooses(ros_context
         for node in nodes:
             node.stop()
             node.destroy_node()
+
+
+def test_every_layout_of_the_bringup_puts_every_node_in_the_namespace() -> None:
+    params = [CONFIG / "suite.yaml"]
+    def argv(layout: str) -> list[list[str]]:
+        return [process_argv(group, params, True, "events", namespace="/left_head") for group in processes(layout)]
+
+    assert all(line[line.index("--ros-args"):][1:3] == ["-r", "__ns:=/left_head"] for line in argv("isolated"))
+    (composed,) = argv("composed")
+    assert composed[composed.index("--namespace") + 1] == "/left_head"
+    in_process = node_factories(params, lockstep=True, namespace="/left_head")
+    assert all(factory.keywords["cli_args"][1:3] == ["-r", "__ns:=/left_head"] for factory in in_process)
