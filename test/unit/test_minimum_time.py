@@ -1,9 +1,11 @@
-"""The bang-bang bound of the true plant (5): the numbers of docs/paper-reading.md, an independent check, speed."""
+"""The bang-bang bound of the true plant (5): the numbers of docs/paper-reading.md, an independent check.
+
+Its speed is a benchmark line (gaze_control.tools.bench: "the bound, one call"), not a test.
+"""
 
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 
@@ -121,12 +123,6 @@ def test_bad_inputs_are_refused_by_name(kwargs: dict[str, float], message: str) 
     args = {"torque_constant": TORQUE_CONSTANT, "max_current": MAX_CURRENT, "start": 0.0, "target": 0.1} | kwargs
     with pytest.raises(ValueError, match=message):
         minimum_time(PLANTS["3c"], **args)
-
-
-def test_one_call_is_fast() -> None:
-    began = time.perf_counter()
-    minimum_time(PLANTS["5c"], TORQUE_CONSTANT, MAX_CURRENT, math.radians(-30), math.radians(30))
-    assert time.perf_counter() - began < 0.2
 
 
 def test_band_entry_of_a_double_integrator_is_the_braking_time_over_the_band_before_the_end() -> None:

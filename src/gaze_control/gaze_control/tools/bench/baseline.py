@@ -6,6 +6,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
+import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
 from gaze_control.core.analysis.minimum_time import minimum_time_move
@@ -14,6 +15,7 @@ from gaze_control.core.model import axis_torque
 from gaze_control.io.target_script import TargetScript
 from gaze_control.tools.bench.loop import LoopRecord, LoopSetup, run_loop
 from gaze_control.tools.bench.settings import JOINT, BenchError
+from gaze_control.tools.bench.timing import timed_calls
 from gaze_control.tools.experiments.saccades import SaccadeReport, saccade_reports
 from gaze_control.tools.true_plant import true_model
 from gaze_sim.axis import AxisConfig
@@ -131,3 +133,16 @@ def baseline(setup: LoopSetup, script: TargetScript) -> tuple[list[SaccadeReport
                                 mode=variant.mode, sample_time=setup.sample_time, delay_samples=setup.delay_samples)
         records[variant.mode] = record
     return rows, records
+
+
+def bound_call_line(axis: AxisConfig, plant: str, calls: int = 20) -> str:
+    """The compute time of one call of the bound (minimum_time_move, -30 -> +30 deg), as a report line.
+
+    Every saccade of every report computes it once: a benchmark number, printed with the load average.
+    """
+    start, goal = math.radians(-30.0), math.radians(30.0)
+    model, torque_constant = true_model(axis.plant), axis.plant.torque_constant
+    durations, _ = timed_calls(minimum_time_move, [(model, torque_constant, axis.max_current, start, goal)] * calls)
+    return (f"The bound, one call (minimum_time_move on {plant}, -30 -> +30 deg): median "
+            f"{np.median(durations) * 1e3:.1f} ms, max {max(durations) * 1e3:.1f} ms "
+            f"over {calls} calls.")

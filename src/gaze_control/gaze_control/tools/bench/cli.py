@@ -15,7 +15,8 @@ Measured in one run and printed as Markdown (a benchmark, not a test: it never f
 3. the whole suite in each process layout of `gaze-bringup` (composed, isolated), real time at
    1 kHz and lockstep: ticks/s, late commands, latency percentiles, from the bags and from the
    driver's diagnostics (`gaze_msgs_py.loop_timing`), with the load average;
-4. the per-sample compute time of each core step, replaying the inputs of a closed-loop run;
+4. the per-sample compute time of each core step, replaying the inputs of a closed-loop run, and
+   that of one call of the bound (minimum_time_move);
 5. the cases of issue 12 (encoders, small steps, torque steps, camera swaps, fast pursuit) on the
    first plant, every mode, both ratios (`cases`; not with --quick).
 
@@ -33,7 +34,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from gaze_control.io.target_script import saccade_script
-from gaze_control.tools.bench.baseline import HYBRID_LOOP, baseline
+from gaze_control.tools.bench.baseline import HYBRID_LOOP, baseline, bound_call_line
 from gaze_control.tools.bench.cases import cases_section, run_cases
 from gaze_control.tools.bench.layouts import layout_runs, layout_section
 from gaze_control.tools.bench.loop import loop_setup
@@ -88,6 +89,7 @@ def bench(plants: Sequence[Path], scale: Scale, work: Path, *, keep: bool, cases
     print(rate_section(results, driver, timings))
     print(layout_section(layout_runs(scale.real_time_seconds, scale.lockstep_seconds, work / "layouts")))
     print(timing_section(timings, overhead, setups[0]))
+    print(bound_call_line(setups[-1].axis, setups[-1].plant), f"Load average: {_load()}.\n")
     if cases == "all":
         print(cases_section(run_cases(plants[0], work / "cases")))
     print(f"Load average at the end: {_load()}.")
