@@ -65,6 +65,17 @@ def test_a_stamped_target_waits_for_its_sample_and_a_rate_makes_a_ramp_up_to_the
     assert book.at(500_000_000)["pan"] == GazeTarget(1.5, 0.0)  # held at the upper limit
 
 
+def test_a_frame_between_samples_acts_at_the_next_one_and_ramps_from_its_own_stamp() -> None:
+    book = TargetBook(LIMITS, {"pan": GazeTarget(0.0), "tilt": GazeTarget(0.0)})
+    frame = target(["pan"], [0.2], [1.0])
+    frame.header.stamp = contract.stamp_from_ns(33_333_333)  # a 30 Hz tracker's frame, between 1 ms samples
+    book.update(frame)
+    assert book.at(33_000_000)["pan"] == GazeTarget(0.0) and book.age_ns("pan", 33_000_000) == 0
+    assert book.at(34_000_000)["pan"].position == pytest.approx(0.2 + 1.0 * 666_667e-9, abs=1e-15)
+    assert book.age_ns("pan", 34_000_000) == 666_667
+    assert book.age_ns("tilt", 34_000_000) == 0  # held from the start, never stamped
+
+
 def test_clamping_moves_an_out_of_range_target_onto_the_limit_with_a_warning() -> None:
     book = TargetBook(LIMITS, {}, clamp=True)
     warnings = book.update(target(["pan"], [2.0]))

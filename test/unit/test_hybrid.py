@@ -265,6 +265,22 @@ def test_the_reference_curve_recovers_the_acceleration_of_framed_motion_and_drop
     assert curve.bend(0.005) == (0.0, 0.0, 0.0)
 
 
+@pytest.mark.parametrize("aged", [True, False])
+def test_the_reference_curve_takes_the_frames_instants_not_the_samples_they_act_at(aged: bool) -> None:
+    curve = ReferenceCurve(SAMPLE_TIME, math.radians(1.0))
+    acceleration, frame_period = 12.0, 1.0 / 30.0  # a parabola in 30 Hz frames, due between the 1 ms samples
+    for k in range(1, 400):
+        frame = math.floor(k * SAMPLE_TIME / frame_period + 1e-9)
+        since = k * SAMPLE_TIME - frame * frame_period  # the frame's age at sample k
+        start = frame * frame_period
+        curve.update(Target(acceleration * start**2 / 2.0 + acceleration * start * since, acceleration * start,
+                            since if aged else 0.0))
+    if aged:
+        assert curve.bend(0.0)[2] == pytest.approx(acceleration, rel=1e-9)
+    else:  # the intervals of 33 or 34 samples for 33.3 ms give it wrong by a per cent or more
+        assert abs(curve.bend(0.0)[2] / acceleration - 1.0) > 0.009
+
+
 @pytest.mark.parametrize("states", STATE_SOURCES)
 @pytest.mark.parametrize("plant", sorted(PLANTS))
 def test_a_sawtooth_gives_one_saccade_per_jump_and_pursuit_on_the_ramps(states: str, plant: str) -> None:

@@ -385,11 +385,12 @@ def parse_gaze_target(
 class TargetBook:
     """The gaze target of each joint: the last valid one; a refused message changes nothing.
 
-    A target's header stamp says from which sample on it holds: 0 (what `ros2 topic pub` sends)
-    means at once; a later stamp waits for that sample, so a scripted experiment can hand its
-    targets over ahead of time and still have them act at the same sample on every run. A target
-    with a rate is a ramp: from the sample it starts at, its position moves on at that rate (a
-    tracker publishing at frame rate is followed between frames) until it meets a joint limit.
+    A target's header stamp says from when on it holds: 0 (what `ros2 topic pub` sends) means at
+    once; a later stamp waits for the first sample at or after it, so a scripted experiment can
+    hand its targets over ahead of time and still have them act at the same sample on every run.
+    A target with a rate is a ramp: from its stamp (exactly, between samples too), its position
+    moves on at that rate (a tracker publishing at frame rate is followed between frames) until
+    it meets a joint limit.
     """
 
     def __init__(self, limits: Mapping[str, tuple[float, float]], initial: Mapping[str, GazeTarget],
@@ -417,6 +418,15 @@ class TargetBook:
             start, targets = self._pending.pop(0)
             self._held.update({j: (t, start or stamp_ns) for j, t in targets.items()})
         return {joint: self._ramp(joint, target, since, stamp_ns) for joint, (target, since) in self._held.items()}
+
+    def age_ns(self, joint: str, stamp_ns: int) -> int:
+        """How long before the sample stamped `stamp_ns` the joint's held target holds from [ns].
+
+        Its stamp, exactly, not the sample it took effect at: a frame's position and rate are of
+        its stamp, and the ramp moves it on from there (0 for a target not yet taken).
+        """
+        since = self._held[joint][1] if joint in self._held else None
+        return 0 if since is None else stamp_ns - since
 
     def _ramp(self, joint: str, target: GazeTarget, since: int | None, stamp_ns: int) -> GazeTarget:
         if target.rate == 0.0 or since is None:

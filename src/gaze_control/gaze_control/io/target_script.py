@@ -1,9 +1,10 @@
 """Scripts of gaze targets in sim time, and the node that hands them to the controller.
 
-Each target is published `lead` seconds of sim time before it is due, stamped with the sample it
-is due at (the TargetBook rule of the contract), so that in lockstep it acts at the same sample on
-every run. The paper's scripts (VI): saccades between -A and +A, the sawtooth of Fig. 6, a sine
-for smooth pursuit.
+Each target is published `lead` seconds of sim time before it is due, stamped with its time
+exactly (the TargetBook rule of the contract: it acts from the first sample at or after it, and
+a ramp moves on from the stamp itself), so that in lockstep it acts at the same sample on every
+run, and a frame between samples keeps the instant its position belongs to. The paper's scripts
+(VI): saccades between -A and +A, the sawtooth of Fig. 6, a sine for smooth pursuit.
 """
 
 from __future__ import annotations
@@ -87,14 +88,12 @@ def sine_script(joint: str, *, start: float, amplitude: float, frequency: float,
 class TargetScheduler(Node):
     """Publishes a script's targets ahead of time, driven by the simulator's joint states."""
 
-    def __init__(self, script: TargetScript, *, lead: float = 0.05, sample_time: float = 0.001,
-                 **kwargs: Unpack[NodeOptions]) -> None:
+    def __init__(self, script: TargetScript, *, lead: float = 0.05, **kwargs: Unpack[NodeOptions]) -> None:
         super().__init__("gaze_target_script", **kwargs)
-        if script.steps and round(script.steps[0].time / sample_time) == 0:
-            raise ValueError("a scripted target cannot be due at sample 0: a stamp of 0 means 'at once'")
+        if script.steps and self._due_ns(script.steps[0]) == 0:
+            raise ValueError("a scripted target cannot be due at time 0: a stamp of 0 means 'at once'")
         self._script = script
         self._lead_ns = round(lead * 1e9)
-        self._sample_ns = round(sample_time * 1e9)
         self._next = 0
         self.now_ns = 0
         self._pub = self.create_publisher(JointState, contract.GAZE_TARGET, contract.TARGET_QOS)
@@ -118,5 +117,6 @@ class TargetScheduler(Node):
             self._pub.publish(contract.gaze_target_message(step.targets, self._due_ns(step)))
             self._next += 1
 
-    def _due_ns(self, step: TargetStep) -> int:
-        return round(step.time * 1e9 / self._sample_ns) * self._sample_ns
+    @staticmethod
+    def _due_ns(step: TargetStep) -> int:
+        return round(step.time * 1e9)

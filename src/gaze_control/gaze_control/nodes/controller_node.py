@@ -154,7 +154,8 @@ class GazeController(Node):
         currents: dict[str, float] = {}
         for joint in states:
             output = self._controllers[joint].step(
-                Target(targets[joint].position, targets[joint].rate), states[joint], self._models[joint],
+                Target(targets[joint].position, targets[joint].rate, self._targets.age_ns(joint, stamp) * 1e-9),
+                states[joint], self._models[joint],
                 torque_constant=float(self._values[f"{joint}.torque_constant"]),
                 max_current=float(self._values[f"{joint}.max_current"]),
                 previous_commands=tuple(self._in_flight[joint]),

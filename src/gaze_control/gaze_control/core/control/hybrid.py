@@ -151,6 +151,9 @@ class Target:
 
     position: float  # phi_ref [rad]
     rate: float = 0.0  # phi_dot_ref [rad/s]
+    # [s] since the instant position and rate were given for (a frame's stamp, between samples
+    # too); position has been moved on by rate * age along the ramp (hybrid: ReferenceCurve).
+    age: float = 0.0
 
 
 class StateLike(Protocol):
@@ -293,35 +296,38 @@ class ReferenceCurve:
     which lags a curving motion by a tau^2 / 2 after tau into a frame. The rates of successive
     frames give the acceleration (their change over the interval, that of mid-interval) and its
     change the jerk, so the acceleration at the new frame and the curve the ramp should bend along.
-    Rates, not positions: a frame is due at a whole sample while its position is of the instant
-    the tracker saw it, and a fraction of a sample of that jitter, over an interval squared,
-    swamps an acceleration fitted to positions. Only within a stream of frames (intervals of about
-    the same length): the first frame of a motion from a hold is a step of the rate. A target that
-    jumps off the ramp (a new saccade target) has none; nor does one whose rate stopped changing
-    for two frame intervals. The bend is extrapolated at most one interval ahead.
+    Rates, not positions, and the frames' own instants (now less Target.age), not the samples they
+    act at: a frame falls between samples (30 Hz on a 1 ms grid), and the intervals between the
+    samples, 33 or 34, would alternate the acceleration by 3 %. Only within a stream of frames
+    (intervals of about the same length): the first frame of a motion from a hold is a step of the
+    rate. A target that jumps off the ramp (a new saccade target) has none; nor does one whose
+    rate stopped changing for two frame intervals. The bend is extrapolated at most one interval
+    ahead of its frame.
     """
 
     def __init__(self, sample_time: float, jump: float) -> None:
         self._sample_time = sample_time
         self._jump = jump
-        self._last: Target | None = None  # at the start of the present frame
+        self._last: Target | None = None  # at the sample the present frame began
         self._since = 0  # samples since the present frame began
         self._interval = 0  # samples between the last two frames
+        self._span = 0.0  # [s] between the last two frames' instants
         self._mid_acceleration: float | None = None  # [rad/s^2] over the last interval
-        self._acceleration = 0.0  # [rad/s^2] at the start of the present frame
+        self._acceleration = 0.0  # [rad/s^2] at the present frame's instant
         self._jerk = 0.0  # [rad/s^3]
 
     def update(self, target: Target) -> None:
-        """Feed the target of this sample (position, rate as the ramp gives them)."""
+        """Feed the target of this sample (position, rate as the ramp gives them, and its age)."""
         self._since += 1
         last = self._last
         if last is None or target.rate != last.rate:
             in_stream = last is not None and abs(self._since - self._interval) <= max(1, self._interval // 2)
+            span = self._since * self._sample_time - target.age + (0.0 if last is None else last.age)
             if last is not None and in_stream:
-                self._fit(last, target, self._since * self._sample_time)
+                self._fit(last, target, span)
             else:
                 self._forget()
-            self._interval, self._since = self._since, 0
+            self._interval, self._since, self._span = self._since, 0, span
             self._last = target
         elif self._since > 2 * self._interval:
             self._forget()
@@ -331,7 +337,9 @@ class ReferenceCurve:
         self._acceleration = self._jerk = 0.0
 
     def _fit(self, last: Target, now: Target, interval: float) -> None:
-        if abs(now.position - last.position - 0.5 * (last.rate + now.rate) * interval) >= self._jump:
+        # The frames' own positions: each ramp moved its frame on by rate * age.
+        moved = (now.position - now.rate * now.age) - (last.position - last.rate * last.age)
+        if abs(moved - 0.5 * (last.rate + now.rate) * interval) >= self._jump:
             self._forget()
             return
         mid = (now.rate - last.rate) / interval
@@ -341,7 +349,8 @@ class ReferenceCurve:
 
     def bend(self, lead: float) -> tuple[float, float, float]:
         """Position [rad] and rate [rad/s] beyond the ramp, and phi_ddot_ref [rad/s^2], `lead` [s] from now."""
-        age = min(self._since * self._sample_time + lead, self._interval * self._sample_time)
+        frame_age = 0.0 if self._last is None else self._last.age
+        age = min(self._since * self._sample_time + frame_age + lead, self._span)
         a, j = self._acceleration, self._jerk
         return a * age**2 / 2.0 + j * age**3 / 6.0, a * age + j * age**2 / 2.0, a + j * age
 
