@@ -49,7 +49,7 @@ class GazeController(Node):
         super().__init__(NODE_NAME, **kwargs)
         self._values = declare_schema(self, SCHEMA, self._apply, check)
         self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
-        self._controllers = {joint: HybridController(hybrid_config(self._values)) for joint in JOINTS}
+        self._controllers = {joint: HybridController(hybrid_config(self._values, joint)) for joint in JOINTS}
         delay = int(self._values["actuation_delay"])
         self._in_flight = {joint: deque([0.0] * delay, maxlen=delay) for joint in JOINTS}
         self._pairing: EstimatesPairing[Models] = EstimatesPairing(
@@ -81,7 +81,7 @@ class GazeController(Node):
     def _apply(self, values: Mapping[str, Value], changed: set[str]) -> None:
         self._values = dict(values)  # the limits are read-only: the TargetBook keeps its own
         if any("." not in name for name in changed):  # tuning or control_mode: new laws from the next sample
-            self._controllers = {joint: HybridController(hybrid_config(values)) for joint in JOINTS}
+            self._controllers = {joint: HybridController(hybrid_config(values, joint)) for joint in JOINTS}
             self.get_logger().info(f"control laws rebuilt: control_mode {values['control_mode']}")
 
     # --- inputs ---------------------------------------------------------------------------------

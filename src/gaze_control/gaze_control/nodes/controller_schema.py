@@ -46,6 +46,9 @@ AXIS = [
     *DRIVE_LIMITS,
     RATE_LIMIT,
     *INITIAL_MODEL,
+    ParameterSpec.ranged("encoder_counts", _DEFAULTS.encoder_counts, "hybrid: encoder counts per revolution (the "
+                         "driver's, shared in the plant file's /**): the least error the loop sees",
+                         HYBRID_RANGES["encoder_counts"], read_only=True),
 ]
 
 SCHEMA = [
@@ -64,17 +67,19 @@ SCHEMA = [
 ]
 
 
-def hybrid_config(values: Mapping[str, Value]) -> HybridConfig:
-    """The core's config; ControllerConfigError (a ParameterValueError) names a bad field."""
+def hybrid_config(values: Mapping[str, Value], joint: str) -> HybridConfig:
+    """The core's config of `joint`; ControllerConfigError (a ParameterValueError) names a bad field."""
     return HybridConfig(
         control_mode=ControlMode(values["control_mode"]),
         sample_time=float(values["sample_time"]),
         delay_samples=int(values["actuation_delay"]),
+        encoder_counts=int(values[f"{joint}.encoder_counts"]),
         **{spec.name: float(values[spec.name]) for spec in TUNING},
     )
 
 
 def check(values: Mapping[str, Value]) -> None:
     """The rules that span parameters: the core's config and each joint's limits (ParameterValueError)."""
-    hybrid_config(values)
+    for joint in JOINTS:
+        hybrid_config(values, joint)
     check_position_limits(values, JOINTS)

@@ -65,10 +65,13 @@ PARAMETER_ESTIMATOR_AXIS = [
     _rls("change_threshold", 3.0, "normalised a-priori error that declares a payload change"),
     _rls("change_window", 50, "updates averaged by the change detection"),
     _estimator("min_speed", 0.3, "update only while the axis moves at least this fast"),
-    _estimator("summed_samples", 8, "consecutive samples of (7) summed into one RLS update"),
+    _estimator("summed_samples", 8, "consecutive samples of (7) summed into one RLS update, at least "
+               "(more for a coarse or noisy encoder: 16 at 13 bits, 31 at 12)"),
     _estimator("outlier_gate", 8.0, "a single equation beyond this many residual std is refused"),
     _estimator("min_acceleration", 20.0, "update only on windows accelerating at least this much on average, "
-               "so smooth pursuit keeps what saccades taught (0: every moving window)"),
+               "so smooth pursuit keeps what saccades taught (0: every moving window); more for a coarse encoder"),
+    _estimator("encoder_counts", 2**17, "encoder counts per revolution (the driver's, shared in the plant file's /**)"),
+    _estimator("position_noise", 0.0, "encoder noise std before quantisation (the driver's, shared likewise)"),
 ]
 PARAMETER_ESTIMATOR_SCHEMA = [SAMPLE_TIME, PUBLISH_PERIOD, DIAGNOSTICS_PERIOD,
                               *per_joint(JOINTS, PARAMETER_ESTIMATOR_AXIS)]
@@ -113,7 +116,7 @@ def parameter_estimator_config(values: Mapping[str, Value], joint: str) -> Param
     v = {name: values[f"{joint}.{name}"] for name in
          ("torque_constant", "forgetting_factor", "initial_covariance", "max_covariance_trace",
           "convergence_tolerance", "change_threshold", "change_window", "min_speed", "summed_samples",
-          "outlier_gate", "min_acceleration")}
+          "outlier_gate", "min_acceleration", "encoder_counts", "position_noise")}
     rls = RlsConfig(
         torque_constant=float(v["torque_constant"]),
         bounds=ParameterBounds(lower=_model(values, joint, "lower"), upper=_model(values, joint, "upper")),
@@ -127,7 +130,8 @@ def parameter_estimator_config(values: Mapping[str, Value], joint: str) -> Param
     return ParameterEstimatorConfig(initial_model=initial_model(values, joint), rls=rls,
                                     min_speed=float(v["min_speed"]), summed_samples=int(v["summed_samples"]),
                                     outlier_gate=float(v["outlier_gate"]),
-                                    min_acceleration=float(v["min_acceleration"]))
+                                    min_acceleration=float(v["min_acceleration"]),
+                                    encoder_counts=int(v["encoder_counts"]), position_noise=float(v["position_noise"]))
 
 
 def kalman_config(values: Mapping[str, Value], joint: str) -> KalmanConfig:

@@ -112,6 +112,10 @@ class HybridConfig:
     inner_inertia_scale: float = 0.12  # lambda of (21) for the stiff inner law [s/sqrt(kg m^2)] (hybrid)
     coulomb_sign_width: float = 0.02  # speed over which the Coulomb feedforward fades in [rad/s] (hybrid)
     friction_braking_share: float = 0.5  # share of the estimated friction alpha counts as braking help (hybrid)
+    # Counts per revolution of the joint's encoder, the driver's (hybrid): one count q is the least
+    # position error the loop can see, so the thresholds are at least a few of it and a target at
+    # rest is held to the count that reads nearest to it (HybridController, "Encoder").
+    encoder_counts: int = 2**17
 
     def __post_init__(self) -> None:
         try:
@@ -142,6 +146,7 @@ HYBRID_RANGES = {
     "inner_inertia_scale": Range(1e-3, 100.0, "s/sqrt(kg m^2)"),
     "coulomb_sign_width": Range(0.0, 10.0, "rad/s"),
     "friction_braking_share": Range(0.0, 1.0),
+    "encoder_counts": Range(4, 2**30, "counts", integer=True),
 }
 
 
@@ -356,17 +361,31 @@ class ReferenceCurve:
 
 
 class HybridController:
-    """The per-axis controller: config once, then `step` every sample."""
+    """The per-axis controller: config once, then `step` every sample.
+
+    Encoder (hybrid): positions within one count q read the same, so the estimate of a resting
+    axis is the count's centre whatever the true position in it, and a 12-bit count (0.088 deg)
+    is wider than a settle band. Hence: a target at rest is aimed at as the encoder reads it, the
+    centre of the nearest count, the one place a resting axis can be seen to be; eps_u is at
+    least 2 q and eps_l at least q / 2, so that one count of error does not start a saccade and
+    pursuit can take over at all; and once pursuit holds the axis within half a count at rest
+    (the terminal hold), the position error is taken as 0 and tau_d as its value on entry. There
+    stiction holds whatever the law asks within tau_c, no motion shows, and tau_d, unobservable,
+    drifts on its ramp state (14) (measured: 1.2 N m/s) until the law breaks the axis loose; the
+    law keeps its damping, so the axis comes to rest wherever in the count it is.
+    """
 
     def __init__(self, config: HybridConfig | None = None) -> None:
         self.config = config or HybridConfig()
         cfg = self.config
         self._literal = cfg.control_mode is not ControlMode.HYBRID
+        self._count = 2.0 * math.pi / cfg.encoder_counts  # q [rad]
         self._switch = SaccadeSwitch(
-            cfg.saccade_threshold if self._literal else cfg.inner_saccade_threshold,
-            cfg.pursuit_threshold,
+            cfg.saccade_threshold if self._literal else max(cfg.inner_saccade_threshold, 2.0 * self._count),
+            cfg.pursuit_threshold if self._literal else max(cfg.pursuit_threshold, 0.5 * self._count),
             math.inf if self._literal else cfg.handover_speed,
         )
+        self._held_disturbance: float | None = None  # tau_d_hat [N m] of the terminal hold, None outside it
         self._inertia_scale = cfg.pursuit_inertia_scale if self._literal else cfg.inner_inertia_scale
         self._last_usable_model: AxisModel | None = None
         self._reference = ReferenceCurve(cfg.sample_time, cfg.saccade_threshold)
@@ -374,6 +393,7 @@ class HybridController:
     def reset(self) -> None:
         """Forget the hysteresis state, the last usable model and the target's curve (e.g. after a camera swap)."""
         self._switch.saccade = False
+        self._held_disturbance = None
         self._last_usable_model = None
         self._reference = ReferenceCurve(self.config.sample_time, self.config.saccade_threshold)
 
@@ -407,6 +427,8 @@ class HybridController:
             return _safe_output(self._switch.saccade)
         if not self._literal:
             self._reference.update(target)
+            if target.rate == 0.0:  # at rest: as the encoder reads it (class docstring)
+                target = Target(round(target.position / self._count) * self._count)
         out = self._control(target, state, model_used, torque_constant, max_current, previous_commands)
         if not _finite(out.current, out.sliding_variable, out.gain.value):
             return _safe_output(self._switch.saccade)
@@ -436,8 +458,22 @@ class HybridController:
         if law is ActiveLaw.SACCADE:
             current = self._saccade_current(now, model, torque_constant, max_current, sliding)
         else:
-            current = self._pursuit_current(now, model, torque_constant)
+            current = self._pursuit_current(self._terminal_hold(now), model, torque_constant)
+        if law is ActiveLaw.SACCADE:
+            self._held_disturbance = None
         return _LawOutput(current, law, sliding, now.gain)
+
+    def _terminal_hold(self, now: _Situation) -> _Situation:
+        """Pursuit of a target at rest, within half a count of it and slow: e = 0, tau_d held (class docstring)."""
+        resting = (not self._literal and now.target.rate == 0.0 and abs(now.position_error) < 0.5 * self._count
+                   and abs(now.state.velocity) < self.config.handover_speed)
+        if not resting:
+            self._held_disturbance = None
+            return now
+        if self._held_disturbance is None:
+            self._held_disturbance = now.state.disturbance_torque
+        held = AxisState(now.target.position, now.state.velocity, self._held_disturbance)
+        return now._replace(state=held, position_error=0.0)
 
     def _situation(
         self,

@@ -17,9 +17,12 @@ spoils at most three equations, so many refusals in a row mean the plant changed
 then the gate starts over from the new residuals rather than lock the estimator out.
 
 Excitation (conditional updating, Astrom & Wittenmark): a summed window reaches the RLS only if
-its measured mean acceleration is at least min_acceleration. J enters (7) only through the
-acceleration it resists, read off the encoder as a change of speed; quantisation alone moves a
-window's mean by up to 2 q / (summed_samples T^2) = 12 rad/s^2 (17 bit, 1 ms, 8 samples). Smooth
+its measured mean acceleration is at least the gate (excitation_gate; min_acceleration on a fine
+encoder). J enters (7) only through the acceleration it resists, read off the encoder as a change
+of speed; quantisation alone moves a window's mean by up to 2 q / (N T^2) = 12 rad/s^2 (17 bit,
+1 ms, N = 8 samples), 383 rad/s^2 at 12 bits. So the window N grows with the encoder's count and
+noise (window: 31 samples at 12 bits), which keeps that error within RESOLVED_ACCELERATION;
+with 8 samples at 12 bits J_hat ended 17 % low and saccades overshot by up to 2.2 deg. Smooth
 pursuit (0.5 Hz, +-20 deg: <= 3.4 rad/s^2) stays below that, yet each of its updates forgot: within
 a few seconds the saccades' knowledge of J had faded (0.998^n) and J_hat drifted on the noise (+9 %
 in 6 s). A refused window leaves estimate and covariance as they are, as at rest. Not psi' P psi:
@@ -53,6 +56,9 @@ _WINDOW = 3  # phi_k, phi_{k-1}, phi_{k-2} of (7)
 # Residuals the outlier gate averages over (its memory), and sees before it gates at all.
 _RESIDUAL_MEMORY = 100
 _MAX_OUTLIERS_IN_ROW = 20
+# [rad/s^2] the encoder's errors may move a window's mean acceleration by at most: about half of
+# what the reference heads' saccades accelerate at (110-200 rad/s^2).
+RESOLVED_ACCELERATION = 100.0
 
 
 @dataclass(frozen=True)
@@ -75,9 +81,42 @@ class ParameterEstimatorConfig:
     # summed_samples is at least this [rad/s^2] (module docstring, "Excitation"); 0 lets every
     # moving window through.
     min_acceleration: float = 20.0
+    # The encoder as the driver declares it (shared with it and the state estimator): counts per
+    # revolution and the std of its noise before quantisation [rad]. A coarse or noisy one
+    # lengthens the window and raises the gate (window, excitation_gate).
+    encoder_counts: int = 2**17
+    position_noise: float = 0.0
 
     def __post_init__(self) -> None:
         check_fields(self, ESTIMATOR_RANGES)
+
+    def reading_error_bound(self) -> float:
+        """What the encoder's errors move a window's sum of (7)'s second differences by, at most [rad].
+
+        The sum telescopes to the change of two first differences: four readings, each within half
+        a count of quantisation (2 q together) and, with noise, within 1.5 sigma each (6 sigma).
+        """
+        return 2.0 * (2.0 * math.pi / self.encoder_counts) + 6.0 * self.position_noise
+
+    def window(self, sample_time: float) -> int:
+        """Samples summed per RLS update: summed_samples, more where the encoder needs it.
+
+        So many that the encoder's errors move the window's mean acceleration by at most
+        RESOLVED_ACCELERATION: 8 at 14 to 20 bits, 16 at 13 and 31 at 12 bits (1 ms, no noise).
+        """
+        needed = self.reading_error_bound() / (RESOLVED_ACCELERATION * sample_time**2)
+        return max(self.summed_samples, math.ceil(needed - 1e-9))
+
+    def excitation_gate(self, sample_time: float) -> float:
+        """The least mean acceleration of a window that reaches the RLS [rad/s^2] (module docstring).
+
+        min_acceleration, or a quarter of what the encoder's errors can give the window at most,
+        if more: the bound needs all four errors at their extremes at once, while a gate near the
+        saccades' own acceleration selects windows by their noise (at the whole bound, ~100
+        rad/s^2 on the 5c head's ~110: J_hat 11 % low at 12 bits; at a quarter, 1 %).
+        """
+        bound = self.reading_error_bound() / (self.window(sample_time) * sample_time**2)
+        return max(self.min_acceleration, 0.25 * bound)
 
 
 # The range of each number of ParameterEstimatorConfig (the RLS' are rls.RLS_RANGES); the parameter
@@ -87,6 +126,8 @@ ESTIMATOR_RANGES = {
     "summed_samples": Range(1, 1000, "samples", integer=True),
     "outlier_gate": Range(1.001, 1e6, "std"),
     "min_acceleration": Range(0.0, 1e4, "rad/s^2"),
+    "encoder_counts": Range(4, 2**30, "counts", integer=True),
+    "position_noise": Range(0.0, 0.1, "rad"),
 }
 
 
@@ -134,7 +175,9 @@ class ParameterEstimator:
         self.sample_time = sample_time
         self._rls = RecursiveLeastSquares(config.rls, config.initial_model)
         self._history: deque[_Sample] = deque(maxlen=_WINDOW)
-        self._equations: deque[RegressionSample] = deque(maxlen=config.summed_samples)
+        self._window = config.window(sample_time)
+        self._gate = config.excitation_gate(sample_time)
+        self._equations: deque[RegressionSample] = deque(maxlen=self._window)
         self._parameters = per_inertia_from_model(config.initial_model, torque_constant=config.rls.torque_constant)
         self._residual_variance = 0.0
         self._residuals_seen = 0
@@ -151,13 +194,13 @@ class ParameterEstimator:
         status = self._record(index, position, applied_current)
         if status is not None:
             return self._estimate(status)
-        if len(self._equations) < self.config.summed_samples:
+        if len(self._equations) < self._window:
             return self._estimate(EstimatorStatus.FILLING_HISTORY)
         summed = RegressionSample(
             output=sum(equation.output for equation in self._equations),
             regressor=sum((equation.regressor for equation in self._equations), np.zeros_like(self._parameters)),
         )
-        if abs(summed.output) < self.config.min_acceleration * self.config.summed_samples:
+        if abs(summed.output) < self._gate * self._window:
             return self._estimate(EstimatorStatus.NOT_EXCITED)
         result = self._rls.update(summed)
         if not result.updated:

@@ -58,7 +58,7 @@ def loop_setup(params: Sequence[Path]) -> LoopSetup:
         sample_time=float(sim["sample_time"]),
         delay_samples=int(sim["actuation_delay"]),
         substeps=int(sim["substeps"]),
-        controller=hybrid_config(load_node_values(CONTROLLER_SCHEMA, CONTROLLER_NODE, *params)),
+        controller=hybrid_config(load_node_values(CONTROLLER_SCHEMA, CONTROLLER_NODE, *params), JOINT),
         kalman=kalman_config(load_node_values(STATE_ESTIMATOR_SCHEMA, "state_estimator", *params), JOINT),
         estimator=parameter_estimator_config(
             load_node_values(PARAMETER_ESTIMATOR_SCHEMA, "parameter_estimator", *params), JOINT),
