@@ -476,3 +476,50 @@ def test_the_core_imports_no_ros() -> None:
         "assert not any(m.startswith('rclpy') for m in sys.modules), 'rclpy imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# ---------------------------------------------------------------- a coarse encoder
+
+
+def test_at_rest_within_half_a_count_the_law_holds_its_current_while_tau_d_drifts() -> None:
+    """Stiction holds the axis and tau_d_hat is unobservable there: the terminal hold takes it as it was."""
+    model, count = true_model(PLANTS["3c"]), 2.0 * math.pi / 4096
+    goal = round(math.radians(10.0) / count) * count
+    hold = 0.26  # [A] about what holds the axis there: in flight, it keeps the predicted state at rest
+
+    def currents(config: HybridConfig) -> list[float]:
+        controller = HybridController(config)
+        return [controller.step(Target(math.radians(10.0)), AxisState(goal + 0.3 * count, 0.0, torque), model,
+                                torque_constant=TORQUE_CONSTANT, max_current=MAX_CURRENT,
+                                previous_commands=[hold]).current for torque in (0.0, 0.05, 0.1)]
+
+    held = currents(HybridConfig(encoder_counts=4096))
+    assert held[0] == held[1] == held[2]
+    followed = currents(HybridConfig())  # 17 bits: 0.3 of a 12-bit count is many counts off
+    assert followed[2] - followed[0] == pytest.approx(0.1 / TORQUE_CONSTANT, rel=0.2)
+
+
+@pytest.mark.parametrize("plant", sorted(PLANTS))
+def test_a_12_bit_encoder_reads_every_saccade_to_rest_in_the_band(plant: str) -> None:
+    """The encoder, the Kalman filter and the controller all at 12 bits (a count of 0.088 deg); true model."""
+    counts, goal = 4096, math.radians(30.0)
+    axis = SimulatedAxis(AxisConfig(PLANTS[plant], MAX_CURRENT, counts, 0.0, -1.5708, 1.5708),
+                         sample_time=SAMPLE_TIME, delay_samples=1, position=-goal)
+    kalman = KalmanFilter(KalmanConfig(torque_constant=TORQUE_CONSTANT, encoder_counts=counts), sample_time=SAMPLE_TIME)
+    controller, model = HybridController(HybridConfig(encoder_counts=counts)), true_model(PLANTS[plant])
+    readings, previous = [], [0.0]
+    for k in range(1200):  # -30 deg -> +30 deg at k = 100, back at k = 700
+        target = Target(-goal if k < 100 or k >= 700 else goal)
+        reading = axis.measure()
+        state = kalman.step(k, reading, axis.applied_current, model)
+        output = controller.step(target, state, model, torque_constant=TORQUE_CONSTANT, max_current=MAX_CURRENT,
+                                 previous_commands=previous)
+        previous = [output.current]
+        axis.advance(output.current)
+        readings.append(reading)
+    bound = minimum_time(model, TORQUE_CONSTANT, MAX_CURRENT, -goal, goal)
+    for start, sign in ((100, 1.0), (700, -1.0)):
+        errors = [sign * (r - sign * goal) for r in readings[start:start + 600]]
+        assert max(errors) <= SETTLE_BAND  # overshoot, as read
+        outside = [k for k, e in enumerate(errors) if abs(e) > SETTLE_BAND]
+        assert outside[-1] + 1 <= 1.06 * bound / SAMPLE_TIME  # settled for good, as read

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pytest
@@ -101,6 +101,32 @@ def test_estimates_meet_the_acceptance_numbers_within_5_s(plant: str, guess: str
     inertia, friction, position = acceptance_errors(records[-1].estimate.model, records[-1].truth, full_torque)
     assert inertia < 0.01 and friction < 0.01 and position < 0.01
     assert records[-1].estimate.converged
+
+
+@pytest.mark.parametrize(("bits", "noise", "window", "gate"),
+                         [(17, 0.0, 8, 20.0), (14, 0.0, 8, 24.0), (13, 0.0, 16, 24.0), (12, 0.0, 31, 24.7),
+                          (17, 2e-4, 13, 24.9)])
+def test_the_window_and_the_gate_follow_from_the_encoder(bits: int, noise: float, window: int, gate: float) -> None:
+    config = ParameterEstimatorConfig(initial_model=AxisModel(0.03, 0.05, 0.2, 0.15, 0.1),
+                                      rls=RlsConfig(torque_constant=0.51, bounds=BOUNDS),
+                                      encoder_counts=2**bits, position_noise=noise)
+    assert config.window(SAMPLE_TIME) == window
+    assert config.excitation_gate(SAMPLE_TIME) == pytest.approx(gate, abs=0.05)
+    # The encoder's worst error moves a window's mean acceleration by at most ~100 rad/s^2.
+    assert config.reading_error_bound() / (window * SAMPLE_TIME**2) <= 100.0
+
+
+@pytest.mark.parametrize("plant", ["3c", "5c"])
+def test_a_12_bit_encoder_still_gives_the_inertia_within_5_percent(plant: str) -> None:
+    """With the 17-bit window (8 samples, gate 20 rad/s^2) J_hat is off by 30 % (3c) and 51 % (5c) here."""
+    config = replace(pan_axis(plant), encoder_counts=2**12)
+    truth = true_model(config.plant).as_tuple()
+    rls = RlsConfig(torque_constant=config.plant.torque_constant, bounds=BOUNDS)
+    estimator = ParameterEstimator(ParameterEstimatorConfig(
+        initial_model=AxisModel(2.0 * truth[0], *(1.5 * v for v in truth[1:])), rls=rls, encoder_counts=2**12),
+        sample_time=SAMPLE_TIME)
+    records = run(config, estimator, 4.0)
+    assert all(abs(r.estimate.model.inertia / r.truth.inertia - 1.0) <= 0.05 for r in records if r.time >= 2.0)
 
 
 @pytest.mark.parametrize(("before", "after"), [("3c", "5c"), ("5c", "3c")])
