@@ -112,6 +112,10 @@ class HybridConfig:
     inner_inertia_scale: float = 0.12  # lambda of (21) for the stiff inner law [s/sqrt(kg m^2)] (hybrid)
     coulomb_sign_width: float = 0.02  # speed over which the Coulomb feedforward fades in [rad/s] (hybrid)
     friction_braking_share: float = 0.5  # share of the estimated friction alpha counts as braking help (hybrid)
+    # Counts per revolution of the joint's encoder, the driver's (hybrid): one count q is the least
+    # position error the loop can see, so the thresholds are at least a few of it and a target at
+    # rest is held to the count that reads nearest to it (HybridController, "Encoder").
+    encoder_counts: int = 2**17
 
     def __post_init__(self) -> None:
         try:
@@ -142,6 +146,7 @@ HYBRID_RANGES = {
     "inner_inertia_scale": Range(1e-3, 100.0, "s/sqrt(kg m^2)"),
     "coulomb_sign_width": Range(0.0, 10.0, "rad/s"),
     "friction_braking_share": Range(0.0, 1.0),
+    "encoder_counts": Range(4, 2**30, "counts", integer=True),
 }
 
 
@@ -151,6 +156,9 @@ class Target:
 
     position: float  # phi_ref [rad]
     rate: float = 0.0  # phi_dot_ref [rad/s]
+    # [s] since the instant position and rate were given for (a frame's stamp, between samples
+    # too); position has been moved on by rate * age along the ramp (hybrid: ReferenceCurve).
+    age: float = 0.0
 
 
 class StateLike(Protocol):
@@ -293,35 +301,38 @@ class ReferenceCurve:
     which lags a curving motion by a tau^2 / 2 after tau into a frame. The rates of successive
     frames give the acceleration (their change over the interval, that of mid-interval) and its
     change the jerk, so the acceleration at the new frame and the curve the ramp should bend along.
-    Rates, not positions: a frame is due at a whole sample while its position is of the instant
-    the tracker saw it, and a fraction of a sample of that jitter, over an interval squared,
-    swamps an acceleration fitted to positions. Only within a stream of frames (intervals of about
-    the same length): the first frame of a motion from a hold is a step of the rate. A target that
-    jumps off the ramp (a new saccade target) has none; nor does one whose rate stopped changing
-    for two frame intervals. The bend is extrapolated at most one interval ahead.
+    Rates, not positions, and the frames' own instants (now less Target.age), not the samples they
+    act at: a frame falls between samples (30 Hz on a 1 ms grid), and the intervals between the
+    samples, 33 or 34, would alternate the acceleration by 3 %. Only within a stream of frames
+    (intervals of about the same length): the first frame of a motion from a hold is a step of the
+    rate. A target that jumps off the ramp (a new saccade target) has none; nor does one whose
+    rate stopped changing for two frame intervals. The bend is extrapolated at most one interval
+    ahead of its frame.
     """
 
     def __init__(self, sample_time: float, jump: float) -> None:
         self._sample_time = sample_time
         self._jump = jump
-        self._last: Target | None = None  # at the start of the present frame
+        self._last: Target | None = None  # at the sample the present frame began
         self._since = 0  # samples since the present frame began
         self._interval = 0  # samples between the last two frames
+        self._span = 0.0  # [s] between the last two frames' instants
         self._mid_acceleration: float | None = None  # [rad/s^2] over the last interval
-        self._acceleration = 0.0  # [rad/s^2] at the start of the present frame
+        self._acceleration = 0.0  # [rad/s^2] at the present frame's instant
         self._jerk = 0.0  # [rad/s^3]
 
     def update(self, target: Target) -> None:
-        """Feed the target of this sample (position, rate as the ramp gives them)."""
+        """Feed the target of this sample (position, rate as the ramp gives them, and its age)."""
         self._since += 1
         last = self._last
         if last is None or target.rate != last.rate:
             in_stream = last is not None and abs(self._since - self._interval) <= max(1, self._interval // 2)
+            span = self._since * self._sample_time - target.age + (0.0 if last is None else last.age)
             if last is not None and in_stream:
-                self._fit(last, target, self._since * self._sample_time)
+                self._fit(last, target, span)
             else:
                 self._forget()
-            self._interval, self._since = self._since, 0
+            self._interval, self._since, self._span = self._since, 0, span
             self._last = target
         elif self._since > 2 * self._interval:
             self._forget()
@@ -331,7 +342,9 @@ class ReferenceCurve:
         self._acceleration = self._jerk = 0.0
 
     def _fit(self, last: Target, now: Target, interval: float) -> None:
-        if abs(now.position - last.position - 0.5 * (last.rate + now.rate) * interval) >= self._jump:
+        # The frames' own positions: each ramp moved its frame on by rate * age.
+        moved = (now.position - now.rate * now.age) - (last.position - last.rate * last.age)
+        if abs(moved - 0.5 * (last.rate + now.rate) * interval) >= self._jump:
             self._forget()
             return
         mid = (now.rate - last.rate) / interval
@@ -341,23 +354,38 @@ class ReferenceCurve:
 
     def bend(self, lead: float) -> tuple[float, float, float]:
         """Position [rad] and rate [rad/s] beyond the ramp, and phi_ddot_ref [rad/s^2], `lead` [s] from now."""
-        age = min(self._since * self._sample_time + lead, self._interval * self._sample_time)
+        frame_age = 0.0 if self._last is None else self._last.age
+        age = min(self._since * self._sample_time + frame_age + lead, self._span)
         a, j = self._acceleration, self._jerk
         return a * age**2 / 2.0 + j * age**3 / 6.0, a * age + j * age**2 / 2.0, a + j * age
 
 
 class HybridController:
-    """The per-axis controller: config once, then `step` every sample."""
+    """The per-axis controller: config once, then `step` every sample.
+
+    Encoder (hybrid): positions within one count q read the same, so the estimate of a resting
+    axis is the count's centre whatever the true position in it, and a 12-bit count (0.088 deg)
+    is wider than a settle band. Hence: a target at rest is aimed at as the encoder reads it, the
+    centre of the nearest count, the one place a resting axis can be seen to be; eps_u is at
+    least 2 q and eps_l at least q / 2, so that one count of error does not start a saccade and
+    pursuit can take over at all; and once pursuit holds the axis within half a count at rest
+    (the terminal hold), the position error is taken as 0 and tau_d as its value on entry. There
+    stiction holds whatever the law asks within tau_c, no motion shows, and tau_d, unobservable,
+    drifts on its ramp state (14) (measured: 1.2 N m/s) until the law breaks the axis loose; the
+    law keeps its damping, so the axis comes to rest wherever in the count it is.
+    """
 
     def __init__(self, config: HybridConfig | None = None) -> None:
         self.config = config or HybridConfig()
         cfg = self.config
         self._literal = cfg.control_mode is not ControlMode.HYBRID
+        self._count = 2.0 * math.pi / cfg.encoder_counts  # q [rad]
         self._switch = SaccadeSwitch(
-            cfg.saccade_threshold if self._literal else cfg.inner_saccade_threshold,
-            cfg.pursuit_threshold,
+            cfg.saccade_threshold if self._literal else max(cfg.inner_saccade_threshold, 2.0 * self._count),
+            cfg.pursuit_threshold if self._literal else max(cfg.pursuit_threshold, 0.5 * self._count),
             math.inf if self._literal else cfg.handover_speed,
         )
+        self._held_disturbance: float | None = None  # tau_d_hat [N m] of the terminal hold, None outside it
         self._inertia_scale = cfg.pursuit_inertia_scale if self._literal else cfg.inner_inertia_scale
         self._last_usable_model: AxisModel | None = None
         self._reference = ReferenceCurve(cfg.sample_time, cfg.saccade_threshold)
@@ -365,6 +393,7 @@ class HybridController:
     def reset(self) -> None:
         """Forget the hysteresis state, the last usable model and the target's curve (e.g. after a camera swap)."""
         self._switch.saccade = False
+        self._held_disturbance = None
         self._last_usable_model = None
         self._reference = ReferenceCurve(self.config.sample_time, self.config.saccade_threshold)
 
@@ -398,6 +427,8 @@ class HybridController:
             return _safe_output(self._switch.saccade)
         if not self._literal:
             self._reference.update(target)
+            if target.rate == 0.0:  # at rest: as the encoder reads it (class docstring)
+                target = Target(round(target.position / self._count) * self._count)
         out = self._control(target, state, model_used, torque_constant, max_current, previous_commands)
         if not _finite(out.current, out.sliding_variable, out.gain.value):
             return _safe_output(self._switch.saccade)
@@ -427,8 +458,22 @@ class HybridController:
         if law is ActiveLaw.SACCADE:
             current = self._saccade_current(now, model, torque_constant, max_current, sliding)
         else:
-            current = self._pursuit_current(now, model, torque_constant)
+            current = self._pursuit_current(self._terminal_hold(now), model, torque_constant)
+        if law is ActiveLaw.SACCADE:
+            self._held_disturbance = None
         return _LawOutput(current, law, sliding, now.gain)
+
+    def _terminal_hold(self, now: _Situation) -> _Situation:
+        """Pursuit of a target at rest, within half a count of it and slow: e = 0, tau_d held (class docstring)."""
+        resting = (not self._literal and now.target.rate == 0.0 and abs(now.position_error) < 0.5 * self._count
+                   and abs(now.state.velocity) < self.config.handover_speed)
+        if not resting:
+            self._held_disturbance = None
+            return now
+        if self._held_disturbance is None:
+            self._held_disturbance = now.state.disturbance_torque
+        held = AxisState(now.target.position, now.state.velocity, self._held_disturbance)
+        return now._replace(state=held, position_error=0.0)
 
     def _situation(
         self,
