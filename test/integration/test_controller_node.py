@@ -204,13 +204,14 @@ def test_state_estimates_are_refused_while_a_second_node_publishes_them(ros_cont
     try:
         loop.sample(0)
         intruder = loop.node.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
+        spin_until(loop.executor, lambda: loop.controller._input.publishers == 2)  # matched with the intruder
         answered = len(loop.command_log)
         loop.states.publish(contract.state_estimate_message(1_000_000, {
             joint: contract.JointEstimate(0.5, 0.0, 0.0) for joint in contract.JOINTS}))
         spin_until(loop.executor, lambda: any("2 publishers on the topic" in e for e in loop.events))
         assert len(loop.command_log) == answered  # not answered: whose estimate was it?
         loop.node.destroy_publisher(intruder)
-        spin_until(loop.executor, lambda: loop.node.count_publishers(contract.STATE_ESTIMATE) == 1)
+        spin_until(loop.executor, lambda: loop.controller._input.publishers == 1)
         loop.sample(2)  # one publisher again: the loop goes on
     finally:
         loop.close()

@@ -4,8 +4,9 @@ Per tick k (t_k = k T) it publishes /head/joint_states (measured positions, and 
 applied over the interval up to t_k), and /clock every `clock_period` (the loop runs on stamps;
 the clock only drives the nodes' timers and timeouts), then applies the commands over
 (t_k, t_k+1] after the actuation delay. Lockstep: the tick advances when the command stamped t_k
-arrives, so a run is deterministic and as fast as the loop allows. Real time: a wall-clock timer
-advances it with whatever command is latest, and counts ticks whose command came late.
+arrives, so a run is deterministic and as fast as the loop allows. Real time: tick k is due at
+k T of wall time after tick 0 (a schedule that does not drift with the timer that wakes it); the
+tick advances with whatever command is latest, and counts ticks whose command came late.
 
 /diagnostics carries the loop's timing (gaze_msgs_py.loop_timing on the driver's own publish and
 arrival times): ticks per second, late commands and their rate, latency percentiles over the
@@ -31,6 +32,7 @@ from typing import Unpack
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock as RclClock
 from rclpy.clock import ClockType
+from rclpy.event_handler import QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock
@@ -49,6 +51,10 @@ from gaze_sim.schema import NODE_NAME, SCHEMA, axis_config, cross_check
 _OVERRUN_WINDOW = 50  # ticks
 _GRAPH_CHECK_PERIOD = 0.25  # [s] wall time between looks at who publishes the loop's topics
 _START_GRACE = 0.5  # [s] of the first commands in real time before the overrun watch starts
+# Real time: a timer callback makes up at most this many ticks (one more than its own) when it
+# comes late; further behind than _MAX_BEHIND ticks, the schedule starts again from now (counted).
+_MAX_TICKS_PER_WAKE = 2
+_MAX_BEHIND = 20
 
 
 @dataclass
@@ -96,6 +102,9 @@ class GazeSim(Node):
         self._on_time_ticks = 0
         self._first_answer_tick: int | None = None  # real time: the tick the overrun watch counts from
         self._stopped = False
+        self._schedule_ns = 0  # real time: the monotonic time tick 0 was due (moved on by a resync)
+        self._dropped_ticks = 0  # real time: ticks given up by resyncs of the schedule
+        self._command_publishers = 0  # matched on current_command (the subscription's matched events)
         self._last_advance_wall = time.monotonic()
         self._started_wall = time.monotonic()  # for driver_check_time
         # This diagnostics period's publish times of the samples and arrival times of their
@@ -111,7 +120,8 @@ class GazeSim(Node):
         self._clock_pub = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS)
         self._state_pub = self.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS)
+        self.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS,
+                                 event_callbacks=SubscriptionEventCallbacks(matched=self._commanders_matched))
         self._wait_for = int(values["wait_for_subscribers"])
         self._start_timer: Timer | None = self.create_timer(0.02, self._start)
         self.create_timer(_GRAPH_CHECK_PERIOD, self._check_graph, clock=RclClock(clock_type=ClockType.STEADY_TIME))
@@ -127,12 +137,31 @@ class GazeSim(Node):
             period = min(float(self._values["stall_warning"]), float(self._values["stall_resync"])) / 2.0
             self.create_timer(period, self._check_stall, clock=RclClock(clock_type=ClockType.STEADY_TIME))
         else:
-            # rclpy's timer, not a wall-clock schedule with catch-up: the loop costs about 0.9 ms a
-            # tick of CPU in real time here, and catching up on the ticks the timer drops (an idle
-            # 1 kHz events-executor timer fires ~940 times a second) saturates it (see make bench).
-            self.create_timer(self._sample_ns * 1e-9, self._advance)
+            # The timer only wakes the schedule: rclpy's timer drops a period whenever its
+            # callback runs late (an idle 1 kHz events-executor timer fires 940-990 times a second).
+            self.create_timer(self._sample_ns * 1e-9, self._on_tick_timer,
+                              clock=RclClock(clock_type=ClockType.STEADY_TIME))
+            self._schedule_ns = time.monotonic_ns()
         self._last_advance_wall = time.monotonic()
         self._publish_sample()
+
+    def _on_tick_timer(self) -> None:
+        """Real time: advance to the tick the wall clock says is due, making up a dropped wake-up.
+
+        At most _MAX_TICKS_PER_WAKE ticks a call, so a loop that cannot keep up is not driven
+        into back-to-back ticks; more than _MAX_BEHIND ticks behind, the ticks missed are given
+        up (counted in the diagnostics) and the schedule goes on from now.
+        """
+        due = (time.monotonic_ns() - self._schedule_ns) // self._sample_ns
+        if due - self._tick > _MAX_BEHIND:
+            self._dropped_ticks += due - self._tick - 1
+            self._schedule_ns += (due - self._tick - 1) * self._sample_ns
+            due = self._tick + 1
+        for _ in range(min(due - self._tick, _MAX_TICKS_PER_WAKE)):
+            self._advance()
+
+    def _commanders_matched(self, info: QoSSubscriptionMatchedInfo) -> None:
+        self._command_publishers = info.current_count
 
     # --- time ---------------------------------------------------------------------------------
 
@@ -156,7 +185,7 @@ class GazeSim(Node):
     def _on_command(self, msg: JointState) -> None:
         if self._stopped or self._start_timer is not None:
             return  # not started: no tick is waiting for a command
-        if not self._commanders and self.count_publishers(contract.CURRENT_COMMAND) > 1:
+        if not self._commanders and self._command_publishers > 1:
             self._check_graph()  # a second commander, discovered before its first command: hold 0 A now
         try:
             currents = contract.parse_current_command(msg)
@@ -401,6 +430,7 @@ class GazeSim(Node):
             "overrun_fault": self._overrun,
             "refused_commands": self._refused_commands,
             "resynced_ticks": self._resynced_ticks,
+            "dropped_ticks": self._dropped_ticks,
             **{f"refused_stamps.{reason}": count for reason, count in self._refused_stamps.items()},
             "commanders": ", ".join(self._commanders),
             "other_drivers": ", ".join(self._other_drivers),

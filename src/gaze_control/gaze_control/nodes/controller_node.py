@@ -69,7 +69,7 @@ class GazeController(Node):
         self.create_subscription(JointState, contract.GAZE_TARGET, self._on_target, contract.TARGET_QOS)
         self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
                                  contract.LOOP_QOS)
-        self.create_subscription(JointState, contract.STATE_ESTIMATE, self._on_state, contract.LOOP_QOS)
+        self._input.subscribe(JointState, self._on_state)
         self.create_timer(float(self._values["state_timeout"]), self._check_state_age)
         self._events = GazeEventPublisher(self, self._values)  # /head/gaze_events, /head/gaze_settled
 

@@ -13,8 +13,10 @@ import math
 import time
 from collections.abc import Callable, Sequence
 
+from rclpy.event_handler import QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks
 from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -35,7 +37,7 @@ def parse_estimates_or_nan(msg: Float64MultiArray, logger: RcutilsLogger) -> dic
 
 
 class LoopInput:
-    """A node's intake of one loop topic: the StampGate, and its refusals logged and reported.
+    """A node's intake of one loop topic: its subscription, the StampGate, and its refusals logged and reported.
 
     A refused message is dropped and counted (`counts`, by reason); a warning with the counts is
     logged and reported at most every `report_period` seconds of wall time, so a flood of bad
@@ -53,6 +55,17 @@ class LoopInput:
         self.gate = contract.StampGate(max(1, round(contract.MAX_STAMP_LEAD * 1e9 / sample_ns)))
         self.invalid = 0  # messages refused before the gate: malformed, NaN, unknown joints
         self.foreign = 0  # messages refused because more than one node publishes the topic
+        # Kept by the subscription's matched events (a graph query per message cost 6 us, three a tick):
+        # a publisher is matched before any of its messages is delivered, so none slips through.
+        self.publishers = 0
+
+    def subscribe(self, msg_type: type, callback: Callable[[JointState], None]) -> Subscription:
+        """The node's subscription to the topic (loop QoS), counting the publishers it is matched with."""
+        return self._node.create_subscription(msg_type, self._topic, callback, contract.LOOP_QOS,
+                                              event_callbacks=SubscriptionEventCallbacks(matched=self._matched))
+
+    def _matched(self, info: QoSSubscriptionMatchedInfo) -> None:
+        self.publishers = info.current_count
 
     @property
     def counts(self) -> dict[str, int]:
@@ -67,10 +80,10 @@ class LoopInput:
     def admit(self, index: int, joints: Sequence[str]) -> frozenset[str]:
         """The joints of sample `index` to take; empty (counted, reported) if the message is refused.
 
-        While more than one publisher is on the topic, every message is refused: without message
-        info (the events executor) nobody can tell the loop's from another head's or a replay's.
+        While more than one publisher is matched on the topic, every message is refused: without
+        message info (the events executor) nobody can tell the loop's from another head's or a replay's.
         """
-        publishers = self._node.count_publishers(self._topic)
+        publishers = self.publishers
         if publishers > 1:
             self.foreign += 1
             self.refused(f"sample {index}: {publishers} publishers on the topic, unknown which is the loop's")

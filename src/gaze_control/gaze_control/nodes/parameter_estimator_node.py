@@ -50,7 +50,7 @@ class ParameterEstimatorNode(Node):
         self._published = 0  # parameter-estimate messages so far
         self._estimates_pub = self.create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES, contract.LOOP_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, contract.JOINT_STATES, self._on_sample, contract.LOOP_QOS)
+        self._input.subscribe(JointState, self._on_sample)
 
     @property
     def models(self) -> dict[str, AxisModel]:

@@ -64,7 +64,7 @@ class StateEstimatorNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
                                  contract.LOOP_QOS)
-        self.create_subscription(JointState, contract.JOINT_STATES, self._on_sample, contract.LOOP_QOS)
+        self._input.subscribe(JointState, self._on_sample)
 
     def _new_filter(self, joint: str) -> KalmanFilter:
         return KalmanFilter(kalman_config(self._values, joint), sample_time=self._sample_ns * 1e-9)

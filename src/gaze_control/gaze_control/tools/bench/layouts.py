@@ -6,7 +6,9 @@ Each run starts `gaze-bringup` with the layout, and from this process records /h
 and /head/current_command into a bag while a target script (saccades, then a sine pursuit) runs.
 The figures come from `gaze_msgs_py.loop_timing` twice: on the bag's receive times and on the
 driver's own (its /diagnostics), which must agree. The load average is printed beside each run:
-wall-clock numbers here depend on what else the machine does. `make bench` prints this table too.
+wall-clock numbers here depend on what else the machine does. Beside them, the CPU time the node
+processes took per tick (Linux /proc): what a tick costs, whatever the load. `make bench` prints
+this table too.
 """
 
 from __future__ import annotations
@@ -105,6 +107,19 @@ class DriverView:
         return (self.values or {}).get(key, "?")
 
 
+def node_processes_cpu(bringup: int) -> float:
+    """CPU time [s] the node processes of a bring-up (its children) have used so far; NaN without /proc."""
+    total = 0
+    try:
+        children = Path(f"/proc/{bringup}/task/{bringup}/children").read_text().split()
+        for child in children:
+            fields = Path(f"/proc/{child}/stat").read_text().rpartition(")")[2].split()
+            total += int(fields[11]) + int(fields[12])  # utime, stime [clock ticks]
+    except (OSError, IndexError, ValueError):
+        return math.nan
+    return total / os.sysconf("SC_CLK_TCK")
+
+
 @dataclass
 class RunResult:
     """One layout's run: the bag's figures and the driver's."""
@@ -114,6 +129,7 @@ class RunResult:
     bag: LoopTiming
     driver: DriverView
     load: str
+    cpu_per_tick: float = math.nan  # [s] of the node processes, between the driver's first report and its last
 
 
 def _bringup(layout: Sequence[str], lockstep: bool, log: Path, extra_params: Sequence[Path]) -> subprocess.Popen:
@@ -145,9 +161,12 @@ def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, 
             for status in msg.status:
                 if status.name == DRIVER_STATUS:
                     driver.add({kv.key: kv.value for kv in status.values})
+                    if process is not None and driver.last is not None:
+                        cpu.append((driver.last[1], node_processes_cpu(process.pid)))
 
         recorder_node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, on_diagnostics,
                                           contract.DIAGNOSTICS_QOS)
+        cpu: list[tuple[int, float]] = []  # (tick, CPU time) at the driver's reports
         scheduler = TargetScheduler(workload(seconds), context=context)
         nodes += [recorder_node, scheduler]
         for node in nodes:
@@ -180,7 +199,9 @@ def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, 
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
-    return RunResult(name, "lockstep" if lockstep else "real time", bag_timing(bag), driver, load)
+    ticks = cpu[-1][0] - cpu[0][0] if cpu else 0
+    per_tick = (cpu[-1][1] - cpu[0][1]) / ticks if ticks > 0 else math.nan
+    return RunResult(name, "lockstep" if lockstep else "real time", bag_timing(bag), driver, load, per_tick)
 
 
 def _ms(value: float) -> str:
@@ -190,8 +211,8 @@ def _ms(value: float) -> str:
 def table(results: Sequence[RunResult]) -> str:
     """The runs as a Markdown table: the bag's figures beside the driver's."""
     lines = ["| layout | mode | ticks/s (bag / driver) | late commands (bag / driver) | late rate (bag / driver) | "
-             "latency p50 / p99 / max [ms] (bag) | overrun fault | load average |",
-             "|---|---|---|---|---|---|---|---|"]
+             "latency p50 / p99 / max [ms] (bag) | overrun fault | CPU per tick [ms] | load average |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         b, d = r.bag, r.driver
         lines.append(
@@ -199,7 +220,7 @@ def table(results: Sequence[RunResult]) -> str:
             f"{b.late} of {b.ticks} / {d.counted('late_commands')} of {d.counted('judged_ticks')} | "
             f"{b.late_rate:.4f} / {d.late_rate:.4f} | "
             f"{_ms(b.latency_p50)} / {_ms(b.latency_p99)} / {_ms(b.latency_max)} | "
-            f"{d.get('overrun_fault')} | {r.load} |")
+            f"{d.get('overrun_fault')} | {_ms(r.cpu_per_tick)} | {r.load} |")
     return "\n".join(lines)
 
 
