@@ -1,13 +1,16 @@
 """`gaze-bringup`: start every node of the suite, watch them, stop them cleanly (no launch files).
 
     gaze-bringup --params config/head_3c.yaml [--params more.yaml ...] [--lockstep]
-                 [--layout composed|isolated | --isolated | --in-process]
+                 [--layout composed|single|isolated | --isolated | --in-process]
 
 Where the nodes run (each stays its own node, with its name and `--ros-args --params-file FILE
 ...`, later files overriding earlier ones):
-- `--layout composed` (the default): all four nodes in one child process on one executor, as a
-  ROS 2 component container holds them; messages between them skip the inter-process hop, which
-  is what holds 1 kHz in real time on two cores;
+- `--layout composed` (the default): the loop's nodes (driver, state estimator, controller) in one
+  child process on one executor, as a ROS 2 component container holds them, and the nodes that
+  only listen to the loop (parameter estimator, vision) in a second: the loop's messages skip the
+  inter-process hop, and the loop has a core to itself (on two cores, one process for all five
+  nodes is busier than 1 kHz allows);
+- `--layout single`: all nodes in one child process;
 - `--layout isolated` (or `--isolated`): one child process per node;
 - `--in-process`: all in this process, no supervisor.
 A child that dies is reported with its exit code and the rest are stopped; Ctrl-C or SIGTERM
@@ -36,8 +39,10 @@ from gaze_control.tools.suite_nodes import SUITE, NodeEntry, node_factories, ros
 from gaze_msgs_py import contract
 from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, die_with_supervisor, run_nodes
 
-CONTAINER = "gaze_head"  # the process of the composed layout
-LAYOUTS = ("composed", "isolated")
+CONTAINER = "gaze_head"  # the process of several nodes (the loop's, where it holds the driver)
+AUX_CONTAINER = "gaze_head_aux"  # the composed layout's other process
+LOOP_NODES = ("gaze_sim", "state_estimator", "gaze_controller")  # a sample's way to its command
+LAYOUTS = ("composed", "single", "isolated")
 DEFAULT_LAYOUT = "composed"
 # Real time: the loop's processes run SCHED_FIFO where permitted, as real-time drivers do; the
 # rest of the machine then yields to a 1 kHz loop instead of delaying it by whole time slices.
@@ -47,6 +52,10 @@ DEFAULT_PRIORITY = 20
 def processes(layout: str, entries: Sequence[NodeEntry] = SUITE) -> list[tuple[NodeEntry, ...]]:
     """The nodes of each process of a layout, in start order."""
     if layout == "composed":
+        loop = tuple(entry for entry in entries if entry.name in LOOP_NODES)
+        listeners = tuple(entry for entry in entries if entry.name not in LOOP_NODES)
+        return [group for group in (loop, listeners) if group]
+    if layout == "single":
         return [tuple(entries)]
     if layout == "isolated":
         return [(entry,) for entry in entries]
@@ -75,7 +84,7 @@ class Suite:
     executor: str = DEFAULT_EXECUTOR
     entries: Sequence[NodeEntry] = SUITE
     layout: str = "isolated"
-    priority: int = 0  # SCHED_FIFO priority of the children (0: normal scheduling)
+    priority: int = 0  # SCHED_FIFO priority of the driver's process (0: normal scheduling); the others one below
 
     def __post_init__(self) -> None:
         self.children: list[Child] = []
@@ -84,8 +93,11 @@ class Suite:
     def start(self) -> None:
         """Start every process of the layout, in order (the driver's first)."""
         for group in self.groups:
-            name = group[0].name if len(group) == 1 else CONTAINER
-            argv = process_argv(group, self.params, self.lockstep, self.executor, self.priority)
+            name = group[0].name if len(group) == 1 else CONTAINER if group is self.groups[0] else AUX_CONTAINER
+            # A process without the driver yields to the loop's where they share a core.
+            loop = any(entry.name == "gaze_sim" for entry in group)
+            priority = self.priority if loop or self.priority == 0 else max(1, self.priority - 1)
+            argv = process_argv(group, self.params, self.lockstep, self.executor, priority)
             self.children.append(start_child(name, argv))
 
     def describe(self) -> str:
@@ -176,7 +188,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--lockstep", action="store_true", help="lockstep simulator (deterministic)")
     placement = parser.add_mutually_exclusive_group()
     placement.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT,
-                           help="nodes per child process: all in one (composed, the default) or one each (isolated)")
+                           help="nodes per child process: the loop's and the others' (composed, the default), "
+                           "all in one (single) or one each (isolated)")
     placement.add_argument("--isolated", dest="layout", action="store_const", const="isolated",
                            help="one process per node (--layout isolated)")
     placement.add_argument("--in-process", action="store_true", help="all nodes in this process, one executor")

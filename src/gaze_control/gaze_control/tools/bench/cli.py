@@ -12,7 +12,7 @@ Measured in one run and printed as Markdown (a benchmark, not a test: it never f
 2. lockstep ticks per second: the driver against a pulse commander (transport and simulator
    only) and the whole suite, from the bags of the experiment runs, with the nodes in
    their own processes and all in one;
-3. the whole suite in each process layout of `gaze-bringup` (composed, isolated), real time at
+3. the whole suite in each process layout of `gaze-bringup` (composed, single, isolated), real time at
    1 kHz and lockstep: ticks/s, late commands, latency percentiles, from the bags and from the
    driver's diagnostics (`gaze_msgs_py.loop_timing`), with the load average;
 4. the per-sample compute time of each core step, replaying the inputs of a closed-loop run;

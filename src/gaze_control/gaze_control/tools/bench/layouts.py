@@ -43,7 +43,7 @@ from gaze_msgs_py.loop_timing import LoopTiming
 from gaze_msgs_py.runtime import make_executor
 
 DRIVER_STATUS = "gaze_sim: driver"
-LAYOUTS = {"composed (default)": [], "isolated": ["--isolated"]}
+LAYOUTS = {"composed (default)": [], "single": ["--layout", "single"], "isolated": ["--isolated"]}
 
 
 def load_average() -> str:
