@@ -71,7 +71,8 @@ class GazeController(Node):
                                  contract.LOOP_QOS)
         self._input.subscribe(JointState, self._on_state)
         self.create_timer(float(self._values["state_timeout"]), self._check_state_age)
-        self._events = GazeEventPublisher(self, self._values)  # /head/gaze_events, /head/gaze_settled
+        # /head/gaze_events, /head/gaze_settled; in real time off the loop's thread
+        self._events = GazeEventPublisher(self, self._values, background=not bool(self._values["lockstep"]))
 
     # --- parameters -----------------------------------------------------------------------------
 
@@ -223,6 +224,11 @@ class GazeController(Node):
         if self.context.ok():
             self._command_pub.publish(contract.current_command_message(stamp, {joint: 0.0 for joint in JOINTS}))
         self.get_logger().info("stopped: 0 A commanded on every joint")
+
+    def destroy_node(self) -> None:
+        """The events thread ends first (its queue worked off)."""
+        self._events.close()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> None:

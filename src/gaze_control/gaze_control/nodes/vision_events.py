@@ -5,12 +5,21 @@ control outputs and models; it publishes /head/gaze_events (one DiagnosticArray 
 gaze_msgs_py.vision_contract) and /head/gaze_settled (latched Bool, on change). Driver faults come
 from the driver's /diagnostics (an ERROR status of gaze_sim, once per onset, with its message as the
 reason); controller faults (unusable inputs, a stale state estimate) from the controller.
+
+In real time the events are worked out on a thread of their own, in the order they come: the
+minimum time of a saccade_started takes 3-13 ms to compute, a dozen ticks of the loop, which must
+not wait for it (the messages are the same). In lockstep they are worked out in the loop, so that
+a run stays reproducible message for message.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+import queue
+import sys
+import threading
+from collections.abc import Callable, Mapping
+from functools import partial
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
@@ -27,12 +36,14 @@ from gaze_msgs_py.errors import GazeError
 from gaze_msgs_py.parameters import Value
 
 DRIVER = "gaze_sim"
+# While the events thread computes, the loop's thread gets Python back within this [s] (default 5 ms).
+_SWITCH_INTERVAL = 2e-4
 
 
 class GazeEventPublisher:
-    """Detects and publishes the gaze events of the controller `node`."""
+    """Detects and publishes the gaze events of the controller `node` (on a thread of their own with `background`)."""
 
-    def __init__(self, node: Node, values: Mapping[str, Value]) -> None:
+    def __init__(self, node: Node, values: Mapping[str, Value], *, background: bool = False) -> None:
         self._node = node
         self._source = node.get_name()
         self._detector = GazeEventDetector(JOINTS, EventConfig(
@@ -43,11 +54,44 @@ class GazeEventPublisher:
         self._events_pub = node.create_publisher(DiagnosticArray, contract.GAZE_EVENTS, contract.EVENTS_QOS)
         self._settled_pub = node.create_publisher(Bool, contract.GAZE_SETTLED, contract.LATCHED_QOS)
         node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics, contract.DIAGNOSTICS_QOS)
+        self._jobs: queue.SimpleQueue[Callable[[], None] | None] | None = None
+        if background:
+            self._jobs = queue.SimpleQueue()
+            sys.setswitchinterval(min(sys.getswitchinterval(), _SWITCH_INTERVAL))
+            self._thread = threading.Thread(target=self._work, name="gaze_events", daemon=True)
+            self._thread.start()
+
+    def _do(self, job: Callable[[], None]) -> None:
+        if self._jobs is None:
+            job()
+        else:
+            self._jobs.put(job)
+
+    def _work(self) -> None:
+        assert self._jobs is not None
+        while (job := self._jobs.get()) is not None:
+            try:
+                job()
+            except Exception as error:  # the events must not end with one bad job
+                if not self._node.context.ok():
+                    return  # shutting down: nothing to publish to
+                self._node.get_logger().error(f"gaze events: {type(error).__name__}: {error}")
+
+    def close(self) -> None:
+        """Work off the events queued so far (background only) and end the thread."""
+        if self._jobs is not None:
+            self._jobs.put(None)
+            self._thread.join(timeout=1.0)
 
     def sample(self, stamp_ns: int, targets: Mapping[str, GazeTarget], states: Mapping[str, JointEstimate],
                outputs: Mapping[str, ControlOutput], models: Mapping[str, AxisModel],
                values: Mapping[str, Value]) -> None:
-        """The events of the controller's sample stamped `stamp_ns`."""
+        """The events of the controller's sample stamped `stamp_ns` (copies: the caller goes on)."""
+        self._do(partial(self._sample, stamp_ns, dict(targets), dict(states), dict(outputs), dict(models), values))
+
+    def _sample(self, stamp_ns: int, targets: Mapping[str, GazeTarget], states: Mapping[str, JointEstimate],
+                outputs: Mapping[str, ControlOutput], models: Mapping[str, AxisModel],
+                values: Mapping[str, Value]) -> None:
         samples = {j: JointSample(targets[j].position, targets[j].rate, states[j].position, states[j].velocity,
                                   float(values[f"{j}.lower_limit"]), float(values[f"{j}.upper_limit"]))
                    for j in JOINTS}
@@ -71,11 +115,11 @@ class GazeEventPublisher:
 
     def target(self, kind: str, stamp_ns: int, reason: str) -> None:
         """A target_clamped or target_refused event."""
-        self._publish(GazeEvent(kind, stamp_ns, "", reason, {"reason": reason}))
+        self._do(partial(self._publish, GazeEvent(kind, stamp_ns, "", reason, {"reason": reason})))
 
     def stale(self, stamp_ns: int, reason: str) -> None:
         """The controller has no fresh state estimate: a fault of the head."""
-        self._controller_fault(stamp_ns, "", True, reason)
+        self._do(partial(self._controller_fault, stamp_ns, "", True, reason))
 
     def _controller_fault(self, stamp_ns: int, joint: str, faulty: bool, reason: str) -> None:
         key = joint or vision_contract.HEAD
@@ -86,6 +130,9 @@ class GazeEventPublisher:
             self._faulty.discard(key)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        self._do(partial(self._driver_statuses, msg))
+
+    def _driver_statuses(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
             if not status.name.startswith(DRIVER):
                 continue

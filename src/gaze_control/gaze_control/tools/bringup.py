@@ -84,7 +84,7 @@ class Suite:
     executor: str = DEFAULT_EXECUTOR
     entries: Sequence[NodeEntry] = SUITE
     layout: str = "isolated"
-    priority: int = 0  # SCHED_FIFO priority of the driver's process (0: normal scheduling); the others one below
+    priority: int = 0  # SCHED_FIFO priority of the loop's processes (0: normal scheduling); the others one below
 
     def __post_init__(self) -> None:
         self.children: list[Child] = []
@@ -94,8 +94,8 @@ class Suite:
         """Start every process of the layout, in order (the driver's first)."""
         for group in self.groups:
             name = group[0].name if len(group) == 1 else CONTAINER if group is self.groups[0] else AUX_CONTAINER
-            # A process without the driver yields to the loop's where they share a core.
-            loop = any(entry.name == "gaze_sim" for entry in group)
+            # A process of listeners only yields to the loop's where they share a core.
+            loop = any(entry.name in LOOP_NODES for entry in group)
             priority = self.priority if loop or self.priority == 0 else max(1, self.priority - 1)
             argv = process_argv(group, self.params, self.lockstep, self.executor, priority)
             self.children.append(start_child(name, argv))
