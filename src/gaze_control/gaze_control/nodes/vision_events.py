@@ -18,6 +18,7 @@ import math
 import queue
 import sys
 import threading
+import time
 from collections.abc import Callable, Mapping
 from functools import partial
 
@@ -38,6 +39,9 @@ from gaze_msgs_py.parameters import Value
 DRIVER = "gaze_sim"
 # While the events thread computes, the loop's thread gets Python back within this [s] (default 5 ms).
 _SWITCH_INTERVAL = 2e-4
+# The events thread wakes at most this often [s], and then works off all queued: handing Python
+# over to it and back every tick would cost the loop more than the events themselves.
+_BATCH_PERIOD = 0.01
 
 
 class GazeEventPublisher:
@@ -70,12 +74,20 @@ class GazeEventPublisher:
     def _work(self) -> None:
         assert self._jobs is not None
         while (job := self._jobs.get()) is not None:
-            try:
-                job()
-            except Exception as error:  # the events must not end with one bad job
-                if not self._node.context.ok():
-                    return  # shutting down: nothing to publish to
-                self._node.get_logger().error(f"gaze events: {type(error).__name__}: {error}")
+            while job is not None:
+                try:
+                    job()
+                except Exception as error:  # the events must not end with one bad job
+                    if not self._node.context.ok():
+                        return  # shutting down: nothing to publish to
+                    self._node.get_logger().error(f"gaze events: {type(error).__name__}: {error}")
+                try:
+                    job = self._jobs.get_nowait()
+                except queue.Empty:
+                    break
+            else:
+                return  # close() while jobs were queued: they are done
+            time.sleep(_BATCH_PERIOD)
 
     def close(self) -> None:
         """Work off the events queued so far (background only) and end the thread."""
