@@ -47,7 +47,8 @@ class LoopInput:
     def __init__(self, node: Node, topic: str, sample_ns: int, report: Callable[[str], None],
                  report_period: float = 0.2) -> None:
         self._node = node
-        self._topic = topic
+        self._name = topic  # as the node subscribes it
+        self._topic = node.resolve_topic_name(topic)  # in the node's namespace, remaps included
         self._sample_ns = sample_ns
         self._report = report
         self._report_period = report_period
@@ -61,7 +62,7 @@ class LoopInput:
 
     def subscribe(self, msg_type: type, callback: Callable[[JointState], None]) -> Subscription:
         """The node's subscription to the topic (loop QoS), counting the publishers it is matched with."""
-        return self._node.create_subscription(msg_type, self._topic, callback, contract.LOOP_QOS,
+        return self._node.create_subscription(msg_type, self._name, callback, contract.LOOP_QOS,
                                               event_callbacks=SubscriptionEventCallbacks(matched=self._matched))
 
     def _matched(self, info: QoSSubscriptionMatchedInfo) -> None:

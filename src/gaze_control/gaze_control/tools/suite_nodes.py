@@ -17,6 +17,7 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from gaze_msgs_py.contract import DEFAULT_NAMESPACE
 from gaze_msgs_py.runtime import NodeFactory
 
 NodeOverrides = Mapping[str, Sequence[Parameter]]  # node name -> parameters that override every file
@@ -37,6 +38,7 @@ class NodeEntry:
         return getattr(importlib.import_module(self.module), self.factory)
 
 
+DRIVER = "gaze_sim"
 # In start order: the driver first (it owns the clock), so it also stops last.
 SUITE: tuple[NodeEntry, ...] = (
     NodeEntry("gaze_sim", "gaze_sim.node", "GazeSim", uses_sim_time=False),
@@ -48,9 +50,14 @@ SUITE: tuple[NodeEntry, ...] = (
 )
 
 
-def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool) -> list[str]:
-    """`--ros-args`: the parameter files in order (later ones override), sim time and lockstep as it takes them."""
-    arguments = ["--ros-args"]
+def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool,
+                  namespace: str = DEFAULT_NAMESPACE) -> list[str]:
+    """`--ros-args`: the head's namespace, the parameter files in order (later ones override), sim time, lockstep.
+
+    The namespace as any ROS node takes it (`-r __ns:=`), so the command line is the stock one; sim
+    time and lockstep where the node takes them.
+    """
+    arguments = ["--ros-args", "-r", f"__ns:={namespace}"]
     for path in params:
         arguments += ["--params-file", str(path)]
     if entry.uses_sim_time:
@@ -61,16 +68,23 @@ def ros_arguments(entry: NodeEntry, params: Sequence[Path], lockstep: bool) -> l
 
 
 def node_factories(params: Sequence[Path], *, lockstep: bool, overrides: NodeOverrides | None = None,
-                   entries: Sequence[NodeEntry] = SUITE) -> list[NodeFactory]:
-    """One factory per entry, in start order; each takes the Node's keyword arguments (e.g. `context`)."""
+                   entries: Sequence[NodeEntry] = SUITE, namespace: str = DEFAULT_NAMESPACE,
+                   tick_group: object | None = None) -> list[NodeFactory]:
+    """One factory per entry, in start order; each takes the Node's keyword arguments (e.g. `context`).
+
+    `tick_group` (gaze_sim.tick_group.TickGroup) puts the driver on the clock it shares with other heads.
+    """
     overrides = overrides or {}
-    return [partial(entry.load(), cli_args=ros_arguments(entry, params, lockstep),
-                    parameter_overrides=list(overrides.get(entry.name, ())))
+    return [partial(entry.load(), cli_args=ros_arguments(entry, params, lockstep, namespace),
+                    parameter_overrides=list(overrides.get(entry.name, ())),
+                    **({"tick_group": tick_group} if tick_group is not None and entry.name == DRIVER else {}))
             for entry in entries]
 
 
 def in_process_nodes(context: Context, params: Sequence[Path], *, lockstep: bool = True,
-                     overrides: NodeOverrides | None = None) -> dict[str, Node]:
-    """Every node of the suite in `context`, by name in start order."""
-    factories = node_factories(params, lockstep=lockstep, overrides=overrides)
+                     overrides: NodeOverrides | None = None, namespace: str = DEFAULT_NAMESPACE,
+                     tick_group: object | None = None) -> dict[str, Node]:
+    """Every node of the suite in `context`, in the head's `namespace`, by name in start order."""
+    factories = node_factories(params, lockstep=lockstep, overrides=overrides, namespace=namespace,
+                               tick_group=tick_group)
     return {entry.name: factory(context=context) for entry, factory in zip(SUITE, factories, strict=True)}
