@@ -111,7 +111,7 @@ def test_every_layout_of_the_bringup_puts_every_node_in_the_namespace() -> None:
         return [process_argv(group, params, True, "events", namespace="/left_head") for group in processes(layout)]
 
     assert all(line[line.index("--ros-args"):][1:3] == ["-r", "__ns:=/left_head"] for line in argv("isolated"))
-    (composed,) = argv("composed")
-    assert composed[composed.index("--namespace") + 1] == "/left_head"
+    for layout in ("composed", "single"):  # containers hold several nodes: the namespace is their option
+        assert all(line[line.index("--namespace") + 1] == "/left_head" for line in argv(layout))
     in_process = node_factories(params, lockstep=True, namespace="/left_head")
     assert all(factory.keywords["cli_args"][1:3] == ["-r", "__ns:=/left_head"] for factory in in_process)
