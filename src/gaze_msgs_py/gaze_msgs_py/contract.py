@@ -51,6 +51,9 @@ IMAGE_TARGET = f"{NAMESPACE}/image_target"
 GAZE_EVENTS = f"{NAMESPACE}/gaze_events"
 GAZE_SETTLED = f"{NAMESPACE}/gaze_settled"
 DIAGNOSTICS = "/diagnostics"
+# A recorder's acknowledgement (std_msgs/Header: stamp = every loop sample up to it written,
+# frame_id = the recorder): the lockstep simulator holds its loop back for it (gaze_sim.node).
+RECORDED = f"{NAMESPACE}/recorded"
 
 # The loop's topics keep their last samples for late joiners (transient local): a node that
 # matches after the lockstep simulator published a tick still receives it, so start-up order
@@ -73,6 +76,8 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Rel
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
 # Events come in bursts (a saccade of both joints); a volatile reader matches `ros2 topic echo`.
 EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# Each acknowledgement supersedes the earlier ones: a lost one is made up by the next.
+RECORDED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
 # Latched: the last value for every late joiner (`ros2 topic echo --qos-durability transient_local`).
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

@@ -13,10 +13,13 @@ last diagnostics period. Timeouts and late commands are logged one line a second
 
 Safety, whatever the controller does: current saturation, a command timeout (0 A), position
 limits (current pushing further out is cut; hard end stops there, each hit an ERROR diagnostic),
-0 A on shutdown. Commands stamped for a tick not yet published, repeated or older than the one
-held are refused and counted. The driver watches the graph: while more than one node publishes
-/head/current_command it holds 0 A (ERROR diagnostic); another driver on /head/joint_states is an
-ERROR, and a driver that finds one within `driver_check_time` of its start refuses to run.
+0 A on shutdown. Lockstep: every recorder that acknowledges on /head/recorded holds the loop back,
+a tick advances only while each has written the samples up to `RECORDER_WINDOW` ticks before it
+(a recorder silent for `stall_resync` is no longer waited for). Commands stamped for a tick not
+yet published, repeated or older than the one held are refused and counted. The driver watches
+the graph: while more than one node publishes /head/current_command it holds 0 A (ERROR
+diagnostic); another driver on /head/joint_states is an ERROR, and a driver that finds one
+within `driver_check_time` of its start refuses to run.
 """
 
 from __future__ import annotations
@@ -31,10 +34,12 @@ from typing import Unpack
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock as RclClock
 from rclpy.clock import ClockType
+from rclpy.event_handler import QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
@@ -49,6 +54,12 @@ from gaze_sim.schema import NODE_NAME, SCHEMA, axis_config, cross_check
 _OVERRUN_WINDOW = 50  # ticks
 _GRAPH_CHECK_PERIOD = 0.25  # [s] wall time between looks at who publishes the loop's topics
 _START_GRACE = 0.5  # [s] of the first commands in real time before the overrun watch starts
+# Lockstep: how far the loop may run ahead of a recorder's acknowledgement [ticks]. Below the
+# loop writers' history depth (10): every sample a recorder has not yet received is still there
+# for DDS to resend, so none is lost however long the recorder stalls.
+RECORDER_WINDOW = 8
+_NOT_HEARD = -1  # the acknowledged stamp of a matched recorder that has not acknowledged yet
+_DROPPED = 2**63  # that of a recorder no longer waited for (silent for stall_resync)
 
 
 @dataclass
@@ -113,6 +124,13 @@ class GazeSim(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS)
         self._wait_for = int(values["wait_for_subscribers"])
+        # Lockstep: the recorders holding the loop back, by name: the stamp each has written up to.
+        self._recorded_ns: dict[str, int] = {}
+        self._recorders_matched = 0
+        self._held_for_recorder = False  # the tick's command is in; a recorder is behind
+        if self._lockstep:
+            self.create_subscription(Header, contract.RECORDED, self._on_recorded, contract.RECORDED_QOS,
+                                     event_callbacks=SubscriptionEventCallbacks(matched=self._on_recorder_matched))
         self._start_timer: Timer | None = self.create_timer(0.02, self._start)
         self.create_timer(_GRAPH_CHECK_PERIOD, self._check_graph, clock=RclClock(clock_type=ClockType.STEADY_TIME))
         self._start()
@@ -120,6 +138,8 @@ class GazeSim(Node):
     def _start(self) -> None:
         """Tick 0, once the awaited readers are there; then the ticking itself."""
         if self._start_timer is None or self._state_pub.get_subscription_count() < self._wait_for:
+            return
+        if self._recorders_matched < int(self._values["wait_for_recorders"]):
             return
         self.destroy_timer(self._start_timer)
         self._start_timer = None
@@ -179,7 +199,9 @@ class GazeSim(Node):
             for joint, current in currents.items():
                 self._commands[joint] = _Command(current, sample)
             self._answered_tick = self._tick
-            self._advance()
+            self._held_for_recorder = bool(self._recorders_behind())
+            if not self._held_for_recorder:
+                self._advance()
             return
         if stamp == 0:
             sample = self._tick  # by hand: due after the delay from now
@@ -193,6 +215,43 @@ class GazeSim(Node):
         for joint, current in fresh.items():
             self._queued[joint][sample] = _Command(current, sample)
         self._answered_tick = self._tick
+
+    # --- recorders (lockstep) --------------------------------------------------------------------
+
+    def _on_recorder_matched(self, info: QoSSubscriptionMatchedInfo) -> None:
+        # One that went unacknowledged holds the loop until stall_resync: which one went, the count does not tell.
+        self._recorders_matched = info.current_count
+        self._start()
+
+    def _on_recorded(self, msg: Header) -> None:
+        name = msg.frame_id or "(unnamed recorder)"
+        stamp = contract.stamp_to_ns(msg.stamp)
+        if self._recorded_ns.get(name) == _DROPPED:
+            self.get_logger().info(f"recorder {name} acknowledges again: the loop waits for it again")
+        self._recorded_ns[name] = stamp
+        if self._held_for_recorder and not self._recorders_behind():
+            self._held_for_recorder = False
+            self._advance()
+
+    def _recorders_behind(self) -> list[str]:
+        """The recorders that have not written every sample up to RECORDER_WINDOW ticks before the next."""
+        if not self._recorders_matched:
+            return []
+        due_ns = (self._tick + 1 - RECORDER_WINDOW) * self._sample_ns
+        behind = [name for name, stamp in self._recorded_ns.items() if stamp < due_ns]
+        unheard = self._recorders_matched - len(self._recorded_ns)
+        return behind + ["(a recorder not heard from yet)"] * (unheard > 0 and due_ns > _NOT_HEARD)
+
+    def _drop_silent_recorders(self, waited: float) -> None:
+        """Past stall_resync, the recorders still behind are no longer waited for: a dead one must not stop the loop."""
+        behind = self._recorders_behind()
+        self.get_logger().error(f"recorder(s) {', '.join(behind)} silent for {waited:.1f} s at tick {self._tick}: "
+                                "going on without waiting for them (their bags will lack samples)")
+        for name in behind:
+            self._recorded_ns[name] = _DROPPED
+        self._recorders_matched = len(self._recorded_ns)  # the unheard ones too, until the graph tells again
+        self._held_for_recorder = False
+        self._advance()
 
     def _due_current(self, joint: str, due_sample: int) -> float:
         """The joint's command, or 0 A once it is `command_timeout` older than the one now due."""
@@ -329,6 +388,10 @@ class GazeSim(Node):
         if self._stopped or waited < float(self._values["stall_warning"]):
             return
         self._publish_diagnostics(stalled_for=waited)
+        if self._held_for_recorder:
+            if waited >= float(self._values["stall_resync"]):
+                self._drop_silent_recorders(waited)
+            return
         if self._answered_tick >= 0 and not self._commanders and waited >= float(self._values["stall_resync"]):
             self._resynced_ticks += 1
             self.get_logger().error(f"no command for tick {self._tick} in {waited:.1f} s: going on without it")
@@ -410,6 +473,9 @@ class GazeSim(Node):
         elif self._commanders:
             level = DiagnosticStatus.ERROR
             message = f"{len(self._commanders)} publishers on {contract.CURRENT_COMMAND}: 0 A"
+        elif stalled_for and self._held_for_recorder:
+            level = DiagnosticStatus.WARN
+            message = f"waiting {stalled_for:.1f} s for recorder(s) {', '.join(self._recorders_behind())}"
         elif stalled_for:
             level = DiagnosticStatus.WARN
             message = f"waiting {stalled_for:.1f} s for the current command of tick {self._tick}"

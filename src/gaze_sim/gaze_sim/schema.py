@@ -48,6 +48,9 @@ GLOBAL = [
                   read_only=True),
     ParameterSpec("wait_for_subscribers", 0, "hold tick 0 until this many joint_states readers matched "
                   "(a scripted run must not start before its recorder listens)", "", 0, 100, read_only=True),
+    ParameterSpec("wait_for_recorders", 0, "lockstep: hold tick 0 until this many recorders matched on "
+                  "/head/recorded (every recorder heard of holds the loop back until it has written the samples)",
+                  "", 0, 100, read_only=True),
 ]
 
 AXIS = [

@@ -3,7 +3,9 @@
 Recording keeps the bytes as they came off the wire (raw subscriptions), so a bag holds exactly
 what the nodes exchanged, with the QoS its publishers offered in the metadata as rosbag2 writes
 it (format version 9, Jazzy's): `ros2 bag play` on a stock install replays the loop topics
-transient local. MCAP storage by default, sqlite3 on request.
+transient local. MCAP storage by default, sqlite3 on request. The recorder puts what it has on
+disk every half second (a closed MCAP chunk, a committed sqlite3 transaction): a recorder killed
+mid-run leaves a bag that `repair` makes whole up to there.
 
 Reading goes through rosbags' AnyReader with the Jazzy typestore, so bags recorded by
 `ros2 bag record` read the same way. `read_messages` gives rosbags' dataclasses (arrays as numpy),
@@ -14,8 +16,10 @@ from __future__ import annotations
 
 import importlib
 import math
+import sqlite3
 import struct
 import time
+import zlib
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -25,6 +29,7 @@ from types import TracebackType
 from typing import Final, NamedTuple, cast
 
 import apsw
+from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -44,8 +49,12 @@ from rosbags.interfaces import (
     QosTime,
 )
 from rosbags.rosbag2 import ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.rosbag2.metadata import parse_qos
+from rosbags.rosbag2.storage_mcap import DECOMPRESSORS, McapWriter
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 
 from gaze_msgs_py import contract
 from gaze_msgs_py.errors import GazeError, ParameterValueError
@@ -56,6 +65,7 @@ __all__ = [
     "BagRecorder", "TickAccount", "check_every_tick", "spin_until_quiet",
     "BagPlayer", "BagMessage", "BagTopic", "BagSummary",
     "record_topics", "playback_topics", "summarize", "read_raw", "read_messages", "read_ros_messages",
+    "RepairedBag", "repair",
 ]
 
 STORAGES: dict[str, StoragePlugin] = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
@@ -66,6 +76,10 @@ TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 # The recorder's readers keep all: DDS drops the oldest samples of a full keep-last reader, and
 # a recorder stalled by load (hundreds of ms, the lockstep loop at several kHz) overflowed 1000.
 _RECORD_DEPTH = 1000  # for the bag's metadata only: history is KEEP_ALL
+# The lockstep simulator runs at most 8 ticks ahead of a recorder's acknowledgement
+# (gaze_sim.node.RECORDER_WINDOW); acknowledging every 4 leaves it room to go on meanwhile.
+_ACK_EVERY = 4  # [samples]
+_FLUSH_PERIOD = 0.5  # [s] of wall time between putting what was written on disk
 
 
 # --- errors ------------------------------------------------------------------------------------
@@ -199,14 +213,19 @@ class BagRecorder:
 
     Samples lost on the way are counted: `missing` holds, per stamped loop topic, the sample
     indices between the first and the newest received that never came (a real-time recorder
-    that stalled past what DDS buffers); `gaze-bag record` reports them.
+    that stalled past what DDS buffers); `gaze-bag record` reports them. In lockstep nothing is
+    lost: the recorder acknowledges on contract.RECORDED what it has written, and the simulator
+    holds its loop back for it. With `message_info` (the callbacks then take rclpy's message info,
+    which the events executor cannot give), each publisher's samples are followed by their
+    publication sequence numbers: `late` names the publishers matched after they had published
+    (their earlier samples never came), `sequence_gaps` the samples lost in between.
 
     Timestamps are receive times on the system clock (time.time_ns() in the callback), made
     strictly increasing so that readers, which order by time, keep the order of arrival.
     """
 
     def __init__(self, node: Node, path: Path | str, *, topics: Sequence[str] | None = None,
-                 storage: str = DEFAULT_STORAGE, sample_ns: int = 1_000_000) -> None:
+                 storage: str = DEFAULT_STORAGE, sample_ns: int = 1_000_000, message_info: bool = False) -> None:
         self.path = Path(path)
         self.topics = record_topics(topics)
         self.counts: dict[str, int] = dict.fromkeys(self.topics, 0)
@@ -215,11 +234,21 @@ class BagRecorder:
         self._connections: dict[str, Connection] = {}
         self._last_timestamp = 0
         self._ticks = TickAccount(sample_ns)
-        self._subscriptions: list[Subscription] = [
-            node.create_subscription(contract.TOPIC_TYPES[topic], topic, partial(self._write, topic),
-                                     _recording_qos(topic), raw=True)
+        self._sequences = SequenceAccount()
+        self._written_ns: dict[str, int] = {}  # per stamped loop topic, the stamp of the latest written
+        self._acknowledged_ns = -_ACK_EVERY * sample_ns
+        self._ack_step_ns = _ACK_EVERY * sample_ns
+        # Before the subscriptions: the simulator must know of this recorder once it sees it listen.
+        self._ack = node.create_publisher(Header, contract.RECORDED, contract.RECORDED_QOS) \
+            if set(self.topics) & set(_TICKED_TOPICS) else None
+        self._flush_timer = node.create_timer(_FLUSH_PERIOD, self._flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._subscriptions: dict[str, Subscription] = {
+            topic: node.create_subscription(contract.TOPIC_TYPES[topic], topic,
+                                            partial(self._write_with_info if message_info else self._write, topic),
+                                            _recording_qos(topic), raw=True)
             for topic in self.topics
-        ]
+        }
+        self._ticked = [topic for topic in self.topics if topic in _TICKED_TOPICS]
 
     @property
     def received(self) -> int:
@@ -234,13 +263,56 @@ class BagRecorder:
         connection = self._connections.get(topic) or self._add_connection(topic)
         self._writer.write(connection, timestamp, data)
         self.counts[topic] += 1
-        if topic in _TICKED_TOPICS:
-            self._ticks.add(topic, data)
+        if topic in _TICKED_TOPICS and (stamp := header_stamp_ns(data)) is not None:
+            self._ticks.add_stamp(topic, round(stamp / self._ticks.sample_ns))
+            self._acknowledge(topic, stamp)
+
+    def _write_with_info(self, topic: str, data: bytes, info: dict[str, int | None]) -> None:
+        self._write(topic, data)
+        sequence = info.get("publication_sequence_number")
+        if sequence:  # 0 or None where the middleware does not number its samples
+            self._sequences.add(topic, sequence, self._subscriptions[topic].get_publisher_count)
+
+    def _acknowledge(self, topic: str, stamp: int) -> None:
+        """Tell the lockstep simulator how far every stamped topic is written (every _ACK_EVERY samples).
+
+        Not while a stamped topic that has a publisher has not brought its first sample yet (it
+        may come from the publisher's history): an acknowledgement covers every topic.
+        """
+        self._written_ns[topic] = stamp  # the latest, not the largest: a stamp from elsewhere holds until the next
+        written = min(self._written_ns.values())
+        if self._ack is None or written < self._acknowledged_ns + self._ack_step_ns:
+            return
+        if len(self._written_ns) < len(self._ticked) and any(
+                self._subscriptions[t].get_publisher_count() for t in self._ticked if t not in self._written_ns):
+            return
+        self._acknowledged_ns = written
+        self._ack.publish(Header(stamp=contract.stamp_from_ns(written), frame_id=self._node.get_fully_qualified_name()))
+
+    def _flush(self) -> None:
+        """Put what was written on disk: a killed recorder's bag then reaches up to here (see `repair`)."""
+        storage = self._writer.storage if self._writer is not None else None
+        if isinstance(storage, McapWriter):
+            if storage.chunk.bio.tell():
+                storage.close_chunk()
+            storage.bio.flush()
+        elif isinstance(storage, Sqlite3Writer):
+            storage.conn.commit()
 
     @property
     def missing(self) -> dict[str, int]:
         """Per stamped loop topic: samples between the first and the newest received that never came."""
         return self._ticks.missing()
+
+    @property
+    def late(self) -> list[tuple[str, int]]:
+        """(topic, samples never received) per publisher first heard after it had published (with message_info)."""
+        return self._sequences.late()
+
+    @property
+    def sequence_gaps(self) -> dict[str, int]:
+        """Per topic, the samples of its publishers lost between those received (with message_info)."""
+        return self._sequences.gaps()
 
     def _add_connection(self, topic: str) -> Connection:
         assert self._writer is not None
@@ -256,8 +328,11 @@ class BagRecorder:
         writer, self._writer = self._writer, None
         if writer is None:
             return
-        for subscription in self._subscriptions:
+        for subscription in self._subscriptions.values():
             self._node.destroy_subscription(subscription)
+        self._node.destroy_timer(self._flush_timer)
+        if self._ack is not None:
+            self._node.destroy_publisher(self._ack)
         writer.close()
 
     def __enter__(self) -> BagRecorder:
@@ -272,6 +347,52 @@ class BagRecorder:
 _TICKED_TOPICS = (contract.JOINT_STATES, contract.STATE_ESTIMATE, contract.CURRENT_COMMAND)
 
 
+def header_stamp_ns(data: bytes) -> int | None:
+    """The header stamp [ns] of a serialized stamped message (a JointState: the stamp leads it); None if not CDR.
+
+    Read straight from the CDR bytes: the recorder need not deserialize the message.
+    """
+    if len(data) < 12 or data[1] not in (0, 1):
+        return None
+    sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+    return int(sec * 1_000_000_000 + nanosec)
+
+
+class SequenceAccount:
+    """Per topic, each publisher's run of publication sequence numbers (DDS numbers a writer's samples from 1).
+
+    Message info does not say which publisher a sample is from: a sample continues the run whose
+    last number precedes it directly; otherwise it starts a run of a new publisher while the
+    topic has more publishers than runs, and else continues, with a gap, the nearest run below it.
+    """
+
+    def __init__(self) -> None:
+        self._runs: dict[str, list[list[int]]] = {}  # per topic: [first, last, lost] per publisher
+
+    def add(self, topic: str, sequence: int, publishers: Callable[[], int]) -> None:
+        """Count sample number `sequence` of `topic`; `publishers()` tells how many publish it now."""
+        runs = self._runs.setdefault(topic, [])
+        for run in runs:
+            if run[1] + 1 == sequence:
+                run[1] = sequence
+                return
+        below = [run for run in runs if run[1] < sequence]
+        if below and len(runs) >= publishers():
+            run = max(below, key=lambda r: r[1])
+            run[2] += sequence - run[1] - 1
+            run[1] = sequence
+        else:
+            runs.append([sequence, sequence, 0])
+
+    def late(self) -> list[tuple[str, int]]:
+        """(topic, samples it had published before) per publisher whose first sample received was not its first."""
+        return [(topic, run[0] - 1) for topic, runs in self._runs.items() for run in runs if run[0] > 1]
+
+    def gaps(self) -> dict[str, int]:
+        """Per topic, the samples lost between the first and the last received of each publisher."""
+        return {topic: sum(run[2] for run in runs) for topic, runs in self._runs.items()}
+
+
 class TickAccount:
     """Which samples k a stream of stamped loop messages covered (by stamp, repeats counted once)."""
 
@@ -280,15 +401,10 @@ class TickAccount:
         self._seen: dict[str, set[int]] = {}
 
     def add(self, topic: str, data: bytes) -> None:
-        """Count the serialized message `data` of `topic` by its header stamp.
-
-        The stamp leads a JointState: read straight from the CDR bytes, the recorder need not
-        deserialize the message.
-        """
-        if len(data) < 12 or data[1] not in (0, 1):
-            return  # not CDR: recorded, but a sample of no tick
-        sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
-        self.add_stamp(topic, round((sec * 1_000_000_000 + nanosec) / self.sample_ns))
+        """Count the serialized message `data` of `topic` by its header stamp (not CDR: no tick)."""
+        stamp = header_stamp_ns(data)
+        if stamp is not None:
+            self.add_stamp(topic, round(stamp / self.sample_ns))
 
     def add_stamp(self, topic: str, index: int) -> None:
         """Count sample `index` of `topic` as received."""
@@ -474,6 +590,174 @@ def read_ros_messages(bag: Path | str, topics: Sequence[str] | None = None) -> I
         return deserialize_message(bytes(data), message_class(connection.msgtype))
 
     return _read(bag, topics, decode)
+
+
+# --- repairing ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Salvaged:
+    """What a damaged bag's storage file still holds: topics with type and QoS, and messages in file order."""
+
+    topics: dict[int, tuple[str, str, list[Qos]]]  # by connection id: name, type, offered QoS
+    messages: list[tuple[int, int, bytes]]  # connection id, receive time [ns], serialized message
+    end: str  # where reading stopped, for the report
+
+
+@dataclass(frozen=True)
+class RepairedBag:
+    """A bag made whole again: where, where the damaged one went, and how far its file could be read."""
+
+    path: Path
+    damaged: Path
+    counts: dict[str, int]
+    end: str
+
+
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def _mcap_string(data: bytes, offset: int) -> tuple[str, int]:
+    (size,) = struct.unpack_from("<I", data, offset)
+    return data[offset + 4:offset + 4 + size].decode(), offset + 4 + size
+
+
+def _mcap_records(data: bytes, offset: int, end: int) -> Iterator[tuple[int, bytes]]:
+    """(opcode, content) of the whole records in data[offset:end]; stops before an incomplete one."""
+    while offset + 9 <= end:
+        opcode, size = struct.unpack_from("<BQ", data, offset)
+        if offset + 9 + size > end:
+            return
+        yield opcode, data[offset + 9:offset + 9 + size]
+        offset += 9 + size
+
+
+def _chunk_records(content: bytes) -> bytes:
+    """The records of an MCAP chunk, decompressed and checked (ValueError if damaged)."""
+    _, _, size, crc = struct.unpack_from("<QQQI", content, 0)
+    compression, offset = _mcap_string(content, 28)
+    (length,) = struct.unpack_from("<Q", content, offset)
+    records = DECOMPRESSORS[compression](content[offset + 8:offset + 8 + length], size)
+    if len(records) != size or (crc and zlib.crc32(records) != crc):
+        raise ValueError("chunk does not check out")
+    return records
+
+
+def _salvage_mcap(file: Path) -> _Salvaged:
+    """Read an MCAP file record by record, chunks unpacked, up to its last whole record."""
+    data = file.read_bytes()
+    if not data.startswith(_MCAP_MAGIC):
+        raise UnreadableBag(f"{file}: not an MCAP file (no magic)")
+    schemas: dict[int, str] = {}
+    topics: dict[int, tuple[str, str, list[Qos]]] = {}
+    messages: list[tuple[int, int, bytes]] = []
+    chunks = 0
+
+    def take(opcode: int, content: bytes) -> None:
+        if opcode == 0x03:  # schema: id, name, encoding, data
+            (key,) = struct.unpack_from("<H", content, 0)
+            schemas[key] = _mcap_string(content, 2)[0]
+        elif opcode == 0x04:  # channel: id, schema id, topic, encoding, metadata
+            key, schema = struct.unpack_from("<HH", content, 0)
+            topic, offset = _mcap_string(content, 4)
+            _, offset = _mcap_string(content, offset)
+            (size,) = struct.unpack_from("<I", content, offset)
+            metadata = content[offset + 4:offset + 4 + size]
+            topics[key] = (topic, schemas.get(schema, ""), _metadata_qos(metadata))
+        elif opcode == 0x05:  # message: channel id, sequence, log time, publish time, data
+            channel, _, log_time = struct.unpack_from("<HIQ", content, 0)
+            messages.append((channel, log_time, content[22:]))
+
+    for opcode, content in _mcap_records(data, len(_MCAP_MAGIC), len(data)):
+        if opcode == 0x06:
+            try:
+                records = _chunk_records(content)
+            except (ValueError, KeyError, struct.error):
+                break  # a damaged chunk: what follows it cannot be trusted either
+            chunks += 1
+            for inner, record in _mcap_records(records, 0, len(records)):
+                take(inner, record)
+        elif opcode == 0x02:  # the footer: the file was whole after all
+            break
+        else:
+            take(opcode, content)
+    return _Salvaged(topics, messages, f"{chunks} whole chunk(s) of {file.name}")
+
+
+def _metadata_qos(metadata: bytes) -> list[Qos]:
+    """The offered QoS profiles of a channel's metadata map (rosbag2 keeps them there)."""
+    offset = 0
+    while offset < len(metadata):
+        key, offset = _mcap_string(metadata, offset)
+        value, offset = _mcap_string(metadata, offset)
+        if key == "offered_qos_profiles":
+            return parse_qos(value)
+    return []
+
+
+def _salvage_sqlite(file: Path) -> _Salvaged:
+    """What the committed transactions of a sqlite3 bag hold (sqlite rolls back a killed writer's last)."""
+    try:
+        database = sqlite3.connect(file)
+        try:
+            topics = {key: (name, kind, parse_qos(qos or ""))
+                      for key, name, kind, qos in database.execute(
+                          "SELECT id, name, type, offered_qos_profiles FROM topics")}
+            messages = [(key, stamp, bytes(data)) for key, stamp, data in database.execute(
+                "SELECT topic_id, timestamp, data FROM messages ORDER BY id")]
+        finally:
+            database.close()
+    except (sqlite3.Error, ReaderError) as error:
+        raise UnreadableBag(f"{file}: not a readable sqlite3 bag: {error}") from None
+    return _Salvaged(topics, messages, f"the committed transactions of {file.name}")
+
+
+def repair(bag: Path | str) -> RepairedBag:
+    """Make a bag whose recorder was killed (no metadata.yaml, no MCAP summary) readable again.
+
+    Its storage file is read record by record up to its last whole MCAP chunk (or its last
+    committed sqlite3 transaction), and those messages are written into a new, complete bag at
+    `bag`; the damaged one is kept next to it as `<bag>.damaged`. A readable bag is refused.
+    """
+    path = Path(bag)
+    if not path.is_dir():
+        raise BagNotFound(f"{path}: no such bag directory")
+    if (path / "metadata.yaml").exists():
+        try:
+            summarize(path)
+        except BagError:
+            pass
+        else:
+            raise BagError(f"{path}: is readable as it is; nothing to repair")
+    files = sorted(path.glob("*.mcap")) or sorted(path.glob("*.db3"))
+    if not files:
+        raise UnreadableBag(f"{path}: no .mcap or .db3 storage file to repair ({_contents(path)})")
+    salvaged = _salvage_mcap(files[0]) if files[0].suffix == ".mcap" else _salvage_sqlite(files[0])
+    damaged = path.with_name(path.name + ".damaged")
+    if damaged.exists():
+        raise BagError(f"{damaged}: exists already (from an earlier repair); move it away first")
+    storage = "mcap" if files[0].suffix == ".mcap" else "sqlite3"
+    staging = path.with_name(f".{path.name}.repairing")  # the new bag inside, so that its file has the bag's name
+    staging.mkdir()
+    writer = _open_writer(staging / path.name, storage)
+    counts: dict[str, int] = {}
+    try:
+        connections = {}
+        for key, (topic, kind, qos) in salvaged.topics.items():
+            try:
+                connections[key] = writer.add_connection(topic, kind, typestore=TYPESTORE, offered_qos_profiles=qos)
+            except (WriterError, KeyError, ValueError) as error:
+                raise UnreadableBag(f"{path}: topic {topic} of type {kind!r} cannot be written again: "
+                                    f"{error}") from None
+        for key, stamp, data in salvaged.messages:
+            if key in connections:
+                writer.write(connections[key], stamp, data)
+                counts[connections[key].topic] = counts.get(connections[key].topic, 0) + 1
+    finally:
+        writer.close()
+    path.rename(damaged)
+    (staging / path.name).rename(path)
+    staging.rmdir()
+    return RepairedBag(path, damaged, counts, salvaged.end)
 
 
 # --- playing -----------------------------------------------------------------------------------

@@ -3,9 +3,14 @@
     gaze-bag record --out DIR [--topics T ...] [--storage mcap|sqlite3]
     gaze-bag play DIR [--topics T ...] [--rate R] [--loop] [--wait SECONDS]
     gaze-bag info DIR
+    gaze-bag repair DIR
 
 `record` writes the contract's topics (all by default) as they arrive until Ctrl-C, SIGTERM or
-SIGHUP, then closes the bag: nothing received is lost. `play` republishes a bag's messages with
+SIGHUP, then closes the bag: nothing received is lost. Its summary names what never came: samples
+of the loop's ticks, and publishers it matched only after they had published (by the samples'
+publication sequence numbers). In lockstep the simulator waits for it, so it loses nothing. A
+recorder killed outright (SIGKILL, power) leaves a bag without its index: `repair` makes it whole
+up to the last half second or so before the kill. `play` republishes a bag's messages with
 their recorded timing divided by R and the recorded QoS; /clock only when asked for by --topics.
 A bad bag, topic or argument ends with a message naming it and exit code 2.
 """
@@ -35,11 +40,12 @@ from gaze_control.io.bags import (
     BagSummary,
     playback_topics,
     record_topics,
+    repair,
     spin_until_quiet,
     summarize,
 )
 from gaze_msgs_py.errors import GazeError
-from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, make_executor
+from gaze_msgs_py.runtime import EXECUTORS, make_executor
 
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)  # SIGHUP: the terminal went away
 
@@ -78,8 +84,10 @@ def record(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
     """`gaze-bag record`: write the topics into a new bag until stopped; the exit code."""
     topics = record_topics(options.topics)  # refused before anything starts
     with ros_node("gaze_bag_recorder", ros_args) as (node, stop):
-        executor = make_executor(DEFAULT_EXECUTOR)
-        with BagRecorder(node, options.out, topics=topics, storage=options.storage) as recorder:
+        # Single-threaded: the events executor cannot hand over the message info (sequence numbers).
+        executor = make_executor(options.executor)
+        with BagRecorder(node, options.out, topics=topics, storage=options.storage,
+                         message_info=options.executor == "single") as recorder:
             executor.add_node(node)
             print(f"recording {len(topics)} topics to {options.out} ({options.storage}); Ctrl-C stops",
                   flush=True)
@@ -92,10 +100,31 @@ def record(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
                 executor.shutdown()
         counts = ", ".join(f"{topic} {count}" for topic, count in recorder.counts.items() if count)
         print(f"recorded {recorder.received} messages to {options.out}" + (f": {counts}" if counts else ""))
-        lost = {topic: count for topic, count in recorder.missing.items() if count}
-        if lost:
-            print("gaze-bag record: LOST samples (never received): "
-                  + ", ".join(f"{topic} {count}" for topic, count in lost.items()), file=sys.stderr)
+        report_losses(recorder)
+    return 0
+
+
+def report_losses(recorder: BagRecorder) -> None:
+    """What the recorder knows it never received, on stderr: lost ticks and samples, late publishers."""
+    lost = {topic: count for topic, count in recorder.missing.items() if count}
+    if lost:
+        print("gaze-bag record: LOST samples (ticks never received): "
+              + ", ".join(f"{topic} {count}" for topic, count in lost.items()), file=sys.stderr)
+    gaps = {topic: count for topic, count in recorder.sequence_gaps.items() if count}
+    if gaps:
+        print("gaze-bag record: LOST samples (gaps in their publishers' sequence numbers): "
+              + ", ".join(f"{topic} {count}" for topic, count in gaps.items()), file=sys.stderr)
+    for topic, count in recorder.late:
+        print(f"gaze-bag record: MATCHED LATE: a publisher of {topic} had sent {count} sample(s) before the "
+              "recorder heard it; they are not in the bag", file=sys.stderr)
+
+
+def repair_bag(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
+    """`gaze-bag repair`: make a killed recorder's bag readable again; the exit code."""
+    repaired = repair(options.bag)
+    counts = ", ".join(f"{topic} {count}" for topic, count in repaired.counts.items())
+    print(f"repaired {repaired.path} from {repaired.end}: {sum(repaired.counts.values())} messages"
+          + (f" ({counts})" if counts else "") + f"; the damaged bag is kept as {repaired.damaged}")
     return 0
 
 
@@ -172,6 +201,9 @@ def build_parser() -> argparse.ArgumentParser:
     recorder.add_argument("--out", type=Path, required=True, help="the bag directory to create")
     recorder.add_argument("--topics", nargs="+", metavar="TOPIC", help="default: every topic of the contract")
     recorder.add_argument("--storage", choices=sorted(STORAGES), default=DEFAULT_STORAGE)
+    recorder.add_argument("--executor", choices=sorted(EXECUTORS), default="single",
+                          help="rclpy executor (default single: only it gives the sequence numbers that tell "
+                          "late-matched publishers; events is faster)")
     recorder.set_defaults(run=record)
     player = commands.add_parser("play", help="republish a bag's messages")
     player.add_argument("bag", type=Path, help="the bag directory (or its .mcap/.db3 file)")
@@ -184,6 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
     inspector = commands.add_parser("info", help="topics, types, counts, duration, storage")
     inspector.add_argument("bag", type=Path, help="the bag directory (or its .mcap/.db3 file)")
     inspector.set_defaults(run=info)
+    repairer = commands.add_parser("repair", help="make a killed recorder's bag readable (up to its last chunk)")
+    repairer.add_argument("bag", type=Path, help="the bag directory; the damaged one is kept as DIR.damaged")
+    repairer.set_defaults(run=repair_bag)
     return parser
 
 

@@ -74,6 +74,7 @@ def _run_file(directory: Path, run: Run, js_readers: int) -> Path:
     path.write_text((f"/**:\n  ros__parameters:\n{shared}" if encoder else "")
                     + f"gaze_controller:\n  ros__parameters:\n    control_mode: {run.mode}\n"
                     f"gaze_sim:\n  ros__parameters:\n    wait_for_subscribers: {js_readers}\n"
+                    "    wait_for_recorders: 1\n"
                     f"    end_time: {run.script.duration}\n")
     return path
 
@@ -89,8 +90,10 @@ def execute(run: Run, bag: Path, *, in_process: bool, wall_timeout: float = 900.
     """Bring the suite up, run the script while recording, stop everything; the bag is complete.
 
     The simulator starts last and holds tick 0 until every reader of the joint states (the
-    estimators, the scheduler, the recorder, the swapper) has matched: in lockstep the loop would
-    otherwise run ahead of a recorder or a target topic still in discovery.
+    estimators, the scheduler, the recorder, the swapper) and the recorder's acknowledgements have
+    matched: in lockstep the loop would otherwise run ahead of a recorder or a target topic still
+    in discovery. From then on the recorder holds the loop back: however loaded the machine, the
+    bag has every tick.
     """
     js_readers = 4 + (run.swap_to is not None) + (run.torque_step is not None)
     with tempfile.TemporaryDirectory() as scratch:
