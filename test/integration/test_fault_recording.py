@@ -20,7 +20,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from gaze_control.io.bags import UnreadableBag, check_every_tick, read_ros_messages, summarize
+from gaze_control.io.bags import MissingMessages, UnreadableBag, check_every_tick, read_ros_messages, summarize
 from gaze_control.tools.bringup import Suite
 from gaze_msgs_py import contract
 from gaze_msgs_py.runtime import make_executor
@@ -93,6 +93,44 @@ def test_a_recorder_stopped_for_a_second_in_lockstep_holds_the_loop_and_its_bag_
     assert check_every_tick(bag, 0.001, TICKED) == 2001  # ticks 0 .. 2000 (end_time), none missing
     first = next(read_ros_messages(bag, [contract.JOINT_STATES])).message
     assert contract.stamp_to_ns(first.header.stamp) == 0
+
+
+def test_a_recorder_stopped_for_a_second_in_real_time_reports_the_samples_it_lost(
+        ros_context: Context, child_env: dict[str, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("ROS_DOMAIN_ID", child_env["ROS_DOMAIN_ID"])
+    bag = tmp_path / "bag"
+    recorder, log = start_recorder(bag, child_env, "--topics", contract.JOINT_STATES)
+    suite = Suite([CONFIG / "suite.yaml", CONFIG / "head_3c.yaml"], layout="composed")
+    watcher = Node("watcher", context=ros_context)
+    ticks: list[int] = []
+    watcher.create_subscription(JointState, contract.JOINT_STATES, lambda m: ticks.append(
+        contract.sample_index(contract.stamp_to_ns(m.header.stamp), 1_000_000)), contract.LOOP_QOS)
+    executor = make_executor("events", ros_context)
+    executor.add_node(watcher)
+    try:
+        suite.start()
+        spin_until(executor, lambda: _salvageable(bag) > 200, timeout=60.0)  # the recorder hears the driver
+        os.kill(recorder.pid, signal.SIGSTOP)
+        try:
+            stopped_at = ticks[-1]
+            # The driver ticks on; DDS buffers a few hundred samples for the stopped reader, not 1500.
+            spin_until(executor, lambda: ticks[-1] > stopped_at + 1500, timeout=30.0)
+        finally:
+            os.kill(recorder.pid, signal.SIGCONT)
+        resumed_at = ticks[-1]
+        spin_until(executor, lambda: ticks[-1] > resumed_at + 200, timeout=30.0)
+    finally:
+        suite.stop()
+        executor.shutdown()
+        watcher.destroy_node()
+        output = stop_recorder(recorder, log)
+    by_ticks = [line for line in output.splitlines() if "LOST samples (ticks never received)" in line]
+    by_numbers = [line for line in output.splitlines() if "gaps in their publishers' sequence numbers" in line]
+    assert by_ticks and by_ticks[0].endswith(f"{contract.JOINT_STATES} {by_ticks[0].rsplit(' ', 1)[1]}"), output
+    assert int(by_ticks[0].rsplit(" ", 1)[1]) >= 500, output
+    assert by_numbers and by_numbers[0].rsplit(" ", 1)[1] == by_ticks[0].rsplit(" ", 1)[1], output  # the same loss
+    with pytest.raises(MissingMessages, match="lacks"):
+        check_every_tick(bag, 0.001)
 
 
 def _publish_and_wait(publisher: object, messages: list[JointState]) -> None:
