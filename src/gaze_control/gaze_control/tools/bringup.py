@@ -1,6 +1,6 @@
 """`gaze-bringup`: start every node of the suite, watch them, stop them cleanly (no launch files).
 
-    gaze-bringup --params config/head_3c.yaml [--params more.yaml ...] [--lockstep]
+    gaze-bringup --params config/head_3c.yaml [--params more.yaml ...] [--lockstep] [--respawn]
                  [--layout composed|isolated | --isolated | --in-process]
 
 Where the nodes run (each stays its own node, with its name and `--ros-args --params-file FILE
@@ -10,8 +10,14 @@ Where the nodes run (each stays its own node, with its name and `--ros-args --pa
   is what holds 1 kHz in real time on two cores;
 - `--layout isolated` (or `--isolated`): one child process per node;
 - `--in-process`: all in this process, no supervisor.
-A child that dies is reported with its exit code and the rest are stopped; Ctrl-C or SIGTERM
-stops all, the driver last, so the head's current is zero when it goes. The children die with
+A child that dies is reported with its exit code and the rest are stopped (the driver's current
+is 0 A from its command timeout on, and it stops last). With `--respawn` the dead child is started
+again instead and the loop resumes, the estimators from their initial guesses: a node alone in
+the isolated layout; the whole suite where the dead process held the driver (the composed
+layout's one process, or the driver alone: its ticks start again at 0, which the other nodes'
+stamp checks would refuse as old). A child that ends with status 2 (a parameter or usage error)
+or dies a fourth time within 30 s is not started again. Ctrl-C or SIGTERM stops all, the driver
+last, so the head's current is zero when it goes. The children die with
 the bring-up however it ends (SIGKILL included). Where a driver already publishes the joint
 states on this ROS domain, the bring-up refuses to start a second one.
 """
@@ -22,6 +28,7 @@ import argparse
 import os
 import signal
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -31,10 +38,12 @@ import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
 
-from gaze_control.tools.processes import Child, first_exited, start_child, stop_children
+from gaze_control.tools.processes import Child, exit_description, first_exited, start_child, stop_children
 from gaze_control.tools.suite_nodes import SUITE, NodeEntry, node_factories, ros_arguments
 from gaze_msgs_py import contract
+from gaze_msgs_py.errors import GazeError
 from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, die_with_supervisor, run_nodes
+from gaze_sim.schema import SCHEMA, load_values
 
 CONTAINER = "gaze_head"  # the process of the composed layout
 LAYOUTS = ("composed", "isolated")
@@ -42,6 +51,13 @@ DEFAULT_LAYOUT = "composed"
 # Real time: the loop's processes run SCHED_FIFO where permitted, as real-time drivers do; the
 # rest of the machine then yields to a 1 kHz loop instead of delaying it by whole time slices.
 DEFAULT_PRIORITY = 20
+# A killed driver stays in the DDS graph until its lease runs out (about 20 s here): a driver
+# started again in its place must not take it for a second driver and refuse to run.
+_RESPAWNED = "gaze_sim:\n  ros__parameters:\n    driver_check_time: 0.0\n"
+_RESPAWN_LIMIT = 3  # restarts of one child within _RESPAWN_WINDOW s; one more death and the suite stops
+_RESPAWN_WINDOW = 30.0
+_USAGE_ERROR = 2  # the exit status of a node refused its parameters: it would fail again
+DRIVER_CHECK_TIME = float(next(spec.default for spec in SCHEMA if spec.name == "driver_check_time"))
 
 
 def processes(layout: str, entries: Sequence[NodeEntry] = SUITE) -> list[tuple[NodeEntry, ...]]:
@@ -80,13 +96,39 @@ class Suite:
     def __post_init__(self) -> None:
         self.children: list[Child] = []
         self.groups = processes(self.layout, self.entries)
+        self._restarts: dict[str, list[float]] = {}  # per child, the monotonic times it was started again
 
     def start(self) -> None:
         """Start every process of the layout, in order (the driver's first)."""
-        for group in self.groups:
-            name = group[0].name if len(group) == 1 else CONTAINER
-            argv = process_argv(group, self.params, self.lockstep, self.executor, self.priority)
-            self.children.append(start_child(name, argv))
+        self.children = [self._start(group) for group in self.groups]
+
+    def _start(self, group: Sequence[NodeEntry], params: Sequence[Path] | None = None) -> Child:
+        name = group[0].name if len(group) == 1 else CONTAINER
+        return start_child(name, process_argv(group, params or self.params, self.lockstep, self.executor,
+                                              self.priority))
+
+    def respawn(self, dead: Child, scratch: Path) -> str | None:
+        """Start `dead` again (the whole suite if it held the driver); what was done, or None if it must not be.
+
+        `scratch` is a directory for the parameter file of the restarted driver.
+        """
+        if dead.process.returncode == _USAGE_ERROR:
+            return None
+        now = time.monotonic()
+        recent = [t for t in self._restarts.get(dead.name, []) if now - t < _RESPAWN_WINDOW]
+        if len(recent) >= _RESPAWN_LIMIT:
+            return None
+        self._restarts[dead.name] = [*recent, now]
+        respawned = scratch / "respawned.yaml"
+        respawned.write_text(_RESPAWNED)
+        params = [*self.params, respawned]
+        index = self.children.index(dead)
+        if any(entry.name == "gaze_sim" for entry in self.groups[index]) and len(self.groups) > 1:
+            stop_children([child for child in self.children if child is not dead])
+            self.children = [self._start(group, params) for group in self.groups]
+            return f"started the whole suite again (the driver's ticks start at 0): {self.describe()}"
+        self.children[index] = self._start(self.groups[index], params)
+        return f"started {dead.name} again (pid {self.children[index].process.pid})"
 
     def describe(self) -> str:
         """Each child with its pid, and the nodes it holds where it holds several."""
@@ -115,8 +157,8 @@ def _interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
-def supervise(suite: Suite) -> int:
-    """Start the suite's processes and watch them until one dies or we are stopped; the exit status."""
+def supervise(suite: Suite, respawn: bool = False) -> int:
+    """Start the suite's processes and watch them until one dies (for good) or we are stopped; the exit status."""
     # Both set explicitly: started with `&` from a script, SIGINT would be ignored.
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
@@ -130,11 +172,20 @@ def supervise(suite: Suite) -> int:
     print(f"gaze-bringup: started {suite.describe()} ({mode}, layout {suite.layout})", flush=True)
     status = 0
     try:
-        while (dead := suite.dead_child()) is None:
-            time.sleep(0.1)
-        print(f"gaze-bringup: {dead.name} exited with code {dead.process.returncode}; stopping the rest",
-              file=sys.stderr, flush=True)
-        status = 1
+        with tempfile.TemporaryDirectory(prefix="gaze_bringup_") as scratch:
+            while True:
+                while (dead := suite.dead_child()) is None:
+                    time.sleep(0.02)
+                what = f"gaze-bringup: {dead.name} (pid {dead.process.pid}) exited with code " \
+                    f"{dead.process.returncode}{exit_description(dead.process.returncode)}"
+                done = suite.respawn(dead, Path(scratch)) if respawn else None
+                if done is None:
+                    print(f"{what}; stopping the rest" + ("" if not respawn else " (not started again: "
+                          f"status {_USAGE_ERROR} or {_RESPAWN_LIMIT} restarts within {_RESPAWN_WINDOW:g} s)"),
+                          file=sys.stderr, flush=True)
+                    status = 1
+                    break
+                print(f"{what}; {done}", file=sys.stderr, flush=True)
     except KeyboardInterrupt:
         print("gaze-bringup: stopping", flush=True)
     finally:
@@ -183,6 +234,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--nodes", type=_node_names, default=SUITE, metavar="NAME,...",
                         help="with --in-process: only these nodes of the suite (a composed layout's container)")
     parser.add_argument("--executor", choices=sorted(EXECUTORS), default=DEFAULT_EXECUTOR)
+    parser.add_argument("--respawn", action="store_true",
+                        help="start a child that died again (the whole suite if it held the driver) instead of "
+                        "stopping the rest")
     parser.add_argument("--realtime-priority", type=int, default=DEFAULT_PRIORITY, metavar="N",
                         help=f"real time only: SCHED_FIFO priority of the node processes where permitted (default "
                         f"{DEFAULT_PRIORITY}; 0: normal scheduling). Lockstep always runs with normal scheduling")
@@ -203,13 +257,23 @@ def _node_names(text: str) -> tuple[NodeEntry, ...]:
     return tuple(by_name[name] for name in text.split(","))
 
 
+def _driver_check_time(params: Sequence[Path]) -> float:
+    """The driver's `driver_check_time` of the parameter files (its default where they are bad: the driver says why)."""
+    try:
+        return float(load_values(*params)["driver_check_time"])
+    except GazeError:
+        return DRIVER_CHECK_TIME
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `gaze-bringup`."""
     options = parse_args(argv)
     params = [path.resolve() for path in options.params]
     die_with_supervisor()  # a container: from now on, also while it looks for a driver below
     # A composed layout's container looks again: discovery may not have shown its supervisor the driver yet.
-    if tuple(options.nodes) == SUITE and (driver := running_driver()) is not None:
+    # Not when started again in a dead driver's place (driver_check_time 0): that one lingers in the graph.
+    if tuple(options.nodes) == SUITE and (check := _driver_check_time(params)) > 0 \
+            and (driver := running_driver(check)) is not None:
         domain = os.environ.get("ROS_DOMAIN_ID", "0")
         print(f"gaze-bringup: a driver runs already on ROS_DOMAIN_ID {domain} ({driver} publishes "
               f"{contract.JOINT_STATES}): not starting a second one", file=sys.stderr)
@@ -218,7 +282,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     priority = 0 if options.lockstep else options.realtime_priority
     if options.in_process:
         return run_in_process(params, options.lockstep, options.executor, options.nodes, priority)
-    return supervise(Suite(params, options.lockstep, options.executor, layout=options.layout, priority=priority))
+    return supervise(Suite(params, options.lockstep, options.executor, layout=options.layout, priority=priority),
+                     options.respawn)
 
 
 if __name__ == "__main__":

@@ -85,6 +85,16 @@ def stop_children(children: Sequence[Child], timeout: float = 10.0) -> dict[str,
     return {child.name: child.process.returncode for child in children}
 
 
+def exit_description(returncode: int) -> str:
+    """" (killed by SIGKILL)" for a negative exit code, "" otherwise."""
+    if returncode >= 0:
+        return ""
+    try:
+        return f" (killed by {signal.Signals(-returncode).name})"
+    except ValueError:
+        return f" (killed by signal {-returncode})"
+
+
 def first_exited(children: Sequence[Child]) -> Child | None:
     """The first child that has exited, if any."""
     return next((child for child in children if not child.running), None)
