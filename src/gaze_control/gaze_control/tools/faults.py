@@ -2,15 +2,20 @@
 
     python -m gaze_control.tools.faults [--quick] [--cases NAME ...] [--readme README.md]
 
-Each case brings the suite up as its own processes (gaze-bringup's Suite, the reference head
-3c), holds a target, injects one fault, watches the head for a while and measures
-from /head/joint_states what the driver did: the peak |current| applied after the fault, the time
-from the fault until every joint's current was 0 A (where the case demands it), the peak
-excursion past the target and past the joint limits, the ticks whose sample never arrived, and
-whether the loop recovered (the head back within 0.5 deg of its target and commands flowing).
-Bad input runs on the lockstep simulator, so that what is measured is the fault's doing and not
-the machine's load; the SIGKILL cases need the wall clock and run in real time (their timing
-varies with load: the load average is printed with the table).
+Each case brings the suite up as its own processes (the reference head 3c), holds a target,
+injects one fault, watches the head for a while and measures from /head/joint_states what the
+driver did: the peak |current| applied after the fault, the time from the fault until every
+joint's current was 0 A (where the case demands it), the peak excursion past the target and past
+the joint limits, the ticks whose sample never arrived, and whether the loop recovered (the head
+back within 0.5 deg of its target and commands flowing).
+Bad input runs on the lockstep simulator (gaze-bringup's Suite), so that what is measured is the
+fault's doing and not the machine's load. The kill cases need the wall clock: they run `gaze-bringup`
+itself in real time, one process per node at its default SCHED_FIFO priority (as a real-time
+driver runs; without the permission the table's note says so), kill a node once the saccade is
+under way (the driver's samples show current flowing and the head moving) and watch the bring-up
+report it, start it again (`--respawn`) and the loop resume; the bring-up itself is killed, or
+stopped under two busy processes, and the time until no node process is left is measured. An
+experiment under the same two busy processes checks that the lockstep recorder lost no tick.
 Every case has its rule of what must happen; the suite prints one markdown table and, with
 --readme, writes it into the README between the `faults:begin` / `faults:end` markers. The exit
 code is 1 when a case broke its rule. --quick runs the cases `make test` runs too.
@@ -21,14 +26,19 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import shutil
 import signal
+import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
+from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -37,12 +47,14 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.context import Context
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.publisher import Publisher
+from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from gaze_control.io.bags import TickAccount
+from gaze_control.io.bags import TickAccount, read_ros_messages
 from gaze_control.tools.bringup import Suite
+from gaze_control.tools.processes import child_environment
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget
 from gaze_msgs_py.errors import InvalidMessage
@@ -57,10 +69,79 @@ SACCADE = {"pan": math.radians(-10.0), "tilt": math.radians(5.0)}
 _BEGIN, _END = "<!-- faults:begin -->", "<!-- faults:end -->"
 _DRIVER_CHECK_TIME = float(load_values(*PARAMS)["driver_check_time"])
 _STALL_RESYNC = 1.0  # [s]
+_TICKED = (contract.JOINT_STATES, contract.STATE_ESTIMATE, contract.CURRENT_COMMAND)
+_HOGS = 2  # busy processes, as many as the machine has cores here
+# The monitor keeps every sample DDS delivers (a keep-last reader would drop them when it stalls).
+_MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=contract.LOOP_QOS.reliability,
+                          durability=contract.LOOP_QOS.durability)
 
 
 class FaultError(RuntimeError):
     """The suite could not run a case at all (the head never came up, a wait ran out)."""
+
+
+# --- processes -----------------------------------------------------------------------------------
+
+def alive(pid: int) -> bool:
+    """Whether process `pid` runs (a zombie nobody reaped yet has ended)."""
+    try:
+        return "State:\tZ" not in Path(f"/proc/{pid}/status").read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+
+
+@contextmanager
+def cpu_hogs(count: int = _HOGS, seconds: float = 600.0) -> Iterator[list[subprocess.Popen[bytes]]]:
+    """`count` busy processes at normal priority; each also ends by itself after `seconds`."""
+    busy = f"import time\nend = time.monotonic() + {seconds}\nwhile time.monotonic() < end: pass"
+    hogs = [subprocess.Popen([sys.executable, "-c", busy], preexec_fn=_normal_scheduling) for _ in range(count)]
+    try:
+        yield hogs
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+
+
+def _normal_scheduling() -> None:
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # never a real-time busy loop
+
+
+# Each child as gaze-bringup prints it: "name (pid N)" or "name [nodes] (pid N)", and when started
+# again "started name again (pid N)"; not "name (pid N) exited ...", its death.
+_PID = re.compile(r"started (\w+) again \(pid (\d+)\)|(\w+)(?: \[[^\]]*\])? \(pid (\d+)\)(?! exited)")
+
+
+class Bringup:
+    """`gaze-bringup` as a process of its own (the supervisor under test), its output in a file."""
+
+    def __init__(self, workdir: Path, params: Sequence[Path], *options: str) -> None:
+        self.log = workdir / "bringup.log"
+        argv = [sys.executable, "-m", "gaze_control.tools.bringup",
+                *(a for path in params for a in ("--params", str(path))), *options]
+        with self.log.open("w") as out:
+            self.process = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=child_environment())
+
+    def text(self) -> str:
+        """What the bring-up printed so far."""
+        return self.log.read_text()
+
+    def pids(self) -> dict[str, int]:
+        """Each child's pid as the bring-up last reported it."""
+        pids: dict[str, int] = {}
+        for again, again_pid, name, pid in _PID.findall(self.text()):
+            pids[again or name] = int(again_pid or pid)
+        return pids
+
+    def stop(self) -> None:
+        """SIGINT, then SIGKILL if it is still there after 30 s."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
 
 
 # --- watching the head ---------------------------------------------------------------------------
@@ -79,25 +160,49 @@ class Trace:
         """The ticks from `tick` on that have a sample."""
         return [k for k in sorted(self.positions) if k >= tick]
 
+    def restart(self) -> None:
+        """Forget the samples: a new driver counts its ticks from 0 again."""
+        self.positions.clear()
+        self.applied.clear()
+        self.ticks = TickAccount(1_000_000)
+
 
 class Harness:
-    """The suite's processes, a monitor and an injector node in this process, one executor."""
+    """The suite's processes, a monitor and an injector node in this process, one executor.
 
-    def __init__(self, context: Context, *, lockstep: bool, workdir: Path) -> None:
+    The suite runs as gaze-bringup's Suite (lockstep: `bringup_options` None) or as the
+    `gaze-bringup` command itself with `bringup_options`.
+    """
+
+    def __init__(self, context: Context, *, lockstep: bool, workdir: Path,
+                 bringup_options: Sequence[str] | None = None) -> None:
         # A lost message stalls a lockstep loop until the driver resynchronises: sooner here.
         overrides = workdir / "faults.yaml"
         overrides.write_text(f"gaze_sim:\n  ros__parameters:\n    stall_resync: {_STALL_RESYNC}\n")
-        self.suite = Suite([*(p.resolve() for p in PARAMS), overrides], lockstep=lockstep)
+        self.params = [*(p.resolve() for p in PARAMS), overrides]
+        self.workdir = workdir
+        self.suite = Suite(self.params, lockstep=lockstep)
+        self.bringup_options = bringup_options
+        self.bringup: Bringup | None = None
         self.node = Node("fault_harness", context=context)
         self.trace = Trace()
         self.executor = make_executor("events", context)
         self.executor.add_node(self.node)
-        self.node.create_subscription(JointState, contract.JOINT_STATES, self._on_states, contract.LOOP_QOS)
+        self.node.create_subscription(JointState, contract.JOINT_STATES, self._on_states, _MONITOR_QOS)
         self.node.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS)
         self.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics,
                                       contract.DIAGNOSTICS_QOS)
         self.targets = self.node.create_publisher(JointState, contract.GAZE_TARGET, contract.TARGET_QOS)
-        self._publishers: dict[str, object] = {}
+        self._publishers: dict[str, Publisher] = {}
+        # What the injection did, for the measurement and the table's note.
+        self.fault_tick = 0
+        self.killed = ""
+        self.sent: int | None = None
+        self.param_notes: list[tuple[str, str, bool]] = []
+        self.notes: list[str] = []
+        self.checks: dict[str, bool] = {}  # the case's own findings beyond the trace (reported, restarted, ...)
+        self.restarted_driver = False  # the samples from some tick on are a new driver's
+        self.next_target = 0.0  # [monotonic s] when a target is to be sent again
 
     def _on_states(self, msg: JointState) -> None:
         try:
@@ -132,17 +237,27 @@ class Harness:
 
     def spin_until(self, condition: Callable[[], bool], what: str, timeout: float = 30.0) -> None:
         """Spin until `condition()`; FaultError naming `what` after `timeout` s."""
+        if not self.try_spin_until(condition, timeout):
+            raise FaultError(f"waited {timeout:g} s for {what}")
+
+    def try_spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
+        """Spin until `condition()` (True) or for `timeout` s (False)."""
         deadline = time.monotonic() + timeout
         while not condition():
             if time.monotonic() > deadline:
-                raise FaultError(f"waited {timeout:g} s for {what}")
+                return False
             self.executor.spin_once(timeout_sec=0.01)
+        return True
 
     def start(self) -> None:
         """Bring the suite up, wait for the loop, hold the target until settled."""
         started = time.monotonic()
-        self.suite.start()
-        self.spin_until(lambda: self.trace.commands > 200, "the loop to run (current commands flowing)", 60.0)
+        if self.bringup_options is None:
+            self.suite.start()
+        else:
+            self.bringup = Bringup(self.workdir, self.params, *self.bringup_options)
+        # Python's start-up of five processes takes a minute and more on a machine busy with other work.
+        self.spin_until(lambda: self.trace.commands > 200, "the loop to run (current commands flowing)", 180.0)
         self.spin_until(lambda: self.targets.get_subscription_count() > 0, "the controller's target reader")
         self.send_target(HOLD)
         # Settled, and the driver past its check for other drivers (an injected joint_states
@@ -153,7 +268,7 @@ class Harness:
         """Publish a gaze target [rad] per joint."""
         self.targets.publish(contract.gaze_target_message({j: GazeTarget(p) for j, p in targets.items()}))
 
-    def publisher(self, topic: str, qos: QoSProfile) -> object:
+    def publisher(self, topic: str, qos: QoSProfile) -> Publisher:
         """The injector's publisher on `topic` (one per topic, made on first use)."""
         if topic not in self._publishers:
             self._publishers[topic] = self.node.create_publisher(contract.TOPIC_TYPES[topic], topic, qos)
@@ -165,12 +280,22 @@ class Harness:
             self.node.destroy_publisher(publisher)
         self._publishers.clear()
 
-    def child(self, name: str) -> object:
-        """The suite's child process of node `name`."""
-        return next(child for child in self.suite.children if child.name == name)
+    def pid(self, name: str) -> int:
+        """The process id of the suite's child `name` (a node, or the composed layout's container)."""
+        if self.bringup is not None:
+            return self.bringup.pids()[name]
+        return next(child.process.pid for child in self.suite.children if child.name == name)
+
+    def dead(self) -> list[str]:
+        """The suite's children that are not running (the one killed on purpose aside)."""
+        if self.bringup is not None:
+            return [name for name, pid in self.bringup.pids().items() if name != self.killed and not alive(pid)]
+        return [child.name for child in self.suite.children if not child.running and child.name != self.killed]
 
     def close(self) -> None:
         """Stop the suite's processes and this node."""
+        if self.bringup is not None:
+            self.bringup.stop()
         self.suite.stop()
         self.executor.shutdown()
         self.node.destroy_node()
@@ -186,11 +311,15 @@ class Case:
     fault: str  # what is done
     must: str  # what must happen
     inject: Callable[[Harness], None]
-    check: Callable[["Result"], bool]
+    check: Callable[[Result], bool]
     recovers: bool = True  # the loop must come back after it
     quick: bool = False
     lockstep: bool = True
     zero_current: bool = False  # the rule is about the driver's current going to 0 A
+    bringup: tuple[str, ...] | None = None  # run `gaze-bringup` with these options (real time), not a Suite
+    watch: bool = True  # measure the head after the fault (not where the suite is gone by design)
+    target: dict[str, float] = field(default_factory=lambda: HOLD)  # where the head must be after it
+    run: Callable[[Case, int], Result] | None = None  # a case of its own kind, without the harness
 
 
 @dataclass
@@ -198,7 +327,7 @@ class Result:
     """What was measured in one case."""
 
     case: Case
-    peak_current: float = 0.0  # [A] after the fault
+    peak_current: float | None = 0.0  # [A] after the fault (None: no driver to measure)
     time_to_zero_ms: float | None = None  # first tick with 0 A on every joint after the fault
     past_target_deg: float = 0.0
     past_limit_deg: float = 0.0
@@ -207,6 +336,8 @@ class Result:
     errors: list[str] = field(default_factory=list)
     note: str = ""
     valid: bool = True  # the fault met the state it is about (a kill mid-saccade: current flowing)
+    checks: dict[str, bool] = field(default_factory=dict)
+    param_notes: list[tuple[str, str, bool]] = field(default_factory=list)
 
     @property
     def passed(self) -> bool:
@@ -243,25 +374,15 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
     # The loop answers its samples again: 50 commands within 5 s (a lockstep loop that lost a
     # sample waits stall_resync for it first; a loaded machine runs it slowly).
     commands_before = trace.commands
-    deadline = time.monotonic() + 5.0
-    while trace.commands < commands_before + 50 and time.monotonic() < deadline:
-        harness.executor.spin_once(timeout_sec=0.01)
-    flowing = trace.commands >= commands_before + 50
-    dead = [c.name for c in harness.suite.children if not c.running and c.name != getattr(harness, "killed", "")]
+    flowing = harness.try_spin_until(lambda: trace.commands >= commands_before + 50, 5.0)
+    dead = harness.dead()
     result.recovered = holding and flowing and not dead
     if dead:
         result.note = f"exited: {', '.join(dead)}"
     if not flowing:
         result.note = f"{trace.commands - commands_before} commands in 5 s after"
-    if case.lockstep is False:
-        # A kill mid-saccade measures something only if a saccade was under way (current flowing):
-        # on a machine too loaded for the real-time loop the driver was at 0 A already.
-        before = [k for k in sorted(trace.applied) if fault_tick - 30 <= k < fault_tick]
-        result.valid = any(abs(trace.applied[k][j]) > 1.0 for k in before for j in JOINTS)
     result.errors = sorted(set(trace.errors))
     return result
-
-
 def _bad_joint_states(kind: str, k: int) -> JointState:
     """A joint_states message of one kind of bad: values, arrays, joints, stamps."""
     stamp = {"future": (k + 10**6) * 1_000_000, "repeated": k * 1_000_000, "out_of_order": (k - 50) * 1_000_000}
@@ -278,26 +399,6 @@ def _bad_joint_states(kind: str, k: int) -> JointState:
     elif kind == "partial":
         msg.name, msg.position, msg.effort = ["pan"], [0.5], [0.0]
     return msg
-
-
-def _flood(topic: str, make: Callable[[int], object], seconds: float, rate: float,
-           qos: QoSProfile = contract.LOOP_QOS) -> Callable[[Harness], None]:
-    """Publish `make(tick)` on `topic` at `rate` Hz (as fast as Python manages, at most) for `seconds`."""
-    def inject(harness: Harness) -> None:
-        publisher = harness.publisher(topic, qos)
-        end = time.monotonic() + seconds
-        period = 1.0 / rate
-        next_send = time.monotonic()
-        sent = 0
-        while time.monotonic() < end:
-            if time.monotonic() >= next_send:
-                publisher.publish(make(harness.tick))
-                sent += 1
-                next_send += period
-            harness.executor.spin_once(timeout_sec=0.0)
-        harness.drop_publishers()
-        harness.sent = sent
-    return inject
 
 
 def _state_estimate(kind: str) -> Callable[[int], JointState]:
@@ -336,22 +437,160 @@ def _targets(kind: str) -> Callable[[int], JointState]:
     return make
 
 
-def _kill(name: str) -> Callable[[Harness], None]:
+
+
+def _flood(topic: str, make: Callable[[int], object], seconds: float, rate: float,
+           qos: QoSProfile = contract.LOOP_QOS) -> Callable[[Harness], None]:
+    """Publish `make(tick)` on `topic` at `rate` Hz (as fast as Python manages, at most) for `seconds`."""
     def inject(harness: Harness) -> None:
-        harness.send_target(SACCADE)
-        harness.spin_for(0.03)  # mid-saccade
-        harness.fault_tick = harness.tick
-        os.kill(harness.child(name).process.pid, signal.SIGKILL)
-        harness.killed = name
-        harness.spin_for(0.5)
+        publisher = harness.publisher(topic, qos)
+        end = time.monotonic() + seconds
+        period = 1.0 / rate
+        next_send = time.monotonic()
+        sent = 0
+        while time.monotonic() < end:
+            if time.monotonic() >= next_send:
+                publisher.publish(make(harness.tick))
+                sent += 1
+                next_send += period
+            harness.executor.spin_once(timeout_sec=0.0)
+        harness.drop_publishers()
+        harness.sent = sent
     return inject
+
+
+def _moving(harness: Harness) -> bool:
+    """A saccade is under way: the driver applies current and pan has left the held target by 1 deg."""
+    k = harness.tick
+    return k in harness.trace.applied and any(abs(harness.trace.applied[k][j]) > 1.0 for j in JOINTS) \
+        and abs(harness.trace.positions[k]["pan"] - HOLD["pan"]) > math.radians(1.0)
+
+
+def _settled(harness: Harness, target: dict[str, float]) -> bool:
+    """The last 300 ticks within 0.5 deg of `target`; sent again every 0.2 s (a restarted controller has none)."""
+    now = time.monotonic()
+    if now >= harness.next_target:
+        harness.send_target(target)
+        harness.next_target = now + 0.2
+    positions, k = harness.trace.positions, harness.tick
+    return all(k - i in positions and all(abs(positions[k - i][j] - target[j]) <= math.radians(0.5) for j in JOINTS)
+               for i in range(300))
+
+
+def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
+    """SIGKILL of node `name` once a saccade is under way; the bring-up's report, restart and the loop's resumption."""
+    def inject(harness: Harness) -> None:
+        bringup = harness.bringup
+        assert bringup is not None, "a kill case runs gaze-bringup"
+        harness.send_target(SACCADE)
+        harness.checks["under way"] = harness.try_spin_until(lambda: _moving(harness), 10.0)
+        if not harness.checks["under way"]:
+            harness.notes.append("no saccade under way within 10 s of its target")
+            return
+        pid = harness.pid(name)
+        harness.fault_tick = harness.tick
+        os.kill(pid, signal.SIGKILL)
+        killed_at = time.monotonic()
+        harness.killed = name
+        death = re.compile(rf"{name} \(pid {pid}\) exited with code -9 \(killed by SIGKILL\)")
+        harness.checks["reported"] = harness.try_spin_until(lambda: death.search(bringup.text()) is not None, 10.0)
+        harness.notes.append(f"reported after {time.monotonic() - killed_at:.2f} s" if harness.checks["reported"]
+                             else "NOT reported within 10 s")
+        if not respawn:
+            exited = harness.try_spin_until(lambda: bringup.process.poll() is not None, 20.0)
+            gone = exited and not any(alive(p) for p in bringup.pids().values())
+            harness.checks["stopped"] = gone and bringup.process.returncode == 1
+            harness.notes.append(f"bring-up exited with {bringup.process.returncode}, every node stopped" if gone
+                                 else "the rest did not stop within 20 s")
+            return
+        again = "started the whole suite again" if name == "gaze_sim" else f"started {name} again"
+        harness.checks["restarted"] = harness.try_spin_until(lambda: again in bringup.text(), 30.0)
+        if name == "gaze_sim":
+            harness.trace.restart()  # the new driver's ticks start at 0
+            harness.fault_tick, harness.restarted_driver = 0, True
+        harness.killed = ""  # from here on every child must run
+        resumed = harness.try_spin_until(lambda: _settled(harness, SACCADE), 60.0)
+        harness.notes.append(f"{'restarted, ' if harness.checks['restarted'] else 'NOT restarted, '}"
+                             + (f"at the target {time.monotonic() - killed_at:.1f} s after the kill" if resumed
+                                else "not at the target within 60 s"))
+    return inject
+
+
+def _kill_bringup(harness: Harness) -> None:
+    """SIGKILL of gaze-bringup itself; how long its node processes outlive it."""
+    assert harness.bringup is not None, "runs gaze-bringup"
+    pids = list(harness.bringup.pids().values())
+    os.kill(harness.bringup.process.pid, signal.SIGKILL)
+    killed_at = time.monotonic()
+    gone = harness.try_spin_until(lambda: not any(alive(pid) for pid in pids), 10.0)
+    after = time.monotonic() - killed_at
+    harness.bringup.process.wait()
+    harness.checks["gone"] = gone and after <= 2.0
+    harness.notes.append(f"{len(pids)} node processes gone {after:.2f} s after" if gone
+                         else f"node processes left 10 s after: {[pid for pid in pids if alive(pid)]}")
+
+
+def _stop_under_hogs(stop: signal.Signals) -> Callable[[Harness], None]:
+    """`stop` to gaze-bringup while busy processes take both cores; how long until everything is gone."""
+    def inject(harness: Harness) -> None:
+        bringup = harness.bringup
+        assert bringup is not None, "runs gaze-bringup"
+        pids = list(bringup.pids().values())
+        with cpu_hogs():
+            harness.spin_for(2.0)  # the loop under load
+            load = os.getloadavg()[0]
+            bringup.process.send_signal(stop)
+            sent_at = time.monotonic()
+            done = harness.try_spin_until(
+                lambda: bringup.process.poll() is not None and not any(alive(pid) for pid in pids), 10.0)
+            after = time.monotonic() - sent_at
+        harness.checks["stopped"] = done and after <= 3.0 and bringup.process.returncode == 0
+        harness.notes.append(f"bring-up exited with {bringup.process.returncode} and its {len(pids)} node processes "
+                             f"were gone {after:.2f} s after {stop.name} (load average {load:.1f})" if done
+                             else f"still running 10 s after {stop.name}")
+    return inject
+
+
+def _experiment_under_hogs(case: Case, domain: int) -> Result:
+    """`gaze-experiment saccades` in separate processes while busy processes take both cores; ticks lost in the bag."""
+    workdir = Path(tempfile.mkdtemp(prefix="gaze_faults_"))
+    env = {**child_environment(), "ROS_DOMAIN_ID": str(domain)}
+    argv = [sys.executable, "-m", "gaze_control.tools.experiments", "saccades", "--amplitudes", "10",
+            "--modes", "hybrid", *(a for path in PARAMS for a in ("--params", str(path))),
+            "--bag", str(workdir / "bags"), "--out", str(workdir / "report")]
+    result = Result(case, peak_current=None)
+    try:
+        with cpu_hogs():
+            started = time.monotonic()
+            done = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=1800)
+            wall, load = time.monotonic() - started, os.getloadavg()[0]
+        bag = workdir / "bags" / "saccades-head_3c-hybrid"
+        account = TickAccount(1_000_000)
+        if bag.exists():
+            for message in read_ros_messages(bag, list(_TICKED)):
+                stamped: JointState = message.message  # the ticked topics are JointState
+                account.add_stamp(message.topic, contract.sample_index(contract.stamp_to_ns(stamped.header.stamp),
+                                                                       1_000_000))
+        result.lost = sum(b - a + 1 for topic in _TICKED for a, b in account.gaps(topic))
+        ticks = [account.ticks(topic) for topic in _TICKED]
+        whole = result.lost == 0 and len(set(ticks)) == 1 and ticks[0] > 0
+        result.checks["every tick"] = done.returncode == 0 and whole
+        result.note = (f"{ticks[0]} ticks on each of joint_states, state_estimate, current_command; {wall:.0f} s "
+                       f"under {_HOGS} busy processes (load average {load:.1f}); the experiment exited "
+                       f"{done.returncode}" + ("" if done.returncode == 0 else f": {done.stderr.strip()[-300:]}"))
+    finally:
+        shutil.rmtree(workdir, ignore_errors=True)
+    return result
+
+
+def _nothing(harness: Harness) -> None:
+    """No injection: the case runs on its own (Case.run)."""
 
 
 def _param_set(harness: Harness) -> None:
     """Out-of-range `ros2 param set` on every node, through their parameter services."""
     tries = {"gaze_sim": ("pan.inertia", -1.0), "parameter_estimator": ("pan.forgetting_factor", 2.0),
              "state_estimator": ("pan.measurement_noise", -1.0), "gaze_controller": ("damping", 0.5)}
-    harness.param_notes = []
     for node, (name, value) in tries.items():
         before = _call(harness, node, "get_parameters", GetParameters, GetParameters.Request(names=[name]))
         request = SetParameters.Request(parameters=[ParameterMsg(name=name, value=ParameterValue(
@@ -362,7 +601,9 @@ def _param_set(harness: Harness) -> None:
         harness.param_notes.append((node, name, not result.successful and unchanged))
 
 
-def _call(harness: Harness, node: str, service: str, kind: type, request: object) -> object:
+# rcl_interfaces ships no types: its requests and answers are Any to mypy whatever is written here.
+def _call(harness: Harness, node: str, service: str, kind: type[Any], request: Any) -> Any:  # noqa: ANN401
+    """Call `/node/service` and wait for its answer."""
     client = harness.node.create_client(kind, f"/{node}/{service}")
     try:
         harness.spin_until(lambda: client.service_is_ready(), f"/{node}/{service}")
@@ -382,9 +623,54 @@ def _zero_within(ms: float) -> Callable[[Result], bool]:
     return lambda result: result.time_to_zero_ms is not None and result.time_to_zero_ms <= ms
 
 
+def _found(*names: str) -> Callable[[Result], bool]:
+    """The case's own findings `names` all held."""
+    return lambda result: all(result.checks.get(name, False) for name in names)
+
+
 def quick_cases() -> list[Case]:
     """The cases `make test` runs too."""
     return [case for case in _cases() if case.quick]
+
+
+def _respawn_rule(zeroing: bool) -> Callable[[Result], bool]:
+    """Reported and started again, never past a limit; 0 A within 5 ticks where `zeroing`."""
+    def rule(result: Result) -> bool:
+        zeroed = _zero_within(5.0)(result) or not zeroing
+        return _found("reported", "restarted")(result) and zeroed and result.past_limit_deg == 0.0
+    return rule
+
+
+def _kill_cases() -> list[Case]:
+    """SIGKILL of each node mid-saccade (real time, gaze-bringup --isolated --respawn), and once without --respawn."""
+    cases = []
+    zero = "0 A within command_timeout (3 ms; 5 ticks allowed for delivery); "
+    for name in ("gaze_controller", "state_estimator", "parameter_estimator", "gaze_sim"):
+        must = {"gaze_controller": zero, "state_estimator": zero,
+                "parameter_estimator": "the loop goes on with the last estimates; ",
+                "gaze_sim": "(the driver is gone: no current) "}[name]
+        must += "reported, started again" + (" with the whole suite" if name == "gaze_sim" else "") \
+            + ", the loop resumes"
+        zeroing = name in ("gaze_controller", "state_estimator")
+        cases.append(Case(
+            f"SIGKILL {name}", f"SIGKILL of {name} in a 20 deg saccade (under way: > 1 A, 1 deg moved), --respawn",
+            must, _kill(name, respawn=True), _respawn_rule(zeroing), lockstep=False, zero_current=zeroing,
+            bringup=("--isolated", "--respawn"), target=SACCADE))
+    cases.append(Case(
+        "SIGKILL gaze_controller, no --respawn", "SIGKILL of gaze_controller in a 20 deg saccade, no --respawn",
+        zero + "reported; the bring-up stops the rest (exit 1)", _kill("gaze_controller", respawn=False),
+        lambda r: _found("reported", "stopped")(r) and _zero_within(5.0)(r), recovers=False, lockstep=False,
+        zero_current=True, bringup=("--isolated",), target=SACCADE))
+    cases.append(Case(
+        "SIGKILL gaze-bringup", "SIGKILL of gaze-bringup itself (isolated: one process per node)",
+        "no node process left after 2 s", _kill_bringup, _found("gone"), recovers=False, lockstep=False,
+        bringup=("--isolated",), watch=False))
+    for stop in (signal.SIGINT, signal.SIGTERM):
+        cases.append(Case(
+            f"{stop.name} under CPU hog", f"{stop.name} to gaze-bringup (isolated) while {_HOGS} busy processes run",
+            "everything stopped within 3 s, exit 0", _stop_under_hogs(stop), _found("stopped"), recovers=False,
+            lockstep=False, bringup=("--isolated",), watch=False))
+    return cases
 
 
 def _cases() -> list[Case]:
@@ -393,7 +679,7 @@ def _cases() -> list[Case]:
                  "out_of_order", "future"):
         cases.append(Case(f"joint_states {kind}", f"a second publisher sends {kind} joint_states, 1 kHz for 1 s",
                           "refused or bridged; the head stays calm; the loop goes on",
-                          _flood(contract.JOINT_STATES, lambda k, kind=kind: _bad_joint_states(kind, k), 1.0, 1000.0),
+                          _flood(contract.JOINT_STATES, partial(_bad_joint_states, kind), 1.0, 1000.0),
                           _calm, quick=kind == "future"))
     for kind in ("nan", "partial", "future"):
         cases.append(Case(f"state_estimate {kind}", f"{kind} state estimates, 1 kHz for 1 s",
@@ -419,40 +705,53 @@ def _cases() -> list[Case]:
                                                                  for e in r.errors), quick=True, zero_current=True))
     cases.append(Case("param set out of range", "out-of-range `ros2 param set` on every node",
                       "refused, nothing changes", _param_set,
-                      lambda r: all(ok for _, _, ok in getattr(r, "param_notes", [])) and _calm(r)))
-    for name in ("gaze_controller", "state_estimator", "parameter_estimator"):
-        cases.append(Case(f"SIGKILL {name}", f"SIGKILL of {name} 30 ms into a 20 deg saccade",
-                          "0 A within command_timeout (3 ms; 5 ticks allowed for delivery)"
-                          if name != "parameter_estimator" else "the loop goes on with the last estimates",
-                          _kill(name), _zero_within(5.0) if name != "parameter_estimator"
-                          else (lambda r: r.past_limit_deg == 0.0),
-                          recovers=name == "parameter_estimator", lockstep=False,
-                          zero_current=name != "parameter_estimator"))
+                      lambda r: bool(r.param_notes) and all(ok for _, _, ok in r.param_notes) and _calm(r)))
+    cases += _kill_cases()
+    cases.append(Case("CPU hog during an experiment",
+                      f"{_HOGS} busy processes during `gaze-experiment saccades` (lockstep, separate processes)",
+                      "the recorder holds the loop back: every tick of the loop's topics in the bag", _nothing,
+                      _found("every tick"), recovers=False, run=_experiment_under_hogs))
     return cases
+
+
+def _scheduling(log: str) -> str:
+    """How the bring-up's nodes were scheduled, from what they logged."""
+    granted = re.search(r"this process runs with (SCHED_FIFO priority \d+)", log)
+    refused = "not permitted" in log
+    return granted.group(1) if granted and not refused else "normal scheduling (SCHED_FIFO not permitted)"
 
 
 def run_case(case: Case, domain: int) -> Result:
     """One case on a fresh suite on ROS domain `domain`."""
+    if case.run is not None:
+        return case.run(case, domain)
     previous = os.environ.get("ROS_DOMAIN_ID")
     os.environ["ROS_DOMAIN_ID"] = str(domain)  # the suite's processes too
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     workdir = Path(tempfile.mkdtemp(prefix="gaze_faults_"))
-    harness = Harness(context, lockstep=case.lockstep, workdir=workdir)
+    harness = Harness(context, lockstep=case.lockstep, workdir=workdir, bringup_options=case.bringup)
     try:
         harness.start()
         harness.fault_tick = harness.tick
         harness.trace.errors.clear()
         case.inject(harness)
-        target = HOLD if "SIGKILL" not in case.name else SACCADE
-        harness.spin_for(1.5 + _STALL_RESYNC)
-        result = measure(case, harness, harness.fault_tick, target)
-        if hasattr(harness, "param_notes"):
-            result.param_notes = harness.param_notes
-            result.note = ", ".join(f"{node} {name}: {'refused' if ok else 'CHANGED'}"
-                                    for node, name, ok in harness.param_notes)
-        if hasattr(harness, "sent"):
-            result.note = "; ".join(filter(None, [f"{harness.sent} sent", result.note]))
+        if case.watch:
+            harness.spin_for(1.5 + _STALL_RESYNC)
+            result = measure(case, harness, harness.fault_tick, case.target)
+        else:
+            result = Result(case, peak_current=None)
+        if harness.restarted_driver:
+            result.peak_current = None  # the samples after the kill are the new driver's
+        result.checks = dict(harness.checks)
+        result.valid = harness.checks.get("under way", True)
+        result.param_notes = list(harness.param_notes)
+        notes = [f"{harness.sent} sent"] if harness.sent is not None else []
+        notes += [f"{node} {name}: {'refused' if ok else 'CHANGED'}" for node, name, ok in harness.param_notes]
+        notes += harness.notes
+        if harness.bringup is not None:
+            notes.append(_scheduling(harness.bringup.text()))
+        result.note = "; ".join(filter(None, [*notes, result.note]))
         return result
     finally:
         harness.close()
@@ -473,10 +772,12 @@ def table(results: Sequence[Result], load: str) -> str:
             "| past limit [deg] | ticks lost | recovered | verdict | note |", "|---" * 11 + "|"]
     for r in results:
         mode = "lockstep" if r.case.lockstep else "real time"
+        watched = r.case.watch and r.case.run is None
+        recovered = "yes" if r.recovered else "no" if r.case.recovers else "no (stopped, by design)" if watched else "-"
         rows.append(f"| {r.case.fault} | {mode} | {r.case.must} | {number(r.peak_current)} | "
-                    f"{number(r.time_to_zero_ms, 0)} | {number(r.past_target_deg)} | {number(r.past_limit_deg)} | "
-                    f"{r.lost} | "
-                    f"{'yes' if r.recovered else 'no' if r.case.recovers else 'no (stopped, by design)'} | "
+                    f"{number(r.time_to_zero_ms, 0)} | {number(r.past_target_deg) if watched else '-'} | "
+                    f"{number(r.past_limit_deg) if watched else '-'} | {r.lost} | "
+                    f"{recovered} | "
                     f"{'ok' if r.passed else 'FAILED' if r.valid else 'NOT MEASURED (no saccade under way)'} | "
                     f"{r.note} |")
     rows.append("")
@@ -508,7 +809,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     results = []
     for case in cases:
         print(f"gaze-faults: {case.name} ...", flush=True)
-        results.append(run_case(case, domain))
+        try:
+            results.append(run_case(case, domain))
+        except FaultError as error:
+            results.append(Result(case, peak_current=None, valid=True, note=f"could not run: {error}"))
         print(f"gaze-faults: {case.name}: {'ok' if results[-1].passed else 'FAILED'}\n"
               + table(results[-1:], "-").splitlines()[2], flush=True)
     text = table(results, " ".join(f"{v:.2f}" for v in os.getloadavg()))
