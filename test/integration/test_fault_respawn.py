@@ -1,7 +1,7 @@
 """`gaze-bringup --respawn` over real processes: a node killed with SIGKILL is started again and the loop resumes.
 
-Lockstep, so that what is checked is the supervision and not the machine's load (the fault suite,
-`make faults`, measures the same in real time).
+Lockstep, so that what is checked is the supervision and not the machine's load; there a dead node
+restarts the whole suite. The fault suite (`make faults`) measures a node restarted alone in real time.
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ class Head:
         """Send a pan target (again and again: a restarted controller has none) until the head is there."""
         target = math.radians(pan_deg)
         deadline = time.monotonic() + timeout
-        while abs(self.pan - target) > math.radians(0.2):
+        while not abs(self.pan - target) <= math.radians(0.2):  # NaN until the first sample
             if time.monotonic() > deadline:
                 pytest.fail(f"pan at {math.degrees(self.pan):.2f} deg, not {pan_deg} deg, {timeout} s after the target")
             self.targets.publish(contract.gaze_target_message({"pan": contract.GazeTarget(target)}))
@@ -79,7 +79,7 @@ def pid_of(log: Path, name: str, process: subprocess.Popen, after: int = 0) -> i
     return int(next(filter(None, found[-1])))
 
 
-def test_respawn_restarts_a_killed_controller_alone_and_a_killed_driver_with_the_whole_suite(
+def test_respawn_in_lockstep_restarts_the_whole_suite_for_a_killed_controller_and_for_a_killed_driver(
         ros_context: Context, child_env: dict[str, str], tmp_path: Path) -> None:
     log = tmp_path / "bringup.log"
     process = subprocess.Popen([*BRINGUP, "--isolated"], stdout=log.open("w"), stderr=subprocess.STDOUT, env=child_env)
@@ -87,16 +87,15 @@ def test_respawn_restarts_a_killed_controller_alone_and_a_killed_driver_with_the
     try:
         head.reach(10.0)
         controller = pid_of(log, "gaze_controller", process)
-        driver = pid_of(log, "gaze_sim", process)
         os.kill(controller, signal.SIGKILL)
         wait_for_log(log, rf"gaze_controller \(pid {controller}\) exited with code -9 \(killed by SIGKILL\); "
-                     r"started gaze_controller again \(pid \d+\)", process)
-        assert pid_of(log, "gaze_sim", process) == driver  # the rest ran on
+                     r"started the whole suite again \(lockstep pairs estimates by their count\)", process)
         head.reach(-10.0)  # the loop resumed
+        driver = pid_of(log, "gaze_sim", process)
         mark = len(log.read_text())
         os.kill(driver, signal.SIGKILL)
         wait_for_log(log, rf"gaze_sim \(pid {driver}\) exited with code -9 \(killed by SIGKILL\); "
-                     r"started the whole suite again", process)
+                     r"started the whole suite again \(the driver's ticks start at 0\)", process)
         assert pid_of(log, "gaze_sim", process, after=mark) != driver
         head.reach(5.0)  # the new driver's loop, from tick 0
     finally:

@@ -13,11 +13,12 @@ Where the nodes run (each stays its own node, with its name and `--ros-args --pa
 A child that dies is reported with its exit code and the rest are stopped (the driver's current
 is 0 A from its command timeout on, and it stops last). With `--respawn` the dead child is started
 again instead and the loop resumes, the estimators from their initial guesses: a node alone in
-the isolated layout; the whole suite where the dead process held the driver (the composed
-layout's one process, or the driver alone: its ticks start again at 0, which the other nodes'
-stamp checks would refuse as old). A child that ends with status 2 (a parameter or usage error)
-or dies a fourth time within 30 s is not started again. Ctrl-C or SIGTERM stops all, the driver
-last, so the head's current is zero when it goes. The children die with
+the isolated layout in real time; the whole suite where the dead process held the driver (the
+composed layout's one process, or the driver alone: its ticks start again at 0, which the other
+nodes' stamp checks would refuse as old) and in lockstep (the nodes pair parameter estimates with
+samples by their count, which a restarted node cannot take up). A child that ends with status 2
+(a parameter or usage error) or dies a fourth time within 30 s is not started again. Ctrl-C or
+SIGTERM stops all, the driver last, so the head's current is zero when it goes. The children die with
 the bring-up however it ends (SIGKILL included). Where a driver already publishes the joint
 states on this ROS domain, the bring-up refuses to start a second one.
 """
@@ -123,10 +124,12 @@ class Suite:
         respawned.write_text(_RESPAWNED)
         params = [*self.params, respawned]
         index = self.children.index(dead)
-        if any(entry.name == "gaze_sim" for entry in self.groups[index]) and len(self.groups) > 1:
+        driver = any(entry.name == "gaze_sim" for entry in self.groups[index])
+        if (driver or self.lockstep) and len(self.groups) > 1:
             stop_children([child for child in self.children if child is not dead])
             self.children = [self._start(group, params) for group in self.groups]
-            return f"started the whole suite again (the driver's ticks start at 0): {self.describe()}"
+            why = "the driver's ticks start at 0" if driver else "lockstep pairs estimates by their count"
+            return f"started the whole suite again ({why}): {self.describe()}"
         self.children[index] = self._start(self.groups[index], params)
         return f"started {dead.name} again (pid {self.children[index].process.pid})"
 

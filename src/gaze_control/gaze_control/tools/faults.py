@@ -642,7 +642,12 @@ def _respawn_rule(zeroing: bool) -> Callable[[Result], bool]:
 
 
 def _kill_cases() -> list[Case]:
-    """SIGKILL of each node mid-saccade (real time, gaze-bringup --isolated --respawn), and once without --respawn."""
+    """SIGKILL of each node mid-saccade (real time, gaze-bringup --isolated --respawn), and once without --respawn.
+
+    Real time only: in lockstep the controller pairs parameter estimates with samples by their
+    count (gaze_msgs_py.lockstep), which a restarted controller or parameter estimator cannot
+    take up again; it waits for good.
+    """
     cases = []
     zero = "0 A within command_timeout (3 ms; 5 ticks allowed for delivery); "
     for name in ("gaze_controller", "state_estimator", "parameter_estimator", "gaze_sim"):
@@ -716,9 +721,10 @@ def _cases() -> list[Case]:
 
 def _scheduling(log: str) -> str:
     """How the bring-up's nodes were scheduled, from what they logged."""
+    if "not permitted" in log:
+        return "normal scheduling (SCHED_FIFO not permitted)"
     granted = re.search(r"this process runs with (SCHED_FIFO priority \d+)", log)
-    refused = "not permitted" in log
-    return granted.group(1) if granted and not refused else "normal scheduling (SCHED_FIFO not permitted)"
+    return granted.group(1) if granted else "normal scheduling"
 
 
 def run_case(case: Case, domain: int) -> Result:
