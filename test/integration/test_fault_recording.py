@@ -99,7 +99,7 @@ def test_a_recorder_stopped_for_a_second_in_real_time_reports_the_samples_it_los
         ros_context: Context, child_env: dict[str, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("ROS_DOMAIN_ID", child_env["ROS_DOMAIN_ID"])
     bag = tmp_path / "bag"
-    recorder, log = start_recorder(bag, child_env, "--topics", contract.JOINT_STATES)
+    recorder, log = start_recorder(bag, child_env, "--topics", contract.JOINT_STATES, "--executor", "single")
     suite = Suite([CONFIG / "suite.yaml", CONFIG / "head_3c.yaml"], layout="composed")
     watcher = Node("watcher", context=ros_context)
     ticks: list[int] = []
@@ -203,7 +203,8 @@ def test_the_recorder_names_a_publisher_it_heard_only_after_it_had_published(
         early.publish(contract.state_estimate_message(k * 1_000_000, {"pan": contract.JointEstimate(0.0, 0.0, 0.0)}))
     on_time = source.create_publisher(JointState, contract.GAZE_TARGET, contract.TARGET_QOS)
     bag = tmp_path / "bag"
-    recorder, log = start_recorder(bag, child_env, "--topics", contract.STATE_ESTIMATE, contract.GAZE_TARGET)
+    recorder, log = start_recorder(bag, child_env, "--topics", contract.STATE_ESTIMATE, contract.GAZE_TARGET,
+                                   "--executor", "single")
     executor = make_executor("events", ros_context)
     executor.add_node(source)
     try:
