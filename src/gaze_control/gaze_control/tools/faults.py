@@ -134,7 +134,7 @@ class Bringup:
         return pids
 
     def stop(self) -> None:
-        """SIGINT, then SIGKILL if it is still there after 30 s."""
+        """SIGINT, then SIGKILL if it is still there after 30 s; SIGKILL to any node process it left."""
         if self.process.poll() is None:
             self.process.send_signal(signal.SIGINT)
             try:
@@ -142,6 +142,9 @@ class Bringup:
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait()
+        for pid in self.pids().values():
+            if alive(pid):
+                os.kill(pid, signal.SIGKILL)  # a case's failure: they outlived their supervisor
 
 
 # --- watching the head ---------------------------------------------------------------------------
