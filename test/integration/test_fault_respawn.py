@@ -88,13 +88,13 @@ def test_respawn_in_lockstep_restarts_the_whole_suite_for_a_killed_controller_an
         head.reach(10.0)
         controller = pid_of(log, "gaze_controller", process)
         os.kill(controller, signal.SIGKILL)
-        wait_for_log(log, rf"gaze_controller \(pid {controller}\) exited with code -9 \(killed by SIGKILL\); "
+        wait_for_log(log, rf"gaze_controller exited with code -9 \(killed by SIGKILL\), pid {controller}; "
                      r"started the whole suite again \(lockstep pairs estimates by their count\)", process)
         head.reach(-10.0)  # the loop resumed
         driver = pid_of(log, "gaze_sim", process)
         mark = len(log.read_text())
         os.kill(driver, signal.SIGKILL)
-        wait_for_log(log, rf"gaze_sim \(pid {driver}\) exited with code -9 \(killed by SIGKILL\); "
+        wait_for_log(log, rf"gaze_sim exited with code -9 \(killed by SIGKILL\), pid {driver}; "
                      r"started the whole suite again \(the driver's ticks start at 0\)", process)
         assert pid_of(log, "gaze_sim", process, after=mark) != driver
         head.reach(5.0)  # the new driver's loop, from tick 0
@@ -117,7 +117,7 @@ def test_respawn_in_the_composed_layout_starts_its_one_process_with_every_node_a
         head.reach(10.0)
         container = pid_of(log, "gaze_head", process)
         os.kill(container, signal.SIGKILL)
-        wait_for_log(log, rf"gaze_head \(pid {container}\) exited with code -9 \(killed by SIGKILL\); "
+        wait_for_log(log, rf"gaze_head exited with code -9 \(killed by SIGKILL\), pid {container}; "
                      r"started gaze_head again \(pid \d+\)", process)
         head.reach(-10.0)
     finally:

@@ -179,8 +179,8 @@ def supervise(suite: Suite, respawn: bool = False) -> int:
             while True:
                 while (dead := suite.dead_child()) is None:
                     time.sleep(0.02)
-                what = f"gaze-bringup: {dead.name} (pid {dead.process.pid}) exited with code " \
-                    f"{dead.process.returncode}{exit_description(dead.process.returncode)}"
+                what = f"gaze-bringup: {dead.name} exited with code {dead.process.returncode}" \
+                    f"{exit_description(dead.process.returncode)}, pid {dead.process.pid}"
                 done = suite.respawn(dead, Path(scratch)) if respawn else None
                 if done is None:
                     print(f"{what}; stopping the rest" + ("" if not respawn else " (not started again: "

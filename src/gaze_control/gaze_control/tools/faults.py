@@ -108,8 +108,8 @@ def _normal_scheduling() -> None:
 
 
 # Each child as gaze-bringup prints it: "name (pid N)" or "name [nodes] (pid N)", and when started
-# again "started name again (pid N)"; not "name (pid N) exited ...", its death.
-_PID = re.compile(r"started (\w+) again \(pid (\d+)\)|(\w+)(?: \[[^\]]*\])? \(pid (\d+)\)(?! exited)")
+# again "started name again (pid N)" (its death reads "name exited with code C, pid N").
+_PID = re.compile(r"started (\w+) again \(pid (\d+)\)|(\w+)(?: \[[^\]]*\])? \(pid (\d+)\)")
 
 
 class Bringup:
@@ -181,7 +181,10 @@ class Harness:
                  bringup_options: Sequence[str] | None = None) -> None:
         # A lost message stalls a lockstep loop until the driver resynchronises: sooner here.
         overrides = workdir / "faults.yaml"
-        overrides.write_text(f"gaze_sim:\n  ros__parameters:\n    stall_resync: {_STALL_RESYNC}\n")
+        # The bring-up's cases kill drivers: a killed one lingers in the graph for ~20 s, which the next
+        # case's driver must not take for a running one (the harness kills whatever a case leaves).
+        check = "    driver_check_time: 0.0\n" if bringup_options is not None else ""
+        overrides.write_text(f"gaze_sim:\n  ros__parameters:\n    stall_resync: {_STALL_RESYNC}\n{check}")
         self.params = [*(p.resolve() for p in PARAMS), overrides]
         self.workdir = workdir
         self.suite = Suite(self.params, lockstep=lockstep)
@@ -252,15 +255,15 @@ class Harness:
             self.executor.spin_once(timeout_sec=0.01)
         return True
 
-    def start(self) -> None:
-        """Bring the suite up, wait for the loop, hold the target until settled."""
+    def start(self, commands: int = 200) -> None:
+        """Bring the suite up, wait for `commands` current commands (the loop runs), hold the target until settled."""
         started = time.monotonic()
         if self.bringup_options is None:
             self.suite.start()
         else:
             self.bringup = Bringup(self.workdir, self.params, *self.bringup_options)
         # Python's start-up of five processes takes a minute and more on a machine busy with other work.
-        self.spin_until(lambda: self.trace.commands > 200, "the loop to run (current commands flowing)", 180.0)
+        self.spin_until(lambda: self.trace.commands >= commands, "the loop to run (current commands flowing)", 180.0)
         self.spin_until(lambda: self.targets.get_subscription_count() > 0, "the controller's target reader")
         self.send_target(HOLD)
         # Settled, and the driver past its check for other drivers (an injected joint_states
@@ -380,10 +383,8 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
     flowing = harness.try_spin_until(lambda: trace.commands >= commands_before + 50, 5.0)
     dead = harness.dead()
     result.recovered = holding and flowing and not dead
-    if dead:
-        result.note = f"exited: {', '.join(dead)}"
-    if not flowing:
-        result.note = f"{trace.commands - commands_before} commands in 5 s after"
+    result.note = "; ".join(([f"exited: {', '.join(dead)}"] if dead else [])
+                            + ([] if flowing else [f"{trace.commands - commands_before} commands in 5 s after"]))
     result.errors = sorted(set(trace.errors))
     return result
 def _bad_joint_states(kind: str, k: int) -> JointState:
@@ -495,7 +496,7 @@ def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
         os.kill(pid, signal.SIGKILL)
         killed_at = time.monotonic()
         harness.killed = name
-        death = re.compile(rf"{name} \(pid {pid}\) exited with code -9 \(killed by SIGKILL\)")
+        death = re.compile(rf"{name} exited with code -9 \(killed by SIGKILL\), pid {pid}")
         harness.checks["reported"] = harness.try_spin_until(lambda: death.search(bringup.text()) is not None, 10.0)
         harness.notes.append(f"reported after {time.monotonic() - killed_at:.2f} s" if harness.checks["reported"]
                              else "NOT reported within 10 s")
@@ -741,7 +742,8 @@ def run_case(case: Case, domain: int) -> Result:
     workdir = Path(tempfile.mkdtemp(prefix="gaze_faults_"))
     harness = Harness(context, lockstep=case.lockstep, workdir=workdir, bringup_options=case.bringup)
     try:
-        harness.start()
+        # A case about the processes needs every node up (the controller answers), not the loop on time.
+        harness.start(200 if case.watch else 1)
         harness.fault_tick = harness.tick
         harness.trace.errors.clear()
         case.inject(harness)
@@ -794,13 +796,27 @@ def table(results: Sequence[Result], load: str) -> str:
     return "\n".join(rows)
 
 
-def write_readme(path: Path, text: str) -> None:
-    """Put `text` between the README's faults markers."""
+def write_readme(path: Path, text: str, merge: bool = False) -> None:
+    """Put `text` between the README's faults markers; with `merge`, only its rows (by fault) into the table there."""
     readme = path.read_text()
     if _BEGIN not in readme or _END not in readme:
         raise FaultError(f"{path}: no {_BEGIN} ... {_END} section to write the table into")
     head, rest = readme.split(_BEGIN, 1)
+    if merge:
+        text = _merged(rest.split(_END, 1)[0].strip("\n"), text)
     path.write_text(f"{head}{_BEGIN}\n{text}\n{_END}{rest.split(_END, 1)[1]}")
+
+
+def _merged(old: str, new: str) -> str:
+    """The table `old` with the rows of `new` in place of those of the same fault (new ones at the end)."""
+    def rows(table: str) -> list[str]:
+        return [line for line in table.splitlines()[2:] if line.startswith("| ")]
+
+    updates = {row.split(" | ")[0]: row for row in rows(new)}
+    kept = [updates.pop(row.split(" | ")[0], row) for row in rows(old)]
+    footer = [line for line in old.splitlines() if line.startswith("Measured by")]
+    again = new.splitlines()[-1].replace("Measured by `make faults`", "rows re-measured by `make faults --cases`")
+    return "\n".join([*new.splitlines()[:2], *kept, *updates.values(), "", *footer, again])
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -808,7 +824,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="gaze-faults", description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="only the quick cases (those make test runs)")
     parser.add_argument("--cases", nargs="+", metavar="NAME", help="only the cases whose name contains one of these")
-    parser.add_argument("--readme", type=Path, help="write the table into this README")
+    parser.add_argument("--readme", type=Path, help="write the table into this README (with --cases: those rows)")
     options = parser.parse_args(argv)
     cases = [c for c in _cases() if (c.quick or not options.quick)
              and (not options.cases or any(part in c.name for part in options.cases))]
@@ -827,7 +843,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     text = table(results, " ".join(f"{v:.2f}" for v in os.getloadavg()))
     print(text)
     if options.readme:
-        write_readme(options.readme, text)
+        write_readme(options.readme, text, merge=bool(options.cases))
     return 0 if all(r.passed for r in results) else 1
 
 
