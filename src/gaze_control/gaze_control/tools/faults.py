@@ -570,7 +570,7 @@ def _experiment_under_hogs(case: Case, domain: int) -> Result:
             wall, load = time.monotonic() - started, os.getloadavg()[0]
         bag = workdir / "bags" / "saccades-head_3c-hybrid"
         account = TickAccount(1_000_000)
-        if bag.exists():
+        if done.returncode == 0:
             for message in read_ros_messages(bag, list(_TICKED)):
                 stamped: JointState = message.message  # the ticked topics are JointState
                 account.add_stamp(message.topic, contract.sample_index(contract.stamp_to_ns(stamped.header.stamp),
