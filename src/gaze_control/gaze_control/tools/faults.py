@@ -24,6 +24,7 @@ code is 1 when a case broke its rule. --quick runs the cases `make test` runs to
 from __future__ import annotations
 
 import argparse
+import fcntl
 import math
 import os
 import re
@@ -731,6 +732,32 @@ def _scheduling(log: str) -> str:
     return granted.group(1) if granted else "normal scheduling"
 
 
+_DOMAIN_LOCKS = Path(os.environ.get("GAZE_DOMAIN_LOCKS", "/tmp/gaze_head_domain_locks"))  # as the tests claim them
+
+
+@contextmanager
+def free_domain(start: int) -> Iterator[int]:
+    """A ROS domain in 1..100 from `start` on that no one else holds (an flock, as test/conftest.py takes).
+
+    A fresh one per case: a node killed by a case lingers in its domain's graph for about 20 s,
+    and the next case's nodes would count it (a second driver or commander).
+    """
+    _DOMAIN_LOCKS.mkdir(parents=True, exist_ok=True)
+    for offset in range(100):
+        candidate = (start - 1 + offset) % 100 + 1
+        with (_DOMAIN_LOCKS / f"{candidate}.lock").open("w") as handle:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                continue
+            try:
+                yield candidate
+            finally:
+                fcntl.flock(handle, fcntl.LOCK_UN)
+            return
+    raise FaultError("no free ROS_DOMAIN_ID in 1..100")
+
+
 def run_case(case: Case, domain: int) -> Result:
     """One case on a fresh suite on ROS domain `domain`."""
     if case.run is not None:
@@ -828,14 +855,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     options = parser.parse_args(argv)
     cases = [c for c in _cases() if (c.quick or not options.quick)
              and (not options.cases or any(part in c.name for part in options.cases))]
-    domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
+    first = int(os.environ.get("ROS_DOMAIN_ID", "0"))
     # SIGTERM unwinds like Ctrl-C, so that each case's suite is stopped on the way out.
     signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
     results = []
-    for case in cases:
+    for number, case in enumerate(cases):
         print(f"gaze-faults: {case.name} ...", flush=True)
         try:
-            results.append(run_case(case, domain))
+            with free_domain(first + number) as domain:
+                results.append(run_case(case, domain))
         except FaultError as error:
             results.append(Result(case, peak_current=None, valid=True, note=f"could not run: {error}"))
         print(f"gaze-faults: {case.name}: {'ok' if results[-1].passed else 'FAILED'}\n"
