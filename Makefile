@@ -37,4 +37,5 @@ bench: $(STAMP)
 
 # The fault-injection suite: every case, its table written into the README.
 faults: $(STAMP)
+	GAZE_REALTIME_TESTS=1 $(VPY) -m pytest -q test/integration/test_fault_recording.py
 	$(VPY) -m gaze_control.tools.faults --readme README.md

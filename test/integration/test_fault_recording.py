@@ -95,6 +95,9 @@ def test_a_recorder_stopped_for_a_second_in_lockstep_holds_the_loop_and_its_bag_
     assert contract.stamp_to_ns(first.header.stamp) == 0
 
 
+# Real time: how many samples DDS buffers for a stopped reader, and when the driver is heard, depend on
+# the machine's load; `make faults` runs it (with GAZE_REALTIME_TESTS=1), `make test` stays deterministic.
+@pytest.mark.skipif(not os.environ.get("GAZE_REALTIME_TESTS"), reason="real time: in make faults")
 def test_a_recorder_stopped_for_a_second_in_real_time_reports_the_samples_it_lost(
         ros_context: Context, child_env: dict[str, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("ROS_DOMAIN_ID", child_env["ROS_DOMAIN_ID"])
@@ -109,7 +112,8 @@ def test_a_recorder_stopped_for_a_second_in_real_time_reports_the_samples_it_los
     executor.add_node(watcher)
     try:
         suite.start()
-        spin_until(executor, lambda: _salvageable(bag) > 200, timeout=60.0)  # the recorder hears the driver
+        # The recorder hears the driver, and so does the watcher.
+        spin_until(executor, lambda: _salvageable(bag) > 200 and bool(ticks), timeout=60.0)
         os.kill(recorder.pid, signal.SIGSTOP)
         try:
             stopped_at = ticks[-1]

@@ -354,8 +354,10 @@ class ReferenceCurve:
 
     def bend(self, lead: float) -> tuple[float, float, float]:
         """Position [rad] and rate [rad/s] beyond the ramp, and phi_ddot_ref [rad/s^2], `lead` [s] from now."""
-        frame_age = 0.0 if self._last is None else self._last.age
-        age = min(self._since * self._sample_time + frame_age + lead, self._span)
+        # From the frame's arrival, not its instant: bending over a tracker's latency too (40 ms, more
+        # than a frame interval) extrapolates a fitted acceleration that far and swings (2.5-5.6 px
+        # RMS on the vision sweep against 1.4).
+        age = min(self._since * self._sample_time + lead, self._span)
         a, j = self._acceleration, self._jerk
         return a * age**2 / 2.0 + j * age**3 / 6.0, a * age + j * age**2 / 2.0, a + j * age
 
