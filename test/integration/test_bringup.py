@@ -232,7 +232,9 @@ def test_a_second_bringup_on_a_domain_with_a_running_driver_refuses_to_start(ros
         second = subprocess.run(BRINGUP, capture_output=True, text=True, env=child_env, timeout=60)
         # Refused by the bring-up (2) or, when discovery was slower than its look, by its container (1).
         assert second.returncode in (1, 2), second.stdout + second.stderr
-        assert "a driver runs already" in second.stderr
+        # The bring-up's words, or its driver's (which looks for another driver itself).
+        said = second.stdout + second.stderr
+        assert "a driver runs already" in said or "refusing to run a second one" in said, said
     finally:
         node.destroy_node()
         first.send_signal(signal.SIGINT)
