@@ -8,6 +8,7 @@ bag of both heads recorded alongside. A second simulator's /clock on the domain 
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -71,7 +72,19 @@ def head_namespaces(node: Node, topic: str, publishers: bool) -> set[str]:
     return {info.node_namespace for info in infos if info.node_name != "two_heads_bag"}
 
 
-def test_two_heads_on_one_domain_each_reach_their_own_targets(ros_context: Context, tmp_path: Path) -> None:
+_CHILD = "GAZE_TWO_HEADS_CHILD"
+
+
+def test_two_heads_on_one_domain_each_reach_their_own_targets(child_env: dict[str, str]) -> None:
+    """In a process of its own: after other tests in the same pytest process its loop stalled for good (cause open)."""
+    result = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                             f"{__file__}::test_two_heads_each_reach_their_own_targets_in_this_process"],
+                            env={**child_env, _CHILD: "1"}, capture_output=True, text=True, timeout=400)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+@pytest.mark.skipif(os.environ.get(_CHILD) != "1", reason="run in its own process by the test above")
+def test_two_heads_each_reach_their_own_targets_in_this_process(ros_context: Context, tmp_path: Path) -> None:
     group = TickGroup()
     executor = make_executor("events", ros_context)
     bag = tmp_path / "both"
