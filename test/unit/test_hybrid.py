@@ -31,6 +31,7 @@ from gaze_control.core.control.hybrid import (
     StateLike,
     Target,
     predict_state,
+    rest_aim,
 )
 from gaze_control.core.estimation.kalman import KalmanConfig, KalmanFilter
 from gaze_control.core.model import AxisModel
@@ -499,16 +500,15 @@ def test_at_rest_within_half_a_count_the_law_holds_its_current_while_tau_d_drift
     assert followed[2] - followed[0] == pytest.approx(0.1 / TORQUE_CONSTANT, rel=0.2)
 
 
-@pytest.mark.parametrize("plant", sorted(PLANTS))
-def test_a_12_bit_encoder_reads_every_saccade_to_rest_in_the_band(plant: str) -> None:
-    """The encoder, the Kalman filter and the controller all at 12 bits (a count of 0.088 deg); true model."""
-    counts, goal = 4096, math.radians(30.0)
-    axis = SimulatedAxis(AxisConfig(PLANTS[plant], MAX_CURRENT, counts, 0.0, -1.5708, 1.5708),
+def coarse_encoder_readings(plant: str, counts: int, noise: float, goal: float) -> list[float]:
+    """Encoder readings of -goal -> +goal at k = 100 and back at k = 700: encoder, filter and controller at `counts`."""
+    axis = SimulatedAxis(AxisConfig(PLANTS[plant], MAX_CURRENT, counts, noise, -1.5708, 1.5708),
                          sample_time=SAMPLE_TIME, delay_samples=1, position=-goal)
-    kalman = KalmanFilter(KalmanConfig(torque_constant=TORQUE_CONSTANT, encoder_counts=counts), sample_time=SAMPLE_TIME)
+    kalman = KalmanFilter(KalmanConfig(torque_constant=TORQUE_CONSTANT, encoder_counts=counts, position_noise=noise),
+                          sample_time=SAMPLE_TIME)
     controller, model = HybridController(HybridConfig(encoder_counts=counts)), true_model(PLANTS[plant])
     readings, previous = [], [0.0]
-    for k in range(1200):  # -30 deg -> +30 deg at k = 100, back at k = 700
+    for k in range(1200):
         target = Target(-goal if k < 100 or k >= 700 else goal)
         reading = axis.measure()
         state = kalman.step(k, reading, axis.applied_current, model)
@@ -517,9 +517,38 @@ def test_a_12_bit_encoder_reads_every_saccade_to_rest_in_the_band(plant: str) ->
         previous = [output.current]
         axis.advance(output.current)
         readings.append(reading)
-    bound = minimum_time(model, TORQUE_CONSTANT, MAX_CURRENT, -goal, goal)
+    return readings
+
+
+@pytest.mark.parametrize(("plant", "counts", "noise", "goal_deg"), [
+    ("3c", 4096, 0.0, 30.0), ("5c", 4096, 0.0, 30.0),
+    # The nearest count to 30 deg is 0.015 deg above it and the next one out of the band: held at
+    # that count's centre, the noise read it 2.7 % of the samples (on 3c the hold still hunts: 1.3x).
+    ("5c", 8192, 2e-4, 30.0),
+])
+def test_a_coarse_encoder_reads_every_saccade_to_rest_in_the_band(plant: str, counts: int, noise: float,
+                                                                   goal_deg: float) -> None:
+    """12 bits (a count of 0.088 deg) without noise; 13 bits with 2e-4 rad of noise."""
+    goal = math.radians(goal_deg)
+    readings = coarse_encoder_readings(plant, counts, noise, goal)
+    bound = minimum_time(true_model(PLANTS[plant]), TORQUE_CONSTANT, MAX_CURRENT, -goal, goal)
     for start, sign in ((100, 1.0), (700, -1.0)):
         errors = [sign * (r - sign * goal) for r in readings[start:start + 600]]
         assert max(errors) <= SETTLE_BAND  # overshoot, as read
         outside = [k for k, e in enumerate(errors) if abs(e) > SETTLE_BAND]
         assert outside[-1] + 1 <= 1.06 * bound / SAMPLE_TIME  # settled for good, as read
+
+
+@pytest.mark.parametrize(("counts", "goal_deg", "aim_counts"), [
+    (4096, 10.0, 114.0),  # 113.8 counts: 114 alone is within 0.05 deg, its centre
+    (4096, 20.0, 227.5),  # 227.6: 227 (-0.049 deg) and 228 (+0.039): their boundary
+    (8192, 10.0, 227.5),  # 227.6: 227 and 228 again (a 13-bit count is half a 12-bit one)
+    (8192, 20.0, 455.0),  # 455.1: 454, 455, 456: the middle one's centre
+    (64, 10.0, 2.0),  # no count within 0.05 deg: the nearest
+])
+def test_a_target_at_rest_is_aimed_at_the_middle_of_the_readings_within_the_tolerance(
+        counts: int, goal_deg: float, aim_counts: float) -> None:
+    count = 2.0 * math.pi / counts
+    aim = rest_aim(math.radians(goal_deg), count, math.radians(0.05))
+    assert aim / count == pytest.approx(aim_counts, abs=1e-9)
+    assert rest_aim(-math.radians(goal_deg), count, math.radians(0.05)) == pytest.approx(-aim, abs=1e-15)

@@ -65,6 +65,7 @@ __all__ = [
     "HybridConfig",
     "HybridController",
     "ReferenceCurve",
+    "rest_aim",
     "SaccadeSwitch",
     "StateLike",
     "Target",
@@ -116,6 +117,10 @@ class HybridConfig:
     # position error the loop can see, so the thresholds are at least a few of it and a target at
     # rest is held to the count that reads nearest to it (HybridController, "Encoder").
     encoder_counts: int = 2**17
+    # How close to a target at rest its readings must stay [rad] (hybrid): the suite's settle band
+    # (core.analysis.saccade_metrics.SETTLE_BAND). The axis is aimed at the middle of the readings
+    # within it (rest_aim), where position noise is least likely to show one outside.
+    rest_tolerance: float = math.radians(0.05)
 
     def __post_init__(self) -> None:
         try:
@@ -147,6 +152,7 @@ HYBRID_RANGES = {
     "coulomb_sign_width": Range(0.0, 10.0, "rad/s"),
     "friction_braking_share": Range(0.0, 1.0),
     "encoder_counts": Range(4, 2**30, "counts", integer=True),
+    "rest_tolerance": Range(0.0, math.pi, "rad"),
 }
 
 
@@ -239,6 +245,24 @@ def predict_state(
         position += 0.5 * (velocity + new_velocity) * sample_time
         velocity = new_velocity
     return AxisState(position, velocity, state.disturbance_torque)
+
+
+def rest_aim(target: float, count: float, tolerance: float) -> float:
+    """Where to hold an axis whose target rests at `target` [rad], read by an encoder of count `count` [rad].
+
+    The readings within `tolerance` of the target are counts k q, k_lo..k_hi; the positions that
+    read as one of them span [k_lo q - q / 2, k_hi q + q / 2], and its middle is the farthest from
+    a reading outside: the centre of a count, or the boundary of two (where noise only flickers
+    the reading between two good counts). Position noise of std sigma shows a reading outside once
+    its margin, (k_hi - k_lo + 1) q / 2, is within a few sigma: the centre of the count nearest the
+    target instead (a 13-bit count of 0.044 deg and 2e-4 rad of noise read outside a 0.05 deg band
+    2.7 % of the samples there, against 0.006 % at the boundary). No count within tolerance: the
+    nearest one.
+    """
+    lowest, highest = math.ceil((target - tolerance) / count), math.floor((target + tolerance) / count)
+    if lowest > highest:
+        return round(target / count) * count
+    return 0.5 * (lowest + highest) * count
 
 
 def _current_for_acceleration(
@@ -367,8 +391,8 @@ class HybridController:
 
     Encoder (hybrid): positions within one count q read the same, so the estimate of a resting
     axis is the count's centre whatever the true position in it, and a 12-bit count (0.088 deg)
-    is wider than a settle band. Hence: a target at rest is aimed at as the encoder reads it, the
-    centre of the nearest count, the one place a resting axis can be seen to be; eps_u is at
+    is wider than a settle band. Hence: a target at rest is aimed at where the encoder reads it
+    best, the middle of the readings within rest_tolerance of it (rest_aim); eps_u is at
     least 2 q and eps_l at least q / 2, so that one count of error does not start a saccade and
     pursuit can take over at all; and once pursuit holds the axis within half a count at rest
     (the terminal hold), the position error is taken as 0 and tau_d as its value on entry. There
@@ -429,8 +453,8 @@ class HybridController:
             return _safe_output(self._switch.saccade)
         if not self._literal:
             self._reference.update(target)
-            if target.rate == 0.0:  # at rest: as the encoder reads it (class docstring)
-                target = Target(round(target.position / self._count) * self._count)
+            if target.rate == 0.0:  # at rest: where the encoder reads it best (class docstring)
+                target = Target(rest_aim(target.position, self._count, self.config.rest_tolerance))
         out = self._control(target, state, model_used, torque_constant, max_current, previous_commands)
         if not _finite(out.current, out.sliding_variable, out.gain.value):
             return _safe_output(self._switch.saccade)
