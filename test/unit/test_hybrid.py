@@ -506,7 +506,8 @@ def coarse_encoder_readings(plant: str, counts: int, noise: float, goal: float) 
                          sample_time=SAMPLE_TIME, delay_samples=1, position=-goal)
     kalman = KalmanFilter(KalmanConfig(torque_constant=TORQUE_CONSTANT, encoder_counts=counts, position_noise=noise),
                           sample_time=SAMPLE_TIME)
-    controller, model = HybridController(HybridConfig(encoder_counts=counts)), true_model(PLANTS[plant])
+    controller = HybridController(HybridConfig(encoder_counts=counts, position_noise=noise))
+    model = true_model(PLANTS[plant])
     readings, previous = [], [0.0]
     for k in range(1200):
         target = Target(-goal if k < 100 or k >= 700 else goal)
@@ -548,7 +549,10 @@ def test_a_coarse_encoder_reads_every_saccade_to_rest_in_the_band(plant: str, co
 ])
 def test_a_target_at_rest_is_aimed_at_the_middle_of_the_readings_within_the_tolerance(
         counts: int, goal_deg: float, aim_counts: float) -> None:
-    count = 2.0 * math.pi / counts
-    aim = rest_aim(math.radians(goal_deg), count, math.radians(0.05))
+    count, tolerance = 2.0 * math.pi / counts, math.radians(0.05)
+    aim = rest_aim(math.radians(goal_deg), count, tolerance, 1e-4)
     assert aim / count == pytest.approx(aim_counts, abs=1e-9)
-    assert rest_aim(-math.radians(goal_deg), count, math.radians(0.05)) == pytest.approx(-aim, abs=1e-15)
+    assert rest_aim(-math.radians(goal_deg), count, tolerance, 1e-4) == pytest.approx(-aim, abs=1e-15)
+    # Without noise only a count's centre can be seen to be reached: the nearest.
+    nearest = round(math.radians(goal_deg) / count)
+    assert rest_aim(math.radians(goal_deg), count, tolerance, 0.0) / count == pytest.approx(nearest, abs=1e-9)

@@ -6,7 +6,14 @@ The cores' `AxisModel` keeps its fields in this order (a test proves it), so a m
 
 from __future__ import annotations
 
-__all__ = ["PARAMETERS"]
+from gaze_msgs_py.ranges import Range
+
+__all__ = ["ENCODER_COUNTS", "PARAMETERS", "POSITION_NOISE"]
 
 # The five parameters of eq. (5) per joint on /head/parameter_estimates, and in every array of them.
 PARAMETERS: tuple[str, ...] = ("inertia", "viscous_friction", "spring", "coulomb_friction", "unbalance_torque")
+
+# The driver's encoder, which the cores that read its positions are configured with: the ranges
+# of the parameters gaze_msgs_py.limits.ENCODER declares alike in every such node.
+ENCODER_COUNTS = Range(4, 2**30, "counts", integer=True)  # counts per revolution
+POSITION_NOISE = Range(0.0, 0.1, "rad")  # std of the reading's noise before quantisation

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from gaze_control.core.model import DELAY_SAMPLES, SAMPLE_TIME
 from gaze_msgs_py.contract import JOINTS
-from gaze_msgs_py.limits import DRIVE_LIMITS, check_position_limits
+from gaze_msgs_py.limits import DRIVE_LIMITS, ENCODER, check_position_limits
 from gaze_msgs_py.parameters import ParameterSpec, Value, load_node_values, per_joint
 from gaze_msgs_py.ranges import out_of_range
 from gaze_sim.axis import AxisConfig
@@ -61,8 +61,7 @@ AXIS = [
     _plant("unbalance_torque", 0.1, "tau_u, unbalance torque amplitude (times cos(phi))"),
     _plant("external_torque", 0.0, "tau_ext, an unmodelled external torque (test input)"),
     _plant("torque_constant", 0.51, "k_m, motor torque constant (load side)"),
-    ParameterSpec("encoder_counts", 131072, "encoder counts per revolution", "counts", 4, 2**30),
-    ParameterSpec("position_noise", 0.0, "measurement noise std, before quantisation", "rad", 0.0, 0.1),
+    *ENCODER,
     *DRIVE_LIMITS,
     ParameterSpec("initial_position", 0.0, "position at start-up", "rad", -6.3, 6.3, read_only=True),
 ]

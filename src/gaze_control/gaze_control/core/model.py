@@ -15,12 +15,14 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from gaze_msgs_py.ranges import Range
-from gaze_msgs_py.wire import PARAMETERS
+from gaze_msgs_py.wire import ENCODER_COUNTS, PARAMETERS, POSITION_NOISE
 
 __all__ = [
     "DELAY_SAMPLES",
+    "ENCODER_COUNTS",
     "MODEL_RANGES",
     "PARAMETER_NAMES",
+    "POSITION_NOISE",
     "SAMPLE_TIME",
     "TORQUE_CONSTANT",
     "AxisModel",

@@ -14,7 +14,7 @@ from gaze_control.nodes.estimator_schema import (
     TORQUE_CONSTANT,
 )
 from gaze_msgs_py.contract import JOINTS
-from gaze_msgs_py.limits import DRIVE_LIMITS, RATE_LIMIT, check_position_limits
+from gaze_msgs_py.limits import DRIVE_LIMITS, ENCODER, RATE_LIMIT, check_position_limits
 from gaze_msgs_py.parameters import ParameterSpec, Value, per_joint
 
 NODE_NAME = "gaze_controller"
@@ -39,6 +39,7 @@ TUNING = [
     _tuning("coulomb_sign_width", "hybrid: speed over which the Coulomb feedforward fades in"),
     _tuning("friction_braking_share",
             "hybrid: share of the estimated friction the switching line counts as braking help"),
+    _tuning("rest_tolerance", "hybrid: a target at rest is aimed at the middle of the encoder readings within this"),
 ]
 
 AXIS = [
@@ -46,9 +47,7 @@ AXIS = [
     *DRIVE_LIMITS,
     RATE_LIMIT,
     *INITIAL_MODEL,
-    ParameterSpec.ranged("encoder_counts", _DEFAULTS.encoder_counts, "hybrid: encoder counts per revolution (the "
-                         "driver's, shared in the plant file's /**): the least error the loop sees",
-                         HYBRID_RANGES["encoder_counts"], read_only=True),
+    *ENCODER,
 ]
 
 SCHEMA = [
@@ -74,6 +73,7 @@ def hybrid_config(values: Mapping[str, Value], joint: str) -> HybridConfig:
         sample_time=float(values["sample_time"]),
         delay_samples=int(values["actuation_delay"]),
         encoder_counts=int(values[f"{joint}.encoder_counts"]),
+        position_noise=float(values[f"{joint}.position_noise"]),
         **{spec.name: float(values[spec.name]) for spec in TUNING},
     )
 

@@ -15,6 +15,7 @@ from gaze_control.core.estimation.parameter_estimation import ESTIMATOR_RANGES, 
 from gaze_control.core.estimation.rls import RLS_RANGES, ParameterBounds, RlsConfig
 from gaze_control.core.model import PARAMETER_NAMES, AxisModel
 from gaze_msgs_py.contract import JOINTS
+from gaze_msgs_py.limits import ENCODER
 from gaze_msgs_py.parameters import ParameterSpec, Value, per_joint
 
 _KALMAN_DEFAULTS = KalmanConfig(torque_constant=0.51)
@@ -70,8 +71,7 @@ PARAMETER_ESTIMATOR_AXIS = [
     _estimator("outlier_gate", 8.0, "a single equation beyond this many residual std is refused"),
     _estimator("min_acceleration", 20.0, "update only on windows accelerating at least this much on average, "
                "so smooth pursuit keeps what saccades taught (0: every moving window); more for a coarse encoder"),
-    _estimator("encoder_counts", 2**17, "encoder counts per revolution (the driver's, shared in the plant file's /**)"),
-    _estimator("position_noise", 0.0, "encoder noise std before quantisation (the driver's, shared likewise)"),
+    *ENCODER,
 ]
 PARAMETER_ESTIMATOR_SCHEMA = [SAMPLE_TIME, PUBLISH_PERIOD, DIAGNOSTICS_PERIOD,
                               *per_joint(JOINTS, PARAMETER_ESTIMATOR_AXIS)]
@@ -79,8 +79,7 @@ PARAMETER_ESTIMATOR_SCHEMA = [SAMPLE_TIME, PUBLISH_PERIOD, DIAGNOSTICS_PERIOD,
 STATE_ESTIMATOR_AXIS = [
     TORQUE_CONSTANT,
     *INITIAL_MODEL,
-    _kalman("encoder_counts", "encoder counts per revolution (the driver's, shared in the plant file's /**)"),
-    _kalman("position_noise", "encoder noise std before quantisation (the driver's, shared likewise)"),
+    *ENCODER,
     _kalman("measurement_noise", "position measurement noise std; 0: from encoder_counts and position_noise"),
     _kalman("innovation_window", "samples over which the innovations check the measurement noise"),
     ParameterSpec("innovation_warning_ratio", 3.0, "warn when the mean squared innovation exceeds its "

@@ -46,6 +46,8 @@ from gaze_control.core.control.sliding_mode import (
 from gaze_control.core.control.state_space import natural_frequency, state_space_current, state_space_gains
 from gaze_control.core.model import (
     DELAY_SAMPLES,
+    ENCODER_COUNTS,
+    POSITION_NOISE,
     SAMPLE_TIME,
     AxisModel,
     axis_torque,
@@ -117,6 +119,7 @@ class HybridConfig:
     # position error the loop can see, so the thresholds are at least a few of it and a target at
     # rest is held to the count that reads nearest to it (HybridController, "Encoder").
     encoder_counts: int = 2**17
+    position_noise: float = 0.0  # std of the encoder's noise before quantisation [rad], the driver's (hybrid)
     # How close to a target at rest its readings must stay [rad] (hybrid): the suite's settle band
     # (core.analysis.saccade_metrics.SETTLE_BAND). The axis is aimed at the middle of the readings
     # within it (rest_aim), where position noise is least likely to show one outside.
@@ -151,7 +154,8 @@ HYBRID_RANGES = {
     "inner_inertia_scale": Range(1e-3, 100.0, "s/sqrt(kg m^2)"),
     "coulomb_sign_width": Range(0.0, 10.0, "rad/s"),
     "friction_braking_share": Range(0.0, 1.0),
-    "encoder_counts": Range(4, 2**30, "counts", integer=True),
+    "encoder_counts": ENCODER_COUNTS,
+    "position_noise": POSITION_NOISE,
     "rest_tolerance": Range(0.0, math.pi, "rad"),
 }
 
@@ -247,20 +251,22 @@ def predict_state(
     return AxisState(position, velocity, state.disturbance_torque)
 
 
-def rest_aim(target: float, count: float, tolerance: float) -> float:
+def rest_aim(target: float, count: float, tolerance: float, noise: float) -> float:
     """Where to hold an axis whose target rests at `target` [rad], read by an encoder of count `count` [rad].
 
     The readings within `tolerance` of the target are counts k q, k_lo..k_hi; the positions that
     read as one of them span [k_lo q - q / 2, k_hi q + q / 2], and its middle is the farthest from
-    a reading outside: the centre of a count, or the boundary of two (where noise only flickers
-    the reading between two good counts). Position noise of std sigma shows a reading outside once
-    its margin, (k_hi - k_lo + 1) q / 2, is within a few sigma: the centre of the count nearest the
-    target instead (a 13-bit count of 0.044 deg and 2e-4 rad of noise read outside a 0.05 deg band
-    2.7 % of the samples there, against 0.006 % at the boundary). No count within tolerance: the
-    nearest one.
+    a reading outside: the centre of a count, or the boundary of two, where noise of std `noise`
+    [rad] flickers the reading between two good counts and the filter sees the position between
+    them. Held at the nearest count's centre instead, noise shows a reading outside once that
+    centre is within a few sigma of the span's end (13 bits, a count of 0.044 deg, and 2e-4 rad
+    of noise read outside a 0.05 deg band 2.7 % of the samples there, against 0.006 % at the
+    middle). Without noise every position of the span reads good, and only a count's centre is a
+    place the filter can see the axis to be: the nearest one (half a count from either reading, a
+    boundary would have the law hunt across it). No count within tolerance: the nearest one.
     """
     lowest, highest = math.ceil((target - tolerance) / count), math.floor((target + tolerance) / count)
-    if lowest > highest:
+    if noise <= 0.0 or lowest > highest:
         return round(target / count) * count
     return 0.5 * (lowest + highest) * count
 
@@ -406,9 +412,11 @@ class HybridController:
         cfg = self.config
         self._literal = cfg.control_mode is not ControlMode.HYBRID
         self._count = 2.0 * math.pi / cfg.encoder_counts  # q [rad]
+        # Half a count and a millionth: an aim on a count boundary is half a count from either reading.
+        self._hold_error = 0.5 * self._count * (1.0 + 1e-6)
         self._switch = SaccadeSwitch(
             cfg.saccade_threshold if self._literal else max(cfg.inner_saccade_threshold, 2.0 * self._count),
-            cfg.pursuit_threshold if self._literal else max(cfg.pursuit_threshold, 0.5 * self._count),
+            cfg.pursuit_threshold if self._literal else max(cfg.pursuit_threshold, self._hold_error),
             math.inf if self._literal else cfg.handover_speed,
         )
         self._held_disturbance: float | None = None  # tau_d_hat [N m] of the terminal hold, None outside it
@@ -451,10 +459,11 @@ class HybridController:
         )
         if model_used is None or not inputs_ok:
             return _safe_output(self._switch.saccade)
+        cfg = self.config
         if not self._literal:
             self._reference.update(target)
             if target.rate == 0.0:  # at rest: where the encoder reads it best (class docstring)
-                target = Target(rest_aim(target.position, self._count, self.config.rest_tolerance))
+                target = Target(rest_aim(target.position, self._count, cfg.rest_tolerance, cfg.position_noise))
         out = self._control(target, state, model_used, torque_constant, max_current, previous_commands)
         if not _finite(out.current, out.sliding_variable, out.gain.value):
             return _safe_output(self._switch.saccade)
@@ -491,7 +500,7 @@ class HybridController:
 
     def _terminal_hold(self, now: _Situation) -> _Situation:
         """Pursuit of a target at rest, within half a count of it and slow: e = 0, tau_d held (class docstring)."""
-        resting = (not self._literal and now.target.rate == 0.0 and abs(now.position_error) < 0.5 * self._count
+        resting = (not self._literal and now.target.rate == 0.0 and abs(now.position_error) <= self._hold_error
                    and abs(now.state.velocity) < self.config.handover_speed)
         if not resting:
             self._held_disturbance = None

@@ -28,7 +28,14 @@ from enum import Enum
 
 import numpy as np
 
-from gaze_control.core.model import SAMPLE_TIME, TORQUE_CONSTANT, AxisModel, disturbance_feedforward
+from gaze_control.core.model import (
+    ENCODER_COUNTS,
+    POSITION_NOISE,
+    SAMPLE_TIME,
+    TORQUE_CONSTANT,
+    AxisModel,
+    disturbance_feedforward,
+)
 from gaze_msgs_py.ranges import Range, check_fields
 
 __all__ = [
@@ -95,8 +102,8 @@ class KalmanConfig:
 # The range of each field of KalmanConfig; the state estimator node's schema takes its ranges from here.
 KALMAN_RANGES = {
     "torque_constant": TORQUE_CONSTANT,
-    "encoder_counts": Range(4, 2**30, "counts", integer=True),
-    "position_noise": Range(0.0, 0.1, "rad"),
+    "encoder_counts": ENCODER_COUNTS,
+    "position_noise": POSITION_NOISE,
     "measurement_noise": Range(0.0, 1.0, "rad"),  # 0: the encoder's (measurement_std)
     "torque_noise": Range(1e-9, 1e3, "N m/sqrt(Hz)"),
     "disturbance_noise": Range(1e-9, 1e6, "N m/s^2/sqrt(Hz)"),

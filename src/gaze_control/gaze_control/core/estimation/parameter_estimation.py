@@ -47,7 +47,7 @@ import numpy as np
 
 from gaze_control.core.estimation.regression import RegressionSample, per_inertia_from_model, regression_sample
 from gaze_control.core.estimation.rls import RecursiveLeastSquares, RlsConfig, RlsOutput
-from gaze_control.core.model import SAMPLE_TIME, AxisModel
+from gaze_control.core.model import ENCODER_COUNTS, POSITION_NOISE, SAMPLE_TIME, AxisModel
 from gaze_msgs_py.ranges import Range, check_fields
 
 __all__ = ["ESTIMATOR_RANGES", "ParameterEstimatorConfig", "EstimatorStatus", "ParameterEstimate", "ParameterEstimator"]
@@ -126,8 +126,8 @@ ESTIMATOR_RANGES = {
     "summed_samples": Range(1, 1000, "samples", integer=True),
     "outlier_gate": Range(1.001, 1e6, "std"),
     "min_acceleration": Range(0.0, 1e4, "rad/s^2"),
-    "encoder_counts": Range(4, 2**30, "counts", integer=True),
-    "position_noise": Range(0.0, 0.1, "rad"),
+    "encoder_counts": ENCODER_COUNTS,
+    "position_noise": POSITION_NOISE,
 }
 
 
