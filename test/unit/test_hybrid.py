@@ -556,3 +556,33 @@ def test_a_target_at_rest_is_aimed_at_the_middle_of_the_readings_within_the_tole
     # Without noise only a count's centre can be seen to be reached: the nearest.
     nearest = round(math.radians(goal_deg) / count)
     assert rest_aim(math.radians(goal_deg), count, tolerance, 0.0) / count == pytest.approx(nearest, abs=1e-9)
+
+
+# ---------------------------------------------------------------- a torque step
+
+
+def test_a_torque_step_late_in_the_braking_overshoots_at_most_a_tenth_of_a_degree() -> None:
+    """1 N m pushing on 120 ms into -30 -> +30 deg on 3c, 25 ms before the end: the line's reserve must brake it.
+
+    The drive is at full current within a few samples of the step, so what decides is the reserve
+    braking_safety_factor leaves (0.85: 0.25 deg). Kalman filter, true model (tau_d takes the step).
+    """
+    plant, goal = PLANTS["3c"], math.radians(30.0)
+    axis = SimulatedAxis(AxisConfig(plant, MAX_CURRENT, 2**17, 0.0, -1.5708, 1.5708), sample_time=SAMPLE_TIME,
+                         delay_samples=1, position=-goal)
+    kalman = KalmanFilter(KalmanConfig(torque_constant=TORQUE_CONSTANT), sample_time=SAMPLE_TIME)
+    controller, model = HybridController(), true_model(plant)
+    readings, previous = [], [0.0]
+    for k in range(500):
+        if k == 220:
+            axis.reconfigure(AxisConfig(plant.with_changes(external_torque=-1.0), MAX_CURRENT, 2**17, 0.0,
+                                        -1.5708, 1.5708))
+        reading = axis.measure()
+        state = kalman.step(k, reading, axis.applied_current, model)
+        output = controller.step(Target(-goal if k < 100 else goal), state, model, torque_constant=TORQUE_CONSTANT,
+                                 max_current=MAX_CURRENT, previous_commands=previous)
+        previous = [output.current]
+        axis.advance(output.current)
+        readings.append(reading)
+    assert max(readings) - goal <= math.radians(0.1)
+    assert abs(readings[-1] - goal) <= SETTLE_BAND

@@ -31,7 +31,9 @@ TUNING = [
     _tuning("inner_saccade_threshold", "hybrid: eps_u, a larger error starts a saccade"),
     _tuning("pursuit_threshold", "eps_l of V-C: below it pursuit control takes over (< saccade_threshold)"),
     _tuning("handover_speed", "hybrid: pursuit takes over only below this relative speed"),
-    _tuning("switching_safety_factor", "eta of (39): share of the braking torque the switching line uses"),
+    _tuning("switching_safety_factor", "eta of (39): share of the braking torque the switching line uses (paper, "
+            "sliding_mode)"),
+    _tuning("braking_safety_factor", "hybrid: eta of its braking line; the rest is the reserve for a torque step"),
     _tuning("min_switching_gain_fraction", "floor of alpha as a fraction of 2 K / J_hat"),
     _tuning("damping", "zeta of (20), (21), > 1"),
     _tuning("pursuit_inertia_scale", "lambda of (21) for the paper's and state_space modes"),

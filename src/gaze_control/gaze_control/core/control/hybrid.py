@@ -108,7 +108,13 @@ class HybridConfig:
     inner_saccade_threshold: float = math.radians(0.06)
     pursuit_threshold: float = math.radians(0.02)  # eps_l of V-C [rad]
     handover_speed: float = 0.05  # |phi_dot - phi_dot_ref| below which pursuit may take over [rad/s] (hybrid)
-    switching_safety_factor: float = 0.85  # eta of (39): the share of the braking torque the line uses
+    switching_safety_factor: float = 0.85  # eta of (39): the share of the braking torque the line uses (paper)
+    # eta of the hybrid's braking line (braking_switching_gain). The share it leaves is the reserve
+    # for a torque the estimates do not hold yet: 1 N m stepping on late in the braking of a 60 deg
+    # saccade (a fifth of k_m I_max on the reference heads) has the drive brake at full current
+    # within 3 ms, so what overshoots is what the reserve lacks (measured, true model: eta 0.85
+    # 0.25 deg, 0.84 0.17, 0.83 0.15, 0.82 0.07), for 1 % more settle time (1.037 -> 1.047x).
+    braking_safety_factor: float = 0.82
     min_switching_gain_fraction: float = 0.05  # floor of alpha, as a fraction of 2 K / J_hat
     damping: float = 1.2  # zeta of (20), (21)
     pursuit_inertia_scale: float = 0.3  # lambda of (21) [s/sqrt(kg m^2)] (paper, state_space)
@@ -148,6 +154,7 @@ HYBRID_RANGES = {
     "pursuit_threshold": Range(1e-7, math.pi, "rad"),
     "handover_speed": Range(1e-6, 100.0, "rad/s"),
     "switching_safety_factor": Range(1e-3, 0.999),
+    "braking_safety_factor": Range(1e-3, 0.999),
     "min_switching_gain_fraction": Range(1e-4, 0.999),
     "damping": Range(1.001, 10.0),
     "pursuit_inertia_scale": Range(1e-3, 100.0, "s/sqrt(kg m^2)"),
@@ -542,7 +549,7 @@ class HybridController:
             position=predicted.position,
             target=ahead.position,
             speed=predicted.velocity,
-            safety_factor=cfg.switching_safety_factor,
+            safety_factor=cfg.braking_safety_factor,
             min_fraction=cfg.min_switching_gain_fraction,
             friction_share=cfg.friction_braking_share,
             disturbance=predicted.disturbance_torque,

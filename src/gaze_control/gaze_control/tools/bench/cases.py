@@ -40,7 +40,7 @@ def default_cases() -> list[Case]:
     """The issue's cases, each at the corners of its range."""
     big = (10 * DEG, 20 * DEG, 30 * DEG)
     cases = [Case(f"encoder {bits} bit, noise {noise:g} rad", "saccades", big, Variation(2**bits, noise))
-             for bits, noise in ((12, 0.0), (12, 2e-4), (14, 1e-4), (17, 2e-4), (20, 0.0), (20, 2e-4))]
+             for bits, noise in ((12, 0.0), (12, 2e-4), (13, 2e-4), (14, 1e-4), (17, 2e-4), (20, 0.0), (20, 2e-4))]
     cases.append(Case("small steps 0.1-1 deg", "saccades", (0.05 * DEG, 0.1 * DEG, 0.25 * DEG, 0.5 * DEG)))
     cases.append(Case("torque step 1 N m at 120 ms of the -30 -> +30 saccade", "saccades", (30 * DEG,),
                       Variation(torque_step=(0.52, -1.0))))
