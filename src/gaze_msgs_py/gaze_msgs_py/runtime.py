@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import faulthandler
 import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from types import FrameType
 
 import rclpy
@@ -72,6 +74,29 @@ def die_with_supervisor() -> int | None:
     if os.getppid() != supervisor:
         sys.exit(f"the supervisor (pid {supervisor}) is gone: not starting")
     return supervisor
+
+
+# Fast DDS 2.14 can deadlock while it destroys a participant: destroy_participant waits in
+# set_listener for a discovery callback that waits for the participant's lock. Seen here: a node
+# stuck 30 min in destroy_node at 40 % CPU, its supervisor long gone.
+TEARDOWN_DEADLINE = 5.0  # s
+
+
+@contextmanager
+def teardown_deadline(seconds: float = TEARDOWN_DEADLINE) -> Iterator[None]:
+    """Within the block, the process ends after `seconds` with every thread's traceback on stderr.
+
+    A deadlock inside DDS holds the GIL, so no Python handler or thread runs again; faulthandler's
+    watchdog is a C thread that needs no GIL. For the same reason the supervisor's death now kills
+    outright (SIGKILL): our handler of ORPHANED_SIGNAL could not run either.
+    """
+    if _prctl is not None and os.environ.get(SUPERVISOR_ENV):
+        _prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    faulthandler.dump_traceback_later(seconds, exit=True)
+    try:
+        yield
+    finally:
+        faulthandler.cancel_dump_traceback_later()
 
 
 def make_executor(kind: str, context: Context | None = None) -> Executor:
@@ -198,8 +223,9 @@ def run_nodes(factories: Sequence[NodeFactory], args: Sequence[str] | None = Non
         if stop.orphaned:
             print("the supervisor is gone: outputs zeroed, ending now", file=sys.stderr, flush=True)
             os._exit(1)
-        executor.shutdown()
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        with teardown_deadline():
+            executor.shutdown()
+            for node in nodes:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return status

@@ -53,7 +53,7 @@ from gaze_control.io.bags import (
 from gaze_control.tools.namespaces import namespace_argument
 from gaze_msgs_py import contract
 from gaze_msgs_py.errors import GazeError, InvalidName
-from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, make_executor
+from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, make_executor, teardown_deadline
 
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)  # SIGHUP: the terminal went away
 
@@ -85,8 +85,9 @@ def ros_node(name: str, ros_args: Sequence[str],
     try:
         yield node, stop
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        with teardown_deadline():
+            node.destroy_node()
+            rclpy.try_shutdown()
 
 
 def record(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
