@@ -79,17 +79,22 @@ class _Recorder(Node):
         self._recording.states[self._index(msg)] = contract.parse_state_estimate(msg)
 
 
+# The head's own readers of its joint states: both estimators, gaze_vision, the scheduler, the recorder.
+OWN_READERS = 5
+
+
 class InProcessHead:
-    """sim + parameter_estimator + state_estimator + gaze_controller + script + recorder."""
+    """The head's whole suite (sim, both estimators, gaze_controller, gaze_vision) + script + recorder."""
 
     def __init__(self, context: Context, params: Sequence[Path], script: TargetScript, *,
                  overrides: NodeOverrides | None = None, executor: str | Executor = "events",
                  namespace: str = contract.DEFAULT_NAMESPACE, tick_group: TickGroup | None = None,
-                 readers: int = 4) -> None:
+                 extra_readers: int = 0) -> None:
         overrides = dict(overrides or {})
-        # Tick 0 waits for its readers (both estimators, the scheduler, the recorder; more where the
-        # caller adds some): a reader that matched after the loop ran ahead would miss the first samples.
-        overrides["gaze_sim"] = [Parameter("wait_for_subscribers", value=readers), *overrides.get("gaze_sim", ())]
+        # Tick 0 waits for its readers (its own and the caller's `extra_readers`): a reader that
+        # matched after the loop ran ahead would miss the first samples.
+        readers = Parameter("wait_for_subscribers", value=OWN_READERS + extra_readers)
+        overrides["gaze_sim"] = [readers, *overrides.get("gaze_sim", ())]
         suite = in_process_nodes(context, params, overrides=overrides, namespace=namespace, tick_group=tick_group)
         self.sim = suite["gaze_sim"]
         self.parameter_estimator = suite["parameter_estimator"]
@@ -99,8 +104,9 @@ class InProcessHead:
         self.recording = Recording()
         sample_ns = round(float(self.sim.get_parameter("sample_time").value) * 1e9)
         self._recorder = _Recorder(self.recording, sample_ns, context=context, namespace=namespace)
-        self.nodes: list[Node] = [self.sim, self.parameter_estimator, self.state_estimator, self.controller,
-                                  self.scheduler, self._recorder]
+        # Every node is held here: one dropped (once gaze_vision was) is destroyed at the next garbage
+        # collection, and a driver still waiting for its readers then waits for good.
+        self.nodes: list[Node] = [*suite.values(), self.scheduler, self._recorder]
         self.executor = make_executor(executor, context) if isinstance(executor, str) else executor
         for node in self.nodes:
             self.executor.add_node(node)

@@ -10,7 +10,6 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
@@ -55,8 +54,7 @@ def test_every_saccade_has_one_start_and_one_done_with_the_reports_settle_time(r
     script = TargetScript((*saccades.steps, TargetStep(saccades.duration, {"pan": GazeTarget(0.0)})),
                           saccades.duration + 0.4)
     listener = EventListener(context=ros_context)
-    head = InProcessHead(ros_context, PARAMS, script,
-                         overrides={"gaze_sim": [Parameter("wait_for_subscribers", value=5)]})
+    head = InProcessHead(ros_context, PARAMS, script, extra_readers=1)  # the listener
     head.executor.add_node(listener)
     try:
         recording = head.run()

@@ -7,11 +7,7 @@ Fed the same samples (a saccade and back, a refused target, a stale state), the 
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
 
-import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.node import Node
@@ -70,23 +66,7 @@ def run(context: Context, background: bool) -> tuple[list[vision_contract.GazeEv
     return seen, settled
 
 
-_CHILD = "GAZE_EVENTS_THREAD_CHILD"
-
-
-def test_events_on_their_own_thread_are_those_of_the_loop_in_order(child_env: dict[str, str]) -> None:
-    """In a process of its own.
-
-    After it, an in-process lockstep loop later in the same pytest process (the two-head test)
-    stalled for good; the cause is not found yet.
-    """
-    result = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                             f"{__file__}::test_threaded_events_equal_the_inline_ones"],
-                            env={**child_env, _CHILD: "1"}, capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stdout + result.stderr
-
-
-@pytest.mark.skipif(os.environ.get(_CHILD) != "1", reason="run in its own process by the test above")
-def test_threaded_events_equal_the_inline_ones(ros_context: Context) -> None:
+def test_events_on_their_own_thread_are_those_of_the_loop_in_order(ros_context: Context) -> None:
     inline = run(ros_context, background=False)
     threaded = run(ros_context, background=True)
     kinds = [e.kind for e in inline[0]]

@@ -8,7 +8,6 @@ bag of both heads recorded alongside. A second simulator's /clock on the domain 
 from __future__ import annotations
 
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -43,8 +42,6 @@ from conftest import CONFIG
 from rostest_helpers import spin_until
 
 HEADS = {"/left_head": "3c", "/right_head": "5c"}
-# Of each head's joint states: both estimators, gaze_vision, the script, the head's recorder, the bag.
-READERS = 6
 WARM_UP = 1.3  # [s] of 20 deg saccades: the estimators converge from the initial guesses
 DWELL = 0.4
 
@@ -72,19 +69,7 @@ def head_namespaces(node: Node, topic: str, publishers: bool) -> set[str]:
     return {info.node_namespace for info in infos if info.node_name != "two_heads_bag"}
 
 
-_CHILD = "GAZE_TWO_HEADS_CHILD"
-
-
-def test_two_heads_on_one_domain_each_reach_their_own_targets(child_env: dict[str, str]) -> None:
-    """In a process of its own: after other tests in the same pytest process its loop stalled for good (cause open)."""
-    result = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                             f"{__file__}::test_two_heads_each_reach_their_own_targets_in_this_process"],
-                            env={**child_env, _CHILD: "1"}, capture_output=True, text=True, timeout=400)
-    assert result.returncode == 0, result.stdout + result.stderr
-
-
-@pytest.mark.skipif(os.environ.get(_CHILD) != "1", reason="run in its own process by the test above")
-def test_two_heads_each_reach_their_own_targets_in_this_process(ros_context: Context, tmp_path: Path) -> None:
+def test_two_heads_on_one_domain_each_reach_their_own_targets(ros_context: Context, tmp_path: Path) -> None:
     group = TickGroup()
     executor = make_executor("events", ros_context)
     bag = tmp_path / "both"
@@ -92,7 +77,8 @@ def test_two_heads_each_reach_their_own_targets_in_this_process(ros_context: Con
     recorder = BagRecorder(bag_node, bag, topics=record_topics(None, list(HEADS)))
     executor.add_node(bag_node)
     heads = {namespace: InProcessHead(ros_context, params(plant), SCRIPTS[namespace], executor=executor,
-                                      namespace=namespace, tick_group=group, readers=READERS)
+                                      namespace=namespace, tick_group=group,
+                                      extra_readers=1)  # the bag
              for namespace, plant in HEADS.items()}
     try:
         spin_until(executor, lambda: all(head.scheduler.finished for head in heads.values()), timeout=300.0)
