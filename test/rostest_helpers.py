@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import signal
+import subprocess
 import time
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import TYPE_CHECKING, TypeAlias
 
 import pytest
@@ -28,20 +31,32 @@ def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float
         executor.spin_once(timeout_sec=0.05)
 
 
+def interrupt(process: subprocess.Popen, log: Path, timeout: float = 30.0) -> int:
+    """SIGINT, then the exit code; a process still there after `timeout` is killed (never left running) and fails."""
+    process.send_signal(signal.SIGINT)
+    try:
+        return process.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+        name = Path(str(process.args[0])).name
+        pytest.fail(f"{name} (pid {process.pid}) did not stop within {timeout} s of SIGINT:\n{log.read_text()}")
+
+
 class Commander:
     """A stand-in controller: answers every joint_states sample with `policy(t, samples)`.
 
     It records every sample (stamp, positions, applied currents) and every diagnostic status.
     """
 
-    def __init__(self, context: Context, policy: Policy) -> None:
+    def __init__(self, context: Context, policy: Policy, namespace: str | None = None) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
 
         from gaze_msgs_py import contract
 
-        self.node = Node("commander", context=context, namespace=contract.DEFAULT_NAMESPACE)
+        self.node = Node("commander", context=context, namespace=namespace or contract.DEFAULT_NAMESPACE)
         self.policy = policy
         self.answering = True
         self.samples: list[tuple[int, dict]] = []

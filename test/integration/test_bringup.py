@@ -18,7 +18,7 @@ from gaze_control.tools.suite_nodes import SUITE
 from gaze_msgs_py.runtime import make_executor
 
 from conftest import CONFIG
-from rostest_helpers import spin_until
+from rostest_helpers import interrupt, spin_until
 
 BRINGUP = [sys.executable, "-m", "gaze_control.tools.bringup", "--params", str(CONFIG / "head_3c.yaml")]
 # As a shell starts a background job (`gaze-bringup ... &` in a script): SIGINT ignored, inherited.
@@ -37,17 +37,6 @@ def start_bringup(tmp_path: Path, env: dict[str, str], *extra: str,
 def child_pids(log: Path, process: subprocess.Popen) -> list[int]:
     """The pids the bring-up printed for its children."""
     return [int(pid) for pid in re.findall(r"\(pid (\d+)\)", wait_for_text(log, STARTED, process).group(1))]
-
-
-def interrupt(process: subprocess.Popen, log: Path, timeout: float = 30.0) -> int:
-    """SIGINT, then the exit code; a bring-up still there after `timeout` is killed (never left running) and fails."""
-    process.send_signal(signal.SIGINT)
-    try:
-        return process.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
-        pytest.fail(f"the bring-up did not stop within {timeout} s of SIGINT:\n{log.read_text()}")
 
 
 def alive(pid: int) -> bool:

@@ -8,6 +8,7 @@ bag of both heads recorded alongside. A second simulator's /clock on the domain 
 from __future__ import annotations
 
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -39,7 +40,7 @@ from gaze_sim.tick_group import TickGroup
 
 from closed_loop import InProcessHead, saccade_rows
 from conftest import CONFIG
-from rostest_helpers import spin_until
+from rostest_helpers import Commander, spin_until
 
 HEADS = {"/left_head": "3c", "/right_head": "5c"}
 WARM_UP = 1.3  # [s] of 20 deg saccades: the estimators converge from the initial guesses
@@ -151,6 +152,48 @@ def test_a_second_simulator_publishing_clock_on_the_domain_is_an_error(ros_conte
             node.stop()
         executor.shutdown()
         for node in (first, second, watcher):
+            node.destroy_node()
+
+
+def test_a_head_still_waiting_for_its_readers_holds_the_group_and_both_drivers_say_why(ros_context: Context) -> None:
+    """The left head's driver waits for a second reader: the right one, its command in, waits for the left."""
+    files = ["--params-file", str(CONFIG / "suite.yaml"), "--params-file", str(CONFIG / "head_3c.yaml")]
+    group = TickGroup()
+    readers = {"/left_head": 2, "/right_head": 1}  # of the joint states; each head has its commander
+    drivers = {namespace: GazeSim(context=ros_context, tick_group=group, cli_args=[
+        "--ros-args", "-r", f"__ns:={namespace}", *files, "-p", "lockstep:=true", "-p", "stall_warning:=0.2",
+        "-p", "stall_resync:=0.4", "-p", f"wait_for_subscribers:={count}"]) for namespace, count in readers.items()}
+    commanders = [Commander(ros_context, lambda t, s: {"pan": 0.0, "tilt": 0.0}, namespace) for namespace in HEADS]
+    watcher = Node("group_watch", context=ros_context)
+    said: dict[str, str] = {}
+    watcher.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, lambda m: said.update(
+        (s.name, s.message) for s in m.status if s.name.endswith("gaze_sim: driver")), contract.DIAGNOSTICS_QOS)
+    executor = make_executor("events", ros_context)
+    for node in (*drivers.values(), *(c.node for c in commanders), watcher):
+        executor.add_node(node)
+    late_reader: Node | None = None
+    try:
+        def waited(namespace: str, why: str) -> float:  # [s], as the driver's status says
+            match = re.fullmatch(rf"waiting ([0-9.]+) s {why}.*", said.get(f"{namespace}/gaze_sim: driver", ""))
+            return float(match[1]) if match else 0.0
+
+        # Longer than stall_resync: the right head waits for the left, it does not resync itself.
+        spin_until(executor, lambda: waited("left_head", "to start") > 0.0
+                   and waited("right_head", "for the tick group") >= 1.0, timeout=30.0)
+        assert said["left_head/gaze_sim: driver"].endswith(
+            "s to start (tick 0): 1 of 2 readers of /left_head/joint_states, 0 of 0 recorders"), said
+        assert said["right_head/gaze_sim: driver"].endswith("s for the tick group: /left_head/gaze_sim"), said
+        assert drivers["/right_head"].tick == 0 and drivers["/right_head"]._resynced_ticks == 0
+        # The reader comes: the left head starts, and both tick on together.
+        late_reader = Node("late_reader", context=ros_context, namespace="/left_head")
+        late_reader.create_subscription(JointState, contract.JOINT_STATES, lambda m: None, contract.LOOP_QOS)
+        executor.add_node(late_reader)
+        spin_until(executor, lambda: min(driver.tick for driver in drivers.values()) >= 100, timeout=30.0)
+        assert drivers["/left_head"].tick == drivers["/right_head"].tick
+    finally:
+        executor.shutdown()
+        for node in (*drivers.values(), *(c.node for c in commanders), watcher,
+                     *([late_reader] if late_reader else [])):
             node.destroy_node()
 
 

@@ -128,7 +128,8 @@ class GazeSim(Node):
         self._dropped_ticks = 0  # real time: ticks given up by resyncs of the schedule
         self._command_publishers = 0  # matched on current_command (the subscription's matched events)
         self._last_advance_wall = time.monotonic()
-        self._started_wall = time.monotonic()  # for driver_check_time
+        self._started_wall = time.monotonic()  # for driver_check_time and the wait for the readers
+        self._start_wait_reported = -1.0  # [s] after _started_wall: the last report of that wait
         # This diagnostics period's publish times of the samples and arrival times of their
         # commands [monotonic ns]; the judged totals of the periods before.
         self._published_ns: dict[int, int] = {}
@@ -162,9 +163,11 @@ class GazeSim(Node):
 
     def _start(self) -> None:
         """Tick 0, once the awaited readers are there; then the ticking itself."""
-        if self._start_timer is None or self._state_pub.get_subscription_count() < self._wait_for:
+        if self._start_timer is None:
             return
-        if self._recorders_matched < int(self._values["wait_for_recorders"]):
+        if (self._state_pub.get_subscription_count() < self._wait_for
+                or self._recorders_matched < int(self._values["wait_for_recorders"])):
+            self._report_start_wait()
             return
         self.destroy_timer(self._start_timer)
         self._start_timer = None
@@ -179,6 +182,22 @@ class GazeSim(Node):
             self._schedule_ns = time.monotonic_ns()
         self._last_advance_wall = time.monotonic()
         self._publish_sample()
+
+    def _awaited_readers(self) -> str:
+        return (f"{self._state_pub.get_subscription_count()} of {self._wait_for} readers of {self._states_topic}, "
+                f"{self._recorders_matched} of {int(self._values['wait_for_recorders'])} recorders")
+
+    def _report_start_wait(self) -> None:
+        """Past `stall_warning` without its readers, tick 0 says what it waits for (once a second).
+
+        A reader that never comes holds the loop (and every head of its tick group) at tick 0.
+        """
+        waited = time.monotonic() - self._started_wall
+        if waited < float(self._values["stall_warning"]) or waited < self._start_wait_reported + 1.0:
+            return
+        self._start_wait_reported = waited
+        self._publish_diagnostics(stalled_for=waited)
+        self.get_logger().warning(f"tick 0 has waited {waited:.1f} s for its readers: {self._awaited_readers()}")
 
     def _on_tick_timer(self) -> None:
         """Real time: advance to the tick the wall clock says is due, making up a dropped wake-up.
@@ -323,9 +342,13 @@ class GazeSim(Node):
         """The next tick, with the commands this driver holds (its tick group calls it)."""
         self._advance()
 
-    def _advance(self) -> None:
+    def _ended(self) -> bool:
+        """Stopped, or at `end_time`: no tick comes any more."""
         end_ns = round(float(self._values["end_time"]) * 1e9)
-        if self._stopped or 0 < end_ns <= self.now_ns:
+        return self._stopped or 0 < end_ns <= self.now_ns
+
+    def _advance(self) -> None:
+        if self._ended():
             return
         if self._lockstep:
             for joint, axis in self._axes.items():
@@ -448,13 +471,15 @@ class GazeSim(Node):
         the loop for good.
         """
         waited = time.monotonic() - self._last_advance_wall
-        if self._stopped or waited < float(self._values["stall_warning"]):
+        if self._ended() or waited < float(self._values["stall_warning"]):
             return
         self._publish_diagnostics(stalled_for=waited)
         if self._held_for_recorder:
             if waited >= float(self._values["stall_resync"]):
                 self._drop_silent_recorders(waited)
             return
+        if self._group is not None and self._group.waiting_for(self):
+            return  # its command is in: each head the tick waits for resyncs itself (or is still starting)
         if self._answered_tick >= 0 and not self._commanders and waited >= float(self._values["stall_resync"]):
             self._resynced_ticks += 1
             self.get_logger().error(f"no command for tick {self._tick} in {waited:.1f} s: going on without it")
@@ -541,6 +566,12 @@ class GazeSim(Node):
         elif self._commanders:
             level = DiagnosticStatus.ERROR
             message = f"{len(self._commanders)} publishers on {self._command_topic}: 0 A"
+        elif stalled_for and self._start_timer is not None:
+            level = DiagnosticStatus.WARN
+            message = f"waiting {stalled_for:.1f} s to start (tick 0): {self._awaited_readers()}"
+        elif stalled_for and self._group is not None and self._group.waiting_for(self):
+            level = DiagnosticStatus.WARN
+            message = f"waiting {stalled_for:.1f} s for the tick group: {', '.join(self._group.waiting_for(self))}"
         elif stalled_for and self._held_for_recorder:
             level = DiagnosticStatus.WARN
             message = f"waiting {stalled_for:.1f} s for recorder(s) {', '.join(self._recorders_behind())}"

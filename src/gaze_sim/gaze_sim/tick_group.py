@@ -4,6 +4,8 @@ Each head keeps its own driver node (its namespace, plant, limits, diagnostics);
 them tick together: tick k+1 comes for every head once every head's command of tick k arrived, and
 the first head's driver publishes the one /clock of all. So the sample stamps of all heads are
 those of the one clock, each head's nodes take them (StampGate), and a run stays deterministic.
+A head whose command is late resyncs itself (stall_resync); a head whose driver still waits for
+its readers holds every head at tick 0, and the drivers' diagnostics say which head and what for.
 """
 
 from __future__ import annotations
@@ -41,6 +43,12 @@ class TickGroup:
     def clock_owner(self) -> Driver:
         """The driver that publishes /clock."""
         return self._members[0]
+
+    def waiting_for(self, driver: Driver) -> list[str]:
+        """The members the present tick waits for, once `driver`'s command of it is in (else none)."""
+        if id(driver) not in self._ready:
+            return []
+        return [member.get_fully_qualified_name() for member in self._members if id(member) not in self._ready]
 
     def ready(self, driver: Driver) -> None:
         """`driver` has the command of the present tick; every head advances once all have theirs."""
