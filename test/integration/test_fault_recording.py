@@ -8,17 +8,22 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 
 from gaze_control.io.bags import MissingMessages, UnreadableBag, check_every_tick, read_ros_messages, summarize
 from gaze_control.tools.bringup import Suite
@@ -26,7 +31,7 @@ from gaze_msgs_py import contract
 from gaze_msgs_py.runtime import make_executor
 
 from conftest import CONFIG
-from rostest_helpers import spin_until
+from rostest_helpers import interrupt, spin_until
 
 BIN = Path(sys.executable).parent
 TICKED = [contract.topic(name) for name in (contract.JOINT_STATES, contract.STATE_ESTIMATE, contract.CURRENT_COMMAND)]
@@ -41,56 +46,98 @@ def start_recorder(bag: Path, env: dict[str, str], *options: str) -> tuple[subpr
 
 def stop_recorder(process: subprocess.Popen, log: Path) -> str:
     """SIGINT, its exit within 30 s; its output."""
-    process.send_signal(signal.SIGINT)
-    try:
-        assert process.wait(timeout=30) == 0, log.read_text()
-    finally:
-        process.kill()
+    assert interrupt(process, log) == 0, log.read_text()
     return log.read_text()
 
 
-# Failed 2 of about 5 full runs here (passes alone; cause open): in make faults until it is understood.
-@pytest.mark.skipif(not os.environ.get("GAZE_REALTIME_TESTS"), reason="flaky in the full run: in make faults")
-def test_a_recorder_stopped_for_a_second_in_lockstep_holds_the_loop_and_its_bag_has_every_tick(
-        ros_context: Context, child_env: dict[str, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+DRIVER_STATUS = "head/gaze_sim: driver"
+
+
+class Watcher:
+    """The test's own reader of the head's joint states (their ticks) and of the driver's statuses.
+
+    `holding()`: it acknowledges every tick on /head/recorded, as a recorder does, so the lockstep
+    loop never runs more than a few ticks ahead of it and it misses none (a reader that does not
+    hold the loop loses samples once it falls `depth` behind: in a loaded pytest process it once
+    counted too few of them while the loop ran to its end before the recorder was stopped).
+    """
+
+    def __init__(self, context: Context) -> None:
+        self.node = Node("watcher", context=context, namespace=contract.DEFAULT_NAMESPACE)
+        self.ticks: list[int] = []
+        self.driver: list[DiagnosticStatus] = []  # the driver's statuses, in order
+        self._acks: Publisher | None = None
+        self.node.create_subscription(JointState, contract.JOINT_STATES, self._on_sample, contract.LOOP_QOS)
+        self.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, lambda m: self.driver.extend(
+            s for s in m.status if s.name == DRIVER_STATUS), contract.DIAGNOSTICS_QOS)
+        self.executor = make_executor("events", context)
+        self.executor.add_node(self.node)
+
+    def holding(self) -> None:
+        """From now on the watcher holds the lockstep loop back like a recorder."""
+        self._acks = self.node.create_publisher(Header, contract.RECORDED, contract.RECORDED_QOS)
+
+    def _on_sample(self, msg: JointState) -> None:
+        self.ticks.append(contract.sample_index(contract.stamp_to_ns(msg.header.stamp), 1_000_000))
+        if self._acks is not None:
+            self._acks.publish(Header(stamp=msg.header.stamp, frame_id="watcher"))
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float) -> None:
+        """Spin until `condition()` holds (fail past `timeout` s)."""
+        spin_until(self.executor, condition, timeout=timeout)
+
+
+@pytest.fixture
+def watcher(ros_context: Context, child_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[Watcher]:
+    """The watcher, on the domain the suite's processes use too."""
     monkeypatch.setenv("ROS_DOMAIN_ID", child_env["ROS_DOMAIN_ID"])  # the suite's processes
+    watching = Watcher(ros_context)
+    yield watching
+    watching.executor.shutdown()
+    watching.node.destroy_node()
+
+
+def _waiting_for_the_recorder(status: DiagnosticStatus) -> float:
+    """How long [s] the driver's status says it has waited for a recorder other than the watcher (0: it has not)."""
+    match = re.fullmatch(r"waiting ([0-9.]+) s for recorder\(s\) (.*)", status.message)
+    return float(match[1]) if match and match[2] != "watcher" else 0.0
+
+
+def _tick(status: DiagnosticStatus) -> int:
+    return int(next(value.value for value in status.values if value.key == "tick"))
+
+
+def test_a_recorder_stopped_for_a_second_in_lockstep_holds_the_loop_and_its_bag_has_every_tick(
+        watcher: Watcher, child_env: dict[str, str], tmp_path: Path) -> None:
     run = tmp_path / "run.yaml"
-    # Tick 0 once the recorder and the joint_states readers (two estimators, the watcher, the recorder) listen.
-    run.write_text("/**/gaze_sim:\n  ros__parameters:\n    wait_for_recorders: 1\n    wait_for_subscribers: 4\n"
-                   "    end_time: 2.0\n")
+    # Tick 0 once both recorders (the bag's, the watcher) and the joint_states readers (two estimators,
+    # gaze_vision, the watcher, the recorder) listen. The stall is reported at once, and not given
+    # up on within the test's time (the resync would drop the stopped recorder).
+    run.write_text("/**/gaze_sim:\n  ros__parameters:\n    wait_for_recorders: 2\n    wait_for_subscribers: 5\n"
+                   "    end_time: 2.0\n    stall_warning: 0.2\n    stall_resync: 600.0\n")
     bag = tmp_path / "bag"
     recorder, log = start_recorder(bag, child_env)
     suite = Suite([CONFIG / "suite.yaml", CONFIG / "head_3c.yaml", run], lockstep=True, layout="composed")
-    watcher = Node("watcher", context=ros_context, namespace=contract.DEFAULT_NAMESPACE)
-    ticks: list[int] = []
-    watcher.create_subscription(JointState, contract.JOINT_STATES, lambda m: ticks.append(
-        contract.sample_index(contract.stamp_to_ns(m.header.stamp), 1_000_000)), contract.LOOP_QOS)
-    executor = make_executor("events", ros_context)
-    executor.add_node(watcher)
-
-    def spin_for(seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.01)
-
+    watcher.holding()
     try:
         suite.start()
-        spin_until(executor, lambda: len(ticks) > 300, timeout=60.0)  # the loop runs, the recorder with it
+        watcher.spin_until(lambda: bool(watcher.ticks) and watcher.ticks[-1] >= 300, timeout=60.0)
+        before = len(watcher.driver)
         os.kill(recorder.pid, signal.SIGSTOP)
         try:
-            spin_for(0.5)  # what was in flight arrives
-            held_at = ticks[-1]
-            spin_for(1.0)
-            stood_still = ticks[-1] == held_at
+            # The driver says it has waited for the stopped recorder, for a second, at one tick.
+            watcher.spin_until(lambda: any(_waiting_for_the_recorder(s) >= 1.0 for s in watcher.driver[before:]),
+                               timeout=60.0)
         finally:
             os.kill(recorder.pid, signal.SIGCONT)
-        spin_until(executor, lambda: ticks[-1] >= 2000, timeout=120.0)  # end_time: the loop ran on
+        held = [s for s in watcher.driver[before:] if _waiting_for_the_recorder(s) >= 1.0]
+        seen_while_held = watcher.ticks[-1]
+        watcher.spin_until(lambda: watcher.ticks[-1] >= 2000, timeout=120.0)  # end_time: the loop ran on
     finally:
         suite.stop()
-        executor.shutdown()
-        watcher.destroy_node()
         output = stop_recorder(recorder, log)
-    assert stood_still, f"the loop went on from tick {held_at} to {ticks[-1]} while the recorder was stopped"
+    assert {_tick(s) for s in held} == {seen_while_held}, [(s.message, _tick(s)) for s in held]
+    assert 300 <= seen_while_held < 2000
     assert "LOST" not in output, output
     assert check_every_tick(bag, 0.001, TICKED) == 2001  # ticks 0 .. 2000 (end_time), none missing
     first = next(read_ros_messages(bag, [contract.topic(contract.JOINT_STATES)])).message
@@ -101,34 +148,26 @@ def test_a_recorder_stopped_for_a_second_in_lockstep_holds_the_loop_and_its_bag_
 # the machine's load; `make faults` runs it (with GAZE_REALTIME_TESTS=1), `make test` stays deterministic.
 @pytest.mark.skipif(not os.environ.get("GAZE_REALTIME_TESTS"), reason="real time: in make faults")
 def test_a_recorder_stopped_for_a_second_in_real_time_reports_the_samples_it_lost(
-        ros_context: Context, child_env: dict[str, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("ROS_DOMAIN_ID", child_env["ROS_DOMAIN_ID"])
+        watcher: Watcher, child_env: dict[str, str], tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     recorder, log = start_recorder(bag, child_env, "--topics", contract.JOINT_STATES, "--executor", "single")
     suite = Suite([CONFIG / "suite.yaml", CONFIG / "head_3c.yaml"], layout="composed")
-    watcher = Node("watcher", context=ros_context, namespace=contract.DEFAULT_NAMESPACE)
-    ticks: list[int] = []
-    watcher.create_subscription(JointState, contract.JOINT_STATES, lambda m: ticks.append(
-        contract.sample_index(contract.stamp_to_ns(m.header.stamp), 1_000_000)), contract.LOOP_QOS)
-    executor = make_executor("events", ros_context)
-    executor.add_node(watcher)
+    ticks = watcher.ticks
     try:
         suite.start()
         # The recorder hears the driver, and so does the watcher.
-        spin_until(executor, lambda: _salvageable(bag) > 200 and bool(ticks), timeout=60.0)
+        watcher.spin_until(lambda: _salvageable(bag) > 200 and bool(ticks), timeout=60.0)
         os.kill(recorder.pid, signal.SIGSTOP)
         try:
             stopped_at = ticks[-1]
             # The driver ticks on; DDS buffers a few hundred samples for the stopped reader, not 1500.
-            spin_until(executor, lambda: ticks[-1] > stopped_at + 1500, timeout=30.0)
+            watcher.spin_until(lambda: ticks[-1] > stopped_at + 1500, timeout=30.0)
         finally:
             os.kill(recorder.pid, signal.SIGCONT)
         resumed_at = ticks[-1]
-        spin_until(executor, lambda: ticks[-1] > resumed_at + 200, timeout=30.0)
+        watcher.spin_until(lambda: ticks[-1] > resumed_at + 200, timeout=30.0)
     finally:
         suite.stop()
-        executor.shutdown()
-        watcher.destroy_node()
         output = stop_recorder(recorder, log)
     by_ticks = [line for line in output.splitlines() if "LOST samples (ticks never received)" in line]
     by_numbers = [line for line in output.splitlines() if "gaps in their publishers' sequence numbers" in line]
