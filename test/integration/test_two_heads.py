@@ -7,6 +7,7 @@ bag of both heads recorded alongside. A second simulator's /clock on the domain 
 
 from __future__ import annotations
 
+import gc
 import math
 import re
 import subprocess
@@ -30,6 +31,7 @@ from gaze_control.io.bags import (
     summarize,
 )
 from gaze_control.io.target_script import TargetScript, TargetStep, saccade_script
+from gaze_control.tools.suite_nodes import SUITE
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import GazeTarget
 from gaze_msgs_py.errors import GazeError
@@ -38,7 +40,7 @@ from gaze_sim.node import GazeSim
 from gaze_sim.schema import load_axis_configs
 from gaze_sim.tick_group import TickGroup
 
-from closed_loop import InProcessHead, saccade_rows
+from closed_loop import OWN_READERS, InProcessHead, saccade_rows
 from conftest import CONFIG
 from rostest_helpers import Commander, spin_until
 
@@ -130,6 +132,18 @@ def test_two_heads_on_one_domain_each_reach_their_own_targets(ros_context: Conte
         assert recorded and all(own.get(k) == position for k, position in recorded.items()), namespace
     left, right = (heads[namespace].recording.positions for namespace in HEADS)
     assert any(left[k] != right[k] for k in left.keys() & right.keys())  # two plants, two scripts
+
+
+def test_every_node_of_an_in_process_head_outlives_a_garbage_collection(ros_context: Context) -> None:
+    """Each of its own readers stays: once one (gaze_vision) was dropped, and the driver waited for it for good."""
+    head = InProcessHead(ros_context, params("3c"), SCRIPTS["/left_head"], namespace="/left_head")
+    try:
+        assert {node.get_name() for node in head.nodes} >= {entry.name for entry in SUITE}
+        gc.collect()
+        spin_until(head.executor, lambda: head.sim._state_pub.get_subscription_count() == OWN_READERS
+                   and head.sim.tick > 0, timeout=30.0)
+    finally:
+        head.close()
 
 
 def test_a_second_simulator_publishing_clock_on_the_domain_is_an_error(ros_context: Context) -> None:
