@@ -7,6 +7,7 @@ Fed the same samples (a saccade and back, a refused target, a stale state), the 
 from __future__ import annotations
 
 import math
+import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
@@ -67,8 +68,10 @@ def run(context: Context, background: bool) -> tuple[list[vision_contract.GazeEv
 
 
 def test_events_on_their_own_thread_are_those_of_the_loop_in_order(ros_context: Context) -> None:
+    switching = sys.getswitchinterval()
     inline = run(ros_context, background=False)
     threaded = run(ros_context, background=True)
+    assert sys.getswitchinterval() == switching  # as it was: the next tests in this process run as before
     kinds = [e.kind for e in inline[0]]
     assert kinds.count("saccade_started") == 2 and "target_refused" in kinds and kinds[-1] == "fault", kinds
     assert threaded == inline  # the settled flag latched: its last value, True

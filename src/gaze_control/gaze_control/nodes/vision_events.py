@@ -44,6 +44,28 @@ _SWITCH_INTERVAL = 2e-4
 _BATCH_PERIOD = 0.01
 
 
+class _SwitchInterval:
+    """The short switch interval while any events thread of the process runs; the one from before after the last."""
+
+    def __init__(self) -> None:
+        self._threads = 0
+        self._before = sys.getswitchinterval()
+
+    def started(self) -> None:
+        if self._threads == 0:
+            self._before = sys.getswitchinterval()
+            sys.setswitchinterval(min(self._before, _SWITCH_INTERVAL))
+        self._threads += 1
+
+    def ended(self) -> None:
+        self._threads -= 1
+        if self._threads == 0:
+            sys.setswitchinterval(self._before)
+
+
+_SWITCHING = _SwitchInterval()
+
+
 class GazeEventPublisher:
     """Detects and publishes the gaze events of the controller `node` (on a thread of their own with `background`)."""
 
@@ -61,9 +83,10 @@ class GazeEventPublisher:
         self._settled_pub = node.create_publisher(Bool, contract.GAZE_SETTLED, contract.LATCHED_QOS)
         node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics, contract.DIAGNOSTICS_QOS)
         self._jobs: queue.SimpleQueue[Callable[[], None] | None] | None = None
+        self._closed = False
         if background:
             self._jobs = queue.SimpleQueue()
-            sys.setswitchinterval(min(sys.getswitchinterval(), _SWITCH_INTERVAL))
+            _SWITCHING.started()
             self._thread = threading.Thread(target=self._work, name="gaze_events", daemon=True)
             self._thread.start()
 
@@ -92,10 +115,15 @@ class GazeEventPublisher:
             time.sleep(_BATCH_PERIOD)
 
     def close(self) -> None:
-        """Work off the events queued so far (background only) and end the thread."""
-        if self._jobs is not None:
+        """Work off the events queued so far (background only) and end the thread.
+
+        The process's switch interval is back as it was once no events thread is left.
+        """
+        if self._jobs is not None and not self._closed:
+            self._closed = True
             self._jobs.put(None)
             self._thread.join(timeout=1.0)
+            _SWITCHING.ended()
 
     def sample(self, stamp_ns: int, targets: Mapping[str, GazeTarget], states: Mapping[str, JointEstimate],
                outputs: Mapping[str, ControlOutput], models: Mapping[str, AxisModel],
