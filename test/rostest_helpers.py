@@ -22,12 +22,17 @@ if TYPE_CHECKING:
 Policy: TypeAlias = "Callable[[float, dict[str, JointSample]], Mapping[str, float]]"
 
 
-def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float = 20.0) -> None:
-    """Spin until `condition()` holds; fail (never hang) when `timeout` wall seconds pass first."""
+def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float = 20.0, what: str = "") -> None:
+    """Spin until `condition()` holds; fail (never hang) when `timeout` wall seconds pass first.
+
+    The failure names what was waited for: `what`, or else where the condition is written.
+    """
     deadline = time.monotonic() + timeout
     while not condition():
         if time.monotonic() > deadline:
-            pytest.fail(f"condition not reached within {timeout} s")
+            code = getattr(condition, "__code__", None)
+            where = f"the condition at {Path(code.co_filename).name}:{code.co_firstlineno}" if code else repr(condition)
+            pytest.fail(f"{what or where} not reached within {timeout} s")
         executor.spin_once(timeout_sec=0.05)
 
 

@@ -83,7 +83,9 @@ def steer_head(context: Context, target: float, driver_reports: list[dict[str, s
     spinner = make_executor("events", context)
     spinner.add_node(node)
     try:
-        spin_until(spinner, lambda: len(positions) > 100 and publisher.get_subscription_count() > 0)
+        # Under load the bring-up's processes take many seconds to import and discover each other.
+        spin_until(spinner, lambda: len(positions) > 100 and publisher.get_subscription_count() > 0, timeout=60.0,
+                   what="100 joint_states samples and a subscriber of the gaze target")
         publisher.publish(contract.gaze_target_message({"pan": contract.GazeTarget(target)}))
         spin_until(spinner, lambda: abs(positions[-1] - target) < 1e-3, timeout=30.0)
         if driver_reports is not None:  # two periodic reports after the move at least
