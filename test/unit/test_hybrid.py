@@ -266,6 +266,16 @@ def test_the_reference_curve_recovers_the_acceleration_of_framed_motion_and_drop
     assert curve.bend(0.005) == (0.0, 0.0, 0.0)
 
 
+@pytest.mark.parametrize("span", [0.0, -0.005])  # the last frame's instant again, or before it
+def test_a_frame_stamped_no_later_than_the_last_one_leaves_the_reference_curve_without_a_bend(span: float) -> None:
+    curve = ReferenceCurve(SAMPLE_TIME, math.radians(1.0))
+    for k in range(1, 80):  # frames of 20 samples, the rate rising 0.02 rad/s a frame
+        curve.update(Target(0.0, 0.02 * (k // 20), (k % 20) * SAMPLE_TIME))
+    # The next frame comes on time, 20 samples on, but stamped `span` after the last frame's instant.
+    curve.update(Target(0.0, 0.08, 20 * SAMPLE_TIME - span))
+    assert curve.bend(0.005) == (0.0, 0.0, 0.0)
+
+
 @pytest.mark.parametrize("aged", [True, False])
 def test_the_reference_curve_takes_the_frames_instants_not_the_samples_they_act_at(aged: bool) -> None:
     curve = ReferenceCurve(SAMPLE_TIME, math.radians(1.0))

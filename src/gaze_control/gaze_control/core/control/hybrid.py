@@ -365,7 +365,9 @@ class ReferenceCurve:
         if last is None or target.rate != last.rate:
             in_stream = last is not None and abs(self._since - self._interval) <= max(1, self._interval // 2)
             span = self._since * self._sample_time - target.age + (0.0 if last is None else last.age)
-            if last is not None and in_stream:
+            # A frame stamped at or before the last one's instant (a repeated or out-of-order stamp)
+            # has no interval to fit over.
+            if last is not None and in_stream and span >= 0.5 * self._sample_time:
                 self._fit(last, target, span)
             else:
                 self._forget()
