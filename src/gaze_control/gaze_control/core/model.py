@@ -71,7 +71,7 @@ class AxisModel:
 
     def is_valid(self) -> bool:
         """Finite, with a positive inertia: usable by the state estimator and the controllers."""
-        return all(math.isfinite(v) for v in self.as_tuple()) and self.inertia > 0.0
+        return all(map(math.isfinite, self.as_tuple())) and self.inertia > 0.0
 
 
 class AxisParameters(Protocol):

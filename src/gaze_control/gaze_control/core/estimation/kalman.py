@@ -230,6 +230,7 @@ class KalmanFilter:
         self._current = 0.0  # last valid applied current, held through gaps
         self._rejected_in_row = 0
         self._innovation_power = InnovationPower(config.innovation_window)
+        self._invalid_current = self._invalid_model = False  # of the present sample, for _estimate
         self._last_estimate = self._estimate(KalmanStatus.UNINITIALIZED)
         # A, B and Q of the model last used: estimates change slowly, most samples reuse them.
         self._discrete: tuple[AxisModel, np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -252,14 +253,13 @@ class KalmanFilter:
         if self._last_index is not None and index <= self._last_index:
             status = KalmanStatus.REPEATED_SAMPLE if index == self._last_index else KalmanStatus.OUT_OF_ORDER
             return replace(self._last_estimate, status=status, innovation=0.0, normalized_innovation=0.0, predictions=0)
-        invalid_model = not self._accept_model(model)
-        invalid_current = not math.isfinite(applied_current)
-        current = self._current if invalid_current else applied_current
+        self._invalid_model = not self._accept_model(model)
+        self._invalid_current = not math.isfinite(applied_current)
+        current = self._current if self._invalid_current else applied_current
         gap = 0 if self._last_index is None else index - self._last_index - 1
         self._last_index = index
-        estimate = self._advance(gap, position, current)
+        self._last_estimate = self._advance(gap, position, current)
         self._current = current
-        self._last_estimate = replace(estimate, invalid_current=invalid_current, invalid_model=invalid_model)
         return self._last_estimate
 
     def _accept_model(self, model: AxisModel) -> bool:
@@ -320,22 +320,19 @@ class KalmanFilter:
         assert self._model is not None
         cfg, model = self.config, self._model
         a, b, process_noise = self._discretized(model)
-        feedforward = feedforward_current(
-            model,
-            position=float(self._state[0]),
-            velocity=float(self._state[1]),
-            torque_constant=cfg.torque_constant,
-            speed_threshold=cfg.coulomb_speed_threshold,
-        )
+        position, velocity = self._state[:2].tolist()
+        feedforward = feedforward_current(model, position=position, velocity=velocity,
+                                          torque_constant=cfg.torque_constant,
+                                          speed_threshold=cfg.coulomb_speed_threshold)
         state = a @ self._state + b * (current - feedforward)
         covariance = a @ self._covariance @ a.T + process_noise
-        if np.all(np.isfinite(state)) and np.all(np.isfinite(covariance)):
+        if np.isfinite(state).all() and np.isfinite(covariance).all():
             self._state, self._covariance = state, 0.5 * (covariance + covariance.T)
         return a, b
 
     def _discretized(self, model: AxisModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """A, B of (16) and the process noise for `model`, computed once per distinct model."""
-        if self._discrete is None or self._discrete[0] != model:
+        if self._discrete is None or (self._discrete[0] is not model and self._discrete[0] != model):
             a, b = discrete_model(model, torque_constant=self.config.torque_constant, sample_time=self.sample_time)
             self._discrete = (model, a, b, self._process_noise(model))
         _, a, b, process_noise = self._discrete
@@ -367,14 +364,14 @@ class KalmanFilter:
         self._rejected_in_row = 0
         gain = self._covariance[:, 0] / innovation_variance
         self._state = self._state + gain * innovation
-        covariance = self._covariance - np.outer(gain, self._covariance[0, :])
+        covariance = self._covariance - gain[:, np.newaxis] * self._covariance[0, :]  # np.outer, without its wrapper
         self._covariance = 0.5 * (covariance + covariance.T)
         return self._estimate(KalmanStatus.CORRECTED, innovation, normalized, predictions)
 
     def _estimate(
         self, status: KalmanStatus, innovation: float = 0.0, normalized: float = 0.0, predictions: int = 0
     ) -> StateEstimate:
-        position, velocity, disturbance, disturbance_rate = (float(v) for v in self._state)
+        position, velocity, disturbance, disturbance_rate = self._state.tolist()
         return StateEstimate(
             position=position,
             velocity=velocity,
@@ -384,6 +381,6 @@ class KalmanFilter:
             innovation=innovation,
             normalized_innovation=normalized,
             predictions=predictions,
-            invalid_current=False,
-            invalid_model=False,
+            invalid_current=self._invalid_current,
+            invalid_model=self._invalid_model,
         )
