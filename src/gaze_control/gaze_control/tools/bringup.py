@@ -14,6 +14,9 @@ Where the nodes run (each stays its own node, with its name and `--ros-args --pa
 - `--layout single`: all nodes in one child process;
 - `--layout isolated` (or `--isolated`): one child process per node;
 - `--in-process`: all in this process, no supervisor.
+In real time, where the layout has several processes, those of the loop's nodes run on the last
+CPU and the others on the rest (gaze_msgs_py.runtime.loop_cpus: a loop moved between cores runs
+with cold caches).
 A child that dies is reported with its exit code and the rest are stopped (the driver's current
 is 0 A from its command timeout on, and it stops last). With `--respawn` the dead child is started
 again instead and the loop resumes, the estimators from their initial guesses: a node alone in
@@ -53,7 +56,7 @@ from gaze_control.tools.suite_nodes import DRIVER, SUITE, NodeEntry, node_factor
 from gaze_msgs_py import contract
 from gaze_msgs_py.errors import GazeError
 from gaze_msgs_py.parameters import misplaced_sections
-from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, die_with_supervisor, run_nodes
+from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, die_with_supervisor, loop_cpus, run_nodes
 from gaze_sim.schema import SCHEMA, load_values
 
 CONTAINER = "gaze_head"  # the process of several nodes (the loop's, where it holds the driver)
@@ -87,9 +90,10 @@ def processes(layout: str, entries: Sequence[NodeEntry] = SUITE) -> list[tuple[N
 
 
 def process_argv(group: Sequence[NodeEntry], params: Sequence[Path], lockstep: bool, executor: str,
-                 priority: int = 0, namespace: str = contract.DEFAULT_NAMESPACE) -> list[str]:
+                 priority: int = 0, namespace: str = contract.DEFAULT_NAMESPACE,
+                 cpus: Sequence[int] = ()) -> list[str]:
     """The command line of a child: a node's own module alone, or this module holding several."""
-    runtime = ["--executor", executor, "--realtime-priority", str(priority)]
+    runtime = ["--executor", executor, "--realtime-priority", str(priority), "--cpus", ",".join(map(str, cpus))]
     if len(group) == 1:
         (entry,) = group
         return [sys.executable, "-m", entry.module, *runtime, *ros_arguments(entry, params, lockstep, namespace)]
@@ -122,11 +126,17 @@ class Suite:
 
     def _start(self, group: Sequence[NodeEntry], params: Sequence[Path] | None = None) -> Child:
         name = group[0].name if len(group) == 1 else CONTAINER if group is self.groups[0] else AUX_CONTAINER
+        return start_child(name, self.argv(group, params or self.params))
+
+    def argv(self, group: Sequence[NodeEntry], params: Sequence[Path]) -> list[str]:
+        """The command line of the process of `group`."""
         # A process of listeners only yields to the loop's where they share a core.
         loop = any(entry.name in LOOP_NODES for entry in group)
         priority = self.priority if loop or self.priority == 0 else max(1, self.priority - 1)
-        return start_child(name, process_argv(group, params or self.params, self.lockstep, self.executor, priority,
-                                              self.namespace))
+        # Real time: the loop's processes on a core of their own (runtime.loop_cpus); lockstep runs anywhere.
+        cpus = () if self.lockstep or len(self.groups) == 1 else loop_cpus(loop)
+        return process_argv(group, params, self.lockstep, self.executor, priority, self.namespace, cpus)
+
     def respawn(self, dead: Child, scratch: Path) -> str | None:
         """Start `dead` again (the whole suite if it held the driver); what was done, or None if it must not be.
 
@@ -169,10 +179,10 @@ class Suite:
 
 def run_in_process(params: Sequence[Path], lockstep: bool, executor: str,
                    entries: Sequence[NodeEntry] = SUITE, priority: int = 0,
-                   namespace: str = contract.DEFAULT_NAMESPACE) -> int:
+                   namespace: str = contract.DEFAULT_NAMESPACE, cpus: str = "") -> int:
     """The nodes in this process on one executor until Ctrl-C/SIGTERM; the exit status."""
     factories = node_factories(params, lockstep=lockstep, entries=entries, namespace=namespace)
-    runtime = ["--executor", executor, "--realtime-priority", str(priority)]
+    runtime = ["--executor", executor, "--realtime-priority", str(priority), "--cpus", cpus]
     return run_nodes(factories, args=[sys.argv[0], *runtime], description="gaze suite")
 
 
@@ -268,6 +278,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--realtime-priority", type=int, default=DEFAULT_PRIORITY, metavar="N",
                         help=f"real time only: SCHED_FIFO priority of the node processes where permitted (default "
                         f"{DEFAULT_PRIORITY}; 0: normal scheduling). Lockstep always runs with normal scheduling")
+    parser.add_argument("--cpus", default="", metavar="N,...",
+                        help="with --in-process: run on these CPUs only (a container's, given by its bring-up)")
     options = parser.parse_args(argv)
     if not 0 <= options.realtime_priority <= 99:
         parser.error(f"--realtime-priority {options.realtime_priority}: allowed 0 (normal scheduling) to 99")
@@ -315,7 +327,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     # Lockstep runs flat out: at real-time priority it would take a whole core from everything else.
     priority = 0 if options.lockstep else options.realtime_priority
     if options.in_process:
-        return run_in_process(params, options.lockstep, options.executor, entries, priority, options.namespace)
+        return run_in_process(params, options.lockstep, options.executor, entries, priority, options.namespace,
+                              options.cpus)
     return supervise(Suite(params, options.lockstep, options.executor, entries, layout=options.layout,
                            priority=priority, namespace=options.namespace), options.respawn)
 
