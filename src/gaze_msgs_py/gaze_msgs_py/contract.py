@@ -357,14 +357,29 @@ class JointSample:
     applied_current: float  # [A], over the interval ending at this sample
 
 
-def joint_states_message(stamp_ns: int, samples: Mapping[str, JointSample]) -> JointState:
-    """The joint_states message of one sample, positions in `position`, applied currents in `effort`."""
+def joint_states_message(stamp_ns: int, samples: Mapping[str, JointSample],
+                         reuse: JointState | None = None) -> JointState:
+    """The joint_states message of one sample, positions in `position`, applied currents in `effort`.
+
+    `reuse`: a message to fill in place instead of a new one (see _joint_state).
+    """
     names = list(samples)
-    return _stamped(JointState(
-        name=names,
-        position=[samples[n].position for n in names],
-        effort=[samples[n].applied_current for n in names],
-    ), stamp_ns)
+    return _joint_state(reuse, stamp_ns, names, position=[samples[n].position for n in names],
+                        effort=[samples[n].applied_current for n in names])
+
+
+def _joint_state(reuse: JointState | None, stamp_ns: int, names: list[str], *, position: Sequence[float] = (),
+                 velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> JointState:
+    """A JointState of these fields (the others empty), new or `reuse` filled in place.
+
+    A loop node publishes several a sample; a generated constructor costs 3 us of the 4 a message
+    takes to build, and publish() is done with the message when it returns, so a publisher may
+    fill the same one every time.
+    """
+    if reuse is None:
+        return _stamped(JointState(name=names, position=position, velocity=velocity, effort=effort), stamp_ns)
+    reuse.name, reuse.position, reuse.velocity, reuse.effort = names, position, velocity, effort
+    return _stamped(reuse, stamp_ns)
 
 
 # Beyond these no head reads: a value past them is a fault of the reading, like NaN.
@@ -385,10 +400,11 @@ def parse_joint_states(msg: JointState) -> dict[str, JointSample]:
 
 # --- current command (controller -> driver) -----------------------------------------------------
 
-def current_command_message(stamp_ns: int, currents: Mapping[str, float]) -> JointState:
-    """The current command of one sample, currents [A] by joint in `effort`."""
+def current_command_message(stamp_ns: int, currents: Mapping[str, float],
+                            reuse: JointState | None = None) -> JointState:
+    """The current command of one sample, currents [A] by joint in `effort` (`reuse`: see _joint_state)."""
     names = list(currents)
-    return _stamped(JointState(name=names, effort=[float(currents[n]) for n in names]), stamp_ns)
+    return _joint_state(reuse, stamp_ns, names, effort=[float(currents[n]) for n in names])
 
 
 def parse_current_command(msg: JointState) -> dict[str, float]:
@@ -533,15 +549,16 @@ class JointEstimate:
     disturbance_torque: float  # tau_d [N m]
 
 
-def state_estimate_message(stamp_ns: int, estimates: Mapping[str, JointEstimate]) -> JointState:
-    """The state_estimate message: position, velocity and disturbance torque (in `effort`) by joint."""
+def state_estimate_message(stamp_ns: int, estimates: Mapping[str, JointEstimate],
+                           reuse: JointState | None = None) -> JointState:
+    """The state_estimate message: position, velocity and disturbance torque (in `effort`) by joint.
+
+    `reuse`: see _joint_state.
+    """
     names = list(estimates)
-    return _stamped(JointState(
-        name=names,
-        position=[estimates[n].position for n in names],
-        velocity=[estimates[n].velocity for n in names],
-        effort=[estimates[n].disturbance_torque for n in names],
-    ), stamp_ns)
+    return _joint_state(reuse, stamp_ns, names, position=[estimates[n].position for n in names],
+                        velocity=[estimates[n].velocity for n in names],
+                        effort=[estimates[n].disturbance_torque for n in names])
 
 
 def parse_state_estimate(msg: JointState) -> dict[str, JointEstimate]:

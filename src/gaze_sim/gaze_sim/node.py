@@ -142,6 +142,7 @@ class GazeSim(Node):
         # In a tick group the first head's driver publishes the one /clock of all.
         self._clock_pub = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS) if owns_clock else None
         self._state_pub = self.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
+        self._state_msg = JointState()  # filled in place every tick (contract._joint_state)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         commands = self.create_subscription(
             JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS,
@@ -400,7 +401,7 @@ class GazeSim(Node):
         if self._clock_pub is not None and contract.periodic_sample(
                 self._tick, float(self._values["clock_period"]), self._sample_ns):
             self._clock_pub.publish(contract.clock_message(stamp))
-        self._state_pub.publish(contract.joint_states_message(stamp, samples))
+        self._state_pub.publish(contract.joint_states_message(stamp, samples, self._state_msg))
         if self._answered_tick >= 0:  # before any controller answers there is nothing to time
             self._published_ns[self._tick] = time.monotonic_ns()
 

@@ -50,6 +50,7 @@ class GazeController(Node):
         self._values = declare_schema(self, SCHEMA, self._apply, check)
         self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
         self._controllers = {joint: HybridController(hybrid_config(self._values, joint)) for joint in JOINTS}
+        self._drives = self._drive_limits()
         delay = int(self._values["actuation_delay"])
         self._in_flight = {joint: deque([0.0] * delay, maxlen=delay) for joint in JOINTS}
         self._pairing: EstimatesPairing[Models] = EstimatesPairing(
@@ -65,6 +66,8 @@ class GazeController(Node):
 
         self._command_pub = self.create_publisher(JointState, contract.CURRENT_COMMAND, contract.LOOP_QOS)
         self._mode_pub = self.create_publisher(Int8MultiArray, contract.CONTROLLER_MODE, contract.LOOP_QOS)
+        self._command_msg = JointState()  # filled in place every sample (contract._joint_state)
+        self._mode_msgs: dict[tuple[int, ...], Int8MultiArray] = {}  # one per combination of modes, built once
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, contract.GAZE_TARGET, self._on_target, contract.TARGET_QOS)
         self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
@@ -79,8 +82,14 @@ class GazeController(Node):
     def _limits(self) -> dict[str, tuple[float, float]]:
         return {j: (float(self._values[f"{j}.lower_limit"]), float(self._values[f"{j}.upper_limit"])) for j in JOINTS}
 
+    def _drive_limits(self) -> dict[str, tuple[float, float]]:
+        """(torque_constant, max_current) by joint: read once, not per sample."""
+        values = self._values
+        return {j: (float(values[f"{j}.torque_constant"]), float(values[f"{j}.max_current"])) for j in JOINTS}
+
     def _apply(self, values: Mapping[str, Value], changed: set[str]) -> None:
         self._values = dict(values)  # the limits are read-only: the TargetBook keeps its own
+        self._drives = self._drive_limits()
         if any("." not in name for name in changed):  # tuning or control_mode: new laws from the next sample
             self._controllers = {joint: HybridController(hybrid_config(values, joint)) for joint in JOINTS}
             self.get_logger().info(f"control laws rebuilt: control_mode {values['control_mode']}")
@@ -157,16 +166,16 @@ class GazeController(Node):
             output = self._controllers[joint].step(
                 Target(targets[joint].position, targets[joint].rate, self._targets.age_ns(joint, stamp) * 1e-9),
                 states[joint], self._models[joint],
-                torque_constant=float(self._values[f"{joint}.torque_constant"]),
-                max_current=float(self._values[f"{joint}.max_current"]),
+                torque_constant=self._drives[joint][0],
+                max_current=self._drives[joint][1],
                 previous_commands=tuple(self._in_flight[joint]),
             )
             self._last[joint] = output
             currents[joint] = 0.0 if stale else output.current
             self._in_flight[joint].append(currents[joint])
-        self._command_pub.publish(contract.current_command_message(stamp, currents))
+        self._command_pub.publish(contract.current_command_message(stamp, currents, self._command_msg))
         if len(self._last) == len(JOINTS):  # the mode message carries every joint
-            self._mode_pub.publish(contract.controller_mode_message({j: int(o.mode) for j, o in self._last.items()}))
+            self._mode_pub.publish(self._mode_message(tuple(int(self._last[j].mode) for j in JOINTS)))
         if set(states) == set(JOINTS):  # gaze events judge whole samples
             self._events.sample(stamp, targets, states, self._last, self._models, self._values)
         events = [f"{j}: {flag}" for j, o in self._last.items()
@@ -176,6 +185,12 @@ class GazeController(Node):
         period = float(self._values["diagnostics_period"])
         if events or contract.periodic_sample(contract.sample_index(stamp, self._sample_ns), period, self._sample_ns):
             self._publish_diagnostics(stamp, "; ".join(events))
+
+    def _mode_message(self, modes: tuple[int, ...]) -> Int8MultiArray:
+        """The controller_mode message of these modes (JOINTS order)."""
+        if modes not in self._mode_msgs:
+            self._mode_msgs[modes] = contract.controller_mode_message(dict(zip(JOINTS, modes)))
+        return self._mode_msgs[modes]
 
     def _check_state_age(self) -> None:
         """No state estimate for state_timeout: command 0 A (the driver's own timeout backs this up)."""

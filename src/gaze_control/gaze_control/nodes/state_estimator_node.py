@@ -61,6 +61,7 @@ class StateEstimatorNode(Node):
         self._last: dict[str, StateEstimate] = {}
         self._noise_warned: set[str] = set()
         self._estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
+        self._estimate_msg = JointState()  # filled in place every sample (contract._joint_state)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
                                  contract.LOOP_QOS)
@@ -107,7 +108,7 @@ class StateEstimatorNode(Node):
                                                           models[joint])
         self._estimate_pub.publish(contract.state_estimate_message(index * self._sample_ns, {
             joint: contract.JointEstimate(e.position, e.velocity, e.disturbance_torque)
-            for joint, e in self._last.items() if joint in samples}))  # this sample's joints only
+            for joint, e in self._last.items() if joint in samples}, self._estimate_msg))  # this sample's joints only
         unusual = [f"{joint}: {e.status.value}" for joint, e in self._last.items()
                    if e.status in _NOTEWORTHY or e.invalid_model or e.invalid_current]
         if unusual or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns):
