@@ -330,15 +330,17 @@ class StampGate:
         if not joints:
             return Admission(frozenset(), "empty")
         if clock_index is not None:
-            if index > clock_index + self.max_lead:
+            limit = clock_index + self.max_lead
+            if index > limit:
                 return Admission(frozenset(), "future")
-            self._last = {j: k for j, k in self._last.items() if k <= clock_index + self.max_lead}
+            if self._last and max(self._last.values()) > limit:  # rarely: copied only then
+                self._last = {j: k for j, k in self._last.items() if k <= limit}
         fresh = frozenset(j for j in joints if j not in self._last or index > self._last[j])
         if not fresh:
             newest = max(self._last[j] for j in joints)
             return Admission(frozenset(), "repeated" if index == newest else "late")
-        latest = self.newest
-        if clock_index is None and latest is not None and index > latest + self.max_lead:
+        latest = None if clock_index is not None else self.newest
+        if latest is not None and index > latest + self.max_lead:
             confirmed = self._unconfirmed_jump is not None and 0 < index - self._unconfirmed_jump <= self.max_lead
             if not confirmed:
                 self._unconfirmed_jump = index

@@ -100,8 +100,11 @@ class GazeEventPublisher:
     def sample(self, stamp_ns: int, targets: Mapping[str, GazeTarget], states: Mapping[str, JointEstimate],
                outputs: Mapping[str, ControlOutput], models: Mapping[str, AxisModel],
                values: Mapping[str, Value]) -> None:
-        """The events of the controller's sample stamped `stamp_ns` (copies: the caller goes on)."""
-        self._do(partial(self._sample, stamp_ns, dict(targets), dict(states), dict(outputs), dict(models), values))
+        """The events of the controller's sample stamped `stamp_ns` (on the thread: of copies, the caller goes on)."""
+        if self._jobs is None:
+            self._sample(stamp_ns, targets, states, outputs, models, values)
+        else:
+            self._do(partial(self._sample, stamp_ns, dict(targets), dict(states), dict(outputs), dict(models), values))
 
     def _sample(self, stamp_ns: int, targets: Mapping[str, GazeTarget], states: Mapping[str, JointEstimate],
                 outputs: Mapping[str, ControlOutput], models: Mapping[str, AxisModel],
