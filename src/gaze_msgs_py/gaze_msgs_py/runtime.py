@@ -159,7 +159,7 @@ def _cpu_list(text: str) -> tuple[int, ...]:
 
 
 def loop_cpus(loop: bool) -> tuple[int, ...]:
-    """Where a real-time bring-up places a process: the loop's on the last CPU, the others on the rest.
+    """Where a real-time composed bring-up places a process: the loop on the last CPU, the other on the rest.
 
     Measured here (2 cores, load 6-10, composed layout, 15 s runs): late commands 34-40 % unpinned,
     8-13 % pinned, and CPU per tick 1.55 -> 1.26 ms: a loop left to the scheduler is moved between

@@ -14,9 +14,8 @@ Where the nodes run (each stays its own node, with its name and `--ros-args --pa
 - `--layout single`: all nodes in one child process;
 - `--layout isolated` (or `--isolated`): one child process per node;
 - `--in-process`: all in this process, no supervisor.
-In real time, where the layout has several processes, those of the loop's nodes run on the last
-CPU and the others on the rest (gaze_msgs_py.runtime.loop_cpus: a loop moved between cores runs
-with cold caches).
+In real time the composed layout's loop process runs on the last CPU and the other on the rest
+(gaze_msgs_py.runtime.loop_cpus: a loop moved between cores runs with cold caches).
 A child that dies is reported with its exit code and the rest are stopped (the driver's current
 is 0 A from its command timeout on, and it stops last). With `--respawn` the dead child is started
 again instead and the loop resumes, the estimators from their initial guesses: a node alone in
@@ -133,8 +132,10 @@ class Suite:
         # A process of listeners only yields to the loop's where they share a core.
         loop = any(entry.name in LOOP_NODES for entry in group)
         priority = self.priority if loop or self.priority == 0 else max(1, self.priority - 1)
-        # Real time: the loop's processes on a core of their own (runtime.loop_cpus); lockstep runs anywhere.
-        cpus = () if self.lockstep or len(self.groups) == 1 else loop_cpus(loop)
+        # Real time, composed: the loop's process on a core of its own (runtime.loop_cpus). Not the
+        # isolated layout: its three loop processes on one core were later than anywhere (15 s at
+        # load 9-11: 79-90 % late commands pinned, 42-53 % not). Lockstep runs anywhere.
+        cpus = loop_cpus(loop) if self.layout == "composed" and not self.lockstep else ()
         return process_argv(group, params, self.lockstep, self.executor, priority, self.namespace, cpus)
 
     def respawn(self, dead: Child, scratch: Path) -> str | None:
