@@ -11,11 +11,18 @@ import numpy as np
 import pytest
 
 from gaze_control.io.target_script import saccade_script
-from gaze_control.tools.bench.baseline import VARIANTS, Limits, baseline, reachable_limits, time_optimal_move
+from gaze_control.tools.bench.baseline import (
+    HYBRID_LOOP,
+    VARIANTS,
+    Limits,
+    baseline,
+    reachable_limits,
+    time_optimal_move,
+)
 from gaze_control.tools.bench.loop import LoopSetup, loop_setup
 from gaze_control.tools.bench.report import saccade_table
 from gaze_control.tools.bench.settings import HOLD
-from gaze_control.tools.bench.timing import timed_calls, timing
+from gaze_control.tools.bench.timing import median_after, timed_calls, timing, wake_penalty, wake_penalty_line
 from gaze_control.tools.experiments import DWELL, SaccadeReport
 
 from conftest import CONFIG
@@ -65,6 +72,18 @@ def test_the_timing_function_returns_positive_times_and_the_results() -> None:
     assert all(d > 0.0 for d in durations)
     summary = timing("double", "all", durations)
     assert summary.calls == 100 and 0.0 < summary.mean <= summary.p99
+
+
+def test_the_wake_penalty_times_the_kalman_step_both_ways_and_says_so(setup_3c: LoopSetup) -> None:
+    _, records = baseline(setup_3c, saccade_script("pan", [AMPLITUDE], start=HOLD, dwell=DWELL))
+    record = records[HYBRID_LOOP]
+    calls = []
+    assert median_after(lambda: calls.append(1), lambda: calls.append(0), 5) > 0.0
+    assert calls == [0, 1] * 5  # each call right after its pause
+    back, woken = wake_penalty(setup_3c, record, calls=50)
+    assert 0.0 < back < 0.1 and 0.0 < woken < 0.1
+    line = wake_penalty_line(setup_3c, record)
+    assert "KalmanFilter.step back to back" in line and "right after a 0.6 ms sleep" in line
 
 
 def test_baseline_rows_print_in_the_experiments_table_format() -> None:

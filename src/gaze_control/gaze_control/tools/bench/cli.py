@@ -16,7 +16,8 @@ Measured in one run and printed as Markdown (a benchmark, not a test: it never f
    1 kHz and lockstep: ticks/s, late commands, latency percentiles, from the bags and from the
    driver's diagnostics (`gaze_msgs_py.loop_timing`), with the load average;
 4. the per-sample compute time of each core step, replaying the inputs of a closed-loop run, and
-   that of one call of the bound (minimum_time_move);
+   that of one call of the bound (minimum_time_move); the Kalman step back to back and right after
+   a sleep (what waking costs a real-time tick);
 5. the cases of issue 12 (encoders, small steps, torque steps, camera swaps, fast pursuit) on the
    first plant, every mode, both ratios (`cases`; not with --quick).
 
@@ -42,7 +43,7 @@ from gaze_control.tools.bench.rates import driver_rates
 from gaze_control.tools.bench.report import _load, header, rate_section, saccade_section, timing_section
 from gaze_control.tools.bench.runs import run_experiments
 from gaze_control.tools.bench.settings import FULL, HOLD, JOINT, QUICK, Scale, default_plants, suite_params
-from gaze_control.tools.bench.timing import core_timings, timer_overhead
+from gaze_control.tools.bench.timing import core_timings, timer_overhead, wake_penalty_line
 from gaze_control.tools.experiments import DWELL, SaccadeReport
 from gaze_msgs_py.errors import GazeError
 
@@ -89,6 +90,7 @@ def bench(plants: Sequence[Path], scale: Scale, work: Path, *, keep: bool, cases
     print(rate_section(results, driver, timings))
     print(layout_section(layout_runs(scale.real_time_seconds, scale.lockstep_seconds, work / "layouts")))
     print(timing_section(timings, overhead, setups[0]))
+    print(wake_penalty_line(setups[0], hybrid_loops[0]))
     print(bound_call_line(setups[-1].axis, setups[-1].plant), f"Load average: {_load()}.\n")
     if cases == "all":
         print(cases_section(run_cases(plants[0], work / "cases")))

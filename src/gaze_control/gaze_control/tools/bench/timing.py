@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
@@ -103,3 +104,42 @@ def core_timings(setup: LoopSetup, record: LoopRecord, replays: int) -> list[Tim
 def timer_overhead(calls: int = 20000) -> float:
     """Mean time [s] the measurement adds to a call: that of an empty one."""
     return float(np.mean(timed_calls(lambda: None, [()] * calls)[0]))
+
+
+WAKE_PAUSE = 6e-4  # [s]: about what a 1 kHz tick sleeps when its work takes 0.4 ms
+
+
+def median_after(work: Callable[[], object], pause: Callable[[], object], calls: int) -> float:
+    """The median wall time [s] of `work()` called right after `pause()`, `calls` times."""
+    clock = time.perf_counter_ns
+    durations = []
+    for _ in range(calls):
+        pause()
+        began = clock()
+        work()
+        durations.append(clock() - began)
+    return float(np.median(durations)) * 1e-9
+
+
+def wake_penalty(setup: LoopSetup, record: LoopRecord, calls: int = 2000) -> tuple[float, float]:
+    """The Kalman step's median time [s] back to back, and right after a WAKE_PAUSE sleep.
+
+    The same call, the same inputs (the recorded run's, in order): what differs is what happened
+    to the core meanwhile. A real-time tick wakes from such a sleep every period; on this shared
+    machine others run in the gap and its caches are cold when it comes back (issue 9, item 2).
+    """
+    samples = [(k, p, i, setup.model) for k, (p, i) in enumerate(zip(record.measured, record.applied, strict=True))]
+    medians = []
+    for pause in (lambda: None, partial(time.sleep, WAKE_PAUSE)):
+        kalman = KalmanFilter(setup.kalman, sample_time=setup.sample_time)
+        feed = iter(samples * (calls // len(samples) + 1))
+        medians.append(median_after(lambda: kalman.step(*next(feed)), pause, calls))
+    return medians[0], medians[1]
+
+
+def wake_penalty_line(setup: LoopSetup, record: LoopRecord) -> str:
+    """The wake penalty as the bench prints it."""
+    back, woken = wake_penalty(setup, record)
+    return (f"KalmanFilter.step back to back {back * 1e6:.1f} us, right after a {WAKE_PAUSE * 1e3:.1f} ms sleep "
+            f"{woken * 1e6:.1f} us ({woken / back:.1f}x): what every operation of a real-time tick pays for waking "
+            f"(load average {', '.join(f'{v:.2f}' for v in os.getloadavg())}).\n")
