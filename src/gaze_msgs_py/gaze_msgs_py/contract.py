@@ -330,15 +330,17 @@ class StampGate:
         if not joints:
             return Admission(frozenset(), "empty")
         if clock_index is not None:
-            if index > clock_index + self.max_lead:
+            limit = clock_index + self.max_lead
+            if index > limit:
                 return Admission(frozenset(), "future")
-            self._last = {j: k for j, k in self._last.items() if k <= clock_index + self.max_lead}
+            if self._last and max(self._last.values()) > limit:  # rarely: copied only then
+                self._last = {j: k for j, k in self._last.items() if k <= limit}
         fresh = frozenset(j for j in joints if j not in self._last or index > self._last[j])
         if not fresh:
             newest = max(self._last[j] for j in joints)
             return Admission(frozenset(), "repeated" if index == newest else "late")
-        latest = self.newest
-        if clock_index is None and latest is not None and index > latest + self.max_lead:
+        latest = None if clock_index is not None else self.newest
+        if latest is not None and index > latest + self.max_lead:
             confirmed = self._unconfirmed_jump is not None and 0 < index - self._unconfirmed_jump <= self.max_lead
             if not confirmed:
                 self._unconfirmed_jump = index
@@ -357,14 +359,29 @@ class JointSample:
     applied_current: float  # [A], over the interval ending at this sample
 
 
-def joint_states_message(stamp_ns: int, samples: Mapping[str, JointSample]) -> JointState:
-    """The joint_states message of one sample, positions in `position`, applied currents in `effort`."""
+def joint_states_message(stamp_ns: int, samples: Mapping[str, JointSample],
+                         reuse: JointState | None = None) -> JointState:
+    """The joint_states message of one sample, positions in `position`, applied currents in `effort`.
+
+    `reuse`: a message to fill in place instead of a new one (see _joint_state).
+    """
     names = list(samples)
-    return _stamped(JointState(
-        name=names,
-        position=[samples[n].position for n in names],
-        effort=[samples[n].applied_current for n in names],
-    ), stamp_ns)
+    return _joint_state(reuse, stamp_ns, names, position=[samples[n].position for n in names],
+                        effort=[samples[n].applied_current for n in names])
+
+
+def _joint_state(reuse: JointState | None, stamp_ns: int, names: list[str], *, position: Sequence[float] = (),
+                 velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> JointState:
+    """A JointState of these fields (the others empty), new or `reuse` filled in place.
+
+    A loop node publishes several a sample; a generated constructor costs 3 us of the 4 a message
+    takes to build, and publish() is done with the message when it returns, so a publisher may
+    fill the same one every time.
+    """
+    if reuse is None:
+        return _stamped(JointState(name=names, position=position, velocity=velocity, effort=effort), stamp_ns)
+    reuse.name, reuse.position, reuse.velocity, reuse.effort = names, position, velocity, effort
+    return _stamped(reuse, stamp_ns)
 
 
 # Beyond these no head reads: a value past them is a fault of the reading, like NaN.
@@ -385,10 +402,11 @@ def parse_joint_states(msg: JointState) -> dict[str, JointSample]:
 
 # --- current command (controller -> driver) -----------------------------------------------------
 
-def current_command_message(stamp_ns: int, currents: Mapping[str, float]) -> JointState:
-    """The current command of one sample, currents [A] by joint in `effort`."""
+def current_command_message(stamp_ns: int, currents: Mapping[str, float],
+                            reuse: JointState | None = None) -> JointState:
+    """The current command of one sample, currents [A] by joint in `effort` (`reuse`: see _joint_state)."""
     names = list(currents)
-    return _stamped(JointState(name=names, effort=[float(currents[n]) for n in names]), stamp_ns)
+    return _joint_state(reuse, stamp_ns, names, effort=[float(currents[n]) for n in names])
 
 
 def parse_current_command(msg: JointState) -> dict[str, float]:
@@ -533,15 +551,16 @@ class JointEstimate:
     disturbance_torque: float  # tau_d [N m]
 
 
-def state_estimate_message(stamp_ns: int, estimates: Mapping[str, JointEstimate]) -> JointState:
-    """The state_estimate message: position, velocity and disturbance torque (in `effort`) by joint."""
+def state_estimate_message(stamp_ns: int, estimates: Mapping[str, JointEstimate],
+                           reuse: JointState | None = None) -> JointState:
+    """The state_estimate message: position, velocity and disturbance torque (in `effort`) by joint.
+
+    `reuse`: see _joint_state.
+    """
     names = list(estimates)
-    return _stamped(JointState(
-        name=names,
-        position=[estimates[n].position for n in names],
-        velocity=[estimates[n].velocity for n in names],
-        effort=[estimates[n].disturbance_torque for n in names],
-    ), stamp_ns)
+    return _joint_state(reuse, stamp_ns, names, position=[estimates[n].position for n in names],
+                        velocity=[estimates[n].velocity for n in names],
+                        effort=[estimates[n].disturbance_torque for n in names])
 
 
 def parse_state_estimate(msg: JointState) -> dict[str, JointEstimate]:
