@@ -8,7 +8,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    package_data={PACKAGE: ["py.typed"]},  # PEP 561: the inline type hints are part of the package
+    package_data={PACKAGE: ["py.typed", "fastdds_profiles.xml"]},  # py.typed: PEP 561; the DDS profile (discovery.py)
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),

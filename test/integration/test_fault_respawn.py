@@ -2,6 +2,8 @@
 
 Lockstep, so that what is checked is the supervision and not the machine's load; there a dead node
 restarts the whole suite. The fault suite (`make faults`) measures a node restarted alone in real time.
+A killed child leaves the ROS graph within the suite's participant lease (gaze_msgs_py.discovery),
+so that a node started again in its place is not taken for a second one.
 """
 
 from __future__ import annotations
@@ -20,7 +22,9 @@ from rclpy.context import Context
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from gaze_control.tools.processes import start_child
 from gaze_msgs_py import contract
+from gaze_msgs_py.discovery import PARTICIPANT_LEASE, PROFILE_VARIABLES
 from gaze_msgs_py.runtime import make_executor
 
 from conftest import CONFIG
@@ -128,3 +132,43 @@ def test_respawn_in_the_composed_layout_starts_the_whole_suite_again_when_its_lo
         finally:
             process.kill()
     assert status == 0, log.read_text()
+
+
+# A commander as a child of ours: a publisher on the head's current_command, spinning until killed.
+_COMMANDER = """
+import rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from gaze_msgs_py import contract
+rclpy.init()
+node = Node("commander", namespace=contract.DEFAULT_NAMESPACE)
+node.create_publisher(JointState, contract.CURRENT_COMMAND, contract.topic_qos(contract.CURRENT_COMMAND))
+rclpy.spin(node)
+"""
+
+
+def test_a_child_killed_with_sigkill_leaves_the_graph_within_the_suites_participant_lease(
+        ros_context: Context, domain_id: int) -> None:
+    observer = Node("observer", context=ros_context)
+    env = {name: value for name, value in os.environ.items() if name not in PROFILE_VARIABLES}
+    child = start_child("commander", [sys.executable, "-c", _COMMANDER], {**env, "ROS_DOMAIN_ID": str(domain_id)})
+    command_topic = contract.topic(contract.CURRENT_COMMAND)
+    try:
+        deadline = time.monotonic() + 60.0  # a Python start-up on a busy machine
+        while not observer.get_publishers_info_by_topic(command_topic):
+            assert child.running, f"the commander ended ({child.process.returncode})"
+            assert time.monotonic() < deadline, f"the commander not in the graph within 60 s on {command_topic}"
+            time.sleep(0.05)
+        os.kill(child.process.pid, signal.SIGKILL)
+        child.process.wait()
+        killed = time.monotonic()
+        # Fast DDS's own lease is 20 s: a few seconds past the suite's tell the two apart.
+        allowed = PARTICIPANT_LEASE + 4.0
+        while observer.get_publishers_info_by_topic(command_topic):
+            assert time.monotonic() - killed < allowed, f"the killed commander still in the graph {allowed} s after"
+            time.sleep(0.05)
+    finally:
+        if child.running:
+            child.process.kill()
+            child.process.wait()
+        observer.destroy_node()

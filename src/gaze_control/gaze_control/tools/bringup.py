@@ -64,8 +64,9 @@ DEFAULT_LAYOUT = "composed"
 # Real time: the loop's processes run SCHED_FIFO where permitted, as real-time drivers do; the
 # rest of the machine then yields to a 1 kHz loop instead of delaying it by whole time slices.
 DEFAULT_PRIORITY = 20
-# A killed driver stays in the DDS graph until its lease runs out (about 20 s here): a driver
-# started again in its place must not take it for a second driver and refuse to run.
+# A killed driver stays in the DDS graph until its participant's lease runs out (3 s for our
+# children, gaze_msgs_py.discovery): a driver started again at once in its place must not take it
+# for a second driver and refuse to run.
 _RESPAWNED = "/**/gaze_sim:\n  ros__parameters:\n    driver_check_time: 0.0\n"
 _RESPAWN_LIMIT = 3  # restarts of one child within _RESPAWN_WINDOW s; one more death and the suite stops
 _RESPAWN_WINDOW = 30.0

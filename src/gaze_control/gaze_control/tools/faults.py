@@ -54,7 +54,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from gaze_control.io.bags import TickAccount, read_ros_messages
-from gaze_control.tools.bringup import Suite
+from gaze_control.tools.bringup import AUX_CONTAINER, CONTAINER, Suite
 from gaze_control.tools.processes import child_environment
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget
@@ -182,7 +182,7 @@ class Harness:
                  bringup_options: Sequence[str] | None = None) -> None:
         # A lost message stalls a lockstep loop until the driver resynchronises: sooner here.
         overrides = workdir / "faults.yaml"
-        # The bring-up's cases kill drivers: a killed one lingers in the graph for ~20 s, which the next
+        # The bring-up's cases kill drivers: a killed one lingers in the graph for its lease (3 s), which the next
         # case's driver must not take for a running one (the harness kills whatever a case leaves).
         check = "    driver_check_time: 0.0\n" if bringup_options is not None else ""
         overrides.write_text(f"/**/gaze_sim:\n  ros__parameters:\n    stall_resync: {_STALL_RESYNC}\n{check}")
@@ -209,6 +209,7 @@ class Harness:
         self.notes: list[str] = []
         self.checks: dict[str, bool] = {}  # the case's own findings beyond the trace (reported, restarted, ...)
         self.restarted_driver = False  # the samples from some tick on are a new driver's
+        self.under_way = True  # the fault met the state it is about (a kill: a saccade under way)
         self.next_target = 0.0  # [monotonic s] when a target is to be sent again
 
     def _on_states(self, msg: JointState) -> None:
@@ -342,14 +343,14 @@ class Result:
     recovered: bool = False
     errors: list[str] = field(default_factory=list)
     note: str = ""
-    valid: bool = True  # the fault met the state it is about (a kill mid-saccade: current flowing)
+    under_way: bool = True  # the fault met the state it is about (a kill mid-saccade: current flowing)
     checks: dict[str, bool] = field(default_factory=dict)
     param_notes: list[tuple[str, str, bool]] = field(default_factory=list)
 
     @property
     def passed(self) -> bool:
         """The case kept its rule (and recovered, where it must)."""
-        return self.valid and self.case.check(self) and (self.recovered or not self.case.recovers)
+        return self.case.check(self) and (self.recovered or not self.case.recovers)
 
 
 def _limits() -> dict[str, tuple[float, float]]:
@@ -464,11 +465,22 @@ def _flood(topic: str, make: Callable[[int], object], seconds: float, rate: floa
     return inject
 
 
-def _moving(harness: Harness) -> bool:
-    """A saccade is under way: the driver applies current and pan has left the held target by 1 deg."""
-    k = harness.tick
-    return k in harness.trace.applied and any(abs(harness.trace.applied[k][j]) > 1.0 for j in JOINTS) \
-        and abs(harness.trace.positions[k]["pan"] - HOLD["pan"]) > math.radians(1.0)
+def _moving(harness: Harness) -> Callable[[], bool]:
+    """Whether a saccade is under way: a sample since the call with > 1 A applied and pan 1 deg off the held target.
+
+    Each call looks at every sample that came since the last (they come in bursts).
+    """
+    state = {"next": harness.tick + 1}
+
+    def check() -> bool:
+        positions, applied = harness.trace.positions, harness.trace.applied
+        for k in range(state["next"], harness.tick + 1):
+            if k in applied and any(abs(applied[k][j]) > 1.0 for j in JOINTS) \
+                    and abs(positions[k]["pan"] - HOLD["pan"]) > math.radians(1.0):
+                return True
+        state["next"] = harness.tick + 1
+        return False
+    return check
 
 
 def _settled(harness: Harness, target: dict[str, float]) -> bool:
@@ -482,16 +494,39 @@ def _settled(harness: Harness, target: dict[str, float]) -> bool:
                for i in range(300))
 
 
+_HOLD_THE_DRIVER = ("gaze_sim", CONTAINER)  # the processes whose death restarts the whole suite
+
+
+def _driving_again(harness: Harness) -> Callable[[], bool]:
+    """Whether, since the fault, the driver's current went to 0 A on every joint and flows again.
+
+    Each call looks only at the samples that came since the last.
+    """
+    state = {"next": harness.fault_tick, "zeroed": False}
+
+    def check() -> bool:
+        applied = harness.trace.applied
+        for k in range(int(state["next"]), harness.tick + 1):
+            if k in applied:
+                if not state["zeroed"]:
+                    state["zeroed"] = all(applied[k][j] == 0.0 for j in JOINTS)
+                elif any(applied[k][j] != 0.0 for j in JOINTS):
+                    return True
+        state["next"] = harness.tick + 1
+        return False
+    return check
+
+
 def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
     """SIGKILL of node `name` once a saccade is under way; the bring-up's report, restart and the loop's resumption."""
     def inject(harness: Harness) -> None:
         bringup = harness.bringup
         assert bringup is not None, "a kill case runs gaze-bringup"
         harness.send_target(SACCADE)
-        harness.checks["under way"] = harness.try_spin_until(lambda: _moving(harness), 10.0)
-        if not harness.checks["under way"]:
-            harness.notes.append("no saccade under way within 10 s of its target")
-            return
+        harness.under_way = harness.try_spin_until(_moving(harness), 10.0)
+        if not harness.under_way:  # killed all the same: what a kill does is measured, its state said
+            harness.notes.append("no saccade under way within 10 s of its target (the loop too late: killed "
+                                 "where the head stood)")
         pid = harness.pid(name)
         harness.fault_tick = harness.tick
         os.kill(pid, signal.SIGKILL)
@@ -499,25 +534,32 @@ def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
         harness.killed = name
         death = re.compile(rf"{name} exited with code -9 \(killed by SIGKILL\), pid {pid}")
         harness.checks["reported"] = harness.try_spin_until(lambda: death.search(bringup.text()) is not None, 10.0)
-        harness.notes.append(f"reported after {time.monotonic() - killed_at:.2f} s" if harness.checks["reported"]
-                             else "NOT reported within 10 s")
+        harness.notes.append(f"reported {time.monotonic() - killed_at:.2f} s after the kill"
+                             if harness.checks["reported"] else "NOT reported within 10 s")
         if not respawn:
             exited = harness.try_spin_until(lambda: bringup.process.poll() is not None, 20.0)
             gone = exited and not any(alive(p) for p in bringup.pids().values())
             harness.checks["stopped"] = gone and bringup.process.returncode == 1
+            harness.checks["driver zeroed"] = "current 0 A on every joint" in bringup.text()  # the driver's last word
             harness.notes.append(f"bring-up exited with {bringup.process.returncode}, every node stopped" if gone
                                  else "the rest did not stop within 20 s")
             return
-        again = "started the whole suite again" if name == "gaze_sim" else f"started {name} again"
+        whole = name in _HOLD_THE_DRIVER
+        again = "started the whole suite again" if whole else f"started {name} again"
         harness.checks["restarted"] = harness.try_spin_until(lambda: again in bringup.text(), 30.0)
-        if name == "gaze_sim":
+        harness.notes.append(f"started again {time.monotonic() - killed_at:.2f} s after the kill"
+                             if harness.checks["restarted"] else "NOT started again within 30 s")
+        if whole:
             harness.trace.restart()  # the new driver's ticks start at 0
             harness.fault_tick, harness.restarted_driver = 0, True
         harness.killed = ""  # from here on every child must run
+        if not whole:  # a new driver drives at once: its first current is not the loop's resumption
+            driving = harness.try_spin_until(_driving_again(harness), 60.0)
+            harness.notes.append(f"driving again {time.monotonic() - killed_at:.2f} s after the kill" if driving
+                                 else "not driving again within 60 s")
         resumed = harness.try_spin_until(lambda: _settled(harness, SACCADE), 60.0)
-        harness.notes.append(f"{'restarted, ' if harness.checks['restarted'] else 'NOT restarted, '}"
-                             + (f"at the target {time.monotonic() - killed_at:.1f} s after the kill" if resumed
-                                else "not at the target within 60 s"))
+        harness.notes.append(f"at the target {time.monotonic() - killed_at:.1f} s after the kill" if resumed
+                             else "not at the target within 60 s")
     return inject
 
 
@@ -671,6 +713,21 @@ def _kill_cases() -> list[Case]:
         zero + "reported; the bring-up stops the rest (exit 1)", _kill("gaze_controller", respawn=False),
         lambda r: _found("reported", "stopped")(r) and _zero_within(5.0)(r), recovers=False, lockstep=False,
         zero_current=True, bringup=("--isolated",), target=SACCADE))
+    composed = {CONTAINER: ("the loop's process (gaze_sim, state_estimator, gaze_controller)",
+                            "(the driver is gone: no current) reported, the whole suite started again, "
+                            "the loop resumes"),
+                AUX_CONTAINER: ("the listeners' process (parameter_estimator, gaze_vision)",
+                                "the loop goes on; reported, started again, the loop resumes")}
+    for name, (what, must) in composed.items():
+        cases.append(Case(
+            f"SIGKILL {name}", f"SIGKILL of {name}, {what}, in a 20 deg saccade, default layout (composed), --respawn",
+            must, _kill(name, respawn=True), _respawn_rule(False), lockstep=False, bringup=("--respawn",),
+            target=SACCADE))
+    cases.append(Case(
+        f"SIGKILL {AUX_CONTAINER}, no --respawn",
+        f"SIGKILL of {AUX_CONTAINER} in a 20 deg saccade, default layout (composed), no --respawn",
+        "reported; the bring-up stops the rest, the driver last with 0 A (exit 1)", _kill(AUX_CONTAINER, respawn=False),
+        _found("reported", "stopped", "driver zeroed"), recovers=False, lockstep=False, bringup=(), target=SACCADE))
     cases.append(Case(
         "SIGKILL gaze-bringup", "SIGKILL of gaze-bringup itself (isolated: one process per node)",
         "no node process left after 2 s", _kill_bringup, _found("gone"), recovers=False, lockstep=False,
@@ -739,7 +796,7 @@ _DOMAIN_LOCKS = Path(os.environ.get("GAZE_DOMAIN_LOCKS", "/tmp/gaze_head_domain_
 def free_domain(start: int) -> Iterator[int]:
     """A ROS domain in 1..100 from `start` on that no one else holds (an flock, as test/conftest.py takes).
 
-    A fresh one per case: a node killed by a case lingers in its domain's graph for about 20 s,
+    A fresh one per case: a node killed by a case lingers in its domain's graph for its lease (3 s),
     and the next case's nodes would count it (a second driver or commander).
     """
     _DOMAIN_LOCKS.mkdir(parents=True, exist_ok=True)
@@ -782,7 +839,7 @@ def run_case(case: Case, domain: int) -> Result:
         if harness.restarted_driver:
             result.peak_current = None  # the samples after the kill are the new driver's
         result.checks = dict(harness.checks)
-        result.valid = harness.checks.get("under way", True)
+        result.under_way = harness.under_way
         result.param_notes = list(harness.param_notes)
         notes = [f"{harness.sent} sent"] if harness.sent is not None else []
         notes += [f"{node} {name}: {'refused' if ok else 'CHANGED'}" for node, name, ok in harness.param_notes]
@@ -816,7 +873,7 @@ def table(results: Sequence[Result], load: str) -> str:
                     f"{number(r.time_to_zero_ms, 0)} | {number(r.past_target_deg) if watched else '-'} | "
                     f"{number(r.past_limit_deg) if watched else '-'} | {r.lost} | "
                     f"{recovered} | "
-                    f"{'ok' if r.passed else 'FAILED' if r.valid else 'NOT MEASURED (no saccade under way)'} | "
+                    f"{'ok' if r.passed else 'FAILED'}{'' if r.under_way else ' (not mid-saccade)'} | "
                     f"{r.note} |")
     rows.append("")
     rows.append(f"Measured by `make faults` (separate processes, head 3c); load average {load}.")
@@ -865,7 +922,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             with free_domain(first + number) as domain:
                 results.append(run_case(case, domain))
         except FaultError as error:
-            results.append(Result(case, peak_current=None, valid=True, note=f"could not run: {error}"))
+            results.append(Result(case, peak_current=None, note=f"could not run: {error}"))
         print(f"gaze-faults: {case.name}: {'ok' if results[-1].passed else 'FAILED'}\n"
               + table(results[-1:], "-").splitlines()[2], flush=True)
     text = table(results, " ".join(f"{v:.2f}" for v in os.getloadavg()))

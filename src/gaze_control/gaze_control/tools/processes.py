@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from gaze_msgs_py.discovery import use_short_lease
 from gaze_msgs_py.runtime import SUPERVISOR_ENV, signal_on_parent_death
 
 # The ROS wheels re-exec Python with these set; a child must bootstrap its own environment.
@@ -23,7 +24,8 @@ def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
     Under the ROS wheels, LD_LIBRARY_PATH was extended by the bootstrapper for this venv: the
     child gets it back without this venv's entries and without the marker, so it bootstraps
     itself (also from another environment). On a stock ROS install nothing changes. Discovery
-    stays on this machine unless the user chose otherwise.
+    stays on this machine unless the user chose otherwise, and a killed child leaves the graph
+    within seconds (gaze_msgs_py.discovery).
     """
     env = dict(os.environ if base is None else base)
     if env.pop(_WHEELS_MARKER, None) is not None:
@@ -35,6 +37,7 @@ def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
         else:
             env.pop("LD_LIBRARY_PATH", None)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    use_short_lease(env)
     # Our own supervisor is not the child's: start_child names us; any other child has none.
     env.pop(SUPERVISOR_ENV, None)
     return env
