@@ -121,13 +121,17 @@ class Suite:
         """Start every process of the layout, in order (the driver's first)."""
         self.children = [self._start(group) for group in self.groups]
 
-    def _start(self, group: Sequence[NodeEntry], params: Sequence[Path] | None = None) -> Child:
+    def _start(self, group: Sequence[NodeEntry], params: Sequence[Path] | None = None, *,
+               alone: bool = False) -> Child:
         name = group[0].name if len(group) == 1 else CONTAINER if group is self.groups[0] else AUX_CONTAINER
         # A process of listeners only yields to the loop's where they share a core.
         loop = any(entry.name in LOOP_NODES for entry in group)
         priority = self.priority if loop or self.priority == 0 else max(1, self.priority - 1)
+        # A node started again `alone` next to a running loop starts up just below the loop's
+        # priority (and above the machine's other work): the head waits for it at 0 A.
+        start_priority = max(1, self.priority - 1) if alone and self.priority else 0
         return start_child(name, process_argv(group, params or self.params, self.lockstep, self.executor, priority,
-                                              self.namespace))
+                                              self.namespace), start_priority=start_priority)
     def respawn(self, dead: Child, scratch: Path) -> str | None:
         """Start `dead` again (the whole suite if it held the driver); what was done, or None if it must not be.
 
@@ -150,7 +154,7 @@ class Suite:
             self.children = [self._start(group, params) for group in self.groups]
             why = "the driver's ticks start at 0" if driver else "lockstep pairs estimates by their count"
             return f"started the whole suite again ({why}): {self.describe()}"
-        self.children[index] = self._start(self.groups[index], params)
+        self.children[index] = self._start(self.groups[index], params, alone=True)
         return f"started {dead.name} again (pid {self.children[index].process.pid})"
 
     def describe(self) -> str:

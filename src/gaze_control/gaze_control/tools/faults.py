@@ -554,12 +554,12 @@ def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
             harness.fault_tick, harness.restarted_driver = 0, True
         harness.killed = ""  # from here on every child must run
         if not whole:  # a new driver drives at once: its first current is not the loop's resumption
-            driving = harness.try_spin_until(_driving_again(harness), 60.0)
+            driving = harness.try_spin_until(_driving_again(harness), 30.0)
             harness.notes.append(f"driving again {time.monotonic() - killed_at:.2f} s after the kill" if driving
-                                 else "not driving again within 60 s")
-        resumed = harness.try_spin_until(lambda: _settled(harness, SACCADE), 60.0)
+                                 else "not driving again within 30 s")
+        resumed = harness.try_spin_until(lambda: _settled(harness, SACCADE), 30.0)
         harness.notes.append(f"at the target {time.monotonic() - killed_at:.1f} s after the kill" if resumed
-                             else "not at the target within 60 s")
+                             else "not at the target within 30 s")
     return inject
 
 

@@ -56,27 +56,35 @@ class Child:
         return self.process.poll() is None
 
 
-def start_child(name: str, argv: Sequence[str], env: Mapping[str, str] | None = None) -> Child:
+def start_child(name: str, argv: Sequence[str], env: Mapping[str, str] | None = None,
+                start_priority: int = 0) -> Child:
     """Start a child in its own session, told our pid so that it dies with us.
 
     Its own session: a Ctrl-C on the terminal reaches the supervisor only, which then stops the
     children in order (so the driver zeroes its current last). Out of the terminal's reach, the
     child dies with us however we end (SIGKILL included), from its fork on, while it still imports
     too; gaze_msgs_py.runtime.die_with_supervisor, called by every node process, checks it again.
+    With `start_priority` it starts SCHED_FIFO at that priority where permitted (normal
+    scheduling where not), so that its start-up does not wait behind the machine's other work.
     """
     environment = child_environment(env)
     supervisor = os.getpid()
     environment[SUPERVISOR_ENV] = str(supervisor)
     process = subprocess.Popen(list(argv), env=environment, start_new_session=True,
-                               preexec_fn=lambda: _die_with(supervisor))
+                               preexec_fn=lambda: _in_child(supervisor, start_priority))
     return Child(name, process)
 
 
-def _die_with(supervisor: int) -> None:
+def _in_child(supervisor: int, start_priority: int) -> None:
     """In the forked child: die with the supervisor from the start, also while still importing."""
     signal_on_parent_death()
     if os.getppid() != supervisor:  # it died between fork and prctl
         os._exit(1)
+    if start_priority:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(start_priority))
+        except PermissionError:
+            pass  # normal scheduling, as without start_priority
 
 
 def stop_children(children: Sequence[Child], timeout: float = 10.0) -> dict[str, int]:
