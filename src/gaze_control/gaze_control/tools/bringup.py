@@ -53,7 +53,7 @@ from gaze_control.tools.suite_nodes import DRIVER, SUITE, NodeEntry, node_factor
 from gaze_msgs_py import contract
 from gaze_msgs_py.errors import GazeError
 from gaze_msgs_py.parameters import misplaced_sections
-from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, die_with_supervisor, run_nodes
+from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, die_with_supervisor, request_realtime_priority, run_nodes
 from gaze_sim.schema import SCHEMA, load_values
 
 CONTAINER = "gaze_head"  # the process of several nodes (the loop's, where it holds the driver)
@@ -68,6 +68,7 @@ DEFAULT_PRIORITY = 20
 # children, gaze_msgs_py.discovery): a driver started again at once in its place must not take it
 # for a second driver and refuse to run.
 _RESPAWNED = "/**/gaze_sim:\n  ros__parameters:\n    driver_check_time: 0.0\n"
+_SUPERVISOR_PRIORITY = 1  # SCHED_FIFO, real time only: the lowest, below every node
 _RESPAWN_LIMIT = 3  # restarts of one child within _RESPAWN_WINDOW s; one more death and the suite stops
 _RESPAWN_WINDOW = 30.0
 _USAGE_ERROR = 2  # the exit status of a node refused its parameters: it would fail again
@@ -199,6 +200,10 @@ def supervise(suite: Suite, respawn: bool = False) -> int:
     mode = "lockstep" if suite.lockstep else "real time"
     print(f"gaze-bringup: started {suite.describe()} ({mode}, layout {suite.layout}) in namespace {suite.namespace}",
           flush=True)
+    if suite.priority:
+        # Where the nodes run SCHED_FIFO, a death is seen, and a node started again, ahead of the
+        # machine's other work (the children start with normal scheduling: processes.start_child).
+        print(f"gaze-bringup: supervising with {request_realtime_priority(_SUPERVISOR_PRIORITY)}", flush=True)
     status = 0
     try:
         with tempfile.TemporaryDirectory(prefix="gaze_bringup_") as scratch:

@@ -53,8 +53,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from gaze_control.io.bags import TickAccount, read_ros_messages
-from gaze_control.tools.bringup import AUX_CONTAINER, CONTAINER, Suite
+from gaze_control.io.bags import MissingMessages, TickAccount, check_every_tick, read_ros_messages
+from gaze_control.tools.bringup import AUX_CONTAINER, CONTAINER, DEFAULT_PRIORITY, Suite
 from gaze_control.tools.processes import child_environment
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget
@@ -71,6 +71,7 @@ _BEGIN, _END = "<!-- faults:begin -->", "<!-- faults:end -->"
 _DRIVER_CHECK_TIME = float(load_values(*PARAMS)["driver_check_time"])
 _STALL_RESYNC = 1.0  # [s]
 _TICKED = (contract.JOINT_STATES, contract.STATE_ESTIMATE, contract.CURRENT_COMMAND)
+_RECORDED_SACCADES = 8  # of the real-time recording case, 2 s each
 _HOGS = 2  # busy processes, as many as the machine has cores here
 # The monitor keeps every sample DDS delivers (a keep-last reader would drop them when it stalls).
 _MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=contract.LOOP_QOS.reliability,
@@ -121,7 +122,9 @@ class Bringup:
         argv = [sys.executable, "-m", "gaze_control.tools.bringup",
                 *(a for path in params for a in ("--params", str(path))), *options]
         with self.log.open("w") as out:
-            self.process = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=child_environment())
+            # Not at the monitor's priority (monitor_priority): the nodes choose their own.
+            self.process = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=child_environment(),
+                                            preexec_fn=_normal_scheduling)
 
     def text(self) -> str:
         """What the bring-up printed so far."""
@@ -157,6 +160,7 @@ class Trace:
     positions: dict[int, dict[str, float]] = field(default_factory=dict)
     applied: dict[int, dict[str, float]] = field(default_factory=dict)
     commands: int = 0
+    command_ticks: list[int] = field(default_factory=list)  # the sample of each command, as they came
     errors: list[str] = field(default_factory=list)  # ERROR diagnostics, "name: message"
     ticks: TickAccount = field(default_factory=lambda: TickAccount(1_000_000))
 
@@ -196,7 +200,7 @@ class Harness:
         self.executor = make_executor("events", context)
         self.executor.add_node(self.node)
         self.node.create_subscription(JointState, contract.JOINT_STATES, self._on_states, _MONITOR_QOS)
-        self.node.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS)
+        self.node.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, _MONITOR_QOS)
         self.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics,
                                       contract.DIAGNOSTICS_QOS)
         self.targets = self.node.create_publisher(JointState, contract.GAZE_TARGET, contract.TARGET_QOS)
@@ -209,6 +213,8 @@ class Harness:
         self.notes: list[str] = []
         self.checks: dict[str, bool] = {}  # the case's own findings beyond the trace (reported, restarted, ...)
         self.restarted_driver = False  # the samples from some tick on are a new driver's
+        self.executor_errors = 0  # see spin_once
+        self.killed_at_command = False  # 0 A is timed from the last command before a kill (_last_command)
         self.under_way = True  # the fault met the state it is about (a kill: a saccade under way)
         self.next_target = 0.0  # [monotonic s] when a target is to be sent again
 
@@ -228,6 +234,7 @@ class Harness:
 
     def _on_command(self, msg: JointState) -> None:
         self.trace.commands += 1
+        self.trace.command_ticks.append(contract.sample_index(contract.stamp_to_ns(msg.header.stamp), 1_000_000))
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         self.trace.errors += [f"{s.name}: {s.message}" for s in msg.status if s.level == DiagnosticStatus.ERROR]
@@ -237,11 +244,25 @@ class Harness:
         """The newest tick seen."""
         return max(self.trace.positions, default=0)
 
+    def spin_once(self, timeout: float) -> None:
+        """One callback, waiting at most `timeout` s for it.
+
+        rclpy's events executor now and then raises on an event it cannot hand to Python
+        ("Unable to convert call argument '0'", seen after a node was started again): counted,
+        noted in the table and skipped, so that one such event does not end the case.
+        """
+        try:
+            self.executor.spin_once(timeout_sec=timeout)
+        except RuntimeError as error:
+            if "Unable to convert call argument" not in str(error):
+                raise
+            self.executor_errors += 1
+
     def spin_for(self, seconds: float) -> None:
         """Spin for `seconds` of wall time."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
+            self.spin_once(0.01)
 
     def spin_until(self, condition: Callable[[], bool], what: str, timeout: float = 30.0) -> None:
         """Spin until `condition()`; FaultError naming `what` after `timeout` s."""
@@ -254,7 +275,7 @@ class Harness:
         while not condition():
             if time.monotonic() > deadline:
                 return False
-            self.executor.spin_once(timeout_sec=0.01)
+            self.spin_once(0.01)
         return True
 
     def start(self, commands: int = 200) -> None:
@@ -369,8 +390,10 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
     limits = _limits()
     result.peak_current = max(abs(trace.applied[k][j]) for k in ticks for j in JOINTS)
     if case.zero_current:
-        zero = next((k for k in ticks if all(trace.applied[k][j] == 0.0 for j in JOINTS)), None)
-        result.time_to_zero_ms = None if zero is None else float(zero - fault_tick)
+        # A kill: from the dead node's last command (the monitor sees the kill's tick too late).
+        start = _last_command(trace.command_ticks, fault_tick) if harness.killed_at_command else fault_tick
+        zero = next((k for k in ticks if k > start and all(trace.applied[k][j] == 0.0 for j in JOINTS)), None)
+        result.time_to_zero_ms = None if zero is None else float(zero - start)
     result.past_target_deg = math.degrees(max(abs(trace.positions[k][j] - target[j]) for k in ticks for j in JOINTS))
     result.past_limit_deg = math.degrees(max(
         max(trace.positions[k][j] - limits[j][1], limits[j][0] - trace.positions[k][j], 0.0)
@@ -459,7 +482,7 @@ def _flood(topic: str, make: Callable[[int], object], seconds: float, rate: floa
                 publisher.publish(make(harness.tick))
                 sent += 1
                 next_send += period
-            harness.executor.spin_once(timeout_sec=0.0)
+            harness.spin_once(0.0)
         harness.drop_publishers()
         harness.sent = sent
     return inject
@@ -497,6 +520,17 @@ def _settled(harness: Harness, target: dict[str, float]) -> bool:
 _HOLD_THE_DRIVER = ("gaze_sim", CONTAINER)  # the processes whose death restarts the whole suite
 
 
+def _last_command(command_ticks: Sequence[int], fault_tick: int) -> int:
+    """The sample of the killed loop's last command: before the first pause of 0.1 s from a second before `fault_tick`.
+
+    The monitor sees a kill's tick late on a busy machine; the dead node's commands stop, and
+    those of a node started in its place come a second and more later.
+    """
+    after = sorted(k for k in set(command_ticks) if k >= fault_tick - 1000)
+    pause = next((i for i in range(1, len(after)) if after[i] - after[i - 1] > 100), len(after))
+    return after[pause - 1] if after else fault_tick
+
+
 def _driving_again(harness: Harness) -> Callable[[], bool]:
     """Whether, since the fault, the driver's current went to 0 A on every joint and flows again.
 
@@ -528,9 +562,9 @@ def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
             harness.notes.append("no saccade under way within 10 s of its target (the loop too late: killed "
                                  "where the head stood)")
         pid = harness.pid(name)
-        harness.fault_tick = harness.tick
         os.kill(pid, signal.SIGKILL)
         killed_at = time.monotonic()
+        harness.fault_tick, harness.killed_at_command = harness.tick, True
         harness.killed = name
         death = re.compile(rf"{name} exited with code -9 \(killed by SIGKILL\), pid {pid}")
         harness.checks["reported"] = harness.try_spin_until(lambda: death.search(bringup.text()) is not None, 10.0)
@@ -627,6 +661,95 @@ def _experiment_under_hogs(case: Case, domain: int) -> Result:
                        f"{done.returncode}" + ("" if done.returncode == 0 else f": {done.stderr.strip()[-300:]}"))
     finally:
         shutil.rmtree(workdir, ignore_errors=True)
+    return result
+
+
+_LOST = re.compile(r"LOST samples \(ticks never received\): (.*)")
+
+
+def _reported_losses(stderr: str) -> dict[str, int]:
+    """Per topic, the ticks `gaze-bag record` said it never received."""
+    found = _LOST.search(stderr)
+    pairs = [item.rsplit(" ", 1) for item in found.group(1).split(", ")] if found else []
+    return {topic: int(count) for topic, count in pairs}
+
+
+def _recording_under_hogs(case: Case, domain: int) -> Result:
+    """`gaze-bag record` of a real-time bring-up (composed) while busy processes take both cores, saccades sent.
+
+    Real time holds nothing back: a recorder behind the machine's other work loses samples. What
+    it lost must be what it reported (counted, on stderr), and a report's check of the bag
+    (io.bags.check_every_tick, as every experiment report runs it) must refuse the bag then.
+    """
+    workdir = Path(tempfile.mkdtemp(prefix="gaze_faults_"))
+    env = {**child_environment(), "ROS_DOMAIN_ID": str(domain)}
+    bag = workdir / "bag"
+    topics = [contract.topic(name) for name in _TICKED]
+    result = Result(case, peak_current=None)
+    previous = os.environ.get("ROS_DOMAIN_ID")
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    bringup = Bringup(workdir, PARAMS)
+    recorder = subprocess.Popen([sys.executable, "-m", "gaze_control.tools.bag_cli", "record", "--out", str(bag),
+                                 "--topics", *topics], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, preexec_fn=_normal_scheduling)
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = Node("fault_targets", context=context, namespace=contract.DEFAULT_NAMESPACE)
+    targets = node.create_publisher(JointState, contract.GAZE_TARGET, contract.TARGET_QOS)
+    try:
+        deadline = time.monotonic() + 120.0  # five Python start-ups on a busy machine
+        while targets.get_subscription_count() == 0 or not bag.exists():
+            if time.monotonic() > deadline or bringup.process.poll() is not None or recorder.poll() is not None:
+                raise FaultError("waited 120 s for the controller's target reader and the recorder's bag")
+            time.sleep(0.1)
+        with cpu_hogs():
+            window = time.monotonic()
+            for index in range(_RECORDED_SACCADES):
+                goal = SACCADE if index % 2 else HOLD
+                targets.publish(contract.gaze_target_message({j: GazeTarget(p) for j, p in goal.items()}))
+                time.sleep(2.0)
+            load, window = os.getloadavg()[0], time.monotonic() - window
+            recorder.send_signal(signal.SIGINT)
+            _, stderr = recorder.communicate(timeout=60)
+        reported = _reported_losses(stderr)
+        account = TickAccount(1_000_000)
+        for message in read_ros_messages(bag, topics):
+            stamped: JointState = message.message  # the ticked topics are JointState
+            account.add_stamp(message.topic, contract.sample_index(contract.stamp_to_ns(stamped.header.stamp),
+                                                                   1_000_000))
+        lost = {topic: sum(b - a + 1 for a, b in account.gaps(topic)) for topic in topics}
+        result.lost = sum(lost.values())
+        try:
+            check_every_tick(bag, 1e-3, topics)
+            refused = False
+        except MissingMessages:
+            refused = True
+        counted = all(reported.get(topic, 0) == lost[topic] for topic in topics)
+        # Ticks before a topic's first or after its last sample in the bag the recorder cannot know
+        # of: the bag must span the time it recorded under the hogs (less a second for the stop).
+        gaps = account.missing()
+        span = min(account.ticks(topic) + gaps.get(topic, 0) for topic in topics) * 1e-3
+        result.checks["counted"] = counted and refused == (result.lost > 0) and recorder.returncode == 0 \
+            and span >= window - 1.0
+        result.note = (f"the bag spans {span:.1f} s of the {window:.1f} s recorded under {_HOGS} busy processes "
+                       f"(load average {load:.1f}); lost in the bag: "
+                       + ", ".join(f"{contract.contract_name(t)} {n}" for t, n in lost.items())
+                       + f"; the recorder reported {sum(reported.values())} lost"
+                       + ("" if counted else " (NOT what the bag lacks)")
+                       + f"; the report check {'refused' if refused else 'took'} the bag; recorder exit "
+                       f"{recorder.returncode}; " + _scheduling(bringup.text()))
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
+            recorder.wait()
+        bringup.stop()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        shutil.rmtree(workdir, ignore_errors=True)
+        if previous is None:
+            os.environ.pop("ROS_DOMAIN_ID", None)
+        else:
+            os.environ["ROS_DOMAIN_ID"] = previous
     return result
 
 
@@ -778,6 +901,12 @@ def _cases() -> list[Case]:
                       f"{_HOGS} busy processes during `gaze-experiment saccades` (lockstep, separate processes)",
                       "the recorder holds the loop back: every tick of the loop's topics in the bag", _nothing,
                       _found("every tick"), recovers=False, run=_experiment_under_hogs))
+    cases.append(Case("CPU hog during a real-time recording",
+                      f"{_HOGS} busy processes during `gaze-bag record` of a real-time bring-up (composed), "
+                      f"{_RECORDED_SACCADES} saccades",
+                      "every lost tick counted and reported by the recorder; a report's check refuses a bag with "
+                      "holes", _nothing, _found("counted"), recovers=False, lockstep=False,
+                      run=_recording_under_hogs))
     return cases
 
 
@@ -815,16 +944,34 @@ def free_domain(start: int) -> Iterator[int]:
     raise FaultError("no free ROS_DOMAIN_ID in 1..100")
 
 
+def _monitor_priority() -> str:
+    """This process SCHED_FIFO just below the bring-up's nodes, where permitted; what it runs with.
+
+    In real time the monitor must see each sample as it comes: a kill mid-saccade is a kill
+    while the saccade still goes on, not when a monitor behind the machine's other work sees it.
+    """
+    priority = DEFAULT_PRIORITY - 2
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except PermissionError:
+        return "monitor: normal scheduling"
+    return f"monitor: SCHED_FIFO {priority}"
+
+
 def run_case(case: Case, domain: int) -> Result:
     """One case on a fresh suite on ROS domain `domain`."""
     if case.run is not None:
         return case.run(case, domain)
     previous = os.environ.get("ROS_DOMAIN_ID")
     os.environ["ROS_DOMAIN_ID"] = str(domain)  # the suite's processes too
+    # Before rclpy starts its threads: they take the process's scheduling.
+    monitor = _monitor_priority() if case.bringup is not None else ""
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     workdir = Path(tempfile.mkdtemp(prefix="gaze_faults_"))
     harness = Harness(context, lockstep=case.lockstep, workdir=workdir, bringup_options=case.bringup)
+    if monitor:
+        harness.notes.append(monitor)
     try:
         # A case about the processes needs every node up (the controller answers), not the loop on time.
         harness.start(200 if case.watch else 1)
@@ -844,6 +991,8 @@ def run_case(case: Case, domain: int) -> Result:
         notes = [f"{harness.sent} sent"] if harness.sent is not None else []
         notes += [f"{node} {name}: {'refused' if ok else 'CHANGED'}" for node, name, ok in harness.param_notes]
         notes += harness.notes
+        if harness.executor_errors:
+            notes.append(f"{harness.executor_errors} event(s) the events executor could not hand to Python, skipped")
         if harness.bringup is not None:
             notes.append(_scheduling(harness.bringup.text()))
         result.note = "; ".join(filter(None, [*notes, result.note]))
@@ -851,6 +1000,7 @@ def run_case(case: Case, domain: int) -> Result:
     finally:
         harness.close()
         rclpy.try_shutdown(context=context)
+        _normal_scheduling()
         shutil.rmtree(workdir, ignore_errors=True)
         if previous is None:
             os.environ.pop("ROS_DOMAIN_ID", None)

@@ -64,8 +64,9 @@ def start_child(name: str, argv: Sequence[str], env: Mapping[str, str] | None = 
     children in order (so the driver zeroes its current last). Out of the terminal's reach, the
     child dies with us however we end (SIGKILL included), from its fork on, while it still imports
     too; gaze_msgs_py.runtime.die_with_supervisor, called by every node process, checks it again.
-    With `start_priority` it starts SCHED_FIFO at that priority where permitted (normal
-    scheduling where not), so that its start-up does not wait behind the machine's other work.
+    With `start_priority` it starts SCHED_FIFO at that priority where permitted, so that its
+    start-up does not wait behind the machine's other work; without, with normal scheduling
+    whatever ours is (a node chooses its own once it runs).
     """
     environment = child_environment(env)
     supervisor = os.getpid()
@@ -80,11 +81,13 @@ def _in_child(supervisor: int, start_priority: int) -> None:
     signal_on_parent_death()
     if os.getppid() != supervisor:  # it died between fork and prctl
         os._exit(1)
-    if start_priority:
-        try:
+    try:
+        if start_priority:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(start_priority))
-        except PermissionError:
-            pass  # normal scheduling, as without start_priority
+            return
+    except PermissionError:
+        pass  # normal scheduling, as without start_priority
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
 def stop_children(children: Sequence[Child], timeout: float = 10.0) -> dict[str, int]:
