@@ -640,6 +640,7 @@ def _experiment_under_hogs(case: Case, domain: int) -> Result:
             "--modes", "hybrid", *(a for path in PARAMS for a in ("--params", str(path))),
             "--bag", str(workdir / "bags"), "--out", str(workdir / "report")]
     result = Result(case, peak_current=None)
+    topics = [contract.topic(name) for name in _TICKED]
     try:
         with cpu_hogs():
             started = time.monotonic()
@@ -648,12 +649,12 @@ def _experiment_under_hogs(case: Case, domain: int) -> Result:
         bag = workdir / "bags" / "saccades-head_3c-hybrid"
         account = TickAccount(1_000_000)
         if done.returncode == 0:
-            for message in read_ros_messages(bag, list(_TICKED)):
+            for message in read_ros_messages(bag, topics):
                 stamped: JointState = message.message  # the ticked topics are JointState
                 account.add_stamp(message.topic, contract.sample_index(contract.stamp_to_ns(stamped.header.stamp),
                                                                        1_000_000))
-        result.lost = sum(b - a + 1 for topic in _TICKED for a, b in account.gaps(topic))
-        ticks = [account.ticks(topic) for topic in _TICKED]
+        result.lost = sum(b - a + 1 for topic in topics for a, b in account.gaps(topic))
+        ticks = [account.ticks(topic) for topic in topics]
         whole = result.lost == 0 and len(set(ticks)) == 1 and ticks[0] > 0
         result.checks["every tick"] = done.returncode == 0 and whole
         result.note = (f"{ticks[0]} ticks on each of joint_states, state_estimate, current_command; {wall:.0f} s "
