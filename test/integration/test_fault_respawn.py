@@ -172,3 +172,26 @@ def test_a_child_killed_with_sigkill_leaves_the_graph_within_the_suites_particip
             child.process.kill()
             child.process.wait()
         observer.destroy_node()
+
+
+
+def _child_scheduler(start_priority: int) -> int:
+    """The scheduling policy of a child start_child started with `start_priority`, seen while it sleeps."""
+    child = start_child("sleeper", [sys.executable, "-c", "import time; time.sleep(60)"], start_priority=start_priority)
+    try:
+        return os.sched_getscheduler(child.process.pid)
+    finally:
+        child.process.kill()
+        child.process.wait()
+
+
+def test_a_child_starts_with_normal_scheduling_or_its_start_priority_whatever_its_supervisor_runs_with() -> None:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))  # a supervisor at real-time priority
+    except PermissionError:
+        pytest.skip("SCHED_FIFO is not permitted here")
+    try:
+        assert _child_scheduler(0) == os.SCHED_OTHER
+        assert _child_scheduler(5) == os.SCHED_FIFO
+    finally:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
