@@ -20,7 +20,10 @@ again instead and the loop resumes, the estimators from their initial guesses: a
 the isolated layout in real time; the whole suite where the dead process held the driver (the
 composed layout's loop process, or the driver alone: its ticks start again at 0, which the other
 nodes' stamp checks would refuse as old) and in lockstep (the nodes pair parameter estimates with
-samples by their count, which a restarted node cannot take up). A child that ends with status 2
+samples by their count, which a restarted node cannot take up); a node started again alone starts
+up at SCHED_FIFO one below the loop's priority in real time, and the bring-up supervises at
+SCHED_FIFO 1 there. A killed node leaves the DDS graph within the children's 3 s participant
+lease (gaze_msgs_py.discovery). A child that ends with status 2
 (a parameter or usage error) or dies a fourth time within 30 s is not started again. Ctrl-C or
 SIGTERM stops all, the driver last, so the head's current is zero when it goes. The children die
 with the bring-up however it ends (SIGKILL included). Every node runs in the head's namespace,
