@@ -72,6 +72,7 @@ _DRIVER_CHECK_TIME = float(load_values(*PARAMS)["driver_check_time"])
 _STALL_RESYNC = 1.0  # [s]
 _TICKED = (contract.JOINT_STATES, contract.STATE_ESTIMATE, contract.CURRENT_COMMAND)
 _RECORDED_SACCADES = 8  # of the real-time recording case, 2 s each
+_CHECK_PERIOD = 0.02  # [s] between looks at what a case waits for
 _HOGS = 2  # busy processes, as many as the machine has cores here
 # The monitor keeps every sample DDS delivers (a keep-last reader would drop them when it stalls).
 _MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=contract.LOOP_QOS.reliability,
@@ -161,6 +162,7 @@ class Trace:
     applied: dict[int, dict[str, float]] = field(default_factory=dict)
     commands: int = 0
     command_ticks: list[int] = field(default_factory=list)  # the sample of each command, as they came
+    newest: int = 0  # the newest tick of `positions` (kept: a max over them per sample made the monitor fall behind)
     errors: list[str] = field(default_factory=list)  # ERROR diagnostics, "name: message"
     ticks: TickAccount = field(default_factory=lambda: TickAccount(1_000_000))
 
@@ -172,6 +174,7 @@ class Trace:
         """Forget the samples: a new driver counts its ticks from 0 again."""
         self.positions.clear()
         self.applied.clear()
+        self.newest = 0
         self.ticks = TickAccount(1_000_000)
 
 
@@ -213,7 +216,7 @@ class Harness:
         self.notes: list[str] = []
         self.checks: dict[str, bool] = {}  # the case's own findings beyond the trace (reported, restarted, ...)
         self.restarted_driver = False  # the samples from some tick on are a new driver's
-        self.executor_errors = 0  # see spin_once
+        self.executor_errors = 0  # see _spin
         self.killed_at_command = False  # 0 A is timed from the last command before a kill (_last_command)
         self.under_way = True  # the fault met the state it is about (a kill: a saccade under way)
         self.next_target = 0.0  # [monotonic s] when a target is to be sent again
@@ -229,6 +232,7 @@ class Harness:
         near = not self.trace.positions or abs(k - self.tick) < 1000
         if set(samples) == set(JOINTS) and plausible and near and k not in self.trace.positions:
             self.trace.positions[k] = {j: s.position for j, s in samples.items()}
+            self.trace.newest = max(self.trace.newest, k)
             self.trace.applied[k] = {j: s.applied_current for j, s in samples.items()}
             self.trace.ticks.add_stamp(contract.JOINT_STATES, k)
 
@@ -242,21 +246,11 @@ class Harness:
     @property
     def tick(self) -> int:
         """The newest tick seen."""
-        return max(self.trace.positions, default=0)
+        return self.trace.newest
 
     def spin_once(self, timeout: float) -> None:
-        """One callback, waiting at most `timeout` s for it.
-
-        rclpy's events executor now and then raises on an event it cannot hand to Python
-        ("Unable to convert call argument '0'", seen after a node was started again): counted,
-        noted in the table and skipped, so that one such event does not end the case.
-        """
-        try:
-            self.executor.spin_once(timeout_sec=timeout)
-        except RuntimeError as error:
-            if "Unable to convert call argument" not in str(error):
-                raise
-            self.executor_errors += 1
+        """One callback, waiting at most `timeout` s for it."""
+        self._spin(partial(self.executor.spin_once, timeout_sec=timeout))
 
     def spin_for(self, seconds: float) -> None:
         """Spin for `seconds` of wall time."""
@@ -264,18 +258,35 @@ class Harness:
         while time.monotonic() < end:
             self.spin_once(0.01)
 
+    def _spin(self, spin: Callable[[], None]) -> None:
+        """Run `spin`; an event rclpy's events executor cannot hand to Python is counted and skipped.
+
+        ("Unable to convert call argument '0'", seen after a node was started again): noted in
+        the table, so that one such event does not end the case.
+        """
+        try:
+            spin()
+        except RuntimeError as error:
+            if "Unable to convert call argument" not in str(error):
+                raise
+            self.executor_errors += 1
+
     def spin_until(self, condition: Callable[[], bool], what: str, timeout: float = 30.0) -> None:
         """Spin until `condition()`; FaultError naming `what` after `timeout` s."""
         if not self.try_spin_until(condition, timeout):
             raise FaultError(f"waited {timeout:g} s for {what}")
 
     def try_spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
-        """Spin until `condition()` (True) or for `timeout` s (False)."""
+        """Spin until `condition()` (True) or for `timeout` s (False).
+
+        The condition is looked at every _CHECK_PERIOD, not after every callback: at 2,000
+        messages a second a condition over the trace would make the monitor fall behind.
+        """
         deadline = time.monotonic() + timeout
         while not condition():
             if time.monotonic() > deadline:
                 return False
-            self.spin_once(0.01)
+            self.spin_for(_CHECK_PERIOD)
         return True
 
     def start(self, commands: int = 200) -> None:
