@@ -53,7 +53,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from gaze_control.io.bags import MissingMessages, TickAccount, check_every_tick, read_ros_messages
+from gaze_control.io.bags import MissingMessages, TickAccount, check_every_tick, header_stamp_ns, read_ros_messages
 from gaze_control.tools.bringup import AUX_CONTAINER, CONTAINER, DEFAULT_PRIORITY, Suite
 from gaze_control.tools.processes import child_environment
 from gaze_msgs_py import contract
@@ -72,6 +72,7 @@ _DRIVER_CHECK_TIME = float(load_values(*PARAMS)["driver_check_time"])
 _STALL_RESYNC = 1.0  # [s]
 _TICKED = (contract.JOINT_STATES, contract.STATE_ESTIMATE, contract.CURRENT_COMMAND)
 _RECORDED_SACCADES = 8  # of the real-time recording case, 2 s each
+_MONITOR_BEHIND = 50  # [ticks] behind the loop at a kill, at most, for a kill mid-saccade
 _CHECK_PERIOD = 0.02  # [s] between looks at what a case waits for
 _HOGS = 2  # busy processes, as many as the machine has cores here
 # The monitor keeps every sample DDS delivers (a keep-last reader would drop them when it stalls).
@@ -162,6 +163,7 @@ class Trace:
     applied: dict[int, dict[str, float]] = field(default_factory=dict)
     commands: int = 0
     command_ticks: list[int] = field(default_factory=list)  # the sample of each command, as they came
+    estimate_ticks: list[int] = field(default_factory=list)  # likewise of each state estimate (where watched)
     newest: int = 0  # the newest tick of `positions` (kept: a max over them per sample made the monitor fall behind)
     errors: list[str] = field(default_factory=list)  # ERROR diagnostics, "name: message"
     ticks: TickAccount = field(default_factory=lambda: TickAccount(1_000_000))
@@ -186,7 +188,7 @@ class Harness:
     """
 
     def __init__(self, context: Context, *, lockstep: bool, workdir: Path,
-                 bringup_options: Sequence[str] | None = None) -> None:
+                 bringup_options: Sequence[str] | None = None, estimates: bool = False) -> None:
         # A lost message stalls a lockstep loop until the driver resynchronises: sooner here.
         overrides = workdir / "faults.yaml"
         # The bring-up's cases kill drivers: a killed one lingers in the graph for its lease (3 s), which the next
@@ -204,6 +206,9 @@ class Harness:
         self.executor.add_node(self.node)
         self.node.create_subscription(JointState, contract.JOINT_STATES, self._on_states, _MONITOR_QOS)
         self.node.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, _MONITOR_QOS)
+        if estimates:  # their stamps only, undecoded: the monitor must keep up
+            self.node.create_subscription(JointState, contract.STATE_ESTIMATE, self._on_estimate, _MONITOR_QOS,
+                                          raw=True)
         self.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics,
                                       contract.DIAGNOSTICS_QOS)
         self.targets = self.node.create_publisher(JointState, contract.GAZE_TARGET, contract.TARGET_QOS)
@@ -239,6 +244,11 @@ class Harness:
     def _on_command(self, msg: JointState) -> None:
         self.trace.commands += 1
         self.trace.command_ticks.append(contract.sample_index(contract.stamp_to_ns(msg.header.stamp), 1_000_000))
+
+    def _on_estimate(self, data: bytes) -> None:
+        stamp = header_stamp_ns(data)
+        if stamp is not None:
+            self.trace.estimate_ticks.append(contract.sample_index(stamp, 1_000_000))
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         self.trace.errors += [f"{s.name}: {s.message}" for s in msg.status if s.level == DiagnosticStatus.ERROR]
@@ -360,6 +370,7 @@ class Case:
     watch: bool = True  # measure the head after the fault (not where the suite is gone by design)
     target: dict[str, float] = field(default_factory=lambda: HOLD)  # where the head must be after it
     run: Callable[[Case, int], Result] | None = None  # a case of its own kind, without the harness
+    anchor: str = contract.CURRENT_COMMAND  # a kill: 0 A is timed from this topic's last message (_last_message)
 
 
 @dataclass
@@ -399,12 +410,19 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
         result.note = "no sample after the fault"
         return result
     limits = _limits()
+    notes: list[str] = []
     result.peak_current = max(abs(trace.applied[k][j]) for k in ticks for j in JOINTS)
     if case.zero_current:
-        # A kill: from the dead node's last command (the monitor sees the kill's tick too late).
-        start = _last_command(trace.command_ticks, fault_tick) if harness.killed_at_command else fault_tick
+        # A kill: from the dead loop's last message (the monitor sees the kill's tick too late).
+        anchor = trace.estimate_ticks if case.anchor == contract.STATE_ESTIMATE else trace.command_ticks
+        start = _last_message(anchor, fault_tick) if harness.killed_at_command else fault_tick
         zero = next((k for k in ticks if k > start and all(trace.applied[k][j] == 0.0 for j in JOINTS)), None)
         result.time_to_zero_ms = None if zero is None else float(zero - start)
+        if harness.killed_at_command:
+            # The kill came at least this far past what the monitor had seen: so far behind, it
+            # may have seen the saccade under way only after it was over.
+            notes.append(f"the monitor {start - fault_tick} ticks behind the loop at the kill")
+            harness.under_way = harness.under_way and start - fault_tick <= _MONITOR_BEHIND
     result.past_target_deg = math.degrees(max(abs(trace.positions[k][j] - target[j]) for k in ticks for j in JOINTS))
     result.past_limit_deg = math.degrees(max(
         max(trace.positions[k][j] - limits[j][1], limits[j][0] - trace.positions[k][j], 0.0)
@@ -419,7 +437,7 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
     flowing = harness.try_spin_until(lambda: trace.commands >= commands_before + 50, 5.0)
     dead = harness.dead()
     result.recovered = holding and flowing and not dead
-    result.note = "; ".join(([f"exited: {', '.join(dead)}"] if dead else [])
+    result.note = "; ".join(notes + ([f"exited: {', '.join(dead)}"] if dead else [])
                             + ([] if flowing else [f"{trace.commands - commands_before} commands in 5 s after"]))
     result.errors = sorted(set(trace.errors))
     return result
@@ -531,13 +549,14 @@ def _settled(harness: Harness, target: dict[str, float]) -> bool:
 _HOLD_THE_DRIVER = ("gaze_sim", CONTAINER)  # the processes whose death restarts the whole suite
 
 
-def _last_command(command_ticks: Sequence[int], fault_tick: int) -> int:
-    """The sample of the killed loop's last command: before the first pause of 0.1 s from a second before `fault_tick`.
+def _last_message(ticks: Sequence[int], fault_tick: int) -> int:
+    """The sample of a killed node's last message: before the first pause of 0.1 s from a second before `fault_tick`.
 
-    The monitor sees a kill's tick late on a busy machine; the dead node's commands stop, and
-    those of a node started in its place come a second and more later.
+    `ticks` are the samples of its messages as they came. The monitor sees a kill's tick late on
+    a busy machine; the dead node's messages stop, and those of a node started in its place come
+    a second and more later.
     """
-    after = sorted(k for k in set(command_ticks) if k >= fault_tick - 1000)
+    after = sorted(k for k in set(ticks) if k >= fault_tick - 1000)
     pause = next((i for i in range(1, len(after)) if after[i] - after[i - 1] > 100), len(after))
     return after[pause - 1] if after else fault_tick
 
@@ -815,10 +834,10 @@ def quick_cases() -> list[Case]:
     return [case for case in _cases() if case.quick]
 
 
-def _respawn_rule(zeroing: bool) -> Callable[[Result], bool]:
-    """Reported and started again, never past a limit; 0 A within 5 ticks where `zeroing`."""
+def _respawn_rule(zero_within: float | None) -> Callable[[Result], bool]:
+    """Reported and started again, never past a limit; 0 A within `zero_within` ticks where given."""
     def rule(result: Result) -> bool:
-        zeroed = _zero_within(5.0)(result) or not zeroing
+        zeroed = zero_within is None or _zero_within(zero_within)(result)
         return _found("reported", "restarted")(result) and zeroed and result.past_limit_deg == 0.0
     return rule
 
@@ -831,22 +850,27 @@ def _kill_cases() -> list[Case]:
     take up again; it waits for good.
     """
     cases = []
-    zero = "0 A within command_timeout (3 ms; 5 ticks allowed for delivery); "
+    # From the sample of its last command: the timeout (3 ms, i.e. the 4th sample after), the
+    # actuation delay (1) and the sample that reports the current applied over the tick (1).
+    zero = "0 A within command_timeout (3 ms) of the last command (6 ticks from its sample); "
+    # The controller goes on without estimates: it commands 0 A once its newest is state_timeout old.
+    unestimated = "0 A from the controller within state_timeout (5 ms; 10 ticks allowed for its check and delivery); "
     for name in ("gaze_controller", "state_estimator", "parameter_estimator", "gaze_sim"):
-        must = {"gaze_controller": zero, "state_estimator": zero,
+        must = {"gaze_controller": zero, "state_estimator": unestimated,
                 "parameter_estimator": "the loop goes on with the last estimates; ",
                 "gaze_sim": "(the driver is gone: no current) "}[name]
         must += "reported, started again" + (" with the whole suite" if name == "gaze_sim" else "") \
             + ", the loop resumes"
-        zeroing = name in ("gaze_controller", "state_estimator")
+        within = {"gaze_controller": 6.0, "state_estimator": 10.0}.get(name)
         cases.append(Case(
             f"SIGKILL {name}", f"SIGKILL of {name} in a 20 deg saccade (under way: > 1 A, 1 deg moved), --respawn",
-            must, _kill(name, respawn=True), _respawn_rule(zeroing), lockstep=False, zero_current=zeroing,
-            bringup=("--isolated", "--respawn"), target=SACCADE))
+            must, _kill(name, respawn=True), _respawn_rule(within), lockstep=False, zero_current=within is not None,
+            bringup=("--isolated", "--respawn"), target=SACCADE,
+            anchor=contract.STATE_ESTIMATE if name == "state_estimator" else contract.CURRENT_COMMAND))
     cases.append(Case(
         "SIGKILL gaze_controller, no --respawn", "SIGKILL of gaze_controller in a 20 deg saccade, no --respawn",
         zero + "reported; the bring-up stops the rest (exit 1)", _kill("gaze_controller", respawn=False),
-        lambda r: _found("reported", "stopped")(r) and _zero_within(5.0)(r), recovers=False, lockstep=False,
+        lambda r: _found("reported", "stopped")(r) and _zero_within(6.0)(r), recovers=False, lockstep=False,
         zero_current=True, bringup=("--isolated",), target=SACCADE))
     composed = {CONTAINER: ("the loop's process (gaze_sim, state_estimator, gaze_controller)",
                             "(the driver is gone: no current) reported, the whole suite started again, "
@@ -856,7 +880,7 @@ def _kill_cases() -> list[Case]:
     for name, (what, must) in composed.items():
         cases.append(Case(
             f"SIGKILL {name}", f"SIGKILL of {name}, {what}, in a 20 deg saccade, default layout (composed), --respawn",
-            must, _kill(name, respawn=True), _respawn_rule(False), lockstep=False, bringup=("--respawn",),
+            must, _kill(name, respawn=True), _respawn_rule(None), lockstep=False, bringup=("--respawn",),
             target=SACCADE))
     cases.append(Case(
         f"SIGKILL {AUX_CONTAINER}, no --respawn",
@@ -981,7 +1005,8 @@ def run_case(case: Case, domain: int) -> Result:
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     workdir = Path(tempfile.mkdtemp(prefix="gaze_faults_"))
-    harness = Harness(context, lockstep=case.lockstep, workdir=workdir, bringup_options=case.bringup)
+    harness = Harness(context, lockstep=case.lockstep, workdir=workdir, bringup_options=case.bringup,
+                      estimates=case.anchor == contract.STATE_ESTIMATE)
     if monitor:
         harness.notes.append(monitor)
     try:
