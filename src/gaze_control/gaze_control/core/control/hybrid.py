@@ -46,6 +46,8 @@ from gaze_control.core.control.sliding_mode import (
 from gaze_control.core.control.state_space import natural_frequency, state_space_current, state_space_gains
 from gaze_control.core.model import (
     DELAY_SAMPLES,
+    ENCODER_COUNTS,
+    POSITION_NOISE,
     SAMPLE_TIME,
     AxisModel,
     axis_torque,
@@ -65,6 +67,7 @@ __all__ = [
     "HybridConfig",
     "HybridController",
     "ReferenceCurve",
+    "rest_aim",
     "SaccadeSwitch",
     "StateLike",
     "Target",
@@ -105,7 +108,13 @@ class HybridConfig:
     inner_saccade_threshold: float = math.radians(0.06)
     pursuit_threshold: float = math.radians(0.02)  # eps_l of V-C [rad]
     handover_speed: float = 0.05  # |phi_dot - phi_dot_ref| below which pursuit may take over [rad/s] (hybrid)
-    switching_safety_factor: float = 0.85  # eta of (39): the share of the braking torque the line uses
+    switching_safety_factor: float = 0.85  # eta of (39): the share of the braking torque the line uses (paper)
+    # eta of the hybrid's braking line (braking_switching_gain). The share it leaves is the reserve
+    # for a torque the estimates do not hold yet: 1 N m stepping on late in the braking of a 60 deg
+    # saccade (a fifth of k_m I_max on the reference heads) has the drive brake at full current
+    # within 3 ms, so what overshoots is what the reserve lacks (measured, true model: eta 0.85
+    # 0.25 deg, 0.84 0.17, 0.83 0.15, 0.82 0.07), for 1 % more settle time (1.037 -> 1.047x).
+    braking_safety_factor: float = 0.82
     min_switching_gain_fraction: float = 0.05  # floor of alpha, as a fraction of 2 K / J_hat
     damping: float = 1.2  # zeta of (20), (21)
     pursuit_inertia_scale: float = 0.3  # lambda of (21) [s/sqrt(kg m^2)] (paper, state_space)
@@ -116,6 +125,11 @@ class HybridConfig:
     # position error the loop can see, so the thresholds are at least a few of it and a target at
     # rest is held to the count that reads nearest to it (HybridController, "Encoder").
     encoder_counts: int = 2**17
+    position_noise: float = 0.0  # std of the encoder's noise before quantisation [rad], the driver's (hybrid)
+    # How close to a target at rest its readings must stay [rad] (hybrid): the suite's settle band
+    # (core.analysis.saccade_metrics.SETTLE_BAND). The axis is aimed at the middle of the readings
+    # within it (rest_aim), where position noise is least likely to show one outside.
+    rest_tolerance: float = math.radians(0.05)
 
     def __post_init__(self) -> None:
         try:
@@ -140,13 +154,16 @@ HYBRID_RANGES = {
     "pursuit_threshold": Range(1e-7, math.pi, "rad"),
     "handover_speed": Range(1e-6, 100.0, "rad/s"),
     "switching_safety_factor": Range(1e-3, 0.999),
+    "braking_safety_factor": Range(1e-3, 0.999),
     "min_switching_gain_fraction": Range(1e-4, 0.999),
     "damping": Range(1.001, 10.0),
     "pursuit_inertia_scale": Range(1e-3, 100.0, "s/sqrt(kg m^2)"),
     "inner_inertia_scale": Range(1e-3, 100.0, "s/sqrt(kg m^2)"),
     "coulomb_sign_width": Range(0.0, 10.0, "rad/s"),
     "friction_braking_share": Range(0.0, 1.0),
-    "encoder_counts": Range(4, 2**30, "counts", integer=True),
+    "encoder_counts": ENCODER_COUNTS,
+    "position_noise": POSITION_NOISE,
+    "rest_tolerance": Range(0.0, math.pi, "rad"),
 }
 
 
@@ -239,6 +256,26 @@ def predict_state(
         position += 0.5 * (velocity + new_velocity) * sample_time
         velocity = new_velocity
     return AxisState(position, velocity, state.disturbance_torque)
+
+
+def rest_aim(target: float, count: float, tolerance: float, noise: float) -> float:
+    """Where to hold an axis whose target rests at `target` [rad], read by an encoder of count `count` [rad].
+
+    The readings within `tolerance` of the target are counts k q, k_lo..k_hi; the positions that
+    read as one of them span [k_lo q - q / 2, k_hi q + q / 2], and its middle is the farthest from
+    a reading outside: the centre of a count, or the boundary of two, where noise of std `noise`
+    [rad] flickers the reading between two good counts and the filter sees the position between
+    them. Held at the nearest count's centre instead, noise shows a reading outside once that
+    centre is within a few sigma of the span's end (13 bits, a count of 0.044 deg, and 2e-4 rad
+    of noise read outside a 0.05 deg band 2.7 % of the samples there, against 0.006 % at the
+    middle). Without noise every position of the span reads good, and only a count's centre is a
+    place the filter can see the axis to be: the nearest one (half a count from either reading, a
+    boundary would have the law hunt across it). No count within tolerance: the nearest one.
+    """
+    lowest, highest = math.ceil((target - tolerance) / count), math.floor((target + tolerance) / count)
+    if noise <= 0.0 or lowest > highest:
+        return round(target / count) * count
+    return 0.5 * (lowest + highest) * count
 
 
 def _current_for_acceleration(
@@ -367,8 +404,8 @@ class HybridController:
 
     Encoder (hybrid): positions within one count q read the same, so the estimate of a resting
     axis is the count's centre whatever the true position in it, and a 12-bit count (0.088 deg)
-    is wider than a settle band. Hence: a target at rest is aimed at as the encoder reads it, the
-    centre of the nearest count, the one place a resting axis can be seen to be; eps_u is at
+    is wider than a settle band. Hence: a target at rest is aimed at where the encoder reads it
+    best, the middle of the readings within rest_tolerance of it (rest_aim); eps_u is at
     least 2 q and eps_l at least q / 2, so that one count of error does not start a saccade and
     pursuit can take over at all; and once pursuit holds the axis within half a count at rest
     (the terminal hold), the position error is taken as 0 and tau_d as its value on entry. There
@@ -382,9 +419,11 @@ class HybridController:
         cfg = self.config
         self._literal = cfg.control_mode is not ControlMode.HYBRID
         self._count = 2.0 * math.pi / cfg.encoder_counts  # q [rad]
+        # Half a count and a millionth: an aim on a count boundary is half a count from either reading.
+        self._hold_error = 0.5 * self._count * (1.0 + 1e-6)
         self._switch = SaccadeSwitch(
             cfg.saccade_threshold if self._literal else max(cfg.inner_saccade_threshold, 2.0 * self._count),
-            cfg.pursuit_threshold if self._literal else max(cfg.pursuit_threshold, 0.5 * self._count),
+            cfg.pursuit_threshold if self._literal else max(cfg.pursuit_threshold, self._hold_error),
             math.inf if self._literal else cfg.handover_speed,
         )
         self._held_disturbance: float | None = None  # tau_d_hat [N m] of the terminal hold, None outside it
@@ -427,10 +466,11 @@ class HybridController:
         )
         if model_used is None or not inputs_ok:
             return _safe_output(self._switch.saccade)
+        cfg = self.config
         if not self._literal:
             self._reference.update(target)
-            if target.rate == 0.0:  # at rest: as the encoder reads it (class docstring)
-                target = Target(round(target.position / self._count) * self._count)
+            if target.rate == 0.0:  # at rest: where the encoder reads it best (class docstring)
+                target = Target(rest_aim(target.position, self._count, cfg.rest_tolerance, cfg.position_noise))
         out = self._control(target, state, model_used, torque_constant, max_current, previous_commands)
         if not _finite(out.current, out.sliding_variable, out.gain.value):
             return _safe_output(self._switch.saccade)
@@ -467,7 +507,7 @@ class HybridController:
 
     def _terminal_hold(self, now: _Situation) -> _Situation:
         """Pursuit of a target at rest, within half a count of it and slow: e = 0, tau_d held (class docstring)."""
-        resting = (not self._literal and now.target.rate == 0.0 and abs(now.position_error) < 0.5 * self._count
+        resting = (not self._literal and now.target.rate == 0.0 and abs(now.position_error) <= self._hold_error
                    and abs(now.state.velocity) < self.config.handover_speed)
         if not resting:
             self._held_disturbance = None
@@ -509,7 +549,7 @@ class HybridController:
             position=predicted.position,
             target=ahead.position,
             speed=predicted.velocity,
-            safety_factor=cfg.switching_safety_factor,
+            safety_factor=cfg.braking_safety_factor,
             min_fraction=cfg.min_switching_gain_fraction,
             friction_share=cfg.friction_braking_share,
             disturbance=predicted.disturbance_torque,
