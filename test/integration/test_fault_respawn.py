@@ -28,6 +28,7 @@ from gaze_msgs_py.discovery import PARTICIPANT_LEASE, PROFILE_VARIABLES
 from gaze_msgs_py.runtime import make_executor
 
 from conftest import CONFIG
+from rostest_helpers import interrupt
 
 BRINGUP = [sys.executable, "-m", "gaze_control.tools.bringup", "--params", str(CONFIG / "suite.yaml"),
            "--params", str(CONFIG / "head_3c.yaml"), "--lockstep", "--respawn"]
@@ -104,11 +105,7 @@ def test_respawn_in_lockstep_restarts_the_whole_suite_for_a_killed_controller_an
         head.reach(5.0)  # the new driver's loop, from tick 0
     finally:
         head.close()
-        process.send_signal(signal.SIGINT)
-        try:
-            status = process.wait(timeout=30)
-        finally:
-            process.kill()
+        status = interrupt(process, log)
     assert status == 0, log.read_text()
 
 
@@ -126,11 +123,7 @@ def test_respawn_in_the_composed_layout_starts_the_whole_suite_again_when_its_lo
         head.reach(-10.0)
     finally:
         head.close()
-        process.send_signal(signal.SIGINT)
-        try:
-            status = process.wait(timeout=30)
-        finally:
-            process.kill()
+        status = interrupt(process, log)
     assert status == 0, log.read_text()
 
 
