@@ -2,6 +2,8 @@
 
 Lockstep, so that what is checked is the supervision and not the machine's load; there a dead node
 restarts the whole suite. The fault suite (`make faults`) measures a node restarted alone in real time.
+A killed child leaves the ROS graph within the suite's participant lease (gaze_msgs_py.discovery),
+so that a node started again in its place is not taken for a second one.
 """
 
 from __future__ import annotations
@@ -20,10 +22,13 @@ from rclpy.context import Context
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from gaze_control.tools.processes import start_child
 from gaze_msgs_py import contract
+from gaze_msgs_py.discovery import PARTICIPANT_LEASE, PROFILE_VARIABLES
 from gaze_msgs_py.runtime import make_executor
 
 from conftest import CONFIG
+from rostest_helpers import interrupt
 
 BRINGUP = [sys.executable, "-m", "gaze_control.tools.bringup", "--params", str(CONFIG / "suite.yaml"),
            "--params", str(CONFIG / "head_3c.yaml"), "--lockstep", "--respawn"]
@@ -100,11 +105,7 @@ def test_respawn_in_lockstep_restarts_the_whole_suite_for_a_killed_controller_an
         head.reach(5.0)  # the new driver's loop, from tick 0
     finally:
         head.close()
-        process.send_signal(signal.SIGINT)
-        try:
-            status = process.wait(timeout=30)
-        finally:
-            process.kill()
+        status = interrupt(process, log)
     assert status == 0, log.read_text()
 
 
@@ -122,9 +123,68 @@ def test_respawn_in_the_composed_layout_starts_the_whole_suite_again_when_its_lo
         head.reach(-10.0)
     finally:
         head.close()
-        process.send_signal(signal.SIGINT)
-        try:
-            status = process.wait(timeout=30)
-        finally:
-            process.kill()
+        status = interrupt(process, log)
     assert status == 0, log.read_text()
+
+
+# A commander as a child of ours: a publisher on the head's current_command, spinning until killed.
+_COMMANDER = """
+import rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from gaze_msgs_py import contract
+rclpy.init()
+node = Node("commander", namespace=contract.DEFAULT_NAMESPACE)
+node.create_publisher(JointState, contract.CURRENT_COMMAND, contract.topic_qos(contract.CURRENT_COMMAND))
+rclpy.spin(node)
+"""
+
+
+def test_a_child_killed_with_sigkill_leaves_the_graph_within_the_suites_participant_lease(
+        ros_context: Context, domain_id: int) -> None:
+    observer = Node("observer", context=ros_context)
+    env = {name: value for name, value in os.environ.items() if name not in PROFILE_VARIABLES}
+    child = start_child("commander", [sys.executable, "-c", _COMMANDER], {**env, "ROS_DOMAIN_ID": str(domain_id)})
+    command_topic = contract.topic(contract.CURRENT_COMMAND)
+    try:
+        deadline = time.monotonic() + 60.0  # a Python start-up on a busy machine
+        while not observer.get_publishers_info_by_topic(command_topic):
+            assert child.running, f"the commander ended ({child.process.returncode})"
+            assert time.monotonic() < deadline, f"the commander not in the graph within 60 s on {command_topic}"
+            time.sleep(0.05)
+        os.kill(child.process.pid, signal.SIGKILL)
+        child.process.wait()
+        killed = time.monotonic()
+        # Fast DDS's own lease is 20 s: a few seconds past the suite's tell the two apart.
+        allowed = PARTICIPANT_LEASE + 4.0
+        while observer.get_publishers_info_by_topic(command_topic):
+            assert time.monotonic() - killed < allowed, f"the killed commander still in the graph {allowed} s after"
+            time.sleep(0.05)
+    finally:
+        if child.running:
+            child.process.kill()
+            child.process.wait()
+        observer.destroy_node()
+
+
+
+def _child_scheduler(start_priority: int) -> int:
+    """The scheduling policy of a child start_child started with `start_priority`, seen while it sleeps."""
+    child = start_child("sleeper", [sys.executable, "-c", "import time; time.sleep(60)"], start_priority=start_priority)
+    try:
+        return os.sched_getscheduler(child.process.pid)
+    finally:
+        child.process.kill()
+        child.process.wait()
+
+
+def test_a_child_starts_with_normal_scheduling_or_its_start_priority_whatever_its_supervisor_runs_with() -> None:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))  # a supervisor at real-time priority
+    except PermissionError:
+        pytest.skip("SCHED_FIFO is not permitted here")
+    try:
+        assert _child_scheduler(0) == os.SCHED_OTHER
+        assert _child_scheduler(5) == os.SCHED_FIFO
+    finally:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))

@@ -31,6 +31,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
 
+from gaze_msgs_py.discovery import use_short_lease
 from gaze_msgs_py.errors import GazeError
 
 EXECUTORS: dict[str, Callable[..., Executor]] = {"single": SingleThreadedExecutor, "events": EventsExecutor}
@@ -236,6 +237,7 @@ def run_nodes(factories: Sequence[NodeFactory], args: Sequence[str] | None = Non
     signal.signal(ORPHANED_SIGNAL, stop)
     scheduling = request_realtime_priority(options.realtime_priority)  # before rclpy starts its threads
     placement = request_cpus(options.cpus)
+    use_short_lease(os.environ)  # started by hand too, before DDS reads its profiles
     rclpy.init(args=full, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[Node] = []
     executor = make_executor(options.executor)

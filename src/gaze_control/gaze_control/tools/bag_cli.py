@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import signal
 import sys
 from collections.abc import Iterator, Sequence
@@ -52,6 +53,7 @@ from gaze_control.io.bags import (
 )
 from gaze_control.tools.namespaces import namespace_argument
 from gaze_msgs_py import contract
+from gaze_msgs_py.discovery import use_short_lease
 from gaze_msgs_py.errors import GazeError, InvalidName
 from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, make_executor, teardown_deadline
 
@@ -77,6 +79,7 @@ class StopRequest:
 def ros_node(name: str, ros_args: Sequence[str],
              namespace: str = contract.DEFAULT_NAMESPACE) -> Iterator[tuple[Node, StopRequest]]:
     """A node in the head's `namespace` in a fresh rclpy context, our own stop-signal handling, clean shutdown."""
+    use_short_lease(os.environ)  # a killed recorder leaves the graph within seconds
     rclpy.init(args=list(ros_args), signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
     for stop_signal in _STOP_SIGNALS:

@@ -22,7 +22,10 @@ again instead and the loop resumes, the estimators from their initial guesses: a
 the isolated layout in real time; the whole suite where the dead process held the driver (the
 composed layout's loop process, or the driver alone: its ticks start again at 0, which the other
 nodes' stamp checks would refuse as old) and in lockstep (the nodes pair parameter estimates with
-samples by their count, which a restarted node cannot take up). A child that ends with status 2
+samples by their count, which a restarted node cannot take up); a node started again alone starts
+up at SCHED_FIFO one below the loop's priority in real time, and the bring-up supervises at
+SCHED_FIFO 1 there. A killed node leaves the DDS graph within the children's 3 s participant
+lease (gaze_msgs_py.discovery). A child that ends with status 2
 (a parameter or usage error) or dies a fourth time within 30 s is not started again. Ctrl-C or
 SIGTERM stops all, the driver last, so the head's current is zero when it goes. The children die
 with the bring-up however it ends (SIGKILL included). Every node runs in the head's namespace,
@@ -55,7 +58,14 @@ from gaze_control.tools.suite_nodes import DRIVER, SUITE, NodeEntry, node_factor
 from gaze_msgs_py import contract
 from gaze_msgs_py.errors import GazeError
 from gaze_msgs_py.parameters import misplaced_sections
-from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, die_with_supervisor, loop_cpus, run_nodes
+from gaze_msgs_py.runtime import (
+    DEFAULT_EXECUTOR,
+    EXECUTORS,
+    die_with_supervisor,
+    loop_cpus,
+    request_realtime_priority,
+    run_nodes,
+)
 from gaze_sim.schema import SCHEMA, load_values
 
 CONTAINER = "gaze_head"  # the process of several nodes (the loop's, where it holds the driver)
@@ -66,9 +76,11 @@ DEFAULT_LAYOUT = "composed"
 # Real time: the loop's processes run SCHED_FIFO where permitted, as real-time drivers do; the
 # rest of the machine then yields to a 1 kHz loop instead of delaying it by whole time slices.
 DEFAULT_PRIORITY = 20
-# A killed driver stays in the DDS graph until its lease runs out (about 20 s here): a driver
-# started again in its place must not take it for a second driver and refuse to run.
+# A killed driver stays in the DDS graph until its participant's lease runs out (3 s for our
+# children, gaze_msgs_py.discovery): a driver started again at once in its place must not take it
+# for a second driver and refuse to run.
 _RESPAWNED = "/**/gaze_sim:\n  ros__parameters:\n    driver_check_time: 0.0\n"
+_SUPERVISOR_PRIORITY = 1  # SCHED_FIFO, real time only: the lowest, below every node
 _RESPAWN_LIMIT = 3  # restarts of one child within _RESPAWN_WINDOW s; one more death and the suite stops
 _RESPAWN_WINDOW = 30.0
 _USAGE_ERROR = 2  # the exit status of a node refused its parameters: it would fail again
@@ -123,9 +135,13 @@ class Suite:
         """Start every process of the layout, in order (the driver's first)."""
         self.children = [self._start(group) for group in self.groups]
 
-    def _start(self, group: Sequence[NodeEntry], params: Sequence[Path] | None = None) -> Child:
+    def _start(self, group: Sequence[NodeEntry], params: Sequence[Path] | None = None, *,
+               alone: bool = False) -> Child:
         name = group[0].name if len(group) == 1 else CONTAINER if group is self.groups[0] else AUX_CONTAINER
-        return start_child(name, self.argv(group, params or self.params))
+        # A node started again `alone` next to a running loop starts up just below the loop's
+        # priority (and above the machine's other work): the head waits for it at 0 A.
+        start_priority = max(1, self.priority - 1) if alone and self.priority else 0
+        return start_child(name, self.argv(group, params or self.params), start_priority=start_priority)
 
     def argv(self, group: Sequence[NodeEntry], params: Sequence[Path]) -> list[str]:
         """The command line of the process of `group`."""
@@ -160,7 +176,7 @@ class Suite:
             self.children = [self._start(group, params) for group in self.groups]
             why = "the driver's ticks start at 0" if driver else "lockstep pairs estimates by their count"
             return f"started the whole suite again ({why}): {self.describe()}"
-        self.children[index] = self._start(self.groups[index], params)
+        self.children[index] = self._start(self.groups[index], params, alone=True)
         return f"started {dead.name} again (pid {self.children[index].process.pid})"
 
     def describe(self) -> str:
@@ -205,6 +221,10 @@ def supervise(suite: Suite, respawn: bool = False) -> int:
     mode = "lockstep" if suite.lockstep else "real time"
     print(f"gaze-bringup: started {suite.describe()} ({mode}, layout {suite.layout}) in namespace {suite.namespace}",
           flush=True)
+    if suite.priority:
+        # Where the nodes run SCHED_FIFO, a death is seen, and a node started again, ahead of the
+        # machine's other work (the children start with normal scheduling: processes.start_child).
+        print(f"gaze-bringup: supervising with {request_realtime_priority(_SUPERVISOR_PRIORITY)}", flush=True)
     status = 0
     try:
         with tempfile.TemporaryDirectory(prefix="gaze_bringup_") as scratch:

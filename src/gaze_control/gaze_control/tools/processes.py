@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from gaze_msgs_py.discovery import use_short_lease
 from gaze_msgs_py.runtime import SUPERVISOR_ENV, signal_on_parent_death
 
 # The ROS wheels re-exec Python with these set; a child must bootstrap its own environment.
@@ -23,7 +24,8 @@ def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
     Under the ROS wheels, LD_LIBRARY_PATH was extended by the bootstrapper for this venv: the
     child gets it back without this venv's entries and without the marker, so it bootstraps
     itself (also from another environment). On a stock ROS install nothing changes. Discovery
-    stays on this machine unless the user chose otherwise.
+    stays on this machine unless the user chose otherwise, and a killed child leaves the graph
+    within seconds (gaze_msgs_py.discovery).
     """
     env = dict(os.environ if base is None else base)
     if env.pop(_WHEELS_MARKER, None) is not None:
@@ -35,6 +37,7 @@ def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
         else:
             env.pop("LD_LIBRARY_PATH", None)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    use_short_lease(env)
     # Our own supervisor is not the child's: start_child names us; any other child has none.
     env.pop(SUPERVISOR_ENV, None)
     return env
@@ -53,27 +56,38 @@ class Child:
         return self.process.poll() is None
 
 
-def start_child(name: str, argv: Sequence[str], env: Mapping[str, str] | None = None) -> Child:
+def start_child(name: str, argv: Sequence[str], env: Mapping[str, str] | None = None,
+                start_priority: int = 0) -> Child:
     """Start a child in its own session, told our pid so that it dies with us.
 
     Its own session: a Ctrl-C on the terminal reaches the supervisor only, which then stops the
     children in order (so the driver zeroes its current last). Out of the terminal's reach, the
     child dies with us however we end (SIGKILL included), from its fork on, while it still imports
     too; gaze_msgs_py.runtime.die_with_supervisor, called by every node process, checks it again.
+    With `start_priority` it starts SCHED_FIFO at that priority where permitted, so that its
+    start-up does not wait behind the machine's other work; without, with normal scheduling
+    whatever ours is (a node chooses its own once it runs).
     """
     environment = child_environment(env)
     supervisor = os.getpid()
     environment[SUPERVISOR_ENV] = str(supervisor)
     process = subprocess.Popen(list(argv), env=environment, start_new_session=True,
-                               preexec_fn=lambda: _die_with(supervisor))
+                               preexec_fn=lambda: _in_child(supervisor, start_priority))
     return Child(name, process)
 
 
-def _die_with(supervisor: int) -> None:
+def _in_child(supervisor: int, start_priority: int) -> None:
     """In the forked child: die with the supervisor from the start, also while still importing."""
     signal_on_parent_death()
     if os.getppid() != supervisor:  # it died between fork and prctl
         os._exit(1)
+    try:
+        if start_priority:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(start_priority))
+            return
+    except PermissionError:
+        pass  # normal scheduling, as without start_priority
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
 def stop_children(children: Sequence[Child], timeout: float = 10.0) -> dict[str, int]:
