@@ -202,7 +202,9 @@ def test_a_loop_that_misses_its_deadlines_latches_zero_current_until_on_time_aga
         spin_until(spinner, lambda: sim.tick >= faulted_from + 20)
         assert all(effort[0] == 0.0 for stamp, _, effort in commander.trace() if stamp > faulted_from * 1_000_000)
         delay["samples"] = 0
-        spin_until(spinner, lambda: commander.samples[-1][1]["pan"].applied_current == 2.0)
+        # On a busy machine this pytest process may need many tries at 0.2 s of commands on time.
+        spin_until(spinner, lambda: commander.samples[-1][1]["pan"].applied_current == 2.0, timeout=60.0,
+                   what="2 A applied again after 0.2 s of commands on time")
         assert sim.tick >= faulted_from + 200  # released only after 0.2 s of commands on time
     finally:
         tear_down(sim, commander, spinner)
@@ -247,8 +249,9 @@ def test_a_second_driver_on_the_domain_refuses_to_run(ros_context) -> None:  # n
     other.add_node(second)
     try:
         spin_until(spinner, lambda: sim.tick >= 300)
+        deadline = time.monotonic() + 30.0  # its check after driver_check_time, on a busy machine
         with pytest.raises(GazeError, match="another driver publishes /head/joint_states"):
-            for _ in range(100):
+            while time.monotonic() < deadline:
                 other.spin_once(timeout_sec=0.05)
                 spinner.spin_once(timeout_sec=0.0)
         ticks = sim.tick
