@@ -581,6 +581,24 @@ def _driving_again(harness: Harness) -> Callable[[], bool]:
     return check
 
 
+_STOP_THE_CURRENT = ("gaze_controller", "state_estimator")  # without either the controller commands 0 A
+
+
+def _stops_the_current(name: str) -> bool:
+    """Whether SIGKILL of process `name` stops the current until a node started in its place drives again.
+
+    So for the controller and the state estimator (isolated). Not for the driver's process (a new
+    driver drives at once), nor for one the loop goes on without (parameter_estimator, gaze_head_aux):
+    there the current never goes to 0 A, and a wait for it to flow again would only wait out its timeout.
+    """
+    return name in _STOP_THE_CURRENT
+
+
+def zero_samples(trace: Trace, since: int) -> int:
+    """How many samples from tick `since` on had 0 A applied on every joint."""
+    return sum(1 for k, applied in trace.applied.items() if k >= since and all(applied[j] == 0.0 for j in JOINTS))
+
+
 def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
     """SIGKILL of node `name` once a saccade is under way; the bring-up's report, restart and the loop's resumption."""
     def inject(harness: Harness) -> None:
@@ -617,13 +635,15 @@ def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
             harness.trace.restart()  # the new driver's ticks start at 0
             harness.fault_tick, harness.restarted_driver = 0, True
         harness.killed = ""  # from here on every child must run
-        if not whole:  # a new driver drives at once: its first current is not the loop's resumption
+        if _stops_the_current(name):  # a new driver drives at once: its first current is not the loop's resumption
             driving = harness.try_spin_until(_driving_again(harness), 30.0)
             harness.notes.append(f"driving again {time.monotonic() - killed_at:.2f} s after the kill" if driving
                                  else "not driving again within 30 s")
         resumed = harness.try_spin_until(lambda: _settled(harness, SACCADE), 30.0)
         harness.notes.append(f"at the target {time.monotonic() - killed_at:.1f} s after the kill" if resumed
                              else "not at the target within 30 s")
+        if not whole and not _stops_the_current(name):
+            harness.notes.append(f"{zero_samples(harness.trace, harness.fault_tick)} samples at 0 A since the kill")
     return inject
 
 
