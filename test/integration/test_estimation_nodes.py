@@ -302,3 +302,36 @@ def test_the_state_estimator_says_which_noise_it_uses_and_warns_when_the_innovat
         executor.shutdown()
         for n in nodes:
             n.destroy_node()
+
+
+def test_an_estimator_started_again_next_to_a_running_controller_starts_from_its_estimates(
+        ros_context: Context) -> None:
+    from rclpy.node import Node
+
+    ours = {"pan": (0.0261, 0.0531, 0.222, 0.15, 0.0858), "tilt": (0.0151, 0.0439, 0.0587, 0.14, 0.117)}
+    other_head = (0.05, 0.07, 0.4, 0.2, 0.2)
+    estimator = ParameterEstimatorNode(context=ros_context, cli_args=args("3c"),
+                                       parameter_overrides=[Parameter("initial_from_controller", value=True)])
+    controller = Node("controller_status", context=ros_context)  # stands for the running controller's /diagnostics
+
+    def status(head: str, joint: str, model: tuple[float, ...]) -> DiagnosticStatus:
+        return contract.diagnostic_status(f"{head}/gaze_controller: {joint}", DiagnosticStatus.OK, "pursuit",
+                                          {f"estimate.{n}": f"{v:.5g}" for n, v in zip(contract.PARAMETERS, model)})
+
+    # Another head's controller first: were it taken, the estimates would be its.
+    statuses = [status("left_head", joint, other_head) for joint in JOINTS]
+    statuses += [status("head", joint, ours[joint]) for joint in JOINTS]
+    publisher = controller.create_publisher(type(contract.diagnostic_array(0, [])), contract.DIAGNOSTICS,
+                                            contract.DIAGNOSTICS_QOS)
+    controller.create_timer(0.05, lambda: publisher.publish(contract.diagnostic_array(0, statuses)))
+    executor = make_executor("events", ros_context)
+    executor.add_node(estimator)
+    executor.add_node(controller)
+    try:
+        spin_until(executor, lambda: all(estimator.models[j].as_tuple() == ours[j] for j in JOINTS),
+                   what="both joints' estimates seeded from this head's controller")
+        assert all(estimator.get_parameter(f"{j}.initial.inertia").value == ours[j][0] for j in JOINTS)
+    finally:
+        executor.shutdown()
+        controller.destroy_node()
+        estimator.destroy_node()

@@ -73,7 +73,13 @@ PARAMETER_ESTIMATOR_AXIS = [
                "so smooth pursuit keeps what saccades taught (0: every moving window); more for a coarse encoder"),
     *ENCODER,
 ]
-PARAMETER_ESTIMATOR_SCHEMA = [SAMPLE_TIME, PUBLISH_PERIOD, DIAGNOSTICS_PERIOD,
+# Set by gaze-bringup --respawn for an estimator started again next to a running controller: the
+# dead one's estimates died with it, and at rest nothing would excite the new one off its guesses.
+INITIAL_FROM_CONTROLLER = ParameterSpec(
+    "initial_from_controller", False, "start each joint from the running controller's estimates (its "
+    "estimate.* diagnostics) instead of the initial guesses, if they come before the first update",
+    read_only=True)
+PARAMETER_ESTIMATOR_SCHEMA = [SAMPLE_TIME, PUBLISH_PERIOD, DIAGNOSTICS_PERIOD, INITIAL_FROM_CONTROLLER,
                               *per_joint(JOINTS, PARAMETER_ESTIMATOR_AXIS)]
 
 STATE_ESTIMATOR_AXIS = [

@@ -14,12 +14,14 @@ from typing import Unpack
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from gaze_control.core.estimation.parameter_estimation import EstimatorStatus, ParameterEstimate, ParameterEstimator
 from gaze_control.core.estimation.rls import RlsOutput
 from gaze_control.core.model import AxisModel
+from gaze_control.nodes.controller_schema import NODE_NAME as CONTROLLER_NODE
 from gaze_control.nodes.estimator_schema import (
     PARAMETER_ESTIMATOR_SCHEMA,
     check_parameter_estimator,
@@ -51,6 +53,12 @@ class ParameterEstimatorNode(Node):
         self._estimates_pub = self.create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES, contract.LOOP_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self._input.subscribe(JointState, self._on_sample)
+        self._seeding: dict[str, str] = {}  # controller status name -> joint, while a joint waits for its seed
+        if self._values["initial_from_controller"]:
+            controller = contract.status_prefix(self.get_namespace(), CONTROLLER_NODE)
+            self._seeding = {f"{controller}: {joint}": joint for joint in JOINTS}
+            self._seed_sub = self.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_controller_status,
+                                                      contract.DIAGNOSTICS_QOS)
 
     @property
     def models(self) -> dict[str, AxisModel]:
@@ -68,6 +76,34 @@ class ParameterEstimatorNode(Node):
             if any(name.startswith(f"{joint}.") for name in changed):
                 self._estimators[joint] = self._new_estimator(joint)
                 self.get_logger().info(f"{joint}: estimator restarted with new parameters")
+
+    def _on_controller_status(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            joint = self._seeding.get(status.name)
+            if joint is None:
+                continue
+            del self._seeding[status.name]  # once, taken or not
+            if joint in self._last_rls:
+                continue  # it has learnt from its own samples already
+            self._seed(joint, {kv.key: kv.value for kv in status.values})
+        if not self._seeding:
+            self.destroy_subscription(self._seed_sub)
+
+    def _seed(self, joint: str, values: Mapping[str, str]) -> None:
+        """The controller's estimates of `joint` as its initial guesses (the schema checks them)."""
+        try:
+            model = {name: float(values[f"estimate.{name}"]) for name in contract.PARAMETERS}
+        except (KeyError, ValueError) as error:
+            self.get_logger().warning(f"{joint}: the controller's status has no usable estimates ({error}): "
+                                      "starting from the initial guesses")
+            return
+        result = self.set_parameters_atomically(
+            [Parameter(f"{joint}.initial.{name}", value=value) for name, value in model.items()])
+        if result.successful:
+            self.get_logger().info(f"{joint}: starting from the running controller's estimates {model}")
+        else:
+            self.get_logger().warning(f"{joint}: the controller's estimates refused ({result.reason}): "
+                                      "starting from the initial guesses")
 
     def _on_sample(self, msg: JointState) -> None:
         parsed = self._input.parse_joint_states(msg)

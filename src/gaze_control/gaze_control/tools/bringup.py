@@ -80,6 +80,7 @@ DEFAULT_PRIORITY = 20
 # children, gaze_msgs_py.discovery): a driver started again at once in its place must not take it
 # for a second driver and refuse to run.
 _RESPAWNED = "/**/gaze_sim:\n  ros__parameters:\n    driver_check_time: 0.0\n"
+_RESPAWNED_ALONE = "/**/parameter_estimator:\n  ros__parameters:\n    initial_from_controller: true\n"
 _SUPERVISOR_PRIORITY = 1  # SCHED_FIFO, real time only: the lowest, below every node
 _RESPAWN_LIMIT = 3  # restarts of one child within _RESPAWN_WINDOW s; one more death and the suite stops
 _RESPAWN_WINDOW = 30.0
@@ -176,7 +177,10 @@ class Suite:
             self.children = [self._start(group, params) for group in self.groups]
             why = "the driver's ticks start at 0" if driver else "lockstep pairs estimates by their count"
             return f"started the whole suite again ({why}): {self.describe()}"
-        self.children[index] = self._start(self.groups[index], params, alone=True)
+        # The dead estimator's estimates died with it: the new one starts from the controller's.
+        seeded = scratch / "respawned_alone.yaml"
+        seeded.write_text(_RESPAWNED_ALONE)
+        self.children[index] = self._start(self.groups[index], [*params, seeded], alone=True)
         return f"started {dead.name} again (pid {self.children[index].process.pid})"
 
     def describe(self) -> str:
