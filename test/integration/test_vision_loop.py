@@ -92,7 +92,9 @@ def test_a_look_at_point_lands_on_the_principal_point_within_half_a_pixel(
     assert math.hypot(u - cam.cx, v - cam.cy) <= 0.5, (u, v, probe.angles)
 
 
-def test_visual_pursuit_centres_a_new_object_and_follows_a_sweep() -> None:
+def test_visual_pursuit_centres_a_new_object_and_follows_a_sweep(
+        domain_id: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))  # its own domain: two test runs at once stalled on domain 0
     run = visual_pursuit.VisualRun(PARAMS, CONFIG / "cameras_3c.yaml",
                                    tuple(visual_pursuit.default_segments(["new", "sweep"])))
     log, path = visual_pursuit.execute(run, None, wall_timeout=600.0)
