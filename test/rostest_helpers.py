@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import signal
 import subprocess
 import time
@@ -34,6 +35,20 @@ def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float
             where = f"the condition at {Path(code.co_filename).name}:{code.co_firstlineno}" if code else repr(condition)
             pytest.fail(f"{what or where} not reached within {timeout} s")
         executor.spin_once(timeout_sec=0.05)
+
+
+def wait_for_log(log: Path, pattern: str, process: subprocess.Popen, timeout: float = 20.0) -> re.Match:
+    """The first match of `pattern` in the log of `process`; fail if it ends, or `timeout` passes, without it."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        match = re.search(pattern, log.read_text())
+        if match:
+            return match
+        if process.poll() is not None and not re.search(pattern, log.read_text()):
+            pytest.fail(f"{Path(str(process.args[0])).name} exited ({process.returncode}) before printing "
+                        f"{pattern!r}:\n{log.read_text()}")
+        time.sleep(0.05)
+    pytest.fail(f"{pattern!r} not printed within {timeout} s:\n{log.read_text()}")
 
 
 def interrupt(process: subprocess.Popen, log: Path, timeout: float = 30.0) -> int:

@@ -18,7 +18,7 @@ from gaze_control.tools.suite_nodes import SUITE
 from gaze_msgs_py.runtime import make_executor
 
 from conftest import CONFIG
-from rostest_helpers import interrupt, spin_until
+from rostest_helpers import interrupt, spin_until, wait_for_log
 
 BRINGUP = [sys.executable, "-m", "gaze_control.tools.bringup", "--params", str(CONFIG / "head_3c.yaml")]
 # As a shell starts a background job (`gaze-bringup ... &` in a script): SIGINT ignored, inherited.
@@ -36,7 +36,7 @@ def start_bringup(tmp_path: Path, env: dict[str, str], *extra: str,
 
 def child_pids(log: Path, process: subprocess.Popen) -> list[int]:
     """The pids the bring-up printed for its children."""
-    return [int(pid) for pid in re.findall(r"\(pid (\d+)\)", wait_for_text(log, STARTED, process).group(1))]
+    return [int(pid) for pid in re.findall(r"\(pid (\d+)\)", wait_for_log(log, STARTED, process).group(1))]
 
 
 def alive(pid: int) -> bool:
@@ -45,18 +45,6 @@ def alive(pid: int) -> bool:
         return "State:\tZ" not in Path(f"/proc/{pid}/status").read_text()
     except FileNotFoundError:
         return False
-
-
-def wait_for_text(log: Path, pattern: str, process: subprocess.Popen, timeout: float = 20.0) -> re.Match:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        match = re.search(pattern, log.read_text())
-        if match:
-            return match
-        if process.poll() is not None and not re.search(pattern, log.read_text()):
-            pytest.fail(f"bring-up exited ({process.returncode}) before printing {pattern!r}:\n{log.read_text()}")
-        time.sleep(0.05)
-    pytest.fail(f"{pattern!r} not printed within {timeout} s:\n{log.read_text()}")
 
 
 def steer_head(context: Context, target: float, driver_reports: list[dict[str, str]] | None = None) -> list[float]:
@@ -122,7 +110,7 @@ def test_the_default_real_time_bringup_reaches_a_target_from_another_process_wit
     process, log = start_bringup(tmp_path, child_env, "--params", str(CONFIG / "suite.yaml"))
     reports: list[dict[str, str]] = []
     try:
-        assert wait_for_text(log, STARTED, process).group(3) == "composed"
+        assert wait_for_log(log, STARTED, process).group(3) == "composed"
         positions = steer_head(ros_context, 0.1745, reports)  # 10 deg, what the issue's user sent
         assert max(positions) < 0.1745 + math.radians(0.5)
     finally:
@@ -179,7 +167,7 @@ def test_a_bringup_started_with_sigint_ignored_still_stops_on_sigint(child_env, 
 def test_a_dead_child_is_reported_with_its_exit_code_and_the_rest_stopped(
         child_env: dict[str, str], tmp_path: Path) -> None:
     process, log = start_bringup(tmp_path, child_env, "--isolated")
-    pid = int(wait_for_text(log, r"gaze_sim \(pid (\d+)\)", process).group(1))
+    pid = int(wait_for_log(log, r"gaze_sim \(pid (\d+)\)", process).group(1))
     os.kill(pid, signal.SIGKILL)
     assert process.wait(timeout=20) == 1
     assert "gaze_sim exited with code -9" in log.read_text()

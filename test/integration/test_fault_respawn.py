@@ -28,8 +28,9 @@ from gaze_msgs_py.discovery import PARTICIPANT_LEASE, PROFILE_VARIABLES
 from gaze_msgs_py.runtime import make_executor
 
 from conftest import CONFIG
-from rostest_helpers import interrupt
+from rostest_helpers import interrupt, wait_for_log
 
+RESTART_TIMEOUT = 60.0  # [s] a suite started again: several Python start-ups on a busy machine
 BRINGUP = [sys.executable, "-m", "gaze_control.tools.bringup", "--params", str(CONFIG / "suite.yaml"),
            "--params", str(CONFIG / "head_3c.yaml"), "--lockstep", "--respawn"]
 
@@ -67,21 +68,21 @@ class Head:
         self.node.destroy_node()
 
 
-def wait_for_log(log: Path, pattern: str, process: subprocess.Popen, timeout: float = 60.0) -> re.Match:
-    deadline = time.monotonic() + timeout
-    while (match := re.search(pattern, log.read_text())) is None:
-        assert process.poll() is None, f"the bring-up ended ({process.returncode}):\n{log.read_text()}"
-        assert time.monotonic() < deadline, f"{pattern!r} not printed within {timeout} s:\n{log.read_text()}"
-        time.sleep(0.05)
-    return match
-
-
 def pid_of(log: Path, name: str, process: subprocess.Popen, after: int = 0) -> int:
     """The pid of child `name` as the bring-up last reported it (past `after` characters of the log)."""
     pattern = rf"{name}(?: \[[^\]]*\])? \(pid (\d+)\)|started {name} again \(pid (\d+)\)"
-    wait_for_log(log, pattern, process)
+    wait_for_log(log, pattern, process, timeout=RESTART_TIMEOUT)
     found = re.findall(pattern, log.read_text()[after:])
     return int(next(filter(None, found[-1])))
+
+
+def kill(log: Path, process: subprocess.Popen, name: str, restarted_why: str) -> int:
+    """SIGKILL child `name` of the bring-up; its pid, once the bring-up reported the whole suite started again."""
+    pid = pid_of(log, name, process)
+    os.kill(pid, signal.SIGKILL)
+    wait_for_log(log, rf"{name} exited with code -9 \(killed by SIGKILL\), pid {pid}; "
+                 rf"started the whole suite again \({re.escape(restarted_why)}\)", process, timeout=RESTART_TIMEOUT)
+    return pid
 
 
 def test_respawn_in_lockstep_restarts_the_whole_suite_for_a_killed_controller_and_for_a_killed_driver(
@@ -91,16 +92,10 @@ def test_respawn_in_lockstep_restarts_the_whole_suite_for_a_killed_controller_an
     head = Head(ros_context)
     try:
         head.reach(10.0)
-        controller = pid_of(log, "gaze_controller", process)
-        os.kill(controller, signal.SIGKILL)
-        wait_for_log(log, rf"gaze_controller exited with code -9 \(killed by SIGKILL\), pid {controller}; "
-                     r"started the whole suite again \(lockstep pairs estimates by their count\)", process)
+        kill(log, process, "gaze_controller", "lockstep pairs estimates by their count")
         head.reach(-10.0)  # the loop resumed
-        driver = pid_of(log, "gaze_sim", process)
         mark = len(log.read_text())
-        os.kill(driver, signal.SIGKILL)
-        wait_for_log(log, rf"gaze_sim exited with code -9 \(killed by SIGKILL\), pid {driver}; "
-                     r"started the whole suite again \(the driver's ticks start at 0\)", process)
+        driver = kill(log, process, "gaze_sim", "the driver's ticks start at 0")
         assert pid_of(log, "gaze_sim", process, after=mark) != driver
         head.reach(5.0)  # the new driver's loop, from tick 0
     finally:
@@ -116,10 +111,7 @@ def test_respawn_in_the_composed_layout_starts_the_whole_suite_again_when_its_lo
     head = Head(ros_context)
     try:
         head.reach(10.0)
-        container = pid_of(log, "gaze_head", process)
-        os.kill(container, signal.SIGKILL)
-        wait_for_log(log, rf"gaze_head exited with code -9 \(killed by SIGKILL\), pid {container}; "
-                     r"started the whole suite again \(the driver's ticks start at 0\)", process)
+        kill(log, process, "gaze_head", "the driver's ticks start at 0")
         head.reach(-10.0)
     finally:
         head.close()
