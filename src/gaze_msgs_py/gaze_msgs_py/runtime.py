@@ -50,14 +50,14 @@ ORPHANED_SIGNAL = signal.SIGUSR1
 _prctl = ctypes.CDLL(None, use_errno=True).prctl if sys.platform.startswith("linux") else None
 
 
-def signal_on_parent_death() -> None:
-    """ORPHANED_SIGNAL to this process when its parent ends (Linux; kept across exec, SIGKILL included).
+def signal_on_parent_death(signum: int = ORPHANED_SIGNAL) -> None:
+    """`signum` to this process when its parent ends (Linux; kept across exec, SIGKILL included).
 
     Safe between fork and exec (a child's `preexec_fn`): the default action of the signal ends a
     child still importing, before any handler of ours exists.
     """
     if _prctl is not None:
-        _prctl(_PR_SET_PDEATHSIG, ORPHANED_SIGNAL, 0, 0, 0)
+        _prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0)
 
 
 def die_with_supervisor() -> int | None:
@@ -91,8 +91,8 @@ def teardown_deadline(seconds: float = TEARDOWN_DEADLINE) -> Iterator[None]:
     watchdog is a C thread that needs no GIL. For the same reason the supervisor's death now kills
     outright (SIGKILL): our handler of ORPHANED_SIGNAL could not run either.
     """
-    if _prctl is not None and os.environ.get(SUPERVISOR_ENV):
-        _prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.environ.get(SUPERVISOR_ENV):
+        signal_on_parent_death(signal.SIGKILL)
     faulthandler.dump_traceback_later(seconds, exit=True)
     try:
         yield

@@ -18,7 +18,8 @@ In real time the composed layout's loop process runs on the last CPU and the oth
 (gaze_msgs_py.runtime.loop_cpus: a loop moved between cores runs with cold caches).
 A child that dies is reported with its exit code and the rest are stopped (the driver's current
 is 0 A from its command timeout on, and it stops last). With `--respawn` the dead child is started
-again instead and the loop resumes, the estimators from their initial guesses: a node alone in
+again instead and the loop resumes, the estimators from their initial guesses (but a parameter
+estimator started again alone starts from the running controller's estimates): a node alone in
 the isolated layout in real time; the whole suite where the dead process held the driver (the
 composed layout's loop process, or the driver alone: its ticks start again at 0, which the other
 nodes' stamp checks would refuse as old) and in lockstep (the nodes pair parameter estimates with
@@ -177,7 +178,8 @@ class Suite:
             self.children = [self._start(group, params) for group in self.groups]
             why = "the driver's ticks start at 0" if driver else "lockstep pairs estimates by their count"
             return f"started the whole suite again ({why}): {self.describe()}"
-        # The dead estimator's estimates died with it: the new one starts from the controller's.
+        # A parameter estimator started again alone starts from the running controller's estimates:
+        # its predecessor's died with it.
         seeded = scratch / "respawned_alone.yaml"
         seeded.write_text(_RESPAWNED_ALONE)
         self.children[index] = self._start(self.groups[index], [*params, seeded], alone=True)
