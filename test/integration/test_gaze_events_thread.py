@@ -7,6 +7,7 @@ Fed the same samples (a saccade and back, a refused target, a stale state), the 
 from __future__ import annotations
 
 import math
+import multiprocessing
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -58,7 +59,12 @@ def run(context: Context, background: bool) -> tuple[list[vision_contract.GazeEv
         spin_until(executor, lambda: node.count_subscribers(contract.GAZE_EVENTS) == 1
                    and node.count_subscribers(contract.GAZE_SETTLED) == 1)  # both read before the first event
         feed(events)
+        if background:  # the minimum times come from a worker process forked by the events thread
+            spin_until(executor, lambda: bool(multiprocessing.active_children()), what="the minimum-time worker")
+        else:
+            assert not multiprocessing.active_children()
         events.close()  # the thread's queue worked off
+        assert not multiprocessing.active_children()  # the worker ends with the thread
         spin_until(executor, lambda: any(e.kind == "fault" for e in seen) and bool(settled))
     finally:
         executor.shutdown()

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import os
+import threading
 
 import pytest
 
 from gaze_control.tools.bringup import LOOP_NODES, Suite
-from gaze_msgs_py.runtime import loop_cpus, parse_runtime_args
+from gaze_msgs_py.runtime import loop_cpus, parse_runtime_args, place_side_thread
 
 AVAILABLE = sorted(os.sched_getaffinity(0))
 
@@ -44,3 +45,42 @@ def test_the_composed_layout_is_placed_in_real_time_only(layout: str, lockstep: 
     rest = ",".join(map(str, AVAILABLE[:-1]))
     assert placed == [(loop, (str(AVAILABLE[-1]) if loop else rest) if pinned else "") for loop, _ in placed]
     assert any(loop for loop, _ in placed)
+
+
+def _placed_in_a_thread(cpus: set[int], priority: int) -> tuple[str, set[int], int, int]:
+    """place_side_thread in a new thread whose affinity (and, where permitted, SCHED_FIFO priority) is set first."""
+    seen: list[tuple[str, set[int], int, int]] = []
+
+    def side() -> None:
+        os.sched_setaffinity(0, cpus)  # this thread only: as a loop's process placed by --cpus
+        if priority:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        placed = place_side_thread()
+        seen.append((placed, os.sched_getaffinity(0), os.sched_getscheduler(0), os.sched_getparam(0).sched_priority))
+
+    thread = threading.Thread(target=side)
+    thread.start()
+    thread.join(timeout=10.0)
+    assert seen, "the side thread did not report"
+    return seen[0]
+
+
+def test_a_side_thread_leaves_the_loops_cpu_to_the_loop() -> None:
+    if len(AVAILABLE) < 2:
+        assert _placed_in_a_thread({AVAILABLE[0]}, 0)[1] == {AVAILABLE[0]}
+        return
+    placed, cpus, _, _ = _placed_in_a_thread({AVAILABLE[-1]}, 0)
+    assert cpus == set(AVAILABLE[:-1]), placed
+    assert placed == f"CPU {', '.join(map(str, AVAILABLE[:-1]))}"
+    assert _placed_in_a_thread(set(AVAILABLE), 0)[:2] == ("as the process", set(AVAILABLE))  # not placed: left so
+
+
+def test_a_side_thread_runs_below_the_loops_realtime_priority() -> None:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(5))
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except OSError:
+        pytest.skip("SCHED_FIFO not permitted here")
+    placed, _, policy, priority = _placed_in_a_thread(set(AVAILABLE), 5)
+    assert (policy, priority) == (os.SCHED_FIFO, 4), placed
+    assert placed.startswith("SCHED_FIFO priority 4")

@@ -46,6 +46,8 @@ _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 # Our own signal for "the supervisor died": the nodes zero their outputs and the process ends at
 # once, without the orderly teardown a SIGTERM gets (nobody waits for it, and it must be gone fast).
 ORPHANED_SIGNAL = signal.SIGUSR1
+# The CPUs this process may use before it places itself (request_cpus): a side thread goes to the others.
+_START_CPUS = frozenset(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else frozenset()
 # Looked up once: a forked child of a process with threads (DDS has them) must not load libraries.
 _prctl = ctypes.CDLL(None, use_errno=True).prctl if sys.platform.startswith("linux") else None
 
@@ -209,6 +211,32 @@ def request_cpus(cpus: Sequence[int]) -> str:
     except (OSError, AttributeError) as error:
         return f"any CPU: CPUs {list(cpus)} not permitted ({error})"
     return f"CPU {', '.join(map(str, cpus))}"
+
+
+def place_side_thread() -> str:
+    """Put the calling thread (a helper of a loop's process) where it cannot hold up the loop's thread.
+
+    A SCHED_FIFO thread is not preempted by another of its priority: a helper thread at the loop's
+    priority on the loop's CPU ran its 3-13 ms jobs to the end while the loop's timer had fired
+    (that was most of the composed layout's late commands in saccades). Here the helper runs one
+    below the process's SCHED_FIFO priority, so the loop preempts it and gets the GIL back within the
+    switch interval, and, when the process was placed on some of this machine's CPUs, on the others.
+    What happened, to be logged.
+    """
+    done = []
+    try:
+        if os.sched_getscheduler(0) == os.SCHED_FIFO:
+            priority = os.sched_getparam(0).sched_priority
+            if priority > 1:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority - 1))
+                done.append(f"SCHED_FIFO priority {priority - 1}")
+        elsewhere = sorted(_START_CPUS - os.sched_getaffinity(0))
+        if elsewhere:
+            os.sched_setaffinity(0, elsewhere)
+            done.append(f"CPU {', '.join(map(str, elsewhere))}")
+    except (OSError, AttributeError) as error:
+        done.append(f"left as it was ({error})")
+    return ", ".join(done) or "as the process"
 
 
 def request_realtime_priority(priority: int) -> str:

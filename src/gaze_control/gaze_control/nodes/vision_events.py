@@ -8,18 +8,24 @@ reason); controller faults (unusable inputs, a stale state estimate) from the co
 
 In real time the events are worked out on a thread of their own, in the order they come: the
 minimum time of a saccade_started takes 3-13 ms to compute, a dozen ticks of the loop, which must
-not wait for it (the messages are the same). In lockstep they are worked out in the loop, so that
-a run stays reproducible message for message.
+not wait for it (the messages are the same). That thread runs below the loop's priority and off its
+CPU (gaze_msgs_py.runtime.place_side_thread), and the minimum times are computed in a worker process
+forked from it: on a thread of the loop's process they took the loop's Python (the GIL) from it for
+as long, and most of the loop's late commands in saccades were theirs. In lockstep they are worked
+out in the loop, so that a run stays reproducible message for message.
 """
 
 from __future__ import annotations
 
 import math
+import multiprocessing
 import queue
+import signal
 import sys
 import threading
 import time
 from collections.abc import Callable, Mapping
+from concurrent.futures import BrokenExecutor, ProcessPoolExecutor
 from functools import partial
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -35,6 +41,7 @@ from gaze_msgs_py import contract, vision_contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget, JointEstimate
 from gaze_msgs_py.errors import GazeError
 from gaze_msgs_py.parameters import Value
+from gaze_msgs_py.runtime import place_side_thread, signal_on_parent_death
 
 DRIVER = "gaze_sim"
 # While the events thread computes, the loop's thread gets Python back within this [s] (default 5 ms).
@@ -83,6 +90,7 @@ class GazeEventPublisher:
         self._settled_pub = node.create_publisher(Bool, contract.GAZE_SETTLED, contract.LATCHED_QOS)
         node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics, contract.DIAGNOSTICS_QOS)
         self._jobs: queue.SimpleQueue[Callable[[], None] | None] | None = None
+        self._bounds: ProcessPoolExecutor | None = None  # background only: the minimum times' worker process
         self._closed = False
         if background:
             self._jobs = queue.SimpleQueue()
@@ -98,7 +106,24 @@ class GazeEventPublisher:
 
     def _work(self) -> None:
         assert self._jobs is not None
-        while (job := self._jobs.get()) is not None:
+        placed = place_side_thread()  # below the loop, off its CPU: a 13 ms job must not hold a tick
+        if placed != "as the process":
+            self._node.get_logger().info(f"gaze events thread: {placed}")
+        # Forked from this thread now, before the loop runs (the worker inherits the placement); it
+        # dies with this thread, also when the process is killed.
+        bounds = ProcessPoolExecutor(1, multiprocessing.get_context("fork"), signal_on_parent_death, (signal.SIGKILL,))
+        try:
+            bounds.submit(int).result()
+            self._bounds = bounds
+        except (BrokenExecutor, OSError) as error:
+            self._node.get_logger().error(f"gaze events: no minimum-time worker, computed on this thread ({error})")
+        try:
+            self._work_off(self._jobs)
+        finally:
+            bounds.shutdown(wait=True, cancel_futures=True)
+
+    def _work_off(self, jobs: queue.SimpleQueue[Callable[[], None] | None]) -> None:
+        while (job := jobs.get()) is not None:
             while job is not None:
                 try:
                     job()
@@ -107,7 +132,7 @@ class GazeEventPublisher:
                         return  # shutting down: nothing to publish to
                     self._node.get_logger().error(f"gaze events: {type(error).__name__}: {error}")
                 try:
-                    job = self._jobs.get_nowait()
+                    job = jobs.get_nowait()
                 except queue.Empty:
                     break
             else:
@@ -143,8 +168,8 @@ class GazeEventPublisher:
 
         def bound(joint: str, start: float, goal: float) -> float:
             try:
-                return minimum_time(models[joint], float(values[f"{joint}.torque_constant"]),
-                                    float(values[f"{joint}.max_current"]), start, goal)
+                return self._minimum_time(models[joint], float(values[f"{joint}.torque_constant"]),
+                                          float(values[f"{joint}.max_current"]), start, goal)
             except (GazeError, ValueError, KeyError):
                 return math.nan  # no usable model yet: the event still goes out
 
@@ -157,6 +182,17 @@ class GazeEventPublisher:
         if settled != self._settled:
             self._settled = settled
             self._settled_pub.publish(Bool(data=settled))
+
+    def _minimum_time(self, model: AxisModel, torque_constant: float, max_current: float, start: float,
+                      goal: float) -> float:
+        """core.analysis.minimum_time, in the worker process where there is one (the same numbers)."""
+        if self._bounds is not None:
+            try:
+                return self._bounds.submit(minimum_time, model, torque_constant, max_current, start, goal).result()
+            except BrokenExecutor as error:  # the worker died: on this thread from now on
+                self._node.get_logger().error(f"gaze events: the minimum-time worker is gone ({error})")
+                self._bounds = None
+        return minimum_time(model, torque_constant, max_current, start, goal)
 
     def target(self, kind: str, stamp_ns: int, reason: str) -> None:
         """A target_clamped or target_refused event."""
