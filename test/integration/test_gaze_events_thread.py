@@ -1,14 +1,19 @@
 """The controller's gaze events worked out on their own thread (real time) are those of the loop's thread.
 
 Fed the same samples (a saccade and back, a refused target, a stale state), the events on
-/head/gaze_events and the settled flags come out the same and in the same order either way.
+/head/gaze_events and the settled flags come out the same and in the same order either way. The
+minimum times then come from a worker process, which dies with its process however that ends.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import multiprocessing
+import subprocess
 import sys
+import time
+from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
@@ -81,3 +86,43 @@ def test_events_on_their_own_thread_are_those_of_the_loop_in_order(ros_context: 
     kinds = [e.kind for e in inline[0]]
     assert kinds.count("saccade_started") == 2 and "target_refused" in kinds and kinds[-1] == "fault", kinds
     assert threaded == inline  # the settled flag latched: its last value, True
+
+
+# A process with a background GazeEventPublisher: prints its minimum-time worker's pid, then waits.
+_WITH_WORKER = """
+import json, multiprocessing, sys, time
+import rclpy
+from rclpy.node import Node
+from gaze_control.nodes.vision_events import GazeEventPublisher
+rclpy.init()
+events = GazeEventPublisher(Node("gaze_controller"), json.loads(sys.argv[1]), background=True)
+deadline = time.monotonic() + 30.0
+while not multiprocessing.active_children() and time.monotonic() < deadline:
+    time.sleep(0.05)
+print(*(child.pid for child in multiprocessing.active_children()), flush=True)
+time.sleep(60.0)
+"""
+
+
+def test_the_minimum_time_worker_dies_with_its_process(child_env: dict[str, str]) -> None:
+    process = subprocess.Popen([sys.executable, "-c", _WITH_WORKER, json.dumps(VALUES)],
+                               stdout=subprocess.PIPE, text=True, env=child_env)
+    try:
+        assert process.stdout is not None
+        workers = [int(pid) for pid in process.stdout.readline().split()]
+        assert len(workers) == 1, "the minimum-time worker did not start within 30 s"
+    finally:
+        process.kill()  # SIGKILL: no handler, no clean-up of ours runs
+        process.wait(timeout=10.0)
+    deadline = time.monotonic() + 5.0
+    while Path(f"/proc/{workers[0]}").exists() and _state(workers[0]) != "Z":
+        assert time.monotonic() < deadline, f"the worker (pid {workers[0]}) outlived its killed process by 5 s"
+        time.sleep(0.05)
+
+
+def _state(pid: int) -> str:
+    """A process's state letter ('Z': a zombie, gone but not yet reaped by init); '' once it is gone."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0]
+    except OSError:
+        return ""
