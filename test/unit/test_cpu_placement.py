@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import os
 import threading
-from pathlib import Path
 
 import pytest
-from rclpy.context import Context
-from rclpy.node import Node
 
 from gaze_control.tools.bringup import LOOP_NODES, Suite
-from gaze_msgs_py.runtime import loop_cpus, parse_runtime_args, place_middleware_threads, place_side_thread
+from gaze_msgs_py.runtime import loop_cpus, parse_runtime_args, place_side_thread
 
 AVAILABLE = sorted(os.sched_getaffinity(0))
 
@@ -87,37 +84,3 @@ def test_a_side_thread_runs_below_the_loops_realtime_priority() -> None:
     placed, _, policy, priority = _placed_in_a_thread(set(AVAILABLE), 5)
     assert (policy, priority) == (os.SCHED_FIFO, 4), placed
     assert placed.startswith("SCHED_FIFO priority 4")
-
-
-def _dds_threads() -> dict[int, set[int]]:
-    """This process's Fast DDS threads (tid -> CPUs)."""
-    threads = {}
-    for task in Path("/proc/self/task").iterdir():
-        if (task / "comm").read_text().startswith("dds."):
-            threads[int(task.name)] = os.sched_getaffinity(int(task.name))
-    return threads
-
-
-def test_a_loop_process_moves_its_dds_threads_off_the_loops_cpu(ros_context: Context) -> None:
-    node = Node("placement_probe", context=ros_context)  # a participant: its DDS threads run
-    before = _dds_threads()
-    seen: list[str] = []
-
-    def loop_thread() -> None:  # as the main thread of a process started with --cpus <last>
-        os.sched_setaffinity(0, {AVAILABLE[-1]})
-        seen.append(place_middleware_threads())
-
-    try:
-        thread = threading.Thread(target=loop_thread)
-        thread.start()
-        thread.join(timeout=10.0)
-        if len(AVAILABLE) < 2:
-            assert seen == ["DDS threads as the process"]
-            return
-        assert before and seen == [f"{len(before)} DDS threads on CPU {', '.join(map(str, AVAILABLE[:-1]))}"]
-        assert all(cpus == set(AVAILABLE[:-1]) for cpus in _dds_threads().values())
-    finally:
-        for tid, cpus in before.items():
-            os.sched_setaffinity(tid, cpus)
-        node.destroy_node()
-    assert place_middleware_threads() == "DDS threads as the process"  # not placed on the loop's CPU: left so

@@ -18,7 +18,6 @@ import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from pathlib import Path
 from types import FrameType
 
 import rclpy
@@ -240,30 +239,6 @@ def place_side_thread() -> str:
     return ", ".join(done) or "as the process"
 
 
-def place_middleware_threads() -> str:
-    """In a process placed on the loop's CPU (loop_cpus), move its DDS threads (Fast DDS names them dds.*) off it.
-
-    They answer the other processes (acknowledgements, heartbeats, shared-memory receipts: about
-    3,000 wake-ups a second in the composed loop process); on the loop's CPU each wake-up takes the
-    CPU and its caches from the loop. The loop's own messages do not pass through them (in one
-    process Fast DDS delivers on the writer's thread). What happened, to be logged.
-    """
-    cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else set()
-    elsewhere = sorted(_START_CPUS - cpus)
-    if len(_START_CPUS) < 2 or cpus != {max(_START_CPUS)}:
-        return "DDS threads as the process"
-    moved = []
-    for task in Path("/proc/self/task").iterdir():
-        try:
-            name = (task / "comm").read_text().strip()
-            if name.startswith("dds."):
-                os.sched_setaffinity(int(task.name), elsewhere)
-                moved.append(name)
-        except (OSError, ValueError):
-            continue  # a thread that ended meanwhile
-    return f"{len(moved)} DDS threads on CPU {', '.join(map(str, elsewhere))}"
-
-
 def request_realtime_priority(priority: int) -> str:
     """Run this process (and the threads it starts from now on) SCHED_FIFO at `priority`, if permitted.
 
@@ -299,8 +274,6 @@ def run_nodes(factories: Sequence[NodeFactory], args: Sequence[str] | None = Non
         for factory in factories:
             nodes.append(factory())
             executor.add_node(nodes[-1])
-        if options.cpus:
-            placement += f" ({place_middleware_threads()})"
         if options.realtime_priority or options.cpus:
             nodes[0].get_logger().info(f"this process runs with {scheduling} on {placement}")
         # Not spin(): the events executor's spin() stays in C++ and never returns. Not spin_once()
