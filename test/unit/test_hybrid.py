@@ -516,7 +516,7 @@ def coarse_encoder_readings(plant: str, counts: int, noise: float, goal: float) 
                          sample_time=SAMPLE_TIME, delay_samples=1, position=-goal)
     kalman = KalmanFilter(KalmanConfig(torque_constant=TORQUE_CONSTANT, encoder_counts=counts, position_noise=noise),
                           sample_time=SAMPLE_TIME)
-    controller = HybridController(HybridConfig(encoder_counts=counts, position_noise=noise))
+    controller = HybridController(HybridConfig(encoder_counts=counts))
     model = true_model(PLANTS[plant])
     readings, previous = [], [0.0]
     for k in range(1200):
@@ -533,13 +533,15 @@ def coarse_encoder_readings(plant: str, counts: int, noise: float, goal: float) 
 
 @pytest.mark.parametrize(("plant", "counts", "noise", "goal_deg"), [
     ("3c", 4096, 0.0, 30.0), ("5c", 4096, 0.0, 30.0),
+    # Aimed at the nearest count, 0.015 deg beyond the target, the axis overshot into the next one.
+    ("3c", 8192, 0.0, 30.0), ("5c", 8192, 0.0, 30.0),
     # The nearest count to 30 deg is 0.015 deg above it and the next one out of the band: held at
     # that count's centre, the noise read it 2.7 % of the samples (on 3c the hold still hunts: 1.3x).
     ("5c", 8192, 2e-4, 30.0),
 ])
 def test_a_coarse_encoder_reads_every_saccade_to_rest_in_the_band(plant: str, counts: int, noise: float,
                                                                    goal_deg: float) -> None:
-    """12 bits (a count of 0.088 deg) without noise; 13 bits with 2e-4 rad of noise."""
+    """12 and 13 bits (a count of 0.088, 0.044 deg) without noise; 13 bits with 2e-4 rad of noise."""
     goal = math.radians(goal_deg)
     readings = coarse_encoder_readings(plant, counts, noise, goal)
     bound = minimum_time(true_model(PLANTS[plant]), TORQUE_CONSTANT, MAX_CURRENT, -goal, goal)
@@ -555,17 +557,15 @@ def test_a_coarse_encoder_reads_every_saccade_to_rest_in_the_band(plant: str, co
     (4096, 20.0, 227.5),  # 227.6: 227 (-0.049 deg) and 228 (+0.039): their boundary
     (8192, 10.0, 227.5),  # 227.6: 227 and 228 again (a 13-bit count is half a 12-bit one)
     (8192, 20.0, 455.0),  # 455.1: 454, 455, 456: the middle one's centre
+    (8192, 30.0, 682.5),  # 682.7: 682 and 683; the nearest, 683, leaves an overshoot half a count
     (64, 10.0, 2.0),  # no count within 0.05 deg: the nearest
 ])
 def test_a_target_at_rest_is_aimed_at_the_middle_of_the_readings_within_the_tolerance(
         counts: int, goal_deg: float, aim_counts: float) -> None:
     count, tolerance = 2.0 * math.pi / counts, math.radians(0.05)
-    aim = rest_aim(math.radians(goal_deg), count, tolerance, 1e-4)
+    aim = rest_aim(math.radians(goal_deg), count, tolerance)
     assert aim / count == pytest.approx(aim_counts, abs=1e-9)
-    assert rest_aim(-math.radians(goal_deg), count, tolerance, 1e-4) == pytest.approx(-aim, abs=1e-15)
-    # Without noise only a count's centre can be seen to be reached: the nearest.
-    nearest = round(math.radians(goal_deg) / count)
-    assert rest_aim(math.radians(goal_deg), count, tolerance, 0.0) / count == pytest.approx(nearest, abs=1e-9)
+    assert rest_aim(-math.radians(goal_deg), count, tolerance) == pytest.approx(-aim, abs=1e-15)
 
 
 # ---------------------------------------------------------------- a torque step

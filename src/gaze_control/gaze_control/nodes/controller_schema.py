@@ -49,7 +49,8 @@ AXIS = [
     *DRIVE_LIMITS,
     RATE_LIMIT,
     *INITIAL_MODEL,
-    *ENCODER,
+    # The encoder's resolution only: its noise is the state estimator's business (it reads each count as an interval).
+    *(spec for spec in ENCODER if spec.name == "encoder_counts"),
 ]
 
 SCHEMA = [
@@ -75,7 +76,6 @@ def hybrid_config(values: Mapping[str, Value], joint: str) -> HybridConfig:
         sample_time=float(values["sample_time"]),
         delay_samples=int(values["actuation_delay"]),
         encoder_counts=int(values[f"{joint}.encoder_counts"]),
-        position_noise=float(values[f"{joint}.position_noise"]),
         **{spec.name: float(values[spec.name]) for spec in TUNING},
     )
 

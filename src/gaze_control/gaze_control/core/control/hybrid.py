@@ -47,7 +47,6 @@ from gaze_control.core.control.state_space import natural_frequency, state_space
 from gaze_control.core.model import (
     DELAY_SAMPLES,
     ENCODER_COUNTS,
-    POSITION_NOISE,
     SAMPLE_TIME,
     AxisModel,
     axis_torque,
@@ -123,9 +122,8 @@ class HybridConfig:
     friction_braking_share: float = 0.5  # share of the estimated friction alpha counts as braking help (hybrid)
     # Counts per revolution of the joint's encoder, the driver's (hybrid): one count q is the least
     # position error the loop can see, so the thresholds are at least a few of it and a target at
-    # rest is held to the count that reads nearest to it (HybridController, "Encoder").
+    # rest is held where the readings within rest_tolerance are safest (rest_aim, HybridController "Encoder").
     encoder_counts: int = 2**17
-    position_noise: float = 0.0  # std of the encoder's noise before quantisation [rad], the driver's (hybrid)
     # How close to a target at rest its readings must stay [rad] (hybrid): the suite's settle band
     # (core.analysis.saccade_metrics.SETTLE_BAND). The axis is aimed at the middle of the readings
     # within it (rest_aim), where position noise is least likely to show one outside.
@@ -162,7 +160,6 @@ HYBRID_RANGES = {
     "coulomb_sign_width": Range(0.0, 10.0, "rad/s"),
     "friction_braking_share": Range(0.0, 1.0),
     "encoder_counts": ENCODER_COUNTS,
-    "position_noise": POSITION_NOISE,
     "rest_tolerance": Range(0.0, math.pi, "rad"),
 }
 
@@ -258,22 +255,22 @@ def predict_state(
     return AxisState(position, velocity, state.disturbance_torque)
 
 
-def rest_aim(target: float, count: float, tolerance: float, noise: float) -> float:
+def rest_aim(target: float, count: float, tolerance: float) -> float:
     """Where to hold an axis whose target rests at `target` [rad], read by an encoder of count `count` [rad].
 
     The readings within `tolerance` of the target are counts k q, k_lo..k_hi; the positions that
     read as one of them span [k_lo q - q / 2, k_hi q + q / 2], and its middle is the farthest from
-    a reading outside: the centre of a count, or the boundary of two, where noise of std `noise`
-    [rad] flickers the reading between two good counts and the filter sees the position between
-    them. Held at the nearest count's centre instead, noise shows a reading outside once that
-    centre is within a few sigma of the span's end (13 bits, a count of 0.044 deg, and 2e-4 rad
-    of noise read outside a 0.05 deg band 2.7 % of the samples there, against 0.006 % at the
-    middle). Without noise every position of the span reads good, and only a count's centre is a
-    place the filter can see the axis to be: the nearest one (half a count from either reading, a
-    boundary would have the law hunt across it). No count within tolerance: the nearest one.
+    a reading outside: the centre of a count, or the boundary of two. Held at the nearest count's
+    centre instead, position noise shows a reading outside once that centre is within a few sigma
+    of the span's end (13 bits, a count of 0.044 deg, and 2e-4 rad of noise read outside a 0.05 deg
+    band 2.7 % of the samples there, against 0.006 % at the middle), and without noise an overshoot
+    has as little as half a count to spend (13 bits, -30 deg: aimed at -683, the axis read -684).
+    A boundary is a place the filter sees exactly (the reading changes there; it takes a reading
+    as its count's interval, kalman.py), so the law holds still there rather than hunting across
+    it. No count within tolerance: the nearest one.
     """
     lowest, highest = math.ceil((target - tolerance) / count), math.floor((target + tolerance) / count)
-    if noise <= 0.0 or lowest > highest:
+    if lowest > highest:
         return round(target / count) * count
     return 0.5 * (lowest + highest) * count
 
@@ -472,7 +469,7 @@ class HybridController:
         if not self._literal:
             self._reference.update(target)
             if target.rate == 0.0:  # at rest: where the encoder reads it best (class docstring)
-                target = Target(rest_aim(target.position, self._count, cfg.rest_tolerance, cfg.position_noise))
+                target = Target(rest_aim(target.position, self._count, cfg.rest_tolerance))
         out = self._control(target, state, model_used, torque_constant, max_current, previous_commands)
         if not _finite(out.current, out.sliding_variable, out.gain.value):
             return _safe_output(self._switch.saccade)
