@@ -44,6 +44,7 @@ from gaze_control.core.control.sliding_mode import (
     switching_gain,
 )
 from gaze_control.core.control.state_space import natural_frequency, state_space_current, state_space_gains
+from gaze_control.core.encoder import readable_span
 from gaze_control.core.model import (
     DELAY_SAMPLES,
     ENCODER_COUNTS,
@@ -258,9 +259,9 @@ def predict_state(
 def rest_aim(target: float, count: float, tolerance: float) -> float:
     """Where to hold an axis whose target rests at `target` [rad], read by an encoder of count `count` [rad].
 
-    The readings within `tolerance` of the target are counts k q, k_lo..k_hi; the positions that
-    read as one of them span [k_lo q - q / 2, k_hi q + q / 2], and its middle is the farthest from
-    a reading outside: the centre of a count, or the boundary of two. Held at the nearest count's
+    The positions that read within `tolerance` of the target span [k_lo q - q / 2, k_hi q + q / 2]
+    (core.encoder.readable_span), and its middle is the farthest from a reading outside: the centre
+    of a count, or the boundary of two. Held at the nearest count's
     centre instead, position noise shows a reading outside once that centre is within a few sigma
     of the span's end (13 bits, a count of 0.044 deg, and 2e-4 rad of noise read outside a 0.05 deg
     band 2.7 % of the samples there, against 0.006 % at the middle), and without noise an overshoot
@@ -269,10 +270,8 @@ def rest_aim(target: float, count: float, tolerance: float) -> float:
     as its count's interval, kalman.py), so the law holds still there rather than hunting across
     it. No count within tolerance: the nearest one.
     """
-    lowest, highest = math.ceil((target - tolerance) / count), math.floor((target + tolerance) / count)
-    if lowest > highest:
-        return round(target / count) * count
-    return 0.5 * (lowest + highest) * count
+    span = readable_span(target, count, tolerance)
+    return round(target / count) * count if span is None else span.middle
 
 
 def _current_for_acceleration(

@@ -95,13 +95,13 @@ def _saccade_rows(case: Case, reports: Sequence[RunReport]) -> list[str]:
             settle = f"{s.settle_ms:.0f}" if s.settled else f"> {s.settle_ms:.0f}"
             rows.append(f"| {case.name} | {s.plant} {note} | {s.mode} | {s.amplitude_deg:g} {s.direction} | {settle} | "
                         f"{s.minimum_ms:.1f} | {s.achievable_ms:.0f} | {s.ratio:.3f} | {s.achievable_ratio:.3f} | "
-                        f"{s.overshoot_deg:.3f} |")
+                        f"{s.overshoot_deg:.3f} | {100.0 * s.hold_risk:.1f} |")
     return rows
 
 
 def _pursuit_rows(case: Case, reports: Sequence[RunReport]) -> list[str]:
     return [f"| {case.name} | {r.plant} | {r.mode} | pursuit | RMS to the sine {r.pursuit_sine_rms_deg:.4f} deg, "
-            f"to the ramps between frames {r.pursuit_rms_deg:.4f} deg | | | | | |" for r in reports
+            f"to the ramps between frames {r.pursuit_rms_deg:.4f} deg | | | | | | |" for r in reports
             if r.pursuit_sine_rms_deg is not None and r.pursuit_rms_deg is not None]
 
 
@@ -112,12 +112,16 @@ def cases_section(results: Sequence[tuple[Case, list[RunReport]]]) -> str:
         "",
         "ratio: settle time over the rest-to-rest bang-bang bound of the true plant (minimum); ratio to "
         "achievable: over what an ideal bang-bang scores when measured the same way (band entry on the 1 ms "
-        "grid, one sample of actuation delay). Overshoot on the recorded encoder positions. The README's "
-        "saccade table shows the ratio to the rest-to-rest bound.",
+        "grid, one sample of actuation delay; in the band as read: once the reading is, which at a coarse "
+        "encoder is nearer or farther than the band, core.encoder). Overshoot on the recorded encoder "
+        "positions. Ideal hold: the chance that an axis held from the achievable settle time at the best "
+        "point (the middle of the readings within the band) reads outside the band once before the next "
+        "target, from the encoder's noise alone; above 0 no controller can promise every saccade. The "
+        "README's saccade table shows the ratio to the rest-to-rest bound.",
         "",
         "| case | plant | mode | A [deg] dir | settle [ms] | minimum [ms] | achievable [ms] | ratio | "
-        "ratio to achievable | overshoot [deg] |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "ratio to achievable | overshoot [deg] | ideal hold reads outside [%] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for case, reports in results:
         lines += _pursuit_rows(case, reports) if case.experiment == "pursuit" else _saccade_rows(case, reports)

@@ -64,6 +64,15 @@ def true_axis(params: Sequence[Path], joint: str) -> AxisConfig:
     return load_axis_configs(*params)[joint]
 
 
+def _run_encoder(axis: AxisConfig, run: Run) -> AxisConfig:
+    """`axis` with the run's encoder (--encoder-counts, --position-noise), which the saccade analysis judges by."""
+    if run.encoder_counts is not None:
+        axis = axis.with_changes(encoder_counts=run.encoder_counts)
+    if run.position_noise is not None:
+        axis = axis.with_changes(position_noise=run.position_noise)
+    return axis
+
+
 def analyse(run: Run, bag: Path, namespace: str = contract.DEFAULT_NAMESPACE) -> RunReport:
     """The report of `run`, from the topics of the head in `namespace` of its bag.
 
@@ -71,7 +80,7 @@ def analyse(run: Run, bag: Path, namespace: str = contract.DEFAULT_NAMESPACE) ->
     """
     check_every_tick(bag, _sample_time(run.params), (contract.topic(contract.JOINT_STATES, namespace),))
     series = read_bag(bag, namespace)
-    pan = true_axis(run.params, "pan")
+    pan = _run_encoder(true_axis(run.params, "pan"), run)
     swap = run.swap_time if run.swap_to is not None else math.inf
     report = RunReport(run.label, run.plant, run.mode, str(bag),
                        convergence_time(bag, pan.plant.inertia, run.params, end=swap, namespace=namespace))

@@ -13,6 +13,7 @@ import numpy as np
 
 from gaze_control.core.analysis.minimum_time import achievable_settle_time, minimum_time
 from gaze_control.core.analysis.saccade_metrics import SETTLE_BAND, saccade_metrics
+from gaze_control.core.encoder import readable_span
 from gaze_control.io.series import BagSeries
 from gaze_control.io.target_script import TargetScript
 from gaze_control.tools.true_plant import true_model
@@ -61,6 +62,9 @@ class SaccadeReport:
     sign_switches: int  # of the commanded current until settled
     settled: bool
     achievable_ms: float = math.nan  # what an ideal bang-bang scores with the loop's delay, band and grid
+    # The chance that an axis held from then at the best point (the middle of the readings within the
+    # band) still reads outside the band once before the window ends: the encoder's noise alone.
+    hold_risk: float = math.nan
 
     @property
     def achievable_ratio(self) -> float:
@@ -92,11 +96,16 @@ def saccade_reports(script: TargetScript, joint: str, samples: Samples, axis: Ax
             m = saccade_metrics(window.times.tolist(), window.positions.tolist(), window.currents.tolist(),
                                 start=previous, goal=goal, step_time=step.time)
             bound = minimum_time(model, axis.plant.torque_constant, axis.max_current, previous, goal)
+            span = readable_span(goal, axis.encoder_resolution, SETTLE_BAND)
+            # As read: in the band once the reading is, at the span's near edge (not the band's).
+            entry = SETTLE_BAND if span is None else span.near_edge_distance(goal, previous)
             achievable = achievable_settle_time(model, axis.plant.torque_constant, axis.max_current, previous, goal,
-                                                sample_time=sample_time, delay_samples=delay_samples, band=SETTLE_BAND)
+                                                sample_time=sample_time, delay_samples=delay_samples, band=entry)
+            held = window.times.size - round(achievable / sample_time)
+            hold_risk = 1.0 if span is None else span.outside_probability(axis.position_noise, held)
             reports.append(SaccadeReport(
                 plant, mode, joint, step.time, round(abs(math.degrees(goal - previous)) / 2.0, 2),
                 "+" if goal > previous else "-", m.settle_time * 1e3, bound * 1e3, m.settle_time / bound,
-                math.degrees(m.overshoot), m.sign_switches_until_settled, m.settled, achievable * 1e3))
+                math.degrees(m.overshoot), m.sign_switches_until_settled, m.settled, achievable * 1e3, hold_risk))
         previous = goal
     return reports
