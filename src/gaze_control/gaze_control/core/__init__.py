@@ -15,6 +15,7 @@ Where each equation of the paper lives:
 | III | RLS with forgetting and projection (unnumbered in the paper) | `core.estimation.rls.RecursiveLeastSquares` |
 | (10) | I = I_ff + I_fb + I_ref | `core.control.hybrid.HybridController.step` |
 | (12)-(16) | Kalman filter, disturbance model | `core.estimation.kalman.KalmanFilter`, `discrete_model` |
+| (15), ours | a reading as its count's interval | `core.estimation.quantized.truncated_normal_moments` |
 | (17)-(21) | state-space pursuit law and gains | `core.control.state_space.state_space_current`, `state_space_gains` |
 | (22) | sliding-mode saccade current | `core.control.sliding_mode.sliding_mode_current` |
 | (25), (26), (38) | sliding variable s = alpha e1 + abs(e2) e2 | `core.control.sliding_mode.sliding_variable` |
@@ -22,4 +23,5 @@ Where each equation of the paper lives:
 | V-C | hysteresis switch between the laws | `core.control.hybrid.SaccadeSwitch`, `HybridController` |
 | VI | minimum rest-to-rest time (the bound) | `core.analysis.minimum_time.minimum_time` |
 | VI | settle time, overshoot, current switches | `core.analysis.saccade_metrics.saccade_metrics` |
+| VI, ours | readings within the band: entry as read, ideal hold's risk | `core.encoder.readable_span` |
 """

@@ -12,6 +12,12 @@ head): 1.2-1.8 % RMS velocity error over saccades on the reference plants. We ad
 second-order terms of the exact zero-order-hold discretisation, A = I + F T + F^2 T^2 / 2 and
 B = (I T + F T^2 / 2) G, the rest being O(T^3): 0.2-0.3 %.
 
+Measurement: a reading of the encoder is its count's interval, the position plus the encoder's
+noise conditioned to lie in it (quantized.py): equal readings at rest say only that the axis is
+within the count, not that it sits at the count's centre. measurement_noise, if set, overrides
+that: the reading is then a point with white noise of that std (the update (15) as the paper has
+it). The gate and the innovation check use the reading's std, q / sqrt(12) plus the noise.
+
 Robustness: a missing position (NaN) or missing samples (a gap in the index) are bridged by
 predictions, one per sample; during a gap the current is unknown, so it is held and its
 uncertainty added to P (_bridge). An innovation beyond innovation_gate standard deviations is an
