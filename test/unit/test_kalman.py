@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -271,30 +271,3 @@ def test_the_innovation_ratio_is_nan_until_a_window_is_full() -> None:
         assert math.isnan(kalman.innovation_ratio)
     kalman.step(10, 0.0, 0.0, model)
     assert 0.0 <= kalman.innovation_ratio < 0.01  # a still axis: innovations far below the expected spread
-
-
-def estimates_beyond_their_reading(config: KalmanConfig, seconds: float = 3.0) -> list[float]:
-    """|phi_hat - reading| beyond half a count [counts], over bang-bang saccades read by config's encoder."""
-    axis_config = pan_axis("3c").with_changes(encoder_counts=config.encoder_counts)
-    axis = SimulatedAxis(axis_config, sample_time=SAMPLE_TIME, delay_samples=1)
-    kalman, applied, beyond = KalmanFilter(config, sample_time=SAMPLE_TIME), 0.0, []
-    for k in range(round(seconds / SAMPLE_TIME)):
-        reading = axis.measure()
-        estimate = kalman.step(k, reading, applied, true_model(axis_config.plant))
-        beyond.append(max(0.0, abs(estimate.position - reading) / config.count - 0.5))
-        applied = axis.advance(saccade_command(axis, k * SAMPLE_TIME))
-    return beyond
-
-
-def test_without_noise_every_estimate_lies_in_its_reading_s_count() -> None:
-    """A reading is its count's interval (quantized.py): the filter never places the axis outside it.
-
-    As a point with white noise of q^2/12 (measurement_noise set), the estimate leaves the count, and
-    a run of equal readings at rest pulls it to the count's centre wherever the axis is.
-    """
-    config = KalmanConfig(torque_constant=0.51, encoder_counts=2**12)
-    assert config.reads_intervals
-    assert max(estimates_beyond_their_reading(config)) <= 1e-6
-    as_points = replace(config, measurement_noise=config.encoder_std)
-    assert not as_points.reads_intervals
-    assert max(estimates_beyond_their_reading(as_points)) > 0.05

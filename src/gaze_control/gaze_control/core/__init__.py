@@ -15,7 +15,6 @@ Where each equation of the paper lives:
 | III | RLS with forgetting and projection (unnumbered in the paper) | `core.estimation.rls.RecursiveLeastSquares` |
 | (10) | I = I_ff + I_fb + I_ref | `core.control.hybrid.HybridController.step` |
 | (12)-(16) | Kalman filter, disturbance model | `core.estimation.kalman.KalmanFilter`, `discrete_model` |
-| (15), ours | a reading as its count's interval | `core.estimation.quantized.truncated_normal_moments` |
 | (17)-(21) | state-space pursuit law and gains | `core.control.state_space.state_space_current`, `state_space_gains` |
 | (22) | sliding-mode saccade current | `core.control.sliding_mode.sliding_mode_current` |
 | (25), (26), (38) | sliding variable s = alpha e1 + abs(e2) e2 | `core.control.sliding_mode.sliding_variable` |

@@ -266,9 +266,9 @@ def rest_aim(target: float, count: float, tolerance: float) -> float:
     of the span's end (13 bits, a count of 0.044 deg, and 2e-4 rad of noise read outside a 0.05 deg
     band 2.7 % of the samples there, against 0.006 % at the middle), and without noise an overshoot
     has as little as half a count to spend (13 bits, -30 deg: aimed at -683, the axis read -684).
-    A boundary is a place the filter sees exactly (the reading changes there; it takes a reading
-    as its count's interval, kalman.py), so the law holds still there rather than hunting across
-    it. No count within tolerance: the nearest one.
+    Without noise the axis comes to rest on either side of a boundary aim, half a count from
+    either reading, where the terminal hold keeps the law from hunting across it
+    (HybridController). No count within tolerance: the nearest one.
     """
     span = readable_span(target, count, tolerance)
     return round(target / count) * count if span is None else span.middle

@@ -12,12 +12,6 @@ head): 1.2-1.8 % RMS velocity error over saccades on the reference plants. We ad
 second-order terms of the exact zero-order-hold discretisation, A = I + F T + F^2 T^2 / 2 and
 B = (I T + F T^2 / 2) G, the rest being O(T^3): 0.2-0.3 %.
 
-Measurement: a reading of the encoder is its count's interval, the position plus the encoder's
-noise conditioned to lie in it (quantized.py): equal readings at rest say only that the axis is
-within the count, not that it sits at the count's centre. measurement_noise, if set, overrides
-that: the reading is then a point with white noise of that std (the update (15) as the paper has
-it). The gate and the innovation check use the reading's std, q / sqrt(12) plus the noise.
-
 Robustness: a missing position (NaN) or missing samples (a gap in the index) are bridged by
 predictions, one per sample; during a gap the current is unknown, so it is held and its
 uncertainty added to P (_bridge). An innovation beyond innovation_gate standard deviations is an
@@ -34,7 +28,6 @@ from enum import Enum
 
 import numpy as np
 
-from gaze_control.core.estimation.quantized import truncated_normal_moments
 from gaze_control.core.model import (
     ENCODER_COUNTS,
     POSITION_NOISE,
@@ -95,22 +88,10 @@ class KalmanConfig:
         check_fields(self, KALMAN_RANGES)
 
     @property
-    def count(self) -> float:
-        """One encoder count q [rad]."""
-        return 2.0 * math.pi / self.encoder_counts
-
-    @property
     def encoder_std(self) -> float:
         """Std of the encoder reading [rad]: one count / sqrt(12) of quantisation plus the noise."""
-        return math.sqrt(self.count**2 / 12.0 + self.position_noise**2)
-
-    @property
-    def reads_intervals(self) -> bool:
-        """Each reading is taken as its count's interval (quantized.py), not as a point with white noise.
-
-        So unless measurement_noise overrides the encoder's: then the reading is that Gaussian's.
-        """
-        return self.measurement_noise <= 0.0
+        count = 2.0 * math.pi / self.encoder_counts
+        return math.sqrt(count**2 / 12.0 + self.position_noise**2)
 
     @property
     def measurement_std(self) -> float:
@@ -388,33 +369,11 @@ class KalmanFilter:
         else:
             self._innovation_power.add(innovation**2, innovation_variance)
         self._rejected_in_row = 0
-        if self.config.reads_intervals:
-            self._condition(*self._interval_reading(position))
-        else:
-            self._condition(innovation_variance, innovation, 0.0)
-        return self._estimate(KalmanStatus.CORRECTED, innovation, normalized, predictions)
-
-    def _interval_reading(self, position: float) -> tuple[float, float, float]:
-        """Y = phi + noise conditioned on the reading's count: its prior variance, mean shift, variance."""
-        half_count, predicted = 0.5 * self.config.count, float(self._state[0])
-        prior_variance = float(self._covariance[0, 0]) + self.config.position_noise**2
-        mean, variance = truncated_normal_moments(predicted, prior_variance, position - half_count,
-                                                  position + half_count)
-        return prior_variance, mean - predicted, variance
-
-    def _condition(self, prior_variance: float, shift: float, variance: float) -> None:
-        """x, P given what the sample says of y = C x (+ noise) of prior variance S = P_00 (+ sigma^2).
-
-        The Kalman gain K = P C' / S moves x by K times the shift of y's mean and P by
-        -K S K' + K Var(y) K': a point measurement (y exact, Var 0) is the usual update (15);
-        an interval is quantized.py's.
-        """
-        gain = self._covariance[:, 0] / prior_variance
-        self._state = self._state + gain * shift
+        gain = self._covariance[:, 0] / innovation_variance
+        self._state = self._state + gain * innovation
         covariance = self._covariance - gain[:, np.newaxis] * self._covariance[0, :]  # np.outer, without its wrapper
-        if variance > 0.0:
-            covariance += variance * gain[:, np.newaxis] * gain
         self._covariance = 0.5 * (covariance + covariance.T)
+        return self._estimate(KalmanStatus.CORRECTED, innovation, normalized, predictions)
 
     def _estimate(
         self, status: KalmanStatus, innovation: float = 0.0, normalized: float = 0.0, predictions: int = 0
