@@ -22,4 +22,5 @@ Where each equation of the paper lives:
 | V-C | hysteresis switch between the laws | `core.control.hybrid.SaccadeSwitch`, `HybridController` |
 | VI | minimum rest-to-rest time (the bound) | `core.analysis.minimum_time.minimum_time` |
 | VI | settle time, overshoot, current switches | `core.analysis.saccade_metrics.saccade_metrics` |
+| VI, ours | readings within the band: entry as read, ideal hold's risk | `core.encoder.readable_span` |
 """
