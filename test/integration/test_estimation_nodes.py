@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -335,3 +336,81 @@ def test_an_estimator_started_again_next_to_a_running_controller_starts_from_its
         executor.shutdown()
         controller.destroy_node()
         estimator.destroy_node()
+
+
+def _seed_status(head: str, joint: str, model: tuple[float, ...]) -> DiagnosticStatus:
+    return contract.diagnostic_status(f"{head}/gaze_controller: {joint}", DiagnosticStatus.OK, "pursuit",
+                                      {f"estimate.{n}": f"{v:.5g}" for n, v in zip(contract.PARAMETERS, model)})
+
+
+class _SeedBench:
+    """A seeded estimator fed resting samples, a stand-in controller status publisher, its estimates recorded."""
+
+    def __init__(self, context: Context, overrides: list[Parameter]) -> None:
+        from rclpy.node import Node
+
+        self.estimator = ParameterEstimatorNode(
+            context=context, cli_args=args("3c"),
+            parameter_overrides=[Parameter("initial_from_controller", value=True), *overrides])
+        self.peer = Node("seed_peer", context=context, namespace="/head")
+        self.states = self.peer.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
+        self.status = self.peer.create_publisher(type(contract.diagnostic_array(0, [])), contract.DIAGNOSTICS,
+                                                 contract.DIAGNOSTICS_QOS)
+        self.estimates: list[dict[str, tuple[float, ...]]] = []
+        self.peer.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES,
+                                      lambda m: self.estimates.append(contract.parse_parameter_estimates(m)),
+                                      contract.LOOP_QOS)
+        self.executor = make_executor("events", context)
+        self.executor.add_node(self.estimator)
+        self.executor.add_node(self.peer)
+        self.sent = 0
+
+    def feed(self, samples: int) -> None:
+        """`samples` more resting samples, one per spin (nothing excites the estimator off its start)."""
+        for _ in range(samples):
+            rest = {j: contract.JointSample(0.1, 0.0) for j in JOINTS}
+            self.states.publish(contract.joint_states_message(self.sent * 1_000_000, rest))
+            self.sent += 1
+            self.executor.spin_once(timeout_sec=0.001)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.peer.destroy_node()
+        self.estimator.destroy_node()
+
+
+def test_a_seeded_estimator_publishes_nothing_before_the_controllers_estimates_come(ros_context: Context) -> None:
+    ours = {"pan": (0.0261, 0.0531, 0.222, 0.15, 0.0858), "tilt": (0.0151, 0.0439, 0.0587, 0.14, 0.117)}
+    bench = _SeedBench(ros_context, [Parameter("seed_timeout", value=60.0)])
+    try:
+        spin_until(bench.executor, lambda: bench.states.get_subscription_count() > 0 and bench.status
+                   .get_subscription_count() > 0, what="the estimator's readers")
+        bench.feed(300)  # the controller's status is late (its period is 0.5 s): its guesses must not go out
+        assert bench.estimates == [], f"{len(bench.estimates)} estimates published before the controller's came"
+        bench.status.publish(contract.diagnostic_array(0, [_seed_status("head", j, ours[j]) for j in JOINTS]))
+        for _ in range(500):  # its next sample after the status
+            if bench.estimates:
+                break
+            bench.feed(10)
+        assert bench.estimates, "no estimates in 5000 samples after the controller's came"
+        assert bench.estimates[0] == ours, "the first estimates published are not the controller's"
+    finally:
+        bench.close()
+
+
+def test_a_seeded_estimator_without_a_controller_starts_from_its_guesses_after_seed_timeout(
+        ros_context: Context) -> None:
+    bench = _SeedBench(ros_context, [Parameter("seed_timeout", value=0.5)])
+    started = time.monotonic()
+    try:
+        spin_until(bench.executor, lambda: bench.states.get_subscription_count() > 0, what="the estimator's reader")
+        while time.monotonic() - started < 0.45:  # the timeout cannot have passed yet
+            bench.feed(10)
+        assert bench.estimates == [], "estimates published before seed_timeout passed"
+        while not bench.estimates and time.monotonic() - started < 30.0:
+            bench.feed(10)
+        assert bench.estimates, "no estimates within 30 s: seed_timeout 0.5 s never ended the wait"
+        guesses = {j: bench.estimator.models[j].as_tuple() for j in JOINTS}
+        assert bench.estimates[0] == guesses
+    finally:
+        bench.close()

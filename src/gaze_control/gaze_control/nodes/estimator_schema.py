@@ -77,9 +77,13 @@ PARAMETER_ESTIMATOR_AXIS = [
 # dead one's estimates died with it, and at rest nothing would excite the new one off its guesses.
 INITIAL_FROM_CONTROLLER = ParameterSpec(
     "initial_from_controller", False, "start each joint from the running controller's estimates (its "
-    "estimate.* diagnostics) instead of the initial guesses, if they come before the first update",
-    read_only=True)
-PARAMETER_ESTIMATOR_SCHEMA = [SAMPLE_TIME, PUBLISH_PERIOD, DIAGNOSTICS_PERIOD, INITIAL_FROM_CONTROLLER,
+    "estimate.* diagnostics) instead of the initial guesses: no sample is used and no estimate published "
+    "before they come (or seed_timeout passes)", read_only=True)
+# A few of the controller's diagnostics periods: its statuses come every 0.5 s of sim time.
+SEED_TIMEOUT = ParameterSpec("seed_timeout", 3.0, "with initial_from_controller: wall time to wait for the "
+                             "controller's estimates before starting from the initial guesses (a warning)", "s",
+                             0.1, 60.0, read_only=True)
+PARAMETER_ESTIMATOR_SCHEMA = [SAMPLE_TIME, PUBLISH_PERIOD, DIAGNOSTICS_PERIOD, INITIAL_FROM_CONTROLLER, SEED_TIMEOUT,
                               *per_joint(JOINTS, PARAMETER_ESTIMATOR_AXIS)]
 
 STATE_ESTIMATOR_AXIS = [

@@ -3,7 +3,10 @@
 Subscribes /head/joint_states; every `estimates_period` samples (k = 0, P, 2P, ...) it publishes
 /head/parameter_estimates, the estimates after sample k (the pairing rule of gaze_msgs_py.lockstep),
 and a diagnostic per joint (converged or not, covariance trace, excitation) every
-`diagnostics_period` and whenever a sample is refused.
+`diagnostics_period` and whenever a sample is refused. Started with `initial_from_controller`
+(gaze-bringup --respawn, next to a running controller), it uses no sample and publishes nothing
+until the controller's estimates have come (its guesses would reach the controller meanwhile), or
+`seed_timeout` has passed (a warning: from the initial guesses then).
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from collections.abc import Mapping
 from typing import Unpack
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -59,6 +63,9 @@ class ParameterEstimatorNode(Node):
             self._seeding = {f"{controller}: {joint}": joint for joint in JOINTS}
             self._seed_sub = self.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_controller_status,
                                                       contract.DIAGNOSTICS_QOS)
+            # Wall time: a controller that never reports must not keep the estimator silent for good.
+            self._seed_timer = self.create_timer(float(self._values["seed_timeout"]), self._seed_timed_out,
+                                                 clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     @property
     def models(self) -> dict[str, AxisModel]:
@@ -83,11 +90,21 @@ class ParameterEstimatorNode(Node):
             if joint is None:
                 continue
             del self._seeding[status.name]  # once, taken or not
-            if joint in self._last_rls:
-                continue  # it has learnt from its own samples already
             self._seed(joint, {kv.key: kv.value for kv in status.values})
         if not self._seeding:
-            self.destroy_subscription(self._seed_sub)
+            self._end_seeding()
+
+    def _seed_timed_out(self) -> None:
+        waiting = sorted(self._seeding.values())
+        self.get_logger().warning(f"no estimates of {', '.join(waiting)} from the running controller within "
+                                  f"seed_timeout ({self._values['seed_timeout']} s): starting from the initial guesses")
+        self._seeding.clear()
+        self._end_seeding()
+
+    def _end_seeding(self) -> None:
+        """The wait for the controller's estimates is over: samples are used from here on."""
+        self.destroy_subscription(self._seed_sub)
+        self.destroy_timer(self._seed_timer)
 
     def _seed(self, joint: str, values: Mapping[str, str]) -> None:
         """The controller's estimates of `joint` as its initial guesses (the schema checks them)."""
@@ -106,6 +123,8 @@ class ParameterEstimatorNode(Node):
                                       "starting from the initial guesses")
 
     def _on_sample(self, msg: JointState) -> None:
+        if self._seeding:
+            return  # estimates from the guesses would reach the controller before its own came back
         parsed = self._input.parse_joint_states(msg)
         if parsed is None:
             return
