@@ -20,10 +20,15 @@ from typing import TYPE_CHECKING
 
 import pytest
 
+from gaze_msgs_py.discovery import use_short_lease
+
 if TYPE_CHECKING:
     from rclpy.context import Context
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+# The tests' own participants announce themselves as the suite's do (every 0.5 s, not Fast DDS's
+# 3 s): another driver on the domain is then found within driver_check_time.
+use_short_lease(os.environ)
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "config"

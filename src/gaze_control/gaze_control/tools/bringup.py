@@ -51,11 +51,10 @@ from pathlib import Path
 
 import rclpy
 from rclpy.context import Context
-from rclpy.node import Node
 
 from gaze_control.tools.namespaces import add_namespace_option
 from gaze_control.tools.processes import Child, exit_description, first_exited, start_child, stop_children
-from gaze_control.tools.suite_nodes import DRIVER, SUITE, NodeEntry, node_factories, ros_arguments
+from gaze_control.tools.suite_nodes import DRIVER, SUITE, NodeEntry, find_driver, node_factories, ros_arguments
 from gaze_msgs_py import contract
 from gaze_msgs_py.errors import GazeError
 from gaze_msgs_py.parameters import misplaced_sections
@@ -256,26 +255,11 @@ def supervise(suite: Suite, respawn: bool = False) -> int:
 
 
 def running_driver(namespace: str = contract.DEFAULT_NAMESPACE, timeout: float = 2.0) -> str | None:
-    """The node already publishing the joint states of the head in `namespace` on this domain, if any.
-
-    Discovery takes a moment: the graph is watched for `timeout` s (it fills in without spinning).
-    """
+    """The node already publishing the joint states of the head in `namespace` on this domain, if any (find_driver)."""
     context = Context()
     rclpy.init(context=context, args=[])
     try:
-        node = Node("gaze_bringup_probe", context=context)
-        deadline = time.monotonic() + timeout
-        try:
-            while time.monotonic() < deadline:
-                publishers = node.get_publishers_info_by_topic(contract.topic(contract.JOINT_STATES, namespace))
-                if publishers:  # the node's name may not be discovered yet
-                    name = publishers[0].node_name
-                    known = not name.startswith("_NODE_NAME_UNKNOWN")
-                    return f"{publishers[0].node_namespace.rstrip('/')}/{name}" if known else "a node"
-                time.sleep(0.05)
-            return None
-        finally:
-            node.destroy_node()
+        return find_driver(context, namespace, timeout)
     finally:
         rclpy.try_shutdown(context=context)
 

@@ -2,12 +2,15 @@
 
 `gaze-bringup` starts each entry as its own process with `ros_arguments`; `node_factories` builds
 the same nodes with the same arguments in this process (`gaze-bringup --in-process`, the
-experiments' --in-process runs, the tests' in-process loop).
+experiments' --in-process runs, the tests' in-process loop), after `find_driver` found no driver
+of the head running on the domain already (two lockstep suites on one domain hold each other's
+ticks for good: each driver counts the other's controller as a second commander).
 """
 
 from __future__ import annotations
 
 import importlib
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
@@ -17,8 +20,10 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from gaze_msgs_py.contract import DEFAULT_NAMESPACE
+from gaze_msgs_py.contract import DEFAULT_NAMESPACE, JOINT_STATES, topic
+from gaze_msgs_py.errors import GazeError
 from gaze_msgs_py.runtime import NodeFactory
+from gaze_sim.schema import load_values
 
 NodeOverrides = Mapping[str, Sequence[Parameter]]  # node name -> parameters that override every file
 
@@ -85,6 +90,40 @@ def in_process_nodes(context: Context, params: Sequence[Path], *, lockstep: bool
                      overrides: NodeOverrides | None = None, namespace: str = DEFAULT_NAMESPACE,
                      tick_group: object | None = None) -> dict[str, Node]:
     """Every node of the suite in `context`, in the head's `namespace`, by name in start order."""
+    refuse_a_second_driver(context, params, namespace)
     factories = node_factories(params, lockstep=lockstep, overrides=overrides, namespace=namespace,
                                tick_group=tick_group)
     return {entry.name: factory(context=context) for entry, factory in zip(SUITE, factories, strict=True)}
+
+
+def refuse_a_second_driver(context: Context, params: Sequence[Path], namespace: str = DEFAULT_NAMESPACE) -> None:
+    """GazeError naming the domain and topic if a driver of the head in `namespace` runs already.
+
+    Looked for over the driver's `driver_check_time` of `params` (0: not at all), as the driver
+    itself looks once it runs.
+    """
+    check = float(load_values(*params)["driver_check_time"])
+    if check > 0 and (driver := find_driver(context, namespace, check)) is not None:
+        raise GazeError(f"a driver runs already on ROS_DOMAIN_ID {context.get_domain_id()} ({driver} publishes "
+                        f"{topic(JOINT_STATES, namespace)}): not starting a second one")
+
+
+def find_driver(context: Context, namespace: str = DEFAULT_NAMESPACE, timeout: float = 2.0) -> str | None:
+    """The node already publishing the joint states of the head in `namespace` on the domain of `context`, if any.
+
+    Discovery takes a moment: the graph is watched for `timeout` s (it fills in without spinning).
+    """
+    node = Node("gaze_driver_probe", context=context)
+    try:
+        deadline = time.monotonic() + timeout
+        found = False
+        while time.monotonic() < deadline:
+            publishers = node.get_publishers_info_by_topic(topic(JOINT_STATES, namespace))
+            if publishers and not publishers[0].node_name.startswith("_NODE_NAME_UNKNOWN"):
+                return f"{publishers[0].node_namespace.rstrip('/')}/{publishers[0].node_name}"
+            if publishers and not found:  # its node's name is discovered a moment later: a second more for it
+                found, deadline = True, time.monotonic() + 1.0
+            time.sleep(0.05)
+        return "a node" if found else None
+    finally:
+        node.destroy_node()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import tempfile
 import time
@@ -29,6 +30,7 @@ from gaze_control.tools.plots import write_figures
 from gaze_control.tools.suite_nodes import SUITE, in_process_nodes
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
+from gaze_msgs_py.discovery import use_short_lease
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.runtime import make_executor
 from gaze_sim.node import GazeSim
@@ -103,6 +105,7 @@ def execute(run: Run, bag: Path, *, in_process: bool, wall_timeout: float = 900.
         simulator = tuple(entry for entry in SUITE if entry.name == "gaze_sim")
         suites = [] if in_process else [Suite(params, lockstep=True, entries=others, namespace=namespace),
                                         Suite(params, lockstep=True, entries=simulator, namespace=namespace)]
+        use_short_lease(os.environ)  # another head's driver on the domain is found within driver_check_time
         context = Context()
         rclpy.init(context=context)
         nodes: list[Node] = []
