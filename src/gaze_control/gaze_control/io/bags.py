@@ -29,6 +29,8 @@ from types import TracebackType
 from typing import Final, NamedTuple, cast
 
 import apsw
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import Executor
@@ -56,6 +58,7 @@ from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
+from gaze_control.io.recording_window import STALL_NS, RecordingWindow
 from gaze_msgs_py import contract
 from gaze_msgs_py.errors import GazeError, ParameterValueError
 
@@ -80,6 +83,9 @@ _RECORD_DEPTH = 1000  # for the bag's metadata only: history is KEEP_ALL
 # (gaze_sim.node.RECORDER_WINDOW); acknowledging every 4 leaves it room to go on meanwhile.
 _ACK_EVERY = 4  # [samples]
 _FLUSH_PERIOD = 0.5  # [s] of wall time between putting what was written on disk
+_BEAT_PERIOD = 0.01  # [s] of wall time between heartbeats, until every stamped topic's first sample came
+_DRIVER = "gaze_sim"  # the node whose "driver" status says whether a head runs in real time
+_EXPECTED_KEY = "gaze.expected_ticks:"  # + topic: the bag's custom data "first last" of a real-time window
 
 
 # --- errors ------------------------------------------------------------------------------------
@@ -217,7 +223,10 @@ class BagRecorder:
 
     Samples lost on the way are counted: `missing` holds, per stamped loop topic, the sample
     indices between the first and the newest received that never came (a real-time recorder
-    that stalled past what DDS buffers); `gaze-bag record` reports them. In lockstep nothing is
+    that stalled past what DDS buffers) and, for a head whose driver says it runs in real time,
+    those due before the first and after the last (io.recording_window: call `end_window` when
+    the recording is to end); `gaze-bag record` reports them, and the window goes into the bag's
+    custom data, which `check_every_tick` holds the bag to. In lockstep nothing is
     lost: the recorder acknowledges on contract.RECORDED what it has written, and the simulator
     holds its loop back for it. With `message_info` (the callbacks then take rclpy's message info,
     which the events executor cannot give), each publisher's samples are followed by their
@@ -252,12 +261,25 @@ class BagRecorder:
             head: node.create_publisher(Header, contract.topic(contract.RECORDED, head), contract.RECORDED_QOS)
             for head in self._ticked_by_head}
         self._flush_timer = node.create_timer(_FLUSH_PERIOD, self._flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # Real time: each head's schedule, for the samples lost at either end (io.recording_window).
+        self._windows = {head: RecordingWindow(sample_ns) for head in self._ticked_by_head}
+        self._window_of = {topic: self._windows[_head_of(topic)] for topic in self._ticked}
+        self._real_time: set[str] = set()  # the heads whose driver said it runs in real time
+        self._driver_statuses = {f"{contract.status_prefix(head, _DRIVER)}: driver": head for head in self._windows}
         self._subscriptions: dict[str, Subscription] = {
             topic: node.create_subscription(contract.topic_type(topic), topic,
                                             partial(self._write_with_info if message_info else self._write, topic),
                                             _recording_qos(topic), raw=True)
             for topic in self.topics
         }
+        self._status_sub = node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_status,
+                                                    contract.DIAGNOSTICS_QOS) if self._ticked else None
+        # The heartbeat: a stall after a reader matched and before its first sample may have lost samples.
+        self._awaiting_first = set(self._ticked)
+        self._matched: set[str] = set()
+        self._last_beat_ns = time.monotonic_ns()
+        self._beat_timer = node.create_timer(_BEAT_PERIOD, self._beat,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME)) if self._ticked else None
 
     @property
     def received(self) -> int:
@@ -274,7 +296,54 @@ class BagRecorder:
         self.counts[topic] += 1
         if topic in self._ticked and (stamp := header_stamp_ns(data)) is not None:
             self._ticks.add_stamp(topic, round(stamp / self._ticks.sample_ns))
+            arrival = time.monotonic_ns()
+            if topic in self._awaiting_first:
+                self._note_stall(arrival, [topic])
+                self._awaiting_first.discard(topic)
+            self._window_of[topic].arrived(stamp, arrival, contract.contract_name(topic) == contract.JOINT_STATES)
             self._acknowledge(topic, stamp)
+
+    def _beat(self) -> None:
+        """The recorder's heartbeat while a stamped topic awaits its first sample; which readers matched by now."""
+        now = time.monotonic_ns()
+        self._note_stall(now, list(self._awaiting_first))
+        self._matched.update(t for t in self._awaiting_first if self._subscriptions[t].get_publisher_count())
+        self._last_beat_ns = now
+        if not self._awaiting_first and self._beat_timer is not None:
+            self._node.destroy_timer(self._beat_timer)
+            self._beat_timer = None
+
+    def _note_stall(self, now: int, topics: Sequence[str]) -> None:
+        """A heartbeat missed since the last: for `topics` matched before it, their window starts at the last beat."""
+        if now - self._last_beat_ns > STALL_NS:
+            for topic in topics:
+                if topic in self._matched:
+                    self._window_of[topic].stall_from_ns.setdefault(topic, self._last_beat_ns)
+
+    def _on_status(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            head = self._driver_statuses.get(status.name)
+            if head is not None:
+                mode = next((kv.value for kv in status.values if kv.key == "mode"), None)
+                (self._real_time.add if mode == "real time" else self._real_time.discard)(head)
+
+    def end_window(self) -> None:
+        """The recording ends now: samples due later are not expected of it (a real-time head's window)."""
+        stopped = time.monotonic_ns()
+        for window in self._windows.values():
+            window.stopped_ns = stopped
+
+    def _expect_windows(self) -> dict[str, tuple[int, int]]:
+        """Each real-time head's stamped topics' windows, now expected of the tick account."""
+        windows = {}
+        for topic, window in self._window_of.items():
+            first = self._ticks.first(topic)
+            expected = window.window(topic, first) if _head_of(topic) in self._real_time and first is not None \
+                else None
+            if expected is not None:
+                windows[topic] = expected
+                self._ticks.expect(topic, *expected)
+        return windows
 
     def _write_with_info(self, topic: str, data: bytes, info: dict[str, int | None]) -> None:
         self._write(topic, data)
@@ -312,8 +381,15 @@ class BagRecorder:
 
     @property
     def missing(self) -> dict[str, int]:
-        """Per stamped loop topic: samples between the first and the newest received that never came."""
+        """Per stamped loop topic: samples that never came (in real time those due at either end too)."""
+        self._expect_windows()
         return self._ticks.missing()
+
+    @property
+    def edges(self) -> dict[str, tuple[int, int]]:
+        """Per stamped loop topic: of `missing`, those before the first received and after the last."""
+        self._expect_windows()
+        return {topic: self._ticks.edges(topic) for topic in self._ticked}
 
     @property
     def late(self) -> list[tuple[str, int]]:
@@ -341,9 +417,15 @@ class BagRecorder:
             return
         for subscription in self._subscriptions.values():
             self._node.destroy_subscription(subscription)
-        self._node.destroy_timer(self._flush_timer)
+        if self._status_sub is not None:
+            self._node.destroy_subscription(self._status_sub)
+        for timer in (self._flush_timer, self._beat_timer):
+            if timer is not None:
+                self._node.destroy_timer(timer)
         for ack in self._acks.values():
             self._node.destroy_publisher(ack)
+        for topic, (first, last) in self._expect_windows().items():
+            writer.set_custom_data(f"{_EXPECTED_KEY}{topic}", f"{first} {last}")
         writer.close()
 
     def __enter__(self) -> BagRecorder:
@@ -412,11 +494,21 @@ class SequenceAccount:
 
 
 class TickAccount:
-    """Which samples k a stream of stamped loop messages covered (by stamp, repeats counted once)."""
+    """Which samples k a stream of stamped loop messages covered (by stamp, repeats counted once).
+
+    A topic may also be expected to cover [first, last] (`expect`: a real-time recording's window):
+    samples missing before the first received and after the last then count too, and only those
+    in the window count (what came after a recorder's stop is extra).
+    """
 
     def __init__(self, sample_ns: int) -> None:
         self.sample_ns = sample_ns
         self._seen: dict[str, set[int]] = {}
+        self._expected: dict[str, tuple[int, int]] = {}
+
+    def expect(self, topic: str, first: int, last: int) -> None:
+        """`topic` must cover samples `first` to `last`."""
+        self._expected[topic] = (first, last)
 
     def add(self, topic: str, data: bytes) -> None:
         """Count the serialized message `data` of `topic` by its header stamp (not CDR: no tick)."""
@@ -428,18 +520,44 @@ class TickAccount:
         """Count sample `index` of `topic` as received."""
         self._seen.setdefault(topic, set()).add(index)
 
+    def first(self, topic: str) -> int | None:
+        """The first sample of `topic` received, if any."""
+        seen = self._seen.get(topic)
+        return min(seen) if seen else None
+
     def ticks(self, topic: str) -> int:
         """How many distinct samples of `topic` came."""
         return len(self._seen.get(topic, ()))
 
     def missing(self) -> dict[str, int]:
-        """Per topic, the samples between its first and newest that never came."""
-        return {topic: max(seen) - min(seen) + 1 - len(seen) for topic, seen in self._seen.items()}
+        """Per topic, the samples that never came: between its first and newest, or in [first, last] where expected."""
+        return {topic: sum(b - a + 1 for a, b in self.gaps(topic)) for topic in {*self._seen, *self._expected}}
+
+    def edges(self, topic: str) -> tuple[int, int]:
+        """Of the missing samples of `topic`, those before its first received and after its last (where expected)."""
+        expected, seen = self._expected.get(topic), self._within(topic)
+        if expected is None:
+            return 0, 0
+        if not seen:
+            return expected[1] - expected[0] + 1, 0
+        return seen[0] - expected[0], expected[1] - seen[-1]
 
     def gaps(self, topic: str) -> list[tuple[int, int]]:
-        """The runs [first, last] of missing samples of `topic`."""
-        seen = sorted(self._seen.get(topic, ()))
-        return [(a + 1, b - 1) for a, b in zip(seen, seen[1:]) if b - a > 1]
+        """The runs [first, last] of missing samples of `topic`; where expected, within [first, last] and its ends."""
+        expected, seen = self._expected.get(topic), self._within(topic)
+        if expected is not None and not seen:
+            return [expected]
+        runs = [(a + 1, b - 1) for a, b in zip(seen, seen[1:]) if b - a > 1]
+        if expected is not None:
+            runs = ([(expected[0], seen[0] - 1)] if expected[0] < seen[0] else []) + runs \
+                + ([(seen[-1] + 1, expected[1])] if expected[1] > seen[-1] else [])
+        return runs
+
+    def _within(self, topic: str) -> list[int]:
+        """The samples of `topic` received, in order; where expected, those in [first, last] only."""
+        expected = self._expected.get(topic)
+        seen = self._seen.get(topic, set())
+        return sorted(seen if expected is None else (k for k in seen if expected[0] <= k <= expected[1]))
 
 
 def check_every_tick(bag: Path | str, sample_time: float,
@@ -447,12 +565,17 @@ def check_every_tick(bag: Path | str, sample_time: float,
     """The number of ticks of the bag; MissingMessages naming the gaps if a tick lacks its sample.
 
     A report from a bag with holes would score the holes (slow or unsettled saccades): it must
-    not be made from one at all.
+    not be made from one at all. A real-time recording's bag says which ticks were due while it
+    recorded (its custom data, BagRecorder): those missing before its first or after its last
+    sample are holes too.
     """
     account = TickAccount(round(sample_time * 1e9))
     for topic, _, message in read_ros_messages(bag, list(topics)):
         stamped = cast(JointState, message)  # every topic it is asked for is stamped (JointState-like)
         account.add_stamp(topic, contract.sample_index(contract.stamp_to_ns(stamped.header.stamp), account.sample_ns))
+    for topic, (first, last) in expected_ticks(bag).items():
+        if topic in topics:
+            account.expect(topic, first, last)  # a real-time recording's ends: what it lost there too
     for topic in topics:
         gaps = account.gaps(topic)
         if gaps:
@@ -460,6 +583,21 @@ def check_every_tick(bag: Path | str, sample_time: float,
             shown = ", ".join(f"{a}..{b}" for a, b in gaps[:5]) + (" ..." if len(gaps) > 5 else "")
             raise MissingMessages(f"{bag}: {topic} lacks {lost} sample(s) in {len(gaps)} gap(s): ticks {shown}")
     return account.ticks(topics[0])
+
+
+def expected_ticks(bag: Path | str) -> dict[str, tuple[int, int]]:
+    """Per topic, the first and last sample a real-time recording was due to get (its window; BagRecorder)."""
+    metadata = Path(bag) / "metadata.yaml"
+    try:
+        custom = (yaml.safe_load(metadata.read_text()) or {}).get("rosbag2_bagfile_information", {}).get("custom_data")
+    except (OSError, yaml.YAMLError, AttributeError) as error:
+        raise UnreadableBag(f"{bag}: {metadata.name} unreadable: {error}") from None
+    windows = {}
+    for key, value in (custom or {}).items():
+        if key.startswith(_EXPECTED_KEY):
+            first, last = value.split()
+            windows[key[len(_EXPECTED_KEY):]] = (int(first), int(last))
+    return windows
 
 
 def spin_until_quiet(executor: Executor, recorder: BagRecorder, *, quiet: float = 0.2, limit: float = 5.0) -> None:

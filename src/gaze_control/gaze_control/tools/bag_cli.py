@@ -9,7 +9,9 @@
 `record` writes the contract's topics (all by default) of the head in --namespace (/head by
 default; repeat it for several heads, and a relative --topics name is taken in each) as they
 arrive until Ctrl-C, SIGTERM or SIGHUP, then closes the bag: nothing received is lost. The bag
-keeps the absolute names it saw. Its summary names what never came: samples of the loop's ticks,
+keeps the absolute names it saw. Its summary names what never came: samples of the loop's ticks
+(in real time also those due before the first and after the last it got, by the driver's schedule,
+from a stall before its first sample to its stop; the bag keeps that window for check_every_tick),
 and with `--executor single` (slower) publishers it matched only after they had published and
 gaps in their samples (by the samples' publication sequence numbers). In lockstep each head's
 simulator waits for it, so it loses nothing. A recorder killed outright (SIGKILL, power) leaves a
@@ -108,6 +110,7 @@ def record(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
                 # spin_once in a loop: the events executor's spin() never returns to Python.
                 while not stop.requested and executor.context.ok():
                     executor.spin_once(timeout_sec=0.1)
+                recorder.end_window()  # what is still in flight goes in, but nothing due later is expected
                 spin_until_quiet(executor, recorder)
             finally:
                 executor.shutdown()
@@ -123,6 +126,11 @@ def report_losses(recorder: BagRecorder) -> None:
     if lost:
         print("gaze-bag record: LOST samples (ticks never received): "
               + ", ".join(f"{topic} {count}" for topic, count in lost.items()), file=sys.stderr)
+    edges = {topic: ends for topic, ends in recorder.edges.items() if any(ends)}
+    if edges:
+        print("gaze-bag record: of those, before the first / after the last received (real time, due while it "
+              "recorded): " + ", ".join(f"{topic} {before}/{after}" for topic, (before, after) in edges.items()),
+              file=sys.stderr)
     gaps = {topic: count for topic, count in recorder.sequence_gaps.items() if count}
     if gaps:
         print("gaze-bag record: LOST samples (gaps in their publishers' sequence numbers): "

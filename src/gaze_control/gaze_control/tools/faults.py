@@ -53,7 +53,14 @@ from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from gaze_control.io.bags import MissingMessages, TickAccount, check_every_tick, header_stamp_ns, read_ros_messages
+from gaze_control.io.bags import (
+    MissingMessages,
+    TickAccount,
+    check_every_tick,
+    expected_ticks,
+    header_stamp_ns,
+    read_ros_messages,
+)
 from gaze_control.tools.bringup import AUX_CONTAINER, CONTAINER, DEFAULT_PRIORITY, Suite
 from gaze_control.tools.processes import child_environment
 from gaze_msgs_py import contract
@@ -729,7 +736,8 @@ def _recording_under_hogs(case: Case, domain: int) -> Result:
     """`gaze-bag record` of a real-time bring-up (composed) while busy processes take both cores, saccades sent.
 
     Real time holds nothing back: a recorder behind the machine's other work loses samples. What
-    it lost must be what it reported (counted, on stderr), and a report's check of the bag
+    it lost must be what it reported (counted, on stderr), its ends included (the window it was
+    due, which it writes into the bag, io.recording_window), and a report's check of the bag
     (io.bags.check_every_tick, as every experiment report runs it) must refuse the bag then.
     """
     workdir = Path(tempfile.mkdtemp(prefix="gaze_faults_"))
@@ -768,6 +776,9 @@ def _recording_under_hogs(case: Case, domain: int) -> Result:
             stamped: JointState = message.message  # the ticked topics are JointState
             account.add_stamp(message.topic, contract.sample_index(contract.stamp_to_ns(stamped.header.stamp),
                                                                    1_000_000))
+        windows = expected_ticks(bag)
+        for topic, (first, last) in windows.items():
+            account.expect(topic, first, last)
         lost = {topic: sum(b - a + 1 for a, b in account.gaps(topic)) for topic in topics}
         result.lost = sum(lost.values())
         try:
@@ -776,13 +787,12 @@ def _recording_under_hogs(case: Case, domain: int) -> Result:
         except MissingMessages:
             refused = True
         counted = all(reported.get(topic, 0) == lost[topic] for topic in topics)
-        # Ticks before a topic's first or after its last sample in the bag the recorder cannot know
-        # of: the bag must span the time it recorded under the hogs (less a second for the stop).
-        gaps = account.missing()
-        span = min(account.ticks(topic) + gaps.get(topic, 0) for topic in topics) * 1e-3
+        # Each topic's window (the ticks due while it recorded, ends included) must span the time
+        # it recorded under the hogs (less a second for the stop).
+        span = min((windows[t][1] - windows[t][0] + 1 if t in windows else 0) for t in topics) * 1e-3
         result.checks["counted"] = counted and refused == (result.lost > 0) and recorder.returncode == 0 \
             and span >= window - 1.0
-        result.note = (f"the bag spans {span:.1f} s of the {window:.1f} s recorded under {_HOGS} busy processes "
+        result.note = (f"its window spans {span:.1f} s of the {window:.1f} s recorded under {_HOGS} busy processes "
                        f"(load average {load:.1f}); lost in the bag: "
                        + ", ".join(f"{contract.contract_name(t)} {n}" for t, n in lost.items())
                        + f"; the recorder reported {sum(reported.values())} lost"

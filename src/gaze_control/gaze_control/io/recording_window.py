@@ -1,0 +1,54 @@
+"""Which ticks a real-time recording must hold, ends included.
+
+Gaps between the samples a recorder got are counted by their stamps alone; samples lost before
+the first it got or after the last leave no gap. In real time the driver publishes sample k at
+t0 + k T on its wall-clock schedule (gaze_sim.node), so the schedule says which samples were due.
+t0 is read off the samples themselves: the earliest arrival relative to its stamp (min over
+arrival - k T) lies within the best delivery latency of the schedule.
+
+- The start: a recorder that stalled (its own heartbeat stood still for more than STALL_NS) after
+  its reader had matched, before the topic's first sample came, may have lost what was published
+  meanwhile (a keep-last writer overwrites what a reader does not acknowledge): the window starts
+  where the stall began. Without such a stall the first sample received is the first the writer
+  sent it (what it published before it matched the reader was never the recorder's to get).
+- The end: the recorder's stop (what was in flight still comes in), or the newest sample of the
+  head where that is earlier (a driver that ended before the stop published no more).
+
+In lockstep the schedule is the loop's, not the wall clock's, and the recorder holds the loop
+back: no window is kept there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+STALL_NS = 50_000_000  # [ns] of a recorder's heartbeat standing still that count as a stall
+
+
+@dataclass
+class RecordingWindow:
+    """One head's real-time schedule as the recorder saw it, in monotonic ns, and each topic's window."""
+
+    sample_ns: int
+    stall_from_ns: dict[str, int] = field(default_factory=dict)  # per topic: a stall before its first sample
+    offset_ns: int | None = None  # t0 of the driver's schedule: min over arrival - stamp
+    newest: int = -1  # the newest sample of any topic of the head
+    stopped_ns: int | None = None  # when the recorder stopped listening
+
+    def arrived(self, stamp_ns: int, arrival_ns: int, schedule: bool) -> None:
+        """A sample stamped `stamp_ns` arrived at `arrival_ns`; `schedule`: it is the driver's own (joint states)."""
+        self.newest = max(self.newest, stamp_ns // self.sample_ns)
+        if schedule and (self.offset_ns is None or arrival_ns - stamp_ns < self.offset_ns):
+            self.offset_ns = arrival_ns - stamp_ns
+
+    def window(self, topic: str, first_received: int) -> tuple[int, int] | None:
+        """The first and last sample `topic` must have in the bag; None without a schedule."""
+        if self.offset_ns is None or self.newest < 0:
+            return None
+        first = first_received
+        if (stalled := self.stall_from_ns.get(topic)) is not None:
+            first = min(first, max(0, -(-(stalled - self.offset_ns) // self.sample_ns)))
+        last = self.newest
+        if self.stopped_ns is not None:
+            last = min(last, (self.stopped_ns - self.offset_ns) // self.sample_ns)
+        return (first, last) if first <= last else None
