@@ -35,7 +35,14 @@ clean:
 bench: $(STAMP)
 	$(VPY) -m gaze_control.tools.bench
 
-# The fault-injection suite: every case, its table written into the README.
+# The fault-injection suite: every case, its table written into the README, in one go under the
+# machine's real-time lock (it waits for another holder; run it as `make faults`, not under that
+# lock already). The real-time recorder tests and the suite both run whatever fails; the exit
+# status is the first failure's.
+RT_LOCK ?= /tmp/gaze_rt_run.lock
 faults: $(STAMP)
-	GAZE_REALTIME_TESTS=1 $(VPY) -m pytest -q test/integration/test_fault_recording.py
-	$(VPY) -m gaze_control.tools.faults --readme README.md
+	flock $(RT_LOCK) sh -c 'status=0; \
+	  GAZE_REALTIME_TESTS=1 $(VPY) -m pytest -q test/integration/test_fault_recording.py \
+	    test/integration/test_fault_recording_ends.py || status=1; \
+	  $(VPY) -m gaze_control.tools.faults --readme README.md || status=1; \
+	  exit $$status'

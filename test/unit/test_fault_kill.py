@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from gaze_control.tools import faults
@@ -21,3 +23,17 @@ def test_zero_samples_counts_those_with_no_current_on_every_joint_since_the_tick
     trace.applied = {9: {"pan": 0.0, "tilt": 0.0}, 10: {"pan": 0.0, "tilt": 0.0}, 11: {"pan": 0.0, "tilt": 0.2},
                      12: {"pan": 0.1, "tilt": 0.2}, 13: {"pan": 0.0, "tilt": 0.0}}
     assert faults.zero_samples(trace, 10) == 2
+
+
+def test_a_kill_is_mid_saccade_only_between_its_start_and_its_target() -> None:
+    # The monitor's own trace of the saccade from HOLD (+10 deg) to SACCADE (-10 deg): a kill
+    # timed by what the monitor had seen landed after it (the verdict then said "(not mid-saccade)").
+    trace = faults.Trace()
+    for k, pan_deg in ((100, 10.0), (130, 5.1), (190, -10.0)):
+        trace.positions[k] = {"pan": math.radians(pan_deg), "tilt": faults.HOLD["tilt"]}
+        trace.applied[k] = {"pan": -10.0 if k == 130 else 0.0, "tilt": 0.0}
+    under_way, note = faults._mid_saccade(trace, 130)
+    assert under_way and "4.9 deg into the 20 deg saccade at 10.0 A" in note
+    assert not faults._mid_saccade(trace, 100)[0]  # not yet moving
+    assert not faults._mid_saccade(trace, 190)[0]  # at the target
+    assert not faults._mid_saccade(trace, 150)[0]  # no sample of it in the trace

@@ -79,7 +79,9 @@ _DRIVER_CHECK_TIME = float(load_values(*PARAMS)["driver_check_time"])
 _STALL_RESYNC = 1.0  # [s]
 _TICKED = (contract.JOINT_STATES, contract.STATE_ESTIMATE, contract.CURRENT_COMMAND)
 _RECORDED_SACCADES = 8  # of the real-time recording case, 2 s each
-_MONITOR_BEHIND = 50  # [ticks] behind the loop at a kill, at most, for a kill mid-saccade
+# Where the kill lands: this far into the 20 deg saccade (of head 3c: about 90 ms at full current),
+# as the driver's own samples say (fault_trigger): the monitor sees them up to 90 ticks late.
+_KILL_AT_DEG = 5.0
 _CHECK_PERIOD = 0.02  # [s] between looks at what a case waits for
 _HOGS = 2  # busy processes, as many as the machine has cores here
 # The monitor keeps every sample DDS delivers (a keep-last reader would drop them when it stalls).
@@ -426,10 +428,7 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
         zero = next((k for k in ticks if k > start and all(trace.applied[k][j] == 0.0 for j in JOINTS)), None)
         result.time_to_zero_ms = None if zero is None else float(zero - start)
         if harness.killed_at_command:
-            # The kill came at least this far past what the monitor had seen: so far behind, it
-            # may have seen the saccade under way only after it was over.
-            notes.append(f"the monitor {start - fault_tick} ticks behind the loop at the kill")
-            harness.under_way = harness.under_way and start - fault_tick <= _MONITOR_BEHIND
+            notes.append(f"its last message of sample {start}")
     result.past_target_deg = math.degrees(max(abs(trace.positions[k][j] - target[j]) for k in ticks for j in JOINTS))
     result.past_limit_deg = math.degrees(max(
         max(trace.positions[k][j] - limits[j][1], limits[j][0] - trace.positions[k][j], 0.0)
@@ -524,22 +523,65 @@ def _flood(topic: str, make: Callable[[int], object], seconds: float, rate: floa
     return inject
 
 
-def _moving(harness: Harness) -> Callable[[], bool]:
-    """Whether a saccade is under way: a sample since the call with > 1 A applied and pan 1 deg off the held target.
+def _landed(harness: Harness, name: str, fired: int) -> int:
+    """The sample at which the kill of `name` landed, as its own messages say where they can; else `fired`.
 
-    Each call looks at every sample that came since the last (they come in bursts).
+    The controller's last command and the state estimator's last estimate, a killed driver's last
+    sample (the trigger reads the newest sample it has, which may be a tick or more old under load).
     """
-    state = {"next": harness.tick + 1}
+    anchor = {"gaze_controller": harness.trace.command_ticks, "state_estimator": harness.trace.estimate_ticks}.get(name)
+    if anchor is not None:
+        # Its messages come to the monitor later than the samples: up to the kill first (5 s at most).
+        harness.try_spin_until(lambda: bool(anchor) and anchor[-1] >= fired - 5, 5.0)
+        return _last_message(anchor, fired)
+    if name in _HOLD_THE_DRIVER:
+        return harness.tick
+    return fired
 
-    def check() -> bool:
-        positions, applied = harness.trace.positions, harness.trace.applied
-        for k in range(state["next"], harness.tick + 1):
-            if k in applied and any(abs(applied[k][j]) > 1.0 for j in JOINTS) \
-                    and abs(positions[k]["pan"] - HOLD["pan"]) > math.radians(1.0):
-                return True
-        state["next"] = harness.tick + 1
-        return False
-    return check
+
+def _mid_saccade(trace: Trace, killed: int) -> tuple[bool, str]:
+    """Whether the monitor's trace has the saccade under way at the sample `killed`; what it says of it.
+
+    Under way: more than 1 deg from where it started and short of the target by more than 1 deg.
+    """
+    if killed not in trace.positions:
+        return False, f"sample {killed} of the kill not in the monitor's trace"
+    pan, current = trace.positions[killed]["pan"], max(abs(trace.applied[killed][j]) for j in JOINTS)
+    moved, total = HOLD["pan"] - pan, HOLD["pan"] - SACCADE["pan"]  # the saccade goes down
+    under_way = math.radians(1.0) < moved < total - math.radians(1.0)
+    return under_way, (f"landed at sample {killed}: {math.degrees(moved):.1f} deg into the "
+                       f"{math.degrees(total):.0f} deg saccade at {current:.1f} A")
+
+
+class Trigger:
+    """gaze_control.tools.fault_trigger as a process of its own: SIGKILL of `pid` _KILL_AT_DEG into the saccade."""
+
+    def __init__(self, pid: int) -> None:
+        argv = [sys.executable, "-m", "gaze_control.tools.fault_trigger", str(pid), "--joint", "pan",
+                "--start", repr(HOLD["pan"]), "--moved", repr(math.radians(_KILL_AT_DEG)),
+                "--priority", str(DEFAULT_PRIORITY), "--timeout", "10"]
+        self.process = subprocess.Popen(argv, stdout=subprocess.PIPE, env=child_environment(),
+                                        preexec_fn=_normal_scheduling)
+        assert self.process.stdout is not None
+        self._fd = self.process.stdout.fileno()
+        os.set_blocking(self._fd, False)
+        self.output = ""
+
+    def said(self, pattern: str) -> re.Match[str] | None:
+        """The first match of `pattern` in what it printed so far."""
+        try:
+            self.output += os.read(self._fd, 4096).decode()
+        except BlockingIOError:
+            pass
+        return re.search(pattern, self.output)
+
+    def close(self) -> None:
+        """Never left running."""
+        if self.process.poll() is None:
+            self.process.kill()
+        self.process.wait()
+        if self.process.stdout is not None:
+            self.process.stdout.close()
 
 
 def _settled(harness: Harness, target: dict[str, float]) -> bool:
@@ -607,24 +649,45 @@ def zero_samples(trace: Trace, since: int) -> int:
 
 
 def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
-    """SIGKILL of node `name` once a saccade is under way; the bring-up's report, restart and the loop's resumption."""
+    """SIGKILL of node `name` _KILL_AT_DEG into a saccade; the bring-up's report, restart and the loop's resumption.
+
+    The kill comes from a Trigger, which reads the driver's samples as they come; whether the
+    saccade was under way there is read off the monitor's own trace once it has caught up (the
+    verdict says "(not mid-saccade)" where it was not).
+    """
     def inject(harness: Harness) -> None:
         bringup = harness.bringup
         assert bringup is not None, "a kill case runs gaze-bringup"
-        harness.send_target(SACCADE)
-        harness.under_way = harness.try_spin_until(_moving(harness), 10.0)
-        if not harness.under_way:  # killed all the same: what a kill does is measured, its state said
-            harness.notes.append("no saccade under way within 10 s of its target (the loop too late: killed "
-                                 "where the head stood)")
         pid = harness.pid(name)
-        os.kill(pid, signal.SIGKILL)
+        trigger = Trigger(pid)
+        try:
+            if not harness.try_spin_until(lambda: trigger.said("armed") is not None, 60.0):
+                raise FaultError(f"the fault trigger did not arm within 60 s: {trigger.output!r}")
+            harness.send_target(SACCADE)
+            fired = harness.try_spin_until(lambda: trigger.said(r"killed at sample \d+") is not None, 10.0)
+        finally:
+            trigger.close()
         killed_at = time.monotonic()
-        harness.fault_tick, harness.killed_at_command = harness.tick, True
+        monitor = harness.tick
+        if fired:
+            killed = int(re.findall(r"killed at sample (\d+)", trigger.output)[0])
+        else:  # killed all the same: what a kill does is measured, its state said
+            os.kill(pid, signal.SIGKILL)
+            killed = monitor
+            harness.notes.append(f"no saccade {_KILL_AT_DEG:g} deg under way within 10 s of its target (the loop "
+                                 "too late?): killed where the head stood")
+        harness.fault_tick, harness.killed_at_command = killed, True
         harness.killed = name
         death = re.compile(rf"{name} exited with code -9 \(killed by SIGKILL\), pid {pid}")
         harness.checks["reported"] = harness.try_spin_until(lambda: death.search(bringup.text()) is not None, 10.0)
         harness.notes.append(f"reported {time.monotonic() - killed_at:.2f} s after the kill"
                              if harness.checks["reported"] else "NOT reported within 10 s")
+        # The monitor's trace up to the kill (a killed driver's last sample is just before it): mid-saccade?
+        harness.try_spin_until(lambda: harness.tick >= killed, 5.0)
+        landed = _landed(harness, name, killed)
+        harness.under_way, state = _mid_saccade(harness.trace, landed)
+        harness.under_way = harness.under_way and fired
+        harness.notes.append(f"trigger at sample {killed}, the monitor at tick {monitor} then; {state}")
         if not respawn:
             exited = harness.try_spin_until(lambda: bringup.process.poll() is not None, 20.0)
             gone = exited and not any(alive(p) for p in bringup.pids().values())
@@ -893,7 +956,7 @@ def _kill_cases() -> list[Case]:
             + ", the loop resumes"
         within = {"gaze_controller": 6.0, "state_estimator": 10.0}.get(name)
         cases.append(Case(
-            f"SIGKILL {name}", f"SIGKILL of {name} in a 20 deg saccade (under way: > 1 A, 1 deg moved), --respawn",
+            f"SIGKILL {name}", f"SIGKILL of {name} {_KILL_AT_DEG:g} deg into a 20 deg saccade, --respawn",
             must, _kill(name, respawn=True), _respawn_rule(within), lockstep=False, zero_current=within is not None,
             bringup=("--isolated", "--respawn"), target=SACCADE,
             anchor=contract.STATE_ESTIMATE if name == "state_estimator" else contract.CURRENT_COMMAND))
@@ -1140,6 +1203,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 results.append(run_case(case, domain))
         except FaultError as error:
             results.append(Result(case, peak_current=None, note=f"could not run: {error}"))
+        except Exception as error:  # one case's crash must not lose the others' rows
+            results.append(Result(case, peak_current=None, note=f"could not run: {type(error).__name__}: {error}"))
         print(f"gaze-faults: {case.name}: {'ok' if results[-1].passed else 'FAILED'}\n"
               + table(results[-1:], "-").splitlines()[2], flush=True)
     text = table(results, " ".join(f"{v:.2f}" for v in os.getloadavg()))
