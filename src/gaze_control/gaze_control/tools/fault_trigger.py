@@ -1,18 +1,22 @@
 """A kill that lands mid-saccade: SIGKILL of a process once the head's own samples show a joint moved far enough.
 
-    python -m gaze_control.tools.fault_trigger PID --joint pan --start RAD --moved RAD [--priority N] [--timeout S]
+    python -m gaze_control.tools.fault_trigger PID --joint pan --start RAD --moved RAD [--before RAD]
+                                               [--priority N] [--timeout S]
 
 The fault suite's monitor keeps every sample of several loop topics and sees the driver's
 samples up to about 90 ticks late: a kill timed by what it has seen came after the 90 ms
 saccade. This process reads only the head's joint states, SCHED_FIFO at `--priority` where
 permitted, and only the newest of them (a reader of depth 1), so the kill comes at the sample it
 is about, or a tick after. On stdout: "armed" once its reader has
-matched the driver, then "killed at sample K (RAD rad)" or "not moved within S s".
+matched the driver, then "killed at sample K (RAD rad)", "missed at sample K (RAD rad)" where the
+first sample it got that far was `--before` off already (it was late: the caller may try again),
+or "not moved within S s".
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import sys
@@ -29,12 +33,14 @@ from gaze_msgs_py.runtime import die_with_supervisor, make_executor, request_rea
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Arm, wait for the joint to move `--moved` rad off `--start`, kill `PID`; 0 killed, 1 no move, 2 no driver."""
+    """Arm, wait for `--moved` rad off `--start`, kill `PID`: 0 killed or missed, 1 no move, 2 no driver."""
     parser = argparse.ArgumentParser(prog="gaze-fault-trigger", description=__doc__.splitlines()[0])
     parser.add_argument("pid", type=int)
     parser.add_argument("--joint", default="pan", choices=contract.JOINTS)
     parser.add_argument("--start", type=float, required=True, help="[rad] where the joint stands before")
     parser.add_argument("--moved", type=float, required=True, help="[rad] off --start at which to kill")
+    parser.add_argument("--before", type=float, default=math.inf,
+                        help="[rad] off --start: a first sample this far is too late to kill at")
     parser.add_argument("--priority", type=int, default=0, help="SCHED_FIFO priority (0: normal scheduling)")
     parser.add_argument("--timeout", type=float, default=30.0, help="[s] to wait for the driver, then for the move")
     options = parser.parse_args(argv)
@@ -43,16 +49,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         request_realtime_priority(options.priority)  # before rclpy starts its threads
     rclpy.init(args=[])
     node = Node("gaze_fault_trigger", namespace=contract.DEFAULT_NAMESPACE)
-    killed: list[int] = []
+    done: list[int] = []  # the sample it killed at or missed at
 
     def on_states(msg: JointState) -> None:
-        if killed or options.joint not in msg.name or len(msg.position) != len(msg.name):
+        if done or options.joint not in msg.name or len(msg.position) != len(msg.name):
             return
         position = msg.position[list(msg.name).index(options.joint)]
-        if abs(position - options.start) >= options.moved:
-            os.kill(options.pid, signal.SIGKILL)
-            killed.append(contract.sample_index(contract.stamp_to_ns(msg.header.stamp), 1_000_000))
-            print(f"killed at sample {killed[0]} ({position:.4f} rad)", flush=True)
+        off = abs(position - options.start)
+        if off >= options.moved:
+            sample = contract.sample_index(contract.stamp_to_ns(msg.header.stamp), 1_000_000)
+            if off < options.before:
+                os.kill(options.pid, signal.SIGKILL)
+            done.append(sample)
+            print(f"{'killed' if off < options.before else 'missed'} at sample {sample} ({position:.4f} rad)",
+                  flush=True)
 
     # Only the newest sample: a reader that works off a queue falls behind the loop under load (the
     # events executor queues every arrival; it was 240 samples behind at load 7).
@@ -71,11 +81,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             executor.spin_once(timeout_sec=0.01)
         print("armed", flush=True)
         deadline = time.monotonic() + options.timeout
-        while not killed and time.monotonic() < deadline:
+        while not done and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.01)
-        if not killed:
+        if not done:
             print(f"not moved within {options.timeout:g} s", flush=True)
-        return 0 if killed else 1
+        return 0 if done else 1
     finally:
         executor.shutdown()
         node.destroy_node()

@@ -82,6 +82,8 @@ _RECORDED_SACCADES = 8  # of the real-time recording case, 2 s each
 # Where the kill lands: this far into the 20 deg saccade (of head 3c: about 90 ms at full current),
 # as the driver's own samples say (fault_trigger): the monitor sees them up to 90 ticks late.
 _KILL_AT_DEG = 5.0
+_KILL_BEFORE_DEG = 15.0  # a first sample the trigger gets this far is too late: the saccade is tried again
+_KILL_TRIES = 3
 _CHECK_PERIOD = 0.02  # [s] between looks at what a case waits for
 _HOGS = 2  # busy processes, as many as the machine has cores here
 # The monitor keeps every sample DDS delivers (a keep-last reader would drop them when it stalls).
@@ -523,6 +525,20 @@ def _flood(topic: str, make: Callable[[int], object], seconds: float, rate: floa
     return inject
 
 
+def _trigger_a_kill(harness: Harness, pid: int) -> int | None:
+    """A saccade with a Trigger armed for `pid`: the sample it killed at; None where it was late (or never fired)."""
+    trigger = Trigger(pid)
+    try:
+        if not harness.try_spin_until(lambda: trigger.said("armed") is not None, 60.0):
+            raise FaultError(f"the fault trigger did not arm within 60 s: {trigger.output!r}")
+        harness.send_target(SACCADE)
+        harness.try_spin_until(lambda: trigger.said(r"(killed|missed) at sample \d+") is not None, 10.0)
+    finally:
+        trigger.close()
+    killed = re.findall(r"killed at sample (\d+)", trigger.output)
+    return int(killed[0]) if killed else None
+
+
 def _landed(harness: Harness, name: str, fired: int) -> int:
     """The sample at which the kill of `name` landed, as its own messages say where they can; else `fired`.
 
@@ -559,6 +575,7 @@ class Trigger:
     def __init__(self, pid: int) -> None:
         argv = [sys.executable, "-m", "gaze_control.tools.fault_trigger", str(pid), "--joint", "pan",
                 "--start", repr(HOLD["pan"]), "--moved", repr(math.radians(_KILL_AT_DEG)),
+                "--before", repr(math.radians(_KILL_BEFORE_DEG)),
                 "--priority", str(DEFAULT_PRIORITY), "--timeout", "10"]
         self.process = subprocess.Popen(argv, stdout=subprocess.PIPE, env=child_environment(),
                                         preexec_fn=_normal_scheduling)
@@ -659,23 +676,22 @@ def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
         bringup = harness.bringup
         assert bringup is not None, "a kill case runs gaze-bringup"
         pid = harness.pid(name)
-        trigger = Trigger(pid)
-        try:
-            if not harness.try_spin_until(lambda: trigger.said("armed") is not None, 60.0):
-                raise FaultError(f"the fault trigger did not arm within 60 s: {trigger.output!r}")
-            harness.send_target(SACCADE)
-            fired = harness.try_spin_until(lambda: trigger.said(r"killed at sample \d+") is not None, 10.0)
-        finally:
-            trigger.close()
+        fired = None
+        for attempt in range(1, _KILL_TRIES + 1):
+            fired = _trigger_a_kill(harness, pid)
+            if fired is not None or attempt == _KILL_TRIES:
+                break
+            harness.spin_until(lambda: _settled(harness, HOLD), "the head back at the held target", 30.0)
         killed_at = time.monotonic()
         monitor = harness.tick
-        if fired:
-            killed = int(re.findall(r"killed at sample (\d+)", trigger.output)[0])
+        if fired is not None:
+            killed = fired
+            harness.notes.append(f"killed on try {attempt} of {_KILL_TRIES}")
         else:  # killed all the same: what a kill does is measured, its state said
             os.kill(pid, signal.SIGKILL)
             killed = monitor
-            harness.notes.append(f"no saccade {_KILL_AT_DEG:g} deg under way within 10 s of its target (the loop "
-                                 "too late?): killed where the head stood")
+            harness.notes.append(f"the trigger was late on {_KILL_TRIES} tries (the machine's load): killed where "
+                                 "the head stood")
         harness.fault_tick, harness.killed_at_command = killed, True
         harness.killed = name
         death = re.compile(rf"{name} exited with code -9 \(killed by SIGKILL\), pid {pid}")
@@ -686,7 +702,7 @@ def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
         harness.try_spin_until(lambda: harness.tick >= killed, 5.0)
         landed = _landed(harness, name, killed)
         harness.under_way, state = _mid_saccade(harness.trace, landed)
-        harness.under_way = harness.under_way and fired
+        harness.under_way = harness.under_way and fired is not None
         harness.notes.append(f"trigger at sample {killed}, the monitor at tick {monitor} then; {state}")
         if not respawn:
             exited = harness.try_spin_until(lambda: bringup.process.poll() is not None, 20.0)
