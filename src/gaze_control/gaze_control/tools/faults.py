@@ -525,8 +525,8 @@ def _flood(topic: str, make: Callable[[int], object], seconds: float, rate: floa
     return inject
 
 
-def _trigger_a_kill(harness: Harness, pid: int) -> int | None:
-    """A saccade with a Trigger armed for `pid`: the sample it killed at; None where it was late (or never fired)."""
+def _trigger_a_kill(harness: Harness, pid: int) -> tuple[int, float] | None:
+    """A saccade with a Trigger armed for `pid`: the sample it killed at and its pan [rad]; None where it was late."""
     trigger = Trigger(pid)
     try:
         if not harness.try_spin_until(lambda: trigger.said("armed") is not None, 60.0):
@@ -535,8 +535,8 @@ def _trigger_a_kill(harness: Harness, pid: int) -> int | None:
         harness.try_spin_until(lambda: trigger.said(r"(killed|missed) at sample \d+") is not None, 10.0)
     finally:
         trigger.close()
-    killed = re.findall(r"killed at sample (\d+)", trigger.output)
-    return int(killed[0]) if killed else None
+    killed = re.findall(r"killed at sample (\d+) \((\S+) rad\)", trigger.output)
+    return (int(killed[0][0]), float(killed[0][1])) if killed else None
 
 
 def _landed(harness: Harness, name: str, fired: int) -> int:
@@ -547,26 +547,36 @@ def _landed(harness: Harness, name: str, fired: int) -> int:
     """
     anchor = {"gaze_controller": harness.trace.command_ticks, "state_estimator": harness.trace.estimate_ticks}.get(name)
     if anchor is not None:
-        # Its messages come to the monitor later than the samples: up to the kill first (5 s at most).
-        harness.try_spin_until(lambda: bool(anchor) and anchor[-1] >= fired - 5, 5.0)
+        # Its messages come to the monitor later than the samples: up to the kill first (30 s at most).
+        harness.try_spin_until(lambda: bool(anchor) and anchor[-1] >= fired - 5, 30.0)
         return _last_message(anchor, fired)
     if name in _HOLD_THE_DRIVER:
         return harness.tick
     return fired
 
 
-def _mid_saccade(trace: Trace, killed: int) -> tuple[bool, str]:
-    """Whether the monitor's trace has the saccade under way at the sample `killed`; what it says of it.
+def _mid_saccade(trace: Trace, killed: int, fired: tuple[int, float] | None = None) -> tuple[bool, str]:
+    """Whether the saccade was under way at the sample `killed`; what says so.
 
     Under way: more than 1 deg from where it started and short of the target by more than 1 deg.
+    The monitor's own trace tells, or, where it lacks the sample (it fell behind, and a stopped
+    suite's last samples never reach it), the trigger's sample (`fired`: sample, pan [rad]) it was.
     """
-    if killed not in trace.positions:
-        return False, f"sample {killed} of the kill not in the monitor's trace"
-    pan, current = trace.positions[killed]["pan"], max(abs(trace.applied[killed][j]) for j in JOINTS)
-    moved, total = HOLD["pan"] - pan, HOLD["pan"] - SACCADE["pan"]  # the saccade goes down
-    under_way = math.radians(1.0) < moved < total - math.radians(1.0)
-    return under_way, (f"landed at sample {killed}: {math.degrees(moved):.1f} deg into the "
-                       f"{math.degrees(total):.0f} deg saccade at {current:.1f} A")
+    total = HOLD["pan"] - SACCADE["pan"]  # the saccade goes down
+
+    def under_way(pan: float) -> bool:
+        return math.radians(1.0) < HOLD["pan"] - pan < total - math.radians(1.0)
+
+    def into(pan: float) -> str:
+        return f"{math.degrees(HOLD['pan'] - pan):.1f} deg into the {math.degrees(total):.0f} deg saccade"
+
+    if killed in trace.positions:
+        pan, current = trace.positions[killed]["pan"], max(abs(trace.applied[killed][j]) for j in JOINTS)
+        return under_way(pan), f"landed at sample {killed}: {into(pan)} at {current:.1f} A"
+    if fired is not None and fired[0] == killed:
+        return under_way(fired[1]), (f"landed at sample {killed} (not in the monitor's trace): {into(fired[1])} "
+                                     "by the trigger's sample")
+    return False, f"sample {killed} of the kill not in the monitor's trace"
 
 
 class Trigger:
@@ -685,7 +695,7 @@ def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
         killed_at = time.monotonic()
         monitor = harness.tick
         if fired is not None:
-            killed = fired
+            killed = fired[0]
             harness.notes.append(f"killed on try {attempt} of {_KILL_TRIES}")
         else:  # killed all the same: what a kill does is measured, its state said
             os.kill(pid, signal.SIGKILL)
@@ -699,10 +709,10 @@ def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
         harness.notes.append(f"reported {time.monotonic() - killed_at:.2f} s after the kill"
                              if harness.checks["reported"] else "NOT reported within 10 s")
         # The monitor's trace up to the kill (a killed driver's last sample is just before it): mid-saccade?
-        harness.try_spin_until(lambda: harness.tick >= killed, 5.0)
+        # It may be seconds behind, and it may never get them all (a stopped suite's last samples).
+        harness.try_spin_until(lambda: harness.tick >= killed, 30.0)
         landed = _landed(harness, name, killed)
-        harness.under_way, state = _mid_saccade(harness.trace, landed)
-        harness.under_way = harness.under_way and fired is not None
+        harness.under_way, state = _mid_saccade(harness.trace, landed, fired)
         harness.notes.append(f"trigger at sample {killed}, the monitor at tick {monitor} then; {state}")
         if not respawn:
             exited = harness.try_spin_until(lambda: bringup.process.poll() is not None, 20.0)
@@ -913,12 +923,13 @@ def _param_set(harness: Harness) -> None:
 
 # rcl_interfaces ships no types: its requests and answers are Any to mypy whatever is written here.
 def _call(harness: Harness, node: str, service: str, kind: type[Any], request: Any) -> Any:  # noqa: ANN401
-    """Call `/node/service` and wait for its answer."""
-    client = harness.node.create_client(kind, f"/{node}/{service}")
+    """Call the service `service` of the head's node `node` (`/head/node/service`) and wait for its answer."""
+    name = f"{contract.DEFAULT_NAMESPACE}/{node}/{service}"  # the suite's nodes run in the head's namespace
+    client = harness.node.create_client(kind, name)
     try:
-        harness.spin_until(lambda: client.service_is_ready(), f"/{node}/{service}")
+        harness.spin_until(lambda: client.service_is_ready(), name)
         future = client.call_async(request)
-        harness.spin_until(future.done, f"the answer of /{node}/{service}")
+        harness.spin_until(future.done, f"the answer of {name}")
         return future.result()
     finally:
         harness.node.destroy_client(client)
