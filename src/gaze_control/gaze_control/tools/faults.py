@@ -426,7 +426,9 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
     if case.zero_current:
         # A kill: from the dead loop's last message (the monitor sees the kill's tick too late).
         anchor = trace.estimate_ticks if case.anchor == contract.STATE_ESTIMATE else trace.command_ticks
-        start = _last_message(anchor, fault_tick) if harness.killed_at_command else fault_tick
+        # Not before the trigger's sample less one: the node lived at least that long, and an older
+        # last message is one the monitor lost its successors of (then an upper bound of the time to 0 A).
+        start = max(_last_message(anchor, fault_tick), fault_tick - 1) if harness.killed_at_command else fault_tick
         zero = next((k for k in ticks if k > start and all(trace.applied[k][j] == 0.0 for j in JOINTS)), None)
         result.time_to_zero_ms = None if zero is None else float(zero - start)
         if harness.killed_at_command:
@@ -549,7 +551,7 @@ def _landed(harness: Harness, name: str, fired: int) -> int:
     if anchor is not None:
         # Its messages come to the monitor later than the samples: up to the kill first (30 s at most).
         harness.try_spin_until(lambda: bool(anchor) and anchor[-1] >= fired - 5, 30.0)
-        return _last_message(anchor, fired)
+        return max(_last_message(anchor, fired), fired - 1)  # older: the monitor lost its last messages
     if name in _HOLD_THE_DRIVER:
         return harness.tick
     return fired
