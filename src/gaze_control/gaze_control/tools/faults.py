@@ -53,7 +53,14 @@ from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from gaze_control.io.bags import MissingMessages, TickAccount, check_every_tick, header_stamp_ns, read_ros_messages
+from gaze_control.io.bags import (
+    MissingMessages,
+    TickAccount,
+    check_every_tick,
+    expected_ticks,
+    header_stamp_ns,
+    read_ros_messages,
+)
 from gaze_control.tools.bringup import AUX_CONTAINER, CONTAINER, DEFAULT_PRIORITY, Suite
 from gaze_control.tools.processes import child_environment
 from gaze_msgs_py import contract
@@ -72,7 +79,11 @@ _DRIVER_CHECK_TIME = float(load_values(*PARAMS)["driver_check_time"])
 _STALL_RESYNC = 1.0  # [s]
 _TICKED = (contract.JOINT_STATES, contract.STATE_ESTIMATE, contract.CURRENT_COMMAND)
 _RECORDED_SACCADES = 8  # of the real-time recording case, 2 s each
-_MONITOR_BEHIND = 50  # [ticks] behind the loop at a kill, at most, for a kill mid-saccade
+# Where the kill lands: this far into the 20 deg saccade (of head 3c: about 90 ms at full current),
+# as the driver's own samples say (fault_trigger): the monitor sees them up to 90 ticks late.
+_KILL_AT_DEG = 5.0
+_KILL_BEFORE_DEG = 15.0  # a first sample the trigger gets this far is too late: the saccade is tried again
+_KILL_TRIES = 3
 _CHECK_PERIOD = 0.02  # [s] between looks at what a case waits for
 _HOGS = 2  # busy processes, as many as the machine has cores here
 # The monitor keeps every sample DDS delivers (a keep-last reader would drop them when it stalls).
@@ -415,14 +426,13 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
     if case.zero_current:
         # A kill: from the dead loop's last message (the monitor sees the kill's tick too late).
         anchor = trace.estimate_ticks if case.anchor == contract.STATE_ESTIMATE else trace.command_ticks
-        start = _last_message(anchor, fault_tick) if harness.killed_at_command else fault_tick
+        # Not before the trigger's sample less one: the node lived at least that long, and an older
+        # last message is one the monitor lost its successors of (then an upper bound of the time to 0 A).
+        start = max(_last_message(anchor, fault_tick), fault_tick - 1) if harness.killed_at_command else fault_tick
         zero = next((k for k in ticks if k > start and all(trace.applied[k][j] == 0.0 for j in JOINTS)), None)
         result.time_to_zero_ms = None if zero is None else float(zero - start)
         if harness.killed_at_command:
-            # The kill came at least this far past what the monitor had seen: so far behind, it
-            # may have seen the saccade under way only after it was over.
-            notes.append(f"the monitor {start - fault_tick} ticks behind the loop at the kill")
-            harness.under_way = harness.under_way and start - fault_tick <= _MONITOR_BEHIND
+            notes.append(f"its last message of sample {start}")
     result.past_target_deg = math.degrees(max(abs(trace.positions[k][j] - target[j]) for k in ticks for j in JOINTS))
     result.past_limit_deg = math.degrees(max(
         max(trace.positions[k][j] - limits[j][1], limits[j][0] - trace.positions[k][j], 0.0)
@@ -517,22 +527,90 @@ def _flood(topic: str, make: Callable[[int], object], seconds: float, rate: floa
     return inject
 
 
-def _moving(harness: Harness) -> Callable[[], bool]:
-    """Whether a saccade is under way: a sample since the call with > 1 A applied and pan 1 deg off the held target.
+def _trigger_a_kill(harness: Harness, pid: int) -> tuple[int, float] | None:
+    """A saccade with a Trigger armed for `pid`: the sample it killed at and its pan [rad]; None where it was late."""
+    trigger = Trigger(pid)
+    try:
+        if not harness.try_spin_until(lambda: trigger.said("armed") is not None, 60.0):
+            raise FaultError(f"the fault trigger did not arm within 60 s: {trigger.output!r}")
+        harness.send_target(SACCADE)
+        harness.try_spin_until(lambda: trigger.said(r"(killed|missed) at sample \d+") is not None, 10.0)
+    finally:
+        trigger.close()
+    killed = re.findall(r"killed at sample (\d+) \((\S+) rad\)", trigger.output)
+    return (int(killed[0][0]), float(killed[0][1])) if killed else None
 
-    Each call looks at every sample that came since the last (they come in bursts).
+
+def _landed(harness: Harness, name: str, fired: int) -> int:
+    """The sample at which the kill of `name` landed, as its own messages say where they can; else `fired`.
+
+    The controller's last command and the state estimator's last estimate, a killed driver's last
+    sample (the trigger reads the newest sample it has, which may be a tick or more old under load).
     """
-    state = {"next": harness.tick + 1}
+    anchor = {"gaze_controller": harness.trace.command_ticks, "state_estimator": harness.trace.estimate_ticks}.get(name)
+    if anchor is not None:
+        # Its messages come to the monitor later than the samples: up to the kill first (30 s at most).
+        harness.try_spin_until(lambda: bool(anchor) and anchor[-1] >= fired - 5, 30.0)
+        return max(_last_message(anchor, fired), fired - 1)  # older: the monitor lost its last messages
+    if name in _HOLD_THE_DRIVER:
+        return harness.tick
+    return fired
 
-    def check() -> bool:
-        positions, applied = harness.trace.positions, harness.trace.applied
-        for k in range(state["next"], harness.tick + 1):
-            if k in applied and any(abs(applied[k][j]) > 1.0 for j in JOINTS) \
-                    and abs(positions[k]["pan"] - HOLD["pan"]) > math.radians(1.0):
-                return True
-        state["next"] = harness.tick + 1
-        return False
-    return check
+
+def _mid_saccade(trace: Trace, killed: int, fired: tuple[int, float] | None = None) -> tuple[bool, str]:
+    """Whether the saccade was under way at the sample `killed`; what says so.
+
+    Under way: more than 1 deg from where it started and short of the target by more than 1 deg.
+    The monitor's own trace tells, or, where it lacks the sample (it fell behind, and a stopped
+    suite's last samples never reach it), the trigger's sample (`fired`: sample, pan [rad]) it was.
+    """
+    total = HOLD["pan"] - SACCADE["pan"]  # the saccade goes down
+
+    def under_way(pan: float) -> bool:
+        return math.radians(1.0) < HOLD["pan"] - pan < total - math.radians(1.0)
+
+    def into(pan: float) -> str:
+        return f"{math.degrees(HOLD['pan'] - pan):.1f} deg into the {math.degrees(total):.0f} deg saccade"
+
+    if killed in trace.positions:
+        pan, current = trace.positions[killed]["pan"], max(abs(trace.applied[killed][j]) for j in JOINTS)
+        return under_way(pan), f"landed at sample {killed}: {into(pan)} at {current:.1f} A"
+    if fired is not None and fired[0] == killed:
+        return under_way(fired[1]), (f"landed at sample {killed} (not in the monitor's trace): {into(fired[1])} "
+                                     "by the trigger's sample")
+    return False, f"sample {killed} of the kill not in the monitor's trace"
+
+
+class Trigger:
+    """gaze_control.tools.fault_trigger as a process of its own: SIGKILL of `pid` _KILL_AT_DEG into the saccade."""
+
+    def __init__(self, pid: int) -> None:
+        argv = [sys.executable, "-m", "gaze_control.tools.fault_trigger", str(pid), "--joint", "pan",
+                "--start", repr(HOLD["pan"]), "--moved", repr(math.radians(_KILL_AT_DEG)),
+                "--before", repr(math.radians(_KILL_BEFORE_DEG)),
+                "--priority", str(DEFAULT_PRIORITY), "--timeout", "10"]
+        self.process = subprocess.Popen(argv, stdout=subprocess.PIPE, env=child_environment(),
+                                        preexec_fn=_normal_scheduling)
+        assert self.process.stdout is not None
+        self._fd = self.process.stdout.fileno()
+        os.set_blocking(self._fd, False)
+        self.output = ""
+
+    def said(self, pattern: str) -> re.Match[str] | None:
+        """The first match of `pattern` in what it printed so far."""
+        try:
+            self.output += os.read(self._fd, 4096).decode()
+        except BlockingIOError:
+            pass
+        return re.search(pattern, self.output)
+
+    def close(self) -> None:
+        """Never left running."""
+        if self.process.poll() is None:
+            self.process.kill()
+        self.process.wait()
+        if self.process.stdout is not None:
+            self.process.stdout.close()
 
 
 def _settled(harness: Harness, target: dict[str, float]) -> bool:
@@ -600,24 +678,44 @@ def zero_samples(trace: Trace, since: int) -> int:
 
 
 def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
-    """SIGKILL of node `name` once a saccade is under way; the bring-up's report, restart and the loop's resumption."""
+    """SIGKILL of node `name` _KILL_AT_DEG into a saccade; the bring-up's report, restart and the loop's resumption.
+
+    The kill comes from a Trigger, which reads the driver's samples as they come; whether the
+    saccade was under way there is read off the monitor's own trace once it has caught up (the
+    verdict says "(not mid-saccade)" where it was not).
+    """
     def inject(harness: Harness) -> None:
         bringup = harness.bringup
         assert bringup is not None, "a kill case runs gaze-bringup"
-        harness.send_target(SACCADE)
-        harness.under_way = harness.try_spin_until(_moving(harness), 10.0)
-        if not harness.under_way:  # killed all the same: what a kill does is measured, its state said
-            harness.notes.append("no saccade under way within 10 s of its target (the loop too late: killed "
-                                 "where the head stood)")
         pid = harness.pid(name)
-        os.kill(pid, signal.SIGKILL)
+        fired = None
+        for attempt in range(1, _KILL_TRIES + 1):
+            fired = _trigger_a_kill(harness, pid)
+            if fired is not None or attempt == _KILL_TRIES:
+                break
+            harness.spin_until(lambda: _settled(harness, HOLD), "the head back at the held target", 30.0)
         killed_at = time.monotonic()
-        harness.fault_tick, harness.killed_at_command = harness.tick, True
+        monitor = harness.tick
+        if fired is not None:
+            killed = fired[0]
+            harness.notes.append(f"killed on try {attempt} of {_KILL_TRIES}")
+        else:  # killed all the same: what a kill does is measured, its state said
+            os.kill(pid, signal.SIGKILL)
+            killed = monitor
+            harness.notes.append(f"the trigger was late on {_KILL_TRIES} tries (the machine's load): killed where "
+                                 "the head stood")
+        harness.fault_tick, harness.killed_at_command = killed, True
         harness.killed = name
         death = re.compile(rf"{name} exited with code -9 \(killed by SIGKILL\), pid {pid}")
         harness.checks["reported"] = harness.try_spin_until(lambda: death.search(bringup.text()) is not None, 10.0)
         harness.notes.append(f"reported {time.monotonic() - killed_at:.2f} s after the kill"
                              if harness.checks["reported"] else "NOT reported within 10 s")
+        # The monitor's trace up to the kill (a killed driver's last sample is just before it): mid-saccade?
+        # It may be seconds behind, and it may never get them all (a stopped suite's last samples).
+        harness.try_spin_until(lambda: harness.tick >= killed, 30.0)
+        landed = _landed(harness, name, killed)
+        harness.under_way, state = _mid_saccade(harness.trace, landed, fired)
+        harness.notes.append(f"trigger at sample {killed}, the monitor at tick {monitor} then; {state}")
         if not respawn:
             exited = harness.try_spin_until(lambda: bringup.process.poll() is not None, 20.0)
             gone = exited and not any(alive(p) for p in bringup.pids().values())
@@ -729,7 +827,8 @@ def _recording_under_hogs(case: Case, domain: int) -> Result:
     """`gaze-bag record` of a real-time bring-up (composed) while busy processes take both cores, saccades sent.
 
     Real time holds nothing back: a recorder behind the machine's other work loses samples. What
-    it lost must be what it reported (counted, on stderr), and a report's check of the bag
+    it lost must be what it reported (counted, on stderr), its ends included (the window it was
+    due, which it writes into the bag, io.recording_window), and a report's check of the bag
     (io.bags.check_every_tick, as every experiment report runs it) must refuse the bag then.
     """
     workdir = Path(tempfile.mkdtemp(prefix="gaze_faults_"))
@@ -768,6 +867,9 @@ def _recording_under_hogs(case: Case, domain: int) -> Result:
             stamped: JointState = message.message  # the ticked topics are JointState
             account.add_stamp(message.topic, contract.sample_index(contract.stamp_to_ns(stamped.header.stamp),
                                                                    1_000_000))
+        windows = expected_ticks(bag)
+        for topic, (first, last) in windows.items():
+            account.expect(topic, first, last)
         lost = {topic: sum(b - a + 1 for a, b in account.gaps(topic)) for topic in topics}
         result.lost = sum(lost.values())
         try:
@@ -776,13 +878,12 @@ def _recording_under_hogs(case: Case, domain: int) -> Result:
         except MissingMessages:
             refused = True
         counted = all(reported.get(topic, 0) == lost[topic] for topic in topics)
-        # Ticks before a topic's first or after its last sample in the bag the recorder cannot know
-        # of: the bag must span the time it recorded under the hogs (less a second for the stop).
-        gaps = account.missing()
-        span = min(account.ticks(topic) + gaps.get(topic, 0) for topic in topics) * 1e-3
+        # Each topic's window (the ticks due while it recorded, ends included) must span the time
+        # it recorded under the hogs (less a second for the stop).
+        span = min((windows[t][1] - windows[t][0] + 1 if t in windows else 0) for t in topics) * 1e-3
         result.checks["counted"] = counted and refused == (result.lost > 0) and recorder.returncode == 0 \
             and span >= window - 1.0
-        result.note = (f"the bag spans {span:.1f} s of the {window:.1f} s recorded under {_HOGS} busy processes "
+        result.note = (f"its window spans {span:.1f} s of the {window:.1f} s recorded under {_HOGS} busy processes "
                        f"(load average {load:.1f}); lost in the bag: "
                        + ", ".join(f"{contract.contract_name(t)} {n}" for t, n in lost.items())
                        + f"; the recorder reported {sum(reported.values())} lost"
@@ -824,12 +925,13 @@ def _param_set(harness: Harness) -> None:
 
 # rcl_interfaces ships no types: its requests and answers are Any to mypy whatever is written here.
 def _call(harness: Harness, node: str, service: str, kind: type[Any], request: Any) -> Any:  # noqa: ANN401
-    """Call `/node/service` and wait for its answer."""
-    client = harness.node.create_client(kind, f"/{node}/{service}")
+    """Call the service `service` of the head's node `node` (`/head/node/service`) and wait for its answer."""
+    name = f"{contract.DEFAULT_NAMESPACE}/{node}/{service}"  # the suite's nodes run in the head's namespace
+    client = harness.node.create_client(kind, name)
     try:
-        harness.spin_until(lambda: client.service_is_ready(), f"/{node}/{service}")
+        harness.spin_until(lambda: client.service_is_ready(), name)
         future = client.call_async(request)
-        harness.spin_until(future.done, f"the answer of /{node}/{service}")
+        harness.spin_until(future.done, f"the answer of {name}")
         return future.result()
     finally:
         harness.node.destroy_client(client)
@@ -883,7 +985,7 @@ def _kill_cases() -> list[Case]:
             + ", the loop resumes"
         within = {"gaze_controller": 6.0, "state_estimator": 10.0}.get(name)
         cases.append(Case(
-            f"SIGKILL {name}", f"SIGKILL of {name} in a 20 deg saccade (under way: > 1 A, 1 deg moved), --respawn",
+            f"SIGKILL {name}", f"SIGKILL of {name} {_KILL_AT_DEG:g} deg into a 20 deg saccade, --respawn",
             must, _kill(name, respawn=True), _respawn_rule(within), lockstep=False, zero_current=within is not None,
             bringup=("--isolated", "--respawn"), target=SACCADE,
             anchor=contract.STATE_ESTIMATE if name == "state_estimator" else contract.CURRENT_COMMAND))
@@ -1130,6 +1232,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 results.append(run_case(case, domain))
         except FaultError as error:
             results.append(Result(case, peak_current=None, note=f"could not run: {error}"))
+        except Exception as error:  # one case's crash must not lose the others' rows
+            results.append(Result(case, peak_current=None, note=f"could not run: {type(error).__name__}: {error}"))
         print(f"gaze-faults: {case.name}: {'ok' if results[-1].passed else 'FAILED'}\n"
               + table(results[-1:], "-").splitlines()[2], flush=True)
     text = table(results, " ".join(f"{v:.2f}" for v in os.getloadavg()))
