@@ -39,4 +39,8 @@ def test_a_kill_is_mid_saccade_only_between_its_start_and_its_target() -> None:
     assert not faults._mid_saccade(trace, 150)[0]  # no sample of it in the trace
     # Where the monitor lacks the sample (it fell behind; a stopped suite's last ones never come), the trigger's.
     under_way, note = faults._mid_saccade(trace, 150, (150, math.radians(3.0)))
-    assert under_way and "7.0 deg into the 20 deg saccade by the trigger's sample" in note
+    assert under_way and "7.0 deg into the 20 deg saccade by the trigger's sample 150" in note
+    # A killed controller's last command is for the sample before the trigger's: that one tells too.
+    under_way, note = faults._mid_saccade(trace, 149, (150, math.radians(3.0)))
+    assert under_way and "landed at sample 149" in note
+    assert not faults._mid_saccade(trace, 148, (150, math.radians(3.0)))[0]  # further off: unknown

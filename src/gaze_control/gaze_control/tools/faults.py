@@ -575,9 +575,11 @@ def _mid_saccade(trace: Trace, killed: int, fired: tuple[int, float] | None = No
     if killed in trace.positions:
         pan, current = trace.positions[killed]["pan"], max(abs(trace.applied[killed][j]) for j in JOINTS)
         return under_way(pan), f"landed at sample {killed}: {into(pan)} at {current:.1f} A"
-    if fired is not None and fired[0] == killed:
+    # A kill lands at the trigger's sample or the one before (the killed node had not answered it yet):
+    # one tick moves the axis < 0.5 deg, so the trigger's reading tells for both.
+    if fired is not None and 0 <= fired[0] - killed <= 1:
         return under_way(fired[1]), (f"landed at sample {killed} (not in the monitor's trace): {into(fired[1])} "
-                                     "by the trigger's sample")
+                                     f"by the trigger's sample {fired[0]}")
     return False, f"sample {killed} of the kill not in the monitor's trace"
 
 
