@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import signal
+import types
 
 import pytest
 
@@ -44,3 +46,14 @@ def test_a_kill_is_mid_saccade_only_between_its_start_and_its_target() -> None:
     under_way, note = faults._mid_saccade(trace, 149, (150, math.radians(3.0)))
     assert under_way and "landed at sample 149" in note
     assert not faults._mid_saccade(trace, 148, (150, math.radians(3.0)))[0]  # further off: unknown
+
+
+def test_a_sigterm_ends_the_run_at_the_next_spin_once() -> None:
+    # Raised in the signal handler, the SystemExit could land in a callback inside rclpy's events
+    # executor, which swallowed it: `timeout 90 gaze-faults ...` ran on for 12 minutes.
+    harness = types.SimpleNamespace(executor_errors=0)
+    faults._on_terminate(signal.SIGTERM, None)
+    with pytest.raises(SystemExit) as stop:
+        faults.Harness._spin(harness, lambda: None)  # type: ignore[arg-type]
+    assert stop.value.code == 128 + signal.SIGTERM
+    faults.Harness._spin(harness, lambda: None)  # type: ignore[arg-type]  # the stop on the way out spins on

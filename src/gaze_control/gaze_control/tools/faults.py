@@ -283,7 +283,8 @@ class Harness:
         """Run `spin`; an event rclpy's events executor cannot hand to Python is counted and skipped.
 
         ("Unable to convert call argument '0'", seen after a node was started again): noted in
-        the table, so that one such event does not end the case.
+        the table, so that one such event does not end the case. A SIGTERM that came meanwhile
+        ends the run here (see _on_terminate).
         """
         try:
             spin()
@@ -291,6 +292,8 @@ class Harness:
             if "Unable to convert call argument" not in str(error):
                 raise
             self.executor_errors += 1
+        if _TERMINATED:  # once: the suite's stop on the way out spins too
+            sys.exit(128 + _TERMINATED.pop())
 
     def spin_until(self, condition: Callable[[], bool], what: str, timeout: float = 30.0) -> None:
         """Spin until `condition()`; FaultError naming `what` after `timeout` s."""
@@ -1214,6 +1217,18 @@ def _merged(old: str, new: str) -> str:
     return "\n".join([*new.splitlines()[:2], *kept, *updates.values(), "", *footer, again])
 
 
+_TERMINATED: list[int] = []  # a SIGTERM that came and is not yet acted on
+
+
+def _on_terminate(signum: int, frame: object) -> None:
+    """SIGTERM unwinds like Ctrl-C at the harness's next spin, so that the case's suite is stopped on the way out.
+
+    Not raised here: raised in a callback inside rclpy's events executor, a SystemExit was
+    swallowed there (a `timeout 90` ran on for 12 minutes).
+    """
+    _TERMINATED.append(signum)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the cases, print the table, write it into the README with --readme."""
     parser = argparse.ArgumentParser(prog="gaze-faults", description=__doc__.splitlines()[0])
@@ -1224,8 +1239,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     cases = [c for c in _cases() if (c.quick or not options.quick)
              and (not options.cases or any(part in c.name for part in options.cases))]
     first = int(os.environ.get("ROS_DOMAIN_ID", "0"))
-    # SIGTERM unwinds like Ctrl-C, so that each case's suite is stopped on the way out.
-    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
+    signal.signal(signal.SIGTERM, _on_terminate)
     results = []
     for number, case in enumerate(cases):
         print(f"gaze-faults: {case.name} ...", flush=True)
