@@ -40,7 +40,6 @@ heads' drivers on one lockstep clock (`python -m gaze_sim.heads`).
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import sys
 import tempfile
@@ -54,7 +53,14 @@ from rclpy.context import Context
 
 from gaze_control.tools.namespaces import add_namespace_option
 from gaze_control.tools.processes import Child, exit_description, first_exited, start_child, stop_children
-from gaze_control.tools.suite_nodes import DRIVER, SUITE, NodeEntry, find_driver, node_factories, ros_arguments
+from gaze_control.tools.suite_nodes import (
+    DRIVER,
+    SUITE,
+    NodeEntry,
+    node_factories,
+    refuse_a_second_driver,
+    ros_arguments,
+)
 from gaze_msgs_py import contract
 from gaze_msgs_py.errors import GazeError
 from gaze_msgs_py.parameters import misplaced_sections
@@ -254,12 +260,12 @@ def supervise(suite: Suite, respawn: bool = False) -> int:
     return status
 
 
-def running_driver(namespace: str = contract.DEFAULT_NAMESPACE, timeout: float = 2.0) -> str | None:
-    """The node already publishing the joint states of the head in `namespace` on this domain, if any (find_driver)."""
+def refuse_a_running_driver(check_time: float, namespace: str = contract.DEFAULT_NAMESPACE) -> None:
+    """suite_nodes.refuse_a_second_driver on this domain, from a context of its own."""
     context = Context()
     rclpy.init(context=context, args=[])
     try:
-        return find_driver(context, namespace, timeout)
+        refuse_a_second_driver(context, check_time, namespace)
     finally:
         rclpy.try_shutdown(context=context)
 
@@ -328,13 +334,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     # A composed layout's container looks again: discovery may not have shown its supervisor the driver yet.
     entries = tuple(entry for entry in options.nodes if not (options.without_driver and entry.name == DRIVER))
     # Not when started again in a dead driver's place (driver_check_time 0): that one lingers in the graph.
-    if entries == SUITE and (check := _driver_check_time(params)) > 0 \
-            and (driver := running_driver(options.namespace, check)) is not None:
-        domain = os.environ.get("ROS_DOMAIN_ID", "0")
-        print(f"gaze-bringup: a driver runs already on ROS_DOMAIN_ID {domain} ({driver} publishes "
-              f"{contract.topic(contract.JOINT_STATES, options.namespace)}): not starting a second one",
-              file=sys.stderr)
-        return 2
+    if entries == SUITE:
+        try:
+            refuse_a_running_driver(_driver_check_time(params), options.namespace)
+        except GazeError as error:
+            print(f"gaze-bringup: {error}", file=sys.stderr)
+            return 2
     # Lockstep runs flat out: at real-time priority it would take a whole core from everything else.
     priority = 0 if options.lockstep else options.realtime_priority
     if options.in_process:

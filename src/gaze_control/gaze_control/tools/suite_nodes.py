@@ -90,20 +90,19 @@ def in_process_nodes(context: Context, params: Sequence[Path], *, lockstep: bool
                      overrides: NodeOverrides | None = None, namespace: str = DEFAULT_NAMESPACE,
                      tick_group: object | None = None) -> dict[str, Node]:
     """Every node of the suite in `context`, in the head's `namespace`, by name in start order."""
-    refuse_a_second_driver(context, params, namespace)
+    refuse_a_second_driver(context, float(load_values(*params)["driver_check_time"]), namespace)
     factories = node_factories(params, lockstep=lockstep, overrides=overrides, namespace=namespace,
                                tick_group=tick_group)
     return {entry.name: factory(context=context) for entry, factory in zip(SUITE, factories, strict=True)}
 
 
-def refuse_a_second_driver(context: Context, params: Sequence[Path], namespace: str = DEFAULT_NAMESPACE) -> None:
+def refuse_a_second_driver(context: Context, check_time: float, namespace: str = DEFAULT_NAMESPACE) -> None:
     """GazeError naming the domain and topic if a driver of the head in `namespace` runs already.
 
-    Looked for over the driver's `driver_check_time` of `params` (0: not at all), as the driver
-    itself looks once it runs.
+    Looked for over `check_time` s, the driver's `driver_check_time` (0: not at all), as the
+    driver itself looks once it runs.
     """
-    check = float(load_values(*params)["driver_check_time"])
-    if check > 0 and (driver := find_driver(context, namespace, check)) is not None:
+    if check_time > 0 and (driver := find_driver(context, namespace, check_time)) is not None:
         raise GazeError(f"a driver runs already on ROS_DOMAIN_ID {context.get_domain_id()} ({driver} publishes "
                         f"{topic(JOINT_STATES, namespace)}): not starting a second one")
 
