@@ -264,6 +264,8 @@ class BagRecorder:
         # Real time: each head's schedule, for the samples lost at either end (io.recording_window).
         self._windows = {head: RecordingWindow(sample_ns) for head in self._ticked_by_head}
         self._window_of = {topic: self._windows[_head_of(topic)] for topic in self._ticked}
+        # The driver's own samples date its schedule (looked up once: _write runs for every message).
+        self._schedule_topics = {t for t in self._ticked if contract.contract_name(t) == contract.JOINT_STATES}
         self._real_time: set[str] = set()  # the heads whose driver said it runs in real time
         self._driver_statuses = {f"{contract.status_prefix(head, _DRIVER)}: driver": head for head in self._windows}
         self._subscriptions: dict[str, Subscription] = {
@@ -300,7 +302,7 @@ class BagRecorder:
             if topic in self._awaiting_first:
                 self._note_stall(arrival, [topic])
                 self._awaiting_first.discard(topic)
-            self._window_of[topic].arrived(stamp, arrival, contract.contract_name(topic) == contract.JOINT_STATES)
+            self._window_of[topic].arrived(stamp, arrival, topic in self._schedule_topics)
             self._acknowledge(topic, stamp)
 
     def _beat(self) -> None:
