@@ -112,7 +112,9 @@ def test_a_real_time_recording_counts_the_samples_lost_at_its_ends(ros_context: 
     ends = re.search(r"before the first / after the last received .*", output)
     assert lost and ends, output
     lost_counts = {topic: int(n) for topic, n in _counts(lost[0]).items()}
-    edges = {topic: tuple(int(n) for n in ends.split("/")) for topic, ends in _counts(ends[0]).items()}
+    # The line names only the topics with a loss at an end: the others lost 0 / 0 there.
+    edges = dict.fromkeys((STATES, COMMANDS), (0, 0))
+    edges.update({topic: tuple(int(n) for n in ends.split("/")) for topic, ends in _counts(ends[0]).items()})
     windows = expected_ticks(bag)
     assert set(windows) == {STATES, COMMANDS} and all(first == 0 for first, _ in windows.values()), windows
     # Its first joint states came through the stall in the socket's buffer (here all but sample 0), the
