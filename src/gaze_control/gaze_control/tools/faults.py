@@ -429,9 +429,8 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
     if case.zero_current:
         # A kill: from the dead loop's last message (the monitor sees the kill's tick too late).
         anchor = trace.estimate_ticks if case.anchor == contract.STATE_ESTIMATE else trace.command_ticks
-        # Not before the trigger's sample less one: the node lived at least that long, and an older
-        # last message is one the monitor lost its successors of (then an upper bound of the time to 0 A).
-        start = max(_last_message(anchor, fault_tick), fault_tick - 1) if harness.killed_at_command else fault_tick
+        # Where the monitor lost the last messages, _last_message's floor makes this an upper bound.
+        start = _last_message(anchor, fault_tick) if harness.killed_at_command else fault_tick
         zero = next((k for k in ticks if k > start and all(trace.applied[k][j] == 0.0 for j in JOINTS)), None)
         result.time_to_zero_ms = None if zero is None else float(zero - start)
         if harness.killed_at_command:
@@ -554,7 +553,7 @@ def _landed(harness: Harness, name: str, fired: int) -> int:
     if anchor is not None:
         # Its messages come to the monitor later than the samples: up to the kill first (30 s at most).
         harness.try_spin_until(lambda: bool(anchor) and anchor[-1] >= fired - 5, 30.0)
-        return max(_last_message(anchor, fired), fired - 1)  # older: the monitor lost its last messages
+        return _last_message(anchor, fired)
     if name in _HOLD_THE_DRIVER:
         return harness.tick
     return fired
@@ -637,11 +636,12 @@ def _last_message(ticks: Sequence[int], fault_tick: int) -> int:
 
     `ticks` are the samples of its messages as they came. The monitor sees a kill's tick late on
     a busy machine; the dead node's messages stop, and those of a node started in its place come
-    a second and more later.
+    a second and more later. Not before `fault_tick` less one (the trigger's sample: the node lived
+    that long): an older last message is one whose successors the monitor lost.
     """
     after = sorted(k for k in set(ticks) if k >= fault_tick - 1000)
     pause = next((i for i in range(1, len(after)) if after[i] - after[i - 1] > 100), len(after))
-    return after[pause - 1] if after else fault_tick
+    return max(after[pause - 1], fault_tick - 1) if after else fault_tick
 
 
 def _driving_again(harness: Harness) -> Callable[[], bool]:
