@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from functools import partial
 from typing import TypeVar
@@ -111,14 +111,15 @@ WAKE_PAUSE = 6e-4  # [s]: about what a 1 kHz tick sleeps when its work takes 0.4
 
 def median_after(work: Callable[[], object], pause: Callable[[], object], calls: int) -> float:
     """The median wall time [s] of `work()` called right after `pause()`, `calls` times."""
-    clock = time.perf_counter_ns
-    durations = []
+    durations, _ = timed_calls(work, _after_pauses(pause, calls))
+    return float(np.median(durations))
+
+
+def _after_pauses(pause: Callable[[], object], calls: int) -> Iterator[tuple[()]]:
+    """No arguments, `calls` times, each after `pause()` (timed_calls takes the next outside its timing)."""
     for _ in range(calls):
         pause()
-        began = clock()
-        work()
-        durations.append(clock() - began)
-    return float(np.median(durations)) * 1e-9
+        yield ()
 
 
 def wake_penalty(setup: LoopSetup, record: LoopRecord, calls: int = 2000) -> tuple[float, float]:
