@@ -147,6 +147,7 @@ def test_gaze_estimate_names_a_bad_parameter_file(
     [bag_cli.main, "gaze-bag", "play", "bag", "--rate", "nan"],
     [bag_cli.main, "gaze-bag", "record"],
     [bag_cli.main, "gaze-bag", "record", "--out", "x", "--storage", "rosbag1"],
+    [bag_cli.main, "gaze-bag", "record", "--out", "x", "--priority", "100"],
     [target_cli.main, "gaze-target", "--pan", "nan"],
     [target_cli.main, "gaze-target", "--tilt-rate", "5"],
     [target_cli.main, "gaze-target", "--pan", "1", "--wait", "-1"],

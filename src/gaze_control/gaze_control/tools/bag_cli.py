@@ -1,7 +1,7 @@
 """`gaze-bag`: record, play and inspect rosbag2 bags of the gaze head.
 
     gaze-bag record --out DIR [--namespace NAME ...] [--topics T ...] [--storage mcap|sqlite3]
-                    [--executor events|single]
+                    [--executor events|single] [--priority N]
     gaze-bag play DIR [--topics T ...] [--remap FROM TO ...] [--rate R] [--loop] [--wait SECONDS]
     gaze-bag info DIR
     gaze-bag repair DIR
@@ -14,8 +14,10 @@ keeps the absolute names it saw. Its summary names what never came: samples of t
 from a stall before its first sample to its stop; the bag keeps that window for check_every_tick),
 and with `--executor single` (slower) publishers it matched only after they had published and
 gaps in their samples (by the samples' publication sequence numbers). In lockstep each head's
-simulator waits for it, so it loses nothing. A recorder killed outright (SIGKILL, power) leaves a
-bag without its index: `repair` makes it whole up to the last half second or so before the kill.
+simulator waits for it, so it loses nothing; in real time `--priority` runs it SCHED_FIFO (where
+permitted), so that it keeps up with a loop that runs at such a priority itself. A recorder
+killed outright (SIGKILL, power) leaves a bag without its index: `repair` makes it whole up to
+the last half second or so before the kill.
 `play` republishes a bag's messages with their recorded timing divided by R and the recorded QoS;
 /clock only when asked for by --topics; --remap moves a topic or a whole namespace (`--remap
 /left_head /head`; not FROM:=TO, which ROS takes for its own remap rule of one whole name).
@@ -57,7 +59,13 @@ from gaze_control.tools.namespaces import namespace_argument
 from gaze_msgs_py import contract
 from gaze_msgs_py.discovery import use_short_lease
 from gaze_msgs_py.errors import GazeError, InvalidName
-from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, EXECUTORS, make_executor, teardown_deadline
+from gaze_msgs_py.runtime import (
+    DEFAULT_EXECUTOR,
+    EXECUTORS,
+    make_executor,
+    request_realtime_priority,
+    teardown_deadline,
+)
 
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)  # SIGHUP: the terminal went away
 
@@ -98,6 +106,8 @@ def ros_node(name: str, ros_args: Sequence[str],
 def record(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
     """`gaze-bag record`: write the topics into a new bag until stopped; the exit code."""
     topics = record_topics(options.topics, options.namespaces or [contract.DEFAULT_NAMESPACE])  # refused before start
+    if options.priority:
+        print(f"gaze-bag record: {request_realtime_priority(options.priority)}", flush=True)  # before rclpy's threads
     with ros_node("gaze_bag_recorder", ros_args) as (node, stop):
         # Message info (sequence numbers) only with the single-threaded executor: the events one cannot hand it over.
         executor = make_executor(options.executor)
@@ -215,6 +225,17 @@ def non_negative_number(text: str) -> float:
     return value
 
 
+def fifo_priority(text: str) -> int:
+    """A SCHED_FIFO priority (argparse type): 1-99, or 0 for normal scheduling."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= 99:
+        raise argparse.ArgumentTypeError(f"{text!r}: allowed 1 to 99 (SCHED_FIFO), or 0 (normal scheduling)")
+    return value
+
+
 def remap_rule(text: str) -> str:
     """Argument type: one side of `--remap FROM TO`, a topic or namespace, made absolute."""
     try:
@@ -236,6 +257,8 @@ def build_parser() -> argparse.ArgumentParser:
     recorder.add_argument("--executor", choices=sorted(EXECUTORS), default=DEFAULT_EXECUTOR,
                           help=f"rclpy executor (default {DEFAULT_EXECUTOR}: 18,000 messages/s here; single: "
                           "2,700/s, but only it gives the sequence numbers that name late-matched publishers)")
+    recorder.add_argument("--priority", type=fifo_priority, default=0, metavar="N",
+                          help="run SCHED_FIFO at this priority where permitted (0, the default: normal scheduling)")
     recorder.set_defaults(run=record)
     player = commands.add_parser("play", help="republish a bag's messages")
     player.add_argument("bag", type=Path, help="the bag directory (or its .mcap/.db3 file)")

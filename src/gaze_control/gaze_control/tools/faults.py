@@ -59,7 +59,9 @@ from gaze_control.io.bags import (
     check_every_tick,
     expected_ticks,
     header_stamp_ns,
+    read_raw,
     read_ros_messages,
+    summarize,
 )
 from gaze_control.tools.bringup import AUX_CONTAINER, CONTAINER, DEFAULT_PRIORITY, Suite
 from gaze_control.tools.processes import child_environment
@@ -89,6 +91,10 @@ _HOGS = 2  # busy processes, as many as the machine has cores here
 # The monitor keeps every sample DDS delivers (a keep-last reader would drop them when it stalls).
 _MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=contract.LOOP_QOS.reliability,
                           durability=contract.LOOP_QOS.durability)
+# Beside a Record the monitor only tells a case when to go on: the newest sample (as fault_trigger reads
+# them), so that it cannot fall behind; its waits then take the samples it got (_settled).
+_NEWEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=contract.LOOP_QOS.reliability,
+                         durability=contract.LOOP_QOS.durability)
 
 
 class FaultError(RuntimeError):
@@ -178,6 +184,11 @@ class Trace:
     newest: int = 0  # the newest tick of `positions` (kept: a max over them per sample made the monitor fall behind)
     errors: list[str] = field(default_factory=list)  # ERROR diagnostics, "name: message"
     ticks: TickAccount = field(default_factory=lambda: TickAccount(1_000_000))
+    window: tuple[int, int] | None = None  # a recording's: the ticks it was due to hold (bag_trace)
+
+    def lacking(self, first: int, last: int) -> int:
+        """How many ticks of `first`..`last` have no sample."""
+        return sum(1 for k in range(first, last + 1) if k not in self.positions)
 
     def after(self, tick: int) -> list[int]:
         """The ticks from `tick` on that have a sample."""
@@ -191,6 +202,90 @@ class Trace:
         self.ticks = TickAccount(1_000_000)
 
 
+# The recorder runs just below the loop (above the monitor): it must keep up with the samples it records.
+RECORDER_PRIORITY = DEFAULT_PRIORITY - 1
+
+
+class Record:
+    """`gaze-bag record` of the loop's stamped topics beside a real-time suite: the record the table's numbers are from.
+
+    The monitor in this process decodes every sample below the loop's priority: at load 2-7 it
+    fell 500-23,000 ticks behind and lost samples (a keep-last writer overwrites what a reader has
+    not taken), a killed node's last messages among them. The recorder takes them raw at
+    RECORDER_PRIORITY and knows what it did not get: the ticks its bag lacks, its ends included
+    (the driver's schedule, io.recording_window). What is measured from it says how many it lacks.
+    """
+
+    def __init__(self, workdir: Path) -> None:
+        self.bag = workdir / "record"
+        self.log = workdir / "record.log"
+        argv = [sys.executable, "-m", "gaze_control.tools.bag_cli", "record", "--out", str(self.bag),
+                "--priority", str(RECORDER_PRIORITY), "--topics", *(contract.topic(name) for name in _TICKED)]
+        with self.log.open("w") as out:
+            self.process = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=child_environment(),
+                                            preexec_fn=_normal_scheduling)
+
+    def recording(self) -> bool:
+        """Whether it has opened its bag and listens."""
+        return "recording " in self.log.read_text()
+
+    def stop(self) -> Trace:
+        """SIGINT (it writes what is still in flight, then its index); the head as its bag has it.
+
+        FaultError where it did not end cleanly within 60 s or its bag is not there.
+        """
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        if self.process.returncode != 0 or not (self.bag / "metadata.yaml").exists():
+            raise FaultError(f"gaze-bag record exited with {self.process.returncode}: {self.log.read_text()[-300:]}")
+        return bag_trace(self.bag)
+
+    def scheduling(self) -> str:
+        """How it ran, as it said."""
+        granted = re.search(r"gaze-bag record: (.*)", self.log.read_text())
+        return granted.group(1) if granted else "normal scheduling"
+
+    def close(self) -> None:
+        """Never left running."""
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
+
+
+def bag_trace(bag: Path) -> Trace:
+    """The head as a bag of its stamped loop topics has it: the Trace the monitor keeps, and `window` set.
+
+    `window`: the ticks of the joint states the recording was due to hold (its real-time window),
+    or those from its first to its last sample where it keeps none.
+    """
+    trace = Trace()
+    states, estimates, commands = (contract.topic(name) for name in _TICKED)
+    present = {topic.name for topic in summarize(bag).topics}
+    if states in present:
+        for message in read_ros_messages(bag, [states]):
+            msg: JointState = message.message  # the topic is JointState
+            k = contract.sample_index(contract.stamp_to_ns(msg.header.stamp), 1_000_000)
+            samples = contract.parse_joint_states(msg)
+            trace.positions[k] = {j: s.position for j, s in samples.items()}
+            trace.applied[k] = {j: s.applied_current for j, s in samples.items()}
+            trace.newest = max(trace.newest, k)
+    stamped = [topic for topic in (estimates, commands) if topic in present]
+    for message in read_raw(bag, stamped) if stamped else ():
+        stamp = header_stamp_ns(message.message)  # type: ignore[arg-type]  # raw: bytes
+        if stamp is not None:
+            ticks = trace.command_ticks if message.topic == commands else trace.estimate_ticks
+            ticks.append(contract.sample_index(stamp, 1_000_000))
+    trace.commands = len(trace.command_ticks)
+    window = expected_ticks(bag).get(states)
+    trace.window = window if window is not None else (min(trace.positions, default=0), trace.newest)
+    return trace
+
+
 class Harness:
     """The suite's processes, a monitor and an injector node in this process, one executor.
 
@@ -199,7 +294,7 @@ class Harness:
     """
 
     def __init__(self, context: Context, *, lockstep: bool, workdir: Path,
-                 bringup_options: Sequence[str] | None = None, estimates: bool = False) -> None:
+                 bringup_options: Sequence[str] | None = None, estimates: bool = False, record: bool = False) -> None:
         # A lost message stalls a lockstep loop until the driver resynchronises: sooner here.
         overrides = workdir / "faults.yaml"
         # The bring-up's cases kill drivers: a killed one lingers in the graph for its lease (3 s), which the next
@@ -215,11 +310,12 @@ class Harness:
         self.trace = Trace()
         self.executor = make_executor("events", context)
         self.executor.add_node(self.node)
-        self.node.create_subscription(JointState, contract.JOINT_STATES, self._on_states, _MONITOR_QOS)
-        self.node.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, _MONITOR_QOS)
+        self._recorded = record and bringup_options is not None  # real time: a Record beside the suite
+        qos = _NEWEST_QOS if self._recorded else _MONITOR_QOS
+        self.node.create_subscription(JointState, contract.JOINT_STATES, self._on_states, qos)
+        self.node.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, qos)
         if estimates:  # their stamps only, undecoded: the monitor must keep up
-            self.node.create_subscription(JointState, contract.STATE_ESTIMATE, self._on_estimate, _MONITOR_QOS,
-                                          raw=True)
+            self.node.create_subscription(JointState, contract.STATE_ESTIMATE, self._on_estimate, qos, raw=True)
         self.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics,
                                       contract.DIAGNOSTICS_QOS)
         self.targets = self.node.create_publisher(JointState, contract.GAZE_TARGET, contract.TARGET_QOS)
@@ -236,6 +332,8 @@ class Harness:
         self.killed_at_command = False  # 0 A is timed from the last command before a kill (_last_command)
         self.under_way = True  # the fault met the state it is about (a kill: a saccade under way)
         self.next_target = 0.0  # [monotonic s] when a target is to be sent again
+        self.record: Record | None = None
+        self.kill: tuple[str, int, tuple[int, float] | None] | None = None  # killed node, sample, the trigger's
 
     def _on_states(self, msg: JointState) -> None:
         try:
@@ -245,7 +343,8 @@ class Harness:
         k = contract.sample_index(contract.stamp_to_ns(msg.header.stamp), 1_000_000)
         # The driver's samples only: an injected one is partial, not finite, far off the tick, or second.
         plausible = all(math.isfinite(s.position) and abs(s.position) < 2.0 * math.pi for s in samples.values())
-        near = not self.trace.positions or abs(k - self.tick) < 1000
+        # (A newest-only monitor may skip seconds of them on a busy machine: any later one is the driver's.)
+        near = not self.trace.positions or abs(k - self.tick) < 1000 or (self._recorded and k > self.tick)
         if set(samples) == set(JOINTS) and plausible and near and k not in self.trace.positions:
             self.trace.positions[k] = {j: s.position for j, s in samples.items()}
             self.trace.newest = max(self.trace.newest, k)
@@ -320,9 +419,13 @@ class Harness:
             self.suite.start()
         else:
             self.bringup = Bringup(self.workdir, self.params, *self.bringup_options)
+            if self._recorded:
+                self.record = Record(self.workdir)
         # Python's start-up of five processes takes a minute and more on a machine busy with other work.
         self.spin_until(lambda: self.trace.commands >= commands, "the loop to run (current commands flowing)", 180.0)
         self.spin_until(lambda: self.targets.get_subscription_count() > 0, "the controller's target reader")
+        if self.record is not None:
+            self.spin_until(self.record.recording, "gaze-bag record to listen", 60.0)
         self.send_target(HOLD)
         # Settled, and the driver past its check for other drivers (an injected joint_states
         # publisher must be reported by it, not make it refuse to run).
@@ -358,6 +461,8 @@ class Harness:
 
     def close(self) -> None:
         """Stop the suite's processes and this node."""
+        if self.record is not None:
+            self.record.close()
         if self.bringup is not None:
             self.bringup.stop()
         self.suite.stop()
@@ -385,6 +490,7 @@ class Case:
     target: dict[str, float] = field(default_factory=lambda: HOLD)  # where the head must be after it
     run: Callable[[Case, int], Result] | None = None  # a case of its own kind, without the harness
     anchor: str = contract.CURRENT_COMMAND  # a kill: 0 A is timed from this topic's last message (_last_message)
+    record: bool = False  # real time: measured from a Record's bag, not the monitor's trace
 
 
 @dataclass
@@ -415,44 +521,84 @@ def _limits() -> dict[str, tuple[float, float]]:
     return {j: (float(values[f"{j}.lower_limit"]), float(values[f"{j}.upper_limit"])) for j in JOINTS}
 
 
-def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, float]) -> Result:
-    """The table's numbers for the ticks from `fault_tick` on."""
-    trace = harness.trace
+def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, float], trace: Trace | None = None,
+            source: str = "the monitor's trace") -> Result:
+    """The table's numbers for the ticks from `fault_tick` on, from `trace` (the monitor's by default), named `source`.
+
+    A recording's trace (bag_trace) counts its lost ticks up to the end of its window, so that
+    samples it lacks at its end count too; the monitor's, between the first and last it has.
+    """
+    trace = harness.trace if trace is None else trace
     ticks = trace.after(fault_tick)
     result = Result(case)
     if not ticks:
-        result.note = "no sample after the fault"
+        result.note = f"no sample after the fault in {source}"
         return result
     limits = _limits()
-    notes: list[str] = []
+    # A recording's window can end before its newest sample (a driver that resynchronised its schedule).
+    last_due = max(trace.window[1], ticks[-1]) if trace.window is not None else ticks[-1]
+    result.lost = trace.lacking(ticks[0] if trace.window is None else fault_tick, last_due)
+    notes = [f"measured from {source}: " + (f"it lacks {result.lost} of the {last_due - fault_tick + 1} ticks "
+                                             "from the fault on" if result.lost else "every tick from the fault on")]
     result.peak_current = max(abs(trace.applied[k][j]) for k in ticks for j in JOINTS)
     if case.zero_current:
-        # A kill: from the dead loop's last message (the monitor sees the kill's tick too late).
-        anchor = trace.estimate_ticks if case.anchor == contract.STATE_ESTIMATE else trace.command_ticks
-        # Where the monitor lost the last messages, _last_message's floor makes this an upper bound.
-        start = _last_message(anchor, fault_tick) if harness.killed_at_command else fault_tick
-        zero = next((k for k in ticks if k > start and all(trace.applied[k][j] == 0.0 for j in JOINTS)), None)
-        result.time_to_zero_ms = None if zero is None else float(zero - start)
-        if harness.killed_at_command:
-            notes.append(f"its last message of sample {start}")
+        notes += _time_to_zero(case, harness, trace, fault_tick, result)
     result.past_target_deg = math.degrees(max(abs(trace.positions[k][j] - target[j]) for k in ticks for j in JOINTS))
     result.past_limit_deg = math.degrees(max(
         max(trace.positions[k][j] - limits[j][1], limits[j][0] - trace.positions[k][j], 0.0)
         for k in ticks for j in JOINTS))
-    seen = sorted(k for k in trace.positions if k >= fault_tick)
-    result.lost = seen[-1] - seen[0] + 1 - len(seen)
     last = ticks[-300:]
     holding = all(abs(trace.positions[k][j] - target[j]) <= math.radians(0.5) for k in last for j in JOINTS)
     # The loop answers its samples again: 50 commands within 5 s (a lockstep loop that lost a
     # sample waits stall_resync for it first; a loaded machine runs it slowly).
-    commands_before = trace.commands
-    flowing = harness.try_spin_until(lambda: trace.commands >= commands_before + 50, 5.0)
+    live = harness.trace
+    commands_before = live.commands
+    flowing = harness.try_spin_until(lambda: live.commands >= commands_before + 50, 5.0)
     dead = harness.dead()
     result.recovered = holding and flowing and not dead
     result.note = "; ".join(notes + ([f"exited: {', '.join(dead)}"] if dead else [])
-                            + ([] if flowing else [f"{trace.commands - commands_before} commands in 5 s after"]))
-    result.errors = sorted(set(trace.errors))
+                            + ([] if flowing else [f"{live.commands - commands_before} commands in 5 s after"]))
+    result.errors = sorted(set(harness.trace.errors))
     return result
+
+
+def _time_to_zero(case: Case, harness: Harness, trace: Trace, fault_tick: int, result: Result) -> list[str]:
+    """Sets the time to 0 A (ticks of 1 ms) from the killed node's last message, or from `fault_tick`; its notes.
+
+    Exact where `trace` has every sample in between; an upper bound, and said so, where it lacks some.
+    """
+    anchor = trace.estimate_ticks if case.anchor == contract.STATE_ESTIMATE else trace.command_ticks
+    start = _last_message(anchor, fault_tick) if harness.killed_at_command else fault_tick
+    ticks = trace.after(start + 1)
+    zero = next((k for k in ticks if all(trace.applied[k][j] == 0.0 for j in JOINTS)), None)
+    if zero is None:
+        return ["never 0 A on every joint"]
+    result.time_to_zero_ms = float(zero - start)
+    lacking = trace.lacking(start + 1, zero - 1)
+    notes = [f"its last message of sample {start}" if harness.killed_at_command else f"from sample {start}",
+             f"0 A from sample {zero}" + (f" (an upper bound: {lacking} sample(s) before it missing)" if lacking
+                                          else "")]
+    again = next((k for k in ticks if k > zero and any(trace.applied[k][j] != 0.0 for j in JOINTS)), None)
+    if again is not None and harness.killed_at_command and case.recovers:
+        notes.append(f"current again from sample {again}, {(again - start) * 1e-3:.2f} s after the last message")
+        settled = _settled_from(trace, again, case.target)
+        notes.append(f"at the target from sample {settled}, {(settled - start) * 1e-3:.2f} s after it"
+                     if settled is not None else "not at the target in the record")
+    return notes
+
+
+def _settled_from(trace: Trace, since: int, target: dict[str, float]) -> int | None:
+    """The first tick from `since` on that begins 300 ticks with samples all within 0.5 deg of `target`."""
+    run = 0
+    for k in range(since, trace.newest + 1):
+        near = k in trace.positions and all(abs(trace.positions[k][j] - target[j]) <= math.radians(0.5)
+                                            for j in JOINTS)
+        run = run + 1 if near else 0
+        if run == 300:
+            return k - 299
+    return None
+
+
 def _bad_joint_states(kind: str, k: int) -> JointState:
     """A joint_states message of one kind of bad: values, arrays, joints, stamps."""
     stamp = {"future": (k + 10**6) * 1_000_000, "repeated": k * 1_000_000, "out_of_order": (k - 50) * 1_000_000}
@@ -543,20 +689,24 @@ def _trigger_a_kill(harness: Harness, pid: int) -> tuple[int, float] | None:
     return (int(killed[0][0]), float(killed[0][1])) if killed else None
 
 
-def _landed(harness: Harness, name: str, fired: int) -> int:
-    """The sample at which the kill of `name` landed, as its own messages say where they can; else `fired`.
+def judge_kill(harness: Harness, trace: Trace, wait: bool = False) -> str:
+    """Where the kill (harness.kill) landed, by `trace`: sets harness.under_way; the note that says so.
 
-    The controller's last command and the state estimator's last estimate, a killed driver's last
-    sample (the trigger reads the newest sample it has, which may be a tick or more old under load).
+    At the killed node's own last message where it has them (the controller's last command, the
+    state estimator's last estimate), a killed driver's last sample; else the trigger's sample.
+    With `wait` (the monitor's trace, which lags), up to 30 s for those messages to come first.
     """
-    anchor = {"gaze_controller": harness.trace.command_ticks, "state_estimator": harness.trace.estimate_ticks}.get(name)
+    assert harness.kill is not None, "a kill case"
+    name, fired, reading = harness.kill
+    anchor = {"gaze_controller": trace.command_ticks, "state_estimator": trace.estimate_ticks}.get(name)
     if anchor is not None:
-        # Its messages come to the monitor later than the samples: up to the kill first (30 s at most).
-        harness.try_spin_until(lambda: bool(anchor) and anchor[-1] >= fired - 5, 30.0)
-        return _last_message(anchor, fired)
-    if name in _HOLD_THE_DRIVER:
-        return harness.tick
-    return fired
+        if wait:
+            harness.try_spin_until(lambda: bool(anchor) and anchor[-1] >= fired - 5, 30.0)
+        landed = _last_message(anchor, fired)
+    else:
+        landed = trace.newest if name in _HOLD_THE_DRIVER else fired
+    harness.under_way, state = _mid_saccade(trace, landed, reading)
+    return state
 
 
 def _mid_saccade(trace: Trace, killed: int, fired: tuple[int, float] | None = None) -> tuple[bool, str]:
@@ -618,12 +768,20 @@ class Trigger:
 
 
 def _settled(harness: Harness, target: dict[str, float]) -> bool:
-    """The last 300 ticks within 0.5 deg of `target`; sent again every 0.2 s (a restarted controller has none)."""
+    """The last 300 ticks within 0.5 deg of `target`; sent again every 0.2 s (a restarted controller has none).
+
+    Beside a Record (the monitor takes the newest sample only) the samples it got of those ticks,
+    the first of them 250 ticks back at least: the record's bag tells the case's verdict.
+    """
     now = time.monotonic()
     if now >= harness.next_target:
         harness.send_target(target)
         harness.next_target = now + 0.2
     positions, k = harness.trace.positions, harness.tick
+    if harness.record is not None:
+        got = [i for i in range(k - 299, k + 1) if i in positions]
+        return bool(got) and got[0] <= k - 250 and all(
+            abs(positions[i][j] - target[j]) <= math.radians(0.5) for i in got for j in JOINTS)
     return all(k - i in positions and all(abs(positions[k - i][j] - target[j]) <= math.radians(0.5) for j in JOINTS)
                for i in range(300))
 
@@ -715,12 +873,13 @@ def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
         harness.checks["reported"] = harness.try_spin_until(lambda: death.search(bringup.text()) is not None, 10.0)
         harness.notes.append(f"reported {time.monotonic() - killed_at:.2f} s after the kill"
                              if harness.checks["reported"] else "NOT reported within 10 s")
-        # The monitor's trace up to the kill (a killed driver's last sample is just before it): mid-saccade?
-        # It may be seconds behind, and it may never get them all (a stopped suite's last samples).
-        harness.try_spin_until(lambda: harness.tick >= killed, 30.0)
-        landed = _landed(harness, name, killed)
-        harness.under_way, state = _mid_saccade(harness.trace, landed, fired)
-        harness.notes.append(f"trigger at sample {killed}, the monitor at tick {monitor} then; {state}")
+        harness.notes.append(f"trigger at sample {killed}, the monitor at tick {monitor} then")
+        harness.kill = (name, killed, fired)
+        if harness.record is None:  # else judged from its bag (run_case)
+            # The monitor's trace up to the kill (a killed driver's last sample is just before it): mid-saccade?
+            # It may be seconds behind, and it may never get them all (a stopped suite's last samples).
+            harness.try_spin_until(lambda: harness.tick >= killed, 30.0)
+            harness.notes.append(judge_kill(harness, harness.trace, wait=True))
         if not respawn:
             exited = harness.try_spin_until(lambda: bringup.process.poll() is not None, 20.0)
             gone = exited and not any(alive(p) for p in bringup.pids().values())
@@ -738,13 +897,14 @@ def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
             harness.trace.restart()  # the new driver's ticks start at 0
             harness.fault_tick, harness.restarted_driver = 0, True
         harness.killed = ""  # from here on every child must run
+        def seen() -> str:  # the monitor's wall time includes how far it is behind: a record's bag times it in ticks
+            return "" if harness.record is not None else f" {time.monotonic() - killed_at:.2f} s after the kill"
+
         if _stops_the_current(name):  # a new driver drives at once: its first current is not the loop's resumption
             driving = harness.try_spin_until(_driving_again(harness), 30.0)
-            harness.notes.append(f"driving again {time.monotonic() - killed_at:.2f} s after the kill" if driving
-                                 else "not driving again within 30 s")
+            harness.notes.append(f"driving again{seen()}" if driving else "not driving again within 30 s")
         resumed = harness.try_spin_until(lambda: _settled(harness, SACCADE), 30.0)
-        harness.notes.append(f"at the target {time.monotonic() - killed_at:.1f} s after the kill" if resumed
-                             else "not at the target within 30 s")
+        harness.notes.append(f"at the target{seen()}" if resumed else "not at the target within 30 s")
         if not whole and not _stops_the_current(name):
             harness.notes.append(f"{zero_samples(harness.trace, harness.fault_tick)} samples at 0 A since the kill")
     return inject
@@ -993,12 +1153,13 @@ def _kill_cases() -> list[Case]:
             f"SIGKILL {name}", f"SIGKILL of {name} {_KILL_AT_DEG:g} deg into a 20 deg saccade, --respawn",
             must, _kill(name, respawn=True), _respawn_rule(within), lockstep=False, zero_current=within is not None,
             bringup=("--isolated", "--respawn"), target=SACCADE,
-            anchor=contract.STATE_ESTIMATE if name == "state_estimator" else contract.CURRENT_COMMAND))
+            anchor=contract.STATE_ESTIMATE if name == "state_estimator" else contract.CURRENT_COMMAND,
+            record=name not in _HOLD_THE_DRIVER))  # a new driver's ticks start at 0 again: no one record of both
     cases.append(Case(
         "SIGKILL gaze_controller, no --respawn", "SIGKILL of gaze_controller in a 20 deg saccade, no --respawn",
         zero + "reported; the bring-up stops the rest (exit 1)", _kill("gaze_controller", respawn=False),
         lambda r: _found("reported", "stopped")(r) and _zero_within(6.0)(r), recovers=False, lockstep=False,
-        zero_current=True, bringup=("--isolated",), target=SACCADE))
+        zero_current=True, bringup=("--isolated",), target=SACCADE, record=True))
     composed = {CONTAINER: ("the loop's process (gaze_sim, state_estimator, gaze_controller)",
                             "(the driver is gone: no current) reported, the whole suite started again, "
                             "the loop resumes"),
@@ -1008,12 +1169,13 @@ def _kill_cases() -> list[Case]:
         cases.append(Case(
             f"SIGKILL {name}", f"SIGKILL of {name}, {what}, in a 20 deg saccade, default layout (composed), --respawn",
             must, _kill(name, respawn=True), _respawn_rule(None), lockstep=False, bringup=("--respawn",),
-            target=SACCADE))
+            target=SACCADE, record=name not in _HOLD_THE_DRIVER))
     cases.append(Case(
         f"SIGKILL {AUX_CONTAINER}, no --respawn",
         f"SIGKILL of {AUX_CONTAINER} in a 20 deg saccade, default layout (composed), no --respawn",
         "reported; the bring-up stops the rest, the driver last with 0 A (exit 1)", _kill(AUX_CONTAINER, respawn=False),
-        _found("reported", "stopped", "driver zeroed"), recovers=False, lockstep=False, bringup=(), target=SACCADE))
+        _found("reported", "stopped", "driver zeroed"), recovers=False, lockstep=False, bringup=(), target=SACCADE,
+        record=True))
     cases.append(Case(
         "SIGKILL gaze-bringup", "SIGKILL of gaze-bringup itself (isolated: one process per node)",
         "no node process left after 2 s", _kill_bringup, _found("gone"), recovers=False, lockstep=False,
@@ -1133,7 +1295,7 @@ def run_case(case: Case, domain: int) -> Result:
     rclpy.init(context=context, domain_id=domain)
     workdir = Path(tempfile.mkdtemp(prefix="gaze_faults_"))
     harness = Harness(context, lockstep=case.lockstep, workdir=workdir, bringup_options=case.bringup,
-                      estimates=case.anchor == contract.STATE_ESTIMATE)
+                      estimates=case.anchor == contract.STATE_ESTIMATE, record=case.record)
     if monitor:
         harness.notes.append(monitor)
     try:
@@ -1144,7 +1306,12 @@ def run_case(case: Case, domain: int) -> Result:
         case.inject(harness)
         if case.watch:
             harness.spin_for(1.5 + _STALL_RESYNC)
-            result = measure(case, harness, harness.fault_tick, case.target)
+            trace, source = harness.trace, "the monitor's trace"
+            if harness.record is not None:
+                trace, source = harness.record.stop(), f"the bag of gaze-bag record ({harness.record.scheduling()})"
+                if harness.kill is not None:
+                    harness.notes.append(judge_kill(harness, trace))
+            result = measure(case, harness, harness.fault_tick, case.target, trace, source)
         else:
             result = Result(case, peak_current=None)
         if harness.restarted_driver:
