@@ -125,3 +125,34 @@ def test_a_real_time_recording_counts_the_samples_lost_at_its_ends(ros_context: 
     for topic in (STATES, COMMANDS):
         with pytest.raises(MissingMessages, match=rf"{topic} lacks {lost_counts[topic]} sample\(s\)"):
             check_every_tick(bag, 1e-3, [topic])
+
+
+def test_a_recording_whose_driver_ended_while_it_stalled_says_its_end_is_unknown(
+        ros_context: Context, child_env: dict[str, str], tmp_path: Path) -> None:
+    # The driver publishes 300 samples more while the recorder is stopped (SIGSTOP), then ends. What the
+    # recorder got of them, and whether it lost any after the last it got, nothing tells: its window
+    # ends at its newest sample, so that a loss there went uncounted and the bag was taken as whole.
+    driver = RealTimeDriver(ros_context)
+    bag, log = tmp_path / "bag", tmp_path / "record.log"
+    recorder = subprocess.Popen([str(Path(sys.executable).parent / "gaze-bag"), "record", "--out", str(bag),
+                                 "--topics", STATES], stdout=log.open("w"), stderr=subprocess.STDOUT, env=child_env)
+    try:
+        _wait(lambda: driver.states.get_subscription_count() > 0, "the recorder's reader")
+        driver.run(AFTER)
+        os.kill(recorder.pid, signal.SIGSTOP)
+        try:
+            driver.run(300)
+            driver.destroy_node()  # the driver is gone before the recorder runs again
+        finally:
+            os.kill(recorder.pid, signal.SIGCONT)
+        time.sleep(1.0)  # it listens on: no sample comes any more
+    finally:
+        status = interrupt(recorder, log)
+    output = log.read_text()
+    assert status == 0, output
+    unknown = re.search(rf"UNKNOWN END of {STATES}: it stalled for (\d+) ms right after its last sample \(tick (\d+)\)",
+                        output)
+    assert unknown, output
+    assert int(unknown[1]) >= 250 and AFTER - 1 <= int(unknown[2]) <= AFTER + 299, output
+    with pytest.raises(MissingMessages, match=rf"{STATES} may lack samples after its last, tick {unknown[2]}"):
+        check_every_tick(bag, 1e-3, [STATES])

@@ -20,6 +20,7 @@ import sqlite3
 import struct
 import time
 import zlib
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -65,7 +66,7 @@ from gaze_msgs_py.errors import GazeError, ParameterValueError
 __all__ = [
     "BagError", "BagNotFound", "UnreadableBag", "UnknownTopic", "MissingMessages", "UnexpectedType",
     "STORAGES", "DEFAULT_STORAGE", "TYPESTORE",
-    "BagRecorder", "TickAccount", "check_every_tick", "spin_until_quiet",
+    "BagRecorder", "TickAccount", "check_every_tick", "expected_ticks", "unknown_ends", "spin_until_quiet",
     "BagPlayer", "Remap", "remapped", "BagMessage", "BagTopic", "BagSummary",
     "record_topics", "playback_topics", "summarize", "read_raw", "read_messages", "read_ros_messages",
     "RepairedBag", "repair",
@@ -83,9 +84,12 @@ _RECORD_DEPTH = 1000  # for the bag's metadata only: history is KEEP_ALL
 # (gaze_sim.node.RECORDER_WINDOW); acknowledging every 4 leaves it room to go on meanwhile.
 _ACK_EVERY = 4  # [samples]
 _FLUSH_PERIOD = 0.5  # [s] of wall time between putting what was written on disk
-_BEAT_PERIOD = 0.01  # [s] of wall time between heartbeats, until every stamped topic's first sample came
+_BEAT_PERIOD = 0.01  # [s] of wall time between heartbeats (its stalls: io.recording_window)
+_STALLS_KEPT = 1000  # the recorder's latest stalls: only those after a head's last sample matter
 _DRIVER = "gaze_sim"  # the node whose "driver" status says whether a head runs in real time
 _EXPECTED_KEY = "gaze.expected_ticks:"  # + topic: the bag's custom data "first last" of a real-time window
+# + topic: "tick ms": the recorder stalled for ms right after the topic's head's last sample, tick, came
+_UNKNOWN_END_KEY = "gaze.unknown_end:"
 
 
 # --- errors ------------------------------------------------------------------------------------
@@ -276,10 +280,12 @@ class BagRecorder:
         }
         self._status_sub = node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_status,
                                                     contract.DIAGNOSTICS_QOS) if self._ticked else None
-        # The heartbeat: a stall after a reader matched and before its first sample may have lost samples.
+        # The heartbeat: a stall after a reader matched and before its first sample may have lost samples,
+        # and so may one right after a head's last sample (io.recording_window).
         self._awaiting_first = set(self._ticked)
         self._matched: set[str] = set()
         self._last_beat_ns = time.monotonic_ns()
+        self._stalls: deque[tuple[int, int]] = deque(maxlen=_STALLS_KEPT)
         self._beat_timer = node.create_timer(_BEAT_PERIOD, self._beat,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME)) if self._ticked else None
 
@@ -306,14 +312,14 @@ class BagRecorder:
             self._acknowledge(topic, stamp)
 
     def _beat(self) -> None:
-        """The recorder's heartbeat while a stamped topic awaits its first sample; which readers matched by now."""
+        """The recorder's heartbeat: its stalls; while a stamped topic awaits its first sample, the readers matched."""
         now = time.monotonic_ns()
-        self._note_stall(now, list(self._awaiting_first))
-        self._matched.update(t for t in self._awaiting_first if self._subscriptions[t].get_publisher_count())
+        if now - self._last_beat_ns > STALL_NS:
+            self._stalls.append((self._last_beat_ns, now))
+        if self._awaiting_first:
+            self._note_stall(now, list(self._awaiting_first))
+            self._matched.update(t for t in self._awaiting_first if self._subscriptions[t].get_publisher_count())
         self._last_beat_ns = now
-        if not self._awaiting_first and self._beat_timer is not None:
-            self._node.destroy_timer(self._beat_timer)
-            self._beat_timer = None
 
     def _note_stall(self, now: int, topics: Sequence[str]) -> None:
         """A heartbeat missed since the last: for `topics` matched before it, their window starts at the last beat."""
@@ -388,6 +394,16 @@ class BagRecorder:
         return self._ticks.missing()
 
     @property
+    def unknown_ends(self) -> dict[str, tuple[int, int]]:
+        """Per stamped topic of a real-time head whose end is unknown (io.recording_window): last tick, stall [ms]."""
+        ends = {}
+        for topic, window in self._window_of.items():
+            stall = window.unknown_end(self._stalls) if _head_of(topic) in self._real_time else None
+            if stall is not None:
+                ends[topic] = (window.newest, (stall[1] - stall[0]) // 1_000_000)
+        return ends
+
+    @property
     def edges(self) -> dict[str, tuple[int, int]]:
         """Per stamped loop topic: of `missing`, those before the first received and after the last."""
         self._expect_windows()
@@ -428,6 +444,8 @@ class BagRecorder:
             self._node.destroy_publisher(ack)
         for topic, (first, last) in self._expect_windows().items():
             writer.set_custom_data(f"{_EXPECTED_KEY}{topic}", f"{first} {last}")
+        for topic, (tick, stall_ms) in self.unknown_ends.items():
+            writer.set_custom_data(f"{_UNKNOWN_END_KEY}{topic}", f"{tick} {stall_ms}")
         writer.close()
 
     def __enter__(self) -> BagRecorder:
@@ -578,6 +596,10 @@ def check_every_tick(bag: Path | str, sample_time: float,
     for topic, (first, last) in expected_ticks(bag).items():
         if topic in topics:
             account.expect(topic, first, last)  # a real-time recording's ends: what it lost there too
+    for topic, (tick, stall_ms) in unknown_ends(bag).items():
+        if topic in topics:
+            raise MissingMessages(f"{bag}: {topic} may lack samples after its last, tick {tick}: the recorder stalled "
+                                  f"for {stall_ms} ms right after it and no more came (the driver ended meanwhile)")
     for topic in topics:
         gaps = account.gaps(topic)
         if gaps:
@@ -589,17 +611,27 @@ def check_every_tick(bag: Path | str, sample_time: float,
 
 def expected_ticks(bag: Path | str) -> dict[str, tuple[int, int]]:
     """Per topic, the first and last sample a real-time recording was due to get (its window; BagRecorder)."""
+    return _custom_pairs(bag, _EXPECTED_KEY)
+
+
+def unknown_ends(bag: Path | str) -> dict[str, tuple[int, int]]:
+    """Per topic of a real-time recording whose end is not known: its last tick and the stall after it [ms]."""
+    return _custom_pairs(bag, _UNKNOWN_END_KEY)
+
+
+def _custom_pairs(bag: Path | str, prefix: str) -> dict[str, tuple[int, int]]:
+    """The bag's custom data under `prefix` + topic, each two integers, by topic."""
     metadata = Path(bag) / "metadata.yaml"
     try:
         custom = (yaml.safe_load(metadata.read_text()) or {}).get("rosbag2_bagfile_information", {}).get("custom_data")
     except (OSError, yaml.YAMLError, AttributeError) as error:
         raise UnreadableBag(f"{bag}: {metadata.name} unreadable: {error}") from None
-    windows = {}
+    pairs = {}
     for key, value in (custom or {}).items():
-        if key.startswith(_EXPECTED_KEY):
-            first, last = value.split()
-            windows[key[len(_EXPECTED_KEY):]] = (int(first), int(last))
-    return windows
+        if key.startswith(prefix):
+            first, second = value.split()
+            pairs[key[len(prefix):]] = (int(first), int(second))
+    return pairs
 
 
 def spin_until_quiet(executor: Executor, recorder: BagRecorder, *, quiet: float = 0.2, limit: float = 5.0) -> None:

@@ -12,7 +12,12 @@ arrival - k T) lies within the best delivery latency of the schedule.
   where the stall began. Without such a stall the first sample received is the first the writer
   sent it (what it published before it matched the reader was never the recorder's to get).
 - The end: the recorder's stop (what was in flight still comes in), or the newest sample of the
-  head where that is earlier (a driver that ended before the stop published no more).
+  head where that is earlier (a driver that ended before the stop published no more). That end
+  is not known where the recorder stalled right after the newest sample was due (its heartbeat
+  stood still from before it would have got the next one until after that one was due): the
+  driver may have published more meanwhile and ended, and those are lost without a trace. The
+  window then ends at the newest sample all the same, and `unknown_end` says so (the recorder
+  reports it and writes it into the bag, whose check refuses it).
 
 In lockstep the schedule is the loop's, not the wall clock's, and the recorder holds the loop
 back: no window is kept there.
@@ -20,6 +25,7 @@ back: no window is kept there.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 STALL_NS = 50_000_000  # [ns] of a recorder's heartbeat standing still that count as a stall
@@ -33,11 +39,13 @@ class RecordingWindow:
     stall_from_ns: dict[str, int] = field(default_factory=dict)  # per topic: a stall before its first sample
     offset_ns: int | None = None  # t0 of the driver's schedule: min over arrival - stamp
     newest: int = -1  # the newest sample of any topic of the head
+    newest_arrival_ns: int = 0  # when it arrived
     stopped_ns: int | None = None  # when the recorder stopped listening
 
     def arrived(self, stamp_ns: int, arrival_ns: int, schedule: bool) -> None:
         """A sample stamped `stamp_ns` arrived at `arrival_ns`; `schedule`: it is the driver's own (joint states)."""
-        self.newest = max(self.newest, stamp_ns // self.sample_ns)
+        if stamp_ns // self.sample_ns >= self.newest:
+            self.newest, self.newest_arrival_ns = stamp_ns // self.sample_ns, arrival_ns
         if schedule and (self.offset_ns is None or arrival_ns - stamp_ns < self.offset_ns):
             self.offset_ns = arrival_ns - stamp_ns
 
@@ -52,3 +60,17 @@ class RecordingWindow:
         if self.stopped_ns is not None:
             last = min(last, (self.stopped_ns - self.offset_ns) // self.sample_ns)
         return (first, last) if first <= last else None
+
+    def unknown_end(self, stalls: Sequence[tuple[int, int]]) -> tuple[int, int] | None:
+        """The stall (from, to) [monotonic ns] that hides whether samples after the newest were lost; or None.
+
+        Only where the head's samples ended before the recorder's stop (else its stop is the end).
+        `stalls`: when the recorder's heartbeat stood still for more than STALL_NS.
+        """
+        if self.offset_ns is None or self.newest < 0:
+            return None
+        stopped = self.stopped_ns if self.stopped_ns is not None else max((b for _, b in stalls), default=0)
+        if (stopped - self.offset_ns) // self.sample_ns <= self.newest + STALL_NS // self.sample_ns:
+            return None  # it stopped listening right after: what came later is not its to get
+        due = self.offset_ns + self.newest * self.sample_ns
+        return next(((a, b) for a, b in stalls if b > due and a < self.newest_arrival_ns + STALL_NS), None)

@@ -141,6 +141,10 @@ def report_losses(recorder: BagRecorder) -> None:
         print("gaze-bag record: of those, before the first / after the last received (real time, due while it "
               "recorded): " + ", ".join(f"{topic} {before}/{after}" for topic, (before, after) in edges.items()),
               file=sys.stderr)
+    for topic, (tick, stall_ms) in recorder.unknown_ends.items():
+        print(f"gaze-bag record: UNKNOWN END of {topic}: it stalled for {stall_ms} ms right after its last sample "
+              f"(tick {tick}) and no more came; what the driver published meanwhile, before it ended, may be lost "
+              "and is not counted", file=sys.stderr)
     gaps = {topic: count for topic, count in recorder.sequence_gaps.items() if count}
     if gaps:
         print("gaze-bag record: LOST samples (gaps in their publishers' sequence numbers): "
