@@ -15,6 +15,7 @@ import rclpy
 from rclpy.context import Context
 
 from gaze_control.io.target_script import saccade_script
+from gaze_control.tools.suite_nodes import DriverLook
 from gaze_msgs_py.errors import GazeError
 
 from closed_loop import InProcessHead
@@ -39,6 +40,11 @@ def test_a_second_in_process_suite_refuses_and_the_first_finishes(ros_context: C
                                  capture_output=True, text=True, env=child_env, timeout=120)
         assert bringup.returncode == 2, bringup.stdout + bringup.stderr
         assert f"a driver runs already on ROS_DOMAIN_ID {domain_id}" in bringup.stderr, bringup.stderr
+        # The look runs on while its caller does other work (the suite's imports), and refuses all the same.
+        look = DriverLook(second_context, 2.0)
+        assert not look.done()
+        with pytest.raises(GazeError, match=rf"ROS_DOMAIN_ID {domain_id} .* not starting a second one"):
+            look.refuse()
         recording = first.run(wall_timeout=120.0)  # to the script's end, not stalled by a second suite
         assert recording.samples("pan").times[-1] >= SCRIPT.duration - 0.01
     finally:

@@ -10,6 +10,7 @@ ticks for good: each driver counts the other's controller as a second commander)
 from __future__ import annotations
 
 import importlib
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -89,11 +90,43 @@ def node_factories(params: Sequence[Path], *, lockstep: bool, overrides: NodeOve
 def in_process_nodes(context: Context, params: Sequence[Path], *, lockstep: bool = True,
                      overrides: NodeOverrides | None = None, namespace: str = DEFAULT_NAMESPACE,
                      tick_group: object | None = None) -> dict[str, Node]:
-    """Every node of the suite in `context`, in the head's `namespace`, by name in start order."""
-    refuse_a_second_driver(context, float(load_values(*params)["driver_check_time"]), namespace)
+    """Every node of the suite in `context`, in the head's `namespace`, by name in start order.
+
+    The look for a running driver goes on while the nodes' modules are imported (1.6 s of a fresh
+    process here): not while any node of the suite exists, which the running suite would see (a
+    second controller is a second commander: its driver holds 0 A).
+    """
+    look = DriverLook(context, float(load_values(*params)["driver_check_time"]), namespace)
     factories = node_factories(params, lockstep=lockstep, overrides=overrides, namespace=namespace,
                                tick_group=tick_group)
+    look.refuse()
     return {entry.name: factory(context=context) for entry, factory in zip(SUITE, factories, strict=True)}
+
+
+class DriverLook:
+    """refuse_a_second_driver's look, in a thread of its own from its start on, so that other work overlaps it."""
+
+    def __init__(self, context: Context, check_time: float, namespace: str = DEFAULT_NAMESPACE) -> None:
+        self._error: GazeError | None = None
+
+        def look() -> None:
+            try:
+                refuse_a_second_driver(context, check_time, namespace)
+            except GazeError as error:
+                self._error = error
+
+        self._thread = threading.Thread(target=look, name="gaze_driver_look", daemon=True)
+        self._thread.start()
+
+    def done(self) -> bool:
+        """Whether the look is over."""
+        return not self._thread.is_alive()
+
+    def refuse(self) -> None:
+        """Once the look is over: GazeError naming the domain and topic if it found a driver."""
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
 
 
 def refuse_a_second_driver(context: Context, check_time: float, namespace: str = DEFAULT_NAMESPACE) -> None:
