@@ -897,14 +897,17 @@ def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
             harness.trace.restart()  # the new driver's ticks start at 0
             harness.fault_tick, harness.restarted_driver = 0, True
         harness.killed = ""  # from here on every child must run
-        def seen() -> str:  # the monitor's wall time includes how far it is behind: a record's bag times it in ticks
-            return "" if harness.record is not None else f" {time.monotonic() - killed_at:.2f} s after the kill"
-
+        # The monitor's wall time includes how far it is behind: beside a record its bag times these in ticks.
+        timed = harness.record is None
         if _stops_the_current(name):  # a new driver drives at once: its first current is not the loop's resumption
             driving = harness.try_spin_until(_driving_again(harness), 30.0)
-            harness.notes.append(f"driving again{seen()}" if driving else "not driving again within 30 s")
+            if timed or not driving:
+                harness.notes.append(f"driving again {time.monotonic() - killed_at:.2f} s after the kill" if driving
+                                     else "the monitor did not see it driving again within 30 s")
         resumed = harness.try_spin_until(lambda: _settled(harness, SACCADE), 30.0)
-        harness.notes.append(f"at the target{seen()}" if resumed else "not at the target within 30 s")
+        if timed or not resumed:
+            harness.notes.append(f"at the target {time.monotonic() - killed_at:.1f} s after the kill" if resumed
+                                 else "the monitor did not see it at the target within 30 s")
         if not whole and not _stops_the_current(name):
             harness.notes.append(f"{zero_samples(harness.trace, harness.fault_tick)} samples at 0 A since the kill")
     return inject
@@ -1325,7 +1328,8 @@ def run_case(case: Case, domain: int) -> Result:
         if harness.executor_errors:
             notes.append(f"{harness.executor_errors} event(s) the events executor could not hand to Python, skipped")
         if harness.bringup is not None:
-            notes.append(_scheduling(harness.bringup.text()))
+            # Real time: what is measured depends on the machine's other work.
+            notes += [_scheduling(harness.bringup.text()), f"load average {os.getloadavg()[0]:.1f}"]
         result.note = "; ".join(filter(None, [*notes, result.note]))
         return result
     finally:
