@@ -191,6 +191,25 @@ def _publish_and_wait(publisher: object, messages: list[JointState]) -> None:
         assert publisher.wait_for_all_acked(Duration(seconds=10))  # type: ignore[attr-defined]
 
 
+def _record_while(bag: Path, env: dict[str, str], options: list[str], source: Node, publishers: list[Publisher],
+                  publish: Callable[[], None]) -> str:
+    """`gaze-bag record OPTIONS` while `publish()` runs, once every one of `publishers` (of `source`) matched it.
+
+    `source` is destroyed, the recorder stopped; its output.
+    """
+    recorder, log = start_recorder(bag, env, *options)
+    executor = make_executor("events", source.context)
+    executor.add_node(source)
+    try:
+        spin_until(executor, lambda: all(p.get_subscription_count() > 0 for p in publishers), timeout=20.0)
+        publish()
+    finally:
+        executor.shutdown()
+        source.destroy_node()
+        output = stop_recorder(recorder, log)
+    return output
+
+
 def _salvageable(bag: Path) -> int:
     """How many messages a repair would find in the bag's storage file now (a copy, the recorder still writing)."""
     from gaze_control.io import bags
@@ -254,19 +273,13 @@ def test_the_recorder_names_a_publisher_it_heard_only_after_it_had_published(
         early.publish(contract.state_estimate_message(k * 1_000_000, {"pan": contract.JointEstimate(0.0, 0.0, 0.0)}))
     on_time = source.create_publisher(JointState, contract.GAZE_TARGET, contract.TARGET_QOS)
     bag = tmp_path / "bag"
-    recorder, log = start_recorder(bag, child_env, "--topics", contract.STATE_ESTIMATE, contract.GAZE_TARGET,
-                                   "--executor", "single")
-    executor = make_executor("events", ros_context)
-    executor.add_node(source)
-    try:
-        spin_until(executor, lambda: on_time.get_subscription_count() > 0 and early.get_subscription_count() > 0,
-                   timeout=20.0)
+
+    def publish() -> None:
         _publish_and_wait(on_time, [contract.gaze_target_message({"pan": contract.GazeTarget(0.1)})])
         assert early.wait_for_all_acked(Duration(seconds=10))
-    finally:
-        executor.shutdown()
-        source.destroy_node()
-        output = stop_recorder(recorder, log)
+
+    output = _record_while(bag, child_env, ["--topics", contract.STATE_ESTIMATE, contract.GAZE_TARGET, "--executor",
+                                            "single"], source, [early, on_time], publish)
     assert len(list(read_ros_messages(bag, [contract.topic(contract.STATE_ESTIMATE)]))) == 10, output
     late = [line for line in output.splitlines() if "MATCHED LATE" in line]
     estimates = contract.topic(contract.STATE_ESTIMATE)
@@ -286,20 +299,15 @@ def test_the_default_recorder_names_a_target_publisher_it_heard_only_after_it_ha
     for _ in range(5):
         early.publish(target)  # to no one yet
     bag = tmp_path / "bag"
-    recorder, log = start_recorder(bag, child_env, "--topics", contract.GAZE_TARGET, contract.PARAMETER_ESTIMATES)
-    executor = make_executor("events", ros_context)
-    executor.add_node(source)
-    try:
-        spin_until(executor, lambda: early.get_subscription_count() > 0 and on_time.get_subscription_count() > 0,
-                   timeout=20.0)
+
+    def publish() -> None:
         _publish_and_wait(early, [target])
-        estimates = dict.fromkeys(contract.JOINTS, (0.03, 0.05, 0.2, 0.15, 0.1))
-        on_time.publish(contract.parameter_estimates_message(estimates))
+        on_time.publish(contract.parameter_estimates_message(dict.fromkeys(contract.JOINTS, (0.03, 0.05, 0.2, 0.15,
+                                                                                             0.1))))
         assert on_time.wait_for_all_acked(Duration(seconds=10))
-    finally:
-        executor.shutdown()
-        source.destroy_node()
-        output = stop_recorder(recorder, log)
+
+    output = _record_while(bag, child_env, ["--topics", contract.GAZE_TARGET, contract.PARAMETER_ESTIMATES], source,
+                           [early, on_time], publish)
     assert len(list(read_ros_messages(bag, [contract.topic(contract.GAZE_TARGET)]))) == 1, output
     late = [line for line in output.splitlines() if "MATCHED LATE" in line]
     assert late == [f"gaze-bag record: MATCHED LATE: a publisher of {contract.topic(contract.GAZE_TARGET)} had "

@@ -128,6 +128,17 @@ def _normal_scheduling() -> None:
     os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # never a real-time busy loop
 
 
+def interrupt(process: subprocess.Popen[bytes], timeout: float) -> None:
+    """SIGINT to `process` (if it runs), SIGKILL if it has not ended `timeout` s later."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
 # Each child as gaze-bringup prints it: "name (pid N)" or "name [nodes] (pid N)", and when started
 # again "started name again (pid N)" (its death reads "name exited with code C, pid N").
 _PID = re.compile(r"started (\w+) again \(pid (\d+)\)|(\w+)(?: \[[^\]]*\])? \(pid (\d+)\)")
@@ -158,13 +169,7 @@ class Bringup:
 
     def stop(self) -> None:
         """SIGINT, then SIGKILL if it is still there after 30 s; SIGKILL to any node process it left."""
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-            try:
-                self.process.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
+        interrupt(self.process, 30.0)
         for pid in self.pids().values():
             if alive(pid):
                 os.kill(pid, signal.SIGKILL)  # a case's failure: they outlived their supervisor
@@ -234,13 +239,7 @@ class Record:
 
         FaultError where it did not end cleanly within 60 s or its bag is not there.
         """
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-            try:
-                self.process.wait(timeout=60)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
+        interrupt(self.process, 60.0)
         if self.process.returncode != 0 or not (self.bag / "metadata.yaml").exists():
             raise FaultError(f"gaze-bag record exited with {self.process.returncode}: {self.log.read_text()[-300:]}")
         return bag_trace(self.bag)
