@@ -23,7 +23,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, Header
+from std_msgs.msg import Header
 
 from gaze_control.io.bags import MissingMessages, UnreadableBag, check_every_tick, read_ros_messages, summarize
 from gaze_control.tools.bringup import Suite
@@ -285,30 +285,3 @@ def test_the_recorder_names_a_publisher_it_heard_only_after_it_had_published(
     estimates = contract.topic(contract.STATE_ESTIMATE)
     assert late == [f"gaze-bag record: MATCHED LATE: a publisher of {estimates} had sent 15 sample(s) "
                     "before the recorder heard it; they are not in the bag"], output
-
-
-def test_the_default_recorder_names_a_target_publisher_it_heard_only_after_it_had_published(
-        ros_context: Context, child_env: dict[str, str], tmp_path: Path) -> None:
-    # `gaze-target` sent to the head before the recorder matched: those targets are not in the bag. The
-    # default (events) executor gives no message info, so this was reported only with `--executor single`.
-    source = Node("source", context=ros_context, namespace=contract.DEFAULT_NAMESPACE)
-    early = source.create_publisher(JointState, contract.GAZE_TARGET, contract.TARGET_QOS)
-    on_time = source.create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES,
-                                      contract.topic_qos(contract.PARAMETER_ESTIMATES))
-    target = contract.gaze_target_message({"pan": contract.GazeTarget(0.1)})
-    for _ in range(5):
-        early.publish(target)  # to no one yet
-    bag = tmp_path / "bag"
-
-    def publish() -> None:
-        _publish_and_wait(early, [target])
-        on_time.publish(contract.parameter_estimates_message(dict.fromkeys(contract.JOINTS, (0.03, 0.05, 0.2, 0.15,
-                                                                                             0.1))))
-        assert on_time.wait_for_all_acked(Duration(seconds=10))
-
-    output = _record_while(bag, child_env, ["--topics", contract.GAZE_TARGET, contract.PARAMETER_ESTIMATES], source,
-                           [early, on_time], publish)
-    assert len(list(read_ros_messages(bag, [contract.topic(contract.GAZE_TARGET)]))) == 1, output
-    late = [line for line in output.splitlines() if "MATCHED LATE" in line]
-    assert late == [f"gaze-bag record: MATCHED LATE: a publisher of {contract.topic(contract.GAZE_TARGET)} had "
-                    "sent 5 sample(s) before the recorder heard it; they are not in the bag"], output

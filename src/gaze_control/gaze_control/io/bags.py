@@ -235,19 +235,14 @@ class BagRecorder:
     holds its loop back for it. With `message_info` (the callbacks then take rclpy's message info,
     which the events executor cannot give), each publisher's samples are followed by their
     publication sequence numbers: `late` names the publishers matched after they had published
-    (their earlier samples never came), `sequence_gaps` the samples lost in between. Without it,
-    `sequence_node` does so for the topics that are not per tick (targets, estimates, events,
-    diagnostics): a second node that the caller spins on an executor that gives message info
-    (the single-threaded one, too slow for the loop's kHz topics, whose losses the stamps tell);
-    those subscriptions only count, the messages are written by the first.
+    (their earlier samples never came), `sequence_gaps` the samples lost in between.
 
     Timestamps are receive times on the system clock (time.time_ns() in the callback), made
     strictly increasing so that readers, which order by time, keep the order of arrival.
     """
 
     def __init__(self, node: Node, path: Path | str, *, topics: Sequence[str] | None = None,
-                 storage: str = DEFAULT_STORAGE, sample_ns: int = 1_000_000, message_info: bool = False,
-                 sequence_node: Node | None = None) -> None:
+                 storage: str = DEFAULT_STORAGE, sample_ns: int = 1_000_000, message_info: bool = False) -> None:
         self.path = Path(path)
         self.topics = record_topics(topics)
         self.counts: dict[str, int] = dict.fromkeys(self.topics, 0)
@@ -283,14 +278,6 @@ class BagRecorder:
                                             _recording_qos(topic), raw=True)
             for topic in self.topics
         }
-        # Their publishers' sequence numbers, on the caller's second node (events executor: no message info there).
-        self._sequence_node = sequence_node if not message_info else None
-        self._sequence_subs: dict[str, Subscription] = {} if self._sequence_node is None else {
-            topic: self._sequence_node.create_subscription(contract.topic_type(topic), topic,
-                                                           partial(self._count_sequence, topic),
-                                                           _recording_qos(topic), raw=True)
-            for topic in self.topics if contract.contract_name(topic) not in _PER_TICK_TOPICS}
-        self.sequence_counted = 0  # messages whose sequence number was counted on `sequence_node`
         self._status_sub = node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_status,
                                                     contract.DIAGNOSTICS_QOS) if self._ticked else None
         # The heartbeat: a stall after a reader matched and before its first sample may have lost samples,
@@ -372,14 +359,6 @@ class BagRecorder:
         if sequence:  # 0 or None where the middleware does not number its samples
             self._sequences.add(topic, sequence, self._subscriptions[topic].get_publisher_count)
 
-    def _count_sequence(self, topic: str, data: bytes, info: dict[str, int | None]) -> None:
-        if self._writer is None:
-            return
-        self.sequence_counted += 1
-        sequence = info.get("publication_sequence_number")
-        if sequence:
-            self._sequences.add(topic, sequence, self._sequence_subs[topic].get_publisher_count)
-
     def _acknowledge(self, topic: str, stamp: int) -> None:
         """Tell the head's lockstep simulator how far its stamped topics are written (every _ACK_EVERY samples).
 
@@ -456,9 +435,6 @@ class BagRecorder:
             return
         for subscription in self._subscriptions.values():
             self._node.destroy_subscription(subscription)
-        if self._sequence_node is not None:
-            for subscription in self._sequence_subs.values():
-                self._sequence_node.destroy_subscription(subscription)
         if self._status_sub is not None:
             self._node.destroy_subscription(self._status_sub)
         for timer in (self._flush_timer, self._beat_timer):
@@ -489,7 +465,6 @@ def _head_of(topic: str) -> str:
 
 # The loop's topics with one message per sample, stamped t_k.
 _TICKED_TOPICS = (contract.JOINT_STATES, contract.STATE_ESTIMATE, contract.CURRENT_COMMAND)
-_PER_TICK_TOPICS = (*_TICKED_TOPICS, contract.CONTROLLER_MODE)  # a message every tick (mode: unstamped)
 
 
 def header_stamp_ns(data: bytes) -> int | None:

@@ -12,11 +12,13 @@ arrive until Ctrl-C, SIGTERM or SIGHUP, then closes the bag: nothing received is
 keeps the absolute names it saw. Its summary names what never came: samples of the loop's ticks
 (in real time also those due before the first and after the last it got, by the driver's schedule,
 from a stall before its first sample to its stop, and an end it cannot know, where it stalled
-after a driver's last sample; the bag keeps both for check_every_tick), publishers it matched
-only after they had published and gaps in their samples (by the samples' publication sequence
-numbers: of every topic with `--executor single`, which is slower; with the default events
-executor, which cannot hand them over, of the topics not per tick, followed on a second node on
-a single-threaded executor: targets, estimates, events, diagnostics). In lockstep each head's
+right after a driver's last sample; the bag keeps both for check_every_tick), and with
+`--executor single` (slower) publishers it matched only after they had published and gaps in
+their samples (by the samples' publication sequence numbers). Only with that executor: the
+events one cannot hand message info to Python, and a second reader for the numbers beside the
+writing one matches each publisher on its own, so its first sample need not be the bag's (tried:
+under load it matched after the writing reader had the first target, and it would name a
+publisher whose samples are all in the bag). In lockstep each head's
 simulator waits for it, so it loses nothing; in real time `--priority` runs it SCHED_FIFO (where
 permitted), so that it keeps up with a loop that runs at such a priority itself. A recorder
 killed outright (SIGKILL, power) leaves a bag without its index: `repair` makes it whole up to
@@ -34,7 +36,6 @@ import math
 import os
 import signal
 import sys
-import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from datetime import datetime, timezone
@@ -113,72 +114,25 @@ def record(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
     if options.priority:
         print(f"gaze-bag record: {request_realtime_priority(options.priority)}", flush=True)  # before rclpy's threads
     with ros_node("gaze_bag_recorder", ros_args) as (node, stop):
-        # Message info (sequence numbers) only with the single-threaded executor: the events one cannot hand
-        # it over. With that one the publishers of the topics not per tick are followed on a second node.
+        # Message info (sequence numbers) only with the single-threaded executor: the events one cannot hand it over.
         executor = make_executor(options.executor)
-        single = options.executor == "single"
-        counting = SequenceCounting(None if single else Node("gaze_bag_sequences", namespace=node.get_namespace()))
-        try:
-            with BagRecorder(node, options.out, topics=topics, storage=options.storage, message_info=single,
-                             sequence_node=counting.node) as recorder:
-                executor.add_node(node)
-                print(f"recording {len(topics)} topics to {options.out} ({options.storage}); Ctrl-C stops",
-                      flush=True)
-                try:
-                    # spin_once in a loop: the events executor's spin() never returns to Python.
-                    while not stop.requested and executor.context.ok():
-                        executor.spin_once(timeout_sec=0.1)
-                        counting.spin(recorder)
-                    recorder.end_window()  # what is still in flight goes in, but nothing due later is expected
-                    spin_until_quiet(executor, recorder)
-                    counting.spin(recorder, until_quiet=True)
-                finally:
-                    executor.shutdown()
-        finally:
-            counting.close()  # after the recorder has let go of its subscriptions there
+        with BagRecorder(node, options.out, topics=topics, storage=options.storage,
+                         message_info=options.executor == "single") as recorder:
+            executor.add_node(node)
+            print(f"recording {len(topics)} topics to {options.out} ({options.storage}); Ctrl-C stops",
+                  flush=True)
+            try:
+                # spin_once in a loop: the events executor's spin() never returns to Python.
+                while not stop.requested and executor.context.ok():
+                    executor.spin_once(timeout_sec=0.1)
+                recorder.end_window()  # what is still in flight goes in, but nothing due later is expected
+                spin_until_quiet(executor, recorder)
+            finally:
+                executor.shutdown()
         counts = ", ".join(f"{topic} {count}" for topic, count in recorder.counts.items() if count)
         print(f"recorded {recorder.received} messages to {options.out}" + (f": {counts}" if counts else ""))
         report_losses(recorder)
     return 0
-
-
-class SequenceCounting:
-    """The recorder's second node (BagRecorder's `sequence_node`) on a single-threaded executor, spun now and then.
-
-    Every _COUNT_PERIOD at most, for as long as it finds messages (up to _COUNT_BATCH): an idle
-    spin of that executor costs about 0.1 ms, which after every message of the loop's topics
-    would take more than the recording.
-    """
-
-    def __init__(self, node: Node | None) -> None:
-        self.node = node
-        self._executor = make_executor("single") if node is not None else None
-        if self._executor is not None and node is not None:
-            self._executor.add_node(node)
-        self._next = 0.0
-
-    def spin(self, recorder: BagRecorder, until_quiet: bool = False) -> None:
-        """Count what came on its node; with `until_quiet`, until nothing more comes (at most 5 s)."""
-        now = time.monotonic()
-        if self._executor is None or (now < self._next and not until_quiet):
-            return
-        self._next = now + _COUNT_PERIOD
-        deadline = now + 5.0
-        for _ in range(_COUNT_BATCH if not until_quiet else 1 << 30):
-            before = recorder.sequence_counted
-            self._executor.spin_once(timeout_sec=0.0 if not until_quiet else 0.05)
-            if recorder.sequence_counted == before or time.monotonic() > deadline:
-                return
-
-    def close(self) -> None:
-        """Its executor and node, gone."""
-        if self._executor is not None and self.node is not None:
-            self._executor.shutdown()
-            self.node.destroy_node()
-
-
-_COUNT_PERIOD = 0.01  # [s]
-_COUNT_BATCH = 100  # messages per spin of SequenceCounting at most
 
 
 def report_losses(recorder: BagRecorder) -> None:
@@ -311,8 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
     recorder.add_argument("--storage", choices=sorted(STORAGES), default=DEFAULT_STORAGE)
     recorder.add_argument("--executor", choices=sorted(EXECUTORS), default=DEFAULT_EXECUTOR,
                           help=f"rclpy executor (default {DEFAULT_EXECUTOR}: 18,000 messages/s here; single: "
-                          "2,700/s, but it gives the sequence numbers that name late-matched publishers of the "
-                          "loop's per-tick topics too)")
+                          "2,700/s, but only it gives the sequence numbers that name late-matched publishers)")
     recorder.add_argument("--priority", type=fifo_priority, default=0, metavar="N",
                           help="run SCHED_FIFO at this priority where permitted (0, the default: normal scheduling)")
     recorder.set_defaults(run=record)
