@@ -6,6 +6,7 @@ Smoke tests: they check that the pieces do what the benchmark says they do, neve
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -22,6 +23,7 @@ from gaze_control.tools.bench.baseline import (
 from gaze_control.tools.bench.loop import LoopSetup, loop_setup
 from gaze_control.tools.bench.report import saccade_table
 from gaze_control.tools.bench.settings import HOLD
+from gaze_control.tools.bench.sweep import MAX_RATIO, fails, sweep_cell, sweep_table
 from gaze_control.tools.bench.timing import median_after, timed_calls, timing, wake_penalty, wake_penalty_line
 from gaze_control.tools.experiments import DWELL, SaccadeReport
 
@@ -90,3 +92,23 @@ def test_baseline_rows_print_in_the_experiments_table_format() -> None:
     row = SaccadeReport("head_3c", "ruckig+inner", "pan", 1.0, 10.0, "+", 112.0, 84.4, 1.327, 0.363, 4, True, 83.0)
     table = saccade_table([row])
     assert table.splitlines()[2] == "| head_3c | ruckig+inner | 10 | + | 112 | 84.4 | 1.327 | 83 | 1.349 | 0.363 | 4 |"
+
+
+def test_the_encoder_sweep_counts_what_fails_and_draws_the_noise_by_seed(setup_3c: LoopSetup) -> None:
+    fine = sweep_cell(setup_3c, 17, 0.0, 1, (AMPLITUDE,))
+    assert len(fine.saccades) == 2 and not fine.failing and fine.expected_fails == 0.0
+    assert fine.worst_passing_ratio <= MAX_RATIO
+    # 12 bits with 2e-4 rad: the noise differs by seed, so the seeds' saccades differ.
+    coarse = sweep_cell(setup_3c, 12, 2e-4, 2, (AMPLITUDE,))
+    assert len(coarse.saccades) == 4 and coarse.expected_fails > 0.0
+    assert [s.settle_ms for s in coarse.saccades[:2]] != [s.settle_ms for s in coarse.saccades[2:]]
+    assert [s for _, s in coarse.failing] == [s for s in coarse.saccades if fails(s)]
+    assert sweep_table([fine, coarse]).count("| head_3c |") == 2
+
+
+def test_a_saccade_fails_beyond_the_ratio_the_overshoot_or_unsettled() -> None:
+    good = SaccadeReport("p", "hybrid", "pan", 0.5, 10.0, "+", 100.0, 96.0, 100.0 / 96.0, 0.04, 1, True)
+    assert not fails(good)
+    assert fails(replace(good, ratio=1.051))
+    assert fails(replace(good, overshoot_deg=0.051))
+    assert fails(replace(good, settled=False))

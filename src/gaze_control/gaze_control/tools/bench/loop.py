@@ -65,10 +65,10 @@ def loop_setup(params: Sequence[Path]) -> LoopSetup:
     )
 
 
-def new_axis(setup: LoopSetup) -> SimulatedAxis:
-    """A fresh simulated axis at rest."""
+def new_axis(setup: LoopSetup, seed: int = 0) -> SimulatedAxis:
+    """A fresh simulated axis at rest; `seed` draws its position noise."""
     return SimulatedAxis(setup.axis, sample_time=setup.sample_time, delay_samples=setup.delay_samples,
-                         substeps=setup.substeps)
+                         substeps=setup.substeps, seed=seed)
 
 
 @dataclass
@@ -97,9 +97,9 @@ class LoopRecord:
         return Samples(np.arange(len(self.measured)) * sample_time, np.array(self.measured), np.array(self.commands))
 
 
-def run_loop(setup: LoopSetup, control: HybridConfig, references: Sequence[Target]) -> LoopRecord:
+def run_loop(setup: LoopSetup, control: HybridConfig, references: Sequence[Target], seed: int = 0) -> LoopRecord:
     """Sample k: encoder -> Kalman filter -> controller -> drive, as the nodes do, without ROS."""
-    axis = new_axis(setup)
+    axis = new_axis(setup, seed)
     kalman = KalmanFilter(setup.kalman, sample_time=setup.sample_time)
     controller = HybridController(control)
     model, plant = setup.model, setup.axis.plant

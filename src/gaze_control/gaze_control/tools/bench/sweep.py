@@ -1,0 +1,146 @@
+"""The encoder sweep of issue 12, item 1, without ROS: every resolution and noise level, several seeds.
+
+    taskset -c 0 nice -n 19 python -m gaze_control.tools.bench.sweep [--bits 12-20] [--noise 0,1e-4,2e-4]
+        [--seeds 8] [--params FILE ...]
+
+The hybrid in the benchmark's ROS-free loop (SimulatedAxis -> KalmanFilter -> HybridController, the
+true model, step targets, tools.bench.loop) on saccades between -A and +A for A = 10, 20 and 30 deg,
+with the encoder changed in the driver, the filter and the controller alike, as the shared encoder
+parameters change it in the suite. The driver's position noise differs by seed. A saccade fails beyond
+1.05x the rest-to-rest bound, beyond 0.05 deg of overshoot, or unsettled (issue 12, item 1). Beside
+each cell's fails, the yardstick: the fails an ideal hold would have, the sum over its saccades of the
+chance that an axis held from the achievable settle time at the best point reads outside the band
+once (SaccadeReport.hold_risk). A benchmark, not a test: it never fails on a number. About 2 s per
+run of 9 saccades (12-20 bits, 3 noise levels, 8 seeds, 2 plants: 432 runs, 15 min on one core).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from gaze_control.io.target_script import saccade_script
+from gaze_control.tools.bench.baseline import references, step_move
+from gaze_control.tools.bench.loop import LoopSetup, loop_setup, run_loop
+from gaze_control.tools.bench.report import _load
+from gaze_control.tools.bench.settings import AMPLITUDES, HOLD, JOINT, default_plants, suite_params
+from gaze_control.tools.experiments import DWELL, SaccadeReport
+from gaze_control.tools.experiments.saccades import saccade_reports
+
+# Issue 12, item 1: the most a saccade may take over the bound, and overshoot [deg].
+MAX_RATIO = 1.05
+MAX_OVERSHOOT_DEG = 0.05
+
+
+@dataclass(frozen=True)
+class SweepCell:
+    """One plant, encoder and noise level over every seed."""
+
+    plant: str
+    bits: int
+    noise: float  # [rad]
+    saccades: list[SaccadeReport]
+    failing: list[tuple[int, SaccadeReport]]  # (seed, saccade)
+
+    @property
+    def expected_fails(self) -> float:
+        """The ideal hold's fails: the sum of the saccades' hold_risk."""
+        return sum(s.hold_risk for s in self.saccades)
+
+    @property
+    def worst_passing_ratio(self) -> float:
+        """The largest ratio of a saccade that passed (the margin left on MAX_RATIO); NaN if none did."""
+        failed = {id(s) for _, s in self.failing}
+        return max((s.ratio for s in self.saccades if id(s) not in failed), default=math.nan)
+
+
+def fails(saccade: SaccadeReport) -> bool:
+    """Beyond item 1's limits: ratio, overshoot, or not settled."""
+    return saccade.ratio > MAX_RATIO or saccade.overshoot_deg > MAX_OVERSHOOT_DEG or not saccade.settled
+
+
+def with_encoder(setup: LoopSetup, counts: int, noise: float) -> LoopSetup:
+    """The setup with the driver's encoder changed, and the filter and controller told (the shared parameters)."""
+    return replace(setup, axis=setup.axis.with_changes(encoder_counts=counts, position_noise=noise),
+                   kalman=replace(setup.kalman, encoder_counts=counts, position_noise=noise),
+                   controller=replace(setup.controller, encoder_counts=counts))
+
+
+def sweep_cell(setup: LoopSetup, bits: int, noise: float, seeds: int,
+               amplitudes: Sequence[float] = AMPLITUDES) -> SweepCell:
+    """The saccades of every seed on one plant with a `bits`-bit encoder and `noise` [rad]."""
+    script = saccade_script(JOINT, amplitudes, start=HOLD, dwell=DWELL)
+    cell_setup = with_encoder(setup, 2**bits, noise)
+    targets = references(script, step_move, setup.sample_time)
+    saccades: list[SaccadeReport] = []
+    failing: list[tuple[int, SaccadeReport]] = []
+    for seed in range(seeds):
+        record = run_loop(cell_setup, cell_setup.controller, targets, seed=seed)
+        reports = saccade_reports(script, JOINT, record.samples(setup.sample_time), cell_setup.axis,
+                                  plant=setup.plant, mode="hybrid (ROS-free)", sample_time=setup.sample_time,
+                                  delay_samples=setup.delay_samples)
+        saccades += reports
+        failing += [(seed, s) for s in reports if fails(s)]
+    return SweepCell(setup.plant, bits, noise, saccades, failing)
+
+
+def cell_row(cell: SweepCell) -> str:
+    """One Markdown row: fails against the yardstick, the worst passing ratio, the failing saccades."""
+    overshoot = max(s.overshoot_deg for s in cell.saccades)
+    which = ", ".join(f"seed {seed} {s.amplitude_deg:g}{s.direction} {s.ratio:.2f}x {s.overshoot_deg:.3f} deg"
+                      for seed, s in cell.failing)
+    return (f"| {cell.plant} | {cell.bits} | {cell.noise:g} | {len(cell.failing)} / {len(cell.saccades)} | "
+            f"{cell.expected_fails:.1f} | {cell.worst_passing_ratio:.4f} | {overshoot:.3f} | {which} |")
+
+
+def sweep_table(cells: Sequence[SweepCell]) -> str:
+    """The table of every cell and the totals."""
+    lines = [
+        "| plant | bits | noise [rad] | failing saccades | ideal hold's fails | worst passing ratio | "
+        "max overshoot [deg] | failing (seed, A dir, ratio, overshoot) |",
+        "|---|---|---|---|---|---|---|---|",
+        *(cell_row(cell) for cell in cells),
+    ]
+    total = sum(len(c.failing) for c in cells)
+    saccades = sum(len(c.saccades) for c in cells)
+    expected = sum(c.expected_fails for c in cells)
+    worst = max((c.worst_passing_ratio for c in cells if not math.isnan(c.worst_passing_ratio)), default=math.nan)
+    lines.append(f"\nFailing: {total} of {saccades} saccades (the ideal hold: {expected:.1f}); "
+                 f"worst passing ratio {worst:.4f}.")
+    return "\n".join(lines)
+
+
+def _bits(text: str) -> list[int]:
+    low, _, high = text.partition("-")
+    return list(range(int(low), int(high or low) + 1))
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Run the sweep and print its table."""
+    parser = argparse.ArgumentParser(prog="python -m gaze_control.tools.bench.sweep",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("--bits", type=_bits, default=_bits("12-20"), help="encoder bits, LOW-HIGH (default 12-20)")
+    parser.add_argument("--noise", type=lambda t: [float(v) for v in t.split(",")], default=[0.0, 1e-4, 2e-4],
+                        help="position noise levels [rad], comma-separated (default 0,1e-4,2e-4)")
+    parser.add_argument("--seeds", type=int, default=8, help="driver noise seeds per cell (default 8)")
+    parser.add_argument("--params", action="append", type=Path, metavar="FILE",
+                        help="a plant's parameter file, read after config/suite.yaml (default: head_3c and head_5c)")
+    options = parser.parse_args(argv)
+    print(f"Load average at the start: {_load()}.", flush=True)
+    cells = []
+    for plant in options.params or default_plants():
+        setup = loop_setup([suite_params(), plant])
+        for bits in options.bits:
+            for noise in options.noise:
+                cells.append(sweep_cell(setup, bits, noise, options.seeds))
+                print(cell_row(cells[-1]), flush=True)
+    print()
+    print(sweep_table(cells))
+    print(f"Load average at the end: {_load()}.")
+
+
+if __name__ == "__main__":
+    main()
