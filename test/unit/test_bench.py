@@ -112,19 +112,3 @@ def test_a_saccade_fails_beyond_the_ratio_the_overshoot_or_unsettled() -> None:
     assert fails(replace(good, ratio=1.051))
     assert fails(replace(good, overshoot_deg=0.051))
     assert fails(replace(good, settled=False))
-
-
-@pytest.fixture(scope="module")
-def setup_5c() -> LoopSetup:
-    return loop_setup([CONFIG / "suite.yaml", CONFIG / "head_5c.yaml"])
-
-
-def test_a_coarse_encoder_brings_its_saccades_to_rest_within_the_limits(setup_3c: LoopSetup,
-                                                                       setup_5c: LoopSetup) -> None:
-    # Issue 12, item 1, at 12 bits. With the 17-bit process noise: 5c's +30 -> -30 deg saccade took
-    # 1.052x the bound, and with 2e-4 rad of noise 11 of the 3c head's 24 saccades failed (4 seeds),
-    # against an ideal hold's 0.6 (SweepCell.expected_fails).
-    still = sweep_cell(setup_5c, 12, 0.0, 1)
-    assert not still.failing, still.failing
-    noisy = sweep_cell(setup_3c, 12, 2e-4, 4)
-    assert len(noisy.failing) <= 5, [(seed, s.amplitude_deg, s.direction, s.ratio) for seed, s in noisy.failing]

@@ -11,7 +11,6 @@ import pytest
 from scipy.linalg import expm
 
 from gaze_control.core.estimation.kalman import (
-    REFERENCE_COUNTS,
     KalmanConfig,
     KalmanFilter,
     KalmanStatus,
@@ -244,16 +243,6 @@ def test_the_measurement_noise_comes_from_the_encoder_unless_overridden() -> Non
     override = KalmanConfig(torque_constant=0.51, encoder_counts=2**14, measurement_noise=3e-5)
     assert override.measurement_std == 3e-5
     assert override.encoder_std == pytest.approx(count / math.sqrt(12.0))
-
-
-def test_the_process_noise_scales_down_for_encoders_coarser_than_the_reference_only() -> None:
-    def scale(counts: int) -> float:
-        return KalmanConfig(torque_constant=0.51, encoder_counts=counts).process_noise_scale
-
-    assert scale(REFERENCE_COUNTS) == scale(2**20) == 1.0  # the 17-bit tuning and the cases on it unchanged
-    assert scale(2**12) == pytest.approx((2**12 / REFERENCE_COUNTS) ** 0.8)
-    assert scale(2**12) < scale(2**14) < scale(2**16) < 1.0
-    assert KalmanConfig(torque_constant=0.51, encoder_counts=2**12, resolution_exponent=0.0).process_noise_scale == 1.0
 
 
 def innovation_ratio_after_saccades(encoder_counts: int, position_noise: float, config: KalmanConfig) -> float:

@@ -96,8 +96,6 @@ STATE_ESTIMATOR_AXIS = [
                   "expected variance this many times (measurement noise set too small)", "", 1.0, 1e6),
     _kalman("torque_noise", "white torque noise on the velocity"),
     _kalman("disturbance_noise", "white noise driving tau_d_ddot"),
-    _kalman("resolution_exponent", "an encoder coarser than 2^17 counts scales torque_noise and "
-            "disturbance_noise by (encoder_counts / 2^17)^this; 0: never"),
     _kalman("coulomb_speed_threshold", "below this |phi_dot_hat| the Coulomb feedforward (9) is 0"),
     _kalman("innovation_gate", "outlier gate on the innovation"),
     _kalman("max_rejected_samples", "gated samples in a row before the filter accepts the measurement again"),
@@ -157,7 +155,6 @@ def kalman_config(values: Mapping[str, Value], joint: str) -> KalmanConfig:
         measurement_noise=number("measurement_noise"),
         torque_noise=number("torque_noise"),
         disturbance_noise=number("disturbance_noise"),
-        resolution_exponent=number("resolution_exponent"),
         coulomb_speed_threshold=number("coulomb_speed_threshold"),
         innovation_gate=number("innovation_gate"),
         max_rejected_samples=int(values[f"{joint}.max_rejected_samples"]),

@@ -40,7 +40,6 @@ from gaze_msgs_py.ranges import Range, check_fields
 
 __all__ = [
     "KALMAN_RANGES",
-    "REFERENCE_COUNTS",
     "KalmanConfig",
     "KalmanStatus",
     "StateEstimate",
@@ -50,7 +49,6 @@ __all__ = [
     "feedforward_current",
 ]
 
-REFERENCE_COUNTS = 2**17  # the encoder torque_noise and disturbance_noise were tuned on
 _STATES = 4  # phi, phi_dot, tau_d, tau_d_dot of (13); C = (1, 0, 0, 0) of (14)
 
 
@@ -74,14 +72,6 @@ class KalmanConfig:
     # Below this |phi_dot_hat| [rad/s] sgn in (9) is taken as 0: near rest it is noise, and a
     # stuck axis feels anything in [-tau_c, tau_c], which tau_d takes up.
     coulomb_speed_threshold: float = 0.05
-    # torque_noise and disturbance_noise hold for encoders of REFERENCE_COUNTS and finer; a coarser
-    # one scales both by (counts / REFERENCE_COUNTS)^resolution_exponent (process_noise_scale, 0.06 at
-    # 12 bits). Near rest a coarse encoder reads one count for many samples, an error the filter takes
-    # as white: with the 17-bit process noise it follows that staircase, and the axis stopped 0.16
-    # counts RMS from where the filter thought, 0.27 from its aim (12 bits, 2e-4 rad, ROS-free loop,
-    # true model, 6 seeds); scaled, 0.09 and 0.10. tools.bench.sweep, 12-16 bits x 0, 1e-4, 2e-4 rad x
-    # 8 seeds x both plants: 90 -> 53 failing saccades of 1440 (2/3: 58); finer encoders unchanged.
-    resolution_exponent: float = 0.8
     innovation_gate: float = 6.0  # standard deviations of the innovation
     max_rejected_samples: int = 3
     # Samples over which the innovations are averaged to check measurement_std (innovation_ratio).
@@ -104,11 +94,6 @@ class KalmanConfig:
         return math.sqrt(count**2 / 12.0 + self.position_noise**2)
 
     @property
-    def process_noise_scale(self) -> float:
-        """The factor on torque_noise and disturbance_noise for this encoder (1 at REFERENCE_COUNTS and finer)."""
-        return min(1.0, float((self.encoder_counts / REFERENCE_COUNTS) ** self.resolution_exponent))
-
-    @property
     def measurement_std(self) -> float:
         """Std of the position measurement the filter uses [rad]: the override, else the encoder's."""
         return self.measurement_noise if self.measurement_noise > 0.0 else self.encoder_std
@@ -123,7 +108,6 @@ KALMAN_RANGES = {
     "torque_noise": Range(1e-9, 1e3, "N m/sqrt(Hz)"),
     "disturbance_noise": Range(1e-9, 1e6, "N m/s^2/sqrt(Hz)"),
     "coulomb_speed_threshold": Range(1e-9, 100.0, "rad/s"),
-    "resolution_exponent": Range(0.0, 4.0),
     "innovation_gate": Range(1e-3, 1e3, "std"),
     "max_rejected_samples": Range(1, 1000, "samples", integer=True),
     "gap_current_uncertainty": Range(1e-9, 1e3, "A"),
@@ -362,11 +346,9 @@ class KalmanFilter:
         return a, b, process_noise
 
     def _process_noise(self, model: AxisModel) -> np.ndarray:
-        cfg = self.config
-        scale = cfg.process_noise_scale
         noise = np.zeros((_STATES, _STATES))
-        noise[:2, :2] = _ramp_noise(scale * cfg.torque_noise / model.inertia, self.sample_time)
-        noise[2:, 2:] = _ramp_noise(scale * cfg.disturbance_noise, self.sample_time)
+        noise[:2, :2] = _ramp_noise(self.config.torque_noise / model.inertia, self.sample_time)
+        noise[2:, 2:] = _ramp_noise(self.config.disturbance_noise, self.sample_time)
         return noise
 
     def _correct(self, position: float, *, predictions: int) -> StateEstimate:
