@@ -12,6 +12,10 @@ each cell's fails, the yardstick: the fails an ideal hold would have, the sum ov
 chance that an axis held from the achievable settle time at the best point reads outside the band
 once (SaccadeReport.hold_risk). A benchmark, not a test: it never fails on a number. About 2 s per
 run of 9 saccades (12-20 bits, 3 noise levels, 8 seeds, 2 plants: 432 runs, 15 min on one core).
+The loop runs on the true model, the suite on its estimate: a change that gains here must be checked
+in the suite too (the bench's cases, driver seeds by the gaze_sim `seed` parameter). Measured: process
+noise scaled down with the encoder's counts cut the fails here at 12-16 bits from 90 to 53 of 1440,
+and raised them in the suite at 12-13 bits, 2e-4 rad, from 16 to 29 of 48 (3c, seeds 0-3).
 """
 
 from __future__ import annotations
