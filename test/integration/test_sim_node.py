@@ -279,3 +279,21 @@ def test_a_command_stamped_for_a_tick_not_yet_published_is_refused(ros_context) 
         assert commander.samples[-1][1]["pan"].applied_current == 0.0  # the future commands never act
     finally:
         tear_down(sim, commander, spinner)
+
+
+def test_the_driver_judges_every_answered_sample_once_and_none_late_in_lockstep(ros_context: Context) -> None:
+    """The driver's timing tally, sample by sample: each period's judged ticks are that period's samples."""
+    sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 0.5, "tilt": 0.0}, lockstep=True,
+                                       diagnostics_period=0.1)
+    try:
+        spin_until(spinner, lambda: sim.tick >= 700, what="700 lockstep ticks")
+        reports = [{kv.key: kv.value for kv in status.values} for status in commander.statuses
+                   if status.name == "head/gaze_sim: driver"]
+        periodic = [r for r in reports if int(r["tick"]) % 100 == 0 and int(r["judged_ticks"]) > 0]
+        assert len(periodic) >= 4, reports
+        judged = [int(r["judged_ticks"]) for r in periodic]
+        assert all(later - earlier == 100 for earlier, later in zip(judged, judged[1:])), judged
+        assert all(r["late_commands"] == "0" and float(r["latency_p50_ms"]) > 0.0 for r in periodic), periodic
+        assert float(periodic[-1]["ticks_per_second"]) > 0.0
+    finally:
+        tear_down(sim, commander, spinner)

@@ -12,7 +12,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from gaze_control.io.bags import TYPESTORE
 from gaze_control.tools.bench.rates import bag_timing
 from gaze_msgs_py import contract
-from gaze_msgs_py.loop_timing import loop_timing, percentile
+from gaze_msgs_py.loop_timing import TimingTally, loop_timing, percentile
 
 SAMPLE_NS = 1_000_000
 WALL0 = 1_760_000_000_000_000_000
@@ -61,6 +61,20 @@ def test_a_command_just_on_its_deadline_is_on_time_and_one_after_it_is_late() ->
     after = {k: (k + 2) * SAMPLE_NS + 1 for k in range(10)}
     assert loop_timing(samples, after, delay=1).late == 8
     assert loop_timing(samples, after, delay=2).late == 0
+
+
+def test_judged_one_sample_at_a_time_as_the_driver_does_the_figures_are_those_of_the_whole_run() -> None:
+    samples, commands = synthetic()
+    tally = TimingTally()
+    for k in range(SAMPLES - 2):  # sample k judged once sample k+2 (its deadline, delay 1) is out
+        tally.judge(samples[k], samples[k + 2], commands.get(k))
+        tally.span(samples[k], samples[k + 1], 1)
+    by_steps, whole = tally.result(), loop_timing(samples, commands, delay=1)
+    assert (by_steps.ticks, by_steps.late) == (whole.ticks, whole.late) == (SAMPLES - 2, 4)
+    assert (by_steps.latency_p50, by_steps.latency_p99, by_steps.latency_max) == (
+        whole.latency_p50, whole.latency_p99, whole.latency_max)
+    assert by_steps.ticks_per_second == pytest.approx(1000.0)
+    assert TimingTally().result().ticks == 0 and math.isnan(TimingTally().result().latency_p99)
 
 
 def test_the_percentile_rule_is_numpys_linear_one() -> None:

@@ -63,6 +63,46 @@ def percentile(sorted_values: list[float], q: float) -> float:
     return sorted_values[below] + (sorted_values[above] - sorted_values[below]) * (position - below)
 
 
+class TimingTally:
+    """The judgement of loop_timing one sample at a time, as a running driver needs it.
+
+    Judging a whole diagnostics period at once cost the driver's tick 0.45 ms every period
+    (measured in the loop, against 0.03 ms for the rest of that tick's publishing): the tick that
+    made the loop late. Judged as each deadline passes it costs a few microseconds a tick.
+    """
+
+    def __init__(self) -> None:
+        self.ticks = 0
+        self.late = 0
+        self._latencies: list[float] = []
+        self._first: int | None = None  # (wall time [ns]) of the first sample judged
+        self._last: int | None = None
+        self._intervals = 0
+
+    def judge(self, published: int, deadline: int, arrived: int | None) -> None:
+        """One sample: out at `published` [ns], its command due by `deadline` [ns], in at `arrived` (None: never).
+
+        The deadline is the publish time of sample k+1+delay.
+        """
+        self.ticks += 1
+        if arrived is None or arrived > deadline:
+            self.late += 1
+        if arrived is not None:
+            self._latencies.append((arrived - published) * 1e-9)
+
+    def span(self, first: int, last: int, intervals: int) -> None:
+        """The wall times [ns] of the first and the last sample of the stretch, `intervals` sample periods apart."""
+        self._first = first if self._first is None else self._first
+        self._last, self._intervals = last, self._intervals + intervals
+
+    def result(self) -> LoopTiming:
+        """The figures of the samples judged so far."""
+        latencies = sorted(self._latencies)
+        wall = 0.0 if self._first is None or self._last is None else (self._last - self._first) * 1e-9
+        return LoopTiming(self.ticks, self._intervals, wall, self.late, percentile(latencies, 50.0),
+                          percentile(latencies, 99.0), latencies[-1] if latencies else math.nan)
+
+
 def loop_timing(samples: Mapping[int, int], commands: Mapping[int, int], delay: int) -> LoopTiming:
     """The timing of a run from its samples' and their commands' times.
 
@@ -73,23 +113,14 @@ def loop_timing(samples: Mapping[int, int], commands: Mapping[int, int], delay: 
     """
     if delay < 0:
         raise ValueError(f"delay must be >= 0 samples, got {delay}")
+    tally = TimingTally()
     if not samples:
-        return LoopTiming(0, 0, 0.0, 0, math.nan, math.nan, math.nan)
+        return tally.result()
     first, last = min(samples), max(samples)
-    ticks = late = 0
-    latencies: list[float] = []
     for index in range(first, last - delay):
         deadline = samples.get(index + 1 + delay)
         published = samples.get(index)
-        if deadline is None or published is None:
-            continue
-        ticks += 1
-        arrived = commands.get(index)
-        if arrived is None or arrived > deadline:
-            late += 1
-        if arrived is not None:
-            latencies.append((arrived - published) * 1e-9)
-    latencies.sort()
-    wall = (samples[last] - samples[first]) * 1e-9
-    return LoopTiming(ticks, last - first, wall, late, percentile(latencies, 50.0),
-                      percentile(latencies, 99.0), latencies[-1] if latencies else math.nan)
+        if deadline is not None and published is not None:
+            tally.judge(published, deadline, commands.get(index))
+    tally.span(samples[first], samples[last], last - first)
+    return tally.result()

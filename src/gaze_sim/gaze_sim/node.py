@@ -50,7 +50,7 @@ from std_msgs.msg import Header
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import GazeError, InvalidMessage
-from gaze_msgs_py.loop_timing import LoopTiming, loop_timing
+from gaze_msgs_py.loop_timing import TimingTally
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import ThrottledWarning, run_nodes
@@ -69,6 +69,9 @@ _MAX_BEHIND = 20
 # loop writers' history depth (10): every sample a recorder has not yet received is still there
 # for DDS to resend, so none is lost however long the recorder stalls.
 RECORDER_WINDOW = 8
+# A sample's timing is judged this many ticks after it went out (more than 1 + delay), so that a
+# command that came later than its deadline still counts in the latency percentiles.
+_JUDGE_LAG = 100
 _NOT_HEARD = -1  # the acknowledged stamp of a matched recorder that has not acknowledged yet
 _DROPPED = 2**63  # that of a recorder no longer waited for (silent for stall_resync)
 
@@ -130,11 +133,12 @@ class GazeSim(Node):
         self._last_advance_wall = time.monotonic()
         self._started_wall = time.monotonic()  # for driver_check_time and the wait for the readers
         self._start_wait_reported = -1.0  # [s] after _started_wall: the last report of that wait
-        # This diagnostics period's publish times of the samples and arrival times of their
-        # commands [monotonic ns]; the judged totals of the periods before.
+        # The publish times of the samples not yet judged and the arrival times of their commands
+        # [monotonic ns]; this diagnostics period's tally and the judged totals of the periods before.
         self._published_ns: dict[int, int] = {}
         self._arrived_ns: dict[int, int] = {}
-        self._timing = LoopTiming(0, 0, 0.0, 0, float("nan"), float("nan"), float("nan"))
+        self._tally = TimingTally()
+        self._timing = self._tally.result()
         self._judged_ticks = 0
         self._late_commands = 0
         self._warn_timeout = ThrottledWarning(self.get_logger())
@@ -427,6 +431,18 @@ class GazeSim(Node):
         self._state_pub.publish(contract.joint_states_message(stamp, samples, self._state_msg))
         if self._answered_tick >= 0:  # before any controller answers there is nothing to time
             self._published_ns[self._tick] = time.monotonic_ns()
+            self._judge(self._tick - _JUDGE_LAG)
+
+    def _judge(self, sample: int) -> None:
+        """Sample `sample`'s command on time or late (by the publish of sample + 1 + delay), and its latency."""
+        published = self._published_ns.pop(sample, None)
+        deadline = self._published_ns.get(sample + 1 + self._delay)
+        if published is None or deadline is None:
+            return
+        self._tally.judge(published, deadline, self._arrived_ns.pop(sample, None))
+        following = self._published_ns.get(sample + 1)
+        if following is not None:
+            self._tally.span(published, following, 1)
 
     def _check_graph(self) -> None:
         """Who else publishes the loop's topics.
@@ -496,16 +512,17 @@ class GazeSim(Node):
                 self.get_logger().info(f"{joint}: plant parameters changed at tick {self._tick}")
 
     def _judge_timing(self) -> None:
-        """The loop's timing over the samples since the last time, judged by their deadlines.
+        """The loop's timing over the samples judged since the last time (each _JUDGE_LAG ticks after it went out).
 
-        The samples whose deadline has not come yet are kept for the next time.
+        Arrivals of commands stamped for samples no longer waiting (foreign or refused stamps) are dropped.
         """
-        self._timing = loop_timing(self._published_ns, self._arrived_ns, self._delay)
+        self._timing = self._tally.result()
+        self._tally = TimingTally()
         self._judged_ticks += self._timing.ticks
         self._late_commands += self._timing.late
-        first_unjudged = self._tick - self._delay
-        self._published_ns = {k: t for k, t in self._published_ns.items() if k >= first_unjudged}
-        self._arrived_ns = {k: t for k, t in self._arrived_ns.items() if k >= first_unjudged}
+        first_unjudged = self._tick - _JUDGE_LAG
+        if len(self._arrived_ns) > _JUDGE_LAG + 1:
+            self._arrived_ns = {k: t for k, t in self._arrived_ns.items() if k >= first_unjudged}
 
     def _publish_diagnostics(self, stalled_for: float = 0.0) -> None:
         statuses = [self._joint_status(joint, axis) for joint, axis in self._axes.items()]
