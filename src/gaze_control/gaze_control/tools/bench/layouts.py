@@ -7,8 +7,8 @@ and /head/current_command into a bag while a target script (saccades, then a sin
 The figures come from `gaze_msgs_py.loop_timing` twice: on the bag's receive times and on the
 driver's own (its /diagnostics), which must agree. The load average is printed beside each run:
 wall-clock numbers here depend on what else the machine does. Beside them, the CPU time the node
-processes took per tick (Linux /proc): what a tick costs, whatever the load. While it records, this
-process keeps off the loop's CPU (off_the_loop_cpu). `make bench` prints this table too.
+processes took per tick (Linux /proc): what a tick costs, whatever the load. `make bench` prints
+this table too.
 """
 
 from __future__ import annotations
@@ -21,8 +21,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator, Sequence
-from contextlib import ExitStack, contextmanager
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,7 +40,7 @@ from gaze_msgs_py import contract
 from gaze_msgs_py.contract import GazeTarget
 from gaze_msgs_py.errors import GazeError
 from gaze_msgs_py.loop_timing import LoopTiming
-from gaze_msgs_py.runtime import loop_cpus, make_executor
+from gaze_msgs_py.runtime import make_executor
 
 DRIVER_STATUS = f"{contract.status_prefix(contract.DEFAULT_NAMESPACE, 'gaze_sim')}: driver"
 LAYOUTS = {"composed (default)": [], "single": ["--layout", "single"], "isolated": ["--isolated"]}
@@ -154,7 +153,6 @@ def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, 
     process: subprocess.Popen | None = None
     executor = make_executor("events", context)
     nodes: list[Node] = []
-    placement = ExitStack()  # the recorder off the loop's CPU once the bring-up is started
     try:
         recorder_node = Node("gaze_loop_bench_recorder", context=context, namespace=contract.DEFAULT_NAMESPACE)
         recorder = BagRecorder(recorder_node, bag, topics=[contract.JOINT_STATES, contract.CURRENT_COMMAND])
@@ -174,7 +172,6 @@ def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, 
         for node in nodes:
             executor.add_node(node)
         process = _bringup(layout, lockstep, log, extra)
-        placement.enter_context(off_the_loop_cpu())
         deadline = time.monotonic() + 60.0
         while recorder.counts[contract.topic(contract.JOINT_STATES)] == 0:
             if process.poll() is not None or time.monotonic() > deadline:
@@ -192,7 +189,6 @@ def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, 
         spin_until_quiet(executor, recorder)
         recorder.close()
     finally:
-        placement.close()
         if process is not None and process.poll() is None:
             process.send_signal(signal.SIGINT)
             try:
@@ -226,38 +222,6 @@ def table(results: Sequence[RunResult]) -> str:
             f"{_ms(b.latency_p50)} / {_ms(b.latency_p99)} / {_ms(b.latency_max)} | "
             f"{d.get('overrun_fault')} | {_ms(r.cpu_per_tick)} | {r.load} |")
     return "\n".join(lines)
-
-
-@contextmanager
-def off_the_loop_cpu() -> Iterator[str]:
-    """This process's threads off the CPU a composed bring-up gives its loop, for the block.
-
-    The recorder here is the measurement, not the suite: left to the scheduler it ran 13 % of the
-    loop's CPU (kernel trace of a 25 s composed run), waking on it between the loop's ticks and
-    taking its caches. Each thread is moved (the DDS threads exist by then), not the process: a
-    bring-up started from a thread so placed would find one CPU and not place its loop. Where
-    they ran before, afterwards. What happened, to be printed.
-    """
-    cpus = loop_cpus(False)
-    tasks = Path("/proc/self/task")
-    if not cpus or not tasks.is_dir():
-        yield "any CPU"
-        return
-    before: dict[int, set[int]] = {}
-    for tid in (int(task.name) for task in tasks.iterdir()):
-        try:
-            before[tid] = os.sched_getaffinity(tid)
-            os.sched_setaffinity(tid, cpus)
-        except OSError:
-            continue  # a thread that ended meanwhile
-    try:
-        yield f"CPU {', '.join(map(str, cpus))}"
-    finally:
-        for tid, mask in before.items():
-            try:
-                os.sched_setaffinity(tid, mask)
-            except OSError:
-                continue
 
 
 def layout_runs(seconds: float, lockstep_seconds: float, work: Path,
