@@ -297,3 +297,26 @@ def test_the_driver_judges_every_answered_sample_once_and_none_late_in_lockstep(
         assert float(periodic[-1]["ticks_per_second"]) > 0.0
     finally:
         tear_down(sim, commander, spinner)
+
+
+def test_real_time_ticks_behind_the_schedule_are_made_up_with_their_own_commands(ros_context: Context) -> None:
+    """A driver 10 ticks behind (a late wake-up) does not run ahead of its controller to catch up."""
+    sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 1.0, "tilt": -1.0}, lockstep=False)
+    lateness: dict[int, bool] = {}
+    watch = sim._watch_overrun  # the driver's per-tick verdict, seen by the overrun watch
+
+    def seen(timed_out: bool, late: bool) -> None:
+        lateness[sim.tick] = late
+        watch(timed_out, late)
+
+    sim._watch_overrun = seen
+    try:
+        spin_until(spinner, lambda: sim.tick >= 300, what="300 real-time ticks")
+        behind_from = sim.tick
+        sim._schedule_ns -= 10 * 1_000_000  # the schedule now says 10 more ticks are due
+        spin_until(spinner, lambda: sim.tick >= behind_from + 40, what="40 ticks after falling 10 behind")
+        made_up = [lateness[k] for k in range(behind_from, behind_from + 11) if k in lateness]
+        assert len(made_up) == 11, lateness
+        assert sum(made_up) <= 1, made_up  # at most the tick the timer forced; two a wake-up made 5 late
+    finally:
+        tear_down(sim, commander, spinner)

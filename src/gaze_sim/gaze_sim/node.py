@@ -6,7 +6,8 @@ the clock only drives the nodes' timers and timeouts), then applies the commands
 (t_k, t_k+1] after the actuation delay. Lockstep: the tick advances when the command stamped t_k
 arrives, so a run is deterministic and as fast as the loop allows. Real time: tick k is due at
 k T of wall time after tick 0 (a schedule that does not drift with the timer that wakes it); the
-tick advances with whatever command is latest, and counts ticks whose command came late.
+tick advances with whatever command is latest, and counts ticks whose command came late; ticks
+behind the schedule are made up as their commands come.
 
 /diagnostics carries the loop's timing (gaze_msgs_py.loop_timing on the driver's own publish and
 arrival times): ticks per second, late commands and their rate, latency percentiles over the
@@ -61,9 +62,7 @@ from gaze_sim.tick_group import TickGroup
 _OVERRUN_WINDOW = 50  # ticks
 _GRAPH_CHECK_PERIOD = 0.25  # [s] wall time between looks at who publishes the loop's topics
 _START_GRACE = 0.5  # [s] of the first commands in real time before the overrun watch starts
-# Real time: a timer callback makes up at most this many ticks (one more than its own) when it
-# comes late; further behind than _MAX_BEHIND ticks, the schedule starts again from now (counted).
-_MAX_TICKS_PER_WAKE = 2
+# Real time: further behind than _MAX_BEHIND ticks, the schedule starts again from now (counted).
 _MAX_BEHIND = 20
 # Lockstep: how far the loop may run ahead of a recorder's acknowledgement [ticks]. Below the
 # loop writers' history depth (10): every sample a recorder has not yet received is still there
@@ -205,19 +204,38 @@ class GazeSim(Node):
         self.get_logger().warning(f"tick 0 has waited {waited:.1f} s for its readers: {self._awaited_readers()}")
 
     def _on_tick_timer(self) -> None:
-        """Real time: advance to the tick the wall clock says is due, making up a dropped wake-up.
+        """Real time: the tick the wall clock says is due; ticks behind it are made up as their commands come.
 
-        At most _MAX_TICKS_PER_WAKE ticks a call, so a loop that cannot keep up is not driven
-        into back-to-back ticks; more than _MAX_BEHIND ticks behind, the ticks missed are given
-        up (counted in the diagnostics) and the schedule goes on from now.
+        The first due tick goes ahead with whatever command is there (the plant does not wait).
+        Further ticks behind the schedule (a late wake-up, a slow tick) only once the command each
+        needs is in (_catch_up, here and on each command's arrival): made up two a wake-up without
+        it, every one of them was late in turn until the loop had caught up, 50-600 ms at a time.
+        More than _MAX_BEHIND ticks behind, the ticks missed are given up (counted in the
+        diagnostics) and the schedule goes on from now.
         """
-        due = (time.monotonic_ns() - self._schedule_ns) // self._sample_ns
+        due = self._due_tick()
         if due - self._tick > _MAX_BEHIND:
             self._dropped_ticks += due - self._tick - 1
             self._schedule_ns += (due - self._tick - 1) * self._sample_ns
             due = self._tick + 1
-        for _ in range(min(due - self._tick, _MAX_TICKS_PER_WAKE)):
+        if due > self._tick:
             self._advance()
+            self._catch_up()
+
+    def _due_tick(self) -> int:
+        """Real time: the tick the wall-clock schedule is at."""
+        return (time.monotonic_ns() - self._schedule_ns) // self._sample_ns
+
+    def _catch_up(self) -> None:
+        """Real time, behind the schedule: the next ticks while the command each needs is in."""
+        while self._due_tick() > self._tick and not self._ended() and self._next_command_in():
+            self._advance()
+
+    def _next_command_in(self) -> bool:
+        """Whether every joint has the command the next tick applies (that of sample tick - delay)."""
+        due_sample = self._tick - self._delay
+        return all(due_sample in self._queued[joint] or self._commands[joint].sample == due_sample
+                   for joint in self._axes)
 
     def _commanders_matched(self, info: QoSSubscriptionMatchedInfo) -> None:
         self._command_publishers = info.current_count
@@ -283,6 +301,7 @@ class GazeSim(Node):
         for joint, current in fresh.items():
             self._queued[joint][sample] = _Command(current, sample)
         self._answered_tick = self._tick
+        self._catch_up()
 
     # --- recorders (lockstep) --------------------------------------------------------------------
 
