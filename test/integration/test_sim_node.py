@@ -299,24 +299,29 @@ def test_the_driver_judges_every_answered_sample_once_and_none_late_in_lockstep(
         tear_down(sim, commander, spinner)
 
 
-def test_real_time_ticks_behind_the_schedule_are_made_up_with_their_own_commands(ros_context: Context) -> None:
-    """A driver 10 ticks behind (a late wake-up) does not run ahead of its controller to catch up."""
+
+def test_real_time_ticks_behind_the_schedule_wait_for_their_own_commands(ros_context: Context) -> None:
+    """Behind its schedule, the driver makes a tick up only once the command it needs is in.
+
+    The wake-up and the command are handed to the running driver directly (no spinning between),
+    so the test does not depend on how busy the machine is.
+    """
+    from gaze_msgs_py import contract
+
     sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 1.0, "tilt": -1.0}, lockstep=False)
-    lateness: dict[int, bool] = {}
-    watch = sim._watch_overrun  # the driver's per-tick verdict, seen by the overrun watch
-
-    def seen(timed_out: bool, late: bool) -> None:
-        lateness[sim.tick] = late
-        watch(timed_out, late)
-
-    sim._watch_overrun = seen
     try:
-        spin_until(spinner, lambda: sim.tick >= 300, what="300 real-time ticks")
-        behind_from = sim.tick
-        sim._schedule_ns -= 10 * 1_000_000  # the schedule now says 10 more ticks are due
-        spin_until(spinner, lambda: sim.tick >= behind_from + 40, what="40 ticks after falling 10 behind")
-        made_up = [lateness[k] for k in range(behind_from, behind_from + 11) if k in lateness]
-        assert len(made_up) == 11, lateness
-        assert sum(made_up) <= 1, made_up  # at most the tick the timer forced; two a wake-up made 5 late
+        spin_until(spinner, lambda: sim.tick >= 100, what="100 real-time ticks")
+        sim._schedule_ns -= 10 * 1_000_000  # a late wake-up: 10 more ticks are due
+        for queued in sim._queued.values():
+            queued.clear()  # nothing answered ahead
+        before = sim.tick
+        sim._on_tick_timer()
+        assert sim.tick == before + 1  # the due tick goes ahead; the ticks behind it wait (before: two a wake-up)
+        sim._on_tick_timer()
+        assert sim.tick == before + 2  # one a wake-up without commands
+        answer = contract.current_command_message((sim.tick - 1) * 1_000_000, {"pan": 0.7, "tilt": -0.7})
+        sim._on_command(answer)  # the command the next tick needs (delay 1)
+        assert sim.tick == before + 3  # made up at once, and no further: the next one's command is not in
+        assert sim.axes["pan"].applied_current == pytest.approx(0.7)  # with that command
     finally:
         tear_down(sim, commander, spinner)
