@@ -300,28 +300,32 @@ def test_the_driver_judges_every_answered_sample_once_and_none_late_in_lockstep(
 
 
 
-def test_real_time_ticks_behind_the_schedule_wait_for_their_own_commands(ros_context: Context) -> None:
-    """Behind its schedule, the driver makes a tick up only once the command it needs is in.
+def test_real_time_ticks_a_few_behind_the_schedule_wait_for_their_commands_and_more_do_not(
+        ros_context: Context) -> None:
+    """A few ticks behind, the driver makes a tick up only once its command is in; far behind, two a wake-up.
 
-    The wake-up and the command are handed to the running driver directly (no spinning between),
-    so the test does not depend on how busy the machine is.
+    The schedule's due tick is fixed here and the wake-ups and the command are handed to the
+    running driver directly (no spinning between), so the test does not depend on how busy the
+    machine is.
     """
     from gaze_msgs_py import contract
 
     sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 1.0, "tilt": -1.0}, lockstep=False)
     try:
         spin_until(spinner, lambda: sim.tick >= 100, what="100 real-time ticks")
-        sim._schedule_ns -= 10 * 1_000_000  # a late wake-up: 10 more ticks are due
         for queued in sim._queued.values():
             queued.clear()  # nothing answered ahead
         before = sim.tick
+        sim._due_tick = lambda: before + 3  # a late wake-up: 3 ticks due (the schedule stands still here)
         sim._on_tick_timer()
         assert sim.tick == before + 1  # the due tick goes ahead; the ticks behind it wait (before: two a wake-up)
         sim._on_tick_timer()
         assert sim.tick == before + 2  # one a wake-up without commands
         answer = contract.current_command_message((sim.tick - 1) * 1_000_000, {"pan": 0.7, "tilt": -0.7})
-        sim._on_command(answer)  # the command the next tick needs (delay 1)
-        assert sim.tick == before + 3  # made up at once, and no further: the next one's command is not in
-        assert sim.axes["pan"].applied_current == pytest.approx(0.7)  # with that command
+        sim._on_command(answer)  # the command the next tick needs (delay 1): made up at once
+        assert sim.tick == before + 3 and sim.axes["pan"].applied_current == pytest.approx(0.7)
+        sim._due_tick = lambda: before + 13  # 10 behind: the plant's clock must not slip
+        sim._on_tick_timer()
+        assert sim.tick == before + 5
     finally:
         tear_down(sim, commander, spinner)

@@ -62,7 +62,12 @@ from gaze_sim.tick_group import TickGroup
 _OVERRUN_WINDOW = 50  # ticks
 _GRAPH_CHECK_PERIOD = 0.25  # [s] wall time between looks at who publishes the loop's topics
 _START_GRACE = 0.5  # [s] of the first commands in real time before the overrun watch starts
-# Real time: further behind than _MAX_BEHIND ticks, the schedule starts again from now (counted).
+# Real time: up to _PACED_BEHIND ticks behind the schedule, the ticks behind are made up only as
+# their commands come; further behind, a wake-up makes up _MAX_TICKS_PER_WAKE ticks whatever the
+# loop answered (a slow loop, and the timer's dropped periods, must not cost the plant its 1 kHz);
+# further behind than _MAX_BEHIND ticks, the schedule starts again from now (counted).
+_PACED_BEHIND = 3
+_MAX_TICKS_PER_WAKE = 2
 _MAX_BEHIND = 20
 # Lockstep: how far the loop may run ahead of a recorder's acknowledgement [ticks]. Below the
 # loop writers' history depth (10): every sample a recorder has not yet received is still there
@@ -204,23 +209,26 @@ class GazeSim(Node):
         self.get_logger().warning(f"tick 0 has waited {waited:.1f} s for its readers: {self._awaited_readers()}")
 
     def _on_tick_timer(self) -> None:
-        """Real time: the tick the wall clock says is due; ticks behind it are made up as their commands come.
+        """Real time: the tick the wall clock says is due; a few ticks behind it are made up as their commands come.
 
         The first due tick goes ahead with whatever command is there (the plant does not wait).
-        Further ticks behind the schedule (a late wake-up, a slow tick) only once the command each
-        needs is in (_catch_up, here and on each command's arrival): made up two a wake-up without
-        it, every one of them was late in turn until the loop had caught up, 50-600 ms at a time.
-        More than _MAX_BEHIND ticks behind, the ticks missed are given up (counted in the
-        diagnostics) and the schedule goes on from now.
+        Up to _PACED_BEHIND ticks behind the schedule (a late wake-up, a slow tick), the ticks
+        behind only once the command each needs is in (_catch_up, here and on each command's
+        arrival): made up two a wake-up without it, each was late in turn until the loop had
+        caught up, 50-600 ms at a time. Further behind, _MAX_TICKS_PER_WAKE a wake-up regardless
+        (with commands paced alone, a loop slower than the clock lost the isolated layout 40 % of
+        its ticks); more than _MAX_BEHIND ticks behind, the ticks missed are given up (counted in
+        the diagnostics) and the schedule goes on from now.
         """
         due = self._due_tick()
         if due - self._tick > _MAX_BEHIND:
             self._dropped_ticks += due - self._tick - 1
             self._schedule_ns += (due - self._tick - 1) * self._sample_ns
             due = self._tick + 1
-        if due > self._tick:
+        wake_ticks = _MAX_TICKS_PER_WAKE if due - self._tick > _PACED_BEHIND else 1
+        for _ in range(min(due - self._tick, wake_ticks)):
             self._advance()
-            self._catch_up()
+        self._catch_up()
 
     def _due_tick(self) -> int:
         """Real time: the tick the wall-clock schedule is at."""
