@@ -279,3 +279,53 @@ def test_a_command_stamped_for_a_tick_not_yet_published_is_refused(ros_context) 
         assert commander.samples[-1][1]["pan"].applied_current == 0.0  # the future commands never act
     finally:
         tear_down(sim, commander, spinner)
+
+
+def test_the_driver_judges_every_answered_sample_once_and_none_late_in_lockstep(ros_context: Context) -> None:
+    """The driver's timing tally, sample by sample: each period's judged ticks are that period's samples."""
+    sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 0.5, "tilt": 0.0}, lockstep=True,
+                                       diagnostics_period=0.1)
+    try:
+        spin_until(spinner, lambda: sim.tick >= 700, what="700 lockstep ticks")
+        reports = [{kv.key: kv.value for kv in status.values} for status in commander.statuses
+                   if status.name == "head/gaze_sim: driver"]
+        periodic = [r for r in reports if int(r["tick"]) % 100 == 0 and int(r["judged_ticks"]) > 0]
+        assert len(periodic) >= 4, reports
+        judged = [int(r["judged_ticks"]) for r in periodic]
+        assert all(later - earlier == 100 for earlier, later in zip(judged, judged[1:])), judged
+        assert all(r["late_commands"] == "0" and float(r["latency_p50_ms"]) > 0.0 for r in periodic), periodic
+        assert float(periodic[-1]["ticks_per_second"]) > 0.0
+    finally:
+        tear_down(sim, commander, spinner)
+
+
+
+def test_real_time_ticks_a_few_behind_the_schedule_wait_for_their_commands_and_more_do_not(
+        ros_context: Context) -> None:
+    """A few ticks behind, the driver makes a tick up only once its command is in; far behind, two a wake-up.
+
+    The schedule's due tick is fixed here and the wake-ups and the command are handed to the
+    running driver directly (no spinning between), so the test does not depend on how busy the
+    machine is.
+    """
+    from gaze_msgs_py import contract
+
+    sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 1.0, "tilt": -1.0}, lockstep=False)
+    try:
+        spin_until(spinner, lambda: sim.tick >= 100, what="100 real-time ticks")
+        for queued in sim._queued.values():
+            queued.clear()  # nothing answered ahead
+        before = sim.tick
+        sim._due_tick = lambda: before + 3  # a late wake-up: 3 ticks due (the schedule stands still here)
+        sim._on_tick_timer()
+        assert sim.tick == before + 1  # the due tick goes ahead; the ticks behind it wait (before: two a wake-up)
+        sim._on_tick_timer()
+        assert sim.tick == before + 2  # one a wake-up without commands
+        answer = contract.current_command_message((sim.tick - 1) * 1_000_000, {"pan": 0.7, "tilt": -0.7})
+        sim._on_command(answer)  # the command the next tick needs (delay 1): made up at once
+        assert sim.tick == before + 3 and sim.axes["pan"].applied_current == pytest.approx(0.7)
+        sim._due_tick = lambda: before + 13  # 10 behind: the plant's clock must not slip
+        sim._on_tick_timer()
+        assert sim.tick == before + 5
+    finally:
+        tear_down(sim, commander, spinner)

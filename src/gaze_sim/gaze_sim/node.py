@@ -6,7 +6,8 @@ the clock only drives the nodes' timers and timeouts), then applies the commands
 (t_k, t_k+1] after the actuation delay. Lockstep: the tick advances when the command stamped t_k
 arrives, so a run is deterministic and as fast as the loop allows. Real time: tick k is due at
 k T of wall time after tick 0 (a schedule that does not drift with the timer that wakes it); the
-tick advances with whatever command is latest, and counts ticks whose command came late.
+tick advances with whatever command is latest, and counts ticks whose command came late; ticks
+behind the schedule are made up as their commands come.
 
 /diagnostics carries the loop's timing (gaze_msgs_py.loop_timing on the driver's own publish and
 arrival times): ticks per second, late commands and their rate, latency percentiles over the
@@ -50,7 +51,7 @@ from std_msgs.msg import Header
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import GazeError, InvalidMessage
-from gaze_msgs_py.loop_timing import LoopTiming, loop_timing
+from gaze_msgs_py.loop_timing import TimingTally
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import ThrottledWarning, run_nodes
@@ -61,14 +62,20 @@ from gaze_sim.tick_group import TickGroup
 _OVERRUN_WINDOW = 50  # ticks
 _GRAPH_CHECK_PERIOD = 0.25  # [s] wall time between looks at who publishes the loop's topics
 _START_GRACE = 0.5  # [s] of the first commands in real time before the overrun watch starts
-# Real time: a timer callback makes up at most this many ticks (one more than its own) when it
-# comes late; further behind than _MAX_BEHIND ticks, the schedule starts again from now (counted).
+# Real time: up to _PACED_BEHIND ticks behind the schedule, the ticks behind are made up only as
+# their commands come; further behind, a wake-up makes up _MAX_TICKS_PER_WAKE ticks whatever the
+# loop answered (a slow loop, and the timer's dropped periods, must not cost the plant its 1 kHz);
+# further behind than _MAX_BEHIND ticks, the schedule starts again from now (counted).
+_PACED_BEHIND = 3
 _MAX_TICKS_PER_WAKE = 2
 _MAX_BEHIND = 20
 # Lockstep: how far the loop may run ahead of a recorder's acknowledgement [ticks]. Below the
 # loop writers' history depth (10): every sample a recorder has not yet received is still there
 # for DDS to resend, so none is lost however long the recorder stalls.
 RECORDER_WINDOW = 8
+# A sample's timing is judged this many ticks after it went out (more than 1 + delay), so that a
+# command that came later than its deadline still counts in the latency percentiles.
+_JUDGE_LAG = 100
 _NOT_HEARD = -1  # the acknowledged stamp of a matched recorder that has not acknowledged yet
 _DROPPED = 2**63  # that of a recorder no longer waited for (silent for stall_resync)
 
@@ -130,11 +137,12 @@ class GazeSim(Node):
         self._last_advance_wall = time.monotonic()
         self._started_wall = time.monotonic()  # for driver_check_time and the wait for the readers
         self._start_wait_reported = -1.0  # [s] after _started_wall: the last report of that wait
-        # This diagnostics period's publish times of the samples and arrival times of their
-        # commands [monotonic ns]; the judged totals of the periods before.
+        # The publish times of the samples not yet judged and the arrival times of their commands
+        # [monotonic ns]; this diagnostics period's tally and the judged totals of the periods before.
         self._published_ns: dict[int, int] = {}
         self._arrived_ns: dict[int, int] = {}
-        self._timing = LoopTiming(0, 0, 0.0, 0, float("nan"), float("nan"), float("nan"))
+        self._tally = TimingTally()
+        self._timing = self._tally.result()
         self._judged_ticks = 0
         self._late_commands = 0
         self._warn_timeout = ThrottledWarning(self.get_logger())
@@ -201,19 +209,41 @@ class GazeSim(Node):
         self.get_logger().warning(f"tick 0 has waited {waited:.1f} s for its readers: {self._awaited_readers()}")
 
     def _on_tick_timer(self) -> None:
-        """Real time: advance to the tick the wall clock says is due, making up a dropped wake-up.
+        """Real time: the tick the wall clock says is due; a few ticks behind it are made up as their commands come.
 
-        At most _MAX_TICKS_PER_WAKE ticks a call, so a loop that cannot keep up is not driven
-        into back-to-back ticks; more than _MAX_BEHIND ticks behind, the ticks missed are given
-        up (counted in the diagnostics) and the schedule goes on from now.
+        The first due tick goes ahead with whatever command is there (the plant does not wait).
+        Up to _PACED_BEHIND ticks behind the schedule (a late wake-up, a slow tick), the ticks
+        behind only once the command each needs is in (_catch_up, here and on each command's
+        arrival): made up two a wake-up without it, each was late in turn until the loop had
+        caught up, 50-600 ms at a time. Further behind, _MAX_TICKS_PER_WAKE a wake-up regardless
+        (with commands paced alone, a loop slower than the clock lost the isolated layout 40 % of
+        its ticks); more than _MAX_BEHIND ticks behind, the ticks missed are given up (counted in
+        the diagnostics) and the schedule goes on from now.
         """
-        due = (time.monotonic_ns() - self._schedule_ns) // self._sample_ns
+        due = self._due_tick()
         if due - self._tick > _MAX_BEHIND:
             self._dropped_ticks += due - self._tick - 1
             self._schedule_ns += (due - self._tick - 1) * self._sample_ns
             due = self._tick + 1
-        for _ in range(min(due - self._tick, _MAX_TICKS_PER_WAKE)):
+        wake_ticks = _MAX_TICKS_PER_WAKE if due - self._tick > _PACED_BEHIND else 1
+        for _ in range(min(due - self._tick, wake_ticks)):
             self._advance()
+        self._catch_up()
+
+    def _due_tick(self) -> int:
+        """Real time: the tick the wall-clock schedule is at."""
+        return (time.monotonic_ns() - self._schedule_ns) // self._sample_ns
+
+    def _catch_up(self) -> None:
+        """Real time, behind the schedule: the next ticks while the command each needs is in."""
+        while self._due_tick() > self._tick and not self._ended() and self._next_command_in():
+            self._advance()
+
+    def _next_command_in(self) -> bool:
+        """Whether every joint has the command the next tick applies (that of sample tick - delay)."""
+        due_sample = self._tick - self._delay
+        return all(due_sample in self._queued[joint] or self._commands[joint].sample == due_sample
+                   for joint in self._axes)
 
     def _commanders_matched(self, info: QoSSubscriptionMatchedInfo) -> None:
         self._command_publishers = info.current_count
@@ -279,6 +309,7 @@ class GazeSim(Node):
         for joint, current in fresh.items():
             self._queued[joint][sample] = _Command(current, sample)
         self._answered_tick = self._tick
+        self._catch_up()
 
     # --- recorders (lockstep) --------------------------------------------------------------------
 
@@ -427,6 +458,18 @@ class GazeSim(Node):
         self._state_pub.publish(contract.joint_states_message(stamp, samples, self._state_msg))
         if self._answered_tick >= 0:  # before any controller answers there is nothing to time
             self._published_ns[self._tick] = time.monotonic_ns()
+            self._judge(self._tick - _JUDGE_LAG)
+
+    def _judge(self, sample: int) -> None:
+        """Sample `sample`'s command on time or late (by the publish of sample + 1 + delay), and its latency."""
+        published = self._published_ns.pop(sample, None)
+        deadline = self._published_ns.get(sample + 1 + self._delay)
+        if published is None or deadline is None:
+            return
+        self._tally.judge(published, deadline, self._arrived_ns.pop(sample, None))
+        following = self._published_ns.get(sample + 1)
+        if following is not None:
+            self._tally.span(published, following, 1)
 
     def _check_graph(self) -> None:
         """Who else publishes the loop's topics.
@@ -496,16 +539,17 @@ class GazeSim(Node):
                 self.get_logger().info(f"{joint}: plant parameters changed at tick {self._tick}")
 
     def _judge_timing(self) -> None:
-        """The loop's timing over the samples since the last time, judged by their deadlines.
+        """The loop's timing over the samples judged since the last time (each _JUDGE_LAG ticks after it went out).
 
-        The samples whose deadline has not come yet are kept for the next time.
+        Arrivals of commands stamped for samples no longer waiting (foreign or refused stamps) are dropped.
         """
-        self._timing = loop_timing(self._published_ns, self._arrived_ns, self._delay)
+        self._timing = self._tally.result()
+        self._tally = TimingTally()
         self._judged_ticks += self._timing.ticks
         self._late_commands += self._timing.late
-        first_unjudged = self._tick - self._delay
-        self._published_ns = {k: t for k, t in self._published_ns.items() if k >= first_unjudged}
-        self._arrived_ns = {k: t for k, t in self._arrived_ns.items() if k >= first_unjudged}
+        first_unjudged = self._tick - _JUDGE_LAG
+        if len(self._arrived_ns) > _JUDGE_LAG + 1:
+            self._arrived_ns = {k: t for k, t in self._arrived_ns.items() if k >= first_unjudged}
 
     def _publish_diagnostics(self, stalled_for: float = 0.0) -> None:
         statuses = [self._joint_status(joint, axis) for joint, axis in self._axes.items()]
