@@ -181,13 +181,3 @@ def test_a_target_beyond_a_full_turn_is_refused_even_when_clamping() -> None:
     book = TargetBook(LIMITS, {}, clamp=True)
     with pytest.raises(InvalidMessage, match=r"rad is outside \[-1.5000, 1.5000\] rad for joint pan$"):
         book.update(target(["pan"], [1e300]))
-
-
-def test_the_loop_nodes_report_on_different_ticks_of_their_diagnostics_period() -> None:
-    period, sample_ns = 0.5, 1_000_000
-    ticks = {node: [k for k in range(1000) if contract.periodic_sample(k, period, sample_ns, phase)]
-             for node, phase in contract.DIAGNOSTICS_PHASE.items()}
-    assert ticks["gaze_sim"] == [0, 500]
-    assert ticks["state_estimator"] == [125, 625]
-    assert ticks["gaze_controller"] == [250, 750]
-    assert ticks["parameter_estimator"] == [375, 875]

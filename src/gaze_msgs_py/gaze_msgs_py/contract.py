@@ -216,20 +216,12 @@ def stamp_to_ns(stamp: Time) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-# Where in its diagnostics period each loop node reports (a fraction of the period): on one tick
-# together, the reports of the three loop nodes (and the controller reading them all) set off bursts
-# of late commands in real time, about 5 times as often as chance.
-DIAGNOSTICS_PHASE = {"gaze_sim": 0.0, "state_estimator": 0.25, "gaze_controller": 0.5, "parameter_estimator": 0.75}
+def periodic_sample(index: int, period: float, sample_ns: int) -> bool:
+    """Whether sample `index` is one of those every `period` [s] (at least every sample), counted from sample 0.
 
-
-def periodic_sample(index: int, period: float, sample_ns: int, phase: float = 0.0) -> bool:
-    """Whether sample `index` is one of those every `period` [s] (at least every sample), from sample 0.
-
-    `phase` (a fraction of the period) shifts them. So periodic diagnostics go out at the same
-    samples on every run.
+    So periodic diagnostics go out at the same samples on every run.
     """
-    every = max(1, round(period * 1e9 / sample_ns))
-    return (index - round(phase * every)) % every == 0
+    return index % max(1, round(period * 1e9 / sample_ns)) == 0
 
 
 def sample_index(stamp_ns: int, sample_ns: int) -> int:

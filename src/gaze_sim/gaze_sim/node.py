@@ -392,8 +392,7 @@ class GazeSim(Node):
         self._publish_sample()
         at_stop = {joint for joint, axis in self._axes.items() if axis.end_stop_hit}
         new_hit, self._at_stop = bool(at_stop - self._at_stop), at_stop
-        if new_hit or contract.periodic_sample(self._tick, float(self._values["diagnostics_period"]), self._sample_ns,
-                                               contract.DIAGNOSTICS_PHASE[NODE_NAME]):
+        if new_hit or contract.periodic_sample(self._tick, float(self._values["diagnostics_period"]), self._sample_ns):
             self._publish_diagnostics()
 
     def _advance_real_time(self) -> None:

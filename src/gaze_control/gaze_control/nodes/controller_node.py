@@ -183,8 +183,7 @@ class GazeController(Node):
         if stale:
             events.append(f"state estimate {age * 1e-9:.3f} s old: 0 A")
         period = float(self._values["diagnostics_period"])
-        index = contract.sample_index(stamp, self._sample_ns)
-        if events or contract.periodic_sample(index, period, self._sample_ns, contract.DIAGNOSTICS_PHASE[NODE_NAME]):
+        if events or contract.periodic_sample(contract.sample_index(stamp, self._sample_ns), period, self._sample_ns):
             self._publish_diagnostics(stamp, "; ".join(events))
 
     def _mode_message(self, modes: tuple[int, ...]) -> Int8MultiArray:

@@ -148,8 +148,7 @@ class ParameterEstimatorNode(Node):
                 {joint: self._estimators[joint].model.as_tuple() for joint in JOINTS}))
             self._published += 1
         refused = any(estimate.status in _REFUSED for estimate in self._last.values())
-        if refused or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns,
-                                                 contract.DIAGNOSTICS_PHASE[NODE_NAME]):
+        if refused or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns):
             self._publish_diagnostics(index)
 
     def _report_input(self, text: str) -> None:

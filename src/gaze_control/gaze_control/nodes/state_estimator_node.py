@@ -111,8 +111,7 @@ class StateEstimatorNode(Node):
             for joint, e in self._last.items() if joint in samples}, self._estimate_msg))  # this sample's joints only
         unusual = [f"{joint}: {e.status.value}" for joint, e in self._last.items()
                    if e.status in _NOTEWORTHY or e.invalid_model or e.invalid_current]
-        if unusual or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns,
-                                                 contract.DIAGNOSTICS_PHASE[NODE_NAME]):
+        if unusual or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns):
             self._report(index, "; ".join(unusual))
 
     def _report(self, index: int, event: str) -> None:
