@@ -31,6 +31,11 @@ from sensor_msgs.msg import JointState
 from gaze_msgs_py import contract
 from gaze_msgs_py.runtime import die_with_supervisor, make_executor, request_realtime_priority
 
+# Only the newest sample of a loop topic: a reader that works off a queue falls behind the loop under
+# load (the events executor queues every arrival; it was 240 samples behind at load 7).
+NEWEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=contract.LOOP_QOS.reliability,
+                        durability=contract.LOOP_QOS.durability)
+
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Arm, wait for `--moved` rad off `--start`, kill `PID`: 0 killed or missed, 1 no move, 2 no driver."""
@@ -64,11 +69,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{'killed' if off < options.before else 'missed'} at sample {sample} ({position:.4f} rad)",
                   flush=True)
 
-    # Only the newest sample: a reader that works off a queue falls behind the loop under load (the
-    # events executor queues every arrival; it was 240 samples behind at load 7).
-    newest = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=contract.LOOP_QOS.reliability,
-                        durability=contract.LOOP_QOS.durability)
-    subscription = node.create_subscription(JointState, contract.JOINT_STATES, on_states, newest)
+    subscription = node.create_subscription(JointState, contract.JOINT_STATES, on_states, NEWEST_QOS)
     executor = make_executor("events")
     executor.add_node(node)
     try:

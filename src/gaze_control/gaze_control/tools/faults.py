@@ -34,7 +34,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import partial
@@ -64,6 +64,7 @@ from gaze_control.io.bags import (
     summarize,
 )
 from gaze_control.tools.bringup import AUX_CONTAINER, CONTAINER, DEFAULT_PRIORITY, Suite
+from gaze_control.tools.fault_trigger import NEWEST_QOS
 from gaze_control.tools.processes import child_environment
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget
@@ -87,14 +88,12 @@ _KILL_AT_DEG = 5.0
 _KILL_BEFORE_DEG = 15.0  # a first sample the trigger gets this far is too late: the saccade is tried again
 _KILL_TRIES = 3
 _CHECK_PERIOD = 0.02  # [s] between looks at what a case waits for
+_AT_TARGET = math.radians(0.5)  # [rad] on every joint: the head is at its target
+_SETTLE_TICKS = 300  # that many ticks in a row at the target: settled there
 _HOGS = 2  # busy processes, as many as the machine has cores here
 # The monitor keeps every sample DDS delivers (a keep-last reader would drop them when it stalls).
 _MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=contract.LOOP_QOS.reliability,
                           durability=contract.LOOP_QOS.durability)
-# Beside a Record the monitor only tells a case when to go on: the newest sample (as fault_trigger reads
-# them), so that it cannot fall behind; its waits then take the samples it got (_settled).
-_NEWEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=contract.LOOP_QOS.reliability,
-                         durability=contract.LOOP_QOS.durability)
 
 
 class FaultError(RuntimeError):
@@ -310,7 +309,9 @@ class Harness:
         self.executor = make_executor("events", context)
         self.executor.add_node(self.node)
         self._recorded = record and bringup_options is not None  # real time: a Record beside the suite
-        qos = _NEWEST_QOS if self._recorded else _MONITOR_QOS
+        # Beside a Record it only tells a case when to go on: the newest sample (as fault_trigger reads
+        # them), so that it cannot fall behind; its waits then take the samples it got (_settled).
+        qos = NEWEST_QOS if self._recorded else _MONITOR_QOS
         self.node.create_subscription(JointState, contract.JOINT_STATES, self._on_states, qos)
         self.node.create_subscription(JointState, contract.CURRENT_COMMAND, self._on_command, qos)
         if estimates:  # their stamps only, undecoded: the monitor must keep up
@@ -546,8 +547,7 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
     result.past_limit_deg = math.degrees(max(
         max(trace.positions[k][j] - limits[j][1], limits[j][0] - trace.positions[k][j], 0.0)
         for k in ticks for j in JOINTS))
-    last = ticks[-300:]
-    holding = all(abs(trace.positions[k][j] - target[j]) <= math.radians(0.5) for k in last for j in JOINTS)
+    holding = all(_at(trace.positions[k], target) for k in ticks[-_SETTLE_TICKS:])
     # The loop answers its samples again: 50 commands within 5 s (a lockstep loop that lost a
     # sample waits stall_resync for it first; a loaded machine runs it slowly).
     live = harness.trace
@@ -587,15 +587,18 @@ def _time_to_zero(case: Case, harness: Harness, trace: Trace, fault_tick: int, r
 
 
 def _settled_from(trace: Trace, since: int, target: dict[str, float]) -> int | None:
-    """The first tick from `since` on that begins 300 ticks with samples all within 0.5 deg of `target`."""
+    """The first tick from `since` on that begins _SETTLE_TICKS ticks with samples all at `target` (_at)."""
     run = 0
     for k in range(since, trace.newest + 1):
-        near = k in trace.positions and all(abs(trace.positions[k][j] - target[j]) <= math.radians(0.5)
-                                            for j in JOINTS)
-        run = run + 1 if near else 0
-        if run == 300:
-            return k - 299
+        run = run + 1 if k in trace.positions and _at(trace.positions[k], target) else 0
+        if run == _SETTLE_TICKS:
+            return k - _SETTLE_TICKS + 1
     return None
+
+
+def _at(sample: Mapping[str, float], target: Mapping[str, float]) -> bool:
+    """Whether a sample's positions are all within _AT_TARGET of `target`."""
+    return all(abs(sample[j] - target[j]) <= _AT_TARGET for j in JOINTS)
 
 
 def _bad_joint_states(kind: str, k: int) -> JointState:
@@ -767,7 +770,7 @@ class Trigger:
 
 
 def _settled(harness: Harness, target: dict[str, float]) -> bool:
-    """The last 300 ticks within 0.5 deg of `target`; sent again every 0.2 s (a restarted controller has none).
+    """The last _SETTLE_TICKS ticks at `target` (_at); sent again every 0.2 s (a restarted controller has none).
 
     Beside a Record (the monitor takes the newest sample only) the samples it got of those ticks,
     the first of them 250 ticks back at least: the record's bag tells the case's verdict.
@@ -778,11 +781,9 @@ def _settled(harness: Harness, target: dict[str, float]) -> bool:
         harness.next_target = now + 0.2
     positions, k = harness.trace.positions, harness.tick
     if harness.record is not None:
-        got = [i for i in range(k - 299, k + 1) if i in positions]
-        return bool(got) and got[0] <= k - 250 and all(
-            abs(positions[i][j] - target[j]) <= math.radians(0.5) for i in got for j in JOINTS)
-    return all(k - i in positions and all(abs(positions[k - i][j] - target[j]) <= math.radians(0.5) for j in JOINTS)
-               for i in range(300))
+        got = [i for i in range(k - _SETTLE_TICKS + 1, k + 1) if i in positions]
+        return bool(got) and got[0] <= k - 250 and all(_at(positions[i], target) for i in got)
+    return all(k - i in positions and _at(positions[k - i], target) for i in range(_SETTLE_TICKS))
 
 
 _HOLD_THE_DRIVER = ("gaze_sim", CONTAINER)  # the processes whose death restarts the whole suite
