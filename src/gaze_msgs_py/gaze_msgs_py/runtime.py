@@ -164,14 +164,22 @@ def parse_runtime_args(args: Sequence[str] | None, description: str) -> tuple[ar
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--executor", choices=sorted(EXECUTORS), default=DEFAULT_EXECUTOR,
                         help=f"rclpy executor (default {DEFAULT_EXECUTOR})")
-    parser.add_argument("--realtime-priority", type=int, default=0, metavar="N",
+    parser.add_argument("--realtime-priority", type=fifo_priority, default=0, metavar="N",
                         help="SCHED_FIFO priority 1-99 for this process's threads where permitted (0: normal)")
     parser.add_argument("--cpus", type=_cpu_list, default=(), metavar="N,...",
                         help="run this process's threads on these CPUs only (default: any)")
-    options = parser.parse_args(remove_ros_args(full)[1:])
-    if not 0 <= options.realtime_priority <= 99:
-        parser.error(f"--realtime-priority {options.realtime_priority}: allowed 0 (normal scheduling) to 99")
-    return options, full
+    return parser.parse_args(remove_ros_args(full)[1:]), full
+
+
+def fifo_priority(text: str) -> int:
+    """A SCHED_FIFO priority (argparse type): 1-99, or 0 for normal scheduling."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= 99:
+        raise argparse.ArgumentTypeError(f"{text!r}: allowed 1 to 99 (SCHED_FIFO), or 0 (normal scheduling)")
+    return value
 
 
 def _cpu_list(text: str) -> tuple[int, ...]:

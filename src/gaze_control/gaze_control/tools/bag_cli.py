@@ -67,6 +67,7 @@ from gaze_msgs_py.errors import GazeError, InvalidName
 from gaze_msgs_py.runtime import (
     DEFAULT_EXECUTOR,
     EXECUTORS,
+    fifo_priority,
     make_executor,
     request_realtime_priority,
     teardown_deadline,
@@ -231,17 +232,6 @@ def non_negative_number(text: str) -> float:
     value = float(text)
     if not (math.isfinite(value) and value >= 0.0):
         raise argparse.ArgumentTypeError(f"{text} is not a number >= 0")
-    return value
-
-
-def fifo_priority(text: str) -> int:
-    """A SCHED_FIFO priority (argparse type): 1-99, or 0 for normal scheduling."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if not 0 <= value <= 99:
-        raise argparse.ArgumentTypeError(f"{text!r}: allowed 1 to 99 (SCHED_FIFO), or 0 (normal scheduling)")
     return value
 
 

@@ -68,6 +68,7 @@ from gaze_msgs_py.runtime import (
     DEFAULT_EXECUTOR,
     EXECUTORS,
     die_with_supervisor,
+    fifo_priority,
     loop_cpus,
     request_realtime_priority,
     run_nodes,
@@ -292,14 +293,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--respawn", action="store_true",
                         help="start a child that died again (the whole suite if it held the driver) instead of "
                         "stopping the rest")
-    parser.add_argument("--realtime-priority", type=int, default=DEFAULT_PRIORITY, metavar="N",
+    parser.add_argument("--realtime-priority", type=fifo_priority, default=DEFAULT_PRIORITY, metavar="N",
                         help=f"real time only: SCHED_FIFO priority of the node processes where permitted (default "
                         f"{DEFAULT_PRIORITY}; 0: normal scheduling). Lockstep always runs with normal scheduling")
     parser.add_argument("--cpus", default="", metavar="N,...",
                         help="with --in-process: run on these CPUs only (a container's, given by its bring-up)")
     options = parser.parse_args(argv)
-    if not 0 <= options.realtime_priority <= 99:
-        parser.error(f"--realtime-priority {options.realtime_priority}: allowed 0 (normal scheduling) to 99")
     for path in options.params:
         if not path.is_file():
             parser.error(f"--params {path}: no such file")

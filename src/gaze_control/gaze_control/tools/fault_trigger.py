@@ -29,7 +29,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 
 from gaze_msgs_py import contract
-from gaze_msgs_py.runtime import die_with_supervisor, make_executor, request_realtime_priority
+from gaze_msgs_py.runtime import die_with_supervisor, fifo_priority, make_executor, request_realtime_priority
 
 # Only the newest sample of a loop topic: a reader that works off a queue falls behind the loop under
 # load (the events executor queues every arrival; it was 240 samples behind at load 7).
@@ -46,7 +46,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--moved", type=float, required=True, help="[rad] off --start at which to kill")
     parser.add_argument("--before", type=float, default=math.inf,
                         help="[rad] off --start: a first sample this far is too late to kill at")
-    parser.add_argument("--priority", type=int, default=0, help="SCHED_FIFO priority (0: normal scheduling)")
+    parser.add_argument("--priority", type=fifo_priority, default=0,
+                        help="SCHED_FIFO priority (0: normal scheduling)")
     parser.add_argument("--timeout", type=float, default=30.0, help="[s] to wait for the driver, then for the move")
     options = parser.parse_args(argv)
     die_with_supervisor()
