@@ -321,8 +321,8 @@ def test_real_time_ticks_a_few_behind_the_schedule_wait_for_their_commands_and_m
         assert sim.tick == before + 1  # the due tick goes ahead; the ticks behind it wait (before: two a wake-up)
         sim._on_tick_timer()
         assert sim.tick == before + 2  # one a wake-up without commands
-        answer = contract.current_command_message((sim.tick - 1) * 1_000_000, {"pan": 0.7, "tilt": -0.7})
-        sim._on_command(answer)  # the command the next tick needs (delay 1): made up at once
+        answer = contract.current_command_cdr((sim.tick - 1) * 1_000_000, {"pan": 0.7, "tilt": -0.7})
+        sim._on_command(answer)  # serialized (raw subscription); the command the next tick needs: made up at once
         assert sim.tick == before + 3 and sim.axes["pan"].applied_current == pytest.approx(0.7)
         sim._due_tick = lambda: before + 13  # 10 behind: the plant's clock must not slip
         sim._on_tick_timer()

@@ -29,6 +29,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, Header, Int8MultiArray, MultiArrayDimension, MultiArrayLayout
 
+from gaze_msgs_py.cdr import JointStateFields, encode_joint_state
 from gaze_msgs_py.errors import InvalidMessage, InvalidName
 from gaze_msgs_py.wire import PARAMETERS as PARAMETERS  # re-exported: the wire order
 
@@ -37,6 +38,10 @@ if TYPE_CHECKING:
 
     # A number, or numpy's element-wise numbers (figures and analyses of recorded targets).
     Value = TypeVar("Value", float, np.ndarray)
+
+# A loop message as a subscription hands it over: a JointState, or the fields of its raw bytes
+# (gaze_msgs_py.cdr.decode_joint_state, what the loop's own nodes read); parse_* read both alike.
+LoopMessage = JointState | JointStateFields
 
 JOINTS: tuple[str, ...] = ("pan", "tilt")
 
@@ -265,7 +270,7 @@ def _check_array(
 
 
 def _check_joint_fields(
-    msg: JointState, topic: str, fields: Sequence[str], *, finite: bool = True
+    msg: LoopMessage, topic: str, fields: Sequence[str], *, finite: bool = True
 ) -> list[list[float]]:
     """A loop message's names checked against JOINTS, then each of its `fields`, in that order.
 
@@ -359,29 +364,31 @@ class JointSample:
     applied_current: float  # [A], over the interval ending at this sample
 
 
-def joint_states_message(stamp_ns: int, samples: Mapping[str, JointSample],
-                         reuse: JointState | None = None) -> JointState:
-    """The joint_states message of one sample, positions in `position`, applied currents in `effort`.
+def joint_states_message(stamp_ns: int, samples: Mapping[str, JointSample]) -> JointState:
+    """The joint_states message of one sample, positions in `position`, applied currents in `effort`."""
+    return _joint_state(stamp_ns, *_joint_states_fields(samples))
 
-    `reuse`: a message to fill in place instead of a new one (see _joint_state).
-    """
+
+def joint_states_cdr(stamp_ns: int, samples: Mapping[str, JointSample]) -> bytes:
+    """joint_states_message serialized, for the loop's publishers (gaze_msgs_py.cdr: a fifth of rclpy's cost)."""
+    names, arrays = _joint_states_fields(samples)
+    return encode_joint_state(stamp_ns, names, **arrays)
+
+
+def _joint_states_fields(samples: Mapping[str, JointSample]) -> tuple[list[str], dict[str, list[float]]]:
     names = list(samples)
-    return _joint_state(reuse, stamp_ns, names, position=[samples[n].position for n in names],
-                        effort=[samples[n].applied_current for n in names])
+    return names, {"position": [samples[n].position for n in names],
+                   "effort": [samples[n].applied_current for n in names]}
 
 
-def _joint_state(reuse: JointState | None, stamp_ns: int, names: list[str], *, position: Sequence[float] = (),
-                 velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> JointState:
-    """A JointState of these fields (the others empty), new or `reuse` filled in place.
+def _joint_state(stamp_ns: int, names: list[str], arrays: Mapping[str, Sequence[float]]) -> JointState:
+    """A JointState of these fields (the others empty)."""
+    return _stamped(JointState(name=names, **arrays), stamp_ns)
 
-    A loop node publishes several a sample; a generated constructor costs 3 us of the 4 a message
-    takes to build, and publish() is done with the message when it returns, so a publisher may
-    fill the same one every time.
-    """
-    if reuse is None:
-        return _stamped(JointState(name=names, position=position, velocity=velocity, effort=effort), stamp_ns)
-    reuse.name, reuse.position, reuse.velocity, reuse.effort = names, position, velocity, effort
-    return _stamped(reuse, stamp_ns)
+
+def message_stamp_ns(msg: LoopMessage) -> int:
+    """The header stamp of a loop message [ns], either kind."""
+    return msg.stamp_ns if isinstance(msg, JointStateFields) else stamp_to_ns(msg.header.stamp)
 
 
 # Beyond these no head reads: a value past them is a fault of the reading, like NaN.
@@ -389,7 +396,7 @@ _IMPOSSIBLE_POSITION = 100.0  # [rad]
 _IMPOSSIBLE_CURRENT = 1e4  # [A]
 
 
-def parse_joint_states(msg: JointState) -> dict[str, JointSample]:
+def parse_joint_states(msg: LoopMessage) -> dict[str, JointSample]:
     """The sample's joints; values may be NaN/inf (an encoder fault): the estimators bridge them.
 
     An impossible value (1e300) is such a fault too, and becomes NaN.
@@ -402,14 +409,23 @@ def parse_joint_states(msg: JointState) -> dict[str, JointSample]:
 
 # --- current command (controller -> driver) -----------------------------------------------------
 
-def current_command_message(stamp_ns: int, currents: Mapping[str, float],
-                            reuse: JointState | None = None) -> JointState:
-    """The current command of one sample, currents [A] by joint in `effort` (`reuse`: see _joint_state)."""
+def current_command_message(stamp_ns: int, currents: Mapping[str, float]) -> JointState:
+    """The current command of one sample, currents [A] by joint in `effort`."""
+    return _joint_state(stamp_ns, *_current_command_fields(currents))
+
+
+def current_command_cdr(stamp_ns: int, currents: Mapping[str, float]) -> bytes:
+    """current_command_message serialized, for the loop's publishers."""
+    names, arrays = _current_command_fields(currents)
+    return encode_joint_state(stamp_ns, names, **arrays)
+
+
+def _current_command_fields(currents: Mapping[str, float]) -> tuple[list[str], dict[str, list[float]]]:
     names = list(currents)
-    return _joint_state(reuse, stamp_ns, names, effort=[float(currents[n]) for n in names])
+    return names, {"effort": [float(currents[n]) for n in names]}
 
 
-def parse_current_command(msg: JointState) -> dict[str, float]:
+def parse_current_command(msg: LoopMessage) -> dict[str, float]:
     """Currents [A] by joint, or InvalidMessage naming the field that breaks the contract."""
     (efforts,) = _check_joint_fields(msg, CURRENT_COMMAND, ("effort",))
     return dict(zip(msg.name, efforts))
@@ -551,19 +567,25 @@ class JointEstimate:
     disturbance_torque: float  # tau_d [N m]
 
 
-def state_estimate_message(stamp_ns: int, estimates: Mapping[str, JointEstimate],
-                           reuse: JointState | None = None) -> JointState:
-    """The state_estimate message: position, velocity and disturbance torque (in `effort`) by joint.
+def state_estimate_message(stamp_ns: int, estimates: Mapping[str, JointEstimate]) -> JointState:
+    """The state_estimate message: position, velocity and disturbance torque (in `effort`) by joint."""
+    return _joint_state(stamp_ns, *_state_estimate_fields(estimates))
 
-    `reuse`: see _joint_state.
-    """
+
+def state_estimate_cdr(stamp_ns: int, estimates: Mapping[str, JointEstimate]) -> bytes:
+    """state_estimate_message serialized, for the loop's publishers."""
+    names, arrays = _state_estimate_fields(estimates)
+    return encode_joint_state(stamp_ns, names, **arrays)
+
+
+def _state_estimate_fields(estimates: Mapping[str, JointEstimate]) -> tuple[list[str], dict[str, list[float]]]:
     names = list(estimates)
-    return _joint_state(reuse, stamp_ns, names, position=[estimates[n].position for n in names],
-                        velocity=[estimates[n].velocity for n in names],
-                        effort=[estimates[n].disturbance_torque for n in names])
+    return names, {"position": [estimates[n].position for n in names],
+                   "velocity": [estimates[n].velocity for n in names],
+                   "effort": [estimates[n].disturbance_torque for n in names]}
 
 
-def parse_state_estimate(msg: JointState) -> dict[str, JointEstimate]:
+def parse_state_estimate(msg: LoopMessage) -> dict[str, JointEstimate]:
     """The state estimate by joint, or InvalidMessage naming the field that breaks the contract."""
     positions, velocities, torques = _check_joint_fields(msg, STATE_ESTIMATE, ("position", "velocity", "effort"))
     return {n: JointEstimate(p, v, t) for n, p, v, t in zip(msg.name, positions, velocities, torques)}

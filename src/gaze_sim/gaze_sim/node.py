@@ -48,7 +48,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
-from gaze_msgs_py import contract
+from gaze_msgs_py import cdr, contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import GazeError, InvalidMessage
 from gaze_msgs_py.loop_timing import TimingTally
@@ -151,10 +151,9 @@ class GazeSim(Node):
         # In a tick group the first head's driver publishes the one /clock of all.
         self._clock_pub = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS) if owns_clock else None
         self._state_pub = self.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
-        self._state_msg = JointState()  # filled in place every tick (contract._joint_state)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         commands = self.create_subscription(
-            JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS,
+            JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS, raw=True,
             event_callbacks=SubscriptionEventCallbacks(matched=self._commanders_matched))
         # The names as resolved in this node's namespace, remaps included: for the graph and the messages.
         self._states_topic, self._command_topic = self._state_pub.topic_name, commands.topic_name
@@ -267,18 +266,19 @@ class GazeSim(Node):
 
     # --- commands -----------------------------------------------------------------------------
 
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, msg: bytes) -> None:
         if self._stopped or self._start_timer is not None:
             return  # not started: no tick is waiting for a command
         if not self._commanders and self._command_publishers > 1:
             self._check_graph()  # a second commander, discovered before its first command: hold 0 A now
         try:
-            currents = contract.parse_current_command(msg)
+            fields = cdr.decode_joint_state(msg, contract.CURRENT_COMMAND)
+            currents = contract.parse_current_command(fields)
         except InvalidMessage as error:
             self._refused_commands += 1
             self.get_logger().warning(f"command refused, the joints keep their last command: {error}")
             return
-        stamp = contract.stamp_to_ns(msg.header.stamp)
+        stamp = fields.stamp_ns
         sample = contract.sample_index(stamp, self._sample_ns)
         self._arrived_ns.setdefault(sample, time.monotonic_ns())
         if self._lockstep:
@@ -455,7 +455,7 @@ class GazeSim(Node):
         if self._clock_pub is not None and contract.periodic_sample(
                 self._tick, float(self._values["clock_period"]), self._sample_ns):
             self._clock_pub.publish(contract.clock_message(stamp))
-        self._state_pub.publish(contract.joint_states_message(stamp, samples, self._state_msg))
+        self._state_pub.publish(contract.joint_states_cdr(stamp, samples))
         if self._answered_tick >= 0:  # before any controller answers there is nothing to time
             self._published_ns[self._tick] = time.monotonic_ns()
             self._judge(self._tick - _JUDGE_LAG)

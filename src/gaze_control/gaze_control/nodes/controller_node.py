@@ -31,7 +31,7 @@ from gaze_control.nodes.controller_schema import NODE_NAME, SCHEMA, check, hybri
 from gaze_control.nodes.estimator_schema import initial_model
 from gaze_control.nodes.node_inputs import LoopInput, parse_estimates_or_nan
 from gaze_control.nodes.vision_events import GazeEventPublisher
-from gaze_msgs_py import contract
+from gaze_msgs_py import cdr, contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget, TargetBook
 from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.lockstep import EstimatesPairing
@@ -66,13 +66,12 @@ class GazeController(Node):
 
         self._command_pub = self.create_publisher(JointState, contract.CURRENT_COMMAND, contract.LOOP_QOS)
         self._mode_pub = self.create_publisher(Int8MultiArray, contract.CONTROLLER_MODE, contract.LOOP_QOS)
-        self._command_msg = JointState()  # filled in place every sample (contract._joint_state)
         self._mode_msgs: dict[tuple[int, ...], Int8MultiArray] = {}  # one per combination of modes, built once
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, contract.GAZE_TARGET, self._on_target, contract.TARGET_QOS)
         self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
                                  contract.LOOP_QOS)
-        self._input.subscribe(JointState, self._on_state)
+        self._input.subscribe(self._on_state)
         self.create_timer(float(self._values["state_timeout"]), self._check_state_age)
         # /head/gaze_events, /head/gaze_settled; in real time off the loop's thread
         self._events = GazeEventPublisher(self, self._values, background=not bool(self._values["lockstep"]))
@@ -117,13 +116,14 @@ class GazeController(Node):
         self._pairing.add(parse_estimates_or_nan(msg, self.get_logger()))
         self._drain()
 
-    def _on_state(self, msg: JointState) -> None:
+    def _on_state(self, msg: bytes) -> None:
         try:
-            states = contract.parse_state_estimate(msg)
+            fields = cdr.decode_joint_state(msg, contract.STATE_ESTIMATE)
+            states = contract.parse_state_estimate(fields)
         except InvalidMessage as error:
             self._input.invalid_message(error)
             return
-        index = contract.sample_index(contract.stamp_to_ns(msg.header.stamp), self._sample_ns)
+        index = contract.sample_index(fields.stamp_ns, self._sample_ns)
         taken = self._input.admit(index, list(states))
         if not taken:
             return
@@ -173,7 +173,7 @@ class GazeController(Node):
             self._last[joint] = output
             currents[joint] = 0.0 if stale else output.current
             self._in_flight[joint].append(currents[joint])
-        self._command_pub.publish(contract.current_command_message(stamp, currents, self._command_msg))
+        self._command_pub.publish(contract.current_command_cdr(stamp, currents))
         if len(self._last) == len(JOINTS):  # the mode message carries every joint
             self._mode_pub.publish(self._mode_message(tuple(int(self._last[j].mode) for j in JOINTS)))
         if set(states) == set(JOINTS):  # gaze events judge whole samples
@@ -200,7 +200,7 @@ class GazeController(Node):
         now = self.get_clock().now().nanoseconds
         age = now - newest * self._sample_ns
         if age > float(self._values["state_timeout"]) * 1e9:
-            self._command_pub.publish(contract.current_command_message(now, {joint: 0.0 for joint in JOINTS}))
+            self._command_pub.publish(contract.current_command_cdr(now, {joint: 0.0 for joint in JOINTS}))
             reason = f"no state estimate for {age * 1e-9:.3f} s: 0 A"
             self._report_event(DiagnosticStatus.ERROR, reason)
             self._events.stale(now, reason)
@@ -239,7 +239,7 @@ class GazeController(Node):
         self._stopped = True
         stamp = (self._input.gate.newest or 0) * self._sample_ns
         if self.context.ok():
-            self._command_pub.publish(contract.current_command_message(stamp, {joint: 0.0 for joint in JOINTS}))
+            self._command_pub.publish(contract.current_command_cdr(stamp, {joint: 0.0 for joint in JOINTS}))
         self.get_logger().info("stopped: 0 A commanded on every joint")
 
     def destroy_node(self) -> None:

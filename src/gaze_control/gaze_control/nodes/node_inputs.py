@@ -5,6 +5,8 @@ A refused message is logged as a warning (the same text in every node) and then 
 the pairing of estimates with samples is by order (gaze_msgs_py.lockstep), so a refused message
 must still be counted, and the cores refuse a NaN model and keep their last usable one.
 A loop sample goes through a LoopInput: only each joint's next sample is taken (resynchronisation).
+Its subscription is raw: the node decodes the serialized JointState itself (gaze_msgs_py.cdr, a
+sixth of rclpy's conversion to a message object).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from gaze_control.core.model import AxisModel
-from gaze_msgs_py import contract
+from gaze_msgs_py import cdr, contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import InvalidMessage
 
@@ -60,9 +62,12 @@ class LoopInput:
         # a publisher is matched before any of its messages is delivered, so none slips through.
         self.publishers = 0
 
-    def subscribe(self, msg_type: type, callback: Callable[[JointState], None]) -> Subscription:
-        """The node's subscription to the topic (loop QoS), counting the publishers it is matched with."""
-        return self._node.create_subscription(msg_type, self._name, callback, contract.LOOP_QOS,
+    def subscribe(self, callback: Callable[[bytes], None]) -> Subscription:
+        """The node's raw subscription to the topic (JointState, loop QoS), counting the publishers it is matched with.
+
+        The callback gets the serialized message: `decode` it.
+        """
+        return self._node.create_subscription(JointState, self._name, callback, contract.LOOP_QOS, raw=True,
                                               event_callbacks=SubscriptionEventCallbacks(matched=self._matched))
 
     def _matched(self, info: QoSSubscriptionMatchedInfo) -> None:
@@ -94,14 +99,15 @@ class LoopInput:
             self.refused(f"sample {index} {verdict.refused}")
         return verdict.joints
 
-    def parse_joint_states(self, msg: JointState) -> tuple[int, dict[str, contract.JointSample]] | None:
-        """The sample index and the joints of a joint_states message; None (counted, reported) if it is malformed."""
+    def parse_joint_states(self, msg: bytes) -> tuple[int, dict[str, contract.JointSample]] | None:
+        """The sample index and joints of a serialized joint_states message; None (counted, reported) if malformed."""
         try:
-            samples = contract.parse_joint_states(msg)
+            fields = cdr.decode_joint_state(msg, contract.JOINT_STATES)
+            samples = contract.parse_joint_states(fields)
         except InvalidMessage as error:
             self.invalid_message(error)
             return None
-        return contract.sample_index(contract.stamp_to_ns(msg.header.stamp), self._sample_ns), samples
+        return contract.sample_index(fields.stamp_ns, self._sample_ns), samples
 
     def invalid_message(self, error: Exception) -> None:
         """Count and report a message that breaks the contract."""

@@ -19,7 +19,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from gaze_control.core.estimation.parameter_estimation import EstimatorStatus, ParameterEstimate, ParameterEstimator
@@ -56,7 +55,7 @@ class ParameterEstimatorNode(Node):
         self._published = 0  # parameter-estimate messages so far
         self._estimates_pub = self.create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES, contract.LOOP_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
-        self._input.subscribe(JointState, self._on_sample)
+        self._input.subscribe(self._on_sample)
         self._seeding: dict[str, str] = {}  # controller status name -> joint, while a joint waits for its seed
         if self._values["initial_from_controller"]:
             controller = contract.status_prefix(self.get_namespace(), CONTROLLER_NODE)
@@ -122,7 +121,7 @@ class ParameterEstimatorNode(Node):
             self.get_logger().warning(f"{joint}: the controller's estimates refused ({result.reason}): "
                                       "starting from the initial guesses")
 
-    def _on_sample(self, msg: JointState) -> None:
+    def _on_sample(self, msg: bytes) -> None:
         if self._seeding:
             return  # estimates from the guesses would reach the controller before its own came back
         parsed = self._input.parse_joint_states(msg)

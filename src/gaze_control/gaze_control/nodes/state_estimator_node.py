@@ -61,11 +61,10 @@ class StateEstimatorNode(Node):
         self._last: dict[str, StateEstimate] = {}
         self._noise_warned: set[str] = set()
         self._estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
-        self._estimate_msg = JointState()  # filled in place every sample (contract._joint_state)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
                                  contract.LOOP_QOS)
-        self._input.subscribe(JointState, self._on_sample)
+        self._input.subscribe(self._on_sample)
 
     def _new_filter(self, joint: str) -> KalmanFilter:
         return KalmanFilter(kalman_config(self._values, joint), sample_time=self._sample_ns * 1e-9)
@@ -82,7 +81,7 @@ class StateEstimatorNode(Node):
         self._pairing.add(parse_estimates_or_nan(msg, self.get_logger()))
         self._drain()
 
-    def _on_sample(self, msg: JointState) -> None:
+    def _on_sample(self, msg: bytes) -> None:
         parsed = self._input.parse_joint_states(msg)
         if parsed is None:
             return
@@ -106,9 +105,9 @@ class StateEstimatorNode(Node):
         for joint, sample in samples.items():
             self._last[joint] = self._filters[joint].step(index, sample.position, sample.applied_current,
                                                           models[joint])
-        self._estimate_pub.publish(contract.state_estimate_message(index * self._sample_ns, {
+        self._estimate_pub.publish(contract.state_estimate_cdr(index * self._sample_ns, {
             joint: contract.JointEstimate(e.position, e.velocity, e.disturbance_torque)
-            for joint, e in self._last.items() if joint in samples}, self._estimate_msg))  # this sample's joints only
+            for joint, e in self._last.items() if joint in samples}))  # this sample's joints only
         unusual = [f"{joint}: {e.status.value}" for joint, e in self._last.items()
                    if e.status in _NOTEWORTHY or e.invalid_model or e.invalid_current]
         if unusual or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns):

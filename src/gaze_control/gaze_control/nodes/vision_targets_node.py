@@ -33,7 +33,7 @@ from gaze_control.core.vision.joint_history import JointHistory, OutsideHistory
 from gaze_control.core.vision.kinematics import Camera, KinematicsError, camera_pose, look_at, pixel_ray
 from gaze_control.core.vision.target_motion import TargetMotionError, TargetMotionEstimator
 from gaze_control.nodes.vision_schema import NODE_NAME, SCHEMA, check, load_cameras, motion_config
-from gaze_msgs_py import contract, vision_contract
+from gaze_msgs_py import cdr, contract, vision_contract
 from gaze_msgs_py.contract import GazeTarget
 from gaze_msgs_py.errors import GazeError, InvalidMessage
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
@@ -65,7 +65,7 @@ class VisionTargets(Node):
             publisher.publish(vision_contract.camera_info_message(name, camera.fx, camera.fy, camera.cx, camera.cy,
                                                                   camera.width, camera.height))
             self._info_pubs.append(publisher)
-        self.create_subscription(JointState, contract.JOINT_STATES, self._on_joint_states, contract.LOOP_QOS)
+        self.create_subscription(JointState, contract.JOINT_STATES, self._on_joint_states, contract.LOOP_QOS, raw=True)
         self.create_subscription(PointStamped, contract.LOOK_AT, self._on_look_at, contract.TARGET_QOS)
         self.create_subscription(PointStamped, contract.IMAGE_TARGET, self._on_image_target, contract.TARGET_QOS)
 
@@ -80,13 +80,14 @@ class VisionTargets(Node):
 
     # --- inputs ---------------------------------------------------------------------------------
 
-    def _on_joint_states(self, msg: JointState) -> None:
+    def _on_joint_states(self, msg: bytes) -> None:
         try:
-            samples = contract.parse_joint_states(msg)
+            fields = cdr.decode_joint_state(msg, contract.JOINT_STATES)
+            samples = contract.parse_joint_states(fields)
         except InvalidMessage:
             return  # the estimators report bad joint states; here a gap in the history
         if "pan" in samples and "tilt" in samples:
-            self._history.add(contract.stamp_to_ns(msg.header.stamp), samples["pan"].position,
+            self._history.add(fields.stamp_ns, samples["pan"].position,
                               samples["tilt"].position)
 
     def _on_look_at(self, msg: PointStamped) -> None:
