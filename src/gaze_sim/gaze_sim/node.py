@@ -120,6 +120,7 @@ class GazeSim(Node):
         self._refused_commands = 0
         self._refused_stamps = {"future": 0, "stale": 0, "not_this_tick": 0}
         self._commanders: list[str] = []  # the nodes of the current_command publishers, when more than one
+        self._graph_counts: tuple[int, ...] = ()  # publishers of current_command, joint_states, /clock at the last look
         self._held_tick = False  # lockstep: the tick's command came while two commanders were there
         self._resynced_ticks = 0  # lockstep: ticks advanced without their command (stall_resync)
         self._other_drivers: list[str] = []
@@ -475,8 +476,15 @@ class GazeSim(Node):
         """Who else publishes the loop's topics.
 
         A second commander means 0 A until it is gone; another driver is an ERROR, and a reason
-        not to start at all for a driver just started.
+        not to start at all for a driver just started. The names are looked up only when a
+        topic's count of publishers changed: in the suite the lookups held the loop's thread 0.3 ms
+        every _GRAPH_CHECK_PERIOD; the three counts take about 20 us.
         """
+        topics = (self._command_topic, self._states_topic, contract.CLOCK)
+        counts = tuple(self.count_publishers(name) for name in topics)
+        if counts == self._graph_counts:
+            return
+        self._graph_counts = counts
         commanders = _publisher_names(self, self._command_topic)
         commanders = commanders if len(commanders) > 1 else []
         others = _publisher_names(self, self._states_topic)
