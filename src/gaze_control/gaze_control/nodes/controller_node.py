@@ -22,6 +22,7 @@ from typing import Unpack
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Int8MultiArray
 
@@ -66,7 +67,7 @@ class GazeController(Node):
 
         self._command_pub = self.create_publisher(JointState, contract.CURRENT_COMMAND, contract.LOOP_QOS)
         self._mode_pub = self.create_publisher(Int8MultiArray, contract.CONTROLLER_MODE, contract.LOOP_QOS)
-        self._mode_msgs: dict[tuple[int, ...], Int8MultiArray] = {}  # one per combination of modes, built once
+        self._mode_msgs: dict[tuple[int, ...], bytes] = {}  # one per combination of modes, serialized once
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, contract.GAZE_TARGET, self._on_target, contract.TARGET_QOS)
         self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
@@ -186,10 +187,10 @@ class GazeController(Node):
         if events or contract.periodic_sample(contract.sample_index(stamp, self._sample_ns), period, self._sample_ns):
             self._publish_diagnostics(stamp, "; ".join(events))
 
-    def _mode_message(self, modes: tuple[int, ...]) -> Int8MultiArray:
-        """The controller_mode message of these modes (JOINTS order)."""
+    def _mode_message(self, modes: tuple[int, ...]) -> bytes:
+        """The controller_mode message of these modes (JOINTS order), serialized: published without a conversion."""
         if modes not in self._mode_msgs:
-            self._mode_msgs[modes] = contract.controller_mode_message(dict(zip(JOINTS, modes)))
+            self._mode_msgs[modes] = serialize_message(contract.controller_mode_message(dict(zip(JOINTS, modes))))
         return self._mode_msgs[modes]
 
     def _check_state_age(self) -> None:
