@@ -176,5 +176,4 @@ def test_the_contract_builders_serialized_are_their_messages() -> None:
         (contract.current_command_message(9, {"pan": 1.5}), contract.current_command_cdr(9, {"pan": 1.5})),
         (contract.state_estimate_message(0, estimates), contract.state_estimate_cdr(0, estimates)),
     ]:
-        assert same(cdr.decode_joint_state(serialized, "t"), cdr.fields_of(built))
-        assert contract.message_stamp_ns(cdr.decode_joint_state(serialized, "t")) == contract.message_stamp_ns(built)
+        assert same(cdr.decode_joint_state(serialized, "t"), cdr.fields_of(built))  # the stamp included

@@ -386,11 +386,6 @@ def _joint_state(stamp_ns: int, names: list[str], arrays: Mapping[str, Sequence[
     return _stamped(JointState(name=names, **arrays), stamp_ns)
 
 
-def message_stamp_ns(msg: LoopMessage) -> int:
-    """The header stamp of a loop message [ns], either kind."""
-    return msg.stamp_ns if isinstance(msg, JointStateFields) else stamp_to_ns(msg.header.stamp)
-
-
 # Beyond these no head reads: a value past them is a fault of the reading, like NaN.
 _IMPOSSIBLE_POSITION = 100.0  # [rad]
 _IMPOSSIBLE_CURRENT = 1e4  # [A]
