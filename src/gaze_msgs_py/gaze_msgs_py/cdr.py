@@ -207,7 +207,9 @@ def _learn(fields: JointStateFields, size: int) -> None:
 
 
 def _layout(key: tuple[tuple[str, ...], int, int, int]) -> _Layout:
-    names, *lengths = key
+    """The layout of one shape: a struct whose fixed strings are the bytes between the stamp and the values."""
+    names, position, velocity, effort = key
+    lengths = (position, velocity, effort)
     formats, fixed = ["<4siI"], [_CDR_LE]
     segment = bytearray()
     offset = 8  # after the stamp, from the origin
@@ -230,7 +232,7 @@ def _layout(key: tuple[tuple[str, ...], int, int, int]) -> _Layout:
         fixed.append(bytes(segment))
         segment.clear()
         offset += 8 * count
-    layout = _Layout(struct.Struct("".join(formats)), tuple(fixed), names, tuple(lengths))
+    layout = _Layout(struct.Struct("".join(formats)), tuple(fixed), names, lengths)
     if len(_LAYOUTS) < 64:  # the loop's few shapes
         _LAYOUTS[key] = layout
     return layout

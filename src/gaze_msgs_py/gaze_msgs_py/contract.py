@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, TypeVar
+from typing import TYPE_CHECKING, TypeAlias, TypeVar
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -41,7 +41,7 @@ if TYPE_CHECKING:
 
 # A loop message as a subscription hands it over: a JointState, or the fields of its raw bytes
 # (gaze_msgs_py.cdr.decode_joint_state, what the loop's own nodes read); parse_* read both alike.
-LoopMessage = JointState | JointStateFields
+LoopMessage: TypeAlias = JointState | JointStateFields
 
 JOINTS: tuple[str, ...] = ("pan", "tilt")
 
