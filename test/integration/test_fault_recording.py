@@ -2,7 +2,7 @@
 
 - stopped (SIGSTOP) in lockstep: the simulator holds its loop back for it, the bag has every tick;
 - killed (SIGKILL): `gaze-bag repair` makes its bag readable up to the last flush, MCAP and sqlite3;
-- publishers it heard only after they had published: its summary names them.
+- publishers of targets it heard only after they had published: its summary names them, on either executor.
 """
 
 from __future__ import annotations
@@ -264,24 +264,37 @@ def test_a_bag_of_a_recorder_killed_mid_run_is_repaired_up_to_its_last_flush(
     assert again.returncode == 2 and "nothing to repair" in again.stderr
 
 
-def test_the_recorder_names_a_publisher_it_heard_only_after_it_had_published(
-        ros_context: Context, child_env: dict[str, str], tmp_path: Path) -> None:
+@pytest.mark.parametrize("executor", ["events", "single"])
+def test_the_recorder_names_a_target_publisher_it_heard_only_after_it_had_published(
+        ros_context: Context, child_env: dict[str, str], tmp_path: Path, executor: str) -> None:
+    """On the default (events) executor too: by the publication sequence numbers of its one reader.
+
+    Early: 5 targets sent before the recorder runs, the 6th once it matched (its first, number 6).
+    Waited: a `gaze-target` process, which waits for every reader the graph shows: not named. A
+    state-estimate stream it joined late (25 sent, the last 10 kept for it) is not named either:
+    the head's streams are recorded from when the recorder joined them.
+    """
     source = Node("source", context=ros_context, namespace=contract.DEFAULT_NAMESPACE)
-    # Transient local, depth 10: of 25 published before the recorder, it gets the last 10.
-    early = source.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
+    early = source.create_publisher(JointState, contract.GAZE_TARGET, contract.TARGET_QOS)
+    for k in range(5):
+        early.publish(contract.gaze_target_message({"pan": contract.GazeTarget(0.01 * k)}))
+    stream = source.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
     for k in range(25):
-        early.publish(contract.state_estimate_message(k * 1_000_000, {"pan": contract.JointEstimate(0.0, 0.0, 0.0)}))
-    on_time = source.create_publisher(JointState, contract.GAZE_TARGET, contract.TARGET_QOS)
+        stream.publish(contract.state_estimate_message(k * 1_000_000, {"pan": contract.JointEstimate(0.0, 0.0, 0.0)}))
     bag = tmp_path / "bag"
+    targets, estimates = contract.topic(contract.GAZE_TARGET), contract.topic(contract.STATE_ESTIMATE)
 
     def publish() -> None:
-        _publish_and_wait(on_time, [contract.gaze_target_message({"pan": contract.GazeTarget(0.1)})])
-        assert early.wait_for_all_acked(Duration(seconds=10))
+        _publish_and_wait(early, [contract.gaze_target_message({"pan": contract.GazeTarget(0.1)})])
+        assert stream.wait_for_all_acked(Duration(seconds=10))
+        waited = subprocess.run([str(BIN / "gaze-target"), "--pan", "3", "--wait", "60"], env=child_env,
+                                capture_output=True, text=True, timeout=120)
+        assert waited.returncode == 0, waited.stderr
 
-    output = _record_while(bag, child_env, ["--topics", contract.STATE_ESTIMATE, contract.GAZE_TARGET, "--executor",
-                                            "single"], source, [early, on_time], publish)
-    assert len(list(read_ros_messages(bag, [contract.topic(contract.STATE_ESTIMATE)]))) == 10, output
+    output = _record_while(bag, child_env, ["--topics", contract.GAZE_TARGET, contract.STATE_ESTIMATE,
+                                            "--executor", executor], source, [early, stream], publish)
+    assert [round(m.message.position[0], 4) for m in read_ros_messages(bag, [targets])] == [0.1, 0.0524], output
+    assert len(list(read_ros_messages(bag, [estimates]))) == 10, output
     late = [line for line in output.splitlines() if "MATCHED LATE" in line]
-    estimates = contract.topic(contract.STATE_ESTIMATE)
-    assert late == [f"gaze-bag record: MATCHED LATE: a publisher of {estimates} had sent 15 sample(s) "
+    assert late == [f"gaze-bag record: MATCHED LATE: a publisher of {targets} had sent 5 sample(s) "
                     "before the recorder heard it; they are not in the bag"], output

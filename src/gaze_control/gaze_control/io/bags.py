@@ -15,6 +15,7 @@ Reading goes through rosbags' AnyReader with the Jazzy typestore, so bags record
 from __future__ import annotations
 
 import importlib
+import inspect
 import math
 import sqlite3
 import struct
@@ -24,7 +25,7 @@ from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from functools import lru_cache, partial
+from functools import lru_cache
 from pathlib import Path
 from types import TracebackType
 from typing import Final, NamedTuple, cast
@@ -232,17 +233,17 @@ class BagRecorder:
     the recording is to end); `gaze-bag record` reports them, and the window goes into the bag's
     custom data, which `check_every_tick` holds the bag to. In lockstep nothing is
     lost: the recorder acknowledges on contract.RECORDED what it has written, and the simulator
-    holds its loop back for it. With `message_info` (the callbacks then take rclpy's message info,
-    which the events executor cannot give), each publisher's samples are followed by their
-    publication sequence numbers: `late` names the publishers matched after they had published
-    (their earlier samples never came), `sequence_gaps` the samples lost in between.
+    holds its loop back for it. Each publisher's samples are followed by their publication
+    sequence numbers (the message info, on any executor: `_reader`): `late` names the publishers
+    of the head's inputs (gaze targets, look-at and image targets) matched after they had
+    published (their earlier samples never came), `sequence_gaps` the samples lost in between.
 
     Timestamps are receive times on the system clock (time.time_ns() in the callback), made
     strictly increasing so that readers, which order by time, keep the order of arrival.
     """
 
     def __init__(self, node: Node, path: Path | str, *, topics: Sequence[str] | None = None,
-                 storage: str = DEFAULT_STORAGE, sample_ns: int = 1_000_000, message_info: bool = False) -> None:
+                 storage: str = DEFAULT_STORAGE, sample_ns: int = 1_000_000) -> None:
         self.path = Path(path)
         self.topics = record_topics(topics)
         self.counts: dict[str, int] = dict.fromkeys(self.topics, 0)
@@ -273,8 +274,7 @@ class BagRecorder:
         self._real_time: set[str] = set()  # the heads whose driver said it runs in real time
         self._driver_statuses = {f"{contract.status_prefix(head, _DRIVER)}: driver": head for head in self._windows}
         self._subscriptions: dict[str, Subscription] = {
-            topic: node.create_subscription(contract.topic_type(topic), topic,
-                                            partial(self._write_with_info if message_info else self._write, topic),
+            topic: node.create_subscription(contract.topic_type(topic), topic, self._reader(topic),
                                             _recording_qos(topic), raw=True)
             for topic in self.topics
         }
@@ -353,11 +353,23 @@ class BagRecorder:
                 self._ticks.expect(topic, *expected)
         return windows
 
-    def _write_with_info(self, topic: str, data: bytes, info: dict[str, int | None]) -> None:
-        self._write(topic, data)
-        sequence = info.get("publication_sequence_number")
-        if sequence:  # 0 or None where the middleware does not number its samples
-            self._sequences.add(topic, sequence, self._subscriptions[topic].get_publisher_count)
+    def _reader(self, topic: str) -> Callable[..., None]:
+        """The callback of `topic`'s reader: each sample with its message info, as either executor hands it over.
+
+        rclpy gives message info to a callback of two parameters (Subscription.callback binds its
+        signature): the single-threaded executor calls it with (message, info), rclpy 7.1.6's
+        events executor with one (message, info) tuple. Taking both, the recorder has the
+        publication sequence numbers on the default executor too, with its one reader per topic.
+        """
+        def take(*arguments: object) -> None:
+            data, info = arguments if len(arguments) == 2 else cast(tuple[bytes, dict], arguments[0])
+            self._write(topic, cast(bytes, data))
+            sequence = cast(dict, info).get("publication_sequence_number")
+            if sequence:  # 0 or None where the middleware does not number its samples
+                self._sequences.add(topic, sequence, self._subscriptions[topic].get_publisher_count)
+
+        setattr(take, "__signature__", _WITH_INFO)  # what rclpy reads to hand over message info
+        return take
 
     def _acknowledge(self, topic: str, stamp: int) -> None:
         """Tell the head's lockstep simulator how far its stamped topics are written (every _ACK_EVERY samples).
@@ -411,12 +423,19 @@ class BagRecorder:
 
     @property
     def late(self) -> list[tuple[str, int]]:
-        """(topic, samples never received) per publisher first heard after it had published (with message_info)."""
-        return self._sequences.late()
+        """(topic, samples never received) per publisher of an input topic first heard after it had published.
+
+        The inputs only (_INPUT_TOPICS): each of their samples is a command the head acted on. The
+        head's streams are recorded from when the recorder joined them (a recording started while
+        the head runs gets none of their earlier samples), and what goes missing after that is
+        counted: by the ticks of the stamped loop topics, by `sequence_gaps` for every topic.
+        """
+        return [(topic, count) for topic, count in self._sequences.late()
+                if contract.contract_name(topic) in _INPUT_TOPICS]
 
     @property
     def sequence_gaps(self) -> dict[str, int]:
-        """Per topic, the samples of its publishers lost between those received (with message_info)."""
+        """Per topic, the samples of its publishers lost between those received."""
         return self._sequences.gaps()
 
     def _add_connection(self, topic: str) -> Connection:
@@ -465,6 +484,11 @@ def _head_of(topic: str) -> str:
 
 # The loop's topics with one message per sample, stamped t_k.
 _TICKED_TOPICS = (contract.JOINT_STATES, contract.STATE_ESTIMATE, contract.CURRENT_COMMAND)
+# The head's inputs from outside the loop: a sample lost before the recorder matched its publisher is a lost command.
+_INPUT_TOPICS = (contract.GAZE_TARGET, contract.LOOK_AT, contract.IMAGE_TARGET)
+# A reader callback's signature with message info (BagRecorder._reader).
+_WITH_INFO = inspect.Signature([inspect.Parameter(name, inspect.Parameter.POSITIONAL_ONLY)
+                                for name in ("data", "info")])
 
 
 def header_stamp_ns(data: bytes) -> int | None:

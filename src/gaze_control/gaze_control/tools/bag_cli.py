@@ -12,13 +12,10 @@ arrive until Ctrl-C, SIGTERM or SIGHUP, then closes the bag: nothing received is
 keeps the absolute names it saw. Its summary names what never came: samples of the loop's ticks
 (in real time also those due before the first and after the last it got, by the driver's schedule,
 from a stall before its first sample to its stop, and an end it cannot know, where it stalled
-right after a driver's last sample; the bag keeps both for check_every_tick), and with
-`--executor single` (slower) publishers it matched only after they had published and gaps in
-their samples (by the samples' publication sequence numbers). Only with that executor: the
-events one cannot hand message info to Python, and a second reader for the numbers beside the
-writing one matches each publisher on its own, so its first sample need not be the bag's (tried:
-under load it matched after the writing reader had the first target, and it would name a
-publisher whose samples are all in the bag). In lockstep each head's
+right after a driver's last sample; the bag keeps both for check_every_tick), gaps in each
+publisher's samples, and publishers of the head's inputs (gaze, look-at and image targets) it
+matched only after they had published (both by the samples' publication sequence numbers, on
+either executor). In lockstep each head's
 simulator waits for it, so it loses nothing; in real time `--priority` runs it SCHED_FIFO (where
 permitted), so that it keeps up with a loop that runs at such a priority itself. A recorder
 killed outright (SIGKILL, power) leaves a bag without its index: `repair` makes it whole up to
@@ -115,10 +112,8 @@ def record(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
     if options.priority:
         print(f"gaze-bag record: {request_realtime_priority(options.priority)}", flush=True)  # before rclpy's threads
     with ros_node("gaze_bag_recorder", ros_args) as (node, stop):
-        # Message info (sequence numbers) only with the single-threaded executor: the events one cannot hand it over.
         executor = make_executor(options.executor)
-        with BagRecorder(node, options.out, topics=topics, storage=options.storage,
-                         message_info=options.executor == "single") as recorder:
+        with BagRecorder(node, options.out, topics=topics, storage=options.storage) as recorder:
             executor.add_node(node)
             print(f"recording {len(topics)} topics to {options.out} ({options.storage}); Ctrl-C stops",
                   flush=True)
@@ -254,8 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
                           help=f"a head to record (repeatable; default {contract.DEFAULT_NAMESPACE})")
     recorder.add_argument("--storage", choices=sorted(STORAGES), default=DEFAULT_STORAGE)
     recorder.add_argument("--executor", choices=sorted(EXECUTORS), default=DEFAULT_EXECUTOR,
-                          help=f"rclpy executor (default {DEFAULT_EXECUTOR}: 18,000 messages/s here; single: "
-                          "2,700/s, but only it gives the sequence numbers that name late-matched publishers)")
+                          help=f"rclpy executor (default {DEFAULT_EXECUTOR}: 18,000 messages/s here; single: 2,700/s)")
     recorder.add_argument("--priority", type=fifo_priority, default=0, metavar="N",
                           help="run SCHED_FIFO at this priority where permitted (0, the default: normal scheduling)")
     recorder.set_defaults(run=record)
