@@ -80,8 +80,10 @@ def kill(log: Path, process: subprocess.Popen, name: str, restarted_why: str) ->
     """SIGKILL child `name` of the bring-up; its pid, once the bring-up reported the whole suite started again."""
     pid = pid_of(log, name, process)
     os.kill(pid, signal.SIGKILL)
-    wait_for_log(log, rf"{name} exited with code -9 \(killed by SIGKILL\), pid {pid}; "
-                 rf"started the whole suite again \({re.escape(restarted_why)}\)", process, timeout=RESTART_TIMEOUT)
+    # Reported before the restart takes (its own line: the children's output may come between).
+    wait_for_log(log, rf"{name} exited with code -9 \(killed by SIGKILL\), pid {pid}; starting it again\n"
+                 rf"(?:.*\n)*?gaze-bringup: started the whole suite again \({re.escape(restarted_why)}\)", process,
+                 timeout=RESTART_TIMEOUT)
     return pid
 
 

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import math
 import signal
+import subprocess
+import sys
 import types
 
 import pytest
 
 from gaze_control.tools import faults
 from gaze_control.tools.bringup import AUX_CONTAINER
+from gaze_control.tools.processes import Child, wait_for_exit
 
 
 @pytest.mark.parametrize(("name", "stops"), [("gaze_controller", True), ("state_estimator", True),
@@ -57,3 +60,20 @@ def test_a_sigterm_ends_the_run_at_the_next_spin_once() -> None:
         faults.Harness._spin(harness, lambda: None)  # type: ignore[arg-type]
     assert stop.value.code == 128 + signal.SIGTERM
     faults.Harness._spin(harness, lambda: None)  # type: ignore[arg-type]  # the stop on the way out spins on
+
+
+def test_the_supervisor_wakes_when_a_child_ends_and_names_it() -> None:
+    # Blocked on the children's pidfds: the supervisor runs above the loop's priority without waking
+    # it by polling, and a death is taken at once (with a 20 ms poll at SCHED_FIFO 1 it waited, 1.1 s,
+    # for two busy SCHED_FIFO 18 processes).
+    lasting = Child("lasting", subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"]))
+    brief = Child("brief", subprocess.Popen([sys.executable, "-c", "pass"]))
+    try:
+        assert wait_for_exit([lasting], 0.05) is None  # nothing ended: None after the timeout
+        dead = wait_for_exit([lasting, brief], 30.0)
+        assert dead is brief and dead.process.returncode == 0
+        assert wait_for_exit([lasting, brief], 30.0) is brief  # still the one that ended (reaped once)
+    finally:
+        lasting.process.kill()
+        lasting.process.wait()
+        brief.process.wait()

@@ -25,8 +25,10 @@ composed layout's loop process, or the driver alone: its ticks start again at 0,
 nodes' stamp checks would refuse as old) and in lockstep (the nodes pair parameter estimates with
 samples by their count, which a restarted node cannot take up); a node started again alone starts
 up at SCHED_FIFO one below the loop's priority in real time, and the bring-up supervises at
-SCHED_FIFO 1 there. A killed node leaves the DDS graph within the children's 3 s participant
-lease (gaze_msgs_py.discovery). A child that ends with status 2
+SCHED_FIFO one above the loop's there (it sleeps until a child ends: no wake-up costs the loop,
+and a death is reported within milliseconds whatever else runs real time, before the restart).
+A killed node leaves the DDS graph within the children's 3 s participant lease
+(gaze_msgs_py.discovery). A child that ends with status 2
 (a parameter or usage error) or dies a fourth time within 30 s is not started again. Ctrl-C or
 SIGTERM stops all, the driver last, so the head's current is zero when it goes. The children die
 with the bring-up however it ends (SIGKILL included). Every node runs in the head's namespace,
@@ -52,7 +54,14 @@ import rclpy
 from rclpy.context import Context
 
 from gaze_control.tools.namespaces import add_namespace_option
-from gaze_control.tools.processes import Child, exit_description, first_exited, start_child, stop_children
+from gaze_control.tools.processes import (
+    Child,
+    exit_description,
+    first_exited,
+    start_child,
+    stop_children,
+    wait_for_exit,
+)
 from gaze_control.tools.suite_nodes import (
     DRIVER,
     SUITE,
@@ -88,7 +97,12 @@ DEFAULT_PRIORITY = 20
 # for a second driver and refuse to run.
 _RESPAWNED = "/**/gaze_sim:\n  ros__parameters:\n    driver_check_time: 0.0\n"
 _RESPAWNED_ALONE = "/**/parameter_estimator:\n  ros__parameters:\n    initial_from_controller: true\n"
-_SUPERVISOR_PRIORITY = 1  # SCHED_FIFO, real time only: the lowest, below every node
+# The supervisor's SCHED_FIFO priority above the loop's (real time only): it sleeps until a child
+# ends. At priority 1 it waited for whatever else ran real time: with two busy SCHED_FIFO 18
+# processes (as the fault suite's monitor, recorder and trigger, 18-20, keep busy) a death was
+# reported 1.1 s after the kill instead of 0.04-0.07 s.
+_SUPERVISOR_ABOVE = 1
+_WAKE_PERIOD = 1.0  # [s] at most between looks at the children (a pidfd wakes it at once)
 _RESPAWN_LIMIT = 3  # restarts of one child within _RESPAWN_WINDOW s; one more death and the suite stops
 _RESPAWN_WINDOW = 30.0
 _USAGE_ERROR = 2  # the exit status of a node refused its parameters: it would fail again
@@ -162,18 +176,19 @@ class Suite:
         cpus = loop_cpus(loop) if self.layout == "composed" and not self.lockstep else ()
         return process_argv(group, params, self.lockstep, self.executor, priority, self.namespace, cpus)
 
-    def respawn(self, dead: Child, scratch: Path) -> str | None:
-        """Start `dead` again (the whole suite if it held the driver); what was done, or None if it must not be.
+    def may_respawn(self, dead: Child) -> bool:
+        """Whether `dead` is to be started again: not after a usage error, nor a fourth time within the window."""
+        now = time.monotonic()
+        recent = [t for t in self._restarts.get(dead.name, []) if now - t < _RESPAWN_WINDOW]
+        return dead.process.returncode != _USAGE_ERROR and len(recent) < _RESPAWN_LIMIT
+
+    def respawn(self, dead: Child, scratch: Path) -> str:
+        """Start `dead` again (the whole suite if it held the driver; `may_respawn` says whether to); what was done.
 
         `scratch` is a directory for the parameter file of the restarted driver.
         """
-        if dead.process.returncode == _USAGE_ERROR:
-            return None
         now = time.monotonic()
-        recent = [t for t in self._restarts.get(dead.name, []) if now - t < _RESPAWN_WINDOW]
-        if len(recent) >= _RESPAWN_LIMIT:
-            return None
-        self._restarts[dead.name] = [*recent, now]
+        self._restarts[dead.name] = [*(t for t in self._restarts.get(dead.name, []) if now - t < _RESPAWN_WINDOW), now]
         respawned = scratch / "respawned.yaml"
         respawned.write_text(_RESPAWNED)
         params = [*self.params, respawned]
@@ -197,9 +212,9 @@ class Suite:
             f"{child.name}{'' if len(group) == 1 else ' [' + ', '.join(e.name for e in group) + ']'} "
             f"(pid {child.process.pid})" for child, group in zip(self.children, self.groups))
 
-    def dead_child(self) -> Child | None:
-        """The first child that has exited, if any."""
-        return first_exited(self.children)
+    def dead_child(self, timeout: float = 0.0) -> Child | None:
+        """The first child that has exited, waiting at most `timeout` s for one; None if none did."""
+        return wait_for_exit(self.children, timeout) if timeout else first_exited(self.children)
 
     def stop(self) -> dict[str, int]:
         """Stop every child (the driver last); their exit codes by name."""
@@ -234,25 +249,26 @@ def supervise(suite: Suite, respawn: bool = False) -> int:
     print(f"gaze-bringup: started {suite.describe()} ({mode}, layout {suite.layout}) in namespace {suite.namespace}",
           flush=True)
     if suite.priority:
-        # Where the nodes run SCHED_FIFO, a death is seen, and a node started again, ahead of the
-        # machine's other work (the children start with normal scheduling: processes.start_child).
-        print(f"gaze-bringup: supervising with {request_realtime_priority(_SUPERVISOR_PRIORITY)}", flush=True)
+        # Where the nodes run SCHED_FIFO, a death is seen, and a node started again, ahead of
+        # everything else (the children start with normal scheduling: processes.start_child).
+        supervisor = min(99, suite.priority + _SUPERVISOR_ABOVE)
+        print(f"gaze-bringup: supervising with {request_realtime_priority(supervisor)}", flush=True)
     status = 0
     try:
         with tempfile.TemporaryDirectory(prefix="gaze_bringup_") as scratch:
             while True:
-                while (dead := suite.dead_child()) is None:
-                    time.sleep(0.02)
+                while (dead := suite.dead_child(_WAKE_PERIOD)) is None:
+                    pass
                 what = f"gaze-bringup: {dead.name} exited with code {dead.process.returncode}" \
                     f"{exit_description(dead.process.returncode)}, pid {dead.process.pid}"
-                done = suite.respawn(dead, Path(scratch)) if respawn else None
-                if done is None:
+                if not (respawn and suite.may_respawn(dead)):
                     print(f"{what}; stopping the rest" + ("" if not respawn else " (not started again: "
                           f"status {_USAGE_ERROR} or {_RESPAWN_LIMIT} restarts within {_RESPAWN_WINDOW:g} s)"),
                           file=sys.stderr, flush=True)
                     status = 1
                     break
-                print(f"{what}; {done}", file=sys.stderr, flush=True)
+                print(f"{what}; starting it again", file=sys.stderr, flush=True)  # reported before the restart takes
+                print(f"gaze-bringup: {suite.respawn(dead, Path(scratch))}", file=sys.stderr, flush=True)
     except KeyboardInterrupt:
         print("gaze-bringup: stopping", flush=True)
     finally:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -123,3 +124,21 @@ def exit_description(returncode: int) -> str:
 def first_exited(children: Sequence[Child]) -> Child | None:
     """The first child that has exited, if any."""
     return next((child for child in children if not child.running), None)
+
+
+def wait_for_exit(children: Sequence[Child], timeout: float) -> Child | None:
+    """The first child that has exited, waiting at most `timeout` s for one; None if none did.
+
+    Blocked on the children's pidfds, not polling: the kernel wakes the caller when one ends, so
+    a supervisor may wait at a priority above the loop's without costing it a single wake-up.
+    """
+    dead = first_exited(children)
+    if dead is not None or not children:
+        return dead
+    pidfds = [os.pidfd_open(child.process.pid) for child in children]  # not reaped yet: poll() reaps
+    try:
+        select.select(pidfds, [], [], timeout)
+    finally:
+        for pidfd in pidfds:
+            os.close(pidfd)
+    return first_exited(children)
