@@ -329,11 +329,14 @@ class BagRecorder:
                     self._window_of[topic].stall_from_ns.setdefault(topic, self._last_beat_ns)
 
     def _on_status(self, msg: DiagnosticArray) -> None:
+        """A driver's status: whether its head runs in real time; the ticks its schedule gave up (the window's D)."""
         for status in msg.status:
             head = self._driver_statuses.get(status.name)
             if head is not None:
-                mode = next((kv.value for kv in status.values if kv.key == "mode"), None)
-                (self._real_time.add if mode == "real time" else self._real_time.discard)(head)
+                values = {kv.key: kv.value for kv in status.values}
+                (self._real_time.add if values.get("mode") == "real time" else self._real_time.discard)(head)
+                if values.get("dropped_ticks", "").isdigit():
+                    self._windows[head].dropped = int(values["dropped_ticks"])
 
     def end_window(self) -> None:
         """The recording ends now: samples due later are not expected of it (a real-time head's window)."""

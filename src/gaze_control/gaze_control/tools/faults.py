@@ -81,6 +81,7 @@ _BEGIN, _END = "<!-- faults:begin -->", "<!-- faults:end -->"
 _DRIVER_CHECK_TIME = float(load_values(*PARAMS)["driver_check_time"])
 _STALL_RESYNC = 1.0  # [s]
 _TICKED = (contract.JOINT_STATES, contract.STATE_ESTIMATE, contract.CURRENT_COMMAND)
+_DRIVER_STATUS = f"{contract.status_prefix(contract.DEFAULT_NAMESPACE, 'gaze_sim')}: driver"
 _RECORDED_SACCADES = 8  # of the real-time recording case, 2 s each
 # Where the kill lands: this far into the 20 deg saccade (of head 3c: about 90 ms at full current),
 # as the driver's own samples say (fault_trigger): the monitor sees them up to 90 ticks late.
@@ -334,6 +335,7 @@ class Harness:
         self.next_target = 0.0  # [monotonic s] when a target is to be sent again
         self.record: Record | None = None
         self.kill: tuple[str, int, tuple[int, float] | None] | None = None  # killed node, sample, the trigger's
+        self.dropped_ticks = 0  # real time: the ticks the driver gave up resynchronising its schedule, as it said last
 
     def _on_states(self, msg: JointState) -> None:
         try:
@@ -362,6 +364,10 @@ class Harness:
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         self.trace.errors += [f"{s.name}: {s.message}" for s in msg.status if s.level == DiagnosticStatus.ERROR]
+        for status in msg.status:
+            if status.name == _DRIVER_STATUS:
+                dropped = next((kv.value for kv in status.values if kv.key == "dropped_ticks"), "")
+                self.dropped_ticks = int(dropped) if dropped.isdigit() else self.dropped_ticks
 
     @property
     def tick(self) -> int:
@@ -535,7 +541,9 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
         result.note = f"no sample after the fault in {source}"
         return result
     limits = _limits()
-    # A recording's window can end before its newest sample (a driver that resynchronised its schedule).
+    # A recording's window ends at the recorder's stop; what it took in after (still in flight, or
+    # published meanwhile) is in the bag too and is counted up to the newest sample. The ticks a
+    # driver gave up resynchronising its schedule are no samples (its stamps go on): none of them counts.
     last_due = max(trace.window[1], ticks[-1]) if trace.window is not None else ticks[-1]
     result.lost = trace.lacking(ticks[0] if trace.window is None else fault_tick, last_due)
     notes = [f"measured from {source}: " + (f"it lacks {result.lost} of the {last_due - fault_tick + 1} ticks "
@@ -973,7 +981,8 @@ def _experiment_under_hogs(case: Case, domain: int) -> Result:
         ticks = [account.ticks(topic) for topic in topics]
         whole = result.lost == 0 and len(set(ticks)) == 1 and ticks[0] > 0
         result.checks["every tick"] = done.returncode == 0 and whole
-        result.note = (f"{ticks[0]} ticks on each of joint_states, state_estimate, current_command; {wall:.0f} s "
+        result.note = (f"measured from the experiment's bag: {ticks[0]} ticks on each of joint_states, "
+                       f"state_estimate, current_command; {wall:.0f} s "
                        f"under {_HOGS} busy processes (load average {load:.1f}); the experiment exited "
                        f"{done.returncode}" + ("" if done.returncode == 0 else f": {done.stderr.strip()[-300:]}"))
     finally:
@@ -1327,6 +1336,9 @@ def run_case(case: Case, domain: int) -> Result:
         notes += harness.notes
         if harness.executor_errors:
             notes.append(f"{harness.executor_errors} event(s) the events executor could not hand to Python, skipped")
+        if harness.dropped_ticks:
+            notes.append(f"the driver gave up {harness.dropped_ticks} ticks resynchronising its schedule (too far "
+                         "behind it): no samples, its stamps go on without a gap, none counted as lost")
         if harness.bringup is not None:
             # Real time: what is measured depends on the machine's other work.
             notes += [_scheduling(harness.bringup.text()), f"load average {os.getloadavg()[0]:.1f}"]
