@@ -1315,6 +1315,7 @@ def run_case(case: Case, domain: int) -> Result:
         harness.start(200 if case.watch else 1)
         harness.fault_tick = harness.tick
         harness.trace.errors.clear()
+        dropped_before = harness.dropped_ticks
         case.inject(harness)
         if case.watch:
             harness.spin_for(1.5 + _STALL_RESYNC)
@@ -1337,8 +1338,11 @@ def run_case(case: Case, domain: int) -> Result:
         if harness.executor_errors:
             notes.append(f"{harness.executor_errors} event(s) the events executor could not hand to Python, skipped")
         if harness.dropped_ticks:
+            since = harness.dropped_ticks - dropped_before
+            after = "" if harness.restarted_driver else f", {since} of them after the fault"
             notes.append(f"the driver gave up {harness.dropped_ticks} ticks resynchronising its schedule (too far "
-                         "behind it): no samples, its stamps go on without a gap, none counted as lost")
+                         f"behind it) since it started{after}: no samples, its stamps go on without a gap, none "
+                         "counted as lost")
         if harness.bringup is not None:
             # Real time: what is measured depends on the machine's other work.
             notes += [_scheduling(harness.bringup.text()), f"load average {os.getloadavg()[0]:.1f}"]
