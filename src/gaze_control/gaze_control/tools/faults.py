@@ -43,6 +43,7 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
@@ -627,6 +628,39 @@ def _bad_joint_states(kind: str, k: int) -> JointState:
     return msg
 
 
+_KINDS = ("nan", "inf", "1e300", "empty", "wrong_length", "unknown_joint", "partial", "repeated", "out_of_order",
+          "future")  # of bad loop message
+
+
+def _bad_loop_message(topic: str, kind: str, k: int) -> JointState:
+    """A state estimate or current command of one kind of bad (_bad_joint_states' kinds) around sample k."""
+    msg = _bad_joint_states(kind, k)
+    if kind in ("nan", "inf", "1e300"):
+        msg.velocity = msg.effort = [float(kind)] * 2  # every field the reader takes
+    elif topic == contract.CURRENT_COMMAND and msg.effort:
+        msg.effort = [5.0] * len(msg.effort)  # a valid-looking command, but from a second publisher
+    return msg
+
+
+def _every_kind(make: Callable[[str, int], object], kinds: Sequence[str]) -> Callable[[int], object]:
+    """A maker that gives `make(kind, tick)` of each of `kinds` in turn."""
+    sent = [0]
+
+    def next_message(k: int) -> object:
+        sent[0] += 1
+        return make(kinds[sent[0] % len(kinds)], k)
+    return next_message
+
+
+def _bad_point(kind: str, k: int) -> PointStamped:
+    """A look-at or image target of one kind of bad: values not finite or far out, or a stamp from the future."""
+    msg = PointStamped()
+    msg.header.stamp = contract.stamp_from_ns((k + 10**6) * 1_000_000 if kind == "future" else k * 1_000_000)
+    value = {"nan": math.nan, "inf": math.inf, "1e300": 1e300}.get(kind, 1.0)
+    msg.point.x, msg.point.y, msg.point.z = value, value, value
+    return msg
+
+
 def _state_estimate(kind: str) -> Callable[[int], JointState]:
     def make(k: int) -> JointState:
         msg = contract.state_estimate_message(
@@ -1154,9 +1188,10 @@ def _kill_cases() -> list[Case]:
     zero = "0 A within command_timeout (3 ms) of the last command (6 ticks from its sample); "
     # The controller goes on without estimates: it commands 0 A once its newest is state_timeout old.
     unestimated = "0 A from the controller within state_timeout (5 ms; 10 ticks allowed for its check and delivery); "
-    for name in ("gaze_controller", "state_estimator", "parameter_estimator", "gaze_sim"):
+    for name in ("gaze_controller", "state_estimator", "parameter_estimator", "gaze_vision", "gaze_sim"):
         must = {"gaze_controller": zero, "state_estimator": unestimated,
                 "parameter_estimator": "the loop goes on with the last estimates; ",
+                "gaze_vision": "the loop goes on (vision targets wait for it); ",
                 "gaze_sim": "(the driver is gone: no current) "}[name]
         must += "reported, started again" + (" with the whole suite" if name == "gaze_sim" else "") \
             + ", the loop resumes"
@@ -1213,6 +1248,21 @@ def _cases() -> list[Case]:
                           "refused (or the joint taken alone); the head stays calm; the loop goes on",
                           _flood(contract.STATE_ESTIMATE, _state_estimate(kind), 1.0, 1000.0), _calm,
                           quick=kind == "future"))
+    cases.append(Case("state_estimate every kind", f"state estimates of every kind of bad ({', '.join(_KINDS)}, "
+                      "in turn), 1 kHz for 1 s", "refused (or the joint taken alone); the head stays calm; "
+                      "the loop goes on", _flood(contract.STATE_ESTIMATE, _every_kind(
+                          partial(_bad_loop_message, contract.STATE_ESTIMATE), _KINDS), 1.0, 1000.0), _calm))
+    cases.append(Case("current_command every kind", f"a second publisher on /head/current_command sends every kind "
+                      f"of bad ({', '.join(_KINDS)}, in turn), 1 kHz for 1 s",
+                      "refused or held at 0 A (ERROR diagnostic); the head does not move wildly",
+                      _flood(contract.CURRENT_COMMAND, _every_kind(
+                          partial(_bad_loop_message, contract.CURRENT_COMMAND), _KINDS), 1.0, 1000.0),
+                      lambda r: r.past_limit_deg == 0.0 and r.past_target_deg < 1.0, zero_current=True))
+    for topic in (contract.LOOK_AT, contract.IMAGE_TARGET):
+        kinds = ("nan", "inf", "1e300", "future")
+        cases.append(Case(f"{topic} every kind", f"{topic} targets of every kind of bad ({', '.join(kinds)}, in "
+                          "turn), 100 Hz for 1 s", "refused; the head stays calm",
+                          _flood(topic, _every_kind(_bad_point, kinds), 1.0, 100.0, contract.TARGET_QOS), _calm))
     for kind in ("nan", "layout"):
         cases.append(Case(f"parameter_estimates {kind}", f"{kind} parameter estimates, 1 kHz for 1 s",
                           "refused: the last usable model kept; the head stays calm",
