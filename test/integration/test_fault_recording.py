@@ -150,7 +150,7 @@ def test_a_recorder_stopped_for_a_second_in_lockstep_holds_the_loop_and_its_bag_
 def test_a_recorder_stopped_for_a_second_in_real_time_reports_the_samples_it_lost(
         watcher: Watcher, child_env: dict[str, str], tmp_path: Path) -> None:
     bag = tmp_path / "bag"
-    recorder, log = start_recorder(bag, child_env, "--topics", contract.JOINT_STATES, "--executor", "single")
+    recorder, log = start_recorder(bag, child_env, "--topics", contract.JOINT_STATES)  # the default executor
     suite = Suite([CONFIG / "suite.yaml", CONFIG / "head_3c.yaml"], layout="composed")
     ticks = watcher.ticks
     try:
