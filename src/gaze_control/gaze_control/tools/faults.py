@@ -52,7 +52,7 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
 
 from gaze_control.io.bags import (
     MissingMessages,
@@ -83,6 +83,7 @@ _DRIVER_CHECK_TIME = float(load_values(*PARAMS)["driver_check_time"])
 _STALL_RESYNC = 1.0  # [s]
 _TICKED = (contract.JOINT_STATES, contract.STATE_ESTIMATE, contract.CURRENT_COMMAND)
 _DRIVER_STATUS = f"{contract.status_prefix(contract.DEFAULT_NAMESPACE, 'gaze_sim')}: driver"
+_INJECTED_TYPES: dict[str, type] = {**contract.TOPIC_TYPES, contract.RECORDED: Header}  # every topic a node reads
 _RECORDED_SACCADES = 8  # of the real-time recording case, 2 s each
 # Where the kill lands: this far into the 20 deg saccade (of head 3c: about 90 ms at full current),
 # as the driver's own samples say (fault_trigger): the monitor sees them up to 90 ticks late.
@@ -445,7 +446,7 @@ class Harness:
     def publisher(self, topic: str, qos: QoSProfile) -> Publisher:
         """The injector's publisher on `topic` (one per topic, made on first use)."""
         if topic not in self._publishers:
-            self._publishers[topic] = self.node.create_publisher(contract.TOPIC_TYPES[topic], topic, qos)
+            self._publishers[topic] = self.node.create_publisher(_INJECTED_TYPES[topic], topic, qos)
         return self._publishers[topic]
 
     def drop_publishers(self) -> None:
@@ -659,6 +660,12 @@ def _bad_point(kind: str, k: int) -> PointStamped:
     value = {"nan": math.nan, "inf": math.inf, "1e300": 1e300}.get(kind, 1.0)
     msg.point.x, msg.point.y, msg.point.z = value, value, value
     return msg
+
+
+def _stray_ack(kind: str, k: int) -> Header:
+    """An acknowledgement on /head/recorded from a recorder that does not record: stamps at 0, or from the future."""
+    return Header(stamp=contract.stamp_from_ns(0 if kind == "stale" else (k + 10**6) * 1_000_000),
+                  frame_id="stray_recorder")
 
 
 def _state_estimate(kind: str) -> Callable[[int], JointState]:
@@ -1123,7 +1130,8 @@ def _nothing(harness: Harness) -> None:
 def _param_set(harness: Harness) -> None:
     """Out-of-range `ros2 param set` on every node, through their parameter services."""
     tries = {"gaze_sim": ("pan.inertia", -1.0), "parameter_estimator": ("pan.forgetting_factor", 2.0),
-             "state_estimator": ("pan.measurement_noise", -1.0), "gaze_controller": ("damping", 0.5)}
+             "state_estimator": ("pan.measurement_noise", -1.0), "gaze_controller": ("damping", 0.5),
+             "gaze_vision": ("pixel_noise", -1.0)}
     for node, (name, value) in tries.items():
         before = _call(harness, node, "get_parameters", GetParameters, GetParameters.Request(names=[name]))
         request = SetParameters.Request(parameters=[ParameterMsg(name=name, value=ParameterValue(
@@ -1263,6 +1271,11 @@ def _cases() -> list[Case]:
         cases.append(Case(f"{topic} every kind", f"{topic} targets of every kind of bad ({', '.join(kinds)}, in "
                           "turn), 100 Hz for 1 s", "refused; the head stays calm",
                           _flood(topic, _every_kind(_bad_point, kinds), 1.0, 100.0, contract.TARGET_QOS), _calm))
+    cases.append(Case("recorded stray", "a stray recorder's acknowledgements on /head/recorded (stamps at 0 and from "
+                      "the future, in turn), 100 Hz for 1 s", "the lockstep loop goes on (a recorder that stays behind "
+                      f"is waited for at most stall_resync, {_STALL_RESYNC:g} s here); the head stays calm",
+                      _flood(contract.RECORDED, _every_kind(_stray_ack, ("stale", "future")), 1.0, 100.0,
+                             contract.RECORDED_QOS), _calm))
     for kind in ("nan", "layout"):
         cases.append(Case(f"parameter_estimates {kind}", f"{kind} parameter estimates, 1 kHz for 1 s",
                           "refused: the last usable model kept; the head stays calm",
