@@ -1161,6 +1161,11 @@ def _calm(result: Result) -> bool:
     return result.past_target_deg <= 2.0 and result.past_limit_deg == 0.0
 
 
+def _second_driver_named(result: Result) -> bool:
+    """Calm (_calm), and the driver said in an ERROR that another node publishes its joint states."""
+    return _calm(result) and any("another driver publishes" in error for error in result.errors)
+
+
 def _zero_within(ms: float) -> Callable[[Result], bool]:
     return lambda result: result.time_to_zero_ms is not None and result.time_to_zero_ms <= ms
 
@@ -1248,9 +1253,9 @@ def _cases() -> list[Case]:
     for kind in ("nan", "inf", "1e300", "empty", "wrong_length", "unknown_joint", "partial", "repeated",
                  "out_of_order", "future"):
         cases.append(Case(f"joint_states {kind}", f"a second publisher sends {kind} joint_states, 1 kHz for 1 s",
-                          "refused or bridged; the head stays calm; the loop goes on",
-                          _flood(contract.JOINT_STATES, partial(_bad_joint_states, kind), 1.0, 1000.0),
-                          _calm, quick=kind == "future"))
+                          "refused or bridged; the driver's ERROR names the second publisher; the head stays calm; "
+                          "the loop goes on", _flood(contract.JOINT_STATES, partial(_bad_joint_states, kind), 1.0,
+                                                     1000.0), _second_driver_named, quick=kind == "future"))
     for kind in ("nan", "partial", "future"):
         cases.append(Case(f"state_estimate {kind}", f"{kind} state estimates, 1 kHz for 1 s",
                           "refused (or the joint taken alone); the head stays calm; the loop goes on",
