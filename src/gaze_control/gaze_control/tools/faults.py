@@ -1041,6 +1041,20 @@ def _reported_losses(stderr: str) -> dict[str, int]:
     return {topic: int(count) for topic, count in pairs}
 
 
+def _dropped_ticks(bag: Path) -> int:
+    """The ticks the driver gave up resynchronising its schedule, as its last status in the bag says (0 without)."""
+    dropped = 0
+    if summarize(bag).topic(contract.DIAGNOSTICS) is None:
+        return dropped
+    for message in read_ros_messages(bag, [contract.DIAGNOSTICS]):
+        statuses: DiagnosticArray = message.message  # the topic is DiagnosticArray
+        for status in statuses.status:
+            if status.name == _DRIVER_STATUS:
+                value = next((kv.value for kv in status.values if kv.key == "dropped_ticks"), "")
+                dropped = int(value) if value.isdigit() else dropped
+    return dropped
+
+
 def _recording_under_hogs(case: Case, domain: int) -> Result:
     """`gaze-bag record` of a real-time bring-up (composed) while busy processes take both cores, saccades sent.
 
@@ -1058,7 +1072,8 @@ def _recording_under_hogs(case: Case, domain: int) -> Result:
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     bringup = Bringup(workdir, PARAMS)
     recorder = subprocess.Popen([sys.executable, "-m", "gaze_control.tools.bag_cli", "record", "--out", str(bag),
-                                 "--topics", *topics], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                 "--topics", *topics, contract.DIAGNOSTICS], env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE,
                                 text=True, preexec_fn=_normal_scheduling)
     context = Context()
     rclpy.init(context=context, domain_id=domain)
@@ -1097,11 +1112,13 @@ def _recording_under_hogs(case: Case, domain: int) -> Result:
             refused = True
         counted = all(reported.get(topic, 0) == lost[topic] for topic in topics)
         # Each topic's window (the ticks due while it recorded, ends included) must span the time
-        # it recorded under the hogs (less a second for the stop).
+        # it recorded under the hogs (less a second for the stop), with the ticks the driver gave up.
         span = min((windows[t][1] - windows[t][0] + 1 if t in windows else 0) for t in topics) * 1e-3
+        dropped = _dropped_ticks(bag)
         result.checks["counted"] = counted and refused == (result.lost > 0) and recorder.returncode == 0 \
-            and span >= window - 1.0
+            and span + dropped * 1e-3 >= window - 1.0
         result.note = (f"its window spans {span:.1f} s of the {window:.1f} s recorded under {_HOGS} busy processes "
+                       f"(the driver gave up {dropped} ticks resynchronising its schedule: no samples) "
                        f"(load average {load:.1f}); lost in the bag: "
                        + ", ".join(f"{contract.contract_name(t)} {n}" for t, n in lost.items())
                        + f"; the recorder reported {sum(reported.values())} lost"
