@@ -91,6 +91,7 @@ _KILL_AT_DEG = 5.0
 _KILL_BEFORE_DEG = 15.0  # a first sample the trigger gets this far is too late: the saccade is tried again
 _KILL_TRIES = 3
 _CHECK_PERIOD = 0.02  # [s] between looks at what a case waits for
+_BURST = 100  # a flood's messages at most between two spins of the monitor
 _AT_TARGET = math.radians(0.5)  # [rad] on every joint: the head is at its target
 _SETTLE_TICKS = 300  # that many ticks in a row at the target: settled there
 _HOGS = 2  # busy processes, as many as the machine has cores here
@@ -338,6 +339,8 @@ class Harness:
         self.record: Record | None = None
         self.kill: tuple[str, int, tuple[int, float] | None] | None = None  # killed node, sample, the trigger's
         self.dropped_ticks = 0  # real time: the ticks the driver gave up resynchronising its schedule, as it said last
+        self.driver_counts = (0, 0)  # real time: the driver's judged ticks and late commands, as it said last
+        self.overrun = False  # real time: the driver said its overrun fault (0 A: the loop misses its deadlines) was on
 
     def _on_states(self, msg: JointState) -> None:
         try:
@@ -368,8 +371,12 @@ class Harness:
         self.trace.errors += [f"{s.name}: {s.message}" for s in msg.status if s.level == DiagnosticStatus.ERROR]
         for status in msg.status:
             if status.name == _DRIVER_STATUS:
-                dropped = next((kv.value for kv in status.values if kv.key == "dropped_ticks"), "")
-                self.dropped_ticks = int(dropped) if dropped.isdigit() else self.dropped_ticks
+                values = {kv.key: kv.value for kv in status.values}
+                counts = [values.get(key, "") for key in ("dropped_ticks", "judged_ticks", "late_commands")]
+                if all(count.isdigit() for count in counts):
+                    self.dropped_ticks, judged, late = map(int, counts)
+                    self.driver_counts = (judged, late)
+                self.overrun = self.overrun or values.get("overrun_fault") == "True"
 
     @property
     def tick(self) -> int:
@@ -716,13 +723,41 @@ def _flood(topic: str, make: Callable[[int], object], seconds: float, rate: floa
         next_send = time.monotonic()
         sent = 0
         while time.monotonic() < end:
-            if time.monotonic() >= next_send:
+            # Every message due since the last look (at most _BURST): one per monitor spin fell to 1 kHz.
+            for _ in range(_BURST):
+                if time.monotonic() < next_send:
+                    break
                 publisher.publish(make(harness.tick))
                 sent += 1
                 next_send += period
             harness.spin_once(0.0)
         harness.drop_publishers()
         harness.sent = sent
+    return inject
+
+
+def _on_time_under(flood: Callable[[Harness], None]) -> Callable[[Harness], None]:
+    """`flood` in real time: how many commands the driver judged late meanwhile; whether its overrun fault came on."""
+    def counts(harness: Harness) -> tuple[int, int, int]:
+        harness.spin_for(1.0)  # the driver's next status
+        return (*harness.driver_counts, harness.dropped_ticks)
+
+    def words(before: tuple[int, int, int], after: tuple[int, int, int]) -> str:
+        judged, late, dropped = (b - a for a, b in zip(before, after))
+        return f"{late} of {judged} commands late ({100.0 * late / max(judged, 1):.2f} %), {dropped} ticks given up"
+
+    def inject(harness: Harness) -> None:
+        start = counts(harness)
+        harness.spin_for(5.0)  # as long as the flood, without it: the machine's own share
+        quiet = counts(harness)
+        harness.overrun = False
+        flood(harness)
+        flooded = counts(harness)
+        # On time: no overrun fault, and no more of the schedule given up than without the flood.
+        harness.checks["on time"] = flooded[0] > quiet[0] and not harness.overrun \
+            and flooded[2] - quiet[2] <= quiet[2] - start[2]
+        harness.notes.append(f"the driver in the flood (and 1 s after): {words(quiet, flooded)}; in the 6 s before "
+                             f"it: {words(start, quiet)}; overrun fault " + ("ON" if harness.overrun else "never on"))
     return inject
 
 
@@ -1309,6 +1344,11 @@ def _cases() -> list[Case]:
     cases.append(Case("gaze_target flood", "10 kHz of targets (as fast as one Python publisher goes) for 5 s",
                       "the loop stays on time; the head holds", _flood(contract.GAZE_TARGET, _targets("flood"), 5.0,
                                                                        10000.0, contract.TARGET_QOS), _calm))
+    flood = _flood(contract.GAZE_TARGET, _targets("flood"), 5.0, 10000.0, contract.TARGET_QOS)
+    cases.append(Case("gaze_target flood real time", "10 kHz of targets (as fast as one Python publisher goes) for "
+                      "5 s, real time (gaze-bringup, composed)", "the loop stays on time (no overrun fault, no more "
+                      "ticks given up than in as long without it); the head holds", _on_time_under(flood),
+                      lambda r: _calm(r) and _found("on time")(r), lockstep=False, bringup=()))
     cases.append(Case("second commander", "a second publisher on /head/current_command (5 A commands, 1 kHz, 1 s)",
                       "ERROR diagnostic; the driver holds 0 A while it is there",
                       _flood(contract.CURRENT_COMMAND, lambda k: contract.current_command_message(
