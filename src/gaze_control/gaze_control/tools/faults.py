@@ -43,6 +43,7 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
@@ -51,7 +52,7 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
 
 from gaze_control.io.bags import (
     MissingMessages,
@@ -81,6 +82,8 @@ _BEGIN, _END = "<!-- faults:begin -->", "<!-- faults:end -->"
 _DRIVER_CHECK_TIME = float(load_values(*PARAMS)["driver_check_time"])
 _STALL_RESYNC = 1.0  # [s]
 _TICKED = (contract.JOINT_STATES, contract.STATE_ESTIMATE, contract.CURRENT_COMMAND)
+_DRIVER_STATUS = f"{contract.status_prefix(contract.DEFAULT_NAMESPACE, 'gaze_sim')}: driver"
+_INJECTED_TYPES: dict[str, type] = {**contract.TOPIC_TYPES, contract.RECORDED: Header}  # every topic a node reads
 _RECORDED_SACCADES = 8  # of the real-time recording case, 2 s each
 # Where the kill lands: this far into the 20 deg saccade (of head 3c: about 90 ms at full current),
 # as the driver's own samples say (fault_trigger): the monitor sees them up to 90 ticks late.
@@ -88,6 +91,7 @@ _KILL_AT_DEG = 5.0
 _KILL_BEFORE_DEG = 15.0  # a first sample the trigger gets this far is too late: the saccade is tried again
 _KILL_TRIES = 3
 _CHECK_PERIOD = 0.02  # [s] between looks at what a case waits for
+_BURST = 100  # a flood's messages at most between two spins of the monitor
 _AT_TARGET = math.radians(0.5)  # [rad] on every joint: the head is at its target
 _SETTLE_TICKS = 300  # that many ticks in a row at the target: settled there
 _HOGS = 2  # busy processes, as many as the machine has cores here
@@ -334,6 +338,9 @@ class Harness:
         self.next_target = 0.0  # [monotonic s] when a target is to be sent again
         self.record: Record | None = None
         self.kill: tuple[str, int, tuple[int, float] | None] | None = None  # killed node, sample, the trigger's
+        self.dropped_ticks = 0  # real time: the ticks the driver gave up resynchronising its schedule, as it said last
+        self.driver_counts = (0, 0)  # real time: the driver's judged ticks and late commands, as it said last
+        self.overrun = False  # real time: the driver said its overrun fault (0 A: the loop misses its deadlines) was on
 
     def _on_states(self, msg: JointState) -> None:
         try:
@@ -362,6 +369,14 @@ class Harness:
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         self.trace.errors += [f"{s.name}: {s.message}" for s in msg.status if s.level == DiagnosticStatus.ERROR]
+        for status in msg.status:
+            if status.name == _DRIVER_STATUS:
+                values = {kv.key: kv.value for kv in status.values}
+                counts = [values.get(key, "") for key in ("dropped_ticks", "judged_ticks", "late_commands")]
+                if all(count.isdigit() for count in counts):
+                    self.dropped_ticks, judged, late = map(int, counts)
+                    self.driver_counts = (judged, late)
+                self.overrun = self.overrun or values.get("overrun_fault") == "True"
 
     @property
     def tick(self) -> int:
@@ -438,7 +453,7 @@ class Harness:
     def publisher(self, topic: str, qos: QoSProfile) -> Publisher:
         """The injector's publisher on `topic` (one per topic, made on first use)."""
         if topic not in self._publishers:
-            self._publishers[topic] = self.node.create_publisher(contract.TOPIC_TYPES[topic], topic, qos)
+            self._publishers[topic] = self.node.create_publisher(_INJECTED_TYPES[topic], topic, qos)
         return self._publishers[topic]
 
     def drop_publishers(self) -> None:
@@ -535,7 +550,9 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
         result.note = f"no sample after the fault in {source}"
         return result
     limits = _limits()
-    # A recording's window can end before its newest sample (a driver that resynchronised its schedule).
+    # A recording's window ends at the recorder's stop; what it took in after (still in flight, or
+    # published meanwhile) is in the bag too and is counted up to the newest sample. The ticks a
+    # driver gave up resynchronising its schedule are no samples (its stamps go on): none of them counts.
     last_due = max(trace.window[1], ticks[-1]) if trace.window is not None else ticks[-1]
     result.lost = trace.lacking(ticks[0] if trace.window is None else fault_tick, last_due)
     notes = [f"measured from {source}: " + (f"it lacks {result.lost} of the {last_due - fault_tick + 1} ticks "
@@ -619,6 +636,45 @@ def _bad_joint_states(kind: str, k: int) -> JointState:
     return msg
 
 
+_KINDS = ("nan", "inf", "1e300", "empty", "wrong_length", "unknown_joint", "partial", "repeated", "out_of_order",
+          "future")  # of bad loop message
+
+
+def _bad_loop_message(topic: str, kind: str, k: int) -> JointState:
+    """A state estimate or current command of one kind of bad (_bad_joint_states' kinds) around sample k."""
+    msg = _bad_joint_states(kind, k)
+    if kind in ("nan", "inf", "1e300"):
+        msg.velocity = msg.effort = [float(kind)] * 2  # every field the reader takes
+    elif topic == contract.CURRENT_COMMAND and msg.effort:
+        msg.effort = [5.0] * len(msg.effort)  # a valid-looking command, but from a second publisher
+    return msg
+
+
+def _every_kind(make: Callable[[str, int], object], kinds: Sequence[str]) -> Callable[[int], object]:
+    """A maker that gives `make(kind, tick)` of each of `kinds` in turn."""
+    sent = [0]
+
+    def next_message(k: int) -> object:
+        sent[0] += 1
+        return make(kinds[sent[0] % len(kinds)], k)
+    return next_message
+
+
+def _bad_point(kind: str, k: int) -> PointStamped:
+    """A look-at or image target of one kind of bad: values not finite or far out, or a stamp from the future."""
+    msg = PointStamped()
+    msg.header.stamp = contract.stamp_from_ns((k + 10**6) * 1_000_000 if kind == "future" else k * 1_000_000)
+    value = {"nan": math.nan, "inf": math.inf, "1e300": 1e300}.get(kind, 1.0)
+    msg.point.x, msg.point.y, msg.point.z = value, value, value
+    return msg
+
+
+def _stray_ack(kind: str, k: int) -> Header:
+    """An acknowledgement on /head/recorded from a recorder that does not record: stamps at 0, or from the future."""
+    return Header(stamp=contract.stamp_from_ns(0 if kind == "stale" else (k + 10**6) * 1_000_000),
+                  frame_id="stray_recorder")
+
+
 def _state_estimate(kind: str) -> Callable[[int], JointState]:
     def make(k: int) -> JointState:
         msg = contract.state_estimate_message(
@@ -667,13 +723,41 @@ def _flood(topic: str, make: Callable[[int], object], seconds: float, rate: floa
         next_send = time.monotonic()
         sent = 0
         while time.monotonic() < end:
-            if time.monotonic() >= next_send:
+            # Every message due since the last look (at most _BURST): one per monitor spin fell to 1 kHz.
+            for _ in range(_BURST):
+                if time.monotonic() < next_send:
+                    break
                 publisher.publish(make(harness.tick))
                 sent += 1
                 next_send += period
             harness.spin_once(0.0)
         harness.drop_publishers()
         harness.sent = sent
+    return inject
+
+
+def _on_time_under(flood: Callable[[Harness], None]) -> Callable[[Harness], None]:
+    """`flood` in real time: how many commands the driver judged late meanwhile; whether its overrun fault came on."""
+    def counts(harness: Harness) -> tuple[int, int, int]:
+        harness.spin_for(1.0)  # the driver's next status
+        return (*harness.driver_counts, harness.dropped_ticks)
+
+    def words(before: tuple[int, int, int], after: tuple[int, int, int]) -> str:
+        judged, late, dropped = (b - a for a, b in zip(before, after))
+        return f"{late} of {judged} commands late ({100.0 * late / max(judged, 1):.2f} %), {dropped} ticks given up"
+
+    def inject(harness: Harness) -> None:
+        start = counts(harness)
+        harness.spin_for(5.0)  # as long as the flood, without it: the machine's own share
+        quiet = counts(harness)
+        harness.overrun = False
+        flood(harness)
+        flooded = counts(harness)
+        # On time: no overrun fault, and no more of the schedule given up than without the flood.
+        harness.checks["on time"] = flooded[0] > quiet[0] and not harness.overrun \
+            and flooded[2] - quiet[2] <= quiet[2] - start[2]
+        harness.notes.append(f"the driver in the flood (and 1 s after): {words(quiet, flooded)}; in the 6 s before "
+                             f"it: {words(start, quiet)}; overrun fault " + ("ON" if harness.overrun else "never on"))
     return inject
 
 
@@ -973,7 +1057,8 @@ def _experiment_under_hogs(case: Case, domain: int) -> Result:
         ticks = [account.ticks(topic) for topic in topics]
         whole = result.lost == 0 and len(set(ticks)) == 1 and ticks[0] > 0
         result.checks["every tick"] = done.returncode == 0 and whole
-        result.note = (f"{ticks[0]} ticks on each of joint_states, state_estimate, current_command; {wall:.0f} s "
+        result.note = (f"measured from the experiment's bag: {ticks[0]} ticks on each of joint_states, "
+                       f"state_estimate, current_command; {wall:.0f} s "
                        f"under {_HOGS} busy processes (load average {load:.1f}); the experiment exited "
                        f"{done.returncode}" + ("" if done.returncode == 0 else f": {done.stderr.strip()[-300:]}"))
     finally:
@@ -989,6 +1074,20 @@ def _reported_losses(stderr: str) -> dict[str, int]:
     found = _LOST.search(stderr)
     pairs = [item.rsplit(" ", 1) for item in found.group(1).split(", ")] if found else []
     return {topic: int(count) for topic, count in pairs}
+
+
+def _dropped_ticks(bag: Path) -> int:
+    """The ticks the driver gave up resynchronising its schedule, as its last status in the bag says (0 without)."""
+    dropped = 0
+    if summarize(bag).topic(contract.DIAGNOSTICS) is None:
+        return dropped
+    for message in read_ros_messages(bag, [contract.DIAGNOSTICS]):
+        statuses: DiagnosticArray = message.message  # the topic is DiagnosticArray
+        for status in statuses.status:
+            if status.name == _DRIVER_STATUS:
+                value = next((kv.value for kv in status.values if kv.key == "dropped_ticks"), "")
+                dropped = int(value) if value.isdigit() else dropped
+    return dropped
 
 
 def _recording_under_hogs(case: Case, domain: int) -> Result:
@@ -1008,7 +1107,8 @@ def _recording_under_hogs(case: Case, domain: int) -> Result:
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     bringup = Bringup(workdir, PARAMS)
     recorder = subprocess.Popen([sys.executable, "-m", "gaze_control.tools.bag_cli", "record", "--out", str(bag),
-                                 "--topics", *topics], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                 "--topics", *topics, contract.DIAGNOSTICS], env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE,
                                 text=True, preexec_fn=_normal_scheduling)
     context = Context()
     rclpy.init(context=context, domain_id=domain)
@@ -1047,11 +1147,13 @@ def _recording_under_hogs(case: Case, domain: int) -> Result:
             refused = True
         counted = all(reported.get(topic, 0) == lost[topic] for topic in topics)
         # Each topic's window (the ticks due while it recorded, ends included) must span the time
-        # it recorded under the hogs (less a second for the stop).
+        # it recorded under the hogs (less a second for the stop), with the ticks the driver gave up.
         span = min((windows[t][1] - windows[t][0] + 1 if t in windows else 0) for t in topics) * 1e-3
+        dropped = _dropped_ticks(bag)
         result.checks["counted"] = counted and refused == (result.lost > 0) and recorder.returncode == 0 \
-            and span >= window - 1.0
+            and span + dropped * 1e-3 >= window - 1.0
         result.note = (f"its window spans {span:.1f} s of the {window:.1f} s recorded under {_HOGS} busy processes "
+                       f"(the driver gave up {dropped} ticks resynchronising its schedule: no samples) "
                        f"(load average {load:.1f}); lost in the bag: "
                        + ", ".join(f"{contract.contract_name(t)} {n}" for t, n in lost.items())
                        + f"; the recorder reported {sum(reported.values())} lost"
@@ -1080,7 +1182,8 @@ def _nothing(harness: Harness) -> None:
 def _param_set(harness: Harness) -> None:
     """Out-of-range `ros2 param set` on every node, through their parameter services."""
     tries = {"gaze_sim": ("pan.inertia", -1.0), "parameter_estimator": ("pan.forgetting_factor", 2.0),
-             "state_estimator": ("pan.measurement_noise", -1.0), "gaze_controller": ("damping", 0.5)}
+             "state_estimator": ("pan.measurement_noise", -1.0), "gaze_controller": ("damping", 0.5),
+             "gaze_vision": ("pixel_noise", -1.0)}
     for node, (name, value) in tries.items():
         before = _call(harness, node, "get_parameters", GetParameters, GetParameters.Request(names=[name]))
         request = SetParameters.Request(parameters=[ParameterMsg(name=name, value=ParameterValue(
@@ -1108,6 +1211,11 @@ def _call(harness: Harness, node: str, service: str, kind: type[Any], request: A
 def _calm(result: Result) -> bool:
     """The head did not move wildly: within 2 deg of the held target, never past a limit."""
     return result.past_target_deg <= 2.0 and result.past_limit_deg == 0.0
+
+
+def _second_driver_named(result: Result) -> bool:
+    """Calm (_calm), and the driver said in an ERROR that another node publishes its joint states."""
+    return _calm(result) and any("another driver publishes" in error for error in result.errors)
 
 
 def _zero_within(ms: float) -> Callable[[Result], bool]:
@@ -1145,9 +1253,10 @@ def _kill_cases() -> list[Case]:
     zero = "0 A within command_timeout (3 ms) of the last command (6 ticks from its sample); "
     # The controller goes on without estimates: it commands 0 A once its newest is state_timeout old.
     unestimated = "0 A from the controller within state_timeout (5 ms; 10 ticks allowed for its check and delivery); "
-    for name in ("gaze_controller", "state_estimator", "parameter_estimator", "gaze_sim"):
+    for name in ("gaze_controller", "state_estimator", "parameter_estimator", "gaze_vision", "gaze_sim"):
         must = {"gaze_controller": zero, "state_estimator": unestimated,
                 "parameter_estimator": "the loop goes on with the last estimates; ",
+                "gaze_vision": "the loop goes on (vision targets wait for it); ",
                 "gaze_sim": "(the driver is gone: no current) "}[name]
         must += "reported, started again" + (" with the whole suite" if name == "gaze_sim" else "") \
             + ", the loop resumes"
@@ -1196,14 +1305,34 @@ def _cases() -> list[Case]:
     for kind in ("nan", "inf", "1e300", "empty", "wrong_length", "unknown_joint", "partial", "repeated",
                  "out_of_order", "future"):
         cases.append(Case(f"joint_states {kind}", f"a second publisher sends {kind} joint_states, 1 kHz for 1 s",
-                          "refused or bridged; the head stays calm; the loop goes on",
-                          _flood(contract.JOINT_STATES, partial(_bad_joint_states, kind), 1.0, 1000.0),
-                          _calm, quick=kind == "future"))
+                          "refused or bridged; the driver's ERROR names the second publisher; the head stays calm; "
+                          "the loop goes on", _flood(contract.JOINT_STATES, partial(_bad_joint_states, kind), 1.0,
+                                                     1000.0), _second_driver_named, quick=kind == "future"))
     for kind in ("nan", "partial", "future"):
         cases.append(Case(f"state_estimate {kind}", f"{kind} state estimates, 1 kHz for 1 s",
                           "refused (or the joint taken alone); the head stays calm; the loop goes on",
                           _flood(contract.STATE_ESTIMATE, _state_estimate(kind), 1.0, 1000.0), _calm,
                           quick=kind == "future"))
+    cases.append(Case("state_estimate every kind", f"state estimates of every kind of bad ({', '.join(_KINDS)}, "
+                      "in turn), 1 kHz for 1 s", "refused (or the joint taken alone); the head stays calm; "
+                      "the loop goes on", _flood(contract.STATE_ESTIMATE, _every_kind(
+                          partial(_bad_loop_message, contract.STATE_ESTIMATE), _KINDS), 1.0, 1000.0), _calm))
+    cases.append(Case("current_command every kind", f"a second publisher on /head/current_command sends every kind "
+                      f"of bad ({', '.join(_KINDS)}, in turn), 1 kHz for 1 s",
+                      "refused or held at 0 A (ERROR diagnostic); the head does not move wildly",
+                      _flood(contract.CURRENT_COMMAND, _every_kind(
+                          partial(_bad_loop_message, contract.CURRENT_COMMAND), _KINDS), 1.0, 1000.0),
+                      lambda r: r.past_limit_deg == 0.0 and r.past_target_deg < 1.0, zero_current=True))
+    for topic in (contract.LOOK_AT, contract.IMAGE_TARGET):
+        kinds = ("nan", "inf", "1e300", "future")
+        cases.append(Case(f"{topic} every kind", f"{topic} targets of every kind of bad ({', '.join(kinds)}, in "
+                          "turn), 100 Hz for 1 s", "refused; the head stays calm",
+                          _flood(topic, _every_kind(_bad_point, kinds), 1.0, 100.0, contract.TARGET_QOS), _calm))
+    cases.append(Case("recorded stray", "a stray recorder's acknowledgements on /head/recorded (stamps at 0 and from "
+                      "the future, in turn), 100 Hz for 1 s", "the lockstep loop goes on (a recorder that stays behind "
+                      f"is waited for at most stall_resync, {_STALL_RESYNC:g} s here); the head stays calm",
+                      _flood(contract.RECORDED, _every_kind(_stray_ack, ("stale", "future")), 1.0, 100.0,
+                             contract.RECORDED_QOS), _calm))
     for kind in ("nan", "layout"):
         cases.append(Case(f"parameter_estimates {kind}", f"{kind} parameter estimates, 1 kHz for 1 s",
                           "refused: the last usable model kept; the head stays calm",
@@ -1215,6 +1344,11 @@ def _cases() -> list[Case]:
     cases.append(Case("gaze_target flood", "10 kHz of targets (as fast as one Python publisher goes) for 5 s",
                       "the loop stays on time; the head holds", _flood(contract.GAZE_TARGET, _targets("flood"), 5.0,
                                                                        10000.0, contract.TARGET_QOS), _calm))
+    flood = _flood(contract.GAZE_TARGET, _targets("flood"), 5.0, 10000.0, contract.TARGET_QOS)
+    cases.append(Case("gaze_target flood real time", "10 kHz of targets (as fast as one Python publisher goes) for "
+                      "5 s, real time (gaze-bringup, composed)", "the loop stays on time (no overrun fault, no more "
+                      "ticks given up than in as long without it); the head holds", _on_time_under(flood),
+                      lambda r: _calm(r) and _found("on time")(r), lockstep=False, bringup=()))
     cases.append(Case("second commander", "a second publisher on /head/current_command (5 A commands, 1 kHz, 1 s)",
                       "ERROR diagnostic; the driver holds 0 A while it is there",
                       _flood(contract.CURRENT_COMMAND, lambda k: contract.current_command_message(
@@ -1306,6 +1440,7 @@ def run_case(case: Case, domain: int) -> Result:
         harness.start(200 if case.watch else 1)
         harness.fault_tick = harness.tick
         harness.trace.errors.clear()
+        dropped_before = harness.dropped_ticks
         case.inject(harness)
         if case.watch:
             harness.spin_for(1.5 + _STALL_RESYNC)
@@ -1327,6 +1462,12 @@ def run_case(case: Case, domain: int) -> Result:
         notes += harness.notes
         if harness.executor_errors:
             notes.append(f"{harness.executor_errors} event(s) the events executor could not hand to Python, skipped")
+        if harness.dropped_ticks:
+            since = harness.dropped_ticks - dropped_before
+            after = "" if harness.restarted_driver else f", {since} of them after the fault"
+            notes.append(f"the driver gave up {harness.dropped_ticks} ticks resynchronising its schedule (too far "
+                         f"behind it) since it started{after}: no samples, its stamps go on without a gap, none "
+                         "counted as lost")
         if harness.bringup is not None:
             # Real time: what is measured depends on the machine's other work.
             notes += [_scheduling(harness.bringup.text()), f"load average {os.getloadavg()[0]:.1f}"]
