@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 import threading
 
 import pytest
@@ -84,3 +86,30 @@ def test_a_side_thread_runs_below_the_loops_realtime_priority() -> None:
     placed, _, policy, priority = _placed_in_a_thread(set(AVAILABLE), 5)
     assert (policy, priority) == (os.SCHED_FIFO, 4), placed
     assert placed.startswith("SCHED_FIFO priority 4")
+
+
+_THREAD_PRIORITIES = """
+import os, threading
+from gaze_msgs_py.runtime import request_realtime_priority
+release = threading.Event()
+started = threading.Thread(target=release.wait, daemon=True)  # as an import's thread pool, there before
+started.start()
+print(request_realtime_priority(3))
+print(sorted({(os.sched_getscheduler(int(t)), os.sched_getparam(int(t)).sched_priority)
+              for t in os.listdir("/proc/self/task")}))
+release.set()
+"""
+
+
+def test_realtime_priority_takes_the_threads_already_running_too() -> None:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(5))
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except OSError:
+        pytest.skip("SCHED_FIFO not permitted here")
+    # A process of its own: the test's must keep its normal scheduling.
+    done = subprocess.run([sys.executable, "-c", _THREAD_PRIORITIES], capture_output=True, text=True, timeout=60,
+                          check=True)
+    said, policies = done.stdout.splitlines()
+    assert said == "SCHED_FIFO priority 3", done.stderr
+    assert policies == str([(os.SCHED_FIFO, 3)]), "a thread that ran before the request kept its scheduling"

@@ -15,9 +15,10 @@ import faulthandler
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from types import FrameType
 
 import rclpy
@@ -248,11 +249,17 @@ def place_side_thread() -> str:
 
 
 def request_realtime_priority(priority: int) -> str:
-    """Run this process (and the threads it starts from now on) SCHED_FIFO at `priority`, if permitted.
+    """Run this process (its threads, and those it starts from now on) SCHED_FIFO at `priority`, if permitted.
 
     What a real-time control loop does on Linux (ros2_control does the same): other work on the
     machine then waits for the loop rather than the loop for it. Returns what happened, to be
     logged; without the permission the process runs on with normal scheduling.
+
+    The threads the imports started (rclpy's, a BLAS pool) are set too: a process killed with
+    SIGKILL is reported to its parent only once its last thread has run to its exit, and one left
+    at normal scheduling waits behind the real-time load for that (beside two busy SCHED_FIFO 18
+    processes a controller was reported 0.7 s after its kill, a respawned one, all of its threads
+    real time, 0.01 s).
     """
     if priority == 0:
         return "normal scheduling"
@@ -260,7 +267,18 @@ def request_realtime_priority(priority: int) -> str:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except (OSError, AttributeError) as error:
         return f"normal scheduling: SCHED_FIFO {priority} not permitted ({error})"
+    for thread in _other_threads():
+        with suppress(ProcessLookupError):  # it ended meanwhile
+            os.sched_setscheduler(thread, os.SCHED_FIFO, os.sched_param(priority))
     return f"SCHED_FIFO priority {priority}"
+
+
+def _other_threads() -> list[int]:
+    """The ids of this process's threads but the calling one (none known without /proc)."""
+    try:
+        return [int(tid) for tid in os.listdir("/proc/self/task") if int(tid) != threading.get_native_id()]
+    except OSError:
+        return []
 
 
 def run_nodes(factories: Sequence[NodeFactory], args: Sequence[str] | None = None, description: str = "") -> int:
