@@ -36,16 +36,17 @@ def synthetic() -> tuple[dict[int, int], dict[int, int]]:
 
 
 def expected_latencies() -> list[float]:
-    judged = range(SAMPLES - 2)  # the last delay + 1 samples have no deadline inside the run
+    # Sample 0 went out before any command came; the last delay + 1 have no deadline inside the run.
+    judged = range(1, SAMPLES - 2)
     return sorted(latency_ns(k) * 1e-9 for k in judged if k not in MISSING)
 
 
 def test_known_late_and_missing_commands_are_counted_and_the_percentiles_are_those_of_the_latencies() -> None:
     samples, commands = synthetic()
     timing = loop_timing(samples, commands, delay=1)
-    assert timing.ticks == SAMPLES - 2
+    assert timing.ticks == SAMPLES - 3
     assert timing.late == len(LATE) + len(MISSING)
-    assert timing.late_rate == pytest.approx(4 / 998)
+    assert timing.late_rate == pytest.approx(4 / 997)
     assert timing.ticks_per_second == pytest.approx(1000.0)
     latencies = expected_latencies()
     assert timing.latency_max == pytest.approx(2.5e-3)
@@ -59,18 +60,19 @@ def test_a_command_just_on_its_deadline_is_on_time_and_one_after_it_is_late() ->
     on_time = {k: (k + 2) * SAMPLE_NS for k in range(10)}  # exactly when sample k+2 goes out
     assert loop_timing(samples, on_time, delay=1).late == 0
     after = {k: (k + 2) * SAMPLE_NS + 1 for k in range(10)}
-    assert loop_timing(samples, after, delay=1).late == 8
+    # Judged from sample 3, the first out after the first command came: 3 .. 7.
+    assert loop_timing(samples, after, delay=1).late == loop_timing(samples, after, delay=1).ticks == 5
     assert loop_timing(samples, after, delay=2).late == 0
 
 
 def test_judged_one_sample_at_a_time_as_the_driver_does_the_figures_are_those_of_the_whole_run() -> None:
     samples, commands = synthetic()
     tally = TimingTally()
-    for k in range(SAMPLES - 2):  # sample k judged once sample k+2 (its deadline, delay 1) is out
+    for k in range(1, SAMPLES - 2):  # sample k judged once sample k+2 (its deadline, delay 1) is out
         tally.judge(samples[k], samples[k + 2], commands.get(k))
         tally.span(samples[k], samples[k + 1], 1)
     by_steps, whole = tally.result(), loop_timing(samples, commands, delay=1)
-    assert (by_steps.ticks, by_steps.late) == (whole.ticks, whole.late) == (SAMPLES - 2, 4)
+    assert (by_steps.ticks, by_steps.late) == (whole.ticks, whole.late) == (SAMPLES - 3, 4)
     assert (by_steps.latency_p50, by_steps.latency_p99, by_steps.latency_max) == (
         whole.latency_p50, whole.latency_p99, whole.latency_max)
     assert by_steps.ticks_per_second == pytest.approx(1000.0)
@@ -87,11 +89,10 @@ def test_samples_lost_by_a_recorder_are_left_out_not_counted_late() -> None:
     samples, commands = synthetic()
     del samples[300]  # deadline of 299 and the sample 300 itself gone
     timing = loop_timing(samples, commands, delay=1)
-    assert timing.ticks == SAMPLES - 2 - 2 and timing.late == len(LATE) + len(MISSING)
+    assert timing.ticks == SAMPLES - 3 - 2 and timing.late == len(LATE) + len(MISSING)
 
 
-def write_bag(path: Path) -> None:
-    samples, commands = synthetic()
+def write_bag(path: Path, samples: dict[int, int], commands: dict[int, int]) -> None:
     records = [(t, contract.JOINT_STATES, contract.joint_states_message(
         k * SAMPLE_NS, {j: contract.JointSample(0.0, 0.0) for j in contract.JOINTS})) for k, t in samples.items()]
     records += [(t, contract.CURRENT_COMMAND, contract.current_command_message(
@@ -105,8 +106,48 @@ def write_bag(path: Path) -> None:
 
 
 def test_a_bag_with_known_late_samples_gives_the_known_numbers(tmp_path: Path) -> None:
-    write_bag(tmp_path / "bag")
     samples, commands = synthetic()
+    write_bag(tmp_path / "bag", samples, commands)
     assert bag_timing(tmp_path / "bag") == loop_timing(samples, commands, delay=1)
     timing = bag_timing(tmp_path / "bag")
-    assert (timing.ticks, timing.late, timing.latency_max) == (998, 4, pytest.approx(2.5e-3))
+    assert (timing.ticks, timing.late, timing.latency_max) == (997, 4, pytest.approx(2.5e-3))
+
+
+HEARD = 300  # the first command the late-matched recorder hears
+HISTORY = 10  # the commander's history: commands HEARD .. HEARD+9 reach the recorder in one burst
+HOLD_NS = 90_000_000  # the loop held back for the recorder meanwhile (its acknowledgement waits for commands)
+
+
+def late_matched_recording() -> tuple[dict[int, int], dict[int, int]]:
+    """A lockstep run whose recorder matched the commander late, as in an isolated run's bag (issue 9).
+
+    The recorder has no command before HEARD; it gets the commander's history in a burst
+    HOLD_NS after sample HEARD+9, while the loop waits for it; from then on all come in time.
+    The driver had every command in time.
+    """
+    held = HEARD + HISTORY
+    samples = {k: published(k) + (HOLD_NS if k >= held else 0) for k in range(SAMPLES)}
+    commands = {k: published(held - 1) + HOLD_NS - 2_000_000 + (k - HEARD) * 10_000 for k in range(HEARD, held)}
+    commands |= {k: samples[k] + 200_000 for k in range(held, SAMPLES)}
+    return samples, commands
+
+
+def test_a_bag_whose_recorder_heard_the_commander_late_judges_from_the_first_command_heard_as_the_driver(
+        tmp_path: Path) -> None:
+    # The driver judges the samples it published after the first command came; a bag, the samples its recorder
+    # received after the first command it received: commands it could not hear are not late ones (issue 9).
+    samples, commands = late_matched_recording()
+    write_bag(tmp_path / "bag", samples, commands)
+    timing = bag_timing(tmp_path / "bag")
+    assert (timing.late, timing.ticks) == (0, SAMPLES - 2 - (HEARD + HISTORY))
+    assert timing.ticks_per_second == pytest.approx(1000.0)
+    driver = TimingTally()  # the driver heard command 0 before it published sample 1
+    for k in range(1, SAMPLES - 2):
+        driver.judge(samples[k], samples[k + 2], samples[k] + 200_000)
+    assert driver.result().late == timing.late == 0
+
+
+def test_without_any_command_nothing_is_judged_as_the_driver_does() -> None:
+    samples, _ = synthetic()
+    timing = loop_timing(samples, {}, delay=1)
+    assert timing.ticks == timing.late == 0 and math.isnan(timing.late_rate)

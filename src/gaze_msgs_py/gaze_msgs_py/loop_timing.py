@@ -107,16 +107,23 @@ def loop_timing(samples: Mapping[int, int], commands: Mapping[int, int], delay: 
     """The timing of a run from its samples' and their commands' times.
 
     `samples`: sample index -> wall time [ns] its joint_states went out (or were received);
-    `commands`: sample index -> wall time [ns] the command stamped with it arrived. Every sample
-    k whose deadline k+1+delay is itself a sample of the run is judged; a gap in the samples (a
-    recorder that lost some) leaves those out.
+    `commands`: sample index -> wall time [ns] the command stamped with it arrived. Judged are the
+    samples that went out after the first command came, as the driver judges them (before any
+    controller answers there is nothing to time; a recorder that matched the commander late
+    lacks its first commands and gets a burst of them from the commander's history, which the
+    driver had in time): every such sample k whose deadline k+1+delay is itself a sample of the
+    run; a gap in the samples (a recorder that lost some) leaves those out.
     """
     if delay < 0:
         raise ValueError(f"delay must be >= 0 samples, got {delay}")
     tally = TimingTally()
-    if not samples:
+    if not samples or not commands:
         return tally.result()
-    first, last = min(samples), max(samples)
+    answered = min(commands.values())
+    timed = [index for index, seen in samples.items() if seen > answered]
+    if not timed:
+        return tally.result()
+    first, last = min(timed), max(samples)
     for index in range(first, last - delay):
         deadline = samples.get(index + 1 + delay)
         published = samples.get(index)
