@@ -29,6 +29,8 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.subscription import Subscription
+from sensor_msgs.msg import JointState
 
 from gaze_control.io.bags import BagRecorder, spin_until_quiet
 from gaze_control.io.target_script import TargetScheduler, TargetScript, TargetStep, sine_script
@@ -44,6 +46,9 @@ from gaze_msgs_py.runtime import make_executor
 
 DRIVER_STATUS = f"{contract.status_prefix(contract.DEFAULT_NAMESPACE, 'gaze_sim')}: driver"
 LAYOUTS = {"composed (default)": [], "single": ["--layout", "single"], "isolated": ["--isolated"]}
+# Lockstep holds tick 0 for the joint_states readers: the two estimators, gaze_vision, the recorder,
+# the target script, and the bench's gate (see CommanderGate).
+LOCKSTEP_READERS = 6
 
 
 def load_average() -> str:
@@ -107,6 +112,40 @@ class DriverView:
         return (self.values or {}).get(key, "?")
 
 
+class CommanderGate:
+    """Lockstep: tick 0 waits until the bench's recorder hears the commander, so the bag has every command.
+
+    The driver waits for its joint_states readers only; a recorder that matched the controller's
+    command publisher later (an isolated run under load: 2.6 s, 991 ticks, later) lacked the
+    first commands and got the last 10 of them from the commander's history in one burst. The
+    probe on current_command matches in the recorder's participant with the recorder's own
+    subscription; once it has a publisher, the gate joins joint_states as the last awaited reader.
+    """
+
+    def __init__(self, node: Node) -> None:
+        self._node = node
+        self._probe: Subscription | None = node.create_subscription(
+            JointState, contract.CURRENT_COMMAND, self._ignore, contract.LOOP_QOS, raw=True)
+        self._gate: Subscription | None = None
+
+    @staticmethod
+    def _ignore(_msg: bytes) -> None:
+        pass
+
+    def poll(self) -> None:
+        """Open the gate once the commander is heard."""
+        if self._gate is None and self._probe is not None and self._probe.get_publisher_count() > 0:
+            self._gate = self._node.create_subscription(JointState, contract.JOINT_STATES, self._ignore,
+                                                        contract.LOOP_QOS, raw=True)
+
+    def close(self) -> None:
+        """Tick 0 is out: the gate and the probe are no longer needed (each would take every sample)."""
+        for subscription in (self._probe, self._gate):
+            if subscription is not None:
+                self._node.destroy_subscription(subscription)
+        self._probe = self._gate = None
+
+
 def node_processes_cpu(bringup: int) -> float:
     """CPU time [s] the node processes of a bring-up (its children) have used so far; NaN without /proc."""
     total = 0
@@ -145,7 +184,8 @@ def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, 
     extra = []
     if lockstep:  # hold tick 0 for the recorder and the script, and stop at the script's end
         gate = work / f"{bag.name}.yaml"
-        gate.write_text(f"/**/gaze_sim:\n  ros__parameters:\n    wait_for_subscribers: 4\n    end_time: {seconds}\n")
+        gate.write_text(f"/**/gaze_sim:\n  ros__parameters:\n    wait_for_subscribers: {LOCKSTEP_READERS}\n"
+                        f"    end_time: {seconds}\n")
         extra.append(gate)
     context = Context()
     rclpy.init(context=context)
@@ -156,6 +196,7 @@ def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, 
     try:
         recorder_node = Node("gaze_loop_bench_recorder", context=context, namespace=contract.DEFAULT_NAMESPACE)
         recorder = BagRecorder(recorder_node, bag, topics=[contract.JOINT_STATES, contract.CURRENT_COMMAND])
+        commander_gate = CommanderGate(recorder_node) if lockstep else None
 
         def on_diagnostics(msg: DiagnosticArray) -> None:
             for status in msg.status:
@@ -176,7 +217,11 @@ def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, 
         while recorder.counts[contract.topic(contract.JOINT_STATES)] == 0:
             if process.poll() is not None or time.monotonic() > deadline:
                 raise BenchError(f"{name}: no joint states within 60 s:\n{log.read_text()}")
+            if commander_gate is not None:
+                commander_gate.poll()
             executor.spin_once(timeout_sec=0.1)
+        if commander_gate is not None:
+            commander_gate.close()
         end = time.monotonic() + seconds
         while (scheduler.now_ns < seconds * 1e9) if lockstep else (time.monotonic() < end):
             if process.poll() is not None:
