@@ -271,20 +271,3 @@ def test_the_innovation_ratio_is_nan_until_a_window_is_full() -> None:
         assert math.isnan(kalman.innovation_ratio)
     kalman.step(10, 0.0, 0.0, model)
     assert 0.0 <= kalman.innovation_ratio < 0.01  # a still axis: innovations far below the expected spread
-
-
-@pytest.mark.parametrize("plant", PLANTS)
-def test_a_coarse_encoder_is_read_as_counts_not_as_noise(plant: str) -> None:
-    # 12 bits, no noise: a reading says the axis is within its count. Taken as the count's centre
-    # plus white noise of q^2/12 (the linear update) the estimate was 0.167-0.169 q off RMS.
-    counts = 2**12
-    config = pan_axis(plant).with_changes(encoder_counts=counts)
-    axis = SimulatedAxis(config, sample_time=SAMPLE_TIME, delay_samples=1)
-    kalman = KalmanFilter(KalmanConfig(torque_constant=config.plant.torque_constant, encoder_counts=counts),
-                          sample_time=SAMPLE_TIME)
-    errors, applied = [], 0.0
-    for k in range(3000):
-        errors.append(kalman.step(k, axis.measure(), applied, true_model(config.plant)).position - axis.position)
-        applied = axis.advance(saccade_command(axis, k * SAMPLE_TIME))
-    assert math.sqrt(float(np.mean(np.square(errors)))) < 0.14 * 2.0 * math.pi / counts  # 0.126-0.129 q
-

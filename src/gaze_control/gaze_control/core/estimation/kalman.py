@@ -49,12 +49,6 @@ __all__ = [
     "feedforward_current",
 ]
 
-_SQRT2 = math.sqrt(2.0)
-# Position noise up to this share of a count leaves the reading's error mostly quantisation, which
-# the update by counts (KalmanFilter._correct_quantised) reads. Beyond it the noise dithers the
-# counts and the linear update held the axis better: 13 bits with 2e-4 rad (0.26 q) hunted between
-# two counts at rest with the update by counts (4.3x the bound in the suite, 100 current reversals).
-_QUANTISED_NOISE_SHARE = 0.125
 _STATES = 4  # phi, phi_dot, tau_d, tau_d_dot of (13); C = (1, 0, 0, 0) of (14)
 
 
@@ -182,28 +176,6 @@ def feedforward_current(
     """I_ff of (9), with sgn(phi_dot) taken as 0 below speed_threshold."""
     direction = math.copysign(1.0, velocity) if abs(velocity) >= speed_threshold else 0.0
     return disturbance_feedforward(model, torque_constant, position, direction)
-
-
-def _truncated_normal(mean: float, variance: float, low: float, high: float) -> tuple[float, float] | None:
-    """Mean and variance of N(mean, variance) restricted to [low, high]; None if it holds < 1e-12 of it."""
-    std = math.sqrt(variance)
-    a, b = (low - mean) / std, (high - mean) / std
-    if a > 0.0:  # both in the upper tail: the mass from erfc, without cancellation
-        mass = 0.5 * (math.erfc(a / _SQRT2) - math.erfc(b / _SQRT2))
-    elif b < 0.0:
-        mass = 0.5 * (math.erfc(-b / _SQRT2) - math.erfc(-a / _SQRT2))
-    else:
-        mass = 1.0 - 0.5 * (math.erfc(-a / _SQRT2) + math.erfc(b / _SQRT2))
-    if not mass > 1e-12:
-        return None
-    pdf_a, pdf_b = _normal_pdf(a), _normal_pdf(b)
-    shift = (pdf_a - pdf_b) / mass
-    spread = (a * pdf_a if math.isfinite(a) else 0.0) - (b * pdf_b if math.isfinite(b) else 0.0)
-    return mean + std * shift, max(variance * (1.0 + spread / mass - shift**2), 0.0)
-
-
-def _normal_pdf(x: float) -> float:
-    return math.exp(-0.5 * x * x) / math.sqrt(2.0 * math.pi)
 
 
 def _ramp_noise(density: float, sample_time: float) -> np.ndarray:
@@ -397,42 +369,11 @@ class KalmanFilter:
         else:
             self._innovation_power.add(innovation**2, innovation_variance)
         self._rejected_in_row = 0
-        if not self._correct_quantised(position):
-            gain = self._covariance[:, 0] / innovation_variance
-            self._state = self._state + gain * innovation
-            covariance = self._covariance - gain[:, np.newaxis] * self._covariance[0, :]  # np.outer, unwrapped
-            self._covariance = 0.5 * (covariance + covariance.T)
+        gain = self._covariance[:, 0] / innovation_variance
+        self._state = self._state + gain * innovation
+        covariance = self._covariance - gain[:, np.newaxis] * self._covariance[0, :]  # np.outer, without its wrapper
+        self._covariance = 0.5 * (covariance + covariance.T)
         return self._estimate(KalmanStatus.CORRECTED, innovation, normalized, predictions)
-
-    def _correct_quantised(self, reading: float) -> bool:
-        """The update by what a reading says: phi + n lies in its count (core.encoder), n ~ N(0, noise^2).
-
-        z = phi + n is Gaussian under the prior, and the reading tells only that z lies in
-        [reading - q/2, reading + q/2]: the posterior moments of z are those of the truncated
-        Gaussian, and the state follows z by its regression on it (moment matching). With a prior
-        wide against q (moving fast, a fine encoder) this is the linear update with q^2/12 of
-        quantisation noise; with a narrow one a reading that agrees with it does not pull it to
-        the count's centre, and a change of reading places the axis at the count's edge. At 12 bits
-        without noise the position error over saccades fell from 0.167 to 0.127 q RMS (3c, true
-        model); 17 bits and finer are unchanged. False where it does not apply (then the linear
-        update): measurement noise set by hand, noise that dithers the counts (_QUANTISED_NOISE_SHARE),
-        or a reading (all but) impossible under the prior.
-        """
-        cfg = self.config
-        count = 2.0 * math.pi / cfg.encoder_counts
-        if cfg.measurement_noise > 0.0 or cfg.position_noise > _QUANTISED_NOISE_SHARE * count:
-            return False
-        covariance = self._covariance
-        variance = float(covariance[0, 0]) + cfg.position_noise**2  # of z
-        moments = _truncated_normal(float(self._state[0]), variance, reading - 0.5 * count, reading + 0.5 * count)
-        if moments is None:
-            return False
-        mean, truncated_variance = moments
-        gain = covariance[:, 0] / variance
-        self._state = self._state + gain * (mean - float(self._state[0]))
-        updated = covariance + gain[:, np.newaxis] * (truncated_variance * gain - covariance[0, :])  # np.outer
-        self._covariance = 0.5 * (updated + updated.T)
-        return True
 
     def _estimate(
         self, status: KalmanStatus, innovation: float = 0.0, normalized: float = 0.0, predictions: int = 0
