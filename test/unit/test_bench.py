@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from gaze_control.core.control.hybrid import Target
 from gaze_control.io.target_script import saccade_script
 from gaze_control.tools.bench.baseline import (
     HYBRID_LOOP,
@@ -20,12 +21,13 @@ from gaze_control.tools.bench.baseline import (
     reachable_limits,
     time_optimal_move,
 )
-from gaze_control.tools.bench.loop import LoopSetup, loop_setup
+from gaze_control.tools.bench.loop import LoopSetup, loop_setup, run_loop
 from gaze_control.tools.bench.report import saccade_table
 from gaze_control.tools.bench.settings import HOLD
 from gaze_control.tools.bench.sweep import MAX_RATIO, fails, sweep_cell, sweep_table
 from gaze_control.tools.bench.timing import median_after, timed_calls, timing, wake_penalty, wake_penalty_line
 from gaze_control.tools.experiments import DWELL, SaccadeReport
+from gaze_control.tools.experiments.plan import warm_up
 
 from conftest import CONFIG
 
@@ -104,6 +106,17 @@ def test_the_encoder_sweep_counts_what_fails_and_draws_the_noise_by_seed(setup_3
     assert [s.settle_ms for s in coarse.saccades[:2]] != [s.settle_ms for s in coarse.saccades[2:]]
     assert [s for _, s in coarse.failing] == [s for s in coarse.saccades if fails(s)]
     assert sweep_table([fine, coarse]).count("| head_3c |") == 2
+
+
+def test_the_estimated_sweep_runs_on_the_estimators_model_after_the_warm_up(setup_3c: LoopSetup) -> None:
+    targets = [Target(0.0)] * 20 + [Target(AMPLITUDE)] * 80
+    true, estimated = run_loop(setup_3c, setup_3c.controller, targets), run_loop(
+        setup_3c, setup_3c.controller, targets, estimated=True)
+    # From the suite's initial guesses (J 35 % high): the same state, another current.
+    assert true.commands[20:] != estimated.commands[20:] and true.measured[:22] == estimated.measured[:22]
+    cell = sweep_cell(setup_3c, 17, 0.0, 1, (AMPLITUDE,), estimated=True)
+    assert len(cell.saccades) == 2 and all(s.time > warm_up().duration for s in cell.saccades)
+    assert not cell.failing  # converged in the warm-up: 1.03x
 
 
 def test_a_saccade_fails_beyond_the_ratio_the_overshoot_or_unsettled() -> None:

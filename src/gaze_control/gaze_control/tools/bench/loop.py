@@ -11,7 +11,7 @@ import numpy as np
 
 from gaze_control.core.control.hybrid import HybridConfig, HybridController, Target
 from gaze_control.core.estimation.kalman import KalmanConfig, KalmanFilter, StateEstimate
-from gaze_control.core.estimation.parameter_estimation import ParameterEstimatorConfig
+from gaze_control.core.estimation.parameter_estimation import ParameterEstimator, ParameterEstimatorConfig
 from gaze_control.core.model import AxisModel
 from gaze_control.nodes.controller_schema import NODE_NAME as CONTROLLER_NODE
 from gaze_control.nodes.controller_schema import SCHEMA as CONTROLLER_SCHEMA
@@ -42,6 +42,7 @@ class LoopSetup:
     controller: HybridConfig
     kalman: KalmanConfig
     estimator: ParameterEstimatorConfig
+    estimates_period: int  # P [samples]: sample k runs on the estimates after sample (k // P) P (gaze_msgs_py.lockstep)
 
     @property
     def model(self) -> AxisModel:
@@ -52,6 +53,7 @@ class LoopSetup:
 def loop_setup(params: Sequence[Path]) -> LoopSetup:
     """The pan axis and the configs the nodes would read from `params` (later files override)."""
     sim = load_values(*params)
+    estimator = load_node_values(PARAMETER_ESTIMATOR_SCHEMA, "parameter_estimator", *params)
     return LoopSetup(
         plant=params[-1].stem,
         axis=axis_config(sim, JOINT),
@@ -60,8 +62,8 @@ def loop_setup(params: Sequence[Path]) -> LoopSetup:
         substeps=int(sim["substeps"]),
         controller=hybrid_config(load_node_values(CONTROLLER_SCHEMA, CONTROLLER_NODE, *params), JOINT),
         kalman=kalman_config(load_node_values(STATE_ESTIMATOR_SCHEMA, "state_estimator", *params), JOINT),
-        estimator=parameter_estimator_config(
-            load_node_values(PARAMETER_ESTIMATOR_SCHEMA, "parameter_estimator", *params), JOINT),
+        estimator=parameter_estimator_config(estimator, JOINT),
+        estimates_period=int(estimator["estimates_period"]),
     )
 
 
@@ -97,16 +99,26 @@ class LoopRecord:
         return Samples(np.arange(len(self.measured)) * sample_time, np.array(self.measured), np.array(self.commands))
 
 
-def run_loop(setup: LoopSetup, control: HybridConfig, references: Sequence[Target], seed: int = 0) -> LoopRecord:
-    """Sample k: encoder -> Kalman filter -> controller -> drive, as the nodes do, without ROS."""
+def run_loop(setup: LoopSetup, control: HybridConfig, references: Sequence[Target], seed: int = 0,
+             estimated: bool = False) -> LoopRecord:
+    """Sample k: encoder -> Kalman filter -> controller -> drive, as the nodes do, without ROS.
+
+    On the true model, or `estimated`: on the parameter estimator's (setup.estimator, from its
+    initial guesses), paired with the samples as the suite pairs them (LoopSetup.estimates_period).
+    """
     axis = new_axis(setup, seed)
     kalman = KalmanFilter(setup.kalman, sample_time=setup.sample_time)
     controller = HybridController(control)
+    estimator = ParameterEstimator(setup.estimator, sample_time=setup.sample_time) if estimated else None
     model, plant = setup.model, setup.axis.plant
     in_flight: deque[float] = deque([0.0] * control.delay_samples, maxlen=control.delay_samples)
     record = LoopRecord([], [], [], [], [], [])
     for k, target in enumerate(references):
         measured, applied = axis.measure(), axis.applied_current
+        if estimator is not None:
+            estimator.update(k, measured, applied)
+            if k % setup.estimates_period == 0:
+                model = estimator.model
         state = kalman.step(k, measured, applied, model)
         sent = tuple(in_flight)
         output = controller.step(target, state, model, torque_constant=plant.torque_constant,

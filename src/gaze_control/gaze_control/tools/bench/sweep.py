@@ -1,7 +1,7 @@
 """The encoder sweep of issue 12, item 1, without ROS: every resolution and noise level, several seeds.
 
     taskset -c 0 nice -n 19 python -m gaze_control.tools.bench.sweep [--bits 12-20] [--noise 0,1e-4,2e-4]
-        [--seeds 8] [--params FILE ...]
+        [--seeds 8] [--params FILE ...] [--estimated]
 
 The hybrid in the benchmark's ROS-free loop (SimulatedAxis -> KalmanFilter -> HybridController, the
 true model, step targets, tools.bench.loop) on saccades between -A and +A for A = 10, 20 and 30 deg,
@@ -12,10 +12,15 @@ each cell's fails, the yardstick: the fails an ideal hold would have, the sum ov
 chance that an axis held from the achievable settle time at the best point reads outside the band
 once (SaccadeReport.hold_risk). A benchmark, not a test: it never fails on a number. About 2 s per
 run of 9 saccades (12-20 bits, 3 noise levels, 8 seeds, 2 plants: 432 runs, 15 min on one core).
-The loop runs on the true model, the suite on its estimate: a change that gains here must be checked
-in the suite too (the bench's cases, driver seeds by the gaze_sim `seed` parameter). Measured: process
-noise scaled down with the encoder's counts cut the fails here at 12-16 bits from 90 to 53 of 1440,
-and raised them in the suite at 12-13 bits, 2e-4 rad, from 16 to 29 of 48 (3c, seeds 0-3).
+By default the loop runs on the true model, the suite on its estimate: a change that gains here must
+be checked in the suite too (the bench's cases, driver seeds by the gaze_sim `seed` parameter).
+Measured: process noise scaled down with the encoder's counts cut the fails here at 12-16 bits from
+90 to 53 of 1440, and raised them in the suite at 12-13 bits, 2e-4 rad, from 16 to 29 of 48 (3c,
+seeds 0-3). `--estimated` runs the loop as the suite does instead: the parameter estimator in it,
+from the suite's initial guesses, paired with the samples as the nodes pair them, after the
+experiments' warm-up (tools.experiments.plan.after_warm_up; 2.9 s more per run, about 3 s a run).
+That is the one to judge an estimator change by; it is not the suite sample for sample (pan only,
+and the driver's noise is drawn per joint there), so compare counts of fails, not single saccades.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from gaze_control.tools.bench.loop import LoopSetup, loop_setup, run_loop
 from gaze_control.tools.bench.report import _load
 from gaze_control.tools.bench.settings import AMPLITUDES, HOLD, JOINT, default_plants, suite_params
 from gaze_control.tools.experiments import DWELL, SaccadeReport
+from gaze_control.tools.experiments.plan import after_warm_up
 from gaze_control.tools.experiments.saccades import saccade_reports
 
 # Issue 12, item 1: the most a saccade may take over the bound, and overshoot [deg].
@@ -67,25 +73,30 @@ def fails(saccade: SaccadeReport) -> bool:
 
 
 def with_encoder(setup: LoopSetup, counts: int, noise: float) -> LoopSetup:
-    """The setup with the driver's encoder changed, and the filter and controller told (the shared parameters)."""
+    """The setup with the driver's encoder changed, and the estimators and controller told (the shared parameters)."""
     return replace(setup, axis=setup.axis.with_changes(encoder_counts=counts, position_noise=noise),
                    kalman=replace(setup.kalman, encoder_counts=counts, position_noise=noise),
+                   estimator=replace(setup.estimator, encoder_counts=counts, position_noise=noise),
                    controller=replace(setup.controller, encoder_counts=counts))
 
 
 def sweep_cell(setup: LoopSetup, bits: int, noise: float, seeds: int,
-               amplitudes: Sequence[float] = AMPLITUDES) -> SweepCell:
-    """The saccades of every seed on one plant with a `bits`-bit encoder and `noise` [rad]."""
-    script = saccade_script(JOINT, amplitudes, start=HOLD, dwell=DWELL)
+               amplitudes: Sequence[float] = AMPLITUDES, estimated: bool = False) -> SweepCell:
+    """The saccades of every seed on one plant with a `bits`-bit encoder and `noise` [rad].
+
+    `estimated`: on the parameter estimator's model after the experiments' warm-up (module docstring).
+    """
+    script, start = (after_warm_up(saccade_script(JOINT, amplitudes, start=0.0, dwell=DWELL)) if estimated
+                     else (saccade_script(JOINT, amplitudes, start=HOLD, dwell=DWELL), 0.0))
     cell_setup = with_encoder(setup, 2**bits, noise)
     targets = references(script, step_move, setup.sample_time)
     saccades: list[SaccadeReport] = []
     failing: list[tuple[int, SaccadeReport]] = []
     for seed in range(seeds):
-        record = run_loop(cell_setup, cell_setup.controller, targets, seed=seed)
+        record = run_loop(cell_setup, cell_setup.controller, targets, seed=seed, estimated=estimated)
         reports = saccade_reports(script, JOINT, record.samples(setup.sample_time), cell_setup.axis,
-                                  plant=setup.plant, mode="hybrid (ROS-free)", sample_time=setup.sample_time,
-                                  delay_samples=setup.delay_samples)
+                                  plant=setup.plant, mode="hybrid (ROS-free)", after=start,
+                                  sample_time=setup.sample_time, delay_samples=setup.delay_samples)
         saccades += reports
         failing += [(seed, s) for s in reports if fails(s)]
     return SweepCell(setup.plant, bits, noise, saccades, failing)
@@ -130,16 +141,20 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--noise", type=lambda t: [float(v) for v in t.split(",")], default=[0.0, 1e-4, 2e-4],
                         help="position noise levels [rad], comma-separated (default 0,1e-4,2e-4)")
     parser.add_argument("--seeds", type=int, default=8, help="driver noise seeds per cell (default 8)")
+    parser.add_argument("--estimated", action="store_true",
+                        help="run on the parameter estimator's model after the warm-up, as the suite does")
     parser.add_argument("--params", action="append", type=Path, metavar="FILE",
                         help="a plant's parameter file, read after config/suite.yaml (default: head_3c and head_5c)")
     options = parser.parse_args(argv)
     print(f"Load average at the start: {_load()}.", flush=True)
+    print("Model: " + ("the parameter estimator's, after the warm-up (--estimated)." if options.estimated
+                       else "the true plant's."), flush=True)
     cells = []
     for plant in options.params or default_plants():
         setup = loop_setup([suite_params(), plant])
         for bits in options.bits:
             for noise in options.noise:
-                cells.append(sweep_cell(setup, bits, noise, options.seeds))
+                cells.append(sweep_cell(setup, bits, noise, options.seeds, estimated=options.estimated))
                 print(cell_row(cells[-1]), flush=True)
     print()
     print(sweep_table(cells))
