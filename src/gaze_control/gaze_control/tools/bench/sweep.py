@@ -19,8 +19,12 @@ Measured: process noise scaled down with the encoder's counts cut the fails here
 seeds 0-3). `--estimated` runs the loop as the suite does instead: the parameter estimator in it,
 from the suite's initial guesses, paired with the samples as the nodes pair them, after the
 experiments' warm-up (tools.experiments.plan.after_warm_up; 2.9 s more per run, about 3 s a run).
-That is the one to judge an estimator change by; it is not the suite sample for sample (pan only,
-and the driver's noise is drawn per joint there), so compare counts of fails, not single saccades.
+That is the one to judge an estimator change by. Seed 0 on 3c gave the suite's settle times and
+overshoots to the ms (12 bits with 2e-4 rad, 13 and 17 bits without noise: 18 saccades); on 5c,
+12 bits, -30 deg it settled 1 ms sooner (200 against 201 ms): compare counts of fails.
+Measured (main's behaviour, --estimated --seeds 4, both plants, load 4-9): 74 of 1,296 saccades
+fail, against 3.7 for the ideal hold; 12 bits 32 (with 2e-4 rad 22 of 48, 1e-4 rad 10), 13 bits 19
+(2e-4 rad: 12); 14-20 bits 23, all with 2e-4 rad and all but one 1.05-1.06x within 0.05 deg.
 """
 
 from __future__ import annotations
