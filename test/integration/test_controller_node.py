@@ -7,6 +7,7 @@ import math
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Int8MultiArray
@@ -99,6 +100,23 @@ def test_a_bad_target_is_refused_and_the_last_valid_one_kept(ros_context: Contex
                                               for e in loop.events))
         loop.sample(1)
         assert abs(loop.commands[1]["pan"]) < 1.0  # still holding where it was
+    finally:
+        loop.close()
+
+
+def test_a_truncated_target_is_refused_naming_the_field_and_the_next_one_taken(ros_context: Context) -> None:
+    loop = Loop(ros_context)
+    try:
+        loop.sample(0)
+        whole = serialize_message(contract.gaze_target_message({"pan": GazeTarget(3.0)}))
+        loop.targets.publish(whole[:-12])  # the bytes of a JointState cut short (raw, as any DDS writer may)
+        spin_until(loop.executor, lambda: any("gaze target refused" in e and "truncated" in e for e in loop.events))
+        loop.sample(1)
+        assert abs(loop.commands[1]["pan"]) < 1.0  # still holding where it was
+        loop.targets.publish(whole)  # taken: past the limit, clamped with a warning
+        spin_until(loop.executor, lambda: any("clamped to 1.5708" in e for e in loop.events))
+        loop.sample(2)
+        assert loop.commands[2]["pan"] == 10.0
     finally:
         loop.close()
 

@@ -455,7 +455,7 @@ def gaze_target_message(targets: Mapping[str, GazeTarget], stamp_ns: int = 0) ->
 
 
 def parse_gaze_target(
-    msg: JointState, limits: Mapping[str, tuple[float, float]], *, clamp: bool = False,
+    msg: LoopMessage, limits: Mapping[str, tuple[float, float]], *, clamp: bool = False,
     max_rates: Mapping[str, float] | None = None,
 ) -> tuple[dict[str, GazeTarget], list[str]]:
     """Targets by joint (any subset, any order), and warnings about clamped positions and rates.
@@ -518,10 +518,11 @@ class TargetBook:
         """Hold `target` for a joint that has none yet (one first seen after the others)."""
         self._held.setdefault(joint, (target, None))
 
-    def update(self, msg: JointState) -> list[str]:
+    def update(self, msg: LoopMessage) -> list[str]:
         """Take the message's targets (InvalidMessage if it is refused); return its warnings."""
         targets, warnings = parse_gaze_target(msg, self._limits, clamp=self._clamp, max_rates=self._max_rates)
-        self._pending.append((stamp_to_ns(msg.header.stamp), targets))
+        stamp_ns = msg.stamp_ns if isinstance(msg, JointStateFields) else stamp_to_ns(msg.header.stamp)
+        self._pending.append((stamp_ns, targets))
         self._pending.sort(key=lambda entry: entry[0])
         return warnings
 

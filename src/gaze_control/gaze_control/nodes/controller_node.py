@@ -57,7 +57,7 @@ class GazeController(Node):
         self._pairing: EstimatesPairing[Models] = EstimatesPairing(
             int(self._values["estimates_period"]), lockstep=bool(self._values["lockstep"]))
         self._targets: TargetBook | None = None  # from the first state estimate: hold where the head is
-        self._early_targets: list[JointState] = []
+        self._early_targets: list[cdr.JointStateFields] = []
         self._pending: deque[tuple[int, dict[str, contract.JointEstimate]]] = deque()
         self._input = LoopInput(self, contract.STATE_ESTIMATE, self._sample_ns,
                                 lambda text: self._report_event(DiagnosticStatus.WARN, text))
@@ -69,7 +69,8 @@ class GazeController(Node):
         self._mode_pub = self.create_publisher(Int8MultiArray, contract.CONTROLLER_MODE, contract.LOOP_QOS)
         self._mode_msgs: dict[tuple[int, ...], bytes] = {}  # one per combination of modes, serialized once
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, contract.GAZE_TARGET, self._on_target, contract.TARGET_QOS)
+        # Raw as the loop's topics: a target flood (10 kHz) is paid for on the loop's thread.
+        self.create_subscription(JointState, contract.GAZE_TARGET, self._on_target, contract.TARGET_QOS, raw=True)
         self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
                                  contract.LOOP_QOS)
         self._input.subscribe(self._on_state)
@@ -96,21 +97,32 @@ class GazeController(Node):
 
     # --- inputs ---------------------------------------------------------------------------------
 
-    def _on_target(self, msg: JointState) -> None:
+    def _on_target(self, data: bytes) -> None:
+        try:
+            msg = cdr.decode_joint_state(data, contract.GAZE_TARGET)
+        except InvalidMessage as error:
+            self._refuse_target(error)
+            return
+        self._take_target(msg)
+
+    def _take_target(self, msg: cdr.JointStateFields) -> None:
         if self._targets is None:
             self._early_targets.append(msg)  # before the first state: kept, applied in order
             return
         try:
             warnings = self._targets.update(msg)
         except InvalidMessage as error:
-            self.get_logger().warning(f"gaze target refused, keeping the last valid one: {error}")
-            self._report_event(DiagnosticStatus.WARN, f"gaze target refused: {error}")
-            self._events.target("target_refused", (self._input.gate.newest or 0) * self._sample_ns, str(error))
+            self._refuse_target(error)
             return
         for warning in warnings:
             self.get_logger().warning(warning)
             self._report_event(DiagnosticStatus.WARN, warning)
             self._events.target("target_clamped", (self._input.gate.newest or 0) * self._sample_ns, warning)
+
+    def _refuse_target(self, error: InvalidMessage) -> None:
+        self.get_logger().warning(f"gaze target refused, keeping the last valid one: {error}")
+        self._report_event(DiagnosticStatus.WARN, f"gaze target refused: {error}")
+        self._events.target("target_refused", (self._input.gate.newest or 0) * self._sample_ns, str(error))
 
     def _on_estimates(self, msg: Float64MultiArray) -> None:
         # A refused message counts all the same (pairing by order); the core falls back on its last usable model.
@@ -143,7 +155,7 @@ class GazeController(Node):
                                    clamp=True, max_rates=max_rates)
         early, self._early_targets = self._early_targets, []
         for msg in early:
-            self._on_target(msg)
+            self._take_target(msg)
 
     # --- the sample -----------------------------------------------------------------------------
 
