@@ -55,6 +55,7 @@ from gaze_msgs_py.loop_timing import TimingTally
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import ThrottledWarning, run_nodes
+from gaze_msgs_py.side_work import DiagnosticsOut, Status
 from gaze_sim.axis import SimulatedAxis
 from gaze_sim.schema import NODE_NAME, SCHEMA, axis_config, cross_check
 from gaze_sim.tick_group import TickGroup
@@ -153,6 +154,9 @@ class GazeSim(Node):
         self._state_pub = self.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
         self._state_msg = JointState()  # filled in place every tick (contract._joint_state)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
+        # Real time: the messages are made beside the loop (their building cost the diagnostics tick 0.3 ms).
+        self._diagnostics = DiagnosticsOut(self, self._diag_pub, background=not self._lockstep)
+        self._status_names = {item: contract.status_name(self, item) for item in (*JOINTS, "driver")}
         commands = self.create_subscription(
             JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS,
             event_callbacks=SubscriptionEventCallbacks(matched=self._commanders_matched))
@@ -554,9 +558,9 @@ class GazeSim(Node):
     def _publish_diagnostics(self, stalled_for: float = 0.0) -> None:
         statuses = [self._joint_status(joint, axis) for joint, axis in self._axes.items()]
         statuses.append(self._driver_status(stalled_for))
-        self._diag_pub.publish(contract.diagnostic_array(self.now_ns, statuses))
+        self._diagnostics.publish(self.now_ns, statuses)
 
-    def _joint_status(self, joint: str, axis: SimulatedAxis) -> DiagnosticStatus:
+    def _joint_status(self, joint: str, axis: SimulatedAxis) -> Status:
         if self._stopped:
             level, message = DiagnosticStatus.OK, "stopped, 0 A"
         elif self._overrun:
@@ -578,9 +582,9 @@ class GazeSim(Node):
             "end_stop_hit": axis.end_stop_hit,
             "saturated": axis.saturated,
         }
-        return contract.diagnostic_status(contract.status_name(self, joint), level, message, values)
+        return self._status_names[joint], level, message, values
 
-    def _driver_status(self, stalled_for: float) -> DiagnosticStatus:
+    def _driver_status(self, stalled_for: float) -> Status:
         self._judge_timing()
         window = self._timing
         values = {
@@ -625,7 +629,7 @@ class GazeSim(Node):
             message = f"waiting {stalled_for:.1f} s for the current command of tick {self._tick}"
         else:
             level, message = DiagnosticStatus.OK, "running"
-        return contract.diagnostic_status(contract.status_name(self, "driver"), level, message, values)
+        return self._status_names["driver"], level, message, values
 
     def stop(self) -> None:
         """Zero current from now on: nothing queued or received later acts any more."""
@@ -637,7 +641,13 @@ class GazeSim(Node):
             self._commands[joint] = _Command(0.0, self._tick)
         self._stopped = True
         self._publish_diagnostics()
+        self._diagnostics.close()  # the stop's status out now, as every later one
         self.get_logger().info(f"stopped at tick {self._tick}: current 0 A on every joint")
+
+    def destroy_node(self) -> None:
+        """The diagnostics queued go out first."""
+        self._diagnostics.close()
+        super().destroy_node()
 
 
 def _publisher_names(node: Node, topic: str) -> list[str]:

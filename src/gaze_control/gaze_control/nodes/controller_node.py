@@ -38,6 +38,7 @@ from gaze_msgs_py.lockstep import EstimatesPairing
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
+from gaze_msgs_py.side_work import DiagnosticsOut, Status
 
 Models = dict[str, AxisModel]
 
@@ -69,6 +70,8 @@ class GazeController(Node):
         self._command_msg = JointState()  # filled in place every sample (contract._joint_state)
         self._mode_msgs: dict[tuple[int, ...], Int8MultiArray] = {}  # one per combination of modes, built once
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
+        self._diagnostics = DiagnosticsOut(self, self._diag_pub, background=not bool(self._values["lockstep"]))
+        self._status_names = {item: contract.status_name(self, item) for item in (*JOINTS, "event")}
         self.create_subscription(JointState, contract.GAZE_TARGET, self._on_target, contract.TARGET_QOS)
         self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
                                  contract.LOOP_QOS)
@@ -210,15 +213,14 @@ class GazeController(Node):
     def _publish_diagnostics(self, stamp: int, event: str) -> None:
         statuses = [self._joint_status(joint, output) for joint, output in self._last.items()]
         if event:
-            statuses.append(contract.diagnostic_status(contract.status_name(self, "event"), DiagnosticStatus.WARN,
-                                                       event, {}))
-        self._diag_pub.publish(contract.diagnostic_array(stamp, statuses))
+            statuses.append((self._status_names["event"], DiagnosticStatus.WARN, event, {}))
+        self._diagnostics.publish(stamp, statuses)
 
     def _report_event(self, level: bytes, message: str) -> None:
-        status = contract.diagnostic_status(contract.status_name(self, "event"), level, message, {})
-        self._diag_pub.publish(contract.diagnostic_array(self.get_clock().now().nanoseconds, [status]))
+        stamp = self.get_clock().now().nanoseconds
+        self._diagnostics.publish(stamp, [(self._status_names["event"], level, message, {})])
 
-    def _joint_status(self, joint: str, output: ControlOutput) -> DiagnosticStatus:
+    def _joint_status(self, joint: str, output: ControlOutput) -> Status:
         mode = "saccade (sliding mode)" if output.mode is ActiveLaw.SACCADE else "pursuit (state space)"
         level = DiagnosticStatus.WARN if (output.fallback or output.stale_model) else DiagnosticStatus.OK
         values: dict[str, object] = {
@@ -230,7 +232,7 @@ class GazeController(Node):
         model = self._models.get(joint)
         if model is not None:
             values.update({f"estimate.{name}": f"{v:.5g}" for name, v in zip(contract.PARAMETERS, model.as_tuple())})
-        return contract.diagnostic_status(contract.status_name(self, joint), level, mode, values)
+        return self._status_names[joint], level, mode, values
 
     def stop(self) -> None:
         """0 A on every joint, then nothing more."""
@@ -243,8 +245,9 @@ class GazeController(Node):
         self.get_logger().info("stopped: 0 A commanded on every joint")
 
     def destroy_node(self) -> None:
-        """The events thread ends first (its queue worked off)."""
+        """The events and diagnostics threads end first (their queues worked off)."""
         self._events.close()
+        self._diagnostics.close()
         super().destroy_node()
 
 

@@ -35,6 +35,7 @@ from gaze_msgs_py.lockstep import EstimatesPairing
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
+from gaze_msgs_py.side_work import DiagnosticsOut, Status
 
 NODE_NAME = "state_estimator"
 # A right measurement noise gates almost nothing at 6 std; a share above this says it is too small.
@@ -63,6 +64,9 @@ class StateEstimatorNode(Node):
         self._estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
         self._estimate_msg = JointState()  # filled in place every sample (contract._joint_state)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
+        self._diagnostics = DiagnosticsOut(self, self._diag_pub, background=not bool(self._values["lockstep"]))
+        self._status_names = {item: contract.status_name(self, item)
+                              for item in (*JOINTS, *(f"{joint} noise" for joint in JOINTS), "input")}
         self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
                                  contract.LOOP_QOS)
         self._input.subscribe(JointState, self._on_sample)
@@ -118,20 +122,19 @@ class StateEstimatorNode(Node):
         statuses = [self._joint_status(joint, e) for joint, e in self._last.items()]
         statuses += [self._noise_status(joint) for joint in self._last]
         if event:
-            statuses.append(contract.diagnostic_status(contract.status_name(self, "input"), DiagnosticStatus.WARN,
-                                                       event, {}))
-        self._diag_pub.publish(contract.diagnostic_array(index * self._sample_ns, statuses))
+            statuses.append((self._status_names["input"], DiagnosticStatus.WARN, event, {}))
+        self._diagnostics.publish(index * self._sample_ns, statuses)
 
-    def _joint_status(self, joint: str, e: StateEstimate) -> DiagnosticStatus:
+    def _joint_status(self, joint: str, e: StateEstimate) -> Status:
         level = DiagnosticStatus.WARN if (e.status in _NOTEWORTHY or e.invalid_model) else DiagnosticStatus.OK
         values = {"status": e.status.value, "velocity": f"{e.velocity:.5g}",
                   "disturbance_torque": f"{e.disturbance_torque:.5g}",
                   "normalized_innovation": f"{e.normalized_innovation:.3g}",
                   "invalid_model": e.invalid_model, "invalid_current": e.invalid_current}
-        return contract.diagnostic_status(contract.status_name(self, joint), level, e.status.value, values)
+        return self._status_names[joint], level, e.status.value, values
 
 
-    def _noise_status(self, joint: str) -> DiagnosticStatus:
+    def _noise_status(self, joint: str) -> Status:
         """What measurement noise the filter uses, and whether the innovations agree with it."""
         kalman = self._filters[joint]
         config, ratio, gated = kalman.config, kalman.innovation_ratio, kalman.gated_share
@@ -152,7 +155,12 @@ class StateEstimatorNode(Node):
             level = DiagnosticStatus.WARN
         else:
             level, message = DiagnosticStatus.OK, f"measurement_std {config.measurement_std:.3g} rad from {source}"
-        return contract.diagnostic_status(contract.status_name(self, f"{joint} noise"), level, message, values)
+        return self._status_names[f"{joint} noise"], level, message, values
+
+    def destroy_node(self) -> None:
+        """The diagnostics queued go out first."""
+        self._diagnostics.close()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> None:

@@ -19,11 +19,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing
-import queue
 import signal
-import sys
-import threading
-import time
 from collections.abc import Callable, Mapping
 from concurrent.futures import BrokenExecutor, ProcessPoolExecutor
 from functools import partial
@@ -41,36 +37,10 @@ from gaze_msgs_py import contract, vision_contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget, JointEstimate
 from gaze_msgs_py.errors import GazeError
 from gaze_msgs_py.parameters import Value
-from gaze_msgs_py.runtime import place_side_thread, signal_on_parent_death
+from gaze_msgs_py.runtime import signal_on_parent_death
+from gaze_msgs_py.side_work import SideWork
 
 DRIVER = "gaze_sim"
-# While the events thread computes, the loop's thread gets Python back within this [s] (default 5 ms).
-_SWITCH_INTERVAL = 2e-4
-# The events thread wakes at most this often [s], and then works off all queued: handing Python
-# over to it and back every tick would cost the loop more than the events themselves.
-_BATCH_PERIOD = 0.01
-
-
-class _SwitchInterval:
-    """The short switch interval while any events thread of the process runs; the one from before after the last."""
-
-    def __init__(self) -> None:
-        self._threads = 0
-        self._before = sys.getswitchinterval()
-
-    def started(self) -> None:
-        if self._threads == 0:
-            self._before = sys.getswitchinterval()
-            sys.setswitchinterval(min(self._before, _SWITCH_INTERVAL))
-        self._threads += 1
-
-    def ended(self) -> None:
-        self._threads -= 1
-        if self._threads == 0:
-            sys.setswitchinterval(self._before)
-
-
-_SWITCHING = _SwitchInterval()
 
 
 class GazeEventPublisher:
@@ -89,26 +59,12 @@ class GazeEventPublisher:
         self._events_pub = node.create_publisher(DiagnosticArray, contract.GAZE_EVENTS, contract.EVENTS_QOS)
         self._settled_pub = node.create_publisher(Bool, contract.GAZE_SETTLED, contract.LATCHED_QOS)
         node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics, contract.DIAGNOSTICS_QOS)
-        self._jobs: queue.SimpleQueue[Callable[[], None] | None] | None = None
         self._bounds: ProcessPoolExecutor | None = None  # background only: the minimum times' worker process
-        self._closed = False
-        if background:
-            self._jobs = queue.SimpleQueue()
-            _SWITCHING.started()
-            self._thread = threading.Thread(target=self._work, name="gaze_events", daemon=True)
-            self._thread.start()
+        self._side = SideWork(node, "gaze events", background=background, prepare=self._start_bounds)
+        self._do = self._side.do
 
-    def _do(self, job: Callable[[], None]) -> None:
-        if self._jobs is None:
-            job()
-        else:
-            self._jobs.put(job)
-
-    def _work(self) -> None:
-        assert self._jobs is not None
-        placed = place_side_thread()  # below the loop, off its CPU: a 13 ms job must not hold a tick
-        if placed != "as the process":
-            self._node.get_logger().info(f"gaze events thread: {placed}")
+    def _start_bounds(self) -> Callable[[], None]:
+        """On the events thread, placed: the minimum times' worker process; returns its shutdown."""
         # Forked from this thread now, before the loop runs (the worker inherits the placement); it
         # dies with this thread, also when the process is killed.
         bounds = ProcessPoolExecutor(1, multiprocessing.get_context("fork"), signal_on_parent_death, (signal.SIGKILL,))
@@ -117,44 +73,17 @@ class GazeEventPublisher:
             self._bounds = bounds
         except (BrokenExecutor, OSError) as error:
             self._node.get_logger().error(f"gaze events: no minimum-time worker, computed on this thread ({error})")
-        try:
-            self._work_off(self._jobs)
-        finally:
-            bounds.shutdown(wait=True, cancel_futures=True)
-
-    def _work_off(self, jobs: queue.SimpleQueue[Callable[[], None] | None]) -> None:
-        while (job := jobs.get()) is not None:
-            while job is not None:
-                try:
-                    job()
-                except Exception as error:  # the events must not end with one bad job
-                    if not self._node.context.ok():
-                        return  # shutting down: nothing to publish to
-                    self._node.get_logger().error(f"gaze events: {type(error).__name__}: {error}")
-                try:
-                    job = jobs.get_nowait()
-                except queue.Empty:
-                    break
-            else:
-                return  # close() while jobs were queued: they are done
-            time.sleep(_BATCH_PERIOD)
+        return partial(bounds.shutdown, wait=True, cancel_futures=True)
 
     def close(self) -> None:
-        """Work off the events queued so far (background only) and end the thread.
-
-        The process's switch interval is back as it was once no events thread is left.
-        """
-        if self._jobs is not None and not self._closed:
-            self._closed = True
-            self._jobs.put(None)
-            self._thread.join(timeout=1.0)
-            _SWITCHING.ended()
+        """Work off the events queued so far (background only) and end the thread."""
+        self._side.close()
 
     def sample(self, stamp_ns: int, targets: Mapping[str, GazeTarget], states: Mapping[str, JointEstimate],
                outputs: Mapping[str, ControlOutput], models: Mapping[str, AxisModel],
                values: Mapping[str, Value]) -> None:
         """The events of the controller's sample stamped `stamp_ns` (on the thread: of copies, the caller goes on)."""
-        if self._jobs is None:
+        if not self._side.background:
             self._sample(stamp_ns, targets, states, outputs, models, values)
         else:
             self._do(partial(self._sample, stamp_ns, dict(targets), dict(states), dict(outputs), dict(models), values))
