@@ -37,6 +37,8 @@ Job = Callable[[], None]
 Prepare = Callable[[], Job]
 # One diagnostic status as contract.diagnostic_status takes it: name, level, message, values.
 Status = tuple[str, bytes, str, Mapping[str, object]]
+# A status, or one that takes work to compose as a function of copies, called beside the loop.
+StatusSource = Status | Callable[[], Status]
 
 
 class _SwitchInterval:
@@ -137,13 +139,13 @@ class DiagnosticsOut:
         self._publisher = publisher
         self._side = SideWork(node, f"{node.get_name()} diagnostics", background=background)
 
-    def publish(self, stamp_ns: int, statuses: Sequence[Status]) -> None:
+    def publish(self, stamp_ns: int, statuses: Sequence[StatusSource]) -> None:
         """The diagnostics message stamped `stamp_ns` with these statuses (their values are not to change)."""
         self._side.do(partial(self._publish, stamp_ns, statuses))
 
-    def _publish(self, stamp_ns: int, statuses: Sequence[Status]) -> None:
+    def _publish(self, stamp_ns: int, statuses: Sequence[StatusSource]) -> None:
         self._publisher.publish(contract.diagnostic_array(
-            stamp_ns, [contract.diagnostic_status(*status) for status in statuses]))
+            stamp_ns, [contract.diagnostic_status(*(status() if callable(status) else status)) for status in statuses]))
 
     def close(self) -> None:
         """Publish what is queued; from now on every message goes out at once."""

@@ -34,8 +34,9 @@ from __future__ import annotations
 import sys
 import time
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import partial
 from typing import Unpack
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -55,7 +56,7 @@ from gaze_msgs_py.loop_timing import TimingTally
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import ThrottledWarning, run_nodes
-from gaze_msgs_py.side_work import DiagnosticsOut, Status
+from gaze_msgs_py.side_work import DiagnosticsOut, Status, StatusSource
 from gaze_sim.axis import SimulatedAxis
 from gaze_sim.schema import NODE_NAME, SCHEMA, axis_config, cross_check
 from gaze_sim.tick_group import TickGroup
@@ -143,7 +144,6 @@ class GazeSim(Node):
         self._published_ns: dict[int, int] = {}
         self._arrived_ns: dict[int, int] = {}
         self._tally = TimingTally()
-        self._timing = self._tally.result()
         self._judged_ticks = 0
         self._late_commands = 0
         self._warn_timeout = ThrottledWarning(self.get_logger())
@@ -542,21 +542,22 @@ class GazeSim(Node):
                 axis.reconfigure(axis_config(values, joint))
                 self.get_logger().info(f"{joint}: plant parameters changed at tick {self._tick}")
 
-    def _judge_timing(self) -> None:
-        """The loop's timing over the samples judged since the last time (each _JUDGE_LAG ticks after it went out).
+    def _judge_timing(self) -> TimingTally:
+        """The tally of the samples judged since the last time (each _JUDGE_LAG ticks after it went out), counted.
 
-        Arrivals of commands stamped for samples no longer waiting (foreign or refused stamps) are dropped.
+        A new tally goes on from here: the one returned is no longer touched. Arrivals of commands
+        stamped for samples no longer waiting (foreign or refused stamps) are dropped.
         """
-        self._timing = self._tally.result()
-        self._tally = TimingTally()
-        self._judged_ticks += self._timing.ticks
-        self._late_commands += self._timing.late
+        tally, self._tally = self._tally, TimingTally()
+        self._judged_ticks += tally.ticks
+        self._late_commands += tally.late
         first_unjudged = self._tick - _JUDGE_LAG
         if len(self._arrived_ns) > _JUDGE_LAG + 1:
             self._arrived_ns = {k: t for k, t in self._arrived_ns.items() if k >= first_unjudged}
+        return tally
 
     def _publish_diagnostics(self, stalled_for: float = 0.0) -> None:
-        statuses = [self._joint_status(joint, axis) for joint, axis in self._axes.items()]
+        statuses: list[StatusSource] = [self._joint_status(joint, axis) for joint, axis in self._axes.items()]
         statuses.append(self._driver_status(stalled_for))
         self._diagnostics.publish(self.now_ns, statuses)
 
@@ -584,20 +585,15 @@ class GazeSim(Node):
         }
         return self._status_names[joint], level, message, values
 
-    def _driver_status(self, stalled_for: float) -> Status:
-        self._judge_timing()
-        window = self._timing
+    def _driver_status(self, stalled_for: float) -> Callable[[], Status]:
+        """The driver's status; its timing's figures (a sort of the period's latencies) come beside the loop."""
+        tally = self._judge_timing()
         values = {
             "mode": "lockstep" if self._lockstep else "real time",
             "tick": self._tick,
-            "ticks_per_second": f"{window.ticks_per_second:.1f}",
             "judged_ticks": self._judged_ticks,
             "late_commands": self._late_commands,
             "late_rate": f"{self._late_commands / max(self._judged_ticks, 1):.5f}",
-            "window_late_rate": f"{window.late_rate:.5f}",
-            "latency_p50_ms": f"{window.latency_p50 * 1e3:.3f}",
-            "latency_p99_ms": f"{window.latency_p99 * 1e3:.3f}",
-            "latency_max_ms": f"{window.latency_max * 1e3:.3f}",
             "overrun_fault": self._overrun,
             "refused_commands": self._refused_commands,
             "resynced_ticks": self._resynced_ticks,
@@ -629,7 +625,7 @@ class GazeSim(Node):
             message = f"waiting {stalled_for:.1f} s for the current command of tick {self._tick}"
         else:
             level, message = DiagnosticStatus.OK, "running"
-        return self._status_names["driver"], level, message, values
+        return partial(_with_timing, (self._status_names["driver"], level, message, values), tally)
 
     def stop(self) -> None:
         """Zero current from now on: nothing queued or received later acts any more."""
@@ -648,6 +644,20 @@ class GazeSim(Node):
         """The diagnostics queued go out first."""
         self._diagnostics.close()
         super().destroy_node()
+
+
+def _with_timing(status: Status, tally: TimingTally) -> Status:
+    """`status` with the figures of the loop's timing over the samples of `tally`."""
+    window = tally.result()
+    name, level, message, values = status
+    return name, level, message, {
+        **values,
+        "ticks_per_second": f"{window.ticks_per_second:.1f}",
+        "window_late_rate": f"{window.late_rate:.5f}",
+        "latency_p50_ms": f"{window.latency_p50 * 1e3:.3f}",
+        "latency_p99_ms": f"{window.latency_p99 * 1e3:.3f}",
+        "latency_max_ms": f"{window.latency_max * 1e3:.3f}",
+    }
 
 
 def _publisher_names(node: Node, topic: str) -> list[str]:
