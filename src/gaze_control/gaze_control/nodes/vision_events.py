@@ -9,7 +9,7 @@ reason); controller faults (unusable inputs, a stale state estimate) from the co
 In real time the events are worked out on a thread of their own, in the order they come: the
 minimum time of a saccade_started takes 3-13 ms to compute, a dozen ticks of the loop, which must
 not wait for it (the messages are the same). That thread runs below the loop's priority and off its
-CPU (gaze_msgs_py.runtime.place_side_thread), and the minimum times are computed in a worker process
+CPU (gaze_msgs_py.side_work), and the minimum times are computed in a worker process
 forked from it: on a thread of the loop's process they took the loop's Python (the GIL) from it for
 as long, and most of the loop's late commands in saccades were theirs. In lockstep they are worked
 out in the loop, so that a run stays reproducible message for message.
