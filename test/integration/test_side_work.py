@@ -1,13 +1,13 @@
-"""Diagnostics made beside the loop (real time) are those made in it (lockstep), in order.
+"""Diagnostics spread over the loop's ticks (real time) are those made at once (lockstep), in order.
 
-A node hands DiagnosticsOut its statuses, some as functions of copies; on a thread of their own
-the messages come out the same and in the same order as at once, later changes of the caller's
-state do not reach them, and after close() every message goes out at once.
+A node hands DiagnosticsOut its statuses, some as functions of copies; spread, a message goes out
+after one step per status and one more, the same as at once; a message published while another is
+in pieces sends that one first; one published from outside the loop goes out at once. A SideWork
+runs its jobs on its own thread only in background, and at once after close().
 """
 
 from __future__ import annotations
 
-import sys
 import threading
 from functools import partial
 
@@ -21,52 +21,58 @@ from gaze_msgs_py.side_work import DiagnosticsOut, SideWork, Status
 
 from rostest_helpers import spin_until
 
-MESSAGES = 8  # and one after close(): within the depth of DIAGNOSTICS_QOS (10), none dropped unread
+Received = tuple[int, list[tuple[str, str, list[tuple[str, str]]]]]
 
 
 def _counted(name: str, count: int) -> Status:
     return name, DiagnosticStatus.OK, f"count {count}", {"count": count, "half": f"{count / 2:.1f}"}
 
 
-def publish_all(context: Context, background: bool) -> list[tuple[int, list[tuple[str, str, list[tuple[str, str]]]]]]:
-    """MESSAGES diagnostics through DiagnosticsOut; what a listener received (stamp, statuses)."""
+def publish_all(context: Context, spread: bool) -> tuple[list[Received], list[int]]:
+    """Four messages through DiagnosticsOut, stepped as a loop would; what a listener received, and when."""
     node = Node("side_work_test", context=context)
     listener = Node("side_work_listener", context=context)
-    seen: list[tuple[int, list[tuple[str, str, list[tuple[str, str]]]]]] = []
+    seen: list[Received] = []
     listener.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, lambda m: seen.append((
         contract.stamp_to_ns(m.header.stamp),
         [(s.name, s.message, [(kv.key, kv.value) for kv in s.values]) for s in m.status])), contract.DIAGNOSTICS_QOS)
+    sent: list[int] = []  # the messages sent after each step
     publisher = node.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
-    out = DiagnosticsOut(node, publisher, background=background)
+    original = publisher.publish
+    publisher.publish = lambda msg: (sent.append(len(sent)), original(msg))[1]  # type: ignore[method-assign]
+    out = DiagnosticsOut(publisher, spread=spread)
     executor = make_executor("events", context)
     executor.add_node(node)
     executor.add_node(listener)
+    sent_by_step: list[int] = []
     try:
         spin_until(executor, lambda: node.count_subscribers(contract.DIAGNOSTICS) >= 1, what="the listener")
-        state = {"count": 0}
-        for k in range(MESSAGES):
-            state["count"] = k
-            out.publish(k * 1_000_000, [_counted("plain", k), partial(_counted, "composed later", state["count"])])
-        state["count"] = -1  # the caller goes on: what was handed over stays
-        out.close()
-        out.publish(MESSAGES * 1_000_000, [_counted("after close", MESSAGES)])
-        spin_until(executor, lambda: len(seen) == MESSAGES + 1, what=f"{MESSAGES + 1} diagnostics messages")
+        out.publish(1_000_000, [_counted("plain", 1), partial(_counted, "composed later", 1)], spread=True)
+        for _ in range(4):  # two statuses and the publish: out after the third step
+            out.step()
+            sent_by_step.append(len(sent))
+        out.publish(2_000_000, [_counted("plain", 2)], spread=True)
+        out.publish(3_000_000, [_counted("plain", 3)], spread=True)  # the one before goes out first
+        sent_by_step.append(len(sent))
+        out.publish(4_000_000, [_counted("outside the loop", 4)], spread=False)
+        sent_by_step.append(len(sent))
+        spin_until(executor, lambda: len(seen) == 4, what="4 diagnostics messages")
     finally:
         executor.shutdown()
         listener.destroy_node()
         node.destroy_node()
-    return seen
+    return seen, sent_by_step
 
 
-def test_diagnostics_beside_the_loop_are_those_made_in_it_in_order(ros_context: Context) -> None:
-    switching = sys.getswitchinterval()
-    inline = publish_all(ros_context, background=False)
-    threaded = publish_all(ros_context, background=True)
-    assert sys.getswitchinterval() == switching  # as it was once the thread ended
-    assert [stamp for stamp, _ in inline] == [k * 1_000_000 for k in range(MESSAGES + 1)]
-    assert inline[3][1] == [("plain", "count 3", [("count", "3"), ("half", "1.5")]),
-                            ("composed later", "count 3", [("count", "3"), ("half", "1.5")])]
-    assert threaded == inline
+def test_diagnostics_spread_over_ticks_are_those_made_at_once_in_order(ros_context: Context) -> None:
+    at_once, sent_at_once = publish_all(ros_context, spread=False)
+    spread, sent_spread = publish_all(ros_context, spread=True)
+    assert [stamp for stamp, _ in at_once] == [1_000_000, 2_000_000, 3_000_000, 4_000_000]
+    assert at_once[0][1] == [("plain", "count 1", [("count", "1"), ("half", "0.5")]),
+                             ("composed later", "count 1", [("count", "1"), ("half", "0.5")])]
+    assert spread == at_once
+    assert sent_at_once == [1, 1, 1, 1, 3, 4]
+    assert sent_spread == [0, 0, 1, 1, 2, 4]
 
 
 def test_side_work_runs_on_its_own_thread_only_in_background(ros_context: Context) -> None:

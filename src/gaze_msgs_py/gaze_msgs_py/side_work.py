@@ -1,14 +1,12 @@
-"""Work a loop node does beside its loop: on a thread of its own in real time, in the loop in lockstep.
+"""Work a loop node does beside its loop's ticks, and its diagnostics spread over them.
 
-Some of a loop node's work need not hold up the tick it comes from: a diagnostics message (building
-and publishing one cost the tick 0.1-0.3 ms, three nodes of the composed layout on the same tick;
-late commands began near that tick 2-5 times as often as by chance), a gaze event (its minimum time
-3-13 ms). In real time such jobs are queued and worked off, in the order they came, on a thread that
-runs one below the loop's SCHED_FIFO priority and off its CPU (runtime.place_side_thread), waking at
-most every `_BATCH_PERIOD`; while any such thread runs, the process's switch interval is short, so
-the loop gets Python (the GIL) back within `_SWITCH_INTERVAL`. In lockstep a job runs at once, in the
-loop, so that a run stays reproducible message for message. The job's inputs are the caller's to
-copy: it runs later, while the loop goes on.
+SideWork: a job that would hold a tick for long (a gaze event's minimum time, 3-13 ms) is queued in
+real time and worked off, in the order they came, on a thread that runs one below the loop's
+SCHED_FIFO priority and off its CPU (runtime.place_side_thread), waking at most every
+`_BATCH_PERIOD`; while any such thread runs, the process's switch interval is short, so the loop
+gets Python (the GIL) back within `_SWITCH_INTERVAL`. In lockstep a job runs at once, in the loop,
+so that a run stays reproducible message for message. The job's inputs are the caller's to copy: it
+runs later, while the loop goes on. DiagnosticsOut: a loop node's diagnostics messages (see there).
 """
 
 from __future__ import annotations
@@ -17,9 +15,11 @@ import queue
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from functools import partial
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 
@@ -129,24 +129,49 @@ class SideWork:
 
 
 class DiagnosticsOut:
-    """A node's /diagnostics messages, built and published as its side work (on a thread of their own in real time).
+    """A node's /diagnostics messages; in real time those of its loop spread over the next ticks, a piece a tick.
 
-    The node composes the statuses in its loop (cheap: their texts); the messages (the costly
-    part) are made from them later, the same ones.
+    Built and published at once, a diagnostics message cost its tick 0.1-0.4 ms (the three loop
+    nodes of the composed layout on the same tick, where bursts of late commands began 2-10 times
+    as often as by chance). On a thread of the loop's process the same work took Python (the GIL)
+    from the loop on the same ticks: side by side, no fewer late commands, and as many bursts there.
+    So the tick composes the statuses' texts; each status's message, then the publish, is a piece
+    that a later tick does after its own work (`step`). In lockstep, and for messages from outside
+    the loop (`spread=False`: start-up, stalls, timers, stop, when no tick may come), at once.
     """
 
-    def __init__(self, node: Node, publisher: Publisher, *, background: bool) -> None:
+    def __init__(self, publisher: Publisher, *, spread: bool) -> None:
         self._publisher = publisher
-        self._side = SideWork(node, f"{node.get_name()} diagnostics", background=background)
+        self._spread = spread
+        self._pieces: deque[Job] = deque()
 
-    def publish(self, stamp_ns: int, statuses: Sequence[StatusSource]) -> None:
-        """The diagnostics message stamped `stamp_ns` with these statuses (their values are not to change)."""
-        self._side.do(partial(self._publish, stamp_ns, statuses))
+    def publish(self, stamp_ns: int, statuses: Sequence[StatusSource], *, spread: bool) -> None:
+        """The diagnostics message stamped `stamp_ns` with these statuses (their values are not to change).
 
-    def _publish(self, stamp_ns: int, statuses: Sequence[StatusSource]) -> None:
-        self._publisher.publish(contract.diagnostic_array(
-            stamp_ns, [contract.diagnostic_status(*(status() if callable(status) else status)) for status in statuses]))
+        `spread`: sent from a tick (in real time then spread over the next ones), not from outside
+        the loop. One message is in pieces at a time: the one before goes out now (a message every
+        tick, as from a fault, costs its tick as before, and nothing piles up).
+        """
+        self.flush()
+        built: list[DiagnosticStatus] = []
+        self._pieces.extend(partial(_build, built, status) for status in statuses)
+        self._pieces.append(partial(self._send, stamp_ns, built))
+        if not (spread and self._spread):
+            self.flush()
 
-    def close(self) -> None:
-        """Publish what is queued; from now on every message goes out at once."""
-        self._side.close()
+    def step(self) -> None:
+        """One piece of the messages queued (a loop node calls it once a tick, after its own work)."""
+        if self._pieces:
+            self._pieces.popleft()()
+
+    def flush(self) -> None:
+        """Every message queued, out now."""
+        while self._pieces:
+            self._pieces.popleft()()
+
+    def _send(self, stamp_ns: int, statuses: list[DiagnosticStatus]) -> None:
+        self._publisher.publish(contract.diagnostic_array(stamp_ns, statuses))
+
+
+def _build(built: list[DiagnosticStatus], status: StatusSource) -> None:
+    built.append(contract.diagnostic_status(*(status() if callable(status) else status)))

@@ -154,8 +154,7 @@ class GazeSim(Node):
         self._state_pub = self.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
         self._state_msg = JointState()  # filled in place every tick (contract._joint_state)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
-        # Real time: the messages are made beside the loop (their building cost the diagnostics tick 0.3 ms).
-        self._diagnostics = DiagnosticsOut(self, self._diag_pub, background=not self._lockstep)
+        self._diagnostics = DiagnosticsOut(self._diag_pub, spread=not self._lockstep)
         self._status_names = {item: contract.status_name(self, item) for item in (*JOINTS, "driver")}
         commands = self.create_subscription(
             JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS,
@@ -360,7 +359,7 @@ class GazeSim(Node):
             if joint not in self._timed_out:
                 self._timed_out.add(joint)
                 if self._warn_timeout(f"{joint}: no fresh command for {age:.3f} s, current set to 0 A"):
-                    self._publish_diagnostics()
+                    self._publish_diagnostics(spread=True)
             return 0.0
         self._timed_out.discard(joint)
         return command.current
@@ -394,10 +393,11 @@ class GazeSim(Node):
         self._tick += 1
         self._last_advance_wall = time.monotonic()
         self._publish_sample()
+        self._diagnostics.step()
         at_stop = {joint for joint, axis in self._axes.items() if axis.end_stop_hit}
         new_hit, self._at_stop = bool(at_stop - self._at_stop), at_stop
         if new_hit or contract.periodic_sample(self._tick, float(self._values["diagnostics_period"]), self._sample_ns):
-            self._publish_diagnostics()
+            self._publish_diagnostics(spread=True)
 
     def _advance_real_time(self) -> None:
         """Over (t_k, t_k+1] the command computed from sample k - delay acts, chosen by its stamp.
@@ -443,7 +443,7 @@ class GazeSim(Node):
             if sum(self._recent_timeouts) > float(self._values["overrun_fault_ratio"]) * _OVERRUN_WINDOW:
                 self._overrun, self._on_time_ticks = True, 0
                 self.get_logger().error("the loop misses its deadlines: 0 A until commands come on time again")
-                self._publish_diagnostics()
+                self._publish_diagnostics(spread=True)
             return
         self._on_time_ticks = 0 if late else self._on_time_ticks + 1
         if self._on_time_ticks * self._sample_ns * 1e-9 >= float(self._values["overrun_recovery"]):
@@ -556,10 +556,11 @@ class GazeSim(Node):
             self._arrived_ns = {k: t for k, t in self._arrived_ns.items() if k >= first_unjudged}
         return tally
 
-    def _publish_diagnostics(self, stalled_for: float = 0.0) -> None:
+    def _publish_diagnostics(self, stalled_for: float = 0.0, *, spread: bool = False) -> None:
+        """The driver's diagnostics; `spread` over the next ticks (real time) when published from a tick."""
         statuses: list[StatusSource] = [self._joint_status(joint, axis) for joint, axis in self._axes.items()]
         statuses.append(self._driver_status(stalled_for))
-        self._diagnostics.publish(self.now_ns, statuses)
+        self._diagnostics.publish(self.now_ns, statuses, spread=spread)
 
     def _joint_status(self, joint: str, axis: SimulatedAxis) -> Status:
         if self._stopped:
@@ -637,12 +638,11 @@ class GazeSim(Node):
             self._commands[joint] = _Command(0.0, self._tick)
         self._stopped = True
         self._publish_diagnostics()
-        self._diagnostics.close()  # the stop's status out now, as every later one
         self.get_logger().info(f"stopped at tick {self._tick}: current 0 A on every joint")
 
     def destroy_node(self) -> None:
         """The diagnostics queued go out first."""
-        self._diagnostics.close()
+        self._diagnostics.flush()
         super().destroy_node()
 
 

@@ -70,7 +70,7 @@ class GazeController(Node):
         self._command_msg = JointState()  # filled in place every sample (contract._joint_state)
         self._mode_msgs: dict[tuple[int, ...], Int8MultiArray] = {}  # one per combination of modes, built once
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
-        self._diagnostics = DiagnosticsOut(self, self._diag_pub, background=not bool(self._values["lockstep"]))
+        self._diagnostics = DiagnosticsOut(self._diag_pub, spread=not bool(self._values["lockstep"]))
         self._status_names = {item: contract.status_name(self, item) for item in (*JOINTS, "event")}
         self.create_subscription(JointState, contract.GAZE_TARGET, self._on_target, contract.TARGET_QOS)
         self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
@@ -177,6 +177,7 @@ class GazeController(Node):
             currents[joint] = 0.0 if stale else output.current
             self._in_flight[joint].append(currents[joint])
         self._command_pub.publish(contract.current_command_message(stamp, currents, self._command_msg))
+        self._diagnostics.step()
         if len(self._last) == len(JOINTS):  # the mode message carries every joint
             self._mode_pub.publish(self._mode_message(tuple(int(self._last[j].mode) for j in JOINTS)))
         if set(states) == set(JOINTS):  # gaze events judge whole samples
@@ -214,11 +215,11 @@ class GazeController(Node):
         statuses = [self._joint_status(joint, output) for joint, output in self._last.items()]
         if event:
             statuses.append((self._status_names["event"], DiagnosticStatus.WARN, event, {}))
-        self._diagnostics.publish(stamp, statuses)
+        self._diagnostics.publish(stamp, statuses, spread=True)
 
     def _report_event(self, level: bytes, message: str) -> None:
         stamp = self.get_clock().now().nanoseconds
-        self._diagnostics.publish(stamp, [(self._status_names["event"], level, message, {})])
+        self._diagnostics.publish(stamp, [(self._status_names["event"], level, message, {})], spread=False)
 
     def _joint_status(self, joint: str, output: ControlOutput) -> Status:
         mode = "saccade (sliding mode)" if output.mode is ActiveLaw.SACCADE else "pursuit (state space)"
@@ -245,9 +246,9 @@ class GazeController(Node):
         self.get_logger().info("stopped: 0 A commanded on every joint")
 
     def destroy_node(self) -> None:
-        """The events and diagnostics threads end first (their queues worked off)."""
+        """The events thread ends first (its queue worked off), and the diagnostics queued go out."""
         self._events.close()
-        self._diagnostics.close()
+        self._diagnostics.flush()
         super().destroy_node()
 
 

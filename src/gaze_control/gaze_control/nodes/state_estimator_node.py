@@ -64,7 +64,7 @@ class StateEstimatorNode(Node):
         self._estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
         self._estimate_msg = JointState()  # filled in place every sample (contract._joint_state)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
-        self._diagnostics = DiagnosticsOut(self, self._diag_pub, background=not bool(self._values["lockstep"]))
+        self._diagnostics = DiagnosticsOut(self._diag_pub, spread=not bool(self._values["lockstep"]))
         self._status_names = {item: contract.status_name(self, item)
                               for item in (*JOINTS, *(f"{joint} noise" for joint in JOINTS), "input")}
         self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
@@ -113,17 +113,19 @@ class StateEstimatorNode(Node):
         self._estimate_pub.publish(contract.state_estimate_message(index * self._sample_ns, {
             joint: contract.JointEstimate(e.position, e.velocity, e.disturbance_torque)
             for joint, e in self._last.items() if joint in samples}, self._estimate_msg))  # this sample's joints only
+        self._diagnostics.step()
         unusual = [f"{joint}: {e.status.value}" for joint, e in self._last.items()
                    if e.status in _NOTEWORTHY or e.invalid_model or e.invalid_current]
         if unusual or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns):
-            self._report(index, "; ".join(unusual))
+            self._report(index, "; ".join(unusual), spread=True)
 
-    def _report(self, index: int, event: str) -> None:
+    def _report(self, index: int, event: str, *, spread: bool = False) -> None:
+        """The estimator's diagnostics; `spread` over the next samples (real time) when published from a sample."""
         statuses = [self._joint_status(joint, e) for joint, e in self._last.items()]
         statuses += [self._noise_status(joint) for joint in self._last]
         if event:
             statuses.append((self._status_names["input"], DiagnosticStatus.WARN, event, {}))
-        self._diagnostics.publish(index * self._sample_ns, statuses)
+        self._diagnostics.publish(index * self._sample_ns, statuses, spread=spread)
 
     def _joint_status(self, joint: str, e: StateEstimate) -> Status:
         level = DiagnosticStatus.WARN if (e.status in _NOTEWORTHY or e.invalid_model) else DiagnosticStatus.OK
@@ -159,7 +161,7 @@ class StateEstimatorNode(Node):
 
     def destroy_node(self) -> None:
         """The diagnostics queued go out first."""
-        self._diagnostics.close()
+        self._diagnostics.flush()
         super().destroy_node()
 
 
