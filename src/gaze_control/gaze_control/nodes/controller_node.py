@@ -39,6 +39,7 @@ from gaze_msgs_py.lockstep import EstimatesPairing
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import run_nodes
+from gaze_msgs_py.side_work import DiagnosticsOut, Status
 
 Models = dict[str, AxisModel]
 
@@ -69,6 +70,8 @@ class GazeController(Node):
         self._mode_pub = self.create_publisher(Int8MultiArray, contract.CONTROLLER_MODE, contract.LOOP_QOS)
         self._mode_msgs: dict[tuple[int, ...], bytes] = {}  # one per combination of modes, serialized once
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
+        self._diagnostics = DiagnosticsOut(self._diag_pub, spread=not bool(self._values["lockstep"]))
+        self._status_names = {item: contract.status_name(self, item) for item in (*JOINTS, "event")}
         # Raw as the loop's topics: a target flood (10 kHz) is paid for on the loop's thread.
         self.create_subscription(JointState, contract.GAZE_TARGET, self._on_target, contract.TARGET_QOS, raw=True)
         self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
@@ -187,6 +190,7 @@ class GazeController(Node):
             currents[joint] = 0.0 if stale else output.current
             self._in_flight[joint].append(currents[joint])
         self._command_pub.publish(contract.current_command_cdr(stamp, currents))
+        self._diagnostics.step()
         if len(self._last) == len(JOINTS):  # the mode message carries every joint
             self._mode_pub.publish(self._mode_message(tuple(int(self._last[j].mode) for j in JOINTS)))
         if set(states) == set(JOINTS):  # gaze events judge whole samples
@@ -223,15 +227,14 @@ class GazeController(Node):
     def _publish_diagnostics(self, stamp: int, event: str) -> None:
         statuses = [self._joint_status(joint, output) for joint, output in self._last.items()]
         if event:
-            statuses.append(contract.diagnostic_status(contract.status_name(self, "event"), DiagnosticStatus.WARN,
-                                                       event, {}))
-        self._diag_pub.publish(contract.diagnostic_array(stamp, statuses))
+            statuses.append((self._status_names["event"], DiagnosticStatus.WARN, event, {}))
+        self._diagnostics.publish(stamp, statuses, spread=True)
 
     def _report_event(self, level: bytes, message: str) -> None:
-        status = contract.diagnostic_status(contract.status_name(self, "event"), level, message, {})
-        self._diag_pub.publish(contract.diagnostic_array(self.get_clock().now().nanoseconds, [status]))
+        stamp = self.get_clock().now().nanoseconds
+        self._diagnostics.publish(stamp, [(self._status_names["event"], level, message, {})], spread=False)
 
-    def _joint_status(self, joint: str, output: ControlOutput) -> DiagnosticStatus:
+    def _joint_status(self, joint: str, output: ControlOutput) -> Status:
         mode = "saccade (sliding mode)" if output.mode is ActiveLaw.SACCADE else "pursuit (state space)"
         level = DiagnosticStatus.WARN if (output.fallback or output.stale_model) else DiagnosticStatus.OK
         values: dict[str, object] = {
@@ -243,7 +246,7 @@ class GazeController(Node):
         model = self._models.get(joint)
         if model is not None:
             values.update({f"estimate.{name}": f"{v:.5g}" for name, v in zip(contract.PARAMETERS, model.as_tuple())})
-        return contract.diagnostic_status(contract.status_name(self, joint), level, mode, values)
+        return self._status_names[joint], level, mode, values
 
     def stop(self) -> None:
         """0 A on every joint, then nothing more."""
@@ -256,8 +259,9 @@ class GazeController(Node):
         self.get_logger().info("stopped: 0 A commanded on every joint")
 
     def destroy_node(self) -> None:
-        """The events thread ends first (its queue worked off)."""
+        """The events thread ends first (its queue worked off), and the diagnostics queued go out."""
         self._events.close()
+        self._diagnostics.flush()
         super().destroy_node()
 
 
