@@ -255,11 +255,9 @@ def request_realtime_priority(priority: int) -> str:
     machine then waits for the loop rather than the loop for it. Returns what happened, to be
     logged; without the permission the process runs on with normal scheduling.
 
-    The threads the imports started (rclpy's, a BLAS pool) are set too: a process killed with
-    SIGKILL is reported to its parent only once its last thread has run to its exit, and one left
-    at normal scheduling waits behind the real-time load for that (beside two busy SCHED_FIFO 18
-    processes a controller was reported 0.7 s after its kill, a respawned one, all of its threads
-    real time, 0.01 s).
+    The threads the imports started (rclpy's, a BLAS pool) are set too, so that none of a
+    real-time process's threads waits behind the real-time load: a process killed with SIGKILL is
+    reported to its parent only once its last thread has run to its exit.
     """
     if priority == 0:
         return "normal scheduling"
