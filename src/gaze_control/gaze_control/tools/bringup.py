@@ -178,9 +178,12 @@ class Suite:
 
     def may_respawn(self, dead: Child) -> bool:
         """Whether `dead` is to be started again: not after a usage error, nor a fourth time within the window."""
-        now = time.monotonic()
-        recent = [t for t in self._restarts.get(dead.name, []) if now - t < _RESPAWN_WINDOW]
+        recent = self._recent_restarts(dead, time.monotonic())
         return dead.process.returncode != _USAGE_ERROR and len(recent) < _RESPAWN_LIMIT
+
+    def _recent_restarts(self, child: Child, now: float) -> list[float]:
+        """The times `child` was started again within _RESPAWN_WINDOW before `now`."""
+        return [t for t in self._restarts.get(child.name, []) if now - t < _RESPAWN_WINDOW]
 
     def respawn(self, dead: Child, scratch: Path) -> str:
         """Start `dead` again (the whole suite if it held the driver; `may_respawn` says whether to); what was done.
@@ -188,7 +191,7 @@ class Suite:
         `scratch` is a directory for the parameter file of the restarted driver.
         """
         now = time.monotonic()
-        self._restarts[dead.name] = [*(t for t in self._restarts.get(dead.name, []) if now - t < _RESPAWN_WINDOW), now]
+        self._restarts[dead.name] = [*self._recent_restarts(dead, now), now]
         respawned = scratch / "respawned.yaml"
         respawned.write_text(_RESPAWNED)
         params = [*self.params, respawned]
