@@ -645,6 +645,11 @@ def diagnostic_status(
     )
 
 
+def status_values(status: DiagnosticStatus) -> dict[str, str]:
+    """A diagnostic status's values by key (as diagnostic_status wrote them)."""
+    return {kv.key: kv.value for kv in status.values}
+
+
 def diagnostic_array(stamp_ns: int, statuses: Sequence[DiagnosticStatus]) -> DiagnosticArray:
     """The diagnostics message of the sample stamped `stamp_ns`."""
     return _stamped(DiagnosticArray(status=list(statuses)), stamp_ns)

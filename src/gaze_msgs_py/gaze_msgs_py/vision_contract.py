@@ -118,5 +118,5 @@ def parse_gaze_events(msg: DiagnosticArray) -> list[GazeEventRecord]:
     """The events of one message (one per status; foreign statuses are skipped)."""
     stamp = contract.stamp_to_ns(msg.header.stamp)
     return [GazeEventRecord(s.name, stamp, "" if s.hardware_id == HEAD else s.hardware_id, s.message,
-                            {kv.key: kv.value for kv in s.values})
+                            contract.status_values(s))
             for s in msg.status if s.name in EVENT_LEVELS]

@@ -333,7 +333,7 @@ class BagRecorder:
         for status in msg.status:
             head = self._driver_statuses.get(status.name)
             if head is not None:
-                values = {kv.key: kv.value for kv in status.values}
+                values = contract.status_values(status)
                 (self._real_time.add if values.get("mode") == "real time" else self._real_time.discard)(head)
                 if values.get("dropped_ticks", "").isdigit():
                     self._windows[head].dropped = int(values["dropped_ticks"])

@@ -89,7 +89,7 @@ class ParameterEstimatorNode(Node):
             if joint is None:
                 continue
             del self._seeding[status.name]  # once, taken or not
-            self._seed(joint, {kv.key: kv.value for kv in status.values})
+            self._seed(joint, contract.status_values(status))
         if not self._seeding:
             self._end_seeding()
 

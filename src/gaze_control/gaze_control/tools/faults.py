@@ -371,7 +371,7 @@ class Harness:
         self.trace.errors += [f"{s.name}: {s.message}" for s in msg.status if s.level == DiagnosticStatus.ERROR]
         for status in msg.status:
             if status.name == _DRIVER_STATUS:
-                values = {kv.key: kv.value for kv in status.values}
+                values = contract.status_values(status)
                 counts = [values.get(key, "") for key in ("dropped_ticks", "judged_ticks", "late_commands")]
                 if all(count.isdigit() for count in counts):
                     self.dropped_ticks, judged, late = map(int, counts)
@@ -1085,7 +1085,7 @@ def _dropped_ticks(bag: Path) -> int:
         statuses: DiagnosticArray = message.message  # the topic is DiagnosticArray
         for status in statuses.status:
             if status.name == _DRIVER_STATUS:
-                value = next((kv.value for kv in status.values if kv.key == "dropped_ticks"), "")
+                value = contract.status_values(status).get("dropped_ticks", "")
                 dropped = int(value) if value.isdigit() else dropped
     return dropped
 

@@ -201,7 +201,7 @@ def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, 
         def on_diagnostics(msg: DiagnosticArray) -> None:
             for status in msg.status:
                 if status.name == DRIVER_STATUS:
-                    driver.add({kv.key: kv.value for kv in status.values})
+                    driver.add(contract.status_values(status))
                     if process is not None and driver.last is not None:
                         cpu.append((driver.last[1], node_processes_cpu(process.pid)))
 
