@@ -18,6 +18,11 @@ uncertainty added to P (_bridge). An innovation beyond innovation_gate standard 
 outlier: the sample only predicts. After max_rejected_samples outliers in a row the filter
 accepts the measurement again, with the initial uncertainty added, since then the state, not the
 sensor, is what went wrong.
+
+Arithmetic: the per-sample predict and correct run on Python floats, with the structure of A
+(rows 2 and 3 are the ramp of tau_d), B (zero below the velocity) and Q (two 2x2 blocks) written
+out: on 4 states, numpy's per-call overhead was most of the cost (issue 9: 37 us a joint per
+sample). P is kept as its upper triangle. Rare paths (gaps, restarts) use numpy.
 """
 
 from __future__ import annotations
@@ -50,6 +55,34 @@ __all__ = [
 ]
 
 _STATES = 4  # phi, phi_dot, tau_d, tau_d_dot of (13); C = (1, 0, 0, 0) of (14)
+# P as its upper triangle, row by row: P00 P01 P02 P03 P11 P12 P13 P22 P23 P33.
+_UPPER = np.triu_indices(_STATES)
+Triangle = tuple[float, ...]  # 10 entries
+
+
+def _triangle(matrix: np.ndarray) -> Triangle:
+    """The upper triangle of a symmetric 4x4 matrix, as floats."""
+    return tuple(matrix[_UPPER].tolist())
+
+
+def _matrix(triangle: Triangle) -> np.ndarray:
+    """The symmetric 4x4 matrix of an upper triangle."""
+    upper = np.zeros((_STATES, _STATES))
+    upper[_UPPER] = triangle
+    return upper + np.triu(upper, 1).T
+
+
+@dataclass(frozen=True)
+class _Discrete:
+    """A, B and Q of one model: the arrays, and the floats of their non-zero entries."""
+
+    model: AxisModel
+    a: np.ndarray
+    b: np.ndarray
+    # Rows 0 and 1 of A (A03 = 0); rows 2 and 3 are (0, 0, 1, T) and (0, 0, 0, 1).
+    a_rows: tuple[float, ...]  # A00 A01 A02 A10 A11 A12 A13
+    b_rows: tuple[float, ...]  # B0, B1; B2 = B3 = 0
+    q: tuple[float, ...]  # Q00 Q01 Q11 Q22 Q23 Q33; the rest 0
 
 
 @dataclass(frozen=True)
@@ -229,8 +262,8 @@ class KalmanFilter:
         SAMPLE_TIME.check("sample_time", sample_time)
         self.config = config
         self.sample_time = sample_time
-        self._state = np.zeros(_STATES)
-        self._covariance = np.zeros((_STATES, _STATES))
+        self._state = [0.0] * _STATES
+        self._covariance: Triangle = (0.0,) * 10
         self._initialized = False
         self._last_index: int | None = None
         self._model: AxisModel | None = None
@@ -240,7 +273,7 @@ class KalmanFilter:
         self._invalid_current = self._invalid_model = False  # of the present sample, for _estimate
         self._last_estimate = self._estimate(KalmanStatus.UNINITIALIZED)
         # A, B and Q of the model last used: estimates change slowly, most samples reuse them.
-        self._discrete: tuple[AxisModel, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._discrete: _Discrete | None = None
 
     @property
     def innovation_ratio(self) -> float:
@@ -281,7 +314,7 @@ class KalmanFilter:
             return self._estimate(KalmanStatus.UNINITIALIZED)
         if gap > self.config.max_gap_samples and not measured:
             self._initialized = False
-            self._state = np.zeros(_STATES)
+            self._state = [0.0] * _STATES
             return self._estimate(KalmanStatus.UNINITIALIZED)
         if not self._initialized or gap > self.config.max_gap_samples:
             self._initialize(position)
@@ -294,15 +327,16 @@ class KalmanFilter:
         return self._correct(position, predictions=gap + 1)
 
     def _initialize(self, position: float) -> None:
-        self._state = np.array([position, 0.0, 0.0, 0.0])
+        self._state = [position, 0.0, 0.0, 0.0]
         self._covariance = self._initial_covariance()
         self._initialized = True
         self._rejected_in_row = 0
 
-    def _initial_covariance(self) -> np.ndarray:
+    def _initial_covariance(self) -> Triangle:
         cfg = self.config
-        stds = (cfg.initial_velocity_std, cfg.initial_disturbance_std, cfg.initial_disturbance_rate_std)
-        return np.diag(np.square((cfg.measurement_std, *stds)))
+        stds = (cfg.measurement_std, cfg.initial_velocity_std, cfg.initial_disturbance_std,
+                cfg.initial_disturbance_rate_std)
+        return _triangle(np.diag(np.square(stds)))
 
     def _bridge(self, gap: int) -> None:
         """Predict through missing samples with the last current held.
@@ -320,30 +354,58 @@ class KalmanFilter:
             offset_response = a @ offset_response + b
             ramp_response = a @ ramp_response + b * (2.0 * (j + 0.5) / gap - 1.0)
         responses = np.outer(offset_response, offset_response) + np.outer(ramp_response, ramp_response)
-        self._covariance += self.config.gap_current_uncertainty**2 * responses
+        self._covariance = _triangle(_matrix(self._covariance) + self.config.gap_current_uncertainty**2 * responses)
 
     def _predict(self, current: float) -> tuple[np.ndarray, np.ndarray]:
-        """x_k|k-1 = A x + B u_bar, u_bar = I - I_ff (9), (13), (15); returns A, B."""
+        """x_k|k-1 = A x + B u_bar, u_bar = I - I_ff (9), (13), (15); P = A P A' + Q; returns A, B."""
         assert self._model is not None
         cfg, model = self.config, self._model
-        a, b, process_noise = self._discretized(model)
-        position, velocity = self._state[:2].tolist()
-        feedforward = feedforward_current(model, position=position, velocity=velocity,
-                                          torque_constant=cfg.torque_constant,
+        discrete = self._discretized(model)
+        a00, a01, a02, a10, a11, a12, a13 = discrete.a_rows
+        b0, b1 = discrete.b_rows
+        q00, q01, q11, q22, q23, q33 = discrete.q
+        t = self.sample_time
+        x0, x1, x2, x3 = self._state
+        u = current - feedforward_current(model, position=x0, velocity=x1, torque_constant=cfg.torque_constant,
                                           speed_threshold=cfg.coulomb_speed_threshold)
-        state = a @ self._state + b * (current - feedforward)
-        covariance = a @ self._covariance @ a.T + process_noise
-        if np.isfinite(state).all() and np.isfinite(covariance).all():
-            self._state, self._covariance = state, 0.5 * (covariance + covariance.T)
-        return a, b
+        state = [a00 * x0 + a01 * x1 + a02 * x2 + b0 * u,
+                 a10 * x0 + a11 * x1 + a12 * x2 + a13 * x3 + b1 * u,
+                 x2 + t * x3,
+                 x3]
+        p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = self._covariance
+        # M = A P, the entries of it that A P A' needs.
+        m00 = a00 * p00 + a01 * p01 + a02 * p02
+        m01 = a00 * p01 + a01 * p11 + a02 * p12
+        m02 = a00 * p02 + a01 * p12 + a02 * p22
+        m03 = a00 * p03 + a01 * p13 + a02 * p23
+        m10 = a10 * p00 + a11 * p01 + a12 * p02 + a13 * p03
+        m11 = a10 * p01 + a11 * p11 + a12 * p12 + a13 * p13
+        m12 = a10 * p02 + a11 * p12 + a12 * p22 + a13 * p23
+        m13 = a10 * p03 + a11 * p13 + a12 * p23 + a13 * p33
+        m23 = p23 + t * p33
+        covariance = (m00 * a00 + m01 * a01 + m02 * a02 + q00,
+                      m00 * a10 + m01 * a11 + m02 * a12 + m03 * a13 + q01,
+                      m02 + t * m03,
+                      m03,
+                      m10 * a10 + m11 * a11 + m12 * a12 + m13 * a13 + q11,
+                      m12 + t * m13,
+                      m13,
+                      p22 + t * p23 + t * m23 + q22,
+                      m23 + q23,
+                      p33 + q33)
+        # One sum is non-finite when any term is (an overflow of the sum itself needs values near 1e308).
+        if math.isfinite(sum(state) + sum(covariance)):
+            self._state, self._covariance = state, covariance
+        return discrete.a, discrete.b
 
-    def _discretized(self, model: AxisModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _discretized(self, model: AxisModel) -> _Discrete:
         """A, B of (16) and the process noise for `model`, computed once per distinct model."""
-        if self._discrete is None or (self._discrete[0] is not model and self._discrete[0] != model):
+        if self._discrete is None or (self._discrete.model is not model and self._discrete.model != model):
             a, b = discrete_model(model, torque_constant=self.config.torque_constant, sample_time=self.sample_time)
-            self._discrete = (model, a, b, self._process_noise(model))
-        _, a, b, process_noise = self._discrete
-        return a, b, process_noise
+            q = self._process_noise(model)
+            self._discrete = _Discrete(model, a, b, (*a[0, :3].tolist(), *a[1].tolist()), tuple(b[:2].tolist()),
+                                       tuple(q[[0, 0, 1, 2, 2, 3], [0, 1, 1, 2, 3, 3]].tolist()))
+        return self._discrete
 
     def _process_noise(self, model: AxisModel) -> np.ndarray:
         noise = np.zeros((_STATES, _STATES))
@@ -352,8 +414,8 @@ class KalmanFilter:
         return noise
 
     def _correct(self, position: float, *, predictions: int) -> StateEstimate:
-        innovation = position - float(self._state[0])
-        innovation_variance = float(self._covariance[0, 0]) + self.config.measurement_std**2
+        innovation = position - self._state[0]
+        innovation_variance = self._covariance[0] + self.config.measurement_std**2
         normalized = innovation / math.sqrt(innovation_variance)
         if abs(normalized) > self.config.innovation_gate:
             # Clipped at the gate, so that a glitch weighs like an outlier, not like its size.
@@ -364,21 +426,30 @@ class KalmanFilter:
                 return self._estimate(KalmanStatus.GATED, innovation, normalized, predictions)
             # Outliers in a row: the state is off, not the sensor. Re-acquire with the initial
             # uncertainty rather than creep towards the measurements with the small gain of P.
-            self._covariance += self._initial_covariance()
-            innovation_variance = float(self._covariance[0, 0]) + self.config.measurement_std**2
+            self._covariance = _triangle(_matrix(self._covariance) + _matrix(self._initial_covariance()))
+            innovation_variance = self._covariance[0] + self.config.measurement_std**2
         else:
             self._innovation_power.add(innovation**2, innovation_variance)
         self._rejected_in_row = 0
-        gain = self._covariance[:, 0] / innovation_variance
-        self._state = self._state + gain * innovation
-        covariance = self._covariance - gain[:, np.newaxis] * self._covariance[0, :]  # np.outer, without its wrapper
-        self._covariance = 0.5 * (covariance + covariance.T)
+        self._update(innovation, innovation_variance)
         return self._estimate(KalmanStatus.CORRECTED, innovation, normalized, predictions)
+
+    def _update(self, innovation: float, innovation_variance: float) -> None:
+        """The correction: x += K nu, P -= K P[0, :], K = P[:, 0] / S (C = (1, 0, 0, 0))."""
+        p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = self._covariance
+        s = innovation_variance
+        k0, k1, k2, k3 = p00 / s, p01 / s, p02 / s, p03 / s
+        x0, x1, x2, x3 = self._state
+        self._state = [x0 + k0 * innovation, x1 + k1 * innovation, x2 + k2 * innovation, x3 + k3 * innovation]
+        self._covariance = (p00 - k0 * p00, p01 - k0 * p01, p02 - k0 * p02, p03 - k0 * p03,
+                            p11 - k1 * p01, p12 - k1 * p02, p13 - k1 * p03,
+                            p22 - k2 * p02, p23 - k2 * p03,
+                            p33 - k3 * p03)
 
     def _estimate(
         self, status: KalmanStatus, innovation: float = 0.0, normalized: float = 0.0, predictions: int = 0
     ) -> StateEstimate:
-        position, velocity, disturbance, disturbance_rate = self._state.tolist()
+        position, velocity, disturbance, disturbance_rate = self._state
         return StateEstimate(
             position=position,
             velocity=velocity,
