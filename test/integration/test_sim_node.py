@@ -12,6 +12,7 @@ from rclpy.executors import Executor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from gaze_msgs_py.loop_timing import TimingCounters
 from gaze_msgs_py.parameters import Value
 from gaze_msgs_py.runtime import make_executor
 from gaze_sim.node import GazeSim
@@ -295,6 +296,31 @@ def test_the_driver_judges_every_answered_sample_once_and_none_late_in_lockstep(
         assert all(later - earlier == 100 for earlier, later in zip(judged, judged[1:])), judged
         assert all(r["late_commands"] == "0" and float(r["latency_p50_ms"]) > 0.0 for r in periodic), periodic
         assert float(periodic[-1]["ticks_per_second"]) > 0.0
+        # The running totals: any two reports give the stretch between them, a report lost in between or not.
+        first, last = TimingCounters.from_values(periodic[0]), TimingCounters.from_values(periodic[-1])
+        assert first is not None and last is not None
+        stretch = last.since(first)
+        assert (stretch.ticks, stretch.late) == (judged[-1] - judged[0], 0)
+        assert stretch.intervals == stretch.ticks and stretch.latency_p50 > 0.0
+    finally:
+        tear_down(sim, commander, spinner)
+
+
+def test_a_driver_at_its_end_time_judges_every_sample_whose_deadline_it_published(ros_context: Context) -> None:
+    """At end_time no later tick judges what _JUDGE_LAG held back: the last report has every judged sample."""
+    sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 0.5, "tilt": 0.0}, lockstep=True,
+                                       end_time=0.3, diagnostics_period=0.1)
+    try:
+        spin_until(spinner, lambda: sim.tick >= 300, what="the end time's 300 lockstep ticks")
+        spin_until(spinner, lambda: any(s.name == "head/gaze_sim: driver" and dict(
+            (kv.key, kv.value) for kv in s.values).get("tick") == "300" for s in commander.statuses),
+                   what="the report of tick 300")
+        report = next(dict((kv.key, kv.value) for kv in s.values) for s in reversed(commander.statuses)
+                      if s.name == "head/gaze_sim: driver")
+        totals = TimingCounters.from_values(report)
+        assert totals is not None
+        # Judged from sample 1 (command 0 came before it went out) to 298, whose deadline is sample 300.
+        assert (totals.ticks, totals.late) == (298, 0)
     finally:
         tear_down(sim, commander, spinner)
 

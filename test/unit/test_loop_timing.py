@@ -12,7 +12,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from gaze_control.io.bags import TYPESTORE
 from gaze_control.tools.bench.rates import bag_timing
 from gaze_msgs_py import contract
-from gaze_msgs_py.loop_timing import TimingTally, loop_timing, percentile
+from gaze_msgs_py.loop_timing import TimingCounters, TimingTally, bin_latency, latency_bin, loop_timing, percentile
 
 SAMPLE_NS = 1_000_000
 WALL0 = 1_760_000_000_000_000_000
@@ -41,6 +41,10 @@ def expected_latencies() -> list[float]:
     return sorted(latency_ns(k) * 1e-9 for k in judged if k not in MISSING)
 
 
+def nearest_rank(values: list[float], q: float) -> float:
+    return values[max(1, math.ceil(q / 100.0 * len(values))) - 1]
+
+
 def test_known_late_and_missing_commands_are_counted_and_the_percentiles_are_those_of_the_latencies() -> None:
     samples, commands = synthetic()
     timing = loop_timing(samples, commands, delay=1)
@@ -49,10 +53,11 @@ def test_known_late_and_missing_commands_are_counted_and_the_percentiles_are_tho
     assert timing.late_rate == pytest.approx(4 / 997)
     assert timing.ticks_per_second == pytest.approx(1000.0)
     latencies = expected_latencies()
-    assert timing.latency_max == pytest.approx(2.5e-3)
-    assert timing.latency_p50 == pytest.approx(percentile(latencies, 50.0))
+    # Binned 2 % wide: each figure within 1 % of the latency it stands for.
+    assert timing.latency_max == pytest.approx(2.5e-3, rel=1e-2)
+    assert timing.latency_p50 == pytest.approx(nearest_rank(latencies, 50.0), rel=1e-2)
     assert 0.2e-3 <= timing.latency_p50 <= 0.29e-3
-    assert timing.latency_p99 == pytest.approx(percentile(latencies, 99.0))
+    assert timing.latency_p99 == pytest.approx(nearest_rank(latencies, 99.0), rel=1e-2)
 
 
 def test_a_command_just_on_its_deadline_is_on_time_and_one_after_it_is_late() -> None:
@@ -79,10 +84,45 @@ def test_judged_one_sample_at_a_time_as_the_driver_does_the_figures_are_those_of
     assert TimingTally().result().ticks == 0 and math.isnan(TimingTally().result().latency_p99)
 
 
-def test_the_percentile_rule_is_numpys_linear_one() -> None:
-    values = [1.0, 2.0, 4.0, 8.0]
-    assert percentile(values, 50.0) == 3.0 and percentile(values, 100.0) == 8.0 and percentile(values, 0.0) == 1.0
-    assert math.isnan(percentile([], 99.0))
+def test_the_percentiles_are_nearest_ranks_of_the_binned_latencies() -> None:
+    values = [1e-4, 2e-4, 4e-4, 8e-4]
+    histogram = [0] * (latency_bin(1.0) + 1)
+    for value in values:
+        histogram[latency_bin(value)] += 1
+    assert percentile(histogram, 50.0) == bin_latency(latency_bin(2e-4)) == pytest.approx(2e-4, rel=1e-2)
+    assert percentile(histogram, 100.0) == pytest.approx(8e-4, rel=1e-2)
+    assert percentile(histogram, 0.0) == pytest.approx(1e-4, rel=1e-2)
+    assert math.isnan(percentile([], 99.0)) and math.isnan(percentile([0, 0], 50.0))
+    assert latency_bin(-1e-3) == latency_bin(0.0) == 0  # a recorder that heard the command first
+
+
+def driver_reports(samples: dict[int, int], commands: dict[int, int], every: int) -> list[TimingCounters]:
+    """The running totals a driver reports every `every` samples, judging as it does."""
+    tally, reports = TimingTally(), []
+    for k in range(1, SAMPLES - 2):
+        tally.judge(samples[k], samples[k + 2], commands.get(k))
+        tally.span(samples[k], samples[k + 1], 1)
+        if k % every == 0:
+            reports.append(tally.counters())
+    return [*reports, tally.counters()]
+
+
+def test_the_running_totals_lose_nothing_when_reports_are_lost_and_read_back_from_their_values() -> None:
+    samples, commands = synthetic()
+    reports = driver_reports(samples, commands, every=100)
+    whole = loop_timing(samples, commands, delay=1)
+    alone = reports[-1].since()  # the last report alone has the whole run
+    assert (alone.ticks, alone.late, alone.latency_p50, alone.latency_p99, alone.latency_max) == (
+        whole.ticks, whole.late, whole.latency_p50, whole.latency_p99, whole.latency_max)
+    assert alone.ticks_per_second == pytest.approx(1000.0)
+    heard = [TimingCounters.from_values(r.as_values()) for r in reports[::3]]  # two of three reports lost
+    assert heard == reports[::3]
+    first, last = heard[1], heard[-1]
+    assert first is not None and last is not None
+    stretch = last.since(first)  # samples 401 .. the end: of the late ones 500 and 700
+    assert (stretch.ticks, stretch.late) == (whole.ticks - 400, 2)
+    assert stretch.ticks_per_second == pytest.approx(1000.0)
+    assert TimingCounters.from_values({"judged_ticks": "3"}) is None
 
 
 def test_samples_lost_by_a_recorder_are_left_out_not_counted_late() -> None:
@@ -110,7 +150,7 @@ def test_a_bag_with_known_late_samples_gives_the_known_numbers(tmp_path: Path) -
     write_bag(tmp_path / "bag", samples, commands)
     assert bag_timing(tmp_path / "bag") == loop_timing(samples, commands, delay=1)
     timing = bag_timing(tmp_path / "bag")
-    assert (timing.ticks, timing.late, timing.latency_max) == (997, 4, pytest.approx(2.5e-3))
+    assert (timing.ticks, timing.late, timing.latency_max) == (997, 4, pytest.approx(2.5e-3, rel=1e-2))
 
 
 HEARD = 300  # the first command the late-matched recorder hears

@@ -6,16 +6,19 @@ driver needs it before it advances to tick k+1+delay, which it does right before
 sample k+1+delay: the command is late when it is missing by w_(k+1+delay) or arrives after it.
 The loop latency of sample k is r_k - w_k.
 
-The same function reads both views of a run: the driver's own (publish and arrival times it
-stamps itself, gaze_sim's diagnostics) and a recorder's (receive times of /head/joint_states and
-/head/current_command in a bag).
+The same tally judges both views of a run: the driver's own (publish and arrival times it
+stamps itself; its diagnostics carry the running totals, TimingCounters) and a recorder's
+(receive times of /head/joint_states and /head/current_command in a bag).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from bisect import bisect_left
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from itertools import accumulate
+from operator import sub
 
 
 @dataclass(frozen=True)
@@ -26,7 +29,7 @@ class LoopTiming:
     intervals: int  # sample periods from the first sample to the last
     wall_time: float  # [s] between the first and the last sample's time
     late: int  # of those ticks, the commands missing or after the deadline
-    latency_p50: float  # [s] over the commands that arrived; NaN without any
+    latency_p50: float  # [s] over the commands that arrived (within 0.5 %: binned); NaN without any
     latency_p99: float  # [s]
     latency_max: float  # [s]
 
@@ -40,27 +43,101 @@ class LoopTiming:
         """Late commands over judged samples."""
         return self.late / self.ticks if self.ticks else math.nan
 
+
+# Latencies are counted in bins 2 % wide (bin b: [_FLOOR * _RATIO**b, _FLOOR * _RATIO**(b+1)) s; bin 0
+# takes all below, the last all above): running totals of a whole run are _BINS numbers, and the
+# percentiles of any stretch are those of the difference of two such totals. A list, not a dict:
+# the driver copies, subtracts and writes them out every report, on its loop's thread (with a
+# dict of the few hundred bins in use that cost 0.1-0.5 ms a report).
+_FLOOR = 1e-5  # [s]
+_RATIO = 1.02
+_LOG_RATIO = math.log(_RATIO)
+_BINS = 600  # up to 10 us * 1.02**600: 1.5 s
+
+
+def latency_bin(latency: float) -> int:
+    """The bin of a latency [s] (a recorder may see a command before its sample: those go to bin 0)."""
+    if latency <= _FLOOR * _RATIO:
+        return 0
+    return min(int(math.log(latency / _FLOOR) / _LOG_RATIO), _BINS - 1)
+
+
+def bin_latency(index: int) -> float:
+    """The latency [s] a bin stands for: its geometric centre (within 1 % of any latency in it)."""
+    return _FLOOR * _RATIO ** (index + 0.5)
+
+
+def percentile(histogram: Sequence[int], q: float) -> float:
+    """The q-th percentile [s] of binned latencies (counts by bin), by nearest rank; NaN without any."""
+    cumulative = list(accumulate(histogram))
+    if not cumulative or cumulative[-1] <= 0:
+        return math.nan
+    rank = max(1, math.ceil(q / 100.0 * cumulative[-1]))
+    return bin_latency(bisect_left(cumulative, rank))
+
+
+def _highest(histogram: Sequence[int]) -> float:
+    """The latency [s] of the highest bin in use; NaN without any."""
+    used = next((index for index in range(len(histogram) - 1, -1, -1) if histogram[index]), None)
+    return math.nan if used is None else bin_latency(used)
+
+
+@dataclass(frozen=True)
+class TimingCounters:
+    """Running totals of a loop's timing since it began: what the driver's /diagnostics carries.
+
+    Any stretch between two reports is their difference (`since`), so a report lost or heard
+    late loses nothing: the next one has it all. `first_ns`/`last_ns`: wall times [ns] of the
+    first and the last sample of the span the `intervals` sample periods cover.
+    """
+
+    ticks: int = 0
+    late: int = 0
+    intervals: int = 0
+    first_ns: int | None = None
+    last_ns: int | None = None
+    histogram: tuple[int, ...] = (0,) * _BINS  # commands by latency bin
+
+    def since(self, earlier: TimingCounters | None = None) -> LoopTiming:
+        """The timing between `earlier` (None: the start) and these totals."""
+        earlier = earlier or TimingCounters()
+        start = earlier.last_ns if earlier.last_ns is not None else self.first_ns
+        wall = 0.0 if start is None or self.last_ns is None else (self.last_ns - start) * 1e-9
+        histogram = list(map(sub, self.histogram, earlier.histogram))
+        return LoopTiming(self.ticks - earlier.ticks, self.intervals - earlier.intervals, wall,
+                          self.late - earlier.late, percentile(histogram, 50.0), percentile(histogram, 99.0),
+                          _highest(histogram))
+
     def as_values(self) -> dict[str, str]:
-        """The figures as diagnostic key/values (latencies in ms)."""
+        """The totals as diagnostic key/values (`from_values` reads them back).
+
+        `latency_bins`: "FIRST:COUNT,COUNT,..." from the first bin in use to the last.
+        """
+        used = [index for index, count in enumerate(self.histogram) if count]
+        bins = f"{used[0]}:{','.join(map(str, self.histogram[used[0]:used[-1] + 1]))}" if used else ""
         return {
-            "ticks_per_second": f"{self.ticks_per_second:.1f}",
             "judged_ticks": str(self.ticks),
             "late_commands": str(self.late),
-            "late_rate": f"{self.late_rate:.5f}",
-            "latency_p50_ms": f"{self.latency_p50 * 1e3:.3f}",
-            "latency_p99_ms": f"{self.latency_p99 * 1e3:.3f}",
-            "latency_max_ms": f"{self.latency_max * 1e3:.3f}",
+            "judged_intervals": str(self.intervals),
+            "judged_first_ns": "" if self.first_ns is None else str(self.first_ns),
+            "judged_last_ns": "" if self.last_ns is None else str(self.last_ns),
+            "latency_bins": bins,
         }
 
-
-def percentile(sorted_values: list[float], q: float) -> float:
-    """The q-th percentile by linear interpolation between ranks (numpy's default rule)."""
-    if not sorted_values:
-        return math.nan
-    position = (len(sorted_values) - 1) * q / 100.0
-    below = math.floor(position)
-    above = min(below + 1, len(sorted_values) - 1)
-    return sorted_values[below] + (sorted_values[above] - sorted_values[below]) * (position - below)
+    @classmethod
+    def from_values(cls, values: Mapping[str, str]) -> TimingCounters | None:
+        """The totals of a report's key/values; None where it carries none (or malformed ones)."""
+        try:
+            histogram = [0] * _BINS
+            if values["latency_bins"]:
+                first, _, counts = values["latency_bins"].partition(":")
+                for offset, count in enumerate(counts.split(",")):
+                    histogram[int(first) + offset] = int(count)
+            return cls(int(values["judged_ticks"]), int(values["late_commands"]), int(values["judged_intervals"]),
+                       int(values["judged_first_ns"]) if values["judged_first_ns"] else None,
+                       int(values["judged_last_ns"]) if values["judged_last_ns"] else None, tuple(histogram))
+        except (KeyError, ValueError, IndexError):
+            return None
 
 
 class TimingTally:
@@ -74,7 +151,7 @@ class TimingTally:
     def __init__(self) -> None:
         self.ticks = 0
         self.late = 0
-        self._latencies: list[float] = []
+        self._histogram = [0] * _BINS
         self._first: int | None = None  # (wall time [ns]) of the first sample judged
         self._last: int | None = None
         self._intervals = 0
@@ -88,19 +165,20 @@ class TimingTally:
         if arrived is None or arrived > deadline:
             self.late += 1
         if arrived is not None:
-            self._latencies.append((arrived - published) * 1e-9)
+            self._histogram[latency_bin((arrived - published) * 1e-9)] += 1
 
     def span(self, first: int, last: int, intervals: int) -> None:
         """The wall times [ns] of the first and the last sample of the stretch, `intervals` sample periods apart."""
         self._first = first if self._first is None else self._first
         self._last, self._intervals = last, self._intervals + intervals
 
+    def counters(self) -> TimingCounters:
+        """The running totals so far (a copy: judging on does not change it)."""
+        return TimingCounters(self.ticks, self.late, self._intervals, self._first, self._last, tuple(self._histogram))
+
     def result(self) -> LoopTiming:
         """The figures of the samples judged so far."""
-        latencies = sorted(self._latencies)
-        wall = 0.0 if self._first is None or self._last is None else (self._last - self._first) * 1e-9
-        return LoopTiming(self.ticks, self._intervals, wall, self.late, percentile(latencies, 50.0),
-                          percentile(latencies, 99.0), latencies[-1] if latencies else math.nan)
+        return self.counters().since()
 
 
 def loop_timing(samples: Mapping[int, int], commands: Mapping[int, int], delay: int) -> LoopTiming:

@@ -10,8 +10,10 @@ tick advances with whatever command is latest, and counts ticks whose command ca
 behind the schedule are made up as their commands come.
 
 /diagnostics carries the loop's timing (gaze_msgs_py.loop_timing on the driver's own publish and
-arrival times): ticks per second, late commands and their rate, latency percentiles over the
-last diagnostics period. Timeouts and late commands are logged one line a second, with a count.
+arrival times): its running totals since the first command (judged ticks, late commands, the
+judged span, binned latencies: any stretch between two reports is their difference, so a lost
+report loses nothing), and ticks per second, late rate, latency percentiles over the last
+diagnostics period. Timeouts and late commands are logged one line a second, with a count.
 
 Safety, whatever the controller does: current saturation, a command timeout (0 A), position
 limits (current pushing further out is cut; hard end stops there, each hit an ERROR diagnostic),
@@ -52,7 +54,7 @@ from std_msgs.msg import Header
 from gaze_msgs_py import cdr, contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import GazeError, InvalidMessage
-from gaze_msgs_py.loop_timing import TimingTally
+from gaze_msgs_py.loop_timing import TimingCounters, TimingTally
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
 from gaze_msgs_py.runtime import ThrottledWarning, run_nodes
@@ -141,12 +143,11 @@ class GazeSim(Node):
         self._started_wall = time.monotonic()  # for driver_check_time and the wait for the readers
         self._start_wait_reported = -1.0  # [s] after _started_wall: the last report of that wait
         # The publish times of the samples not yet judged and the arrival times of their commands
-        # [monotonic ns]; this diagnostics period's tally and the judged totals of the periods before.
+        # [monotonic ns]; the tally of the samples judged since the first command, and its totals at the last report.
         self._published_ns: dict[int, int] = {}
         self._arrived_ns: dict[int, int] = {}
         self._tally = TimingTally()
-        self._judged_ticks = 0
-        self._late_commands = 0
+        self._reported = TimingCounters()
         self._warn_timeout = ThrottledWarning(self.get_logger())
         self._warn_late = ThrottledWarning(self.get_logger())
 
@@ -221,8 +222,11 @@ class GazeSim(Node):
         caught up, 50-600 ms at a time. Further behind, _MAX_TICKS_PER_WAKE a wake-up regardless
         (with commands paced alone, a loop slower than the clock lost the isolated layout 40 % of
         its ticks); more than _MAX_BEHIND ticks behind, the ticks missed are given up (counted in
-        the diagnostics) and the schedule goes on from now.
+        the diagnostics) and the schedule goes on from now. Past `end_time` nothing is due: no
+        tick is given up (a recorder places the schedule by the count).
         """
+        if self._ended():
+            return
         due = self._due_tick()
         if due - self._tick > _MAX_BEHIND:
             self._dropped_ticks += due - self._tick - 1
@@ -464,6 +468,9 @@ class GazeSim(Node):
         if self._answered_tick >= 0:  # before any controller answers there is nothing to time
             self._published_ns[self._tick] = time.monotonic_ns()
             self._judge(self._tick - _JUDGE_LAG)
+            if self._ended():  # the last tick (end_time): no later one judges the rest, whose deadlines are out
+                for sample in sorted(self._published_ns):
+                    self._judge(sample)
 
     def _judge(self, sample: int) -> None:
         """Sample `sample`'s command on time or late (by the publish of sample + 1 + delay), and its latency."""
@@ -550,19 +557,16 @@ class GazeSim(Node):
                 axis.reconfigure(axis_config(values, joint))
                 self.get_logger().info(f"{joint}: plant parameters changed at tick {self._tick}")
 
-    def _judge_timing(self) -> TimingTally:
-        """The tally of the samples judged since the last time (each _JUDGE_LAG ticks after it went out), counted.
+    def _judge_timing(self) -> tuple[TimingCounters, TimingCounters]:
+        """The totals of the samples judged (each _JUDGE_LAG ticks after it went out) at the last report and now.
 
-        A new tally goes on from here: the one returned is no longer touched. Arrivals of commands
-        stamped for samples no longer waiting (foreign or refused stamps) are dropped.
+        Arrivals of commands stamped for samples no longer waiting (foreign or refused stamps) are dropped.
         """
-        tally, self._tally = self._tally, TimingTally()
-        self._judged_ticks += tally.ticks
-        self._late_commands += tally.late
+        previous, self._reported = self._reported, self._tally.counters()
         first_unjudged = self._tick - _JUDGE_LAG
         if len(self._arrived_ns) > _JUDGE_LAG + 1:
             self._arrived_ns = {k: t for k, t in self._arrived_ns.items() if k >= first_unjudged}
-        return tally
+        return previous, self._reported
 
     def _publish_diagnostics(self, stalled_for: float = 0.0, *, spread: bool = False) -> None:
         """The driver's diagnostics; `spread` over the next ticks (real time) when published from a tick."""
@@ -595,14 +599,12 @@ class GazeSim(Node):
         return self._status_names[joint], level, message, values
 
     def _driver_status(self, stalled_for: float) -> Callable[[], Status]:
-        """The driver's status; its timing's figures (a sort of the period's latencies) come beside the loop."""
-        tally = self._judge_timing()
+        """The driver's status; its timing's figures (totals as texts, the period's percentiles) come later."""
+        previous, totals = self._judge_timing()
         values = {
             "mode": "lockstep" if self._lockstep else "real time",
             "tick": self._tick,
-            "judged_ticks": self._judged_ticks,
-            "late_commands": self._late_commands,
-            "late_rate": f"{self._late_commands / max(self._judged_ticks, 1):.5f}",
+            "late_rate": f"{totals.late / max(totals.ticks, 1):.5f}",
             "overrun_fault": self._overrun,
             "refused_commands": self._refused_commands,
             "resynced_ticks": self._resynced_ticks,
@@ -634,7 +636,7 @@ class GazeSim(Node):
             message = f"waiting {stalled_for:.1f} s for the current command of tick {self._tick}"
         else:
             level, message = DiagnosticStatus.OK, "running"
-        return partial(_with_timing, (self._status_names["driver"], level, message, values), tally)
+        return partial(_with_timing, (self._status_names["driver"], level, message, values), previous, totals)
 
     def stop(self) -> None:
         """Zero current from now on: nothing queued or received later acts any more."""
@@ -654,12 +656,13 @@ class GazeSim(Node):
         super().destroy_node()
 
 
-def _with_timing(status: Status, tally: TimingTally) -> Status:
-    """`status` with the figures of the loop's timing over the samples of `tally`."""
-    window = tally.result()
+def _with_timing(status: Status, previous: TimingCounters, totals: TimingCounters) -> Status:
+    """`status` with the loop's timing: the running `totals`, and the figures of the period since `previous`."""
+    window = totals.since(previous)
     name, level, message, values = status
     return name, level, message, {
         **values,
+        **totals.as_values(),
         "ticks_per_second": f"{window.ticks_per_second:.1f}",
         "window_late_rate": f"{window.late_rate:.5f}",
         "latency_p50_ms": f"{window.latency_p50 * 1e3:.3f}",

@@ -3,12 +3,16 @@
     python -m gaze_control.tools.bench.layouts [--seconds S] [--lockstep-seconds S] [--layout NAME=ARGS ...]
 
 Each run starts `gaze-bringup` with the layout, and from this process records /head/joint_states
-and /head/current_command into a bag while a target script (saccades, then a sine pursuit) runs.
-The figures come from `gaze_msgs_py.loop_timing` twice: on the bag's receive times and on the
-driver's own (its /diagnostics), which must agree. The load average is printed beside each run:
-wall-clock numbers here depend on what else the machine does. Beside them, the CPU time the node
-processes took per tick (Linux /proc): what a tick costs, whatever the load. `make bench` prints
-this table too.
+and /head/current_command into a bag while a target script (saccades, then a sine pursuit) runs;
+tick 0 waits for this process's readers and the driver stops at the script's end, in real time as
+in lockstep. The figures come from `gaze_msgs_py.loop_timing` twice: on the bag's receive times
+and on the driver's own (the running totals of its last /diagnostics report), which must agree.
+In real time this process runs SCHED_FIFO one below the loop's priority, as the fault suite's
+recorder: at normal priority beside five real-time processes its recorder got 9,760-16,643 of
+60,000 samples. A bag that still lacks samples says so, and its late rate is not given (a command
+the recorder lost would count as late). The load average is printed beside each run: wall-clock
+numbers here depend on what else the machine does. Beside them, the CPU time the node processes
+took per tick (Linux /proc): what a tick costs, whatever the load. `make bench` prints this table too.
 """
 
 from __future__ import annotations
@@ -21,13 +25,15 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
@@ -36,19 +42,22 @@ from gaze_control.io.bags import BagRecorder, spin_until_quiet
 from gaze_control.io.target_script import TargetScheduler, TargetScript, TargetStep, sine_script
 from gaze_control.tools.bench.rates import bag_timing
 from gaze_control.tools.bench.settings import BenchError, suite_params
+from gaze_control.tools.bringup import DEFAULT_PRIORITY
 from gaze_control.tools.config_files import config_file
 from gaze_control.tools.processes import child_environment
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import GazeTarget
 from gaze_msgs_py.errors import GazeError
-from gaze_msgs_py.loop_timing import LoopTiming
-from gaze_msgs_py.runtime import make_executor
+from gaze_msgs_py.loop_timing import LoopTiming, TimingCounters
+from gaze_msgs_py.runtime import make_executor, request_realtime_priority
 
 DRIVER_STATUS = f"{contract.status_prefix(contract.DEFAULT_NAMESPACE, 'gaze_sim')}: driver"
 LAYOUTS = {"composed (default)": [], "single": ["--layout", "single"], "isolated": ["--isolated"]}
-# Lockstep holds tick 0 for the joint_states readers: the two estimators, gaze_vision, the recorder,
-# the target script, and the bench's gate (see CommanderGate).
-LOCKSTEP_READERS = 6
+# Tick 0 waits for the joint_states readers: the two estimators, gaze_vision, the recorder, the
+# target script, and the bench's gate (see CommanderGate).
+AWAITED_READERS = 6
+# Real time: this process (recorder, diagnostics reader, target script) one below the loop's nodes.
+BENCH_PRIORITY = DEFAULT_PRIORITY - 1
 
 
 def load_average() -> str:
@@ -71,41 +80,36 @@ def workload(seconds: float) -> TargetScript:
 
 @dataclass
 class DriverView:
-    """The driver's own account of a run, from its periodic diagnostics.
+    """The driver's own account of a run: the running totals of the last of its reports heard.
 
-    Counted between the first report heard and the last, the stretch the bag covers too.
+    The totals count from the driver's first command on (gaze_msgs_py.loop_timing.TimingCounters),
+    so reports lost or heard late lose nothing. Beside each report, the CPU time of the bring-up's
+    node processes so far.
     """
 
-    first: tuple[int, int] | None = None  # (receive time [ns], tick) of the first report
-    last: tuple[int, int] | None = None
-    first_values: dict[str, str] | None = None
+    bringup: subprocess.Popen | None = None
     values: dict[str, str] | None = None  # the last report's
+    cpu: list[tuple[int, float]] = field(default_factory=list)  # (tick, CPU time [s]) at the reports heard
 
-    def add(self, values: dict[str, str]) -> None:
-        """One more report."""
-        mark = (time.monotonic_ns(), int(values["tick"]))
-        if self.first is None:
-            self.first, self.first_values = mark, values
-        self.last, self.values = mark, values
-
-    def counted(self, key: str) -> int | None:
-        """A running total's increase from the first report to the last."""
-        if self.values is None or self.first_values is None or key not in self.values:
-            return None
-        return int(self.values[key]) - int(self.first_values[key])
+    def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        """A /diagnostics message: the driver's report, if it has one."""
+        for status in msg.status:
+            if status.name == DRIVER_STATUS:
+                self.values = contract.status_values(status)
+                if self.bringup is not None:
+                    self.cpu.append((int(self.values["tick"]), node_processes_cpu(self.bringup.pid)))
 
     @property
-    def late_rate(self) -> float:
-        """Late commands over judged ticks, between the first report and the last."""
-        late, judged = self.counted("late_commands"), self.counted("judged_ticks")
-        return late / judged if late is not None and judged else math.nan
+    def timing(self) -> LoopTiming:
+        """The run as the driver judged it."""
+        counters = TimingCounters.from_values(self.values or {})
+        return (counters or TimingCounters()).since()
 
     @property
-    def ticks_per_second(self) -> float:
-        """Ticks between the first and the last report over the wall time between their arrivals."""
-        if self.first is None or self.last is None or self.last[0] == self.first[0]:
-            return math.nan
-        return (self.last[1] - self.first[1]) / ((self.last[0] - self.first[0]) * 1e-9)
+    def cpu_per_tick(self) -> float:
+        """CPU time [s] of the node processes per tick, between the first report heard and the last; NaN without."""
+        ticks = self.cpu[-1][0] - self.cpu[0][0] if self.cpu else 0
+        return (self.cpu[-1][1] - self.cpu[0][1]) / ticks if ticks > 0 else math.nan
 
     def get(self, key: str) -> str:
         """A value of the last report, '?' if it had none."""
@@ -113,11 +117,11 @@ class DriverView:
 
 
 class CommanderGate:
-    """Lockstep: tick 0 waits until the bench's recorder hears the commander, so the bag has every command.
+    """Tick 0 waits until the bench's recorder hears the commander, so the bag has every command.
 
     The driver waits for its joint_states readers only; a recorder that matched the controller's
-    command publisher later (an isolated run under load: 2.6 s, 991 ticks, later) lacked the
-    first commands and got the last 10 of them from the commander's history in one burst. The
+    command publisher later (an isolated lockstep run under load: 2.6 s, 991 ticks, later) lacked
+    the first commands and got the last 10 of them from the commander's history in one burst. The
     probe on current_command matches in the recorder's participant with the recorder's own
     subscription; once it has a publisher, the gate joins joint_states as the last awaited reader.
     """
@@ -168,104 +172,138 @@ class RunResult:
     bag: LoopTiming
     driver: DriverView
     load: str
-    cpu_per_tick: float = math.nan  # [s] of the node processes, between the driver's first report and its last
+    bag_lacks: int = 0  # samples of joint_states and current_command the recorder knows it never got
+
+
+def _child_scheduling() -> None:
+    """In the forked child: normal scheduling, whatever this process's."""
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def _normal_scheduling() -> None:
+    """Every thread of this process back at normal scheduling."""
+    for thread in [0, *(int(t) for t in os.listdir("/proc/self/task"))]:
+        try:
+            os.sched_setscheduler(thread, os.SCHED_OTHER, os.sched_param(0))
+        except (ProcessLookupError, PermissionError):
+            pass  # ended meanwhile; or not ours to set
+
+
+@contextmanager
+def bench_scheduling(lockstep: bool) -> Iterator[str]:
+    """Real time: this process SCHED_FIFO at BENCH_PRIORITY for the run (its rclpy threads started inside too).
+
+    Lockstep stays at normal scheduling: the recorder holds that loop back, it cannot lose samples.
+    """
+    granted = request_realtime_priority(0 if lockstep else BENCH_PRIORITY)
+    try:
+        yield granted
+    finally:
+        _normal_scheduling()
 
 
 def _bringup(layout: Sequence[str], lockstep: bool, log: Path, extra_params: Sequence[Path]) -> subprocess.Popen:
     params = [a for p in (suite_params(), config_file("head_3c.yaml"), *extra_params) for a in ("--params", str(p))]
     argv = [sys.executable, "-m", "gaze_control.tools.bringup", *params, *layout, *(["--lockstep"] if lockstep else [])]
-    return subprocess.Popen(argv, stdout=log.open("w"), stderr=subprocess.STDOUT, env=child_environment())
+    # At normal scheduling whatever this process's: in real time the bring-up chooses its own and its nodes'.
+    return subprocess.Popen(argv, stdout=log.open("w"), stderr=subprocess.STDOUT, env=child_environment(),
+                            preexec_fn=_child_scheduling)
+
+
+def _spin_until(executor: Executor, done: Callable[[], bool], process: subprocess.Popen, timeout: float,
+                what: str, log: Path, each: Callable[[], None] = lambda: None) -> None:
+    """Spin until `done()`, calling `each` between; BenchError naming `what` if the bring-up exits or time runs out."""
+    deadline = time.monotonic() + timeout
+    while not done():
+        if process.poll() is not None:
+            raise BenchError(f"the bring-up exited ({process.returncode}) before {what}:\n{log.read_text()}")
+        if time.monotonic() > deadline:
+            raise BenchError(f"not {what} within {timeout:.0f} s:\n{log.read_text()[-2000:]}")
+        each()
+        executor.spin_once(timeout_sec=0.1)
+
+
+def _stop(process: subprocess.Popen | None) -> None:
+    """SIGINT to a bring-up still running, SIGKILL after 20 s."""
+    if process is not None and process.poll() is None:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            process.kill()
 
 
 def run_layout(name: str, layout: Sequence[str], seconds: float, work: Path, *, lockstep: bool = False) -> RunResult:
-    """The suite in `layout` for `seconds` of wall time (real time) or sim time (lockstep)."""
-    bag = work / f"{name}-{'lockstep' if lockstep else 'real-time'}"
+    """The suite in `layout` for `seconds` of sim time (in real time about as much wall time)."""
+    mode = "lockstep" if lockstep else "real time"
+    bag = work / f"{name}-{mode.replace(' ', '-')}"
     log = bag.with_suffix(".log")
-    extra = []
-    if lockstep:  # hold tick 0 for the recorder and the script, and stop at the script's end
-        gate = work / f"{bag.name}.yaml"
-        gate.write_text(f"/**/gaze_sim:\n  ros__parameters:\n    wait_for_subscribers: {LOCKSTEP_READERS}\n"
-                        f"    end_time: {seconds}\n")
-        extra.append(gate)
-    context = Context()
-    rclpy.init(context=context)
+    gate = work / f"{bag.name}.yaml"  # hold tick 0 for this process's readers, and stop at the script's end
+    gate.write_text(f"/**/gaze_sim:\n  ros__parameters:\n    wait_for_subscribers: {AWAITED_READERS}\n"
+                    f"    end_time: {seconds}\n")
     driver = DriverView()
-    process: subprocess.Popen | None = None
-    executor = make_executor("events", context)
-    nodes: list[Node] = []
-    try:
-        recorder_node = Node("gaze_loop_bench_recorder", context=context, namespace=contract.DEFAULT_NAMESPACE)
-        recorder = BagRecorder(recorder_node, bag, topics=[contract.JOINT_STATES, contract.CURRENT_COMMAND])
-        commander_gate = CommanderGate(recorder_node) if lockstep else None
-
-        def on_diagnostics(msg: DiagnosticArray) -> None:
-            for status in msg.status:
-                if status.name == DRIVER_STATUS:
-                    driver.add(contract.status_values(status))
-                    if process is not None and driver.last is not None:
-                        cpu.append((driver.last[1], node_processes_cpu(process.pid)))
-
-        recorder_node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, on_diagnostics,
-                                          contract.DIAGNOSTICS_QOS)
-        cpu: list[tuple[int, float]] = []  # (tick, CPU time) at the driver's reports
-        scheduler = TargetScheduler(workload(seconds), context=context)
-        nodes += [recorder_node, scheduler]
-        for node in nodes:
-            executor.add_node(node)
-        process = _bringup(layout, lockstep, log, extra)
-        deadline = time.monotonic() + 60.0
-        while recorder.counts[contract.topic(contract.JOINT_STATES)] == 0:
-            if process.poll() is not None or time.monotonic() > deadline:
-                raise BenchError(f"{name}: no joint states within 60 s:\n{log.read_text()}")
-            if commander_gate is not None:
-                commander_gate.poll()
-            executor.spin_once(timeout_sec=0.1)
-        if commander_gate is not None:
+    with bench_scheduling(lockstep) as scheduling:
+        print(f"{name}, {mode}: the bench runs with {scheduling}", flush=True)
+        context = Context()
+        rclpy.init(context=context)
+        executor = make_executor("events", context)
+        nodes: list[Node] = []
+        try:
+            recorder_node = Node("gaze_loop_bench_recorder", context=context, namespace=contract.DEFAULT_NAMESPACE)
+            recorder = BagRecorder(recorder_node, bag, topics=[contract.JOINT_STATES, contract.CURRENT_COMMAND])
+            commander_gate = CommanderGate(recorder_node)
+            recorder_node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, driver.on_diagnostics,
+                                              contract.DIAGNOSTICS_QOS)
+            scheduler = TargetScheduler(workload(seconds), context=context)
+            nodes += [recorder_node, scheduler]
+            for node in nodes:
+                executor.add_node(node)
+            driver.bringup = _bringup(layout, lockstep, log, [gate])
+            _spin_until(executor, lambda: recorder.counts[contract.topic(contract.JOINT_STATES)] > 0, driver.bringup,
+                        60.0, "joint states came", log, commander_gate.poll)
             commander_gate.close()
-        end = time.monotonic() + seconds
-        while (scheduler.now_ns < seconds * 1e9) if lockstep else (time.monotonic() < end):
-            if process.poll() is not None:
-                raise BenchError(f"{name}: the bring-up exited ({process.returncode}):\n{log.read_text()}")
-            if time.monotonic() > end + 600.0:
-                raise BenchError(f"{name}: lockstep run not done within 600 s")
-            executor.spin_once(timeout_sec=0.1)
-        load = load_average()
-        process.send_signal(signal.SIGINT)
-        spin_until_quiet(executor, recorder)
-        recorder.close()
-    finally:
-        if process is not None and process.poll() is None:
-            process.send_signal(signal.SIGINT)
-            try:
-                process.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                process.kill()
-        executor.shutdown()
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    ticks = cpu[-1][0] - cpu[0][0] if cpu else 0
-    per_tick = (cpu[-1][1] - cpu[0][1]) / ticks if ticks > 0 else math.nan
-    return RunResult(name, "lockstep" if lockstep else "real time", bag_timing(bag), driver, load, per_tick)
+            _spin_until(executor, lambda: scheduler.finished, driver.bringup, seconds + 600.0,
+                        f"the driver reached {seconds} s of sim time", log)
+            load = load_average()
+            recorder.end_window()
+            driver.bringup.send_signal(signal.SIGINT)
+            spin_until_quiet(executor, recorder)
+            recorder.close()
+        finally:
+            _stop(driver.bringup)
+            executor.shutdown()
+            for node in nodes:
+                node.destroy_node()
+            rclpy.try_shutdown(context=context)
+    return RunResult(name, mode, bag_timing(bag), driver, load, sum(recorder.missing.values()))
 
 
 def _ms(value: float) -> str:
     return f"{value * 1e3:.2f}"
 
 
+def _bag_late(run: RunResult) -> str:
+    """The bag's late commands, or what it lacks where it lacks samples (a lost command would look late)."""
+    if run.bag_lacks:
+        return f"bag lacks {run.bag_lacks} samples"
+    return f"{run.bag.late} of {run.bag.ticks} ({run.bag.late_rate:.4f})"
+
+
 def table(results: Sequence[RunResult]) -> str:
     """The runs as a Markdown table: the bag's figures beside the driver's."""
-    lines = ["| layout | mode | ticks/s (bag / driver) | late commands (bag / driver) | late rate (bag / driver) | "
-             "latency p50 / p99 / max [ms] (bag) | overrun fault | CPU per tick [ms] | load average |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| layout | mode | ticks/s (bag / driver) | late commands, bag | late commands, driver | "
+             "latency p50 / p99 / max [ms] (bag; driver) | overrun fault | ticks given up | CPU per tick [ms] | "
+             "load average |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
-        b, d = r.bag, r.driver
+        b, d = r.bag, r.driver.timing
         lines.append(
-            f"| {r.layout} | {r.mode} | {b.ticks_per_second:.0f} / {d.ticks_per_second:.0f} | "
-            f"{b.late} of {b.ticks} / {d.counted('late_commands')} of {d.counted('judged_ticks')} | "
-            f"{b.late_rate:.4f} / {d.late_rate:.4f} | "
-            f"{_ms(b.latency_p50)} / {_ms(b.latency_p99)} / {_ms(b.latency_max)} | "
-            f"{d.get('overrun_fault')} | {_ms(r.cpu_per_tick)} | {r.load} |")
+            f"| {r.layout} | {r.mode} | {b.ticks_per_second:.0f} / {d.ticks_per_second:.0f} | {_bag_late(r)} | "
+            f"{d.late} of {d.ticks} ({d.late_rate:.4f}) | "
+            f"{_ms(b.latency_p50)} / {_ms(b.latency_p99)} / {_ms(b.latency_max)}; "
+            f"{_ms(d.latency_p50)} / {_ms(d.latency_p99)} / {_ms(d.latency_max)} | "
+            f"{r.driver.get('overrun_fault')} | {r.driver.get('dropped_ticks')} | {_ms(r.driver.cpu_per_tick)} | "
+            f"{r.load} |")
     return "\n".join(lines)
 
 
@@ -292,7 +330,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     """The command line."""
     parser = argparse.ArgumentParser(prog="python -m gaze_control.tools.bench.layouts",
                                      description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=20.0, help="wall time of each real-time run")
+    parser.add_argument("--seconds", type=float, default=20.0, help="sim time (about wall time) of each real-time run")
     parser.add_argument("--lockstep-seconds", type=float, default=10.0, help="sim time of each lockstep run")
     parser.add_argument("--layout", action="append", metavar="NAME=ARGS",
                         help="a layout as NAME=bring-up args (repeat); default: " + ", ".join(LAYOUTS))
