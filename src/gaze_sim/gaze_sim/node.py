@@ -401,8 +401,10 @@ class GazeSim(Node):
         self._diagnostics.step()
         at_stop = {joint for joint, axis in self._axes.items() if axis.end_stop_hit}
         new_hit, self._at_stop = bool(at_stop - self._at_stop), at_stop
-        if new_hit or contract.periodic_sample(self._tick, float(self._values["diagnostics_period"]), self._sample_ns):
-            self._publish_diagnostics(spread=True)
+        ended = self._ended()  # the last tick: its report at once, no later tick would send it
+        if new_hit or ended or contract.periodic_sample(self._tick, float(self._values["diagnostics_period"]),
+                                                        self._sample_ns):
+            self._publish_diagnostics(spread=not ended)
 
     def _advance_real_time(self) -> None:
         """Over (t_k, t_k+1] the command computed from sample k - delay acts, chosen by its stamp.
