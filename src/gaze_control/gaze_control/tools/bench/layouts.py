@@ -282,11 +282,21 @@ def _ms(value: float) -> str:
     return f"{value * 1e3:.2f}"
 
 
+# A bag lacking more of its samples than this (of the ticks it judged) gives no late rate.
+LACKING_LIMIT = 0.001
+
+
 def _bag_late(run: RunResult) -> str:
-    """The bag's late commands, or what it lacks where it lacks samples (a lost command would look late)."""
-    if run.bag_lacks:
-        return f"bag lacks {run.bag_lacks} samples"
-    return f"{run.bag.late} of {run.bag.ticks} ({run.bag.late_rate:.4f})"
+    """The bag's late commands; where it lacks samples, how many (each lost command counts as a late one).
+
+    A few lost bound the rate (at most that many of the late are the recorder's); many make it meaningless.
+    """
+    counted = f"{run.bag.late} of {run.bag.ticks} ({run.bag.late_rate:.4f})"
+    if not run.bag_lacks:
+        return counted
+    if run.bag_lacks > LACKING_LIMIT * max(run.bag.ticks, 1):
+        return f"bag lacks {run.bag_lacks} samples: no late rate"
+    return f"{counted}, bag lacks {run.bag_lacks} samples"
 
 
 def table(results: Sequence[RunResult]) -> str:
