@@ -109,7 +109,8 @@ class DriverView:
     def cpu_per_tick(self) -> float:
         """CPU time [s] of the node processes per tick, between the first report heard and the last; NaN without."""
         ticks = self.cpu[-1][0] - self.cpu[0][0] if self.cpu else 0
-        return (self.cpu[-1][1] - self.cpu[0][1]) / ticks if ticks > 0 else math.nan
+        used = self.cpu[-1][1] - self.cpu[0][1]  # less where a node process had ended by the last report
+        return used / ticks if ticks > 0 and used >= 0.0 else math.nan
 
     def get(self, key: str) -> str:
         """A value of the last report, '?' if it had none."""
@@ -330,9 +331,13 @@ def layout_section(results: Sequence[RunResult]) -> str:
     return "\n".join([
         "## The whole suite per process layout of `gaze-bringup` (real time at 1 kHz, and lockstep)", "",
         "Saccades of both joints, then a sine pursuit; this process records /head/joint_states and "
-        "/head/current_command. Figures by `gaze_msgs_py.loop_timing`: from the bag's receive times, and the "
-        "driver's own from its /diagnostics. Late: the command of sample k not at the driver when it advances "
-        "to tick k+1+delay. Latency: joint_states of sample k out -> its command in.", "",
+        "/head/current_command, in real time at SCHED_FIFO one below the loop. Figures by "
+        "`gaze_msgs_py.loop_timing`: from the bag's receive times, and the driver's own (the running totals of "
+        "its last /diagnostics report). Late: the command of sample k not at the driver when it advances to tick "
+        "k+1+delay. Latency: joint_states of sample k out -> its command in (the driver's: out of the driver -> "
+        "into it, the loop's whole latency; the bag's: into the recorder -> into it). A bag that lacks samples "
+        "says how many (a command it lost counts as late). Ticks given up: the driver's resynchronisations of "
+        "its schedule when more than 20 ticks behind (no samples).", "",
         table(results), ""])
 
 
