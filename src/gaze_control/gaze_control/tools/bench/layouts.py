@@ -108,7 +108,9 @@ class DriverView:
     @property
     def cpu_per_tick(self) -> float:
         """CPU time [s] of the node processes per tick, between the first report heard and the last; NaN without."""
-        ticks = self.cpu[-1][0] - self.cpu[0][0] if self.cpu else 0
+        if not self.cpu:
+            return math.nan
+        ticks = self.cpu[-1][0] - self.cpu[0][0]
         used = self.cpu[-1][1] - self.cpu[0][1]  # less where a node process had ended by the last report
         return used / ticks if ticks > 0 and used >= 0.0 else math.nan
 
