@@ -25,7 +25,7 @@ from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import lru_cache, partial
 from pathlib import Path
 from types import TracebackType
 from typing import Final, NamedTuple, cast
@@ -35,6 +35,7 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.event_handler import QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -66,7 +67,7 @@ from gaze_msgs_py.errors import GazeError, ParameterValueError
 
 __all__ = [
     "BagError", "BagNotFound", "UnreadableBag", "UnknownTopic", "MissingMessages", "UnexpectedType",
-    "STORAGES", "DEFAULT_STORAGE", "TYPESTORE",
+    "STORAGES", "DEFAULT_STORAGE", "TYPESTORE", "MATCH_TIMEOUT",
     "BagRecorder", "TickAccount", "check_every_tick", "expected_ticks", "unknown_ends", "spin_until_quiet",
     "BagPlayer", "Remap", "remapped", "BagMessage", "BagTopic", "BagSummary",
     "record_topics", "playback_topics", "summarize", "read_raw", "read_messages", "read_ros_messages",
@@ -84,6 +85,10 @@ _RECORD_DEPTH = 1000  # for the bag's metadata only: history is KEEP_ALL
 # The lockstep simulator runs at most 8 ticks ahead of a recorder's acknowledgement
 # (gaze_sim.node.RECORDER_WINDOW); acknowledging every 4 leaves it room to go on meanwhile.
 _ACK_EVERY = 4  # [samples]
+# How long [s, wall time] a lockstep recorder holds its acknowledgements for a stamped loop topic
+# without a matched publisher: below the simulator's stall_resync (5 s), past which it would stop
+# waiting for the recorder; above the 2.6 s a loaded isolated suite once took to match.
+MATCH_TIMEOUT = 4.0
 _FLUSH_PERIOD = 0.5  # [s] of wall time between putting what was written on disk
 _BEAT_PERIOD = 0.01  # [s] of wall time between heartbeats (its stalls: io.recording_window)
 _STALLS_KEPT = 1000  # the recorder's latest stalls: only those after a head's last sample matter
@@ -243,7 +248,8 @@ class BagRecorder:
     """
 
     def __init__(self, node: Node, path: Path | str, *, topics: Sequence[str] | None = None,
-                 storage: str = DEFAULT_STORAGE, sample_ns: int = 1_000_000) -> None:
+                 storage: str = DEFAULT_STORAGE, sample_ns: int = 1_000_000,
+                 match_timeout: float = MATCH_TIMEOUT) -> None:
         self.path = Path(path)
         self.topics = record_topics(topics)
         self.counts: dict[str, int] = dict.fromkeys(self.topics, 0)
@@ -261,6 +267,11 @@ class BagRecorder:
         self._written_ns: dict[str, int] = {}
         self._ack_step_ns = _ACK_EVERY * sample_ns
         self._acknowledged_ns = dict.fromkeys(self._ticked_by_head, -_ACK_EVERY * sample_ns)
+        # Acknowledgements wait for a publisher of each stamped topic (`_unheard`), at most match_timeout.
+        self._match_timeout = match_timeout
+        self._publishers: dict[str, int] = dict.fromkeys(self._ticked, 0)  # matched, by the matched events
+        self._held_since: dict[str, float] = {}  # per head: when its acknowledgement first waited for a publisher
+        self.unmatched: dict[str, float] = {}  # the topics given up on: how long [s] they were waited for
         # Before the subscriptions: each head's simulator must know of this recorder once it sees it listen.
         self._acks: dict[str, Publisher] = {
             head: node.create_publisher(Header, contract.topic(contract.RECORDED, head), contract.RECORDED_QOS)
@@ -275,7 +286,9 @@ class BagRecorder:
         self._driver_statuses = {f"{contract.status_prefix(head, _DRIVER)}: driver": head for head in self._windows}
         self._subscriptions: dict[str, Subscription] = {
             topic: node.create_subscription(contract.topic_type(topic), topic, self._reader(topic),
-                                            _recording_qos(topic), raw=True)
+                                            _recording_qos(topic), raw=True,
+                                            event_callbacks=SubscriptionEventCallbacks(
+                                                matched=partial(self._on_matched, topic)))
             for topic in self.topics
         }
         self._status_sub = node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_status,
@@ -320,6 +333,8 @@ class BagRecorder:
             self._note_stall(now, list(self._awaiting_first))
             self._matched.update(t for t in self._awaiting_first if self._subscriptions[t].get_publisher_count())
         self._last_beat_ns = now
+        for head in list(self._held_since):  # no sample comes while the loop waits for this recorder
+            self._try_acknowledge(head)
 
     def _note_stall(self, now: int, topics: Sequence[str]) -> None:
         """A heartbeat missed since the last: for `topics` matched before it, their window starts at the last beat."""
@@ -374,23 +389,63 @@ class BagRecorder:
         setattr(take, "__signature__", _WITH_INFO)  # what rclpy reads to hand over message info
         return take
 
-    def _acknowledge(self, topic: str, stamp: int) -> None:
-        """Tell the head's lockstep simulator how far its stamped topics are written (every _ACK_EVERY samples).
+    def _on_matched(self, topic: str, info: QoSSubscriptionMatchedInfo) -> None:
+        self._publishers[topic] = info.current_count
+        if info.current_count:
+            self.unmatched.pop(topic, None)  # heard after all: waited for again should it go
+        if topic in self._ticked:
+            self._try_acknowledge(_head_of(topic))
 
-        Not while a stamped topic that has a publisher has not brought its first sample yet (it
-        may come from the publisher's history): an acknowledgement covers every topic of the head.
-        """
+    def _acknowledge(self, topic: str, stamp: int) -> None:
+        """A sample of `topic` stamped `stamp` is written: acknowledge the head's samples (every _ACK_EVERY)."""
         self._written_ns[topic] = stamp  # the latest, not the largest: a stamp from elsewhere holds until the next
-        head = _head_of(topic)
+        self._try_acknowledge(_head_of(topic))
+
+    def _try_acknowledge(self, head: str) -> None:
+        """Tell the head's lockstep simulator how far its stamped topics are written, if _ACK_EVERY samples on.
+
+        An acknowledgement covers every stamped topic of the head recorded: not while one has no
+        matched publisher, or has one that has not brought its first sample yet (it may come from
+        the publisher's history). The simulator runs at most a few ticks ahead of the
+        acknowledgement, within the loop writers' history: a publisher matched later (another
+        process's, discovered after the driver's) still brings every sample from its first
+        (`_unheard`, at most match_timeout).
+        """
         ticked = self._ticked_by_head[head]
-        written = min(self._written_ns.get(t, stamp) for t in ticked)
-        if written < self._acknowledged_ns[head] + self._ack_step_ns:
+        written_ns = [self._written_ns[t] for t in ticked if t in self._written_ns]
+        if not written_ns:
             return
-        if any(t not in self._written_ns and self._subscriptions[t].get_publisher_count() for t in ticked):
+        written = min(written_ns)
+        if written < self._acknowledged_ns[head] + self._ack_step_ns or self._unheard(head, ticked):
             return
+        self._held_since.pop(head, None)
         self._acknowledged_ns[head] = written
         self._acks[head].publish(Header(stamp=contract.stamp_from_ns(written),
                                         frame_id=self._node.get_fully_qualified_name()))
+
+    def _unheard(self, head: str, ticked: Sequence[str]) -> bool:
+        """Whether the head's acknowledgement waits for a topic's publisher or its first sample (match_timeout at most).
+
+        Past match_timeout the topics still waited for are given up on (`unmatched`, an ERROR in
+        the log): a loop run without one of them (a test's stand-in controller, no state
+        estimator) must not be held until the simulator stops waiting for this recorder. A head
+        that runs in real time is not held back by acknowledgements at all: nothing is waited for.
+        """
+        waiting = [t for t in ticked if t not in self.unmatched
+                   and (not self._publishers[t] or t not in self._written_ns)]
+        if not waiting or head in self._real_time:
+            return False
+        now = time.monotonic()
+        since = self._held_since.setdefault(head, now)
+        if now - since < self._match_timeout:
+            return True
+        for topic in waiting:
+            self.unmatched[topic] = now - since
+        self._node.get_logger().error(
+            f"no publisher of {', '.join(waiting)} matched (or brought its first sample) within {now - since:.1f} s "
+            f"of the recorder's first wish to acknowledge {head}'s samples: acknowledging without them; "
+            "what they publish before the recorder hears them may be missing from the bag")
+        return False
 
     def _flush(self) -> None:
         """Put what was written on disk: a killed recorder's bag then reaches up to here (see `repair`)."""

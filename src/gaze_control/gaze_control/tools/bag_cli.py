@@ -1,7 +1,7 @@
 """`gaze-bag`: record, play and inspect rosbag2 bags of the gaze head.
 
     gaze-bag record --out DIR [--namespace NAME ...] [--topics T ...] [--storage mcap|sqlite3]
-                    [--executor events|single] [--priority N]
+                    [--executor events|single] [--priority N] [--match-timeout SECONDS]
     gaze-bag play DIR [--topics T ...] [--remap FROM TO ...] [--rate R] [--loop] [--wait SECONDS]
     gaze-bag info DIR
     gaze-bag repair DIR
@@ -15,9 +15,11 @@ from a stall before its first sample to its stop, and an end it cannot know, whe
 right after a driver's last sample; the bag keeps both for check_every_tick), gaps in each
 publisher's samples, and publishers of the head's inputs (gaze, look-at and image targets) it
 matched only after they had published (both by the samples' publication sequence numbers, on
-either executor). In lockstep each head's
-simulator waits for it, so it loses nothing; in real time `--priority` runs it SCHED_FIFO (where
-permitted), so that it keeps up with a loop that runs at such a priority itself. A recorder
+either executor). In lockstep each head's simulator waits for it, and it acknowledges nothing
+until it has heard a publisher of each stamped loop topic it records (at most
+bags.MATCH_TIMEOUT s: one never heard is named), so it loses nothing; in real time `--priority`
+runs it SCHED_FIFO (where permitted), so that it keeps up with a loop that runs at such a
+priority itself. A recorder
 killed outright (SIGKILL, power) leaves a bag without its index: `repair` makes it whole up to
 the last half second or so before the kill.
 `play` republishes a bag's messages with their recorded timing divided by R and the recorded QoS;
@@ -46,6 +48,7 @@ from rclpy.utilities import remove_ros_args
 
 from gaze_control.io.bags import (
     DEFAULT_STORAGE,
+    MATCH_TIMEOUT,
     STORAGES,
     BagPlayer,
     BagRecorder,
@@ -113,7 +116,8 @@ def record(options: argparse.Namespace, ros_args: Sequence[str]) -> int:
         print(f"gaze-bag record: {request_realtime_priority(options.priority)}", flush=True)  # before rclpy's threads
     with ros_node("gaze_bag_recorder", ros_args) as (node, stop):
         executor = make_executor(options.executor)
-        with BagRecorder(node, options.out, topics=topics, storage=options.storage) as recorder:
+        with BagRecorder(node, options.out, topics=topics, storage=options.storage,
+                         match_timeout=options.match_timeout) as recorder:
             executor.add_node(node)
             print(f"recording {len(topics)} topics to {options.out} ({options.storage}); Ctrl-C stops",
                   flush=True)
@@ -150,6 +154,10 @@ def report_losses(recorder: BagRecorder) -> None:
     if gaps:
         print("gaze-bag record: LOST samples (gaps in their publishers' sequence numbers): "
               + ", ".join(f"{topic} {count}" for topic, count in gaps.items()), file=sys.stderr)
+    for topic, waited in recorder.unmatched.items():
+        print(f"gaze-bag record: NO PUBLISHER of {topic} was heard within {waited:.1f} s of the head's first samples; "
+              "the lockstep loop was let go on without it, so its samples before the recorder heard it may be "
+              "missing", file=sys.stderr)
     for topic, count in recorder.late:
         print(f"gaze-bag record: MATCHED LATE: a publisher of {topic} had sent {count} sample(s) before the "
               "recorder heard it; they are not in the bag", file=sys.stderr)
@@ -252,6 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
                           help=f"rclpy executor (default {DEFAULT_EXECUTOR}: 18,000 messages/s here; single: 2,700/s)")
     recorder.add_argument("--priority", type=fifo_priority, default=0, metavar="N",
                           help="run SCHED_FIFO at this priority where permitted (0, the default: normal scheduling)")
+    recorder.add_argument("--match-timeout", type=non_negative_number, default=MATCH_TIMEOUT, metavar="SECONDS",
+                          help="lockstep: hold the loop back this long at most for a publisher of each stamped loop "
+                          f"topic recorded (default {MATCH_TIMEOUT:g}; keep it below the driver's stall_resync)")
     recorder.set_defaults(run=record)
     player = commands.add_parser("play", help="republish a bag's messages")
     player.add_argument("bag", type=Path, help="the bag directory (or its .mcap/.db3 file)")
