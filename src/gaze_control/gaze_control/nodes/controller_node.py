@@ -30,7 +30,7 @@ from gaze_control.core.control.hybrid import ActiveLaw, ControlOutput, HybridCon
 from gaze_control.core.model import AxisModel
 from gaze_control.nodes.controller_schema import NODE_NAME, SCHEMA, check, hybrid_config
 from gaze_control.nodes.estimator_schema import initial_model
-from gaze_control.nodes.node_inputs import LoopInput, parse_estimates_or_nan
+from gaze_control.nodes.node_inputs import EstimatesInput, LoopInput
 from gaze_control.nodes.vision_events import GazeEventPublisher
 from gaze_msgs_py import cdr, contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget, TargetBook
@@ -60,8 +60,8 @@ class GazeController(Node):
         self._targets: TargetBook | None = None  # from the first state estimate: hold where the head is
         self._early_targets: list[cdr.JointStateFields] = []
         self._pending: deque[tuple[int, dict[str, contract.JointEstimate]]] = deque()
-        self._input = LoopInput(self, contract.STATE_ESTIMATE, self._sample_ns,
-                                lambda text: self._report_event(DiagnosticStatus.WARN, text))
+        self._input = LoopInput(self, contract.STATE_ESTIMATE, self._sample_ns, self._report_event)
+        self._estimates = EstimatesInput(self, self._report_event)
         self._last: dict[str, ControlOutput] = {}
         self._models: Models = {}
         self._stopped = False
@@ -74,8 +74,7 @@ class GazeController(Node):
         self._status_names = {item: contract.status_name(self, item) for item in (*JOINTS, "event")}
         # Raw as the loop's topics: a target flood (10 kHz) is paid for on the loop's thread.
         self.create_subscription(JointState, contract.GAZE_TARGET, self._on_target, contract.TARGET_QOS, raw=True)
-        self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
-                                 contract.LOOP_QOS)
+        self._estimates.subscribe(self._on_estimates)
         self._input.subscribe(self._on_state)
         self.create_timer(float(self._values["state_timeout"]), self._check_state_age)
         # /head/gaze_events, /head/gaze_settled; in real time off the loop's thread
@@ -129,7 +128,7 @@ class GazeController(Node):
 
     def _on_estimates(self, msg: Float64MultiArray) -> None:
         # A refused message counts all the same (pairing by order); the core falls back on its last usable model.
-        self._pairing.add(parse_estimates_or_nan(msg, self.get_logger()))
+        self._pairing.add(self._estimates.models(msg))
         self._drain()
 
     def _on_state(self, msg: bytes) -> None:

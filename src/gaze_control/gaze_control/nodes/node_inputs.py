@@ -7,6 +7,13 @@ must still be counted, and the cores refuse a NaN model and keep their last usab
 A loop sample goes through a LoopInput: only each joint's next sample is taken (resynchronisation).
 Its subscription is raw: the node decodes the serialized JointState itself (gaze_msgs_py.cdr, a
 sixth of rclpy's conversion to a message object).
+
+Each loop input has one publisher in the suite (LOOP_PUBLISHERS, in the node's namespace); a
+stand-in or a replay alone takes its place. While another publisher is matched besides it, every
+message of the topic is refused and counted ("foreign"), and an ERROR names the nodes the graph
+shows: rclpy 7.1.6's message info carries no publisher gid (source_timestamp, received_timestamp
+and the two sequence numbers only), so no message says whose it is. The matched events keep the
+count for free; the graph is read only while a message is refused, at most every report period.
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.event_handler import QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks
 from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.node import Node
@@ -27,6 +35,15 @@ from gaze_msgs_py import cdr, contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import InvalidMessage
 
+# The suite's node that publishes each loop input (in the subscriber's namespace).
+LOOP_PUBLISHERS = {contract.JOINT_STATES: "gaze_sim", contract.STATE_ESTIMATE: "state_estimator",
+                   contract.PARAMETER_ESTIMATES: "parameter_estimator"}
+Report = Callable[[bytes, str], None]  # a diagnostic: level (DiagnosticStatus.WARN, ERROR), text
+
+
+def _nan_models() -> dict[str, AxisModel]:
+    return {joint: AxisModel.from_sequence((math.nan,) * len(contract.PARAMETERS)) for joint in JOINTS}
+
 
 def parse_estimates_or_nan(msg: Float64MultiArray, logger: RcutilsLogger) -> dict[str, AxisModel]:
     """The model of each joint from a parameter_estimates message; NaN models (logged) if it is refused."""
@@ -34,33 +51,126 @@ def parse_estimates_or_nan(msg: Float64MultiArray, logger: RcutilsLogger) -> dic
         estimates = contract.parse_parameter_estimates(msg)
     except InvalidMessage as error:
         logger.warning(f"parameter estimates refused: {error}")
-        estimates = {joint: (math.nan,) * len(contract.PARAMETERS) for joint in JOINTS}
+        return _nan_models()
     return {joint: AxisModel.from_sequence(values) for joint, values in estimates.items()}
+
+
+class Publishers:
+    """Who publishes one of a node's loop inputs: its matched count, and by the graph, the nodes besides the loop's."""
+
+    def __init__(self, node: Node, topic: str) -> None:
+        self._node = node
+        self.topic = node.resolve_topic_name(topic)  # in the node's namespace, remaps included
+        self.expected = _full_name(node.get_namespace(), LOOP_PUBLISHERS[topic])
+        # Kept by the subscription's matched events (a graph query per message cost 6 us, three a tick):
+        # a publisher is matched before any of its messages is delivered, so none slips through.
+        self.count = 0
+
+    def callbacks(self) -> SubscriptionEventCallbacks:
+        """The event callbacks of the topic's subscription that keep `count`."""
+        return SubscriptionEventCallbacks(matched=self._matched)
+
+    def _matched(self, info: QoSSubscriptionMatchedInfo) -> None:
+        self.count = info.current_count
+
+    def who(self) -> str:
+        """The publishers the graph shows, named (a graph query: not per message)."""
+        names = [_full_name(info.node_namespace, info.node_name)
+                 for info in self._node.get_publishers_info_by_topic(self.topic)]
+        others = [name for name in names if name != self.expected]
+        if not names:
+            return "not in the graph yet"
+        if len(others) < len(names):
+            return f"{', '.join(others) or 'another ' + self.expected} besides the loop's {self.expected}"
+        return f"{', '.join(names)}, none of them the loop's {self.expected}"
+
+
+def _full_name(namespace: str, name: str) -> str:
+    return f"{namespace.rstrip('/')}/{name}"
+
+
+class Refusals:
+    """The reports of a node's refusals on one input, with `counts()` so far, at most every `period` s of wall time.
+
+    A flood of bad messages cannot flood the log and /diagnostics as well.
+    """
+
+    def __init__(self, node: Node, topic: str, report: Report, counts: Callable[[], dict[str, int]],
+                 period: float = 0.2) -> None:
+        self._node = node
+        self._topic = node.resolve_topic_name(topic)
+        self._report = report
+        self._counts = counts
+        self._period = period
+        self._last = -math.inf
+
+    def report(self, why: Callable[[], str], level: bytes = DiagnosticStatus.WARN) -> None:
+        """Report a refusal already counted: `why()` is built only when reported (throttled)."""
+        now = time.monotonic()
+        if now - self._last < self._period:
+            return
+        self._last = now
+        counts = ", ".join(f"{reason} {count}" for reason, count in self._counts().items() if count)
+        text = f"{self._topic}: refused {why()}" + (f" (so far: {counts})" if counts else "")
+        # One call per severity: rclpy refuses a call site that logs at two.
+        if level == DiagnosticStatus.ERROR:
+            self._node.get_logger().error(text)
+        else:
+            self._node.get_logger().warning(text)
+        self._report(level, text)
+
+
+class EstimatesInput:
+    """A node's intake of /head/parameter_estimates: NaN models for a refused message (pairing by order).
+
+    While a publisher besides the loop's is matched, each message is refused (counted, an ERROR
+    naming the others): the cores keep their last usable model meanwhile.
+    """
+
+    def __init__(self, node: Node, report: Report) -> None:
+        self._node = node
+        self.publishers = Publishers(node, contract.PARAMETER_ESTIMATES)
+        self.foreign = 0  # messages refused because a node besides the loop's publishes the topic
+        self._refusals = Refusals(node, contract.PARAMETER_ESTIMATES, report, lambda: {"foreign": self.foreign})
+
+    def subscribe(self, callback: Callable[[Float64MultiArray], None]) -> Subscription:
+        """The node's subscription to the topic (loop QoS), counting the publishers it is matched with."""
+        return self._node.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, callback,
+                                              contract.LOOP_QOS, event_callbacks=self.publishers.callbacks())
+
+    def models(self, msg: Float64MultiArray) -> dict[str, AxisModel]:
+        """The model of each joint from a message; NaN models if it is refused."""
+        publishers = self.publishers.count
+        if publishers > 1:
+            self.foreign += 1
+            self._refusals.report(lambda: f"parameter estimates: {publishers} publishers on the topic, "
+                                  f"{self.publishers.who()}: unknown whose they are", DiagnosticStatus.ERROR)
+            return _nan_models()
+        return parse_estimates_or_nan(msg, self._node.get_logger())
 
 
 class LoopInput:
     """A node's intake of one loop topic: its subscription, the StampGate, and its refusals logged and reported.
 
-    A refused message is dropped and counted (`counts`, by reason); a warning with the counts is
-    logged and reported at most every `report_period` seconds of wall time, so a flood of bad
-    messages cannot flood the log and /diagnostics as well.
+    A refused message is dropped and counted (`counts`, by reason); a warning (an ERROR for a
+    publisher besides the loop's) with the counts is logged and reported at most every
+    `report_period` seconds of wall time (Refusals).
     """
 
-    def __init__(self, node: Node, topic: str, sample_ns: int, report: Callable[[str], None],
-                 report_period: float = 0.2) -> None:
+    def __init__(self, node: Node, topic: str, sample_ns: int, report: Report, report_period: float = 0.2) -> None:
         self._node = node
         self._name = topic  # as the node subscribes it
-        self._topic = node.resolve_topic_name(topic)  # in the node's namespace, remaps included
         self._sample_ns = sample_ns
-        self._report = report
-        self._report_period = report_period
-        self._last_report = -math.inf
+        self._refusals = Refusals(node, topic, report, lambda: self.counts, report_period)
+        self._publishers = Publishers(node, topic)
         self.gate = contract.StampGate(max(1, round(contract.MAX_STAMP_LEAD * 1e9 / sample_ns)))
         self.invalid = 0  # messages refused before the gate: malformed, NaN, unknown joints
-        self.foreign = 0  # messages refused because more than one node publishes the topic
-        # Kept by the subscription's matched events (a graph query per message cost 6 us, three a tick):
-        # a publisher is matched before any of its messages is delivered, so none slips through.
-        self.publishers = 0
+        self.foreign = 0  # messages refused because a node besides the loop's publishes the topic
+
+    @property
+    def publishers(self) -> int:
+        """The publishers matched on the topic."""
+        return self._publishers.count
 
     def subscribe(self, callback: Callable[[bytes], None]) -> Subscription:
         """The node's raw subscription to the topic (JointState, loop QoS), counting the publishers it is matched with.
@@ -68,10 +178,7 @@ class LoopInput:
         The callback gets the serialized message: `decode` it.
         """
         return self._node.create_subscription(JointState, self._name, callback, contract.LOOP_QOS, raw=True,
-                                              event_callbacks=SubscriptionEventCallbacks(matched=self._matched))
-
-    def _matched(self, info: QoSSubscriptionMatchedInfo) -> None:
-        self.publishers = info.current_count
+                                              event_callbacks=self._publishers.callbacks())
 
     @property
     def counts(self) -> dict[str, int]:
@@ -86,13 +193,14 @@ class LoopInput:
     def admit(self, index: int, joints: Sequence[str]) -> frozenset[str]:
         """The joints of sample `index` to take; empty (counted, reported) if the message is refused.
 
-        While more than one publisher is matched on the topic, every message is refused: without
-        message info (the events executor) nobody can tell the loop's from another head's or a replay's.
+        While more than one publisher is matched on the topic, every message is refused (the
+        module's docstring: no message says whose it is), with an ERROR naming the others.
         """
-        publishers = self.publishers
+        publishers = self._publishers.count
         if publishers > 1:
             self.foreign += 1
-            self.refused(f"sample {index}: {publishers} publishers on the topic, unknown which is the loop's")
+            self._refusals.report(lambda: f"sample {index}: {publishers} publishers on the topic, "
+                                  f"{self._publishers.who()}: unknown whose it is", DiagnosticStatus.ERROR)
             return frozenset()
         verdict = self.gate.admit(index, joints, self.clock_index())
         if verdict.refused:
@@ -116,11 +224,4 @@ class LoopInput:
 
     def refused(self, why: str) -> None:
         """Report a refused message, with the counts so far (throttled)."""
-        now = time.monotonic()
-        if now - self._last_report < self._report_period:
-            return
-        self._last_report = now
-        counts = ", ".join(f"{reason} {count}" for reason, count in self.counts.items() if count)
-        text = f"{self._topic}: refused {why}" + (f" (so far: {counts})" if counts else "")
-        self._node.get_logger().warning(text)
-        self._report(text)
+        self._refusals.report(lambda: why)

@@ -150,8 +150,8 @@ class ParameterEstimatorNode(Node):
         if refused or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns):
             self._publish_diagnostics(index)
 
-    def _report_input(self, text: str) -> None:
-        status = contract.diagnostic_status(contract.status_name(self, "input"), DiagnosticStatus.WARN, text, {})
+    def _report_input(self, level: bytes, text: str) -> None:
+        status = contract.diagnostic_status(contract.status_name(self, "input"), level, text, {})
         self._diag_pub.publish(contract.diagnostic_array(self.get_clock().now().nanoseconds, [status]))
 
     def _publish_diagnostics(self, index: int) -> None:

@@ -28,7 +28,7 @@ from gaze_control.nodes.estimator_schema import (
     initial_model,
     kalman_config,
 )
-from gaze_control.nodes.node_inputs import LoopInput, parse_estimates_or_nan
+from gaze_control.nodes.node_inputs import EstimatesInput, LoopInput
 from gaze_msgs_py import contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.lockstep import EstimatesPairing
@@ -57,8 +57,8 @@ class StateEstimatorNode(Node):
         self._pairing: EstimatesPairing[Models] = EstimatesPairing(
             int(self._values["estimates_period"]), lockstep=bool(self._values["lockstep"]))
         self._pending: deque[tuple[int, dict[str, contract.JointSample]]] = deque()
-        self._input = LoopInput(self, contract.JOINT_STATES, self._sample_ns,
-                                lambda text: self._report(self._input.gate.newest or 0, text))
+        self._input = LoopInput(self, contract.JOINT_STATES, self._sample_ns, self._report_input)
+        self._estimates = EstimatesInput(self, self._report_input)
         self._last: dict[str, StateEstimate] = {}
         self._noise_warned: set[str] = set()
         self._estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
@@ -66,8 +66,7 @@ class StateEstimatorNode(Node):
         self._diagnostics = DiagnosticsOut(self._diag_pub, spread=not bool(self._values["lockstep"]))
         self._status_names = {item: contract.status_name(self, item)
                               for item in (*JOINTS, *(f"{joint} noise" for joint in JOINTS), "input")}
-        self.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, self._on_estimates,
-                                 contract.LOOP_QOS)
+        self._estimates.subscribe(self._on_estimates)
         self._input.subscribe(self._on_sample)
 
     def _new_filter(self, joint: str) -> KalmanFilter:
@@ -82,7 +81,7 @@ class StateEstimatorNode(Node):
 
     def _on_estimates(self, msg: Float64MultiArray) -> None:
         # A refused message counts all the same: the pairing is by order, and the filter refuses bad models.
-        self._pairing.add(parse_estimates_or_nan(msg, self.get_logger()))
+        self._pairing.add(self._estimates.models(msg))
         self._drain()
 
     def _on_sample(self, msg: bytes) -> None:
@@ -118,12 +117,15 @@ class StateEstimatorNode(Node):
         if unusual or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns):
             self._report(index, "; ".join(unusual), spread=True)
 
-    def _report(self, index: int, event: str, *, spread: bool = False) -> None:
+    def _report_input(self, level: bytes, text: str) -> None:
+        self._report(self._input.gate.newest or 0, text, level=level)
+
+    def _report(self, index: int, event: str, *, spread: bool = False, level: bytes = DiagnosticStatus.WARN) -> None:
         """The estimator's diagnostics; `spread` over the next samples (real time) when published from a sample."""
         statuses = [self._joint_status(joint, e) for joint, e in self._last.items()]
         statuses += [self._noise_status(joint) for joint in self._last]
         if event:
-            statuses.append((self._status_names["input"], DiagnosticStatus.WARN, event, {}))
+            statuses.append((self._status_names["input"], level, event, {}))
         self._diagnostics.publish(index * self._sample_ns, statuses, spread=spread)
 
     def _joint_status(self, joint: str, e: StateEstimate) -> Status:
