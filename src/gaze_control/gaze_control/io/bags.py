@@ -238,7 +238,9 @@ class BagRecorder:
     the recording is to end); `gaze-bag record` reports them, and the window goes into the bag's
     custom data, which `check_every_tick` holds the bag to. In lockstep nothing is
     lost: the recorder acknowledges on contract.RECORDED what it has written, and the simulator
-    holds its loop back for it. Each publisher's samples are followed by their publication
+    holds its loop back for it; no acknowledgement goes out before it has heard a publisher of
+    each stamped topic it records (`_unheard`: at most `match_timeout`, then `unmatched` names
+    the topic). Each publisher's samples are followed by their publication
     sequence numbers (the message info, on any executor: `_reader`): `late` names the publishers
     of the head's inputs (gaze targets, look-at and image targets) matched after they had
     published (their earlier samples never came), `sequence_gaps` the samples lost in between.
