@@ -187,6 +187,18 @@ def test_real_time_mode_ticks_on_the_wall_clock_and_times_out_a_silent_controlle
         tear_down(sim, commander, spinner)
 
 
+def test_a_real_time_driver_does_not_wait_for_recorders_which_only_acknowledge_in_lockstep(
+        ros_context: Context) -> None:
+    # One parameter file for both modes (the bench's): in real time no recorder acknowledges, so
+    # waiting for one would hold tick 0 for ever.
+    sim, commander, spinner = bring_up(ros_context, lambda t, s: {"pan": 0.0, "tilt": 0.0}, lockstep=False,
+                                       wait_for_recorders=1)
+    try:
+        spin_until(spinner, lambda: sim.tick >= 50)
+    finally:
+        tear_down(sim, commander, spinner)
+
+
 def test_a_loop_that_misses_its_deadlines_latches_zero_current_until_on_time_again(ros_context: Context) -> None:
     """Real time: commands from 20 samples back (a starved controller) are never applied."""
     delay = {"samples": 20}

@@ -178,8 +178,7 @@ class GazeSim(Node):
         """Tick 0, once the awaited readers are there; then the ticking itself."""
         if self._start_timer is None:
             return
-        if (self._state_pub.get_subscription_count() < self._wait_for
-                or self._recorders_matched < int(self._values["wait_for_recorders"])):
+        if self._state_pub.get_subscription_count() < self._wait_for or self._recorders_missing():
             self._report_start_wait()
             return
         self.destroy_timer(self._start_timer)
@@ -195,6 +194,10 @@ class GazeSim(Node):
             self._schedule_ns = time.monotonic_ns()
         self._last_advance_wall = time.monotonic()
         self._publish_sample()
+
+    def _recorders_missing(self) -> bool:
+        """Lockstep: fewer recorders matched than `wait_for_recorders`; real time waits for none (none acknowledge)."""
+        return self._lockstep and self._recorders_matched < int(self._values["wait_for_recorders"])
 
     def _awaited_readers(self) -> str:
         return (f"{self._state_pub.get_subscription_count()} of {self._wait_for} readers of {self._states_topic}, "

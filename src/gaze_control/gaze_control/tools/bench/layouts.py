@@ -120,13 +120,15 @@ class DriverView:
 
 
 class CommanderGate:
-    """Tick 0 waits until the bench's recorder hears the commander, so the bag has every command.
+    """Tick 0 waits until the bench's recorder hears the commander, so both views time the same run.
 
-    The driver waits for its joint_states readers only; a recorder that matched the controller's
-    command publisher later (an isolated lockstep run under load: 2.6 s, 991 ticks, later) lacked
-    the first commands and got the last 10 of them from the commander's history in one burst. The
-    probe on current_command matches in the recorder's participant with the recorder's own
-    subscription; once it has a publisher, the gate joins joint_states as the last awaited reader.
+    The lockstep recorder itself now holds its acknowledgements until it has heard every publisher
+    it records (BagRecorder), so its bag has every command either way; but that hold comes after
+    tick 0 (isolated: about 2 s), which the driver judges and the bag does not (its sample went out
+    before the first command): the driver then read 568 ticks/s where the bag read 736. Held before
+    tick 0, both read 636. The probe on current_command matches in the recorder's participant with
+    the recorder's own subscription; once it has a publisher, the gate joins joint_states as the
+    last awaited reader.
     """
 
     def __init__(self, node: Node) -> None:
