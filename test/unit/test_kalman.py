@@ -81,6 +81,47 @@ def relative_velocity_error(records: list[Record]) -> float:
     return float(np.sqrt(np.mean(error**2)) / np.sqrt(np.mean(speed**2)))
 
 
+def matrix_filter(config: KalmanConfig, model: AxisModel, samples: list[Sample]) -> np.ndarray:
+    """The textbook equations of (13)-(16) in matrix form: x, P = A x + B u, A P A' + Q; then K = P C' / S."""
+    a, b = discrete_model(model, torque_constant=config.torque_constant, sample_time=SAMPLE_TIME)
+    t = SAMPLE_TIME
+    ramp = np.array([[t**3 / 3.0, t**2 / 2.0], [t**2 / 2.0, t]])
+    q = np.zeros((4, 4))
+    q[:2, :2], q[2:, 2:] = (config.torque_noise / model.inertia) ** 2 * ramp, config.disturbance_noise**2 * ramp
+    r = config.measurement_std**2
+    x = np.array([samples[0][1], 0.0, 0.0, 0.0])
+    p = np.diag(np.square([config.measurement_std, config.initial_velocity_std, config.initial_disturbance_std,
+                           config.initial_disturbance_rate_std]))
+    states = [x]
+    for (_, position, current), (_, previous_position, previous_current) in zip(samples[1:], samples):
+        feedforward = feedforward_current(model, position=x[0], velocity=x[1], torque_constant=config.torque_constant,
+                                          speed_threshold=config.coulomb_speed_threshold)
+        x, p = a @ x + b * (current - feedforward), a @ p @ a.T + q
+        gain = p[:, 0] / (p[0, 0] + r)
+        x, p = x + gain * (position - x[0]), p - np.outer(gain, p[0])
+        states.append(x)
+    return np.array(states)
+
+
+@pytest.mark.parametrize("counts", [2**12, 2**17])
+def test_the_filter_computes_the_matrix_equations(counts: int) -> None:
+    """The per-sample arithmetic, written out on floats for speed, is (13)-(16) to rounding."""
+    config = pan_axis("3c").with_changes(encoder_counts=counts, position_noise=1e-4)
+    axis, samples, applied = SimulatedAxis(config, sample_time=SAMPLE_TIME, delay_samples=1, seed=1), [], 0.0
+    for k in range(1500):
+        samples.append((k, axis.measure(), applied))
+        applied = axis.advance(saccade_command(axis, k * SAMPLE_TIME))
+    kalman_config = KalmanConfig(torque_constant=config.plant.torque_constant, encoder_counts=counts,
+                                 position_noise=1e-4)
+    kalman, model = KalmanFilter(kalman_config, sample_time=SAMPLE_TIME), true_model(config.plant)
+    estimates = [kalman.step(*sample, model) for sample in samples]
+    assert all(e.status is KalmanStatus.CORRECTED for e in estimates[1:])
+    found = np.array([[e.position, e.velocity, e.disturbance_torque, e.disturbance_torque_rate] for e in estimates])
+    expected = matrix_filter(kalman_config, model, samples)
+    assert np.max(np.abs(found - expected), axis=0) == pytest.approx(np.zeros(4), abs=1e-9)
+    assert np.max(np.abs(expected[:, 1])) > 1.0  # the run moved: saccades, not a resting axis
+
+
 @pytest.mark.parametrize("plant", PLANTS)
 def test_velocity_is_within_2_percent_rms_during_saccades(plant: str) -> None:
     records = run(pan_axis(plant), 3.0)
