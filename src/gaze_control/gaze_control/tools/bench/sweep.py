@@ -25,6 +25,26 @@ overshoots to the ms (12 bits with 2e-4 rad, 13 and 17 bits without noise: 18 sa
 Measured (main's behaviour, --estimated --seeds 4, both plants, load 4-9): 74 of 1,296 saccades
 fail, against 3.7 for the ideal hold; 12 bits 32 (with 2e-4 rad 22 of 48, 1e-4 rad 10), 13 bits 19
 (2e-4 rad: 12); 14-20 bits 23, all with 2e-4 rad and all but one 1.05-1.06x within 0.05 deg.
+With the Kalman filter on floats (same estimates to 1e-13): 78; the 4 more are one noise-free
+saccade (5c, 13 bits, -30 deg, the same in every seed) that settles 1 ms later, 1.047 -> 1.052x.
+What the 12-13 bit fails are made of, measured here at 12-14 bits with 2e-4 rad, --estimated,
+4 seeds, both plants (40 of 144 fail, 22 at 12 bits, 12 at 13): given the true position and
+velocity instead of the filter's (tau_d still the filter's), 13 fail, none beyond 1.06x (all 30 deg
+or 20 deg at the 5 % margin); the true velocity alone 28; the true position alone 46; the true
+model instead of the estimated one 29. So the 2-4x fails are the state estimate at the end of the
+braking, position and velocity together. A trace (3c, 12 bits, seed 0, +10 deg, true model): the
+estimate, 0.01-0.12 q off (q: a count) 2-5 counts out, runs 0.1-0.14 q ahead once the reading flips into the
+last count; the line law, deadbeat near its origin, answers that with -5 A and then +10 A and puts
+an axis that was stopping 0.04 q from the middle 0.23 q off it. Tried against those 40 (none
+beyond the spread of 4 seeds; 12 seeds where marked, against 124 of 432 unchanged): terminal hold within
+0.35 / 0.25 / 0.15 q instead of 0.5 q 28 / 33 / 37 (12 seeds: 116 / 114 of 432); the hold kept
+at any speed once entered 33 (12 seeds: 126); the hold's current clipped within the stiction 46;
+handover speed 0.2 / 0.5 rad/s 40 / 51; the inner law's lambda 0.2 / 0.08 instead of 0.12 32 / 37
+(12 seeds: 0.2 118, 0.3 141); the quantisation part of the measurement noise scaled by the samples per count
+at the estimated speed (capped 5 / 20 / 100) 38 / 48 / 48; dead reckoning on the model from
+3 / 6 counts out 49 / 56 (true model: 30 against 29); the line law's acceleration within half a
+count capped at 30 / 100 rad/s^2 80 / 45; and never reversing the motion there 36 (12 seeds 123;
+true model 31).
 """
 
 from __future__ import annotations
