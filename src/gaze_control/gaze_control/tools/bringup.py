@@ -42,6 +42,7 @@ heads' drivers on one lockstep clock (`python -m gaze_sim.heads`).
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import tempfile
@@ -153,9 +154,14 @@ class Suite:
         self.groups = processes(self.layout, self.entries)
         self._restarts: dict[str, list[float]] = {}  # per child, the monotonic times it was started again
 
-    def start(self) -> None:
-        """Start every process of the layout, in order (the driver's first)."""
-        self.children = [self._start(group) for group in self.groups]
+    def start(self, params: Sequence[Path] | None = None) -> None:
+        """Start every process of the layout, in order (the driver's first).
+
+        Each is in `children` as soon as it is started: a stop that interrupts the start stops those.
+        """
+        self.children = []
+        for group in self.groups:
+            self.children.append(self._start(group, params))
 
     def _start(self, group: Sequence[NodeEntry], params: Sequence[Path] | None = None, *,
                alone: bool = False) -> Child:
@@ -199,7 +205,7 @@ class Suite:
         driver = any(entry.name == "gaze_sim" for entry in self.groups[index])
         if (driver or self.lockstep) and len(self.groups) > 1:
             stop_children([child for child in self.children if child is not dead])
-            self.children = [self._start(group, params) for group in self.groups]
+            self.start(params)
             why = "the driver's ticks start at 0" if driver else "lockstep pairs estimates by their count"
             return f"started the whole suite again ({why}): {self.describe()}"
         # A parameter estimator started again alone starts from the running controller's estimates:
@@ -233,31 +239,43 @@ def run_in_process(params: Sequence[Path], lockstep: bool, executor: str,
     return run_nodes(factories, args=[sys.argv[0], *runtime], description="gaze suite")
 
 
-def _interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
+class StopSignals:
+    """SIGINT and SIGTERM to the supervisor: the first ends what it does (KeyboardInterrupt); later ones are noted.
+
+    Both set explicitly: started with `&` from a script, SIGINT would be ignored. Once a stop has
+    begun (`stopping`, also for a child's death) a signal raises nothing: a second Ctrl-C during
+    the stop raised in the middle of it (a traceback, the children's order of stopping cut short);
+    the stop goes on, the driver last, and a line says so.
+    """
+
+    def __init__(self) -> None:
+        self.stopping = False
+        signal.signal(signal.SIGINT, self._on_signal)
+        signal.signal(signal.SIGTERM, self._on_signal)
+
+    def _on_signal(self, signum: int, frame: object) -> None:
+        if not self.stopping:
+            self.stopping = True
+            raise KeyboardInterrupt
+        # os.write, not print: a handler that prints while the interrupted code prints fails (reentrant call).
+        os.write(sys.stderr.fileno(), f"gaze-bringup: {signal.Signals(signum).name} again: already stopping "
+                 "(the driver last)\n".encode())
 
 
-def supervise(suite: Suite, respawn: bool = False) -> int:
+def supervise(suite: Suite, respawn: bool = False, signals: StopSignals | None = None) -> int:
     """Start the suite's processes and watch them until one dies (for good) or we are stopped; the exit status."""
-    # Both set explicitly: started with `&` from a script, SIGINT would be ignored.
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
-    try:
-        suite.start()
-    except KeyboardInterrupt:
-        print("gaze-bringup: stopping", flush=True)
-        suite.stop()
-        return 0
-    mode = "lockstep" if suite.lockstep else "real time"
-    print(f"gaze-bringup: started {suite.describe()} ({mode}, layout {suite.layout}) in namespace {suite.namespace}",
-          flush=True)
-    if suite.priority:
-        # Where the nodes run SCHED_FIFO, a death is seen, and a node started again, ahead of
-        # everything else (the children start with normal scheduling: processes.start_child).
-        supervisor = min(99, suite.priority + _SUPERVISOR_ABOVE)
-        print(f"gaze-bringup: supervising with {request_realtime_priority(supervisor)}", flush=True)
+    signals = signals or StopSignals()
     status = 0
-    try:
+    try:  # one try from the first child on: a stop during the start stops those started
+        suite.start()
+        mode = "lockstep" if suite.lockstep else "real time"
+        print(f"gaze-bringup: started {suite.describe()} ({mode}, layout {suite.layout}) in namespace "
+              f"{suite.namespace}", flush=True)
+        if suite.priority:
+            # Where the nodes run SCHED_FIFO, a death is seen, and a node started again, ahead of
+            # everything else (the children start with normal scheduling: processes.start_child).
+            supervisor = min(99, suite.priority + _SUPERVISOR_ABOVE)
+            print(f"gaze-bringup: supervising with {request_realtime_priority(supervisor)}", flush=True)
         with tempfile.TemporaryDirectory(prefix="gaze_bringup_") as scratch:
             while True:
                 while (dead := suite.dead_child(_WAKE_PERIOD)) is None:
@@ -265,6 +283,7 @@ def supervise(suite: Suite, respawn: bool = False) -> int:
                 what = f"gaze-bringup: {dead.name} exited with code {dead.process.returncode}" \
                     f"{exit_description(dead.process.returncode)}, pid {dead.process.pid}"
                 if not (respawn and suite.may_respawn(dead)):
+                    signals.stopping = True
                     print(f"{what}; stopping the rest" + ("" if not respawn else " (not started again: "
                           f"status {_USAGE_ERROR} or {_RESPAWN_LIMIT} restarts within {_RESPAWN_WINDOW:g} s)"),
                           file=sys.stderr, flush=True)
@@ -275,6 +294,7 @@ def supervise(suite: Suite, respawn: bool = False) -> int:
     except KeyboardInterrupt:
         print("gaze-bringup: stopping", flush=True)
     finally:
+        signals.stopping = True
         codes = suite.stop()
     print("gaze-bringup: stopped " + ", ".join(f"{n} ({c})" for n, c in codes.items()), flush=True)
     return status
@@ -351,20 +371,39 @@ def main(argv: Sequence[str] | None = None) -> int:
     die_with_supervisor()  # a container: from now on, also while it looks for a driver below
     # A composed layout's container looks again: discovery may not have shown its supervisor the driver yet.
     entries = tuple(entry for entry in options.nodes if not (options.without_driver and entry.name == DRIVER))
-    # Not when started again in a dead driver's place (driver_check_time 0): that one lingers in the graph.
-    if entries == SUITE:
-        try:
-            refuse_a_running_driver(_driver_check_time(params), options.namespace)
-        except GazeError as error:
-            print(f"gaze-bringup: {error}", file=sys.stderr)
-            return 2
     # Lockstep runs flat out: at real-time priority it would take a whole core from everything else.
     priority = 0 if options.lockstep else options.realtime_priority
-    if options.in_process:
-        return run_in_process(params, options.lockstep, options.executor, entries, priority, options.namespace,
-                              options.cpus)
-    return supervise(Suite(params, options.lockstep, options.executor, entries, layout=options.layout,
-                           priority=priority, namespace=options.namespace), options.respawn)
+    if options.in_process:  # a container's signals come with its nodes (runtime.run_nodes)
+        refused = _look_for_a_driver(entries, params, options.namespace)
+        return refused if refused is not None else run_in_process(
+            params, options.lockstep, options.executor, entries, priority, options.namespace, options.cpus)
+    signals = StopSignals()  # from before the look for a driver (seconds): a stop then ends it there
+    try:
+        refused = _look_for_a_driver(entries, params, options.namespace)
+        return refused if refused is not None else supervise(
+            Suite(params, options.lockstep, options.executor, entries, layout=options.layout, priority=priority,
+                  namespace=options.namespace), options.respawn, signals)
+    except KeyboardInterrupt:  # supervise lets none out once it starts a child
+        print("gaze-bringup: stopped before starting any node", flush=True)
+        return 0
+
+
+def _look_for_a_driver(entries: Sequence[NodeEntry], params: Sequence[Path], namespace: str) -> int | None:
+    """Exit status 2 (said why) where a driver of the head runs already on this domain; None where none does.
+
+    Only for the whole suite: not when started again in a dead driver's place (driver_check_time 0),
+    where that one lingers in the graph.
+    """
+    check_time = _driver_check_time(params)
+    if tuple(entries) != SUITE or check_time <= 0:
+        return None
+    print(f"gaze-bringup: looking for a running driver of {namespace} ({check_time:g} s)", flush=True)
+    try:
+        refuse_a_running_driver(check_time, namespace)
+    except GazeError as error:
+        print(f"gaze-bringup: {error}", file=sys.stderr)
+        return 2
+    return None
 
 
 if __name__ == "__main__":
