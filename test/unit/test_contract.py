@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import fields
 
 import pytest
@@ -100,6 +101,19 @@ def test_parameter_estimates_round_trip_with_labelled_layout() -> None:
     assert contract.parse_parameter_estimates(msg) == estimates
     with pytest.raises(InvalidMessage, match="layout.dim"):
         contract.parse_parameter_estimates(Float64MultiArray(data=[1.0] * 10))
+
+
+@pytest.mark.parametrize(("index", "value", "allowed"), [(0, 1e300, r"\[1e-06, 10\] kg m\^2"),
+                                                          (6, -1.0, r"\[0, 100\] N m s/rad"),
+                                                          (9, -1e3, r"\[-100, 100\] N m")])
+def test_parameter_estimates_outside_the_models_ranges_are_refused_naming_joint_parameter_and_range(
+        index: int, value: float, allowed: str) -> None:
+    estimates = {"pan": [0.026, 0.05, 0.2, 0.15, 0.1], "tilt": [0.015, 0.04, 0.05, 0.15, 0.12]}
+    joint, name = ("pan", "tilt")[index // 5], contract.PARAMETERS[index % 5]
+    estimates[joint][index % 5] = value  # finite: a model of 1e300 inertia was taken and drove the head at 10 A
+    message = rf"data\[{index}\] \({joint} {name}\) is {re.escape(repr(value))}; allowed: {allowed}"
+    with pytest.raises(InvalidMessage, match=message):
+        contract.parse_parameter_estimates(contract.parameter_estimates_message(estimates))
 
 
 def test_the_wire_order_of_parameters_is_the_field_order_of_the_model() -> None:

@@ -31,6 +31,7 @@ from std_msgs.msg import Bool, Float64MultiArray, Header, Int8MultiArray, MultiA
 
 from gaze_msgs_py.cdr import JointStateFields, encode_joint_state
 from gaze_msgs_py.errors import InvalidMessage, InvalidName
+from gaze_msgs_py.wire import MODEL_RANGES
 from gaze_msgs_py.wire import PARAMETERS as PARAMETERS  # re-exported: the wire order
 
 if TYPE_CHECKING:
@@ -619,6 +620,12 @@ def parse_parameter_estimates(msg: Float64MultiArray) -> dict[str, tuple[float, 
             f"{PARAMETER_ESTIMATES}: layout.dim is {dims}, expected [('joint', {len(JOINTS)}), ('parameter', {width})]"
         )
     data = _check_array(msg.data, "data", width * len(JOINTS), PARAMETER_ESTIMATES, optional=False)
+    # Finite is not enough: a model of 1e300 inertia, taken as usable, drove the head at full current.
+    for index, value in enumerate(data):
+        joint, name = JOINTS[index // width], PARAMETERS[index % width]
+        if not MODEL_RANGES[name].contains(value):
+            raise InvalidMessage(f"{PARAMETER_ESTIMATES}: data[{index}] ({joint} {name}) is {value!r}; "
+                                 f"allowed: {MODEL_RANGES[name]}")
     return {joint: tuple(data[i * width:(i + 1) * width]) for i, joint in enumerate(JOINTS)}
 
 

@@ -8,10 +8,20 @@ from __future__ import annotations
 
 from gaze_msgs_py.ranges import Range
 
-__all__ = ["ENCODER_COUNTS", "PARAMETERS", "POSITION_NOISE"]
+__all__ = ["ENCODER_COUNTS", "MODEL_RANGES", "PARAMETERS", "POSITION_NOISE"]
 
 # The five parameters of eq. (5) per joint on /head/parameter_estimates, and in every array of them.
 PARAMETERS: tuple[str, ...] = ("inertia", "viscous_friction", "spring", "coulomb_friction", "unbalance_torque")
+# What each of them may be: the cores and the node schemas check against these, the parameter
+# estimator's estimates stay within them (its bounds lie inside), and a message of estimates
+# outside them is no camera head's (contract.parse_parameter_estimates refuses it).
+MODEL_RANGES = {
+    "inertia": Range(1e-6, 10.0, "kg m^2"),
+    "viscous_friction": Range(0.0, 100.0, "N m s/rad"),
+    "spring": Range(0.0, 100.0, "N m/rad"),
+    "coulomb_friction": Range(0.0, 100.0, "N m"),
+    "unbalance_torque": Range(-100.0, 100.0, "N m"),
+}
 
 # The driver's encoder, which the cores that read its positions are configured with: the ranges
 # of the parameters gaze_msgs_py.limits.ENCODER declares alike in every such node.

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from gaze_msgs_py.ranges import Range
-from gaze_msgs_py.wire import ENCODER_COUNTS, PARAMETERS, POSITION_NOISE
+from gaze_msgs_py.wire import ENCODER_COUNTS, MODEL_RANGES, PARAMETERS, POSITION_NOISE
 
 __all__ = [
     "DELAY_SAMPLES",
@@ -37,13 +37,6 @@ __all__ = [
 PARAMETER_NAMES = PARAMETERS
 
 # Any plausible head, true or estimated: initial guesses, the estimators' bounds, the simulated plant.
-MODEL_RANGES = {
-    "inertia": Range(1e-6, 10.0, "kg m^2"),
-    "viscous_friction": Range(0.0, 100.0, "N m s/rad"),
-    "spring": Range(0.0, 100.0, "N m/rad"),
-    "coulomb_friction": Range(0.0, 100.0, "N m"),
-    "unbalance_torque": Range(-100.0, 100.0, "N m"),
-}
 TORQUE_CONSTANT = Range(1e-6, 100.0, "N m/A")  # k_m
 SAMPLE_TIME = Range(1e-4, 0.1, "s")  # T of the driver, shared by every node
 DELAY_SAMPLES = Range(0, 10, "samples", integer=True)  # actuation delay of the driver

@@ -94,6 +94,7 @@ _CHECK_PERIOD = 0.02  # [s] between looks at what a case waits for
 _BURST = 100  # a flood's messages at most between two spins of the monitor
 _AT_TARGET = math.radians(0.5)  # [rad] on every joint: the head is at its target
 _SETTLE_TICKS = 300  # that many ticks in a row at the target: settled there
+_HOLD_WINDOW = 500  # [ticks] before a fault: the hold's own peak current, the reference for the peak after it
 _HOGS = 2  # busy processes, as many as the machine has cores here
 # The monitor keeps every sample DDS delivers (a keep-last reader would drop them when it stalls).
 _MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=contract.LOOP_QOS.reliability,
@@ -558,6 +559,7 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
     notes = [f"measured from {source}: " + (f"it lacks {result.lost} of the {last_due - fault_tick + 1} ticks "
                                              "from the fault on" if result.lost else "every tick from the fault on")]
     result.peak_current = max(abs(trace.applied[k][j]) for k in ticks for j in JOINTS)
+    notes += _hold_before(trace, fault_tick)
     if case.zero_current:
         notes += _time_to_zero(case, harness, trace, fault_tick, result)
     result.past_target_deg = math.degrees(max(abs(trace.positions[k][j] - target[j]) for k in ticks for j in JOINTS))
@@ -576,6 +578,20 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
                             + ([] if flowing else [f"{live.commands - commands_before} commands in 5 s after"]))
     result.errors = sorted(set(harness.trace.errors))
     return result
+
+
+def _hold_before(trace: Trace, fault_tick: int) -> list[str]:
+    """The note of the peak |current| of the hold itself in the _HOLD_WINDOW ticks before the fault.
+
+    The reference for the peak after it: holding HOLD, tilt steps between two encoder counts
+    with spikes of 1.2-1.7 A (main since fb019f5's aim at the middle of the good readings, kept by
+    7164f38), with or without a fault. Said only where every sample of that window holds HOLD.
+    """
+    before = [k for k in range(fault_tick - _HOLD_WINDOW, fault_tick) if k in trace.applied]
+    if len(before) < _HOLD_WINDOW // 2 or not all(_at(trace.positions[k], HOLD) for k in before):
+        return []
+    peak = max(abs(trace.applied[k][j]) for k in before for j in JOINTS)
+    return [f"the hold's own peak current in the {_HOLD_WINDOW} ticks before the fault: {peak:.2f} A"]
 
 
 def _time_to_zero(case: Case, harness: Harness, trace: Trace, fault_tick: int, result: Result) -> list[str]:
@@ -688,16 +704,35 @@ def _state_estimate(kind: str) -> Callable[[int], JointState]:
     return make
 
 
+_ESTIMATE_KINDS = ("nan", "inf", "1e300", "empty", "wrong_length", "layout")  # of bad parameter estimates
+
+
 def _estimates(kind: str) -> Callable[[int], Float64MultiArray]:
+    """Parameter estimates of one kind of bad (_ESTIMATE_KINDS): values, arrays, layout."""
     def make(k: int) -> Float64MultiArray:
-        if kind == "nan":
-            return contract.parameter_estimates_message({j: (math.nan,) * 5 for j in JOINTS})
-        layout = MultiArrayLayout(dim=[MultiArrayDimension(label="joint", size=2, stride=4)])
-        return Float64MultiArray(layout=layout, data=[1.0, 2.0, 3.0])
+        if kind in ("nan", "inf", "1e300"):  # 1e300: finite, but no inertia or friction of a camera head
+            return contract.parameter_estimates_message({j: (float(kind),) * len(contract.PARAMETERS)
+                                                         for j in JOINTS})
+        msg = contract.parameter_estimates_message({j: (0.01,) * len(contract.PARAMETERS) for j in JOINTS})
+        if kind == "empty":
+            msg.data = []
+        elif kind == "wrong_length":
+            msg.data = msg.data[:-1]  # the layout says 2 x 5
+        elif kind == "layout":
+            msg.layout = MultiArrayLayout(dim=[MultiArrayDimension(label="joint", size=2, stride=4)])
+            msg.data = [1.0, 2.0, 3.0]
+        return msg
     return make
 
 
+# A gaze target that is not HOLD: where a bad one taken would drive the head.
+_ELSEWHERE = {"pan": math.radians(-20.0), "tilt": math.radians(-20.0)}
+# Of bad gaze targets, each refused whole: values, arrays, joints (a stamp says when a target holds: _stamped_targets).
+_TARGET_KINDS = ("nan", "inf", "1e300", "empty", "wrong_length", "unknown_joint", "unknown_and_known")
+
+
 def _targets(kind: str) -> Callable[[int], JointState]:
+    """Gaze targets of one kind (_TARGET_KINDS; "flood": HOLD itself) that must change nothing."""
     def make(k: int) -> JointState:
         if kind == "flood":
             return contract.gaze_target_message({j: GazeTarget(p) for j, p in HOLD.items()})
@@ -707,8 +742,58 @@ def _targets(kind: str) -> Callable[[int], JointState]:
             msg.name, msg.position = [], []
         elif kind == "unknown_joint":
             msg.name = ["roll"]
+        elif kind == "wrong_length":  # two names, one position
+            msg.name, msg.position = ["pan", "tilt"], [_ELSEWHERE["pan"]]
+        elif kind == "unknown_and_known":  # a known joint beside an unknown one: refused whole, not in part
+            msg.name, msg.position = ["pan", "roll"], [_ELSEWHERE["pan"], 0.0]
         return msg
     return make
+
+
+_PARTIAL_TARGET = {"pan": HOLD["pan"], "tilt": HOLD["tilt"] + math.radians(1.0)}  # tilt alone moved by 1 deg
+
+
+def _partial_target(k: int) -> JointState:
+    """A gaze target of tilt alone (a partial joint list: valid, pan keeps its target)."""
+    return contract.gaze_target_message({"tilt": GazeTarget(_PARTIAL_TARGET["tilt"])})
+
+
+def _stamped_targets(kind: str) -> Callable[[int], JointState]:
+    """Gaze targets elsewhere stamped far in the future ("future"), or HOLD with repeated and out-of-order stamps.
+
+    A future stamp holds from then on, not now; a past one at once.
+    """
+    def make(k: int) -> JointState:
+        if kind == "future":
+            return contract.gaze_target_message({j: GazeTarget(p) for j, p in _ELSEWHERE.items()},
+                                                (k + 10**6) * 1_000_000)
+        stamp = {0: k, 1: k, 2: k - 50}[k % 3]  # the same stamp twice, then an older one
+        return contract.gaze_target_message({j: GazeTarget(p) for j, p in HOLD.items()}, max(stamp, 1) * 1_000_000)
+    return make
+
+
+def _garbage_status(kind: str, k: int) -> DiagnosticArray:
+    """/diagnostics from another node with a status named like the driver's or the controller's, values garbage.
+
+    Read by the controller's gaze events (the driver's statuses: a fault event on ERROR), a
+    parameter estimator waiting for its seed (the controller's estimate.* values) and the fault
+    suite's own monitor (the driver's counts).
+    """
+    driver = f"{contract.status_prefix(contract.DEFAULT_NAMESPACE, 'gaze_sim')}: driver"
+    controller = f"{contract.status_prefix(contract.DEFAULT_NAMESPACE, 'gaze_controller')}: pan"
+    garbage = {"nan": "nan", "1e300": "1e300", "text": "not a number", "negative": "-5"}
+    if kind == "wrong_keys":
+        values: dict[str, object] = {"no such key": "x", "": "", "estimate": "1.0"}
+    else:
+        value = garbage[kind]
+        values = {**{key: value for key in ("dropped_ticks", "judged_ticks", "late_commands", "overrun_fault")},
+                  **{f"estimate.{name}": value for name in contract.PARAMETERS}}
+    statuses = [contract.diagnostic_status(name, DiagnosticStatus.ERROR, f"injected {kind}", values)
+                for name in (driver, controller)]
+    return contract.diagnostic_array(k * 1_000_000, statuses)
+
+
+_STATUS_KINDS = ("nan", "1e300", "text", "negative", "wrong_keys")
 
 
 
@@ -1333,14 +1418,32 @@ def _cases() -> list[Case]:
                       f"is waited for at most stall_resync, {_STALL_RESYNC:g} s here); the head stays calm",
                       _flood(contract.RECORDED, _every_kind(_stray_ack, ("stale", "future")), 1.0, 100.0,
                              contract.RECORDED_QOS), _calm))
-    for kind in ("nan", "layout"):
+    for kind in _ESTIMATE_KINDS:
         cases.append(Case(f"parameter_estimates {kind}", f"{kind} parameter estimates, 1 kHz for 1 s",
                           "refused: the last usable model kept; the head stays calm",
                           _flood(contract.PARAMETER_ESTIMATES, _estimates(kind), 1.0, 1000.0), _calm))
-    for kind in ("nan", "inf", "1e300", "empty", "unknown_joint"):
+    for kind in _TARGET_KINDS:
         cases.append(Case(f"gaze_target {kind}", f"{kind} gaze targets, 100 Hz for 1 s",
                           "refused, the last valid target kept", _flood(contract.GAZE_TARGET, _targets(kind), 1.0,
                                                                         100.0, contract.TARGET_QOS), _calm))
+    cases.append(Case("gaze_target partial", "gaze targets of tilt alone (a partial joint list, tilt 1 deg on), "
+                      "100 Hz for 1 s", "taken for tilt, pan keeps its target; the head goes there calmly",
+                      _flood(contract.GAZE_TARGET, _partial_target, 1.0, 100.0, contract.TARGET_QOS), _calm,
+                      target=_PARTIAL_TARGET))
+    cases.append(Case("gaze_target future", "gaze targets 40 deg off stamped 1e6 s in the future, 100 Hz for 1 s",
+                      "kept for their time (not acted on now); the head holds its target",
+                      _flood(contract.GAZE_TARGET, _stamped_targets("future"), 1.0, 100.0, contract.TARGET_QOS),
+                      _calm))
+    cases.append(Case("gaze_target repeated and out of order", "gaze targets with repeated and out-of-order stamps "
+                      "(the same stamp twice, then one 50 ms older, in turn), 100 Hz for 1 s",
+                      "taken (a past stamp holds at once); the head holds its target",
+                      _flood(contract.GAZE_TARGET, _stamped_targets("past"), 1.0, 100.0, contract.TARGET_QOS), _calm))
+    cases.append(Case("diagnostics garbage", "/diagnostics from another node: statuses named like the driver's and "
+                      f"the controller's, ERROR, values of every kind of garbage ({', '.join(_STATUS_KINDS)}, in "
+                      "turn), 1 kHz for 1 s", "no node dies or takes them as numbers (a driver-named ERROR is "
+                      "a gaze fault event: a status is its node's by name); the head stays calm; the loop goes on",
+                      _flood(contract.DIAGNOSTICS, _every_kind(_garbage_status, _STATUS_KINDS), 1.0, 1000.0,
+                             contract.DIAGNOSTICS_QOS), _calm))
     cases.append(Case("gaze_target flood", "10 kHz of targets (as fast as one Python publisher goes) for 5 s",
                       "the loop stays on time; the head holds", _flood(contract.GAZE_TARGET, _targets("flood"), 5.0,
                                                                        10000.0, contract.TARGET_QOS), _calm))
