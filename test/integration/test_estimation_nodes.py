@@ -398,6 +398,30 @@ def test_a_seeded_estimator_publishes_nothing_before_the_controllers_estimates_c
         bench.close()
 
 
+@pytest.mark.parametrize("garbage", ["nan", "1e300", "not a number", "-5", None])  # None: wrong keys
+def test_a_seeded_estimator_refuses_garbage_in_a_status_named_like_its_controllers_and_starts_from_its_guesses(
+        ros_context: Context, garbage: str | None) -> None:
+    bench = _SeedBench(ros_context, [Parameter("seed_timeout", value=60.0)])
+    values = {"estimate": "0.1", "no such key": ""} if garbage is None else \
+        {f"estimate.{name}": garbage for name in contract.PARAMETERS}
+    try:
+        spin_until(bench.executor, lambda: bench.states.get_subscription_count() > 0 and bench.status
+                   .get_subscription_count() > 0, what="the estimator's readers")
+        guesses = {j: bench.estimator.models[j].as_tuple() for j in JOINTS}
+        bench.status.publish(contract.diagnostic_array(0, [contract.diagnostic_status(
+            f"{contract.status_prefix('/head', 'gaze_controller')}: {j}", DiagnosticStatus.OK, "garbage", values)
+            for j in JOINTS]))
+        for _ in range(500):  # refused, taken as no seed: its guesses go out with its next samples
+            if bench.estimates:
+                break
+            bench.feed(10)
+        assert bench.estimates, f"no estimates in 5000 samples after a status of {garbage!r} estimates"
+        assert bench.estimates[0] == guesses, "the first estimates published are not the estimator's guesses"
+        assert all(math.isfinite(v) for model in bench.estimates for values in model.values() for v in values)
+    finally:
+        bench.close()
+
+
 def test_a_seeded_estimator_without_a_controller_starts_from_its_guesses_after_seed_timeout(
         ros_context: Context) -> None:
     bench = _SeedBench(ros_context, [Parameter("seed_timeout", value=0.5)])
