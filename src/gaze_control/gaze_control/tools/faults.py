@@ -51,6 +51,7 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import HistoryPolicy, QoSProfile
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
 
@@ -796,6 +797,11 @@ def _garbage_status(kind: str, k: int) -> DiagnosticArray:
 _STATUS_KINDS = ("nan", "1e300", "text", "negative", "wrong_keys")
 
 
+def _foreign_clock(kind: str, k: int) -> Clock:
+    """/clock from a second publisher: a time far ahead of the loop's ("future"), or 0."""
+    return contract.clock_message((k + 10**6) * 1_000_000 if kind == "future" else 0)
+
+
 
 
 def _flood(topic: str, make: Callable[[int], object], seconds: float, rate: float,
@@ -1421,7 +1427,8 @@ def _cases() -> list[Case]:
     for kind in _ESTIMATE_KINDS:
         cases.append(Case(f"parameter_estimates {kind}", f"{kind} parameter estimates, 1 kHz for 1 s",
                           "refused: the last usable model kept; the head stays calm",
-                          _flood(contract.PARAMETER_ESTIMATES, _estimates(kind), 1.0, 1000.0), _calm))
+                          _flood(contract.PARAMETER_ESTIMATES, _estimates(kind), 1.0, 1000.0), _calm,
+                          quick=kind == "1e300"))  # finite, and once taken as a model: 10 A
     for kind in _TARGET_KINDS:
         cases.append(Case(f"gaze_target {kind}", f"{kind} gaze targets, 100 Hz for 1 s",
                           "refused, the last valid target kept", _flood(contract.GAZE_TARGET, _targets(kind), 1.0,
@@ -1438,6 +1445,12 @@ def _cases() -> list[Case]:
                       "(the same stamp twice, then one 50 ms older, in turn), 100 Hz for 1 s",
                       "taken (a past stamp holds at once); the head holds its target",
                       _flood(contract.GAZE_TARGET, _stamped_targets("past"), 1.0, 100.0, contract.TARGET_QOS), _calm))
+    cases.append(Case("clock second publisher", "a second publisher on /clock (lockstep: every node but the "
+                      "driver runs on it), 1e6 s ahead and 0, in turn, 100 Hz for 1 s",
+                      "the driver's ERROR names the second clock; the head stays calm; the loop goes on",
+                      _flood(contract.CLOCK, _every_kind(_foreign_clock, ("future", "zero")), 1.0, 100.0,
+                             contract.CLOCK_QOS),
+                      lambda r: _calm(r) and any(f"publishes {contract.CLOCK}" in e for e in r.errors)))
     cases.append(Case("diagnostics garbage", "/diagnostics from another node: statuses named like the driver's and "
                       f"the controller's, ERROR, values of every kind of garbage ({', '.join(_STATUS_KINDS)}, in "
                       "turn), 1 kHz for 1 s", "no node dies or takes them as numbers (a driver-named ERROR is "
