@@ -195,3 +195,15 @@ def test_a_target_beyond_a_full_turn_is_refused_even_when_clamping() -> None:
     book = TargetBook(LIMITS, {}, clamp=True)
     with pytest.raises(InvalidMessage, match=r"rad is outside \[-1.5000, 1.5000\] rad for joint pan$"):
         book.update(target(["pan"], [1e300]))
+
+
+@pytest.mark.parametrize("value", [1e300, -1e7, math.nan])
+def test_a_look_at_point_of_garbage_coordinates_is_refused_naming_the_field_and_range(value: float) -> None:
+    from gaze_msgs_py import vision_contract
+
+    # Finite is not enough: a point of 1e300 in every field is a direction (45 deg of pan) and drove the head there.
+    msg = vision_contract.point_target_message(vision_contract.HEAD_BASE, (value, value, value))
+    with pytest.raises(InvalidMessage, match=r"look_at: point.x is .*; allowed: a finite number within \+-1e\+06"):
+        vision_contract.parse_point_target(msg, contract.LOOK_AT)
+    far = vision_contract.point_target_message(vision_contract.HEAD_BASE, (1e6, -1e6, 0.0))
+    assert vision_contract.parse_point_target(far, contract.LOOK_AT).point == (1e6, -1e6, 0.0)

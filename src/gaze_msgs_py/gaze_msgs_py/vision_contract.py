@@ -68,6 +68,11 @@ class PointTarget:
     point: tuple[float, float, float]
 
 
+# [m, or px] A coordinate beyond this is garbage, no object the head can look at: a look-at point of
+# 1e300 in every field is a direction all the same (45 deg of pan), and drove the head there.
+MAX_COORDINATE = 1e6
+
+
 def parse_point_target(msg: PointStamped, topic: str) -> PointTarget:
     """The message's frame, stamp and point; InvalidMessage naming the field otherwise."""
     frame = msg.header.frame_id.strip()
@@ -75,8 +80,9 @@ def parse_point_target(msg: PointStamped, topic: str) -> PointTarget:
         raise InvalidMessage(f"{topic}: header.frame_id is empty; allowed: {HEAD_BASE} or a camera's name")
     point = (float(msg.point.x), float(msg.point.y), float(msg.point.z))
     for axis, value in zip("xyz", point):
-        if not math.isfinite(value):
-            raise InvalidMessage(f"{topic}: point.{axis} is {value}; allowed: a finite number")
+        if not math.isfinite(value) or abs(value) > MAX_COORDINATE:
+            raise InvalidMessage(f"{topic}: point.{axis} is {value}; allowed: a finite number within "
+                                 f"+-{MAX_COORDINATE:g}")
     return PointTarget(frame, contract.stamp_to_ns(msg.header.stamp), point)
 
 

@@ -68,7 +68,7 @@ from gaze_control.io.bags import (
 from gaze_control.tools.bringup import AUX_CONTAINER, CONTAINER, DEFAULT_PRIORITY, Suite
 from gaze_control.tools.fault_trigger import NEWEST_QOS
 from gaze_control.tools.processes import child_environment
-from gaze_msgs_py import contract
+from gaze_msgs_py import contract, vision_contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget
 from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.runtime import make_executor
@@ -677,13 +677,26 @@ def _every_kind(make: Callable[[str, int], object], kinds: Sequence[str]) -> Cal
     return next_message
 
 
-def _bad_point(kind: str, k: int) -> PointStamped:
-    """A look-at or image target of one kind of bad: values not finite or far out, or a stamp from the future."""
-    msg = PointStamped()
-    msg.header.stamp = contract.stamp_from_ns((k + 10**6) * 1_000_000 if kind == "future" else k * 1_000_000)
-    value = {"nan": math.nan, "inf": math.inf, "1e300": 1e300}.get(kind, 1.0)
-    msg.point.x, msg.point.y, msg.point.z = value, value, value
-    return msg
+# The camera look-at and image targets centre (config/cameras_3c.yaml's default_camera) and its image centre.
+_CENTRED_CAMERA, _IMAGE_CENTRE = "tele", (719.5, 539.5)
+_POINT_KINDS = ("nan", "inf", "1e300", "future", "repeated", "out_of_order")  # of bad look-at and image targets
+
+
+def _bad_point(topic: str, kind: str, k: int) -> PointStamped:
+    """A look-at or image target of one kind of bad (_POINT_KINDS) in a frame the vision node knows.
+
+    Values not finite or far out; or where the head looks now (the image centre, a point on the
+    centred camera's axis) stamped from the future, repeatedly (one stamp for 100 samples), or
+    out of order (200 samples back after newer ones).
+    """
+    stamp = {"future": k + 10**6, "repeated": k // 100 * 100, "out_of_order": k - 200}.get(kind, k)
+    image = topic == contract.IMAGE_TARGET
+    # Where the head looks now: 2 m along the camera's optical axis (z of its optical frame), or its image centre.
+    here = (*_IMAGE_CENTRE, 0.0) if image else (0.0, 0.0, 2.0)
+    value = {"nan": math.nan, "inf": math.inf, "1e300": 1e300}.get(kind)
+    point = here if value is None else (value, value, value)
+    frame = _CENTRED_CAMERA if image or value is None else vision_contract.HEAD_BASE
+    return vision_contract.point_target_message(frame, point, max(stamp, 0) * 1_000_000)
 
 
 def _stray_ack(kind: str, k: int) -> Header:
@@ -1415,10 +1428,11 @@ def _cases() -> list[Case]:
                           partial(_bad_loop_message, contract.CURRENT_COMMAND), _KINDS), 1.0, 1000.0),
                       lambda r: r.past_limit_deg == 0.0 and r.past_target_deg < 1.0, zero_current=True))
     for topic in (contract.LOOK_AT, contract.IMAGE_TARGET):
-        kinds = ("nan", "inf", "1e300", "future")
-        cases.append(Case(f"{topic} every kind", f"{topic} targets of every kind of bad ({', '.join(kinds)}, in "
-                          "turn), 100 Hz for 1 s", "refused; the head stays calm",
-                          _flood(topic, _every_kind(_bad_point, kinds), 1.0, 100.0, contract.TARGET_QOS), _calm))
+        cases.append(Case(f"{topic} every kind", f"{topic} targets of every kind of bad ({', '.join(_POINT_KINDS)}, "
+                          "in turn; the stamps' kinds where the head looks), 100 Hz for 1 s",
+                          "refused, or (a stamp in the past) taken where the head looks; the head stays calm",
+                          _flood(topic, _every_kind(partial(_bad_point, topic), _POINT_KINDS), 1.0, 100.0,
+                                 contract.TARGET_QOS), _calm))
     cases.append(Case("recorded stray", "a stray recorder's acknowledgements on /head/recorded (stamps at 0 and from "
                       "the future, in turn), 100 Hz for 1 s", "the lockstep loop goes on (a recorder that stays behind "
                       f"is waited for at most stall_resync, {_STALL_RESYNC:g} s here); the head stays calm",
