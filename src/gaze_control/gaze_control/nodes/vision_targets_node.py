@@ -86,6 +86,19 @@ class VisionTargets(Node):
             samples = contract.parse_joint_states(fields)
         except InvalidMessage:
             return  # the estimators report bad joint states; here a gap in the history
+        # A stamp from the future (another head, a replay, a clock jump) would become the newest
+        # sample, and the history skips every genuine one older than it: refused by the clock, as the
+        # loop nodes' StampGate does; one taken before the clock ran is forgotten once it does.
+        now = self.get_clock().now().nanoseconds
+        ahead = now + round(contract.MAX_STAMP_LEAD * 1e9)
+        if now > 0 and fields.stamp_ns > ahead:
+            self.get_logger().warning(f"{contract.JOINT_STATES}: refused a sample "
+                                      f"{(fields.stamp_ns - now) * 1e-9:.3f} s ahead of this node's clock",
+                                      throttle_duration_sec=1.0)
+            return
+        newest = self._history.newest
+        if now > 0 and newest is not None and newest[0] > ahead:
+            self._history = JointHistory(float(self._values["history"]))
         if "pan" in samples and "tilt" in samples:
             self._history.add(fields.stamp_ns, samples["pan"].position,
                               samples["tilt"].position)
