@@ -1129,10 +1129,12 @@ def _stop_under_hogs(stop: signal.Signals) -> Callable[[Harness], None]:
             done = harness.try_spin_until(
                 lambda: bringup.process.poll() is not None and not any(alive(pid) for pid in pids), 10.0)
             after = time.monotonic() - sent_at
-        harness.checks["stopped"] = done and after <= 3.0 and bringup.process.returncode == 0
+        traceback = "Traceback" in bringup.text()  # a stop is one line of the bring-up's, not a traceback of anyone's
+        harness.checks["stopped"] = done and after <= 3.0 and bringup.process.returncode == 0 and not traceback
         harness.notes.append(f"bring-up exited with {bringup.process.returncode} and its {len(pids)} node processes "
                              f"were gone {after:.2f} s after {stop.name} (load average {load:.1f})" if done
                              else f"still running 10 s after {stop.name}")
+        harness.notes.append("a TRACEBACK in the output" if traceback else "no traceback in the output")
     return inject
 
 
@@ -1399,7 +1401,8 @@ def _kill_cases() -> list[Case]:
     for stop in (signal.SIGINT, signal.SIGTERM):
         cases.append(Case(
             f"{stop.name} under CPU hog", f"{stop.name} to gaze-bringup (isolated) while {_HOGS} busy processes run",
-            "everything stopped within 3 s, exit 0", _stop_under_hogs(stop), _found("stopped"), recovers=False,
+            "everything stopped within 3 s, exit 0, no traceback", _stop_under_hogs(stop), _found("stopped"),
+            recovers=False,
             lockstep=False, bringup=("--isolated",), watch=False))
     return cases
 
