@@ -1314,6 +1314,30 @@ def _call(harness: Harness, node: str, service: str, kind: type[Any], request: A
         harness.node.destroy_client(client)
 
 
+def _plausible(topic: str) -> Callable[[int], object]:
+    """Messages a second publisher sends that no check of a value can tell from the loop's own.
+
+    Stamped with the sample the monitor saw last; joint states at HOLD, estimates a radian off it,
+    parameter estimates of ten times a head's model (within MODEL_RANGES).
+    """
+    def make(k: int) -> object:
+        if topic == contract.JOINT_STATES:
+            return contract.joint_states_message(k * 1_000_000, {j: contract.JointSample(p, 0.0)
+                                                                 for j, p in HOLD.items()})
+        if topic == contract.STATE_ESTIMATE:
+            return contract.state_estimate_message(k * 1_000_000, {j: contract.JointEstimate(p + 1.0, 0.0, 0.0)
+                                                                   for j, p in HOLD.items()})
+        return contract.parameter_estimates_message({j: (0.26, 0.5, 2.0, 1.5, 1.0) for j in JOINTS})
+    return make
+
+
+def _named_besides(*nodes: str) -> Callable[[Result], bool]:
+    """Calm (_calm), and an ERROR of each of `nodes` names a publisher besides the loop's."""
+    return lambda result: _calm(result) and all(
+        any(error.startswith(f"{contract.status_prefix(contract.DEFAULT_NAMESPACE, node)}:")
+            and "besides the loop's" in error for error in result.errors) for node in nodes)
+
+
 def _calm(result: Result) -> bool:
     """The head did not move wildly: within 2 deg of the held target, never past a limit."""
     return result.past_target_deg <= 2.0 and result.past_limit_deg == 0.0
@@ -1420,6 +1444,23 @@ def _cases() -> list[Case]:
                           "refused (or the joint taken alone); the head stays calm; the loop goes on",
                           _flood(contract.STATE_ESTIMATE, _state_estimate(kind), 1.0, 1000.0), _calm,
                           quick=kind == "future"))
+    cases.append(Case("joint_states plausible", "a second publisher sends plausible joint_states (at the held "
+                      "target, the newest sample's stamp), 1 kHz for 1 s", "refused; the driver's ERROR names the "
+                      "second publisher, and the estimators' ERRORs a publisher besides the loop's; the head stays "
+                      "calm; the loop goes on", _flood(contract.JOINT_STATES, _plausible(contract.JOINT_STATES), 1.0,
+                                                       1000.0),
+                      lambda r: _second_driver_named(r)
+                      and _named_besides("state_estimator", "parameter_estimator")(r)))
+    cases.append(Case("state_estimate plausible", "a second publisher sends plausible state estimates (a radian off "
+                      "the held target, the newest sample's stamp), 1 kHz for 1 s", "refused; the controller's "
+                      "ERROR names a publisher besides the loop's; the head stays calm; the loop goes on",
+                      _flood(contract.STATE_ESTIMATE, _plausible(contract.STATE_ESTIMATE), 1.0, 1000.0),
+                      _named_besides("gaze_controller")))
+    cases.append(Case("parameter_estimates plausible", "a second publisher sends plausible parameter estimates (ten "
+                      "times a head's model), 10 Hz for 1 s", "refused; the controller's and the state estimator's "
+                      "ERRORs name a publisher besides the loop's; the head stays calm",
+                      _flood(contract.PARAMETER_ESTIMATES, _plausible(contract.PARAMETER_ESTIMATES), 1.0, 10.0),
+                      _named_besides("gaze_controller", "state_estimator")))
     cases.append(Case("state_estimate every kind", f"state estimates of every kind of bad ({', '.join(_KINDS)}, "
                       "in turn), 1 kHz for 1 s", "refused (or the joint taken alone); the head stays calm; "
                       "the loop goes on", _flood(contract.STATE_ESTIMATE, _every_kind(
