@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import fields
 
 import pytest
@@ -102,6 +103,19 @@ def test_parameter_estimates_round_trip_with_labelled_layout() -> None:
         contract.parse_parameter_estimates(Float64MultiArray(data=[1.0] * 10))
 
 
+@pytest.mark.parametrize(("index", "value", "allowed"), [(0, 1e300, r"\[1e-06, 10\] kg m\^2"),
+                                                          (6, -1.0, r"\[0, 100\] N m s/rad"),
+                                                          (9, -1e3, r"\[-100, 100\] N m")])
+def test_parameter_estimates_outside_the_models_ranges_are_refused_naming_joint_parameter_and_range(
+        index: int, value: float, allowed: str) -> None:
+    estimates = {"pan": [0.026, 0.05, 0.2, 0.15, 0.1], "tilt": [0.015, 0.04, 0.05, 0.15, 0.12]}
+    joint, name = ("pan", "tilt")[index // 5], contract.PARAMETERS[index % 5]
+    estimates[joint][index % 5] = value  # finite: a model of 1e300 inertia was taken and drove the head at 10 A
+    message = rf"data\[{index}\] \({joint} {name}\) is {re.escape(repr(value))}; allowed: {allowed}"
+    with pytest.raises(InvalidMessage, match=message):
+        contract.parse_parameter_estimates(contract.parameter_estimates_message(estimates))
+
+
 def test_the_wire_order_of_parameters_is_the_field_order_of_the_model() -> None:
     assert contract.PARAMETERS is PARAMETER_NAMES  # one tuple, not two that happen to agree
     assert tuple(field.name for field in fields(AxisModel)) == contract.PARAMETERS
@@ -181,3 +195,15 @@ def test_a_target_beyond_a_full_turn_is_refused_even_when_clamping() -> None:
     book = TargetBook(LIMITS, {}, clamp=True)
     with pytest.raises(InvalidMessage, match=r"rad is outside \[-1.5000, 1.5000\] rad for joint pan$"):
         book.update(target(["pan"], [1e300]))
+
+
+@pytest.mark.parametrize("value", [1e300, -1e7, math.nan])
+def test_a_look_at_point_of_garbage_coordinates_is_refused_naming_the_field_and_range(value: float) -> None:
+    from gaze_msgs_py import vision_contract
+
+    # Finite is not enough: a point of 1e300 in every field is a direction (45 deg of pan) and drove the head there.
+    msg = vision_contract.point_target_message(vision_contract.HEAD_BASE, (value, value, value))
+    with pytest.raises(InvalidMessage, match=r"look_at: point.x is .*; allowed: a finite number within \+-1e\+06"):
+        vision_contract.parse_point_target(msg, contract.LOOK_AT)
+    far = vision_contract.point_target_message(vision_contract.HEAD_BASE, (1e6, -1e6, 0.0))
+    assert vision_contract.parse_point_target(far, contract.LOOK_AT).point == (1e6, -1e6, 0.0)

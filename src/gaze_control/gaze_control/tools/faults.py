@@ -51,6 +51,7 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import HistoryPolicy, QoSProfile
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
 
@@ -67,7 +68,7 @@ from gaze_control.io.bags import (
 from gaze_control.tools.bringup import AUX_CONTAINER, CONTAINER, DEFAULT_PRIORITY, Suite
 from gaze_control.tools.fault_trigger import NEWEST_QOS
 from gaze_control.tools.processes import child_environment
-from gaze_msgs_py import contract
+from gaze_msgs_py import contract, vision_contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget
 from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.runtime import make_executor
@@ -94,6 +95,7 @@ _CHECK_PERIOD = 0.02  # [s] between looks at what a case waits for
 _BURST = 100  # a flood's messages at most between two spins of the monitor
 _AT_TARGET = math.radians(0.5)  # [rad] on every joint: the head is at its target
 _SETTLE_TICKS = 300  # that many ticks in a row at the target: settled there
+_HOLD_WINDOW = 500  # [ticks] before a fault: the hold's own peak current, the reference for the peak after it
 _HOGS = 2  # busy processes, as many as the machine has cores here
 # The monitor keeps every sample DDS delivers (a keep-last reader would drop them when it stalls).
 _MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=contract.LOOP_QOS.reliability,
@@ -558,6 +560,7 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
     notes = [f"measured from {source}: " + (f"it lacks {result.lost} of the {last_due - fault_tick + 1} ticks "
                                              "from the fault on" if result.lost else "every tick from the fault on")]
     result.peak_current = max(abs(trace.applied[k][j]) for k in ticks for j in JOINTS)
+    notes += _hold_before(trace, fault_tick)
     if case.zero_current:
         notes += _time_to_zero(case, harness, trace, fault_tick, result)
     result.past_target_deg = math.degrees(max(abs(trace.positions[k][j] - target[j]) for k in ticks for j in JOINTS))
@@ -576,6 +579,20 @@ def measure(case: Case, harness: Harness, fault_tick: int, target: dict[str, flo
                             + ([] if flowing else [f"{live.commands - commands_before} commands in 5 s after"]))
     result.errors = sorted(set(harness.trace.errors))
     return result
+
+
+def _hold_before(trace: Trace, fault_tick: int) -> list[str]:
+    """The note of the peak |current| of the hold itself in the _HOLD_WINDOW ticks before the fault.
+
+    The reference for the peak after it: holding HOLD, tilt steps between two encoder counts
+    with spikes of 1.2-1.7 A (main since fb019f5's aim at the middle of the good readings, kept by
+    7164f38), with or without a fault. Said only where every sample of that window holds HOLD.
+    """
+    before = [k for k in range(fault_tick - _HOLD_WINDOW, fault_tick) if k in trace.applied]
+    if len(before) < _HOLD_WINDOW // 2 or not all(_at(trace.positions[k], HOLD) for k in before):
+        return []
+    peak = max(abs(trace.applied[k][j]) for k in before for j in JOINTS)
+    return [f"the hold's own peak current in the {_HOLD_WINDOW} ticks before the fault: {peak:.2f} A"]
 
 
 def _time_to_zero(case: Case, harness: Harness, trace: Trace, fault_tick: int, result: Result) -> list[str]:
@@ -660,13 +677,26 @@ def _every_kind(make: Callable[[str, int], object], kinds: Sequence[str]) -> Cal
     return next_message
 
 
-def _bad_point(kind: str, k: int) -> PointStamped:
-    """A look-at or image target of one kind of bad: values not finite or far out, or a stamp from the future."""
-    msg = PointStamped()
-    msg.header.stamp = contract.stamp_from_ns((k + 10**6) * 1_000_000 if kind == "future" else k * 1_000_000)
-    value = {"nan": math.nan, "inf": math.inf, "1e300": 1e300}.get(kind, 1.0)
-    msg.point.x, msg.point.y, msg.point.z = value, value, value
-    return msg
+# The camera look-at and image targets centre (config/cameras_3c.yaml's default_camera) and its image centre.
+_CENTRED_CAMERA, _IMAGE_CENTRE = "tele", (719.5, 539.5)
+_POINT_KINDS = ("nan", "inf", "1e300", "future", "repeated", "out_of_order")  # of bad look-at and image targets
+
+
+def _bad_point(topic: str, kind: str, k: int) -> PointStamped:
+    """A look-at or image target of one kind of bad (_POINT_KINDS) in a frame the vision node knows.
+
+    Values not finite or far out; or where the head looks now (the image centre, a point on the
+    centred camera's axis) stamped from the future, repeatedly (one stamp for 100 samples), or
+    out of order (200 samples back after newer ones).
+    """
+    stamp = {"future": k + 10**6, "repeated": k // 100 * 100, "out_of_order": k - 200}.get(kind, k)
+    image = topic == contract.IMAGE_TARGET
+    # Where the head looks now: 2 m along the camera's optical axis (z of its optical frame), or its image centre.
+    here = (*_IMAGE_CENTRE, 0.0) if image else (0.0, 0.0, 2.0)
+    value = {"nan": math.nan, "inf": math.inf, "1e300": 1e300}.get(kind)
+    point = here if value is None else (value, value, value)
+    frame = _CENTRED_CAMERA if image or value is None else vision_contract.HEAD_BASE
+    return vision_contract.point_target_message(frame, point, max(stamp, 0) * 1_000_000)
 
 
 def _stray_ack(kind: str, k: int) -> Header:
@@ -688,16 +718,35 @@ def _state_estimate(kind: str) -> Callable[[int], JointState]:
     return make
 
 
+_ESTIMATE_KINDS = ("nan", "inf", "1e300", "empty", "wrong_length", "layout")  # of bad parameter estimates
+
+
 def _estimates(kind: str) -> Callable[[int], Float64MultiArray]:
+    """Parameter estimates of one kind of bad (_ESTIMATE_KINDS): values, arrays, layout."""
     def make(k: int) -> Float64MultiArray:
-        if kind == "nan":
-            return contract.parameter_estimates_message({j: (math.nan,) * 5 for j in JOINTS})
-        layout = MultiArrayLayout(dim=[MultiArrayDimension(label="joint", size=2, stride=4)])
-        return Float64MultiArray(layout=layout, data=[1.0, 2.0, 3.0])
+        if kind in ("nan", "inf", "1e300"):  # 1e300: finite, but no inertia or friction of a camera head
+            return contract.parameter_estimates_message({j: (float(kind),) * len(contract.PARAMETERS)
+                                                         for j in JOINTS})
+        msg = contract.parameter_estimates_message({j: (0.01,) * len(contract.PARAMETERS) for j in JOINTS})
+        if kind == "empty":
+            msg.data = []
+        elif kind == "wrong_length":
+            msg.data = msg.data[:-1]  # the layout says 2 x 5
+        elif kind == "layout":
+            msg.layout = MultiArrayLayout(dim=[MultiArrayDimension(label="joint", size=2, stride=4)])
+            msg.data = [1.0, 2.0, 3.0]
+        return msg
     return make
 
 
+# A gaze target that is not HOLD: where a bad one taken would drive the head.
+_ELSEWHERE = {"pan": math.radians(-20.0), "tilt": math.radians(-20.0)}
+# Of bad gaze targets, each refused whole: values, arrays, joints (a stamp says when a target holds: _stamped_targets).
+_TARGET_KINDS = ("nan", "inf", "1e300", "empty", "wrong_length", "unknown_joint", "unknown_and_known")
+
+
 def _targets(kind: str) -> Callable[[int], JointState]:
+    """Gaze targets of one kind (_TARGET_KINDS; "flood": HOLD itself) that must change nothing."""
     def make(k: int) -> JointState:
         if kind == "flood":
             return contract.gaze_target_message({j: GazeTarget(p) for j, p in HOLD.items()})
@@ -707,8 +756,63 @@ def _targets(kind: str) -> Callable[[int], JointState]:
             msg.name, msg.position = [], []
         elif kind == "unknown_joint":
             msg.name = ["roll"]
+        elif kind == "wrong_length":  # two names, one position
+            msg.name, msg.position = ["pan", "tilt"], [_ELSEWHERE["pan"]]
+        elif kind == "unknown_and_known":  # a known joint beside an unknown one: refused whole, not in part
+            msg.name, msg.position = ["pan", "roll"], [_ELSEWHERE["pan"], 0.0]
         return msg
     return make
+
+
+_PARTIAL_TARGET = {"pan": HOLD["pan"], "tilt": HOLD["tilt"] + math.radians(1.0)}  # tilt alone moved by 1 deg
+
+
+def _partial_target(k: int) -> JointState:
+    """A gaze target of tilt alone (a partial joint list: valid, pan keeps its target)."""
+    return contract.gaze_target_message({"tilt": GazeTarget(_PARTIAL_TARGET["tilt"])})
+
+
+def _stamped_targets(kind: str) -> Callable[[int], JointState]:
+    """Gaze targets elsewhere stamped far in the future ("future"), or HOLD with repeated and out-of-order stamps.
+
+    A future stamp holds from then on, not now; a past one at once.
+    """
+    def make(k: int) -> JointState:
+        if kind == "future":
+            return contract.gaze_target_message({j: GazeTarget(p) for j, p in _ELSEWHERE.items()},
+                                                (k + 10**6) * 1_000_000)
+        stamp = {0: k, 1: k, 2: k - 50}[k % 3]  # the same stamp twice, then an older one
+        return contract.gaze_target_message({j: GazeTarget(p) for j, p in HOLD.items()}, max(stamp, 1) * 1_000_000)
+    return make
+
+
+def _garbage_status(kind: str, k: int) -> DiagnosticArray:
+    """/diagnostics from another node with a status named like the driver's or the controller's, values garbage.
+
+    Read by the controller's gaze events (the driver's statuses: a fault event on ERROR), a
+    parameter estimator waiting for its seed (the controller's estimate.* values) and the fault
+    suite's own monitor (the driver's counts).
+    """
+    driver = f"{contract.status_prefix(contract.DEFAULT_NAMESPACE, 'gaze_sim')}: driver"
+    controller = f"{contract.status_prefix(contract.DEFAULT_NAMESPACE, 'gaze_controller')}: pan"
+    garbage = {"nan": "nan", "1e300": "1e300", "text": "not a number", "negative": "-5"}
+    if kind == "wrong_keys":
+        values: dict[str, object] = {"no such key": "x", "": "", "estimate": "1.0"}
+    else:
+        value = garbage[kind]
+        values = {**{key: value for key in ("dropped_ticks", "judged_ticks", "late_commands", "overrun_fault")},
+                  **{f"estimate.{name}": value for name in contract.PARAMETERS}}
+    statuses = [contract.diagnostic_status(name, DiagnosticStatus.ERROR, f"injected {kind}", values)
+                for name in (driver, controller)]
+    return contract.diagnostic_array(k * 1_000_000, statuses)
+
+
+_STATUS_KINDS = ("nan", "1e300", "text", "negative", "wrong_keys")
+
+
+def _foreign_clock(kind: str, k: int) -> Clock:
+    """/clock from a second publisher: a time far ahead of the loop's ("future"), or 0."""
+    return contract.clock_message((k + 10**6) * 1_000_000 if kind == "future" else 0)
 
 
 
@@ -1025,10 +1129,12 @@ def _stop_under_hogs(stop: signal.Signals) -> Callable[[Harness], None]:
             done = harness.try_spin_until(
                 lambda: bringup.process.poll() is not None and not any(alive(pid) for pid in pids), 10.0)
             after = time.monotonic() - sent_at
-        harness.checks["stopped"] = done and after <= 3.0 and bringup.process.returncode == 0
+        traceback = "Traceback" in bringup.text()  # a stop is one line of the bring-up's, not a traceback of anyone's
+        harness.checks["stopped"] = done and after <= 3.0 and bringup.process.returncode == 0 and not traceback
         harness.notes.append(f"bring-up exited with {bringup.process.returncode} and its {len(pids)} node processes "
                              f"were gone {after:.2f} s after {stop.name} (load average {load:.1f})" if done
                              else f"still running 10 s after {stop.name}")
+        harness.notes.append("a TRACEBACK in the output" if traceback else "no traceback in the output")
     return inject
 
 
@@ -1208,6 +1314,30 @@ def _call(harness: Harness, node: str, service: str, kind: type[Any], request: A
         harness.node.destroy_client(client)
 
 
+def _plausible(topic: str) -> Callable[[int], object]:
+    """Messages a second publisher sends that no check of a value can tell from the loop's own.
+
+    Stamped with the sample the monitor saw last; joint states at HOLD, estimates a radian off it,
+    parameter estimates of ten times a head's model (within MODEL_RANGES).
+    """
+    def make(k: int) -> object:
+        if topic == contract.JOINT_STATES:
+            return contract.joint_states_message(k * 1_000_000, {j: contract.JointSample(p, 0.0)
+                                                                 for j, p in HOLD.items()})
+        if topic == contract.STATE_ESTIMATE:
+            return contract.state_estimate_message(k * 1_000_000, {j: contract.JointEstimate(p + 1.0, 0.0, 0.0)
+                                                                   for j, p in HOLD.items()})
+        return contract.parameter_estimates_message({j: (0.26, 0.5, 2.0, 1.5, 1.0) for j in JOINTS})
+    return make
+
+
+def _named_besides(*nodes: str) -> Callable[[Result], bool]:
+    """Calm (_calm), and an ERROR of each of `nodes` names a publisher besides the loop's."""
+    return lambda result: _calm(result) and all(
+        any(error.startswith(f"{contract.status_prefix(contract.DEFAULT_NAMESPACE, node)}:")
+            and "besides the loop's" in error for error in result.errors) for node in nodes)
+
+
 def _calm(result: Result) -> bool:
     """The head did not move wildly: within 2 deg of the held target, never past a limit."""
     return result.past_target_deg <= 2.0 and result.past_limit_deg == 0.0
@@ -1295,7 +1425,8 @@ def _kill_cases() -> list[Case]:
     for stop in (signal.SIGINT, signal.SIGTERM):
         cases.append(Case(
             f"{stop.name} under CPU hog", f"{stop.name} to gaze-bringup (isolated) while {_HOGS} busy processes run",
-            "everything stopped within 3 s, exit 0", _stop_under_hogs(stop), _found("stopped"), recovers=False,
+            "everything stopped within 3 s, exit 0, no traceback", _stop_under_hogs(stop), _found("stopped"),
+            recovers=False,
             lockstep=False, bringup=("--isolated",), watch=False))
     return cases
 
@@ -1313,6 +1444,23 @@ def _cases() -> list[Case]:
                           "refused (or the joint taken alone); the head stays calm; the loop goes on",
                           _flood(contract.STATE_ESTIMATE, _state_estimate(kind), 1.0, 1000.0), _calm,
                           quick=kind == "future"))
+    cases.append(Case("joint_states plausible", "a second publisher sends plausible joint_states (at the held "
+                      "target, the newest sample's stamp), 1 kHz for 1 s", "refused; the driver's ERROR names the "
+                      "second publisher, and the estimators' ERRORs a publisher besides the loop's; the head stays "
+                      "calm; the loop goes on", _flood(contract.JOINT_STATES, _plausible(contract.JOINT_STATES), 1.0,
+                                                       1000.0),
+                      lambda r: _second_driver_named(r)
+                      and _named_besides("state_estimator", "parameter_estimator")(r)))
+    cases.append(Case("state_estimate plausible", "a second publisher sends plausible state estimates (a radian off "
+                      "the held target, the newest sample's stamp), 1 kHz for 1 s", "refused; the controller's "
+                      "ERROR names a publisher besides the loop's; the head stays calm; the loop goes on",
+                      _flood(contract.STATE_ESTIMATE, _plausible(contract.STATE_ESTIMATE), 1.0, 1000.0),
+                      _named_besides("gaze_controller")))
+    cases.append(Case("parameter_estimates plausible", "a second publisher sends plausible parameter estimates (ten "
+                      "times a head's model), 10 Hz for 1 s", "refused; the controller's and the state estimator's "
+                      "ERRORs name a publisher besides the loop's; the head stays calm",
+                      _flood(contract.PARAMETER_ESTIMATES, _plausible(contract.PARAMETER_ESTIMATES), 1.0, 10.0),
+                      _named_besides("gaze_controller", "state_estimator")))
     cases.append(Case("state_estimate every kind", f"state estimates of every kind of bad ({', '.join(_KINDS)}, "
                       "in turn), 1 kHz for 1 s", "refused (or the joint taken alone); the head stays calm; "
                       "the loop goes on", _flood(contract.STATE_ESTIMATE, _every_kind(
@@ -1324,23 +1472,53 @@ def _cases() -> list[Case]:
                           partial(_bad_loop_message, contract.CURRENT_COMMAND), _KINDS), 1.0, 1000.0),
                       lambda r: r.past_limit_deg == 0.0 and r.past_target_deg < 1.0, zero_current=True))
     for topic in (contract.LOOK_AT, contract.IMAGE_TARGET):
-        kinds = ("nan", "inf", "1e300", "future")
-        cases.append(Case(f"{topic} every kind", f"{topic} targets of every kind of bad ({', '.join(kinds)}, in "
-                          "turn), 100 Hz for 1 s", "refused; the head stays calm",
-                          _flood(topic, _every_kind(_bad_point, kinds), 1.0, 100.0, contract.TARGET_QOS), _calm))
+        cases.append(Case(f"{topic} every kind", f"{topic} targets of every kind of bad ({', '.join(_POINT_KINDS)}, "
+                          "in turn; the stamps' kinds where the head looks), 100 Hz for 1 s",
+                          "refused, or (a stamp in the past) taken where the head looks; the head stays calm",
+                          _flood(topic, _every_kind(partial(_bad_point, topic), _POINT_KINDS), 1.0, 100.0,
+                                 contract.TARGET_QOS), _calm))
     cases.append(Case("recorded stray", "a stray recorder's acknowledgements on /head/recorded (stamps at 0 and from "
                       "the future, in turn), 100 Hz for 1 s", "the lockstep loop goes on (a recorder that stays behind "
                       f"is waited for at most stall_resync, {_STALL_RESYNC:g} s here); the head stays calm",
                       _flood(contract.RECORDED, _every_kind(_stray_ack, ("stale", "future")), 1.0, 100.0,
                              contract.RECORDED_QOS), _calm))
-    for kind in ("nan", "layout"):
+    for kind in _ESTIMATE_KINDS:
         cases.append(Case(f"parameter_estimates {kind}", f"{kind} parameter estimates, 1 kHz for 1 s",
                           "refused: the last usable model kept; the head stays calm",
-                          _flood(contract.PARAMETER_ESTIMATES, _estimates(kind), 1.0, 1000.0), _calm))
-    for kind in ("nan", "inf", "1e300", "empty", "unknown_joint"):
+                          _flood(contract.PARAMETER_ESTIMATES, _estimates(kind), 1.0, 1000.0), _calm,
+                          quick=kind == "1e300"))  # finite, and once taken as a model: 10 A
+    for kind in _TARGET_KINDS:
         cases.append(Case(f"gaze_target {kind}", f"{kind} gaze targets, 100 Hz for 1 s",
                           "refused, the last valid target kept", _flood(contract.GAZE_TARGET, _targets(kind), 1.0,
                                                                         100.0, contract.TARGET_QOS), _calm))
+    cases.append(Case("gaze_target partial", "gaze targets of tilt alone (a partial joint list, tilt 1 deg on), "
+                      "100 Hz for 1 s", "taken for tilt, pan keeps its target; the head goes there calmly",
+                      _flood(contract.GAZE_TARGET, _partial_target, 1.0, 100.0, contract.TARGET_QOS), _calm,
+                      target=_PARTIAL_TARGET))
+    cases.append(Case("gaze_target future", "gaze targets 40 deg off stamped 1e6 s in the future, 100 Hz for 1 s",
+                      "kept for their time (not acted on now); the head holds its target",
+                      _flood(contract.GAZE_TARGET, _stamped_targets("future"), 1.0, 100.0, contract.TARGET_QOS),
+                      _calm))
+    cases.append(Case("gaze_target future flood", "10 kHz of gaze targets 40 deg off stamped 1e6 s in the future "
+                      "(as fast as one Python publisher goes) for 5 s", "the loop goes on; the head holds its target",
+                      _flood(contract.GAZE_TARGET, _stamped_targets("future"), 5.0, 10000.0, contract.TARGET_QOS),
+                      _calm))
+    cases.append(Case("gaze_target repeated and out of order", "gaze targets with repeated and out-of-order stamps "
+                      "(the same stamp twice, then one 50 ms older, in turn), 100 Hz for 1 s",
+                      "taken (a past stamp holds at once); the head holds its target",
+                      _flood(contract.GAZE_TARGET, _stamped_targets("past"), 1.0, 100.0, contract.TARGET_QOS), _calm))
+    cases.append(Case("clock second publisher", "a second publisher on /clock (lockstep: every node but the "
+                      "driver runs on it), 1e6 s ahead and 0, in turn, 100 Hz for 1 s",
+                      "the driver's ERROR names the second clock; the head stays calm; the loop goes on",
+                      _flood(contract.CLOCK, _every_kind(_foreign_clock, ("future", "zero")), 1.0, 100.0,
+                             contract.CLOCK_QOS),
+                      lambda r: _calm(r) and any(f"publishes {contract.CLOCK}" in e for e in r.errors)))
+    cases.append(Case("diagnostics garbage", "/diagnostics from another node: statuses named like the driver's and "
+                      f"the controller's, ERROR, values of every kind of garbage ({', '.join(_STATUS_KINDS)}, in "
+                      "turn), 1 kHz for 1 s", "no node dies or takes them as numbers (a driver-named ERROR is "
+                      "a gaze fault event: a status is its node's by name); the head stays calm; the loop goes on",
+                      _flood(contract.DIAGNOSTICS, _every_kind(_garbage_status, _STATUS_KINDS), 1.0, 1000.0,
+                             contract.DIAGNOSTICS_QOS), _calm))
     cases.append(Case("gaze_target flood", "10 kHz of targets (as fast as one Python publisher goes) for 5 s",
                       "the loop stays on time; the head holds", _flood(contract.GAZE_TARGET, _targets("flood"), 5.0,
                                                                        10000.0, contract.TARGET_QOS), _calm))
