@@ -66,6 +66,19 @@ def test_a_stamped_target_waits_for_its_sample_and_a_rate_makes_a_ramp_up_to_the
     assert book.at(500_000_000)["pan"] == GazeTarget(1.5, 0.0)  # held at the upper limit
 
 
+def test_targets_waiting_for_their_stamps_are_bounded_and_one_more_is_refused_naming_the_field() -> None:
+    book = TargetBook(LIMITS, {"pan": GazeTarget(0.0), "tilt": GazeTarget(0.0)})
+    for k in range(contract.MAX_PENDING_TARGETS):
+        ahead = target(["pan"], [0.001 * (k % 100)])
+        ahead.header.stamp = contract.stamp_from_ns(10**15 - k)  # far ahead, in reverse order
+        book.update(ahead)
+    with pytest.raises(InvalidMessage, match=r"header.stamp: .*at most 1000"):
+        book.update(target(["pan"], [0.5]))
+    assert book.at(1_000_000)["pan"] == GazeTarget(0.0)  # none is due yet
+    assert book.at(10**15 - 999)["pan"] == GazeTarget(0.099)  # the earliest stamp, k = 999, is due first
+    book.update(target(["pan"], [0.5]))  # room again: taken
+
+
 def test_a_frame_between_samples_acts_at_the_next_one_and_ramps_from_its_own_stamp() -> None:
     book = TargetBook(LIMITS, {"pan": GazeTarget(0.0), "tilt": GazeTarget(0.0)})
     frame = target(["pan"], [0.2], [1.0])

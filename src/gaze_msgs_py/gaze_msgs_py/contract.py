@@ -13,6 +13,7 @@ from sample k on (see TargetBook).
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -496,6 +497,12 @@ def parse_gaze_target(
     return targets, warnings
 
 
+# Targets stamped ahead wait in the book until their sample. Scripts hand them over 50 ms ahead
+# (at most 50 at 1 kHz); a flood stamped far ahead must not grow it without bound (10 kHz for 5 s
+# left 50,000 waiting, each insert sorting them all).
+MAX_PENDING_TARGETS = 1000
+
+
 class TargetBook:
     """The gaze target of each joint: the last valid one; a refused message changes nothing.
 
@@ -523,8 +530,11 @@ class TargetBook:
         """Take the message's targets (InvalidMessage if it is refused); return its warnings."""
         targets, warnings = parse_gaze_target(msg, self._limits, clamp=self._clamp, max_rates=self._max_rates)
         stamp_ns = msg.stamp_ns if isinstance(msg, JointStateFields) else stamp_to_ns(msg.header.stamp)
-        self._pending.append((stamp_ns, targets))
-        self._pending.sort(key=lambda entry: entry[0])
+        if len(self._pending) >= MAX_PENDING_TARGETS:
+            raise InvalidMessage(f"header.stamp: {stamp_ns * 1e-9:.3f} s, but {len(self._pending)} targets already "
+                                 f"wait for their stamps (at most {MAX_PENDING_TARGETS}, the latest for "
+                                 f"{self._pending[-1][0] * 1e-9:.3f} s)")
+        bisect.insort(self._pending, (stamp_ns, targets), key=lambda entry: entry[0])
         return warnings
 
     def at(self, stamp_ns: int) -> dict[str, GazeTarget]:

@@ -58,7 +58,8 @@ class GazeController(Node):
         self._pairing: EstimatesPairing[Models] = EstimatesPairing(
             int(self._values["estimates_period"]), lockstep=bool(self._values["lockstep"]))
         self._targets: TargetBook | None = None  # from the first state estimate: hold where the head is
-        self._early_targets: list[cdr.JointStateFields] = []
+        # Before the first state: kept and applied in order, as many as the book itself takes (the oldest go).
+        self._early_targets: deque[cdr.JointStateFields] = deque(maxlen=contract.MAX_PENDING_TARGETS)
         self._pending: deque[tuple[int, dict[str, contract.JointEstimate]]] = deque()
         self._input = LoopInput(self, contract.STATE_ESTIMATE, self._sample_ns, self._report_event)
         self._estimates = EstimatesInput(self, self._report_event)
@@ -109,7 +110,7 @@ class GazeController(Node):
 
     def _take_target(self, msg: cdr.JointStateFields) -> None:
         if self._targets is None:
-            self._early_targets.append(msg)  # before the first state: kept, applied in order
+            self._early_targets.append(msg)
             return
         try:
             warnings = self._targets.update(msg)
@@ -155,7 +156,7 @@ class GazeController(Node):
         max_rates = {j: float(self._values[f"{j}.max_rate"]) for j in JOINTS}
         self._targets = TargetBook(self._limits(), {j: GazeTarget(s.position) for j, s in states.items()},
                                    clamp=True, max_rates=max_rates)
-        early, self._early_targets = self._early_targets, []
+        early, self._early_targets = self._early_targets, deque(maxlen=contract.MAX_PENDING_TARGETS)
         for msg in early:
             self._take_target(msg)
 

@@ -1500,7 +1500,9 @@ def _cases() -> list[Case]:
                       _flood(contract.GAZE_TARGET, _stamped_targets("future"), 1.0, 100.0, contract.TARGET_QOS),
                       _calm))
     cases.append(Case("gaze_target future flood", "10 kHz of gaze targets 40 deg off stamped 1e6 s in the future "
-                      "(as fast as one Python publisher goes) for 5 s", "the loop goes on; the head holds its target",
+                      "(as fast as one Python publisher goes) for 5 s", "the first "
+                      f"{contract.MAX_PENDING_TARGETS} kept for their time, the rest refused (header.stamp); "
+                      "the loop goes on; the head holds its target",
                       _flood(contract.GAZE_TARGET, _stamped_targets("future"), 5.0, 10000.0, contract.TARGET_QOS),
                       _calm))
     cases.append(Case("gaze_target repeated and out of order", "gaze targets with repeated and out-of-order stamps "
