@@ -134,8 +134,12 @@ def test_a_recorder_stopped_for_a_second_in_lockstep_holds_the_loop_and_its_bag_
         seen_while_held = watcher.ticks[-1]
         watcher.spin_until(lambda: watcher.ticks[-1] >= 2000, timeout=120.0)  # end_time: the loop ran on
     finally:
-        suite.stop()
-        output = stop_recorder(recorder, log)
+        # The recorder first, while the writers live: it drains what they still hold for it (under
+        # load it once lacked the last 3 ticks when the suite had stopped before it).
+        try:
+            output = stop_recorder(recorder, log)
+        finally:
+            suite.stop()
     assert {_tick(s) for s in held} == {seen_while_held}, [(s.message, _tick(s)) for s in held]
     assert 300 <= seen_while_held < 2000
     assert "LOST" not in output, output
