@@ -38,7 +38,7 @@ from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.lockstep import EstimatesPairing
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
-from gaze_msgs_py.runtime import run_nodes
+from gaze_msgs_py.runtime import clock_ns, run_nodes
 from gaze_msgs_py.side_work import DiagnosticsOut, Status
 
 Models = dict[str, AxisModel]
@@ -175,7 +175,7 @@ class GazeController(Node):
     def _control(self, stamp: int, states: Mapping[str, contract.JointEstimate]) -> None:
         assert self._targets is not None
         targets = self._targets.at(stamp)
-        age = self.get_clock().now().nanoseconds - stamp
+        age = clock_ns(self) - stamp
         stale = age > float(self._values["state_timeout"]) * 1e9
         currents: dict[str, float] = {}
         for joint in states:

@@ -26,6 +26,7 @@ from gaze_control.core.model import AxisModel
 from gaze_msgs_py import cdr, contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import InvalidMessage
+from gaze_msgs_py.runtime import clock_ns
 
 
 def parse_estimates_or_nan(msg: Float64MultiArray, logger: RcutilsLogger) -> dict[str, AxisModel]:
@@ -80,7 +81,7 @@ class LoopInput:
 
     def clock_index(self) -> int | None:
         """The node's clock as a sample index; None before it runs (no /clock received yet)."""
-        now = self._node.get_clock().now().nanoseconds
+        now = clock_ns(self._node)
         return now // self._sample_ns if now > 0 else None
 
     def admit(self, index: int, joints: Sequence[str]) -> frozenset[str]:
