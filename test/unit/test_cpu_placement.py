@@ -37,13 +37,13 @@ def test_the_loop_gets_the_last_cpu_and_the_listeners_the_rest() -> None:
 
 @pytest.mark.parametrize("layout", ["composed", "isolated", "single"])
 @pytest.mark.parametrize("lockstep", [False, True])
-def test_the_composed_layout_is_placed_in_real_time_only(layout: str, lockstep: bool) -> None:
+def test_composed_is_placed_and_isolated_in_lockstep_only(layout: str, lockstep: bool) -> None:
     suite = Suite([], lockstep=lockstep, layout=layout)
     placed = []
     for group in suite.groups:
         argv = suite.argv(group, [])
         placed.append((any(entry.name in LOOP_NODES for entry in group), argv[argv.index("--cpus") + 1]))
-    pinned = not lockstep and layout == "composed" and len(AVAILABLE) > 1
+    pinned = (layout == "composed" or (layout == "isolated" and lockstep)) and len(AVAILABLE) > 1
     rest = ",".join(map(str, AVAILABLE[:-1]))
     assert placed == [(loop, (str(AVAILABLE[-1]) if loop else rest) if pinned else "") for loop, _ in placed]
     assert any(loop for loop, _ in placed)

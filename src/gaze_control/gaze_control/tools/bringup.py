@@ -14,8 +14,9 @@ Where the nodes run (each stays its own node, with its name and `--ros-args --pa
 - `--layout single`: all nodes in one child process;
 - `--layout isolated` (or `--isolated`): one child process per node;
 - `--in-process`: all in this process, no supervisor.
-In real time the composed layout's loop process runs on the last CPU and the other on the rest
-(gaze_msgs_py.runtime.loop_cpus: a loop moved between cores runs with cold caches).
+The composed layout's loop process runs on the last CPU and the other on the rest
+(gaze_msgs_py.runtime.loop_cpus: a loop moved between cores runs with cold caches); in lockstep the
+isolated layout's three loop processes do too (Suite._pinned).
 A child that dies is reported with its exit code and the rest are stopped (the driver's current
 is 0 A from its command timeout on, and it stops last). With `--respawn` the dead child is started
 again instead and the loop resumes, the estimators from their initial guesses (but a parameter
@@ -176,11 +177,20 @@ class Suite:
         # A process of listeners only yields to the loop's where they share a core.
         loop = any(entry.name in LOOP_NODES for entry in group)
         priority = self.priority if loop or self.priority == 0 else max(1, self.priority - 1)
-        # Real time, composed: the loop's process on a core of its own (runtime.loop_cpus). Not the
-        # isolated layout: its three loop processes on one core were later than anywhere (15 s at
-        # load 9-11: 79-90 % late commands pinned, 42-53 % not). Lockstep runs anywhere.
-        cpus = loop_cpus(loop) if self.layout == "composed" and not self.lockstep else ()
+        cpus = loop_cpus(loop) if self._pinned() else ()
         return process_argv(group, params, self.lockstep, self.executor, priority, self.namespace, cpus)
+
+    def _pinned(self) -> bool:
+        """Whether the loop's processes get a core of their own, the rest the others (runtime.loop_cpus).
+
+        Composed: in real time a loop moved between the cores finds its caches cold. Isolated, in
+        lockstep only: its serial chain (driver, state estimator, controller) on one core wakes no
+        other core each hop (10 s runs side by side, load 2-3: 1,080 and 1,171 ticks/s pinned
+        against 895 and 864), but in real time its three loop processes on one core were later
+        than anywhere (15 s at load 9-11: 79-90 % late commands pinned, 42-53 % not). Not single:
+        its one process on one core, its DDS threads with it, made 2,141 ticks/s against 2,429.
+        """
+        return self.layout == "composed" or (self.layout == "isolated" and self.lockstep)
 
     def may_respawn(self, dead: Child) -> bool:
         """Whether `dead` is to be started again: not after a usage error, nor a fourth time within the window."""
