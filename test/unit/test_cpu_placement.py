@@ -90,13 +90,17 @@ def test_a_side_thread_runs_below_the_loops_realtime_priority() -> None:
 
 _THREAD_PRIORITIES = """
 import os, threading
-from gaze_msgs_py.runtime import request_realtime_priority
+from gaze_msgs_py.runtime import request_normal_scheduling, request_realtime_priority
 release = threading.Event()
 started = threading.Thread(target=release.wait, daemon=True)  # as an import's thread pool, there before
 started.start()
 print(request_realtime_priority(3))
-print(sorted({(os.sched_getscheduler(int(t)), os.sched_getparam(int(t)).sched_priority)
-              for t in os.listdir("/proc/self/task")}))
+def policies():
+    return sorted({(os.sched_getscheduler(int(t)), os.sched_getparam(int(t)).sched_priority)
+                   for t in os.listdir("/proc/self/task")})
+print(policies())
+request_normal_scheduling()
+print(policies())
 release.set()
 """
 
@@ -110,6 +114,7 @@ def test_realtime_priority_takes_the_threads_already_running_too() -> None:
     # A process of its own: the test's must keep its normal scheduling.
     done = subprocess.run([sys.executable, "-c", _THREAD_PRIORITIES], capture_output=True, text=True, timeout=60,
                           check=True)
-    said, policies = done.stdout.splitlines()
+    said, policies, undone = done.stdout.splitlines()
     assert said == "SCHED_FIFO priority 3", done.stderr
     assert policies == str([(os.SCHED_FIFO, 3)]), "a thread that ran before the request kept its scheduling"
+    assert undone == str([(os.SCHED_OTHER, 0)]), "request_normal_scheduling left a thread real time"

@@ -282,6 +282,16 @@ def request_realtime_priority(priority: int) -> str:
     return f"SCHED_FIFO priority {priority}"
 
 
+def request_normal_scheduling() -> None:
+    """Every thread of this process back at normal scheduling (SCHED_OTHER): request_realtime_priority undone.
+
+    Also what a child forked from a real-time process runs first (a preexec_fn): it has one thread there.
+    """
+    for thread in [0, *_other_threads()]:
+        with suppress(ProcessLookupError, PermissionError):  # ended meanwhile; or not ours to set
+            os.sched_setscheduler(thread, os.SCHED_OTHER, os.sched_param(0))
+
+
 def _other_threads() -> list[int]:
     """The ids of this process's threads but the calling one (none known without /proc)."""
     try:

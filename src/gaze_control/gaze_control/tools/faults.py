@@ -71,7 +71,7 @@ from gaze_control.tools.processes import child_environment
 from gaze_msgs_py import contract, vision_contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget
 from gaze_msgs_py.errors import InvalidMessage
-from gaze_msgs_py.runtime import make_executor
+from gaze_msgs_py.runtime import make_executor, request_normal_scheduling
 from gaze_sim.schema import load_values
 
 REPO = Path(__file__).resolve().parents[4]
@@ -120,17 +120,13 @@ def alive(pid: int) -> bool:
 def cpu_hogs(count: int = _HOGS, seconds: float = 600.0) -> Iterator[list[subprocess.Popen[bytes]]]:
     """`count` busy processes at normal priority; each also ends by itself after `seconds`."""
     busy = f"import time\nend = time.monotonic() + {seconds}\nwhile time.monotonic() < end: pass"
-    hogs = [subprocess.Popen([sys.executable, "-c", busy], preexec_fn=_normal_scheduling) for _ in range(count)]
+    hogs = [subprocess.Popen([sys.executable, "-c", busy], preexec_fn=request_normal_scheduling) for _ in range(count)]
     try:
         yield hogs
     finally:
         for hog in hogs:
             hog.kill()
             hog.wait()
-
-
-def _normal_scheduling() -> None:
-    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # never a real-time busy loop
 
 
 def interrupt(process: subprocess.Popen[bytes], timeout: float) -> None:
@@ -159,7 +155,7 @@ class Bringup:
         with self.log.open("w") as out:
             # Not at the monitor's priority (monitor_priority): the nodes choose their own.
             self.process = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=child_environment(),
-                                            preexec_fn=_normal_scheduling)
+                                            preexec_fn=request_normal_scheduling)
 
     def text(self) -> str:
         """What the bring-up printed so far."""
@@ -233,7 +229,7 @@ class Record:
                 "--priority", str(RECORDER_PRIORITY), "--topics", *(contract.topic(name) for name in _TICKED)]
         with self.log.open("w") as out:
             self.process = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=child_environment(),
-                                            preexec_fn=_normal_scheduling)
+                                            preexec_fn=request_normal_scheduling)
 
     def recording(self) -> bool:
         """Whether it has opened its bag and listens."""
@@ -934,7 +930,7 @@ class Trigger:
                 "--before", repr(math.radians(_KILL_BEFORE_DEG)),
                 "--priority", str(DEFAULT_PRIORITY), "--timeout", "10"]
         self.process = subprocess.Popen(argv, stdout=subprocess.PIPE, env=child_environment(),
-                                        preexec_fn=_normal_scheduling)
+                                        preexec_fn=request_normal_scheduling)
         assert self.process.stdout is not None
         self._fd = self.process.stdout.fileno()
         os.set_blocking(self._fd, False)
@@ -1215,7 +1211,7 @@ def _recording_under_hogs(case: Case, domain: int) -> Result:
     recorder = subprocess.Popen([sys.executable, "-m", "gaze_control.tools.bag_cli", "record", "--out", str(bag),
                                  "--topics", *topics, contract.DIAGNOSTICS], env=env, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE,
-                                text=True, preexec_fn=_normal_scheduling)
+                                text=True, preexec_fn=request_normal_scheduling)
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     node = Node("fault_targets", context=context, namespace=contract.DEFAULT_NAMESPACE)
@@ -1656,7 +1652,7 @@ def run_case(case: Case, domain: int) -> Result:
     finally:
         harness.close()
         rclpy.try_shutdown(context=context)
-        _normal_scheduling()
+        request_normal_scheduling()
         shutil.rmtree(workdir, ignore_errors=True)
         if previous is None:
             os.environ.pop("ROS_DOMAIN_ID", None)

@@ -49,7 +49,7 @@ from gaze_msgs_py import contract
 from gaze_msgs_py.contract import GazeTarget
 from gaze_msgs_py.errors import GazeError
 from gaze_msgs_py.loop_timing import LoopTiming, TimingCounters
-from gaze_msgs_py.runtime import make_executor, request_realtime_priority
+from gaze_msgs_py.runtime import make_executor, request_normal_scheduling, request_realtime_priority
 
 DRIVER_STATUS = f"{contract.status_prefix(contract.DEFAULT_NAMESPACE, 'gaze_sim')}: driver"
 LAYOUTS = {"composed (default)": [], "single": ["--layout", "single"], "isolated": ["--isolated"]}
@@ -180,20 +180,6 @@ class RunResult:
     bag_lacks: int = 0  # samples of joint_states and current_command the recorder knows it never got
 
 
-def _child_scheduling() -> None:
-    """In the forked child: normal scheduling, whatever this process's."""
-    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-
-
-def _normal_scheduling() -> None:
-    """Every thread of this process back at normal scheduling."""
-    for thread in [0, *(int(t) for t in os.listdir("/proc/self/task"))]:
-        try:
-            os.sched_setscheduler(thread, os.SCHED_OTHER, os.sched_param(0))
-        except (ProcessLookupError, PermissionError):
-            pass  # ended meanwhile; or not ours to set
-
-
 @contextmanager
 def bench_scheduling(lockstep: bool) -> Iterator[str]:
     """Real time: this process SCHED_FIFO at BENCH_PRIORITY for the run (its rclpy threads started inside too).
@@ -204,7 +190,7 @@ def bench_scheduling(lockstep: bool) -> Iterator[str]:
     try:
         yield granted
     finally:
-        _normal_scheduling()
+        request_normal_scheduling()
 
 
 def _bringup(layout: Sequence[str], lockstep: bool, log: Path, extra_params: Sequence[Path]) -> subprocess.Popen:
@@ -212,7 +198,7 @@ def _bringup(layout: Sequence[str], lockstep: bool, log: Path, extra_params: Seq
     argv = [sys.executable, "-m", "gaze_control.tools.bringup", *params, *layout, *(["--lockstep"] if lockstep else [])]
     # At normal scheduling whatever this process's: in real time the bring-up chooses its own and its nodes'.
     return subprocess.Popen(argv, stdout=log.open("w"), stderr=subprocess.STDOUT, env=child_environment(),
-                            preexec_fn=_child_scheduling)
+                            preexec_fn=request_normal_scheduling)
 
 
 def _spin_until(executor: Executor, done: Callable[[], bool], process: subprocess.Popen, timeout: float,
