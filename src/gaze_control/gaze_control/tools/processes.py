@@ -9,11 +9,12 @@ import subprocess
 import sys
 import time
 from collections.abc import Mapping, Sequence
+from contextlib import suppress
 from dataclasses import dataclass
 from pathlib import Path
 
 from gaze_msgs_py.discovery import use_short_lease
-from gaze_msgs_py.runtime import SUPERVISOR_ENV, signal_on_parent_death
+from gaze_msgs_py.runtime import SUPERVISOR_ENV, request_normal_scheduling, signal_on_parent_death
 
 # The ROS wheels re-exec Python with these set; a child must bootstrap its own environment.
 _WHEELS_MARKER = "_ROS_WHEELS_BOOTSTRAP_COMPLETE"
@@ -82,13 +83,11 @@ def _in_child(supervisor: int, start_priority: int) -> None:
     signal_on_parent_death()
     if os.getppid() != supervisor:  # it died between fork and prctl
         os._exit(1)
-    try:
-        if start_priority:
+    if start_priority:
+        with suppress(PermissionError):  # not permitted: normal scheduling, as without start_priority
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(start_priority))
             return
-    except PermissionError:
-        pass  # normal scheduling, as without start_priority
-    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    request_normal_scheduling()
 
 
 def stop_children(children: Sequence[Child], timeout: float = 10.0) -> dict[str, int]:
