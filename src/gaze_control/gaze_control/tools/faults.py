@@ -1035,66 +1035,85 @@ def _kill(name: str, respawn: bool) -> Callable[[Harness], None]:
         bringup = harness.bringup
         assert bringup is not None, "a kill case runs gaze-bringup"
         pid = harness.pid(name)
-        fired = None
-        for attempt in range(1, _KILL_TRIES + 1):
-            fired = _trigger_a_kill(harness, pid)
-            if fired is not None or attempt == _KILL_TRIES:
-                break
-            harness.spin_until(lambda: _settled(harness, HOLD), "the head back at the held target", 30.0)
-        killed_at = time.monotonic()
-        monitor = harness.tick
-        if fired is not None:
-            killed = fired[0]
-            harness.notes.append(f"killed on try {attempt} of {_KILL_TRIES}")
-        else:  # killed all the same: what a kill does is measured, its state said
-            os.kill(pid, signal.SIGKILL)
-            killed = monitor
-            harness.notes.append(f"the trigger was late on {_KILL_TRIES} tries (the machine's load): killed where "
-                                 "the head stood")
-        harness.fault_tick, harness.killed_at_command = killed, True
-        harness.killed = name
+        killed_at = _kill_mid_saccade(harness, name, pid)
         death = re.compile(rf"{name} exited with code -9 \(killed by SIGKILL\), pid {pid}")
         harness.checks["reported"] = harness.try_spin_until(lambda: death.search(bringup.text()) is not None, 10.0)
         harness.notes.append(f"reported {time.monotonic() - killed_at:.2f} s after the kill"
                              if harness.checks["reported"] else "NOT reported within 10 s")
-        harness.notes.append(f"trigger at sample {killed}, the monitor at tick {monitor} then")
-        harness.kill = (name, killed, fired)
         if harness.record is None:  # else judged from its bag (run_case)
             # The monitor's trace up to the kill (a killed driver's last sample is just before it): mid-saccade?
             # It may be seconds behind, and it may never get them all (a stopped suite's last samples).
-            harness.try_spin_until(lambda: harness.tick >= killed, 30.0)
+            harness.try_spin_until(lambda: harness.tick >= harness.fault_tick, 30.0)
             harness.notes.append(judge_kill(harness, harness.trace, wait=True))
-        if not respawn:
-            exited = harness.try_spin_until(lambda: bringup.process.poll() is not None, 20.0)
-            gone = exited and not any(alive(p) for p in bringup.pids().values())
-            harness.checks["stopped"] = gone and bringup.process.returncode == 1
-            harness.checks["driver zeroed"] = "current 0 A on every joint" in bringup.text()  # the driver's last word
-            harness.notes.append(f"bring-up exited with {bringup.process.returncode}, every node stopped" if gone
-                                 else "the rest did not stop within 20 s")
-            return
-        whole = name in _HOLD_THE_DRIVER
-        again = "started the whole suite again" if whole else f"started {name} again"
-        harness.checks["restarted"] = harness.try_spin_until(lambda: again in bringup.text(), 30.0)
-        harness.notes.append(f"started again {time.monotonic() - killed_at:.2f} s after the kill"
-                             if harness.checks["restarted"] else "NOT started again within 30 s")
-        if whole:
-            harness.trace.restart()  # the new driver's ticks start at 0
-            harness.fault_tick, harness.restarted_driver = 0, True
-        harness.killed = ""  # from here on every child must run
-        # The monitor's wall time includes how far it is behind: beside a record its bag times these in ticks.
-        timed = harness.record is None
-        if _stops_the_current(name):  # a new driver drives at once: its first current is not the loop's resumption
-            driving = harness.try_spin_until(_driving_again(harness), 30.0)
-            if timed or not driving:
-                harness.notes.append(f"driving again {time.monotonic() - killed_at:.2f} s after the kill" if driving
-                                     else "the monitor did not see it driving again within 30 s")
-        resumed = harness.try_spin_until(lambda: _settled(harness, SACCADE), 30.0)
-        if timed or not resumed:
-            harness.notes.append(f"at the target {time.monotonic() - killed_at:.1f} s after the kill" if resumed
-                                 else "the monitor did not see it at the target within 30 s")
-        if not whole and not _stops_the_current(name):
-            harness.notes.append(f"{zero_samples(harness.trace, harness.fault_tick)} samples at 0 A since the kill")
+        if respawn:
+            _judge_restart(harness, bringup, name, killed_at)
+        else:
+            _judge_stop(harness, bringup)
     return inject
+
+
+def _kill_mid_saccade(harness: Harness, name: str, pid: int) -> float:
+    """SIGKILL of `pid` (node `name`) by the trigger in _KILL_TRIES tries, else where the head stands.
+
+    When it was killed (monotonic time).
+    """
+    fired = None
+    for attempt in range(1, _KILL_TRIES + 1):
+        fired = _trigger_a_kill(harness, pid)
+        if fired is not None or attempt == _KILL_TRIES:
+            break
+        harness.spin_until(lambda: _settled(harness, HOLD), "the head back at the held target", 30.0)
+    killed_at = time.monotonic()
+    monitor = harness.tick
+    if fired is not None:
+        killed = fired[0]
+        harness.notes.append(f"killed on try {attempt} of {_KILL_TRIES}")
+    else:  # killed all the same: what a kill does is measured, its state said
+        os.kill(pid, signal.SIGKILL)
+        killed = monitor
+        harness.notes.append(f"the trigger was late on {_KILL_TRIES} tries (the machine's load): killed where "
+                             "the head stood")
+    harness.fault_tick, harness.killed_at_command = killed, True
+    harness.killed = name
+    harness.notes.append(f"trigger at sample {killed}, the monitor at tick {monitor} then")
+    harness.kill = (name, killed, fired)
+    return killed_at
+
+
+def _judge_stop(harness: Harness, bringup: Bringup) -> None:
+    """Without respawn: the bring-up ends with 1, every node gone, the driver's last word 0 A."""
+    exited = harness.try_spin_until(lambda: bringup.process.poll() is not None, 20.0)
+    gone = exited and not any(alive(p) for p in bringup.pids().values())
+    harness.checks["stopped"] = gone and bringup.process.returncode == 1
+    harness.checks["driver zeroed"] = "current 0 A on every joint" in bringup.text()  # the driver's last word
+    harness.notes.append(f"bring-up exited with {bringup.process.returncode}, every node stopped" if gone
+                         else "the rest did not stop within 20 s")
+
+
+def _judge_restart(harness: Harness, bringup: Bringup, name: str, killed_at: float) -> None:
+    """With respawn: `name` (or the whole suite) started again, the loop driving and at the target again."""
+    whole = name in _HOLD_THE_DRIVER
+    again = "started the whole suite again" if whole else f"started {name} again"
+    harness.checks["restarted"] = harness.try_spin_until(lambda: again in bringup.text(), 30.0)
+    harness.notes.append(f"started again {time.monotonic() - killed_at:.2f} s after the kill"
+                         if harness.checks["restarted"] else "NOT started again within 30 s")
+    if whole:
+        harness.trace.restart()  # the new driver's ticks start at 0
+        harness.fault_tick, harness.restarted_driver = 0, True
+    harness.killed = ""  # from here on every child must run
+    # The monitor's wall time includes how far it is behind: beside a record its bag times these in ticks.
+    timed = harness.record is None
+    if _stops_the_current(name):  # a new driver drives at once: its first current is not the loop's resumption
+        driving = harness.try_spin_until(_driving_again(harness), 30.0)
+        if timed or not driving:
+            harness.notes.append(f"driving again {time.monotonic() - killed_at:.2f} s after the kill" if driving
+                                 else "the monitor did not see it driving again within 30 s")
+    resumed = harness.try_spin_until(lambda: _settled(harness, SACCADE), 30.0)
+    if timed or not resumed:
+        harness.notes.append(f"at the target {time.monotonic() - killed_at:.1f} s after the kill" if resumed
+                             else "the monitor did not see it at the target within 30 s")
+    if not whole and not _stops_the_current(name):
+        harness.notes.append(f"{zero_samples(harness.trace, harness.fault_tick)} samples at 0 A since the kill")
 
 
 def _kill_bringup(harness: Harness) -> None:
@@ -1596,6 +1615,38 @@ def _monitor_priority() -> str:
     return f"monitor: SCHED_FIFO {priority}"
 
 
+def _observe(case: Case, harness: Harness) -> Result:
+    """After the fault: a watched case measured from the monitor's trace or the recorder's bag."""
+    if not case.watch:
+        return Result(case, peak_current=None)
+    harness.spin_for(1.5 + _STALL_RESYNC)
+    trace, source = harness.trace, "the monitor's trace"
+    if harness.record is not None:
+        trace, source = harness.record.stop(), f"the bag of gaze-bag record ({harness.record.scheduling()})"
+        if harness.kill is not None:
+            harness.notes.append(judge_kill(harness, trace))
+    return measure(case, harness, harness.fault_tick, case.target, trace, source)
+
+
+def _case_notes(harness: Harness, dropped_before: int) -> list[str]:
+    """What the case's verdict says besides its checks: sent, parameters, the harness's notes, the driver's drops."""
+    notes = [f"{harness.sent} sent"] if harness.sent is not None else []
+    notes += [f"{node} {name}: {'refused' if ok else 'CHANGED'}" for node, name, ok in harness.param_notes]
+    notes += harness.notes
+    if harness.executor_errors:
+        notes.append(f"{harness.executor_errors} event(s) the events executor could not hand to Python, skipped")
+    if harness.dropped_ticks:
+        since = harness.dropped_ticks - dropped_before
+        after = "" if harness.restarted_driver else f", {since} of them after the fault"
+        notes.append(f"the driver gave up {harness.dropped_ticks} ticks resynchronising its schedule (too far "
+                     f"behind it) since it started{after}: no samples, its stamps go on without a gap, none "
+                     "counted as lost")
+    if harness.bringup is not None:
+        # Real time: what is measured depends on the machine's other work.
+        notes += [_scheduling(harness.bringup.text()), f"load average {os.getloadavg()[0]:.1f}"]
+    return notes
+
+
 def run_case(case: Case, domain: int) -> Result:
     """One case on a fresh suite on ROS domain `domain`."""
     if case.run is not None:
@@ -1618,35 +1669,13 @@ def run_case(case: Case, domain: int) -> Result:
         harness.trace.errors.clear()
         dropped_before = harness.dropped_ticks
         case.inject(harness)
-        if case.watch:
-            harness.spin_for(1.5 + _STALL_RESYNC)
-            trace, source = harness.trace, "the monitor's trace"
-            if harness.record is not None:
-                trace, source = harness.record.stop(), f"the bag of gaze-bag record ({harness.record.scheduling()})"
-                if harness.kill is not None:
-                    harness.notes.append(judge_kill(harness, trace))
-            result = measure(case, harness, harness.fault_tick, case.target, trace, source)
-        else:
-            result = Result(case, peak_current=None)
+        result = _observe(case, harness)
         if harness.restarted_driver:
             result.peak_current = None  # the samples after the kill are the new driver's
         result.checks = dict(harness.checks)
         result.under_way = harness.under_way
         result.param_notes = list(harness.param_notes)
-        notes = [f"{harness.sent} sent"] if harness.sent is not None else []
-        notes += [f"{node} {name}: {'refused' if ok else 'CHANGED'}" for node, name, ok in harness.param_notes]
-        notes += harness.notes
-        if harness.executor_errors:
-            notes.append(f"{harness.executor_errors} event(s) the events executor could not hand to Python, skipped")
-        if harness.dropped_ticks:
-            since = harness.dropped_ticks - dropped_before
-            after = "" if harness.restarted_driver else f", {since} of them after the fault"
-            notes.append(f"the driver gave up {harness.dropped_ticks} ticks resynchronising its schedule (too far "
-                         f"behind it) since it started{after}: no samples, its stamps go on without a gap, none "
-                         "counted as lost")
-        if harness.bringup is not None:
-            # Real time: what is measured depends on the machine's other work.
-            notes += [_scheduling(harness.bringup.text()), f"load average {os.getloadavg()[0]:.1f}"]
+        notes = _case_notes(harness, dropped_before)
         result.note = "; ".join(filter(None, [*notes, result.note]))
         return result
     finally:
