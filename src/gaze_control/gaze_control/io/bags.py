@@ -24,7 +24,7 @@ import zlib
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache, partial
 from pathlib import Path
 from types import TracebackType
@@ -916,31 +916,38 @@ def _chunk_records(content: bytes) -> bytes:
     return records
 
 
-def _salvage_mcap(file: Path) -> _Salvaged:
-    """Read an MCAP file record by record, chunks unpacked, up to its last whole record."""
-    data = file.read_bytes()
-    if not data.startswith(_MCAP_MAGIC):
-        raise UnreadableBag(f"{file}: not an MCAP file (no magic)")
-    schemas: dict[int, str] = {}
-    topics: dict[int, tuple[str, str, list[Qos]]] = {}
-    messages: list[tuple[int, int, bytes]] = []
-    chunks = 0
+@dataclass
+class _McapContents:
+    """What an MCAP file's records declare and hold, as they are read: schemas, channels, messages."""
 
-    def take(opcode: int, content: bytes) -> None:
+    schemas: dict[int, str] = field(default_factory=dict)
+    topics: dict[int, tuple[str, str, list[Qos]]] = field(default_factory=dict)
+    messages: list[tuple[int, int, bytes]] = field(default_factory=list)
+
+    def take(self, opcode: int, content: bytes) -> None:
+        """One record outside the chunks' framing; the records the salvage does not need are passed over."""
         if opcode == 0x03:  # schema: id, name, encoding, data
             (key,) = struct.unpack_from("<H", content, 0)
-            schemas[key] = _mcap_string(content, 2)[0]
+            self.schemas[key] = _mcap_string(content, 2)[0]
         elif opcode == 0x04:  # channel: id, schema id, topic, encoding, metadata
             key, schema = struct.unpack_from("<HH", content, 0)
             topic, offset = _mcap_string(content, 4)
             _, offset = _mcap_string(content, offset)
             (size,) = struct.unpack_from("<I", content, offset)
             metadata = content[offset + 4:offset + 4 + size]
-            topics[key] = (topic, schemas.get(schema, ""), _metadata_qos(metadata))
+            self.topics[key] = (topic, self.schemas.get(schema, ""), _metadata_qos(metadata))
         elif opcode == 0x05:  # message: channel id, sequence, log time, publish time, data
             channel, _, log_time = struct.unpack_from("<HIQ", content, 0)
-            messages.append((channel, log_time, content[22:]))
+            self.messages.append((channel, log_time, content[22:]))
 
+
+def _salvage_mcap(file: Path) -> _Salvaged:
+    """Read an MCAP file record by record, chunks unpacked, up to its last whole record."""
+    data = file.read_bytes()
+    if not data.startswith(_MCAP_MAGIC):
+        raise UnreadableBag(f"{file}: not an MCAP file (no magic)")
+    contents = _McapContents()
+    chunks = 0
     for opcode, content in _mcap_records(data, len(_MCAP_MAGIC), len(data)):
         if opcode == 0x06:
             try:
@@ -949,12 +956,12 @@ def _salvage_mcap(file: Path) -> _Salvaged:
                 break  # a damaged chunk: what follows it cannot be trusted either
             chunks += 1
             for inner, record in _mcap_records(records, 0, len(records)):
-                take(inner, record)
+                contents.take(inner, record)
         elif opcode == 0x02:  # the footer: the file was whole after all
             break
         else:
-            take(opcode, content)
-    return _Salvaged(topics, messages, f"{chunks} whole chunk(s) of {file.name}")
+            contents.take(opcode, content)
+    return _Salvaged(contents.topics, contents.messages, f"{chunks} whole chunk(s) of {file.name}")
 
 
 def _metadata_qos(metadata: bytes) -> list[Qos]:
@@ -993,6 +1000,22 @@ def repair(bag: Path | str) -> RepairedBag:
     `bag`; the damaged one is kept next to it as `<bag>.damaged`. A readable bag is refused.
     """
     path = Path(bag)
+    file = _damaged_storage(path)
+    salvaged = _salvage_mcap(file) if file.suffix == ".mcap" else _salvage_sqlite(file)
+    damaged = path.with_name(path.name + ".damaged")
+    if damaged.exists():
+        raise BagError(f"{damaged}: exists already (from an earlier repair); move it away first")
+    staging = path.with_name(f".{path.name}.repairing")  # the new bag inside, so that its file has the bag's name
+    staging.mkdir()
+    counts = _write_salvaged(staging / path.name, "mcap" if file.suffix == ".mcap" else "sqlite3", salvaged, path)
+    path.rename(damaged)
+    (staging / path.name).rename(path)
+    staging.rmdir()
+    return RepairedBag(path, damaged, counts, salvaged.end)
+
+
+def _damaged_storage(path: Path) -> Path:
+    """The storage file of the bag directory `path`, if the bag needs a repair (else a BagError saying why not)."""
     if not path.is_dir():
         raise BagNotFound(f"{path}: no such bag directory")
     if (path / "metadata.yaml").exists():
@@ -1005,14 +1028,12 @@ def repair(bag: Path | str) -> RepairedBag:
     files = sorted(path.glob("*.mcap")) or sorted(path.glob("*.db3"))
     if not files:
         raise UnreadableBag(f"{path}: no .mcap or .db3 storage file to repair ({_contents(path)})")
-    salvaged = _salvage_mcap(files[0]) if files[0].suffix == ".mcap" else _salvage_sqlite(files[0])
-    damaged = path.with_name(path.name + ".damaged")
-    if damaged.exists():
-        raise BagError(f"{damaged}: exists already (from an earlier repair); move it away first")
-    storage = "mcap" if files[0].suffix == ".mcap" else "sqlite3"
-    staging = path.with_name(f".{path.name}.repairing")  # the new bag inside, so that its file has the bag's name
-    staging.mkdir()
-    writer = _open_writer(staging / path.name, storage)
+    return files[0]
+
+
+def _write_salvaged(target: Path, storage: str, salvaged: _Salvaged, source: Path) -> dict[str, int]:
+    """A new bag at `target` of the salvaged messages of the bag `source`; how many of each topic it got."""
+    writer = _open_writer(target, storage)
     counts: dict[str, int] = {}
     try:
         connections = {}
@@ -1020,7 +1041,7 @@ def repair(bag: Path | str) -> RepairedBag:
             try:
                 connections[key] = writer.add_connection(topic, kind, typestore=TYPESTORE, offered_qos_profiles=qos)
             except (WriterError, KeyError, ValueError) as error:
-                raise UnreadableBag(f"{path}: topic {topic} of type {kind!r} cannot be written again: "
+                raise UnreadableBag(f"{source}: topic {topic} of type {kind!r} cannot be written again: "
                                     f"{error}") from None
         for key, stamp, data in salvaged.messages:
             if key in connections:
@@ -1028,10 +1049,7 @@ def repair(bag: Path | str) -> RepairedBag:
                 counts[connections[key].topic] = counts.get(connections[key].topic, 0) + 1
     finally:
         writer.close()
-    path.rename(damaged)
-    (staging / path.name).rename(path)
-    staging.rmdir()
-    return RepairedBag(path, damaged, counts, salvaged.end)
+    return counts
 
 
 # --- playing -----------------------------------------------------------------------------------
