@@ -6,15 +6,17 @@ import re
 import signal
 import subprocess
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, TypeAlias
+from typing import TYPE_CHECKING, Protocol, TypeAlias, TypeVar
 
 import pytest
 
 if TYPE_CHECKING:
     from rclpy.context import Context
     from rclpy.executors import Executor
+    from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
     from gaze_msgs_py.contract import JointSample
@@ -35,6 +37,29 @@ def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float
             where = f"the condition at {Path(code.co_filename).name}:{code.co_firstlineno}" if code else repr(condition)
             pytest.fail(f"{what or where} not reached within {timeout} s")
         executor.spin_once(timeout_sec=0.05)
+
+
+class _Spinning(Protocol):
+    """A test's own node and the executor that spins it."""
+
+    node: Node
+    executor: Executor
+
+
+Spinning = TypeVar("Spinning", bound=_Spinning)
+
+
+@contextmanager
+def on_the_suite_domain(make: Callable[[], Spinning], child_env: Mapping[str, str],
+                        monkeypatch: pytest.MonkeyPatch) -> Iterator[Spinning]:
+    """`make()` on the domain the suite's processes use (child_env's), its executor and node ended after."""
+    monkeypatch.setenv("ROS_DOMAIN_ID", child_env["ROS_DOMAIN_ID"])
+    spinning = make()
+    try:
+        yield spinning
+    finally:
+        spinning.executor.shutdown()
+        spinning.node.destroy_node()
 
 
 def wait_for_log(log: Path, pattern: str, process: subprocess.Popen, timeout: float = 20.0) -> re.Match:

@@ -33,7 +33,7 @@ from gaze_msgs_py.discovery import PROFILE_VARIABLES, PROFILES
 from gaze_msgs_py.runtime import make_executor
 
 from conftest import CONFIG
-from rostest_helpers import interrupt, spin_until
+from rostest_helpers import interrupt, on_the_suite_domain, spin_until
 
 BIN = Path(sys.executable).parent
 STATES, COMMANDS = contract.topic(contract.JOINT_STATES), contract.topic(contract.CURRENT_COMMAND)
@@ -67,11 +67,8 @@ class Watcher:
 @pytest.fixture
 def watcher(ros_context: Context, child_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[Watcher]:
     """The watcher, on the domain the suite's processes use too."""
-    monkeypatch.setenv("ROS_DOMAIN_ID", child_env["ROS_DOMAIN_ID"])  # the suite's processes
-    watching = Watcher(ros_context)
-    yield watching
-    watching.executor.shutdown()
-    watching.node.destroy_node()
+    with on_the_suite_domain(lambda: Watcher(ros_context), child_env, monkeypatch) as watching:
+        yield watching
 
 
 def test_a_recorder_that_hears_the_controller_after_the_driver_still_gets_every_command_from_tick_0(
