@@ -79,19 +79,15 @@ def minimum_time_move(
     if start == target:
         return MinimumTimeMove(0.0, 0.0, 0.0)
     direction = math.copysign(1.0, target - start)
+    dynamics = _axis_dynamics(model, torque_constant, max_current, direction, external_torque)
 
-    def acceleration(position: float, velocity: float, current: float) -> float:
-        # (5) with sgn(phi_dot) = direction throughout
-        torque = axis_torque(model, torque_constant, current, position, velocity, direction, external_torque)
-        return torque / model.inertia
+    def run_up_dynamics(t: float, y: np.ndarray) -> list[float]:
+        return dynamics(t, y, direction)
 
-    def run_up_dynamics(_t: float, y: np.ndarray) -> list[float]:
-        return [y[1], acceleration(y[0], y[1], direction * max_current)]
+    def braking_dynamics(t: float, y: np.ndarray) -> list[float]:
+        return dynamics(t, y, -direction)
 
-    def braking_dynamics(_t: float, y: np.ndarray) -> list[float]:
-        return [y[1], acceleration(y[0], y[1], -direction * max_current)]
-
-    if acceleration(start, 0.0, direction * max_current) * direction <= 0.0:
+    if run_up_dynamics(0.0, np.array([start, 0.0]))[1] * direction <= 0.0:
         raise UnreachableTargetError(f"full current cannot break the axis away from {start} rad towards {target} rad")
     run_up, run_up_end = _run_up_past(run_up_dynamics, start, target, direction)
 
@@ -128,7 +124,7 @@ def band_entry_time(
     move = minimum_time_move(model, torque_constant, max_current, start, target, external_torque=external_torque)
     direction = math.copysign(1.0, target - start)
     edge = target - direction * band
-    dynamics = _axis_dynamics(model, torque_constant * max_current, direction, external_torque)
+    dynamics = _axis_dynamics(model, torque_constant, max_current, direction, external_torque)
     run_up, _ = _run_up_past(lambda t, y: dynamics(t, y, direction), start, target, direction)
     switch_position, switch_velocity = (float(v) for v in run_up(move.switch_time))
     if (switch_position - edge) * direction >= 0.0:
@@ -165,19 +161,12 @@ def achievable_settle_time(
 
 
 def _axis_dynamics(
-    model: AxisModel, max_torque: float, direction: float, external_torque: float
+    model: AxisModel, torque_constant: float, max_current: float, direction: float, external_torque: float
 ) -> Callable[[float, np.ndarray, float], list[float]]:
-    """(5) moving in `direction` under sign * max_torque: d/dt (phi, phi_dot)."""
+    """(5) moving in `direction` (the Coulomb sign) under sign * max_current: d/dt (phi, phi_dot)."""
 
     def dynamics(_t: float, y: np.ndarray, sign: float) -> list[float]:
-        torque = (
-            sign * max_torque
-            - model.viscous_friction * y[1]
-            - model.spring * y[0]
-            - model.coulomb_friction * direction
-            - model.unbalance_torque * math.cos(y[0])
-            - external_torque
-        )
+        torque = axis_torque(model, torque_constant, sign * max_current, y[0], y[1], direction, external_torque)
         return [y[1], torque / model.inertia]
 
     return dynamics
