@@ -63,6 +63,22 @@ def test_the_offline_values_are_those_the_node_gets(names: list[str], expected: 
         node.destroy_node()
 
 
+def test_a_float_written_without_a_dot_is_the_float_rclpy_reads(tmp_path: Path, ros_context: Context) -> None:
+    """`3e-05` is a string to YAML 1.1 (PyYAML) but a float in a ROS 2 parameter file: read as ROS reads it."""
+    schema = [ParameterSpec("noise", 1e-4, "noise", "rad", 0.0, 1.0),
+              ParameterSpec("rate", 1.0, "rate", "Hz", 0.0, 1e4)]
+    path = tmp_path / "floats.yaml"
+    path.write_text("/**:\n  ros__parameters: {noise: 3e-05, rate: 1E3}\n")
+    expected = {"noise": 3e-05, "rate": 1000.0}
+    assert load_node_values(schema, NODE, path, namespace=ROOT) == expected
+    node = Node(NODE, context=ros_context, cli_args=["--ros-args", "--params-file", str(path)])
+    try:
+        node.declare_parameters("", [(spec.name, spec.default) for spec in schema])
+        assert {spec.name: node.get_parameter(spec.name).value for spec in schema} == expected
+    finally:
+        node.destroy_node()
+
+
 @pytest.mark.parametrize("section, addressed", [("/**", True), ("probe", True), ("/probe", True), ("/*", True),
                                                 ("/**/probe", True), ("other", False), ("/probe/x", False),
                                                 ("probes", False)])

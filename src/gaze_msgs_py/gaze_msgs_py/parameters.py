@@ -27,6 +27,20 @@ from gaze_msgs_py.ranges import Range, out_of_range
 Value = Union[bool, int, float, str]
 
 
+class _RosYamlLoader(yaml.SafeLoader):
+    """YAML as ROS 2 reads a parameter file: `3e-05` and `1e3` are floats (PyYAML's YAML 1.1 wants a dot)."""
+
+
+_RosYamlLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
+
+
+def load_yaml(text: str) -> object:
+    """A YAML document (safe: plain data only) with numbers typed as rclpy types them in a parameter file."""
+    return yaml.load(text, Loader=_RosYamlLoader)  # a SafeLoader: plain data only
+
+
 @dataclass(frozen=True)
 class ParameterSpec:
     """One parameter: its default fixes the type (float parameters also accept integers).
@@ -141,7 +155,7 @@ def _flatten(tree: Mapping[str, object], prefix: str = "") -> dict[str, object]:
 
 def _read_parameter_file(path: Path) -> Mapping[str, object]:
     try:
-        document = yaml.safe_load(path.read_text()) or {}
+        document = load_yaml(path.read_text()) or {}
     except FileNotFoundError:
         raise GazeError(f"{path}: no such parameter file") from None
     except (OSError, yaml.YAMLError) as error:

@@ -13,7 +13,7 @@ from gaze_control.core.vision.target_motion import TargetMotionConfig
 from gaze_control.nodes.controller_schema import AXIS
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import ParameterValueError
-from gaze_msgs_py.parameters import ParameterSpec, Value, per_joint
+from gaze_msgs_py.parameters import ParameterSpec, Value, load_yaml, per_joint
 
 NODE_NAME = "gaze_vision"
 CONFIG_DIR = Path(__file__).resolve().parents[4] / "config"  # a relative cameras_file is looked up here
@@ -64,7 +64,7 @@ def load_cameras(name: str | Path) -> HeadGeometry:
     """The head of a cameras file; ParameterValueError naming the file and the field otherwise."""
     path = cameras_path(str(name))
     try:
-        document = yaml.safe_load(path.read_text())
+        document = load_yaml(path.read_text())
     except (OSError, yaml.YAMLError) as error:
         raise ParameterValueError(f"cameras_file {path}: not a readable YAML file: {error}") from None
     if not isinstance(document, Mapping):
