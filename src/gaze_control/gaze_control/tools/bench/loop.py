@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gaze_control.core.control.hybrid import HybridConfig, HybridController, Target
+from gaze_control.core.control.hybrid import AxisState, HybridConfig, HybridController, StateLike, Target
 from gaze_control.core.estimation.kalman import KalmanConfig, KalmanFilter, StateEstimate
 from gaze_control.core.estimation.parameter_estimation import ParameterEstimator, ParameterEstimatorConfig
 from gaze_control.core.model import AxisModel
@@ -100,11 +100,14 @@ class LoopRecord:
 
 
 def run_loop(setup: LoopSetup, control: HybridConfig, references: Sequence[Target], seed: int = 0,
-             estimated: bool = False) -> LoopRecord:
+             estimated: bool = False, true_state: bool = False) -> LoopRecord:
     """Sample k: encoder -> Kalman filter -> controller -> drive, as the nodes do, without ROS.
 
     On the true model, or `estimated`: on the parameter estimator's (setup.estimator, from its
     initial guesses), paired with the samples as the suite pairs them (LoopSetup.estimates_period).
+    `true_state`: the controller gets the axis' true position and velocity at t_k instead of the
+    filter's (tau_d still the filter's), to judge the control law apart from the estimate; the
+    record keeps the filter's.
     """
     axis = new_axis(setup, seed)
     kalman = KalmanFilter(setup.kalman, sample_time=setup.sample_time)
@@ -121,7 +124,8 @@ def run_loop(setup: LoopSetup, control: HybridConfig, references: Sequence[Targe
                 model = estimator.model
         state = kalman.step(k, measured, applied, model)
         sent = tuple(in_flight)
-        output = controller.step(target, state, model, torque_constant=plant.torque_constant,
+        known: StateLike = AxisState(axis.position, axis.velocity, state.disturbance_torque) if true_state else state
+        output = controller.step(target, known, model, torque_constant=plant.torque_constant,
                                  max_current=setup.axis.max_current, previous_commands=sent)
         axis.advance(output.current)
         in_flight.append(output.current)

@@ -1,7 +1,7 @@
 """The encoder sweep of issue 12, item 1, without ROS: every resolution and noise level, several seeds.
 
     taskset -c 0 nice -n 19 python -m gaze_control.tools.bench.sweep [--bits 12-20] [--noise 0,1e-4,2e-4]
-        [--seeds 8] [--params FILE ...] [--estimated]
+        [--seeds 8] [--params FILE ...] [--estimated] [--true-state]
 
 The hybrid in the benchmark's ROS-free loop (SimulatedAxis -> KalmanFilter -> HybridController, the
 true model, step targets, tools.bench.loop) on saccades between -A and +A for A = 10, 20 and 30 deg,
@@ -105,10 +105,12 @@ def with_encoder(setup: LoopSetup, counts: int, noise: float) -> LoopSetup:
 
 
 def sweep_cell(setup: LoopSetup, bits: int, noise: float, seeds: int,
-               amplitudes: Sequence[float] = AMPLITUDES, estimated: bool = False) -> SweepCell:
+               amplitudes: Sequence[float] = AMPLITUDES, estimated: bool = False,
+               true_state: bool = False) -> SweepCell:
     """The saccades of every seed on one plant with a `bits`-bit encoder and `noise` [rad].
 
     `estimated`: on the parameter estimator's model after the experiments' warm-up (module docstring).
+    `true_state`: the controller gets the true position and velocity (tools.bench.loop.run_loop).
     """
     script, start = (after_warm_up(saccade_script(JOINT, amplitudes, start=0.0, dwell=DWELL)) if estimated
                      else (saccade_script(JOINT, amplitudes, start=HOLD, dwell=DWELL), 0.0))
@@ -117,7 +119,8 @@ def sweep_cell(setup: LoopSetup, bits: int, noise: float, seeds: int,
     saccades: list[SaccadeReport] = []
     failing: list[tuple[int, SaccadeReport]] = []
     for seed in range(seeds):
-        record = run_loop(cell_setup, cell_setup.controller, targets, seed=seed, estimated=estimated)
+        record = run_loop(cell_setup, cell_setup.controller, targets, seed=seed, estimated=estimated,
+                          true_state=true_state)
         reports = saccade_reports(script, JOINT, record.samples(setup.sample_time), cell_setup.axis,
                                   plant=setup.plant, mode="hybrid (ROS-free)", after=start,
                                   sample_time=setup.sample_time, delay_samples=setup.delay_samples)
@@ -167,18 +170,24 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--seeds", type=int, default=8, help="driver noise seeds per cell (default 8)")
     parser.add_argument("--estimated", action="store_true",
                         help="run on the parameter estimator's model after the warm-up, as the suite does")
+    parser.add_argument("--true-state", action="store_true",
+                        help="give the controller the axis' true position and velocity instead of the filter's "
+                        "(tau_d still the filter's): the control law judged apart from the estimate")
     parser.add_argument("--params", action="append", type=Path, metavar="FILE",
                         help="a plant's parameter file, read after config/suite.yaml (default: head_3c and head_5c)")
     options = parser.parse_args(argv)
     print(f"Load average at the start: {_load()}.", flush=True)
     print("Model: " + ("the parameter estimator's, after the warm-up (--estimated)." if options.estimated
                        else "the true plant's."), flush=True)
+    print("State: " + ("the true position and velocity, the filter's tau_d (--true-state)." if options.true_state
+                       else "the Kalman filter's."), flush=True)
     cells = []
     for plant in options.params or default_plants():
         setup = loop_setup([suite_params(), plant])
         for bits in options.bits:
             for noise in options.noise:
-                cells.append(sweep_cell(setup, bits, noise, options.seeds, estimated=options.estimated))
+                cells.append(sweep_cell(setup, bits, noise, options.seeds, estimated=options.estimated,
+                                            true_state=options.true_state))
                 print(cell_row(cells[-1]), flush=True)
     print()
     print(sweep_table(cells))
