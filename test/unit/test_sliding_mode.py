@@ -13,6 +13,7 @@ from gaze_control.core.control.sliding_mode import (
     sliding_mode_current,
     sliding_variable,
     switching_gain,
+    terminal_line_reaching_acceleration,
 )
 from gaze_control.core.model import AxisModel
 
@@ -85,6 +86,35 @@ def test_line_reaching_acceleration_lands_on_the_line_after_one_sample(position_
     end_error = position_error + velocity * sample_time + 0.5 * acceleration * sample_time**2
     end_velocity = velocity + acceleration * sample_time
     assert sliding_variable(alpha, end_error, end_velocity) == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    "position_error, velocity",
+    [(-0.3, 6.0), (0.2, -5.5), (-2e-3, 0.9), (-4e-4, 0.5), (3e-4, -0.4), (-1e-5, 0.05), (0.0, 0.0)],
+)
+def test_the_terminal_line_brakes_harder_within_its_distance_and_meets_the_moved_line_beyond(
+        position_error: float, velocity: float) -> None:
+    """|v| v = -alpha_t e within the distance, -alpha (e + sgn(e) c) beyond: one line, continuous at the distance."""
+    alpha, terminal_alpha, distance, sample_time = 280.0, 340.0, 5e-4, 1e-3
+    shift = (terminal_alpha / alpha - 1.0) * distance
+    acceleration = terminal_line_reaching_acceleration(alpha, terminal_alpha, distance, position_error, velocity,
+                                                       sample_time)
+    end_error = position_error + velocity * sample_time + 0.5 * acceleration * sample_time**2
+    end_velocity = velocity + acceleration * sample_time
+    if abs(end_error) >= distance:
+        landed = sliding_variable(alpha, end_error + math.copysign(shift, end_error), end_velocity)
+    else:
+        landed = sliding_variable(terminal_alpha, end_error, end_velocity)
+    assert landed == pytest.approx(0.0, abs=1e-9)
+    assert sliding_variable(alpha, distance + shift, 0.0) == pytest.approx(sliding_variable(terminal_alpha, distance,
+                                                                                            0.0))
+
+
+def test_without_a_terminal_part_the_terminal_line_is_38() -> None:
+    assert terminal_line_reaching_acceleration(340.0, 340.0, 1e-3, -0.01, 1.0, 1e-3) == line_reaching_acceleration(
+        340.0, -0.01, 1.0, 1e-3)
+    assert terminal_line_reaching_acceleration(340.0, 400.0, 0.0, -0.01, 1.0, 1e-3) == line_reaching_acceleration(
+        340.0, -0.01, 1.0, 1e-3)
 
 
 def test_far_from_the_line_the_reaching_acceleration_exceeds_the_motor() -> None:

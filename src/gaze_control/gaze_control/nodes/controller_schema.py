@@ -34,6 +34,9 @@ TUNING = [
     _tuning("switching_safety_factor", "eta of (39): share of the braking torque the switching line uses (paper, "
             "sliding_mode)"),
     _tuning("braking_safety_factor", "hybrid: eta of its braking line; the rest is the reserve for a torque step"),
+    _tuning("terminal_braking_safety_factor", "hybrid: eta of its braking line within terminal_braking_distance"),
+    _tuning("terminal_braking_distance", "hybrid: how near the target the braking line uses "
+            "terminal_braking_safety_factor"),
     _tuning("min_switching_gain_fraction", "floor of alpha as a fraction of 2 K / J_hat"),
     _tuning("damping", "zeta of (20), (21), > 1"),
     _tuning("pursuit_inertia_scale", "lambda of (21) for the paper's and state_space modes"),

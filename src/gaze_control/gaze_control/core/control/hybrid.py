@@ -15,7 +15,10 @@ Control modes:
                   commands in flight, so each law acts on the state its current will meet;
                 - the saccade law aims at the switching line (38) one sample ahead and saturates
                   into (22) only while the line is out of reach, so it brakes along the line with
-                  the equivalent current instead of chattering around it, down to rest;
+                  the equivalent current instead of chattering around it, down to rest; within
+                  terminal_braking_distance of the target the line brakes with less reserve
+                  (sliding_mode.terminal_line_reaching_acceleration), where a torque step has
+                  little braking left to spoil;
                 - alpha counts friction as the braking help it is (sliding_mode.braking_switching_gain),
                   which moves the line towards the time-optimal one;
                 - pursuit takes over only once error AND relative speed are small, i.e. in a state
@@ -38,10 +41,10 @@ from typing import NamedTuple, Protocol
 from gaze_control.core.control.sliding_mode import (
     SwitchingGain,
     braking_switching_gain,
-    line_reaching_acceleration,
     sliding_mode_current,
     sliding_variable,
     switching_gain,
+    terminal_line_reaching_acceleration,
 )
 from gaze_control.core.control.state_space import natural_frequency, state_space_current, state_space_gains
 from gaze_control.core.encoder import readable_span
@@ -115,6 +118,14 @@ class HybridConfig:
     # within 3 ms, so what overshoots is what the reserve lacks (measured, true model: eta 0.85
     # 0.25 deg, 0.84 0.17, 0.83 0.15, 0.82 0.07), for 1 % more settle time (1.037 -> 1.047x).
     braking_safety_factor: float = 0.82
+    # eta of the braking line within terminal_braking_distance of a target (hybrid,
+    # terminal_line_reaching_acceleration): the last 0.04 deg braked at 0.95 of the estimated torque
+    # take the sample the 30 deg saccades lost at 1.05-1.06x (sweep.py: given the true state, 13 -> 5
+    # of 144 fail at 12-14 bits); the outer line moves out by 0.0063 deg for it. 0.999 overshot a
+    # 13-bit 30 deg saccade into the next count (test_hybrid); a 1 N m step late in the braking
+    # overshoots 0.116 deg at worst over the step's time on 3c (0.114 before, 0.081 at 120 ms).
+    terminal_braking_safety_factor: float = 0.95
+    terminal_braking_distance: float = math.radians(0.04)  # [rad]
     min_switching_gain_fraction: float = 0.05  # floor of alpha, as a fraction of 2 K / J_hat
     damping: float = 1.2  # zeta of (20), (21)
     pursuit_inertia_scale: float = 0.3  # lambda of (21) [s/sqrt(kg m^2)] (paper, state_space)
@@ -154,6 +165,8 @@ HYBRID_RANGES = {
     "handover_speed": Range(1e-6, 100.0, "rad/s"),
     "switching_safety_factor": Range(1e-3, 0.999),
     "braking_safety_factor": Range(1e-3, 0.999),
+    "terminal_braking_safety_factor": Range(1e-3, 0.999),
+    "terminal_braking_distance": Range(0.0, math.pi, "rad"),
     "min_switching_gain_fraction": Range(1e-4, 0.999),
     "damping": Range(1.001, 10.0),
     "pursuit_inertia_scale": Range(1e-3, 100.0, "s/sqrt(kg m^2)"),
@@ -569,8 +582,12 @@ class HybridController:
     ) -> float:
         if self._literal:
             return sliding_mode_current(sliding, max_current)  # (22)
-        sample_time = self.config.sample_time
-        acceleration = line_reaching_acceleration(now.gain.value, now.position_error, now.line_velocity, sample_time)
+        cfg = self.config
+        sample_time = cfg.sample_time
+        terminal_alpha = now.gain.value * cfg.terminal_braking_safety_factor / cfg.braking_safety_factor
+        acceleration = terminal_line_reaching_acceleration(
+            now.gain.value, terminal_alpha, cfg.terminal_braking_distance, now.position_error, now.line_velocity,
+            sample_time)
         return _current_for_acceleration(model, torque_constant, now.state, acceleration, sample_time)
 
     def _pursuit_current(self, now: _Situation, model: AxisModel, torque_constant: float) -> float:

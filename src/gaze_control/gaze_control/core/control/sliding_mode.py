@@ -23,6 +23,7 @@ __all__ = [
     "sliding_mode_current",
     "sliding_variable",
     "switching_gain",
+    "terminal_line_reaching_acceleration",
 ]
 
 
@@ -115,3 +116,23 @@ def line_reaching_acceleration(alpha: float, position_error: float, velocity: fl
     c0 = alpha * (position_error + 0.5 * sample_time * velocity)
     end_velocity = -math.copysign(1.0, c0) * 0.5 * (math.sqrt(b * b + 4.0 * abs(c0)) - b)
     return (end_velocity - velocity) / sample_time
+
+
+def terminal_line_reaching_acceleration(alpha: float, terminal_alpha: float, distance: float, position_error: float,
+                                        velocity: float, sample_time: float) -> float:
+    """`line_reaching_acceleration` onto a line that brakes at terminal_alpha / 2 within `distance` of the target.
+
+    Beyond it the line brakes at alpha / 2 and meets the inner part at `distance`:
+    |phi_dot| phi_dot = -alpha (e + sgn(e) c), c = (terminal_alpha / alpha - 1) distance, so its outer part
+    is (38) moved out by c. The reserve a disturbance needs is what an overshoot from the braking
+    still to come costs, v^2 / alpha over, which falls with the distance left: near the target a
+    smaller reserve buys the sample or two a saccade loses to alpha's (sweep.py).
+    """
+    if terminal_alpha <= alpha or distance <= 0.0:
+        return line_reaching_acceleration(alpha, position_error, velocity, sample_time)
+    shift = math.copysign((terminal_alpha / alpha - 1.0) * distance, position_error)
+    acceleration = line_reaching_acceleration(alpha, position_error + shift, velocity, sample_time)
+    end_error = position_error + sample_time * (velocity + 0.5 * acceleration * sample_time)
+    if end_error * position_error > 0.0 and abs(end_error) >= distance:
+        return acceleration
+    return line_reaching_acceleration(terminal_alpha, position_error, velocity, sample_time)
