@@ -37,10 +37,6 @@ TUNING = [
     _tuning("terminal_braking_safety_factor", "hybrid: eta of its braking line within terminal_braking_distance"),
     _tuning("terminal_braking_distance", "hybrid: how near the target the braking line uses "
             "terminal_braking_safety_factor"),
-    _tuning("terminal_approach_samples", "hybrid: within terminal_approach_counts of a target at rest the "
-            "saccade law closes on its line over this many samples"),
-    _tuning("terminal_approach_counts", "hybrid: encoder counts from a target at rest within which "
-            "terminal_approach_samples applies"),
     _tuning("min_switching_gain_fraction", "floor of alpha as a fraction of 2 K / J_hat"),
     _tuning("damping", "zeta of (20), (21), > 1"),
     _tuning("pursuit_inertia_scale", "lambda of (21) for the paper's and state_space modes"),

@@ -18,9 +18,7 @@ Control modes:
                   the equivalent current instead of chattering around it, down to rest; within
                   terminal_braking_distance of the target the line brakes with less reserve
                   (sliding_mode.terminal_line_reaching_acceleration), where a torque step has
-                  little braking left to spoil; within a few counts of a target at rest it closes
-                  on the line over two samples, not one, so that an estimate's jump near the
-                  line's origin does not become a full-current kick;
+                  little braking left to spoil;
                 - alpha counts friction as the braking help it is (sliding_mode.braking_switching_gain),
                   which moves the line towards the time-optimal one;
                 - pursuit takes over only once error AND relative speed are small, i.e. in a state
@@ -128,12 +126,6 @@ class HybridConfig:
     # overshoots 0.116 deg at worst over the step's time on 3c (0.114 before, 0.081 at 120 ms).
     terminal_braking_safety_factor: float = 0.95
     terminal_braking_distance: float = math.radians(0.04)  # [rad]
-    # Within terminal_approach_counts encoder counts of a target at rest the saccade law closes on its
-    # line over terminal_approach_samples samples instead of one (hybrid): near the line's origin a
-    # deadbeat law turns the estimate's 0.1 q jumps into full-current kicks (sweep.py: 12-14 bits,
-    # 2e-4 rad, filter's state, 12 seeds: 114 -> 97 of 432 fail; 3 samples or 1 / 4 counts: no better).
-    terminal_approach_samples: float = 2.0
-    terminal_approach_counts: float = 2.0
     min_switching_gain_fraction: float = 0.05  # floor of alpha, as a fraction of 2 K / J_hat
     damping: float = 1.2  # zeta of (20), (21)
     pursuit_inertia_scale: float = 0.3  # lambda of (21) [s/sqrt(kg m^2)] (paper, state_space)
@@ -175,8 +167,6 @@ HYBRID_RANGES = {
     "braking_safety_factor": Range(1e-3, 0.999),
     "terminal_braking_safety_factor": Range(1e-3, 0.999),
     "terminal_braking_distance": Range(0.0, math.pi, "rad"),
-    "terminal_approach_samples": Range(1.0, 100.0, "samples"),
-    "terminal_approach_counts": Range(0.0, 1e6, "counts"),
     "min_switching_gain_fraction": Range(1e-4, 0.999),
     "damping": Range(1.001, 10.0),
     "pursuit_inertia_scale": Range(1e-3, 100.0, "s/sqrt(kg m^2)"),
@@ -598,14 +588,6 @@ class HybridController:
         acceleration = terminal_line_reaching_acceleration(
             now.gain.value, terminal_alpha, cfg.terminal_braking_distance, now.position_error, now.line_velocity,
             sample_time)
-        error = abs(now.position_error)
-        if (now.target.rate == 0.0 and error < cfg.terminal_approach_counts * self._count
-                and now.position_error * now.line_velocity < 0.0):
-            # Sliding along the line needs -alpha / 2 sgn(phi_dot) (d/dt of (38) = 0); close the
-            # rest of the way to it over terminal_approach_samples.
-            alpha = terminal_alpha if error < cfg.terminal_braking_distance else now.gain.value
-            sliding = -0.5 * alpha * math.copysign(1.0, now.line_velocity)
-            acceleration = sliding + (acceleration - sliding) / cfg.terminal_approach_samples
         return _current_for_acceleration(model, torque_constant, now.state, acceleration, sample_time)
 
     def _pursuit_current(self, now: _Situation, model: AxisModel, torque_constant: float) -> float:
