@@ -19,7 +19,9 @@ Measured: process noise scaled down with the encoder's counts cut the fails here
 seeds 0-3). `--estimated` runs the loop as the suite does instead: the parameter estimator in it,
 from the suite's initial guesses, paired with the samples as the nodes pair them, after the
 experiments' warm-up (tools.experiments.plan.after_warm_up; 2.9 s more per run, about 3 s a run).
-That is the one to judge an estimator change by. Seed 0 on 3c gave the suite's settle times and
+That is the one to judge an estimator change by. `--true-state` gives the controller the axis'
+true position and velocity instead of the filter's (tau_d still the filter's): the control law
+judged apart from the estimate. Seed 0 on 3c gave the suite's settle times and
 overshoots to the ms (12 bits with 2e-4 rad, 13 and 17 bits without noise: 18 saccades); on 5c,
 12 bits, -30 deg it settled 1 ms sooner (200 against 201 ms): compare counts of fails.
 Measured (main's behaviour, --estimated --seeds 4, both plants, load 4-9): 74 of 1,296 saccades
@@ -45,6 +47,29 @@ at the estimated speed (capped 5 / 20 / 100) 38 / 48 / 48; dead reckoning on the
 3 / 6 counts out 49 / 56 (true model: 30 against 29); the line law's acceleration within half a
 count capped at 30 / 100 rad/s^2 80 / 45; and never reversing the motion there 36 (12 seeds 123;
 true model 31).
+With --true-state (the same 144, load 2-7) main failed 13, all 1.05-1.06x at 30 deg (and one 20):
+time, not the landing (the axis rested within 0.01 q of the middle). The braking reserve costs it
+(braking_safety_factor 0.82: ideally sqrt((1 + eta) / (2 eta)) = 1.053x). Braking the last
+terminal_braking_distance at terminal_braking_safety_factor (the outer line moved out to meet it)
+gave, true state / filter's state, 0.95 over 0.3 or 0.6 deg 1 / 33, 0 / 35; 0.95, 0.1 deg 3; 0.9,
+0.1 deg 7 / 39; 0.999, 0.03 deg 6 / 29; 0.999, 0.05 deg 5 / 29; 0.98, 0.03 deg 7 / 32; kept 0.95,
+0.04 deg: 5 / 34. The move outwards, (eta_t / eta - 1) d, is what a 1 N m step during the braking
+overshoots by more (ROS-free, 17 bits, the step at every ms of the -30 -> +30 braking, worst: 3c
+0.114 deg before, 0.138 at 0.95 / 0.3 deg, 0.190 at 0.6 deg, 0.116 kept; 5c 0.064, 0.072 kept), and
+0.999 overshot a 13-bit 30 deg saccade into the next count (test_hybrid). Measured with it kept
+(--estimated --seeds 4, both plants, load 3): 49 of 1,296 fail (78 before), 12 bits 25 (32), 13
+bits 13 (23), 14-20 bits 11 (23), none without noise (4). Then, reverted: the saccade law closing
+on its line over 2 samples instead of 1 within 2 counts of a target at rest (not deadbeat near the
+line's origin): 26 of the 144 (34), but 12 seeds 114 -> 114 of 432 (seeds 100-111: 133 -> 110),
+the whole sweep 49 -> 49, and 3c at 12 bits without noise overshot +10 deg by a count in every
+seed (4 fails there, 0 before); over 3 samples 30 of 144, within 1 / 4 counts 37 / 32; with the
+inner line's alpha also outside terminal_braking_distance 12 seeds 97 (seeds 100-111: 128).
+Also tried, filter's state: the hold's velocity dead-reckoned on the model
+from its entry 39 (34); handover speed 0.02 / 0.03 rad/s 41 / 38. What is left at 12-13 bits is the
+landing: the filter's state brings the axis to rest with sd 0.20 q (12 bits) / 0.15 q (13) about
+the aim, against 0.13 / 0.03 q given the true state (at 12 bits 0.5 q of that is 20 deg's aim on a
+count boundary, harmless), where 0.13 q of noise needs it within about 0.05 q of the middle; the
+filter's est - true at the handover to pursuit has sd 0.16 / 0.21 q.
 """
 
 from __future__ import annotations
