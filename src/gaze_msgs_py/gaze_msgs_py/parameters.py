@@ -13,7 +13,7 @@ import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Union
+from typing import Any, Union
 
 import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -36,7 +36,7 @@ _RosYamlLoader.add_implicit_resolver(
     list("-+0123456789."))
 
 
-def load_yaml(text: str) -> object:
+def load_yaml(text: str) -> Any:  # noqa: ANN401 - whatever the document holds, as yaml.safe_load gives it
     """A YAML document (safe: plain data only) with numbers typed as rclpy types them in a parameter file."""
     return yaml.load(text, Loader=_RosYamlLoader)  # a SafeLoader: plain data only
 

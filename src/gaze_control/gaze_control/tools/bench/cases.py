@@ -17,6 +17,7 @@ import yaml
 
 from gaze_control.tools.bench.settings import MODES, suite_params
 from gaze_control.tools.experiments import Pursuit, RunReport, Variation, run_all
+from gaze_msgs_py.parameters import load_yaml
 
 # The plant file's fields a camera swap scales (inertia, and friction to match).
 SCALED_FIELDS = ("inertia", "viscous_friction", "coulomb_friction")
@@ -57,7 +58,7 @@ def default_cases() -> list[Case]:
 
 def _plant_file(plant: Path, work: Path, name: str, changes: dict[str, float], scale: float = 1.0) -> Path:
     """A copy of the plant file with pan's (and, scaled, tilt's) fields changed."""
-    document = yaml.safe_load(plant.read_text())
+    document = load_yaml(plant.read_text())
     joints = document["/**/gaze_sim"]["ros__parameters"]
     for joint, values in joints.items():
         if not isinstance(values, dict):
