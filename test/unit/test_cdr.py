@@ -25,7 +25,7 @@ def bits(values: Sequence[float]) -> list[bytes]:
 
 
 def same(a: JointStateFields, b: JointStateFields) -> bool:
-    return (a.stamp_ns, a.name) == (b.stamp_ns, b.name) and all(
+    return (a.stamp_ns, list(a.name)) == (b.stamp_ns, list(b.name)) and all(
         bits(getattr(a, f)) == bits(getattr(b, f)) for f in ("position", "velocity", "effort"))
 
 
@@ -131,7 +131,7 @@ def test_every_encapsulation_rclpy_reads_is_read(encapsulation: bytes, order: st
 def test_names_end_at_their_first_nul_and_bad_utf8_is_replaced_as_rclpy_reads_them() -> None:
     data = _hand_made(b"\x00\x01\x00\x00", "<", 8, [b"pan\x00tilt", b"\xff\xfeok", b"tilt"], [[], [], []])
     names = cdr.decode_joint_state(data, "t").name
-    assert names == list(deserialize_message(data, JointState).name) and names[0] == "pan" and names[2] == "tilt"
+    assert list(names) == list(deserialize_message(data, JointState).name) and names[0] == "pan" and names[2] == "tilt"
 
 
 def test_an_unknown_encapsulation_and_a_huge_count_are_invalid_messages_not_crashes() -> None:

@@ -38,34 +38,41 @@ _ARRAY_FIELDS = ("position", "velocity", "effort")
 class JointStateFields:
     """The fields of a JointState the loop reads (frame_id is skipped), as plain Python values.
 
-    It has a JointState's field names, so the contract's parse_* functions read either.
+    It has a JointState's field names, so the contract's parse_* functions read either. Tuples:
+    one decoded message may be handed to several readers (decode_joint_state).
     """
 
     stamp_ns: int
-    name: list[str]
-    position: list[float]
-    velocity: list[float]
-    effort: list[float]
+    name: tuple[str, ...]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    effort: tuple[float, ...]
 
 
 def fields_of(msg: JointState) -> JointStateFields:
     """The fields of a JointState object (as the decoder gives them)."""
     stamp = msg.header.stamp
-    return JointStateFields(stamp.sec * 1_000_000_000 + stamp.nanosec, list(msg.name), list(msg.position),
-                            list(msg.velocity), list(msg.effort))
+    return JointStateFields(stamp.sec * 1_000_000_000 + stamp.nanosec, tuple(msg.name), tuple(msg.position),
+                            tuple(msg.velocity), tuple(msg.effort))
 
 
 def decode_joint_state(data: bytes, topic: str) -> JointStateFields:
-    """The JointState in serialized `data` (as a raw subscription takes it); InvalidMessage naming the broken field."""
+    """The JointState in serialized `data` (as a raw subscription takes it); InvalidMessage naming the broken field.
+
+    The same bytes as the last ones decoded give the same (immutable) fields: in one process the
+    suite's three readers of joint_states get each sample's bytes, and it is decoded once.
+    """
+    last = _last.entry  # one read and one write of it: a decode on another thread sees a consistent pair
+    if last is not None and data == last[0]:
+        return last[1]
     if data[:2] != _CDR_LE[:2]:
         return _decode_by_rclpy(data, topic)
     known = _BY_SIZE.get(len(data))
-    if known is not None:
-        fields = known.read(data)
-        if fields is not None:
-            return fields
-    fields = _read(data, topic)
-    _learn(fields, len(data))
+    fields = known.read(data) if known is not None else None
+    if fields is None:
+        fields = _read(data, topic)
+        _learn(fields, len(data))
+    _last.entry = (data, fields)
     return fields
 
 
@@ -76,7 +83,7 @@ def _read(data: bytes, topic: str) -> JointStateFields:
     reader.string("header.frame_id")
     (count,) = reader.unpack(_U32, 4, "name")
     reader.fits(count, 4, "name")  # each string takes at least its length
-    names = [reader.string(f"name[{index}]") for index in range(count)]
+    names = tuple(reader.string(f"name[{index}]") for index in range(count))
     position, velocity, effort = (reader.doubles(field) for field in _ARRAY_FIELDS)
     return JointStateFields(sec * 1_000_000_000 + nanosec, names, position, velocity, effort)
 
@@ -128,16 +135,16 @@ class _Reader:
         end = raw.find(b"\x00")
         return (raw if end < 0 else raw[:end]).decode("utf-8", "replace")
 
-    def doubles(self, field: str) -> list[float]:
+    def doubles(self, field: str) -> tuple[float, ...]:
         """A sequence of float64: its count, then (if any) the values aligned to 8."""
         (count,) = self.unpack(_U32, 4, field)
         if count == 0:
-            return []  # no element, no alignment (as Fast CDR writes and reads it)
+            return ()  # no element, no alignment (as Fast CDR writes and reads it)
         self._align(8)
         self.fits(count, 8, field)
         values = _doubles(count).unpack_from(self._data, self._offset)
         self._offset += 8 * count
-        return list(values)
+        return values
 
 
 def _doubles(count: int) -> struct.Struct:
@@ -150,6 +157,18 @@ def _doubles(count: int) -> struct.Struct:
 
 
 _DOUBLES: dict[int, struct.Struct] = {}
+
+
+class _LastDecoded:
+    """The bytes decoded last and their fields (decode_joint_state)."""
+
+    __slots__ = ("entry",)
+
+    def __init__(self) -> None:
+        self.entry: tuple[bytes, JointStateFields] | None = None
+
+
+_last = _LastDecoded()
 
 
 # --- writing ------------------------------------------------------------------------------------
@@ -189,8 +208,8 @@ class _Layout:
         if (values[0] != head or values[3] != before_position or values[4 + p] != before_velocity
                 or values[5 + p + v] != before_effort):
             return None
-        return JointStateFields(values[1] * 1_000_000_000 + values[2], list(self.names), list(values[4:4 + p]),
-                                list(values[5 + p:5 + p + v]), list(values[6 + p + v:6 + p + v + e]))
+        return JointStateFields(values[1] * 1_000_000_000 + values[2], self.names, values[4:4 + p],
+                                values[5 + p:5 + p + v], values[6 + p + v:6 + p + v + e])
 
 
 _LAYOUTS: dict[tuple[tuple[str, ...], int, int, int], _Layout] = {}

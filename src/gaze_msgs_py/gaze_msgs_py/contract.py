@@ -17,7 +17,7 @@ import bisect
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, TypeAlias, TypeVar
+from typing import TYPE_CHECKING, Protocol, TypeAlias, TypeVar
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -228,7 +228,15 @@ def periodic_sample(index: int, period: float, sample_ns: int) -> bool:
 
     So periodic diagnostics go out at the same samples on every run.
     """
-    return index % max(1, round(period * 1e9 / sample_ns)) == 0
+    return index % samples_per(period, sample_ns) == 0
+
+
+def samples_per(period: float, sample_ns: int) -> int:
+    """Every how many samples the periodic samples of `period` [s] come (periodic_sample: index % it == 0).
+
+    A loop node reads it once per parameter change, not per sample.
+    """
+    return max(1, round(period * 1e9 / sample_ns))
 
 
 def sample_index(stamp_ns: int, sample_ns: int) -> int:
@@ -249,23 +257,32 @@ def clock_message(nanoseconds: int) -> Clock:
 # --- validation helpers ----------------------------------------------------------------------
 
 def _check_names(names: Sequence[str], allowed: Sequence[str], topic: str) -> None:
+    key = (tuple(names), tuple(allowed))
+    if key in _GOOD_NAMES:
+        return  # the loop's messages name the same joints every sample
     unknown = [name for name in names if name not in allowed]
     if unknown:
         raise InvalidMessage(f"{topic}: name has unknown joint(s) {unknown}; allowed: {list(allowed)}")
     if len(set(names)) != len(names):
         raise InvalidMessage(f"{topic}: name lists a joint twice: {list(names)}")
+    if len(_GOOD_NAMES) < 64:  # a flood of odd name lists is not kept
+        _GOOD_NAMES.add(key)
+
+
+_GOOD_NAMES: set[tuple[tuple[str, ...], tuple[str, ...]]] = set()  # (names, allowed) that passed _check_names
 
 
 def _check_array(
     values: Sequence[float], field: str, count: int, topic: str, *, optional: bool, finite: bool = True
 ) -> list[float]:
-    values = [float(v) for v in values]
+    values = list(map(float, values))
     if optional and not values:
         return [0.0] * count
     if len(values) != count:
         expected = f"{count} (one per name)" + (" or 0" if optional else "")
         raise InvalidMessage(f"{topic}: {field} has {len(values)} entries, expected {expected}")
-    for name_index, value in enumerate(values if finite else ()):
+    # A sum of finite values is finite (or overflows: then each is looked at), one of NaN or inf is not.
+    for name_index, value in enumerate(values if finite and not math.isfinite(sum(values)) else ()):
         if not math.isfinite(value):
             raise InvalidMessage(f"{topic}: {field}[{name_index}] is {value}; allowed: a finite number")
     return values
@@ -574,18 +591,34 @@ class JointEstimate:
     disturbance_torque: float  # tau_d [N m]
 
 
-def state_estimate_message(stamp_ns: int, estimates: Mapping[str, JointEstimate]) -> JointState:
+class EstimateLike(Protocol):
+    """What the state_estimate message carries of a joint's estimate: a JointEstimate, or a filter's own estimate."""
+
+    @property
+    def position(self) -> float:
+        """The position [rad]."""
+
+    @property
+    def velocity(self) -> float:
+        """The velocity [rad/s]."""
+
+    @property
+    def disturbance_torque(self) -> float:
+        """The disturbance torque tau_d [N m]."""
+
+
+def state_estimate_message(stamp_ns: int, estimates: Mapping[str, EstimateLike]) -> JointState:
     """The state_estimate message: position, velocity and disturbance torque (in `effort`) by joint."""
     return _joint_state(stamp_ns, *_state_estimate_fields(estimates))
 
 
-def state_estimate_cdr(stamp_ns: int, estimates: Mapping[str, JointEstimate]) -> bytes:
+def state_estimate_cdr(stamp_ns: int, estimates: Mapping[str, EstimateLike]) -> bytes:
     """state_estimate_message serialized, for the loop's publishers."""
     names, arrays = _state_estimate_fields(estimates)
     return encode_joint_state(stamp_ns, names, **arrays)
 
 
-def _state_estimate_fields(estimates: Mapping[str, JointEstimate]) -> tuple[list[str], dict[str, list[float]]]:
+def _state_estimate_fields(estimates: Mapping[str, EstimateLike]) -> tuple[list[str], dict[str, list[float]]]:
     names = list(estimates)
     return names, {"position": [estimates[n].position for n in names],
                    "velocity": [estimates[n].velocity for n in names],

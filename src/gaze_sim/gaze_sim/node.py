@@ -98,6 +98,7 @@ class GazeSim(Node):
         values = declare_schema(self, SCHEMA, self._apply_parameters, cross_check)
         self._values = values
         self._sample_ns = round(float(values["sample_time"]) * 1e9)
+        self._read_values()
         self._lockstep = bool(values["lockstep"])
         if tick_group is not None and not self._lockstep:
             raise GazeError("a tick group drives heads in lockstep only (lockstep:=true); in real time each head's "
@@ -363,7 +364,7 @@ class GazeSim(Node):
         """The joint's command, or 0 A once it is `command_timeout` older than the one now due."""
         command = self._commands[joint]
         age = (due_sample - command.sample) * self._sample_ns * 1e-9
-        if age > float(self._values["command_timeout"]):
+        if age > self._command_timeout:
             if joint not in self._timed_out:
                 self._timed_out.add(joint)
                 if self._warn_timeout(f"{joint}: no fresh command for {age:.3f} s, current set to 0 A"):
@@ -387,8 +388,7 @@ class GazeSim(Node):
 
     def _ended(self) -> bool:
         """Stopped, or at `end_time`: no tick comes any more."""
-        end_ns = round(float(self._values["end_time"]) * 1e9)
-        return self._stopped or 0 < end_ns <= self.now_ns
+        return self._stopped or 0 < self._end_ns <= self._tick * self._sample_ns
 
     def _advance(self) -> None:
         if self._ended():
@@ -405,8 +405,7 @@ class GazeSim(Node):
         at_stop = {joint for joint, axis in self._axes.items() if axis.end_stop_hit}
         new_hit, self._at_stop = bool(at_stop - self._at_stop), at_stop
         ended = self._ended()  # the last tick: its report at once, no later tick would send it
-        if new_hit or ended or contract.periodic_sample(self._tick, float(self._values["diagnostics_period"]),
-                                                        self._sample_ns):
+        if new_hit or ended or self._tick % self._diagnostics_every == 0:
             self._publish_diagnostics(spread=not ended)
 
     def _advance_real_time(self) -> None:
@@ -466,8 +465,7 @@ class GazeSim(Node):
         samples = {
             joint: contract.JointSample(axis.measure(), axis.applied_current) for joint, axis in self._axes.items()
         }
-        if self._clock_pub is not None and contract.periodic_sample(
-                self._tick, float(self._values["clock_period"]), self._sample_ns):
+        if self._clock_pub is not None and self._tick % self._clock_every == 0:
             self._clock_pub.publish(contract.clock_message(stamp))
         self._state_pub.publish(contract.joint_states_cdr(stamp, samples))
         if self._answered_tick >= 0:  # before any controller answers there is nothing to time
@@ -555,8 +553,17 @@ class GazeSim(Node):
 
     # --- parameters and diagnostics -------------------------------------------------------------
 
+    def _read_values(self) -> None:
+        """What each tick needs of the parameters, read once, not per tick."""
+        values = self._values
+        self._end_ns = round(float(values["end_time"]) * 1e9)
+        self._command_timeout = float(values["command_timeout"])
+        self._clock_every = contract.samples_per(float(values["clock_period"]), self._sample_ns)
+        self._diagnostics_every = contract.samples_per(float(values["diagnostics_period"]), self._sample_ns)
+
     def _apply_parameters(self, values: Mapping[str, Value], changed: set[str]) -> None:
         self._values = dict(values)
+        self._read_values()
         for joint, axis in self._axes.items():
             if any(name.startswith(f"{joint}.") for name in changed):
                 axis.reconfigure(axis_config(values, joint))

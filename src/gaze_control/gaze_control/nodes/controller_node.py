@@ -52,12 +52,13 @@ class GazeController(Node):
         self._values = declare_schema(self, SCHEMA, self._apply, check)
         self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
         self._controllers = {joint: HybridController(hybrid_config(self._values, joint)) for joint in JOINTS}
-        self._drives = self._drive_limits()
+        self._read_values()
         delay = int(self._values["actuation_delay"])
         self._in_flight = {joint: deque([0.0] * delay, maxlen=delay) for joint in JOINTS}
         self._pairing: EstimatesPairing[Models] = EstimatesPairing(
             int(self._values["estimates_period"]), lockstep=bool(self._values["lockstep"]))
         self._targets: TargetBook | None = None  # from the first state estimate: hold where the head is
+        self._held: set[str] = set()  # the joints the book holds a target for
         # Before the first state: kept and applied in order, as many as the book itself takes (the oldest go).
         self._early_targets: deque[cdr.JointStateFields] = deque(maxlen=contract.MAX_PENDING_TARGETS)
         self._pending: deque[tuple[int, dict[str, contract.JointEstimate]]] = deque()
@@ -86,14 +87,16 @@ class GazeController(Node):
     def _limits(self) -> dict[str, tuple[float, float]]:
         return {j: (float(self._values[f"{j}.lower_limit"]), float(self._values[f"{j}.upper_limit"])) for j in JOINTS}
 
-    def _drive_limits(self) -> dict[str, tuple[float, float]]:
-        """(torque_constant, max_current) by joint: read once, not per sample."""
+    def _read_values(self) -> None:
+        """What each sample needs of the parameters, read once, not per sample."""
         values = self._values
-        return {j: (float(values[f"{j}.torque_constant"]), float(values[f"{j}.max_current"])) for j in JOINTS}
+        self._drives = {j: (float(values[f"{j}.torque_constant"]), float(values[f"{j}.max_current"])) for j in JOINTS}
+        self._state_timeout_ns = float(values["state_timeout"]) * 1e9
+        self._diagnostics_every = contract.samples_per(float(values["diagnostics_period"]), self._sample_ns)
 
     def _apply(self, values: Mapping[str, Value], changed: set[str]) -> None:
         self._values = dict(values)  # the limits are read-only: the TargetBook keeps its own
-        self._drives = self._drive_limits()
+        self._read_values()
         if any("." not in name for name in changed):  # tuning or control_mode: new laws from the next sample
             self._controllers = {joint: HybridController(hybrid_config(values, joint)) for joint in JOINTS}
             self.get_logger().info(f"control laws rebuilt: control_mode {values['control_mode']}")
@@ -143,12 +146,14 @@ class GazeController(Node):
         taken = self._input.admit(index, list(states))
         if not taken:
             return
-        states = {joint: state for joint, state in states.items() if joint in taken}
+        if len(taken) < len(states):
+            states = {joint: state for joint, state in states.items() if joint in taken}
         if self._targets is None:
             self._start_targets(states)
         assert self._targets is not None
-        for joint, state in states.items():
-            self._targets.hold(joint, GazeTarget(state.position))  # a joint's first estimate: hold it there
+        for joint in states.keys() - self._held:  # a joint's first estimate: hold it there
+            self._targets.hold(joint, GazeTarget(states[joint].position))
+            self._held.add(joint)
         self._pending.append((index * self._sample_ns, states))
         self._drain()
 
@@ -176,31 +181,32 @@ class GazeController(Node):
         assert self._targets is not None
         targets = self._targets.at(stamp)
         age = clock_ns(self) - stamp
-        stale = age > float(self._values["state_timeout"]) * 1e9
+        stale = age > self._state_timeout_ns
         currents: dict[str, float] = {}
-        for joint in states:
+        for joint, state in states.items():
+            target = targets[joint]
+            torque_constant, max_current = self._drives[joint]
             output = self._controllers[joint].step(
-                Target(targets[joint].position, targets[joint].rate, self._targets.age_ns(joint, stamp) * 1e-9),
-                states[joint], self._models[joint],
-                torque_constant=self._drives[joint][0],
-                max_current=self._drives[joint][1],
+                Target(target.position, target.rate, self._targets.age_ns(joint, stamp) * 1e-9),
+                state, self._models[joint],
+                torque_constant=torque_constant,
+                max_current=max_current,
                 previous_commands=tuple(self._in_flight[joint]),
             )
             self._last[joint] = output
-            currents[joint] = 0.0 if stale else output.current
-            self._in_flight[joint].append(currents[joint])
+            currents[joint] = current = 0.0 if stale else output.current
+            self._in_flight[joint].append(current)
         self._command_pub.publish(contract.current_command_cdr(stamp, currents))
         self._diagnostics.step()
         if len(self._last) == len(JOINTS):  # the mode message carries every joint
             self._mode_pub.publish(self._mode_message(tuple(int(self._last[j].mode) for j in JOINTS)))
-        if set(states) == set(JOINTS):  # gaze events judge whole samples
+        if len(states) == len(JOINTS):  # gaze events judge whole samples (the joints are JOINTS, each once)
             self._events.sample(stamp, targets, states, self._last, self._models, self._values)
-        events = [f"{j}: {flag}" for j, o in self._last.items()
+        events = [f"{j}: {flag}" for j, o in self._last.items() if o.fallback or o.stale_model  # rarely either
                   for flag in ("fallback", "stale_model") if getattr(o, flag)]
         if stale:
             events.append(f"state estimate {age * 1e-9:.3f} s old: 0 A")
-        period = float(self._values["diagnostics_period"])
-        if events or contract.periodic_sample(contract.sample_index(stamp, self._sample_ns), period, self._sample_ns):
+        if events or contract.sample_index(stamp, self._sample_ns) % self._diagnostics_every == 0:
             self._publish_diagnostics(stamp, "; ".join(events))
 
     def _mode_message(self, modes: tuple[int, ...]) -> bytes:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.event_handler import QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks
@@ -40,6 +40,34 @@ from gaze_msgs_py.runtime import clock_ns
 LOOP_PUBLISHERS = {contract.JOINT_STATES: "gaze_sim", contract.STATE_ESTIMATE: "state_estimator",
                    contract.PARAMETER_ESTIMATES: "parameter_estimator"}
 Report = Callable[[bytes, str], None]  # a diagnostic: level (DiagnosticStatus.WARN, ERROR), text
+
+
+def joint_states_of(data: bytes) -> tuple[cdr.JointStateFields, Mapping[str, contract.JointSample]]:
+    """The fields and joints of a serialized joint_states message; InvalidMessage if it breaks the contract.
+
+    Those of the last message parsed are kept: in one process every reader of joint_states gets the
+    same sample (cdr.decode_joint_state gives the same fields for it), and it is parsed once. So the
+    joints are a read-only mapping.
+    """
+    fields = cdr.decode_joint_state(data, contract.JOINT_STATES)
+    last = _last_joint_states.entry  # one read and one write of it (another thread may parse too)
+    if last is not None and last[0] is fields:
+        return last
+    entry = fields, contract.parse_joint_states(fields)
+    _last_joint_states.entry = entry
+    return entry
+
+
+class _LastJointStates:
+    """The joint_states message parsed last: its fields and joints (joint_states_of)."""
+
+    __slots__ = ("entry",)
+
+    def __init__(self) -> None:
+        self.entry: tuple[cdr.JointStateFields, Mapping[str, contract.JointSample]] | None = None
+
+
+_last_joint_states = _LastJointStates()
 
 
 def _nan_models() -> dict[str, AxisModel]:
@@ -208,11 +236,10 @@ class LoopInput:
             self.refused(f"sample {index} {verdict.refused}")
         return verdict.joints
 
-    def parse_joint_states(self, msg: bytes) -> tuple[int, dict[str, contract.JointSample]] | None:
+    def parse_joint_states(self, msg: bytes) -> tuple[int, Mapping[str, contract.JointSample]] | None:
         """The sample index and joints of a serialized joint_states message; None (counted, reported) if malformed."""
         try:
-            fields = cdr.decode_joint_state(msg, contract.JOINT_STATES)
-            samples = contract.parse_joint_states(fields)
+            fields, samples = joint_states_of(msg)
         except InvalidMessage as error:
             self.invalid_message(error)
             return None

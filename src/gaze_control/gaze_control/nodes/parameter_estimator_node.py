@@ -48,6 +48,7 @@ class ParameterEstimatorNode(Node):
         super().__init__(NODE_NAME, **in_head_namespace(kwargs))
         self._values = declare_schema(self, PARAMETER_ESTIMATOR_SCHEMA, self._apply, check_parameter_estimator)
         self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
+        self._diagnostics_every = contract.samples_per(float(self._values["diagnostics_period"]), self._sample_ns)
         self._estimators = {joint: self._new_estimator(joint) for joint in JOINTS}
         self._last: dict[str, ParameterEstimate] = {}
         self._last_rls: dict[str, RlsOutput] = {}  # the latest update's diagnostics, per joint
@@ -78,6 +79,7 @@ class ParameterEstimatorNode(Node):
     def _apply(self, values: Mapping[str, Value], changed: set[str]) -> None:
         """New tuning restarts a joint's estimator from its (new) initial guesses."""
         self._values = dict(values)
+        self._diagnostics_every = contract.samples_per(float(values["diagnostics_period"]), self._sample_ns)
         for joint in JOINTS:
             if any(name.startswith(f"{joint}.") for name in changed):
                 self._estimators[joint] = self._new_estimator(joint)
@@ -133,21 +135,24 @@ class ParameterEstimatorNode(Node):
         if not taken:
             return
         first_of_sample = newest is None or index > newest  # a sample's estimates go out once
+        period = int(self._values["estimates_period"])
         if newest is None:  # joined late (real time): the pairing counts from here
-            self._published = index // int(self._values["estimates_period"])
-        for joint, sample in ((j, s) for j, s in samples.items() if j in taken):
+            self._published = index // period
+        for joint, sample in samples.items():
+            if joint not in taken:
+                continue
             estimate = self._estimators[joint].update(index, sample.position, sample.applied_current)
             self._last[joint] = estimate
             if estimate.rls is not None:
                 self._last_rls[joint] = estimate.rls
         # Message m answers sample m P (pairing by order): one for every period begun up to this
         # sample, so a sample lost on the way (a flooded reader) cannot shift the pairing for good.
-        while first_of_sample and self._published <= index // int(self._values["estimates_period"]):
+        while first_of_sample and self._published <= index // period:
             self._estimates_pub.publish(contract.parameter_estimates_message(
                 {joint: self._estimators[joint].model.as_tuple() for joint in JOINTS}))
             self._published += 1
         refused = any(estimate.status in _REFUSED for estimate in self._last.values())
-        if refused or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns):
+        if refused or index % self._diagnostics_every == 0:
             self._publish_diagnostics(index)
 
     def _report_input(self, level: bytes, text: str) -> None:

@@ -53,10 +53,11 @@ class StateEstimatorNode(Node):
         super().__init__(NODE_NAME, **in_head_namespace(kwargs))
         self._values = declare_schema(self, STATE_ESTIMATOR_SCHEMA, self._apply, check_state_estimator)
         self._sample_ns = round(float(self._values["sample_time"]) * 1e9)
+        self._diagnostics_every = contract.samples_per(float(self._values["diagnostics_period"]), self._sample_ns)
         self._filters = {joint: self._new_filter(joint) for joint in JOINTS}
         self._pairing: EstimatesPairing[Models] = EstimatesPairing(
             int(self._values["estimates_period"]), lockstep=bool(self._values["lockstep"]))
-        self._pending: deque[tuple[int, dict[str, contract.JointSample]]] = deque()
+        self._pending: deque[tuple[int, Mapping[str, contract.JointSample]]] = deque()
         self._input = LoopInput(self, contract.JOINT_STATES, self._sample_ns, self._report_input)
         self._estimates = EstimatesInput(self, self._report_input)
         self._last: dict[str, StateEstimate] = {}
@@ -75,6 +76,7 @@ class StateEstimatorNode(Node):
     def _apply(self, values: Mapping[str, Value], changed: set[str]) -> None:
         """New noise settings restart a joint's filter at its next measurement."""
         self._values = dict(values)
+        self._diagnostics_every = contract.samples_per(float(values["diagnostics_period"]), self._sample_ns)
         for joint in JOINTS:
             if any(name.startswith(f"{joint}.") and ".initial." not in name for name in changed):
                 self._filters[joint] = self._new_filter(joint)
@@ -92,7 +94,9 @@ class StateEstimatorNode(Node):
         taken = self._input.admit(index, list(samples))
         if not taken:
             return
-        self._pending.append((index, {joint: sample for joint, sample in samples.items() if joint in taken}))
+        if len(taken) < len(samples):
+            samples = {joint: sample for joint, sample in samples.items() if joint in taken}
+        self._pending.append((index, samples))
         self._drain()
 
     def _drain(self) -> None:
@@ -108,13 +112,13 @@ class StateEstimatorNode(Node):
         for joint, sample in samples.items():
             self._last[joint] = self._filters[joint].step(index, sample.position, sample.applied_current,
                                                           models[joint])
+        # This sample's joints only (a StateEstimate reads as a contract.JointEstimate).
         self._estimate_pub.publish(contract.state_estimate_cdr(index * self._sample_ns, {
-            joint: contract.JointEstimate(e.position, e.velocity, e.disturbance_torque)
-            for joint, e in self._last.items() if joint in samples}))  # this sample's joints only
+            joint: self._last[joint] for joint in samples}))
         self._diagnostics.step()
         unusual = [f"{joint}: {e.status.value}" for joint, e in self._last.items()
                    if e.status in _NOTEWORTHY or e.invalid_model or e.invalid_current]
-        if unusual or contract.periodic_sample(index, float(self._values["diagnostics_period"]), self._sample_ns):
+        if unusual or index % self._diagnostics_every == 0:
             self._report(index, "; ".join(unusual), spread=True)
 
     def _report_input(self, level: bytes, text: str) -> None:

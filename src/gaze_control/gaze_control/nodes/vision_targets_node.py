@@ -32,14 +32,17 @@ from sensor_msgs.msg import CameraInfo, JointState
 from gaze_control.core.vision.joint_history import JointHistory, OutsideHistory
 from gaze_control.core.vision.kinematics import Camera, KinematicsError, camera_pose, look_at, pixel_ray
 from gaze_control.core.vision.target_motion import TargetMotionError, TargetMotionEstimator
+from gaze_control.nodes.node_inputs import joint_states_of
 from gaze_control.nodes.vision_schema import NODE_NAME, SCHEMA, check, load_cameras, motion_config
-from gaze_msgs_py import cdr, contract, vision_contract
+from gaze_msgs_py import contract, vision_contract
 from gaze_msgs_py.contract import GazeTarget
 from gaze_msgs_py.errors import GazeError, InvalidMessage
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
-from gaze_msgs_py.runtime import run_nodes
+from gaze_msgs_py.runtime import clock_ns, run_nodes
 from gaze_msgs_py.vision_contract import HEAD_BASE, PointTarget
+
+_MAX_LEAD_NS = round(contract.MAX_STAMP_LEAD * 1e9)
 
 
 class TargetRefused(GazeError, ValueError):
@@ -82,15 +85,14 @@ class VisionTargets(Node):
 
     def _on_joint_states(self, msg: bytes) -> None:
         try:
-            fields = cdr.decode_joint_state(msg, contract.JOINT_STATES)
-            samples = contract.parse_joint_states(fields)
+            fields, samples = joint_states_of(msg)
         except InvalidMessage:
             return  # the estimators report bad joint states; here a gap in the history
         # A stamp from the future (another head, a replay, a clock jump) would become the newest
         # sample, and the history skips every genuine one older than it: refused by the clock, as the
         # loop nodes' StampGate does; one taken before the clock ran is forgotten once it does.
-        now = self.get_clock().now().nanoseconds
-        ahead = now + round(contract.MAX_STAMP_LEAD * 1e9)
+        now = clock_ns(self)
+        ahead = now + _MAX_LEAD_NS
         if now > 0 and fields.stamp_ns > ahead:
             self.get_logger().warning(f"{contract.JOINT_STATES}: refused a sample "
                                       f"{(fields.stamp_ns - now) * 1e-9:.3f} s ahead of this node's clock",
