@@ -159,6 +159,38 @@ class ParameterEstimate:
         return self.status is EstimatorStatus.UPDATED
 
 
+class _EquationWindow:
+    """The last `size` equations of (7), oldest first, and their sum (each regressor a row of one array).
+
+    The sum is the one a loop over the equations from zero gives, bit for bit: one reduction of the
+    rows in order instead of a numpy addition per equation (a window of 8 to 31, every sample).
+    """
+
+    def __init__(self, size: int, width: int) -> None:
+        self._outputs: deque[float] = deque(maxlen=size)
+        self._regressors = np.zeros((size, width))
+        self._next = 0  # the row the next equation goes to: once the window is full, the oldest
+
+    def __len__(self) -> int:
+        return len(self._outputs)
+
+    def append(self, equation: RegressionSample) -> None:
+        """The newest equation; past `size` the oldest goes."""
+        self._outputs.append(equation.output)
+        self._regressors[self._next] = equation.regressor
+        self._next = (self._next + 1) % len(self._regressors)
+
+    def clear(self) -> None:
+        """No equation any more."""
+        self._outputs.clear()
+        self._next = 0
+
+    def summed(self) -> RegressionSample:
+        """The sum of the equations (all `size` of them: call it on a full window)."""
+        rows = np.concatenate((self._regressors[self._next:], self._regressors[:self._next]))  # oldest first
+        return RegressionSample(output=sum(self._outputs), regressor=np.add.reduce(rows, axis=0, initial=0.0))
+
+
 @dataclass(frozen=True)
 class _Sample:
     index: int
@@ -176,9 +208,9 @@ class ParameterEstimator:
         self._rls = RecursiveLeastSquares(config.rls, config.initial_model)
         self._history: deque[_Sample] = deque(maxlen=_WINDOW)
         self._window = config.window(sample_time)
-        self._gate = config.excitation_gate(sample_time)
-        self._equations: deque[RegressionSample] = deque(maxlen=self._window)
         self._parameters = per_inertia_from_model(config.initial_model, torque_constant=config.rls.torque_constant)
+        self._gate = config.excitation_gate(sample_time)
+        self._equations = _EquationWindow(self._window, len(self._parameters))
         self._residual_variance = 0.0
         self._residuals_seen = 0
         self._outliers_in_row = 0
@@ -196,10 +228,7 @@ class ParameterEstimator:
             return self._estimate(status)
         if len(self._equations) < self._window:
             return self._estimate(EstimatorStatus.FILLING_HISTORY)
-        summed = RegressionSample(
-            output=sum(equation.output for equation in self._equations),
-            regressor=sum((equation.regressor for equation in self._equations), np.zeros_like(self._parameters)),
-        )
+        summed = self._equations.summed()
         if abs(summed.output) < self._gate * self._window:
             return self._estimate(EstimatorStatus.NOT_EXCITED)
         result = self._rls.update(summed)
