@@ -347,7 +347,8 @@ class StampGate:
         if verdict.refused:
             self.refused[verdict.refused] += 1
         else:
-            self._last.update({joint: index for joint in verdict.joints})
+            for joint in verdict.joints:
+                self._last[joint] = index
         return verdict
 
     def _judge(self, index: int, joints: Sequence[str], clock_index: int | None) -> Admission:
@@ -359,7 +360,8 @@ class StampGate:
                 return Admission(frozenset(), "future")
             if self._last and max(self._last.values()) > limit:  # rarely: copied only then
                 self._last = {j: k for j, k in self._last.items() if k <= limit}
-        fresh = frozenset(j for j in joints if j not in self._last or index > self._last[j])
+        last = self._last
+        fresh = frozenset(j for j in joints if index > last.get(j, index - 1))
         if not fresh:
             newest = max(self._last[j] for j in joints)
             return Admission(frozenset(), "repeated" if index == newest else "late")
