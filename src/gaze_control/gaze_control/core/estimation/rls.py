@@ -200,9 +200,9 @@ class _Step:
         return bool(
             math.isfinite(self.error)
             and math.isfinite(self.excitation)
-            and np.all(np.isfinite(self.parameters))
-            and np.all(np.isfinite(self.covariance))
-            and np.all(np.diag(self.covariance) > 0.0)
+            and np.isfinite(self.parameters).all()
+            and np.isfinite(self.covariance).all()
+            and (self.covariance.diagonal() > 0.0).all()
         )
 
 
@@ -233,7 +233,7 @@ class RecursiveLeastSquares:
 
     def update(self, sample: RegressionSample) -> RlsOutput:
         """One regression of (7) (summed): the update, or why there was none."""
-        if not (math.isfinite(sample.output) and np.all(np.isfinite(sample.regressor))):
+        if not (math.isfinite(sample.output) and np.isfinite(sample.regressor).all()):
             return self._output(RlsStatus.INVALID_INPUT)
         with np.errstate(all="ignore"):  # an overflow is reported in the output, not warned about
             step = self._step(sample)
@@ -252,10 +252,10 @@ class RecursiveLeastSquares:
         covariance = self._initial_covariance if reset else self._covariance
         gain_direction = covariance @ regressor
         gain = gain_direction / (lam + float(regressor @ gain_direction))
-        covariance = covariance - np.outer(gain, gain_direction)
+        covariance = covariance - gain[:, np.newaxis] * gain_direction  # np.outer, not its Python wrapper
         covariance = 0.5 * (covariance + covariance.T)
         # Bounded trace: forget only as far as the trace bound allows (module docstring).
-        covariance /= max(lam, float(np.trace(covariance)) / self.config.max_covariance_trace)
+        covariance /= max(lam, float(covariance.trace()) / self.config.max_covariance_trace)
         parameters, model, projected = self._project(self._parameters + gain * error, covariance)
         return _Step(parameters, covariance, model, error, excitation, squared_error, reset, projected)
 
@@ -284,7 +284,7 @@ class RecursiveLeastSquares:
         along the directions P correlates with the clipped one; the metric projection moves the
         correlated parameters consistently.
         """
-        if np.all(self._constraints @ parameters <= self._limits):
+        if (self._constraints @ parameters <= self._limits).all():
             return parameters, model_from_per_inertia(parameters, torque_constant=self.config.torque_constant), False
         projected = _metric_projection(parameters, covariance, self._constraints, self._limits)
         # Round-off (or, in a degenerate case, no solution) leaves the last step to a clip.
@@ -324,7 +324,7 @@ class RecursiveLeastSquares:
             status=status,
             prediction_error=step.error if step is not None and math.isfinite(step.error) else 0.0,
             excitation=step.excitation if step is not None and math.isfinite(step.excitation) else 0.0,
-            covariance_trace=float(np.trace(self._covariance)),
+            covariance_trace=float(self._covariance.trace()),
             inertia_relative_std=relative_std,
             change_statistic=self._change_statistic,
             reset=step is not None and step.reset and status is RlsStatus.UPDATED,
