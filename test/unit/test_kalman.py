@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 from scipy.linalg import expm
-from scipy.stats import truncnorm
 
 from gaze_control.core.estimation.kalman import (
     KalmanConfig,
@@ -82,35 +81,14 @@ def relative_velocity_error(records: list[Record]) -> float:
     return float(np.sqrt(np.mean(error**2)) / np.sqrt(np.mean(speed**2)))
 
 
-def point_correction(x: np.ndarray, p: np.ndarray, reading: float, config: KalmanConfig) -> tuple[
-        np.ndarray, np.ndarray]:
-    """K = P C' / S, S = P00 + R: the reading as a point of variance R = measurement_std^2."""
-    gain = p[:, 0] / (p[0, 0] + config.measurement_std**2)
-    return x + gain * (reading - x[0]), p - np.outer(gain, p[0])
-
-
-def interval_correction(x: np.ndarray, p: np.ndarray, reading: float, config: KalmanConfig) -> tuple[
-        np.ndarray, np.ndarray]:
-    """The moment-matched update: z = C x + n, n ~ N(0, sigma^2), truncated to the reading's count (scipy)."""
-    s2 = p[0, 0] + config.position_noise**2
-    s, half_count = math.sqrt(s2), math.pi / config.encoder_counts
-    low, high = reading - half_count, reading + half_count
-    mean, variance = truncnorm.stats((low - x[0]) / s, (high - x[0]) / s, loc=x[0], scale=s, moments="mv")
-    gain = p[:, 0] / s2
-    return x + gain * (float(mean) - x[0]), p - np.outer(gain, gain) * (s2 - float(variance))
-
-
-Correction = Callable[[np.ndarray, np.ndarray, float, KalmanConfig], tuple[np.ndarray, np.ndarray]]
-
-
-def matrix_filter(config: KalmanConfig, model: AxisModel, samples: list[Sample],
-                  correct: Correction = point_correction) -> np.ndarray:
-    """The textbook equations of (13)-(16) in matrix form: x, P = A x + B u, A P A' + Q; then the correction."""
+def matrix_filter(config: KalmanConfig, model: AxisModel, samples: list[Sample]) -> np.ndarray:
+    """The textbook equations of (13)-(16) in matrix form: x, P = A x + B u, A P A' + Q; then K = P C' / S."""
     a, b = discrete_model(model, torque_constant=config.torque_constant, sample_time=SAMPLE_TIME)
     t = SAMPLE_TIME
     ramp = np.array([[t**3 / 3.0, t**2 / 2.0], [t**2 / 2.0, t]])
     q = np.zeros((4, 4))
     q[:2, :2], q[2:, 2:] = (config.torque_noise / model.inertia) ** 2 * ramp, config.disturbance_noise**2 * ramp
+    r = config.measurement_std**2
     x = np.array([samples[0][1], 0.0, 0.0, 0.0])
     p = np.diag(np.square([config.measurement_std, config.initial_velocity_std, config.initial_disturbance_std,
                            config.initial_disturbance_rate_std]))
@@ -119,39 +97,27 @@ def matrix_filter(config: KalmanConfig, model: AxisModel, samples: list[Sample],
         feedforward = feedforward_current(model, position=x[0], velocity=x[1], torque_constant=config.torque_constant,
                                           speed_threshold=config.coulomb_speed_threshold)
         x, p = a @ x + b * (current - feedforward), a @ p @ a.T + q
-        x, p = correct(x, p, position, config)
+        gain = p[:, 0] / (p[0, 0] + r)
+        x, p = x + gain * (position - x[0]), p - np.outer(gain, p[0])
         states.append(x)
     return np.array(states)
 
 
 @pytest.mark.parametrize("counts", [2**12, 2**17])
-@pytest.mark.parametrize(("update", "noise_counts", "override"),
-                         [("interval", 0.0, False), ("interval", 0.03, False), ("point", 0.0, True),
-                          ("point", 0.5, False)])
-def test_the_filter_computes_the_matrix_equations(counts: int, update: str, noise_counts: float,
-                                                  override: bool) -> None:
-    """The per-sample arithmetic, written out on floats for speed, is (13)-(16) to rounding.
-
-    The correction with the reading's count (noise up to INTERVAL_MAX_NOISE counts), or with the
-    reading as a point (more noise, or the measurement_noise override, here the encoder's own std).
-    """
-    noise = noise_counts * 2.0 * math.pi / counts
-    config = pan_axis("3c").with_changes(encoder_counts=counts, position_noise=noise)
+def test_the_filter_computes_the_matrix_equations(counts: int) -> None:
+    """The per-sample arithmetic, written out on floats for speed, is (13)-(16) to rounding."""
+    config = pan_axis("3c").with_changes(encoder_counts=counts, position_noise=1e-4)
     axis, samples, applied = SimulatedAxis(config, sample_time=SAMPLE_TIME, delay_samples=1, seed=1), [], 0.0
     for k in range(1500):
         samples.append((k, axis.measure(), applied))
         applied = axis.advance(saccade_command(axis, k * SAMPLE_TIME))
     kalman_config = KalmanConfig(torque_constant=config.plant.torque_constant, encoder_counts=counts,
-                                 position_noise=noise)
-    if override:
-        kalman_config = replace(kalman_config, measurement_noise=kalman_config.encoder_std)
-    assert kalman_config.interval_update == (update == "interval")
+                                 position_noise=1e-4)
     kalman, model = KalmanFilter(kalman_config, sample_time=SAMPLE_TIME), true_model(config.plant)
     estimates = [kalman.step(*sample, model) for sample in samples]
     assert all(e.status is KalmanStatus.CORRECTED for e in estimates[1:])
     found = np.array([[e.position, e.velocity, e.disturbance_torque, e.disturbance_torque_rate] for e in estimates])
-    expected = matrix_filter(kalman_config, model, samples,
-                             interval_correction if update == "interval" else point_correction)
+    expected = matrix_filter(kalman_config, model, samples)
     assert np.max(np.abs(found - expected), axis=0) == pytest.approx(np.zeros(4), abs=1e-9)
     assert np.max(np.abs(expected[:, 1])) > 1.0  # the run moved: saccades, not a resting axis
 

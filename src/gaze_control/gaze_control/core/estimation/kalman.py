@@ -19,17 +19,6 @@ outlier: the sample only predicts. After max_rejected_samples outliers in a row 
 accepts the measurement again, with the initial uncertainty added, since then the state, not the
 sensor, is what went wrong.
 
-Quantisation: the driver reads round((phi + n) / q) q. Taken as a point of variance q^2/12 +
-sigma^2, a reading that has just flipped into a count pulls the estimate towards the count's
-middle while the axis is at its edge. For an encoder with at most INTERVAL_MAX_NOISE counts of
-noise, the correction therefore takes the reading's count as an interval instead: the
-moment-matched update of the quantisation module. Measured by tools.bench.sweep (--estimated,
-4 seeds, both plants, 12-16 bits): with noise 0, 5e-6 and 5e-5 rad, 33 -> 17 of 720 saccades
-fail (all in the cells it applies to; one more at 12 bits, 5e-5 rad, on 3c). With more noise it
-failed more than the point update (12 bits, 2e-4 rad: 22 -> 29 of 48; the axis came to rest
-farther from the aim, 0.215 against 0.185 counts RMS), so there the reading stays a point. It
-costs about 1.1 us a sample (6.7 against 5.5 us).
-
 Arithmetic: the per-sample predict and correct run on Python floats, with the structure of A
 (rows 2 and 3 are the ramp of tau_d), B (zero below the velocity) and Q (two 2x2 blocks) written
 out: on 4 states, numpy's per-call overhead was most of the cost (issue 9: 37 us a joint per
@@ -44,7 +33,6 @@ from enum import Enum
 
 import numpy as np
 
-from gaze_control.core.estimation.quantisation import truncated_moments
 from gaze_control.core.model import (
     ENCODER_COUNTS,
     POSITION_NOISE,
@@ -56,7 +44,6 @@ from gaze_control.core.model import (
 from gaze_msgs_py.ranges import Range, check_fields
 
 __all__ = [
-    "INTERVAL_MAX_NOISE",
     "KALMAN_RANGES",
     "KalmanConfig",
     "KalmanStatus",
@@ -67,8 +54,6 @@ __all__ = [
     "feedforward_current",
 ]
 
-# The most position noise [counts] for which the correction uses the reading's count (interval_update).
-INTERVAL_MAX_NOISE = 0.05
 _STATES = 4  # phi, phi_dot, tau_d, tau_d_dot of (13); C = (1, 0, 0, 0) of (14)
 # P as its upper triangle, row by row: P00 P01 P02 P03 P11 P12 P13 P22 P23 P33.
 _UPPER = np.triu_indices(_STATES)
@@ -109,8 +94,7 @@ class KalmanConfig:
     # before quantisation [rad]. They give the measurement noise (measurement_std).
     encoder_counts: int = 2**17
     position_noise: float = 0.0
-    # Std of the position measurement [rad] if > 0: overrides what the encoder gives (the reading
-    # is then a point of that std, never the count it lies in: interval_update).
+    # Std of the position measurement [rad] if > 0: overrides what the encoder gives.
     measurement_noise: float = 0.0
     # White torque noise on the velocity [N m/sqrt(Hz)]: what no state models, e.g. Coulomb
     # friction switching at a reversal a sample before the filter's sgn does.
@@ -141,15 +125,6 @@ class KalmanConfig:
         """Std of the encoder reading [rad]: one count / sqrt(12) of quantisation plus the noise."""
         count = 2.0 * math.pi / self.encoder_counts
         return math.sqrt(count**2 / 12.0 + self.position_noise**2)
-
-    @property
-    def interval_update(self) -> bool:
-        """The correction uses the count a reading lies in (module docstring, Quantisation).
-
-        From the encoder only (no override), and only for noise below INTERVAL_MAX_NOISE counts.
-        """
-        count = 2.0 * math.pi / self.encoder_counts
-        return self.measurement_noise <= 0.0 and self.position_noise <= INTERVAL_MAX_NOISE * count
 
     @property
     def measurement_std(self) -> float:
@@ -293,9 +268,6 @@ class KalmanFilter:
         self._last_index: int | None = None
         self._model: AxisModel | None = None
         self._current = 0.0  # last valid applied current, held through gaps
-        self._half_count = math.pi / config.encoder_counts  # q / 2 [rad]
-        self._noise_variance = config.position_noise**2  # sigma^2, before quantisation
-        self._interval = config.interval_update
         self._rejected_in_row = 0
         self._innovation_power = InnovationPower(config.innovation_window)
         self._invalid_current = self._invalid_model = False  # of the present sample, for _estimate
@@ -454,48 +426,25 @@ class KalmanFilter:
                 return self._estimate(KalmanStatus.GATED, innovation, normalized, predictions)
             # Outliers in a row: the state is off, not the sensor. Re-acquire with the initial
             # uncertainty rather than creep towards the measurements with the small gain of P.
-            # The point update: far from its prediction the state's Gaussian is no prior to truncate.
             self._covariance = _triangle(_matrix(self._covariance) + _matrix(self._initial_covariance()))
             innovation_variance = self._covariance[0] + self.config.measurement_std**2
-            self._update(innovation, innovation_variance)
         else:
             self._innovation_power.add(innovation**2, innovation_variance)
-            if self._interval:
-                self._interval_update(position)
-            else:
-                self._update(innovation, innovation_variance)
         self._rejected_in_row = 0
+        self._update(innovation, innovation_variance)
         return self._estimate(KalmanStatus.CORRECTED, innovation, normalized, predictions)
 
-    def _interval_update(self, position: float) -> None:
-        """The correction with the count of `position` (quantisation module).
-
-        z = phi + n ~ N(phi_hat, s^2), s^2 = P00 + sigma^2, truncated to the count has mean m_z and
-        variance v_z; the state's posterior moments are x + K (m_z - phi_hat) and
-        P - K P[0, :] (s^2 - v_z) / s^2, K = P[:, 0] / s^2.
-        """
-        predicted = self._state[0]
-        variance = self._covariance[0] + self._noise_variance
-        mean, truncated = truncated_moments(predicted, math.sqrt(variance), position - self._half_count,
-                                            position + self._half_count)
-        if truncated < variance:  # else the prediction lies deep inside the count: no news
-            self._update(mean - predicted, variance, (variance - truncated) / variance)
-
-    def _update(self, innovation: float, innovation_variance: float, shrink: float = 1.0) -> None:
-        """The correction: x += K nu, P -= K P[0, :] shrink, K = P[:, 0] / S (C = (1, 0, 0, 0)).
-
-        shrink = 1: the ordinary update; the interval update's is less (_interval_update).
-        """
+    def _update(self, innovation: float, innovation_variance: float) -> None:
+        """The correction: x += K nu, P -= K P[0, :], K = P[:, 0] / S (C = (1, 0, 0, 0))."""
         p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = self._covariance
         s = innovation_variance
         k0, k1, k2, k3 = p00 / s, p01 / s, p02 / s, p03 / s
         x0, x1, x2, x3 = self._state
         self._state = [x0 + k0 * innovation, x1 + k1 * innovation, x2 + k2 * innovation, x3 + k3 * innovation]
-        r0, r1, r2, r3 = p00 * shrink, p01 * shrink, p02 * shrink, p03 * shrink  # P[0, :] shrink
-        self._covariance = (p00 - k0 * r0, p01 - k0 * r1, p02 - k0 * r2, p03 - k0 * r3,
-                            p11 - k1 * r1, p12 - k1 * r2, p13 - k1 * r3,
-                            p22 - k2 * r2, p23 - k2 * r3,
-                            p33 - k3 * r3)
+        self._covariance = (p00 - k0 * p00, p01 - k0 * p01, p02 - k0 * p02, p03 - k0 * p03,
+                            p11 - k1 * p01, p12 - k1 * p02, p13 - k1 * p03,
+                            p22 - k2 * p02, p23 - k2 * p03,
+                            p33 - k3 * p03)
 
     def _estimate(
         self, status: KalmanStatus, innovation: float = 0.0, normalized: float = 0.0, predictions: int = 0
