@@ -70,6 +70,19 @@ landing: the filter's state brings the axis to rest with sd 0.20 q (12 bits) / 0
 the aim, against 0.13 / 0.03 q given the true state (at 12 bits 0.5 q of that is 20 deg's aim on a
 count boundary, harmless), where 0.13 q of noise needs it within about 0.05 q of the middle; the
 filter's est - true at the handover to pursuit has sd 0.16 / 0.21 q.
+On the estimate (ctrl8, the 144 above on the old law, 40 there): the reading's count taken as an
+interval, the moment-matched update of a Gaussian truncated to the count, 44-45; its mean with the
+old gain 50, its mean with the old covariance 41, it only on reading changes 40, a q^2/12 floor on
+the prediction's spread 45; torque noise 0.05 / 0.01 / 0.005 with it 44 / 40 / 42 (0.005 on the
+old filter 42); disturbance noise 1 / 20 40 / 42; a zero-velocity update while the model says the
+axis sticks 43. Gated to encoders with at most 0.05 counts of noise it had cut, on the old law,
+12-16 bits with 0 / 5e-6 / 5e-5 rad from 33 to 17 of 720 and the whole sweep from 82 to 70; with
+the terminal braking it failed more (the whole sweep 57 against 49, the 8 more noise-free 12-bit
+saccades at 2.8-3.0x; 12-16 bits with 0 / 5e-6 / 5e-5 rad 16 against 12 of 720): not kept. The
+true state plus slowly varying errors (AR(1), 10 samples) on the old law: position 0.03 / 0.1 /
+0.2 q 11 / 15 / 33, velocity 0.005 / 0.01 / 0.02 q a sample 14 / 27 / 50 (13 without): the
+filter's 0.02 q a sample of velocity error at the landing is what costs the most, and a 1-2 %
+inertia error at full braking alone gives that much.
 """
 
 from __future__ import annotations
