@@ -17,7 +17,7 @@ import bisect
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol, TypeAlias, TypeVar
+from typing import TYPE_CHECKING, TypeAlias, TypeVar
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -32,7 +32,7 @@ from std_msgs.msg import Bool, Float64MultiArray, Header, Int8MultiArray, MultiA
 
 from gaze_msgs_py.cdr import JointStateFields, encode_joint_state
 from gaze_msgs_py.errors import InvalidMessage, InvalidName
-from gaze_msgs_py.wire import MODEL_RANGES
+from gaze_msgs_py.wire import MODEL_RANGES, StateLike
 from gaze_msgs_py.wire import PARAMETERS as PARAMETERS  # re-exported: the wire order
 
 if TYPE_CHECKING:
@@ -593,34 +593,18 @@ class JointEstimate:
     disturbance_torque: float  # tau_d [N m]
 
 
-class EstimateLike(Protocol):
-    """What the state_estimate message carries of a joint's estimate: a JointEstimate, or a filter's own estimate."""
-
-    @property
-    def position(self) -> float:
-        """The position [rad]."""
-
-    @property
-    def velocity(self) -> float:
-        """The velocity [rad/s]."""
-
-    @property
-    def disturbance_torque(self) -> float:
-        """The disturbance torque tau_d [N m]."""
-
-
-def state_estimate_message(stamp_ns: int, estimates: Mapping[str, EstimateLike]) -> JointState:
+def state_estimate_message(stamp_ns: int, estimates: Mapping[str, StateLike]) -> JointState:
     """The state_estimate message: position, velocity and disturbance torque (in `effort`) by joint."""
     return _joint_state(stamp_ns, *_state_estimate_fields(estimates))
 
 
-def state_estimate_cdr(stamp_ns: int, estimates: Mapping[str, EstimateLike]) -> bytes:
+def state_estimate_cdr(stamp_ns: int, estimates: Mapping[str, StateLike]) -> bytes:
     """state_estimate_message serialized, for the loop's publishers."""
     names, arrays = _state_estimate_fields(estimates)
     return encode_joint_state(stamp_ns, names, **arrays)
 
 
-def _state_estimate_fields(estimates: Mapping[str, EstimateLike]) -> tuple[list[str], dict[str, list[float]]]:
+def _state_estimate_fields(estimates: Mapping[str, StateLike]) -> tuple[list[str], dict[str, list[float]]]:
     names = list(estimates)
     return names, {"position": [estimates[n].position for n in names],
                    "velocity": [estimates[n].velocity for n in names],

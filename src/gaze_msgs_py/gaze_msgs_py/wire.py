@@ -6,9 +6,11 @@ The cores' `AxisModel` keeps its fields in this order (a test proves it), so a m
 
 from __future__ import annotations
 
+from typing import Protocol
+
 from gaze_msgs_py.ranges import Range
 
-__all__ = ["ENCODER_COUNTS", "MODEL_RANGES", "PARAMETERS", "POSITION_NOISE"]
+__all__ = ["ENCODER_COUNTS", "MODEL_RANGES", "PARAMETERS", "POSITION_NOISE", "StateLike"]
 
 # The five parameters of eq. (5) per joint on /head/parameter_estimates, and in every array of them.
 PARAMETERS: tuple[str, ...] = ("inertia", "viscous_friction", "spring", "coulomb_friction", "unbalance_torque")
@@ -27,3 +29,25 @@ MODEL_RANGES = {
 # of the parameters gaze_msgs_py.limits.ENCODER declares alike in every such node.
 ENCODER_COUNTS = Range(4, 2**30, "counts", integer=True)  # counts per revolution
 POSITION_NOISE = Range(0.0, 0.1, "rad")  # std of the reading's noise before quantisation
+
+
+class StateLike(Protocol):
+    """One joint's state estimate as /head/state_estimate carries it and the controller reads it.
+
+    kalman.StateEstimate, hybrid.AxisState and contract.JointEstimate all are one.
+    """
+
+    @property
+    def position(self) -> float:
+        """The position estimate phi_hat [rad]."""
+        ...
+
+    @property
+    def velocity(self) -> float:
+        """The velocity estimate phi_dot_hat [rad/s]."""
+        ...
+
+    @property
+    def disturbance_torque(self) -> float:
+        """The disturbance torque estimate tau_d_hat of (12) [N m]."""
+        ...

@@ -36,7 +36,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum, IntEnum
-from typing import NamedTuple, Protocol
+from typing import NamedTuple
 
 from gaze_control.core.control.sliding_mode import (
     SwitchingGain,
@@ -59,6 +59,7 @@ from gaze_control.core.model import (
 )
 from gaze_msgs_py.errors import ParameterValueError
 from gaze_msgs_py.ranges import Range, check_fields, out_of_range
+from gaze_msgs_py.wire import StateLike
 
 __all__ = [
     "ActiveLaw",
@@ -187,25 +188,6 @@ class Target:
     # [s] since the instant position and rate were given for (a frame's stamp, between samples
     # too); position has been moved on by rate * age along the ramp (hybrid: ReferenceCurve).
     age: float = 0.0
-
-
-class StateLike(Protocol):
-    """What `step` reads of a state estimate; kalman.StateEstimate and AxisState both are one."""
-
-    @property
-    def position(self) -> float:
-        """The position estimate phi_hat [rad]."""
-        ...
-
-    @property
-    def velocity(self) -> float:
-        """The velocity estimate phi_dot_hat [rad/s]."""
-        ...
-
-    @property
-    def disturbance_torque(self) -> float:
-        """The disturbance torque estimate tau_d_hat of (12) [N m]."""
-        ...
 
 
 @dataclass(frozen=True)
