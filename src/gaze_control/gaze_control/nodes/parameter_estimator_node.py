@@ -12,7 +12,7 @@ until the controller's estimates have come (its guesses would reach the controll
 from __future__ import annotations
 
 import sys
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from typing import Unpack
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -138,6 +138,15 @@ class ParameterEstimatorNode(Node):
         period = int(self._values["estimates_period"])
         if newest is None:  # joined late (real time): the pairing counts from here
             self._published = index // period
+        self._update(index, samples, taken)
+        if first_of_sample:
+            self._publish_estimates(index // period)
+        refused = any(estimate.status in _REFUSED for estimate in self._last.values())
+        if refused or index % self._diagnostics_every == 0:
+            self._publish_diagnostics(index)
+
+    def _update(self, index: int, samples: Mapping[str, contract.JointSample], taken: Collection[str]) -> None:
+        """Each taken joint's estimator with sample `index`."""
         for joint, sample in samples.items():
             if joint not in taken:
                 continue
@@ -145,15 +154,16 @@ class ParameterEstimatorNode(Node):
             self._last[joint] = estimate
             if estimate.rls is not None:
                 self._last_rls[joint] = estimate.rls
-        # Message m answers sample m P (pairing by order): one for every period begun up to this
-        # sample, so a sample lost on the way (a flooded reader) cannot shift the pairing for good.
-        while first_of_sample and self._published <= index // period:
+
+    def _publish_estimates(self, period_index: int) -> None:
+        """Message m answers sample m P (pairing by order): one for every period begun up to `period_index`.
+
+        So a sample lost on the way (a flooded reader) cannot shift the pairing for good.
+        """
+        while self._published <= period_index:
             self._estimates_pub.publish(contract.parameter_estimates_message(
                 {joint: self._estimators[joint].model.as_tuple() for joint in JOINTS}))
             self._published += 1
-        refused = any(estimate.status in _REFUSED for estimate in self._last.values())
-        if refused or index % self._diagnostics_every == 0:
-            self._publish_diagnostics(index)
 
     def _report_input(self, level: bytes, text: str) -> None:
         status = contract.diagnostic_status(contract.status_name(self, "input"), level, text, {})
