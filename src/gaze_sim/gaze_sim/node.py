@@ -294,21 +294,29 @@ class GazeSim(Node):
         sample = contract.sample_index(stamp, self._sample_ns)
         self._arrived_ns.setdefault(sample, time.monotonic_ns())
         if self._lockstep:
-            if stamp != self.now_ns:
-                self._refused_stamps["not_this_tick"] += 1  # a repeat, or one from outside the loop
-                return
-            if self._commanders:
-                # Whose is it? Either way the tick waits (0 A) until one commander is left: the
-                # loop must not run ahead of its readers at an intruder's pace.
-                self._held_tick = True
-                return
-            for joint, current in currents.items():
-                self._commands[joint] = _Command(current, sample)
-            self._answered_tick = self._tick
-            self._held_for_recorder = bool(self._recorders_behind())
-            if not self._held_for_recorder:
-                self._lockstep_advance()
+            self._lockstep_command(stamp, sample, currents)
+        else:
+            self._queue_command(stamp, sample, currents)
+
+    def _lockstep_command(self, stamp: int, sample: int, currents: Mapping[str, float]) -> None:
+        """The command the present tick waits for, if it is (stamped now, one commander): the tick advances."""
+        if stamp != self.now_ns:
+            self._refused_stamps["not_this_tick"] += 1  # a repeat, or one from outside the loop
             return
+        if self._commanders:
+            # Whose is it? Either way the tick waits (0 A) until one commander is left: the
+            # loop must not run ahead of its readers at an intruder's pace.
+            self._held_tick = True
+            return
+        for joint, current in currents.items():
+            self._commands[joint] = _Command(current, sample)
+        self._answered_tick = self._tick
+        self._held_for_recorder = bool(self._recorders_behind())
+        if not self._held_for_recorder:
+            self._lockstep_advance()
+
+    def _queue_command(self, stamp: int, sample: int, currents: Mapping[str, float]) -> None:
+        """Real time: a command queued for the tick it is due at (stamp 0: by hand, from now), unless stale or early."""
         if stamp == 0:
             sample = self._tick  # by hand: due after the delay from now
         elif sample > self._tick:
@@ -499,16 +507,32 @@ class GazeSim(Node):
         if counts == self._graph_counts:
             return
         self._graph_counts = counts
+        commanders, others, clocks = self._other_publishers()
+        changed = (commanders, others, clocks) != (self._commanders, self._other_drivers, self._other_clocks)
+        clocks_changed = clocks != self._other_clocks
+        self._commanders, self._other_drivers, self._other_clocks = commanders, others, clocks
+        self._report_graph(changed, clocks_changed)
+        if changed:
+            self._publish_diagnostics()
+        if self._held_tick and not commanders:
+            self._held_tick = False
+            for joint in JOINTS:
+                self._commands[joint] = _Command(0.0, self._tick)
+            self._lockstep_advance()  # the held tick, at 0 A
+
+    def _other_publishers(self) -> tuple[list[str], list[str], list[str]]:
+        """The commanders (when more than one), the other drivers and the other clocks, by name."""
         commanders = _publisher_names(self, self._command_topic)
-        commanders = commanders if len(commanders) > 1 else []
         others = _publisher_names(self, self._states_topic)
         if self.get_fully_qualified_name() in others:
             others.remove(self.get_fully_qualified_name())  # this driver itself
         own_clock = (self if self._group is None else self._group.clock_owner).get_fully_qualified_name()
         clocks = [name for name in _publisher_names(self, contract.CLOCK) if name != own_clock]
-        changed = (commanders, others, clocks) != (self._commanders, self._other_drivers, self._other_clocks)
-        clocks_changed = clocks != self._other_clocks
-        self._commanders, self._other_drivers, self._other_clocks = commanders, others, clocks
+        return commanders if len(commanders) > 1 else [], others, clocks
+
+    def _report_graph(self, changed: bool, clocks_changed: bool) -> None:
+        """The errors of _check_graph; GazeError for a second driver while this one is just started."""
+        commanders, others, clocks = self._commanders, self._other_drivers, self._other_clocks
         if clocks and clocks_changed:
             self.get_logger().error(f"another node publishes {contract.CLOCK} on this domain ({', '.join(clocks)}): "
                                     "two sim clocks make every node's time jump; run one simulator per domain "
@@ -522,13 +546,6 @@ class GazeSim(Node):
                             f"({', '.join(others)}): refusing to run a second one")
         if others and changed:
             self.get_logger().error(f"another driver publishes {self._states_topic}: {', '.join(others)}")
-        if changed:
-            self._publish_diagnostics()
-        if self._held_tick and not commanders:
-            self._held_tick = False
-            for joint in JOINTS:
-                self._commands[joint] = _Command(0.0, self._tick)
-            self._lockstep_advance()  # the held tick, at 0 A
 
     def _check_stall(self) -> None:
         """Lockstep: warn of a stall; past `stall_resync` the tick goes on without its command.
