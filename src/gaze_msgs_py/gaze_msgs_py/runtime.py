@@ -335,14 +335,19 @@ def run_nodes(factories: Sequence[NodeFactory], args: Sequence[str] | None = Non
         print(f"error: {error}", file=sys.stderr)
         status = 2
     finally:
-        for node in nodes:
-            stop_node(node)
-        if stop.orphaned:
-            print("the supervisor is gone: outputs zeroed, ending now", file=sys.stderr, flush=True)
-            os._exit(1)
-        with teardown_deadline():
-            executor.shutdown()
-            for node in nodes:
-                node.destroy_node()
-            rclpy.try_shutdown()
+        _stop_all(nodes, executor, stop.orphaned)
     return status
+
+
+def _stop_all(nodes: Sequence[Node], executor: Executor, orphaned: bool) -> None:
+    """Each node's last words, then the teardown: at once if the supervisor is gone, else within its deadline."""
+    for node in nodes:
+        stop_node(node)
+    if orphaned:
+        print("the supervisor is gone: outputs zeroed, ending now", file=sys.stderr, flush=True)
+        os._exit(1)
+    with teardown_deadline():
+        executor.shutdown()
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
