@@ -94,6 +94,7 @@ class Publishers:
         # Kept by the subscription's matched events (a graph query per message cost 6 us, three a tick):
         # a publisher is matched before any of its messages is delivered, so none slips through.
         self.count = 0
+        self.refused = 0  # messages refused while a node besides the loop's published the topic too (shared)
 
     def callbacks(self) -> SubscriptionEventCallbacks:
         """The event callbacks of the topic's subscription that keep `count`."""
@@ -101,6 +102,20 @@ class Publishers:
 
     def _matched(self, info: QoSSubscriptionMatchedInfo) -> None:
         self.count = info.current_count
+
+    def shared(self, refusals: Refusals, subject: str, unknown: str = "unknown whose it is") -> bool:
+        """Whether more than one publisher is matched, so that a message must be refused (no message says whose it is).
+
+        Then it is counted (`refused`) and an ERROR naming them is reported through `refusals`:
+        "<subject>: N publishers on the topic, ...".
+        """
+        count = self.count
+        if count <= 1:
+            return False
+        self.refused += 1
+        refusals.report(lambda: f"{subject}: {count} publishers on the topic, {self.who()}: {unknown}",
+                        DiagnosticStatus.ERROR)
+        return True
 
     def who(self) -> str:
         """The publishers the graph shows, named (a graph query: not per message)."""
@@ -159,7 +174,6 @@ class EstimatesInput:
     def __init__(self, node: Node, report: Report) -> None:
         self._node = node
         self.publishers = Publishers(node, contract.PARAMETER_ESTIMATES)
-        self.foreign = 0  # messages refused because a node besides the loop's publishes the topic
         self._refusals = Refusals(node, contract.PARAMETER_ESTIMATES, report, lambda: {"foreign": self.foreign})
 
     def subscribe(self, callback: Callable[[Float64MultiArray], None]) -> Subscription:
@@ -167,13 +181,14 @@ class EstimatesInput:
         return self._node.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, callback,
                                               contract.LOOP_QOS, event_callbacks=self.publishers.callbacks())
 
+    @property
+    def foreign(self) -> int:
+        """Messages refused because a node besides the loop's publishes the topic."""
+        return self.publishers.refused
+
     def models(self, msg: Float64MultiArray) -> dict[str, AxisModel]:
         """The model of each joint from a message; NaN models if it is refused."""
-        publishers = self.publishers.count
-        if publishers > 1:
-            self.foreign += 1
-            self._refusals.report(lambda: f"parameter estimates: {publishers} publishers on the topic, "
-                                  f"{self.publishers.who()}: unknown whose they are", DiagnosticStatus.ERROR)
+        if self.publishers.shared(self._refusals, "parameter estimates", "unknown whose they are"):
             return _nan_models()
         return parse_estimates_or_nan(msg, self._node.get_logger())
 
@@ -194,7 +209,6 @@ class LoopInput:
         self._publishers = Publishers(node, topic)
         self.gate = contract.StampGate(max(1, round(contract.MAX_STAMP_LEAD * 1e9 / sample_ns)))
         self.invalid = 0  # messages refused before the gate: malformed, NaN, unknown joints
-        self.foreign = 0  # messages refused because a node besides the loop's publishes the topic
 
     @property
     def publishers(self) -> int:
@@ -208,6 +222,11 @@ class LoopInput:
         """
         return self._node.create_subscription(JointState, self._name, callback, contract.LOOP_QOS, raw=True,
                                               event_callbacks=self._publishers.callbacks())
+
+    @property
+    def foreign(self) -> int:
+        """Messages refused because a node besides the loop's publishes the topic."""
+        return self._publishers.refused
 
     @property
     def counts(self) -> dict[str, int]:
@@ -225,11 +244,7 @@ class LoopInput:
         While more than one publisher is matched on the topic, every message is refused (the
         module's docstring: no message says whose it is), with an ERROR naming the others.
         """
-        publishers = self._publishers.count
-        if publishers > 1:
-            self.foreign += 1
-            self._refusals.report(lambda: f"sample {index}: {publishers} publishers on the topic, "
-                                  f"{self._publishers.who()}: unknown whose it is", DiagnosticStatus.ERROR)
+        if self._publishers.shared(self._refusals, f"sample {index}"):
             return frozenset()
         verdict = self.gate.admit(index, joints, self.clock_index())
         if verdict.refused:
