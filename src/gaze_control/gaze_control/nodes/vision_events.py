@@ -52,7 +52,8 @@ class GazeEventPublisher:
         self._detector = GazeEventDetector(JOINTS, EventConfig(
             sample_time=float(values["sample_time"]), saccade_threshold=float(values["saccade_threshold"])))
         self._settled: bool | None = None
-        self._limits_of: tuple[Mapping[str, Value], dict[str, tuple[float, float]]] = ({}, {})
+        # Read-only parameters (gaze_msgs_py.limits): read once.
+        self._limits = {j: (float(values[f"{j}.lower_limit"]), float(values[f"{j}.upper_limit"])) for j in JOINTS}
         self._faulty: set[str] = set()  # joints (or "head") with a fault reported and not yet cleared
         self._driver_faults: dict[str, str] = {}
         # /diagnostics is global: only this head's driver counts.
@@ -92,9 +93,8 @@ class GazeEventPublisher:
     def _sample(self, stamp_ns: int, targets: Mapping[str, GazeTarget], states: Mapping[str, JointEstimate],
                 outputs: Mapping[str, ControlOutput], models: Mapping[str, AxisModel],
                 values: Mapping[str, Value]) -> None:
-        limits = self._limits(values)
         samples = {j: JointSample(targets[j].position, targets[j].rate, states[j].position, states[j].velocity,
-                                  *limits[j]) for j in JOINTS}
+                                  *self._limits[j]) for j in JOINTS}
 
         def bound(joint: str, start: float, goal: float) -> float:
             try:
@@ -112,13 +112,6 @@ class GazeEventPublisher:
         if settled != self._settled:
             self._settled = settled
             self._settled_pub.publish(Bool(data=settled))
-
-    def _limits(self, values: Mapping[str, Value]) -> dict[str, tuple[float, float]]:
-        """Each joint's (lower, upper) limit in `values`: read again only when the node has new values."""
-        if values is not self._limits_of[0]:
-            self._limits_of = (values, {j: (float(values[f"{j}.lower_limit"]), float(values[f"{j}.upper_limit"]))
-                                        for j in JOINTS})
-        return self._limits_of[1]
 
     def _minimum_time(self, model: AxisModel, torque_constant: float, max_current: float, start: float,
                       goal: float) -> float:
