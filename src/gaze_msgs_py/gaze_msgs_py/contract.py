@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import KeysView, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, TypeAlias, TypeVar
 
@@ -540,6 +540,11 @@ class TargetBook:
         self._clamp = clamp
         self._pending: list[tuple[int, dict[str, GazeTarget]]] = []
         self._held: dict[str, tuple[GazeTarget, int | None]] = {j: (t, None) for j, t in initial.items()}
+
+    @property
+    def held(self) -> KeysView[str]:
+        """The joints the book has a target for (given or held)."""
+        return self._held.keys()
 
     def hold(self, joint: str, target: GazeTarget) -> None:
         """Hold `target` for a joint that has none yet (one first seen after the others)."""

@@ -58,7 +58,6 @@ class GazeController(Node):
         self._pairing: EstimatesPairing[Models] = EstimatesPairing(
             int(self._values["estimates_period"]), lockstep=bool(self._values["lockstep"]))
         self._targets: TargetBook | None = None  # from the first state estimate: hold where the head is
-        self._held: set[str] = set()  # the joints the book holds a target for
         # Before the first state: kept and applied in order, as many as the book itself takes (the oldest go).
         self._early_targets: deque[cdr.JointStateFields] = deque(maxlen=contract.MAX_PENDING_TARGETS)
         self._pending: deque[tuple[int, dict[str, contract.JointEstimate]]] = deque()
@@ -151,9 +150,8 @@ class GazeController(Node):
         if self._targets is None:
             self._start_targets(states)
         assert self._targets is not None
-        for joint in states.keys() - self._held:  # a joint's first estimate: hold it there
+        for joint in states.keys() - self._targets.held:  # a joint's first estimate: hold it there
             self._targets.hold(joint, GazeTarget(states[joint].position))
-            self._held.add(joint)
         self._pending.append((index * self._sample_ns, states))
         self._drain()
 
