@@ -39,7 +39,7 @@ class JointStateFields:
     """The fields of a JointState the loop reads (frame_id is skipped), as plain Python values.
 
     It has a JointState's field names, so the contract's parse_* functions read either. Tuples:
-    one decoded message may be handed to several readers (decode_joint_state).
+    one decoded message may be handed to several readers (node_inputs.joint_states_of).
     """
 
     stamp_ns: int
@@ -57,14 +57,7 @@ def fields_of(msg: JointState) -> JointStateFields:
 
 
 def decode_joint_state(data: bytes, topic: str) -> JointStateFields:
-    """The JointState in serialized `data` (as a raw subscription takes it); InvalidMessage naming the broken field.
-
-    The same bytes as the last ones decoded give the same (immutable) fields: in one process the
-    suite's three readers of joint_states get each sample's bytes, and it is decoded once.
-    """
-    last = _last.entry  # one read and one write of it: a decode on another thread sees a consistent pair
-    if last is not None and data == last[0]:
-        return last[1]
+    """The JointState in serialized `data` (as a raw subscription takes it); InvalidMessage naming the broken field."""
     if data[:2] != _CDR_LE[:2]:
         return _decode_by_rclpy(data, topic)
     known = _BY_SIZE.get(len(data))
@@ -72,7 +65,6 @@ def decode_joint_state(data: bytes, topic: str) -> JointStateFields:
     if fields is None:
         fields = _read(data, topic)
         _learn(fields, len(data))
-    _last.entry = (data, fields)
     return fields
 
 
@@ -157,18 +149,6 @@ def _doubles(count: int) -> struct.Struct:
 
 
 _DOUBLES: dict[int, struct.Struct] = {}
-
-
-class _LastDecoded:
-    """The bytes decoded last and their fields (decode_joint_state)."""
-
-    __slots__ = ("entry",)
-
-    def __init__(self) -> None:
-        self.entry: tuple[bytes, JointStateFields] | None = None
-
-
-_last = _LastDecoded()
 
 
 # --- writing ------------------------------------------------------------------------------------

@@ -45,26 +45,25 @@ Report = Callable[[bytes, str], None]  # a diagnostic: level (DiagnosticStatus.W
 def joint_states_of(data: bytes) -> tuple[cdr.JointStateFields, Mapping[str, contract.JointSample]]:
     """The fields and joints of a serialized joint_states message; InvalidMessage if it breaks the contract.
 
-    Those of the last message parsed are kept: in one process every reader of joint_states gets the
-    same sample (cdr.decode_joint_state gives the same fields for it), and it is parsed once. So the
-    joints are a read-only mapping.
+    Those of the last message are kept: in one process every reader of joint_states gets the same
+    sample's bytes, and they are decoded and parsed once. So the joints are a read-only mapping.
     """
-    fields = cdr.decode_joint_state(data, contract.JOINT_STATES)
     last = _last_joint_states.entry  # one read and one write of it (another thread may parse too)
-    if last is not None and last[0] is fields:
-        return last
-    entry = fields, contract.parse_joint_states(fields)
-    _last_joint_states.entry = entry
-    return entry
+    if last is not None and data == last[0]:
+        return last[1], last[2]
+    fields = cdr.decode_joint_state(data, contract.JOINT_STATES)
+    samples = contract.parse_joint_states(fields)
+    _last_joint_states.entry = data, fields, samples
+    return fields, samples
 
 
 class _LastJointStates:
-    """The joint_states message parsed last: its fields and joints (joint_states_of)."""
+    """The joint_states message parsed last: its bytes, fields and joints (joint_states_of)."""
 
     __slots__ = ("entry",)
 
     def __init__(self) -> None:
-        self.entry: tuple[cdr.JointStateFields, Mapping[str, contract.JointSample]] | None = None
+        self.entry: tuple[bytes, cdr.JointStateFields, Mapping[str, contract.JointSample]] | None = None
 
 
 _last_joint_states = _LastJointStates()
