@@ -21,9 +21,10 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import rclpy
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import JointState
@@ -37,8 +38,7 @@ NEWEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=co
                         durability=contract.LOOP_QOS.durability)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Arm, wait for `--moved` rad off `--start`, kill `PID`: 0 killed or missed, 1 no move, 2 no driver."""
+def _options(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="gaze-fault-trigger", description=__doc__.splitlines()[0])
     parser.add_argument("pid", type=int)
     parser.add_argument("--joint", default="pan", choices=contract.JOINTS)
@@ -49,13 +49,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--priority", type=fifo_priority, default=0,
                         help="SCHED_FIFO priority (0: normal scheduling)")
     parser.add_argument("--timeout", type=float, default=30.0, help="[s] to wait for the driver, then for the move")
-    options = parser.parse_args(argv)
-    die_with_supervisor()
-    if options.priority:
-        request_realtime_priority(options.priority)  # before rclpy starts its threads
-    rclpy.init(args=[])
-    node = Node("gaze_fault_trigger", namespace=contract.DEFAULT_NAMESPACE)
-    done: list[int] = []  # the sample it killed at or missed at
+    return parser.parse_args(argv)
+
+
+def _trigger(options: argparse.Namespace, done: list[int]) -> Callable[[JointState], None]:
+    """The joint_states callback: kills `options.pid` at the first sample `--moved` off `--start`."""
 
     def on_states(msg: JointState) -> None:
         if done or options.joint not in msg.name or len(msg.position) != len(msg.name):
@@ -70,24 +68,41 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{'killed' if off < options.before else 'missed'} at sample {sample} ({position:.4f} rad)",
                   flush=True)
 
-    subscription = node.create_subscription(JointState, contract.JOINT_STATES, on_states, NEWEST_QOS)
+    return on_states
+
+
+def _spin_until(executor: Executor, ready: Callable[[], bool], timeout: float) -> bool:
+    """Spin until `ready()`; False if `timeout` [s] passes first."""
+    deadline = time.monotonic() + timeout
+    while not ready():
+        if time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=0.01)
+    return True
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Arm, wait for `--moved` rad off `--start`, kill `PID`: 0 killed or missed, 1 no move, 2 no driver."""
+    options = _options(argv)
+    die_with_supervisor()
+    if options.priority:
+        request_realtime_priority(options.priority)  # before rclpy starts its threads
+    rclpy.init(args=[])
+    node = Node("gaze_fault_trigger", namespace=contract.DEFAULT_NAMESPACE)
+    done: list[int] = []  # the sample it killed at or missed at
+    subscription = node.create_subscription(JointState, contract.JOINT_STATES, _trigger(options, done), NEWEST_QOS)
     executor = make_executor("events")
     executor.add_node(node)
     try:
-        deadline = time.monotonic() + options.timeout
-        while subscription.get_publisher_count() == 0:
-            if time.monotonic() > deadline:
-                print(f"no driver publishes {contract.topic(contract.JOINT_STATES)} within {options.timeout:g} s",
-                      flush=True)
-                return 2
-            executor.spin_once(timeout_sec=0.01)
+        if not _spin_until(executor, lambda: subscription.get_publisher_count() > 0, options.timeout):
+            print(f"no driver publishes {contract.topic(contract.JOINT_STATES)} within {options.timeout:g} s",
+                  flush=True)
+            return 2
         print("armed", flush=True)
-        deadline = time.monotonic() + options.timeout
-        while not done and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.01)
-        if not done:
+        if not _spin_until(executor, lambda: bool(done), options.timeout):
             print(f"not moved within {options.timeout:g} s", flush=True)
-        return 0 if done else 1
+            return 1
+        return 0
     finally:
         executor.shutdown()
         node.destroy_node()
