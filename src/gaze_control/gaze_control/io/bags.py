@@ -512,20 +512,23 @@ class BagRecorder:
         writer, self._writer = self._writer, None
         if writer is None:
             return
-        for subscription in self._subscriptions.values():
-            self._node.destroy_subscription(subscription)
-        if self._status_sub is not None:
-            self._node.destroy_subscription(self._status_sub)
-        for timer in (self._flush_timer, self._beat_timer):
-            if timer is not None:
-                self._node.destroy_timer(timer)
-        for ack in self._acks.values():
-            self._node.destroy_publisher(ack)
+        self._destroy_entities()
         for topic, (first, last) in self._expect_windows().items():
             writer.set_custom_data(f"{_EXPECTED_KEY}{topic}", f"{first} {last}")
         for topic, (tick, stall_ms) in self.unknown_ends.items():
             writer.set_custom_data(f"{_UNKNOWN_END_KEY}{topic}", f"{tick} {stall_ms}")
         writer.close()
+
+    def _destroy_entities(self) -> None:
+        """The recorder's subscriptions, timers and acknowledgement publishers off its node: nothing more arrives."""
+        for subscription in [*self._subscriptions.values(), self._status_sub]:
+            if subscription is not None:
+                self._node.destroy_subscription(subscription)
+        for timer in (self._flush_timer, self._beat_timer):
+            if timer is not None:
+                self._node.destroy_timer(timer)
+        for ack in self._acks.values():
+            self._node.destroy_publisher(ack)
 
     def __enter__(self) -> BagRecorder:
         return self
