@@ -247,6 +247,16 @@ CrossCheck = Callable[[Mapping[str, Value]], None]
 Apply = Callable[[Mapping[str, Value], set[str]], None]
 
 
+def _checked_change(by_name: Mapping[str, ParameterSpec], current: Mapping[str, Value],
+                    parameters: Sequence[Parameter], cross_check: CrossCheck | None) -> dict[str, Value]:
+    """`current` with the schema's `parameters` set, each checked by its spec, then all by `cross_check`."""
+    proposed = dict(current)
+    proposed.update({p.name: by_name[p.name].check(p.value) for p in parameters if p.name in by_name})
+    if cross_check is not None:
+        cross_check(proposed)
+    return proposed
+
+
 def declare_schema(
     node: Node, schema: Sequence[ParameterSpec], apply: Apply, cross_check: CrossCheck | None = None
 ) -> dict[str, Value]:
@@ -265,13 +275,8 @@ def declare_schema(
     current = dict(values)
 
     def on_set(parameters: list[Parameter]) -> SetParametersResult:
-        proposed = dict(current)
         try:
-            for parameter in parameters:
-                if parameter.name in by_name:
-                    proposed[parameter.name] = by_name[parameter.name].check(parameter.value)
-            if cross_check is not None:
-                cross_check(proposed)
+            _checked_change(by_name, current, parameters, cross_check)
         except ParameterValueError as error:
             return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
