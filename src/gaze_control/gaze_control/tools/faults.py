@@ -1211,6 +1211,44 @@ def _dropped_ticks(bag: Path) -> int:
     return dropped
 
 
+def _judge_hogged_recording(result: Result, bag: Path, topics: list[str], reported: dict[str, int],
+                            window: float, load: float, returncode: int, scheduling: str) -> None:
+    """Judge into `result` a bag recorded for `window` [s] under the hogs: what it lost against what was reported.
+
+    Also whether the report check refused it, and the recorder's exit code `returncode`.
+    """
+    account = TickAccount(1_000_000)
+    for message in read_ros_messages(bag, topics):
+        stamped: JointState = message.message  # the ticked topics are JointState
+        account.add_stamp(message.topic, contract.sample_index(contract.stamp_to_ns(stamped.header.stamp),
+                                                               1_000_000))
+    windows = expected_ticks(bag)
+    for topic, (first, last) in windows.items():
+        account.expect(topic, first, last)
+    lost = {topic: sum(b - a + 1 for a, b in account.gaps(topic)) for topic in topics}
+    result.lost = sum(lost.values())
+    try:
+        check_every_tick(bag, 1e-3, topics)
+        refused = False
+    except MissingMessages:
+        refused = True
+    counted = all(reported.get(topic, 0) == lost[topic] for topic in topics)
+    # Each topic's window (the ticks due while it recorded, ends included) must span the time
+    # it recorded under the hogs (less a second for the stop), with the ticks the driver gave up.
+    span = min((windows[t][1] - windows[t][0] + 1 if t in windows else 0) for t in topics) * 1e-3
+    dropped = _dropped_ticks(bag)
+    result.checks["counted"] = counted and refused == (result.lost > 0) and returncode == 0 \
+        and span + dropped * 1e-3 >= window - 1.0
+    result.note = (f"its window spans {span:.1f} s of the {window:.1f} s recorded under {_HOGS} busy processes "
+                   f"(the driver gave up {dropped} ticks resynchronising its schedule: no samples) "
+                   f"(load average {load:.1f}); lost in the bag: "
+                   + ", ".join(f"{contract.contract_name(t)} {n}" for t, n in lost.items())
+                   + f"; the recorder reported {sum(reported.values())} lost"
+                   + ("" if counted else " (NOT what the bag lacks)")
+                   + f"; the report check {'refused' if refused else 'took'} the bag; recorder exit "
+                   f"{returncode}; " + scheduling)
+
+
 def _recording_under_hogs(case: Case, domain: int) -> Result:
     """`gaze-bag record` of a real-time bring-up (composed) while busy processes take both cores, saccades sent.
 
@@ -1250,37 +1288,8 @@ def _recording_under_hogs(case: Case, domain: int) -> Result:
             load, window = os.getloadavg()[0], time.monotonic() - window
             recorder.send_signal(signal.SIGINT)
             _, stderr = recorder.communicate(timeout=60)
-        reported = _reported_losses(stderr)
-        account = TickAccount(1_000_000)
-        for message in read_ros_messages(bag, topics):
-            stamped: JointState = message.message  # the ticked topics are JointState
-            account.add_stamp(message.topic, contract.sample_index(contract.stamp_to_ns(stamped.header.stamp),
-                                                                   1_000_000))
-        windows = expected_ticks(bag)
-        for topic, (first, last) in windows.items():
-            account.expect(topic, first, last)
-        lost = {topic: sum(b - a + 1 for a, b in account.gaps(topic)) for topic in topics}
-        result.lost = sum(lost.values())
-        try:
-            check_every_tick(bag, 1e-3, topics)
-            refused = False
-        except MissingMessages:
-            refused = True
-        counted = all(reported.get(topic, 0) == lost[topic] for topic in topics)
-        # Each topic's window (the ticks due while it recorded, ends included) must span the time
-        # it recorded under the hogs (less a second for the stop), with the ticks the driver gave up.
-        span = min((windows[t][1] - windows[t][0] + 1 if t in windows else 0) for t in topics) * 1e-3
-        dropped = _dropped_ticks(bag)
-        result.checks["counted"] = counted and refused == (result.lost > 0) and recorder.returncode == 0 \
-            and span + dropped * 1e-3 >= window - 1.0
-        result.note = (f"its window spans {span:.1f} s of the {window:.1f} s recorded under {_HOGS} busy processes "
-                       f"(the driver gave up {dropped} ticks resynchronising its schedule: no samples) "
-                       f"(load average {load:.1f}); lost in the bag: "
-                       + ", ".join(f"{contract.contract_name(t)} {n}" for t, n in lost.items())
-                       + f"; the recorder reported {sum(reported.values())} lost"
-                       + ("" if counted else " (NOT what the bag lacks)")
-                       + f"; the report check {'refused' if refused else 'took'} the bag; recorder exit "
-                       f"{recorder.returncode}; " + _scheduling(bringup.text()))
+        _judge_hogged_recording(result, bag, topics, _reported_losses(stderr), window, load,
+                                recorder.returncode, _scheduling(bringup.text()))
     finally:
         if recorder.poll() is None:
             recorder.kill()
