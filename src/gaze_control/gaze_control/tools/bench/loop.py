@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -100,14 +100,16 @@ class LoopRecord:
 
 
 def run_loop(setup: LoopSetup, control: HybridConfig, references: Sequence[Target], seed: int = 0,
-             estimated: bool = False, true_state: bool = False) -> LoopRecord:
+             estimated: bool = False, true_state: bool = False,
+             torque_step: tuple[int, float] | None = None) -> LoopRecord:
     """Sample k: encoder -> Kalman filter -> controller -> drive, as the nodes do, without ROS.
 
     On the true model, or `estimated`: on the parameter estimator's (setup.estimator, from its
     initial guesses), paired with the samples as the suite pairs them (LoopSetup.estimates_period).
     `true_state`: the controller gets the axis' true position and velocity at t_k instead of the
     filter's (tau_d still the filter's), to judge the control law apart from the estimate; the
-    record keeps the filter's.
+    record keeps the filter's. `torque_step` (k, tau_ext [N m]): from sample k on, the plant's
+    external_torque is tau_ext, as the suite's `<joint>.external_torque` set at run time.
     """
     axis = new_axis(setup, seed)
     kalman = KalmanFilter(setup.kalman, sample_time=setup.sample_time)
@@ -117,6 +119,8 @@ def run_loop(setup: LoopSetup, control: HybridConfig, references: Sequence[Targe
     in_flight: deque[float] = deque([0.0] * control.delay_samples, maxlen=control.delay_samples)
     record = LoopRecord([], [], [], [], [], [])
     for k, target in enumerate(references):
+        if torque_step is not None and k == torque_step[0]:
+            axis.reconfigure(setup.axis.with_changes(plant=replace(setup.axis.plant, external_torque=torque_step[1])))
         measured, applied = axis.measure(), axis.applied_current
         if estimator is not None:
             estimator.update(k, measured, applied)
