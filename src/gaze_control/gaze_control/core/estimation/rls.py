@@ -19,6 +19,19 @@ RLS also watches its normalised a-priori errors; when their short-term mean says
 longer explains the data, P is reset to P0 (covariance resetting, Goodwin & Sin) and the estimate
 re-converges from where it is, as fast as at start-up (~0.2 s). Forgetting is left for slow
 drifts too small to be detected.
+
+A reset is no licence to lower J yet: while every update since it ran at one sign of the
+current (a saccade's acceleration at +I_max), I, sgn(phi_dot) and cos(phi) barely change, so a
+lighter payload and an external torque pushing along fit the data alike, and from P0 the update
+takes most of it as J (k_m/J has the largest regressor). Read as a lighter J the push promises
+braking it will not have ((K + tau) / J against (K - tau) / J): a 1 N m step early in a -30 ->
++30 deg saccade took J_hat 15 % low within 10 ms and overshot 2.9 deg (3c; tools.bench.torque_steps
+--estimated). So after a reset k_m/J is capped at its value before it (a constraint of the
+projection below) until an update at the other sign of the current, where the two separate; the
+Kalman filter's tau_d takes the push meanwhile. Measured: those steps 0.004 deg at most, the
+worst over the saccade back to the braking's 0.103 (3c) / 0.061 (5c); the first saccade after a
+swap to 0.5x the inertia 1.094 -> 1.202x, 0.003 -> 0.017 deg, later ones <= 0.009 deg (to 2.5x
+unchanged: a heavier payload is not capped).
 """
 
 from __future__ import annotations
@@ -195,6 +208,8 @@ class _Step:
     squared_error: float  # normalised by the noise variance; 1 when unknown
     reset: bool
     projected: bool
+    inertia_cap: float | None  # the most k_m/J may be after this update; None: no cap (module docstring)
+    current_signs: frozenset[float]  # of the current in the updates under the cap
 
     def is_finite(self) -> bool:
         return bool(
@@ -225,6 +240,8 @@ class RecursiveLeastSquares:
         self._updates = 0
         self._updates_since_reset = 0
         self._change_statistic = 1.0
+        self._inertia_cap: float | None = None
+        self._current_signs: frozenset[float] = frozenset()
 
     @property
     def model(self) -> AxisModel:
@@ -250,14 +267,23 @@ class RecursiveLeastSquares:
         squared_error = self._normalized_squared_error(error, excitation)
         reset = self._change_detected(squared_error)
         covariance = self._initial_covariance if reset else self._covariance
+        cap, signs = self._next_inertia_cap(reset, float(regressor[_INERTIA]))
         gain_direction = covariance @ regressor
         gain = gain_direction / (lam + float(regressor @ gain_direction))
         covariance = covariance - gain[:, np.newaxis] * gain_direction  # np.outer, not its Python wrapper
         covariance = 0.5 * (covariance + covariance.T)
         # Bounded trace: forget only as far as the trace bound allows (module docstring).
         covariance /= max(lam, float(covariance.trace()) / self.config.max_covariance_trace)
-        parameters, model, projected = self._project(self._parameters + gain * error, covariance)
-        return _Step(parameters, covariance, model, error, excitation, squared_error, reset, projected)
+        parameters, model, projected = self._project(self._parameters + gain * error, covariance, cap)
+        return _Step(parameters, covariance, model, error, excitation, squared_error, reset, projected, cap, signs)
+
+    def _next_inertia_cap(self, reset: bool, current: float) -> tuple[float | None, frozenset[float]]:
+        """The cap on k_m/J after this update and the current's signs seen under it (module docstring)."""
+        cap = float(self._parameters[_INERTIA]) if reset else self._inertia_cap
+        if cap is None:
+            return None, frozenset()
+        signs = (frozenset() if reset else self._current_signs) | {math.copysign(1.0, current)}
+        return (None, frozenset()) if len(signs) > 1 else (cap, signs)
 
     def _normalized_squared_error(self, error: float, excitation: float) -> float:
         # The a-priori error has variance sigma^2 (1 + psi' P psi / lambda).
@@ -277,22 +303,28 @@ class RecursiveLeastSquares:
         clipped = min(squared_error, _MAX_SQUARED_ERROR)
         return self._change_statistic + (clipped - self._change_statistic) / self.config.change_window
 
-    def _project(self, parameters: np.ndarray, covariance: np.ndarray) -> tuple[np.ndarray, AxisModel, bool]:
+    def _project(self, parameters: np.ndarray, covariance: np.ndarray,
+                 cap: float | None = None) -> tuple[np.ndarray, AxisModel, bool]:
         """Goodwin & Sin: the point of the box nearest to the update in the metric of P^-1.
 
         Clipping each parameter alone would leave the RLS believing in a move it did not make
         along the directions P correlates with the clipped one; the metric projection moves the
         correlated parameters consistently.
         """
-        if (self._constraints @ parameters <= self._limits).all():
+        rows, limits = self._constraints, self._limits
+        if cap is not None:
+            rows = np.vstack((rows, np.eye(len(PARAMETER_NAMES))[_INERTIA]))
+            limits = np.append(limits, cap)
+        if (rows @ parameters <= limits).all():
             return parameters, model_from_per_inertia(parameters, torque_constant=self.config.torque_constant), False
-        projected = _metric_projection(parameters, covariance, self._constraints, self._limits)
+        projected = _metric_projection(parameters, covariance, rows, limits)
         # Round-off (or, in a degenerate case, no solution) leaves the last step to a clip.
         model = self.config.bounds.clip(model_from_per_inertia(projected, torque_constant=self.config.torque_constant))
         return per_inertia_from_model(model, torque_constant=self.config.torque_constant), model, True
 
     def _commit(self, step: _Step) -> None:
         self._parameters, self._covariance, self._model = step.parameters, step.covariance, step.model
+        self._inertia_cap, self._current_signs = step.inertia_cap, step.current_signs
         self._updates += 1
         if step.reset:
             self._updates_since_reset = 0
