@@ -11,30 +11,31 @@ over the step times and when, the overshoot at 120 ms (the bench's case), the st
 item 3's 0.1 deg, and the constant torque's overshoot (item 3: at most 0.02 deg). A benchmark,
 not a test: it never fails on a number. About 0.1 s a run on the true model, 0.6 s `--estimated`.
 
-Measured (main at 888c061, 17 bits, -1 N m, load 2-3): on the true model the worst is 0.108 deg
-at 130 ms on 3c (0.0998 at 120 ms, the bench's and the suite's number to 4 digits), 0.067 at
-177 ms on 5c; constant 0.006 / 0.001 deg. `--estimated` (the suite's way; every 5 ms): steps in
-the full-current acceleration overshoot 2.9 deg (3c 0-55 ms, 5c 0-80 ms; the suite, `gaze-experiment
+Measured (main at 888c061, 17 bits, -1 N m, load 2-3): on the true model the worst is 0.108 deg at
+130 ms on 3c (0.0998 at 120 ms, the bench's and the suite's number to 4 digits), 0.067 at 177 ms on
+5c; constant 0.006 / 0.001 deg. `--estimated` (the suite's way; every 5 ms): steps in the
+full-current acceleration overshoot 2.9 deg (3c 0-55 ms, 5c 0-80 ms; the suite, `gaze-experiment
 saccades --in-process --amplitudes 30 --torque-step 0.43:-1.0`, 2.940 deg on 3c, as here). The
-cause is the RLS' covariance reset (rls.py, change_threshold): the step is declared a change of
-the model, P goes back to P0, and the next updates, all at +I_max where I, sgn(phi_dot) and the
-unbalance are constant, take the extra acceleration as J 15 % low (0.026 -> 0.022 within 10 ms),
-so the braking line starts 8 deg late; the filter's tau_d, measured against that model, is ~0.
-With change_threshold 24.9 (no reset) the early steps overshoot <= 0.01 deg and the worst is the
+cause is the RLS' covariance reset (rls.py, change_threshold): the step is declared a change of the
+model, P goes back to P0, and the next updates, all at +I_max where I, sgn(phi_dot) and the
+unbalance are constant, take the extra acceleration as J 15 % low (0.026 -> 0.022 within 10 ms), so
+the braking line starts 8 deg late; the filter's tau_d, measured against that model, is ~0. With
+change_threshold 24.9 (no reset) the early steps overshoot <= 0.01 deg and the worst is the
 braking's again (3c 0.103 at 130 ms, 5c 0.061). A forward push read as a low J is the optimistic
 reading for braking ((K + tau) / J against the true (K - tau) / J); read as a torque it is exact.
-In the braking it is the reserve, not the estimate: 1 N m is a fifth of k_m I_max, beyond the
-line's 18 % (braking_safety_factor 0.82). The controller told the true tau_d (true model) from
-the step on overshoots at worst 0.028 deg (3c) / 0.015 (5c); told 2 ms after it 0.097 / 0.064,
-5 ms after 0.108 / 0.067, as without: by 3 ms the position and velocity estimates already have
-the drive at full current, and from then on no estimate changes the current. Tried in the filter
-(not kept): a two-sided CUSUM on the normalised innovations (drift 0.5, threshold 6) adding
-(1 N m)^2 to tau_d's variance on an alarm: worst overshoot unchanged (3c 0.108, 5c 0.067), the
-worst settle after a step 1.95 -> 1.10x; `--estimated` 3.29 deg at 40 ms (worse); item 1's quick
-sweep (12-14 bits, 2e-4 rad, --estimated, 4 seeds) 36 of 144 fail against 34. The line's
-reserve instead (true model): braking_safety_factor 0.80 worst 0.075 / 0.045 deg, 0.78 0.061 /
-0.042, at 1.064 / 1.071x for the constant-torque saccade on 3c (1.058 at 0.82); the terminal
-braking at 0.82 (off) 0.114 / 0.070.
+Since then the RLS caps k_m/J after a reset until the current changes sign (rls.py): `--estimated`
+gives the same worst, steps in the acceleration <= 0.004 deg. In the braking it is the reserve, not
+the estimate: 1 N m is a fifth of k_m I_max, beyond the line's 18 % (braking_safety_factor 0.82).
+The controller told the true tau_d (true model) from the step on overshoots at worst 0.028 deg (3c)
+/ 0.015 (5c); told 2 ms after it 0.097 / 0.064, 5 ms after 0.108 / 0.067, as without: by 3 ms the
+position and velocity estimates already have the drive at full current, and from then on no
+estimate changes the current. Tried in the filter (not kept): a two-sided CUSUM on the normalised
+innovations (drift 0.5, threshold 6) adding (1 N m)^2 to tau_d's variance on an alarm: worst
+overshoot unchanged (3c 0.108, 5c 0.067), the worst settle after a step 1.95 -> 1.10x;
+`--estimated` 3.29 deg at 40 ms (worse); item 1's quick sweep (12-14 bits, 2e-4 rad, --estimated, 4
+seeds) 36 of 144 fail against 34. The line's reserve instead (true model): braking_safety_factor
+0.80 worst 0.075 / 0.045 deg, 0.78 0.061 / 0.042, at 1.064 / 1.071x for the constant-torque saccade
+on 3c (1.058 at 0.82); the terminal braking at 0.82 (off) 0.114 / 0.070.
 """
 
 from __future__ import annotations
