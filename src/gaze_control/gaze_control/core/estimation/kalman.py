@@ -23,6 +23,14 @@ Arithmetic: the per-sample predict and correct run on Python floats, with the st
 (rows 2 and 3 are the ramp of tau_d), B (zero below the velocity) and Q (two 2x2 blocks) written
 out: on 4 states, numpy's per-call overhead was most of the cost (issue 9: 37 us a joint per
 sample). P is kept as its upper triangle. Rare paths (gaps, restarts) use numpy.
+
+Tried against issue 12 (not kept; item 1's quick sweep, tools.bench.sweep --estimated --seeds 4
+--bits 12-14 --noise 2e-4, 34 of 144 failing as is): this filter on the true model while the
+controller keeps the estimated one 29, so the model error in the filter costs about 5 of them;
+tau_d's variance raised by (g k_m delta_u)^2 at each change of u_bar (a relative torque-gain
+error g, i.e. J_hat off, jumps tau_d where the current switches) g = 0.02 / 0.05: 35 / 50;
+coulomb_speed_threshold 0.005 / 0.02 / 0.15 / 0.3 / 1 rad/s: 43 / 36 / 33 / 34 / 37. For torque
+steps (item 3), a CUSUM on the innovations inflating tau_d's variance: tools.bench.torque_steps.
 """
 
 from __future__ import annotations
