@@ -23,11 +23,12 @@ the braking line starts 8 deg late; the filter's tau_d, measured against that mo
 change_threshold 24.9 (no reset) the early steps overshoot <= 0.01 deg and the worst is the
 braking's again (3c 0.103 at 130 ms, 5c 0.061). A forward push read as a low J is the optimistic
 reading for braking ((K + tau) / J against the true (K - tau) / J); read as a torque it is exact.
-Since then the RLS caps k_m/J after a reset until the current changes sign (rls.py): `--estimated`
-gives the same worst, steps in the acceleration <= 0.004 deg. In the braking it is the reserve, not
-the estimate: 1 N m is a fifth of k_m I_max, beyond the line's 18 % (braking_safety_factor 0.82).
-The controller told the true tau_d (true model) from the step on overshoots at worst 0.028 deg (3c)
-/ 0.015 (5c); told 2 ms after it 0.097 / 0.064, 5 ms after 0.108 / 0.067, as without: by 3 ms the
+Since then the RLS caps k_m/J after a reset until the current changes sign (rls.py): `--estimated`,
+every ms, 3c 0.116 deg at 129 ms (10 of 261 step times beyond 0.1 deg, all in 123-134 ms), 5c 0.061
+at 175 ms; steps in the acceleration <= 0.004 deg. In the braking it is the reserve, not the
+estimate: 1 N m is a fifth of k_m I_max, beyond the line's 18 % (braking_safety_factor 0.82). The
+controller told the true tau_d (true model) from the step on overshoots at worst 0.028 deg (3c) /
+0.015 (5c); told 2 ms after it 0.097 / 0.064, 5 ms after 0.108 / 0.067, as without: by 3 ms the
 position and velocity estimates already have the drive at full current, and from then on no
 estimate changes the current. Tried in the filter (not kept): a two-sided CUSUM on the normalised
 innovations (drift 0.5, threshold 6) adding (1 N m)^2 to tau_d's variance on an alarm: worst
