@@ -34,9 +34,12 @@ estimate changes the current. Tried in the filter (not kept): a two-sided CUSUM 
 innovations (drift 0.5, threshold 6) adding (1 N m)^2 to tau_d's variance on an alarm: worst
 overshoot unchanged (3c 0.108, 5c 0.067), the worst settle after a step 1.95 -> 1.10x;
 `--estimated` 3.29 deg at 40 ms (worse); item 1's quick sweep (12-14 bits, 2e-4 rad, --estimated, 4
-seeds) 36 of 144 fail against 34. The line's reserve instead (true model): braking_safety_factor
-0.80 worst 0.075 / 0.045 deg, 0.78 0.061 / 0.042, at 1.064 / 1.071x for the constant-torque saccade
-on 3c (1.058 at 0.82); the terminal braking at 0.82 (off) 0.114 / 0.070.
+seeds) 36 of 144 fail against 34. The filter's noise densities (true model, steps at 100-199 ms,
+worst 3c / 5c; 0.108 / 0.067 as set, torque_noise 0.02, disturbance_noise 5): torque_noise 0.005 /
+0.01 / 0.1 / 0.3 0.265 / 0.141 / 0.130 / 0.196 deg on 3c; disturbance_noise 2 / 10 0.127 / 0.111.
+The line's reserve instead (true model): braking_safety_factor 0.80 worst 0.075 / 0.045 deg, 0.78
+0.061 / 0.042, at 1.064 / 1.071x for the constant-torque saccade on 3c (1.058 at 0.82); the
+terminal braking at 0.82 (off) 0.114 / 0.070.
 """
 
 from __future__ import annotations
