@@ -274,10 +274,11 @@ _GOOD_NAMES: set[tuple[tuple[str, ...], tuple[str, ...]]] = set()  # (names, all
 
 def _check_array(
     values: Sequence[float], field: str, count: int, topic: str, *, optional: bool, finite: bool = True
-) -> list[float]:
-    values = list(map(float, values))
+) -> tuple[float, ...]:
+    # The codec's tuples hold floats already (struct "d"); a message's arrays and lists are converted.
+    values = values if type(values) is tuple else tuple(map(float, values))
     if optional and not values:
-        return [0.0] * count
+        return (0.0,) * count
     if len(values) != count:
         expected = f"{count} (one per name)" + (" or 0" if optional else "")
         raise InvalidMessage(f"{topic}: {field} has {len(values)} entries, expected {expected}")
@@ -290,7 +291,7 @@ def _check_array(
 
 def _check_joint_fields(
     msg: LoopMessage, topic: str, fields: Sequence[str], *, finite: bool = True
-) -> list[list[float]]:
+) -> list[tuple[float, ...]]:
     """A loop message's names checked against JOINTS, then each of its `fields`, in that order.
 
     All fields are required, one entry per name. The field's name is both the attribute read and the
@@ -331,12 +332,13 @@ class StampGate:
         self.max_lead = max_lead
         self.refused: dict[str, int] = {"empty": 0, "repeated": 0, "late": 0, "future": 0}
         self._last: dict[str, int] = {}
+        self._newest: int | None = None  # max(self._last.values()), kept as they change
         self._unconfirmed_jump: int | None = None
 
     @property
     def newest(self) -> int | None:
         """The newest sample index taken, for any joint."""
-        return max(self._last.values(), default=None)
+        return self._newest
 
     def admit(self, index: int, joints: Sequence[str], clock_index: int | None) -> Admission:
         """Judge the message of sample `index` carrying `joints`; the taken ones are the joints' last.
@@ -349,6 +351,8 @@ class StampGate:
         else:
             for joint in verdict.joints:
                 self._last[joint] = index
+            if self._newest is None or index > self._newest:
+                self._newest = index
         return verdict
 
     def _judge(self, index: int, joints: Sequence[str], clock_index: int | None) -> Admission:
@@ -358,10 +362,14 @@ class StampGate:
             limit = clock_index + self.max_lead
             if index > limit:
                 return Admission(frozenset(), "future")
-            if self._last and max(self._last.values()) > limit:  # rarely: copied only then
+            if self._newest is not None and self._newest > limit:  # rarely: copied only then
                 self._last = {j: k for j, k in self._last.items() if k <= limit}
+                self._newest = max(self._last.values(), default=None)
         last = self._last
-        fresh = frozenset(j for j in joints if index > last.get(j, index - 1))
+        if self._newest is None or index > self._newest:
+            fresh = frozenset(joints)  # later than every joint's last: the loop's every sample
+        else:
+            fresh = frozenset(j for j in joints if index > last.get(j, index - 1))
         if not fresh:
             newest = max(self._last[j] for j in joints)
             return Admission(frozenset(), "repeated" if index == newest else "late")
