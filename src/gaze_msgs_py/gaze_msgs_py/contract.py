@@ -299,7 +299,13 @@ def _check_joint_fields(
     """
     _check_names(msg.name, JOINTS, topic)
     count = len(msg.name)
-    return [_check_array(getattr(msg, field), field, count, topic, optional=False, finite=finite) for field in fields]
+    arrays = [getattr(msg, field) for field in fields]
+    # The loop's messages, as the codec reads them: float tuples of the right length, all finite
+    # (one sum). Anything else is judged field by field, in order, by _check_array.
+    if all(type(a) is tuple and len(a) == count for a in arrays) and (
+            not finite or math.isfinite(sum(map(sum, arrays)))):
+        return arrays
+    return [_check_array(a, field, count, topic, optional=False, finite=finite) for a, field in zip(arrays, fields)]
 
 
 # --- which loop message to take: resynchronisation ------------------------------------------
