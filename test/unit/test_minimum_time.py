@@ -6,8 +6,11 @@ Its speed is a benchmark line (gaze_control.tools.bench: "the bound, one call"),
 from __future__ import annotations
 
 import math
+import random
 
+import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 from gaze_control.core.analysis.minimum_time import (
     UnreachableTargetError,
@@ -16,7 +19,7 @@ from gaze_control.core.analysis.minimum_time import (
     minimum_time,
     minimum_time_move,
 )
-from gaze_control.core.model import AxisModel
+from gaze_control.core.model import AxisModel, axis_torque
 from gaze_sim.plant import AxisPlant, PlantParameters
 
 TORQUE_CONSTANT = 0.51
@@ -71,7 +74,7 @@ def test_a_double_integrator_gives_the_closed_form() -> None:
 
 @pytest.mark.parametrize("plant", sorted(PLANTS))
 def test_the_bang_bang_move_stops_on_the_target_in_the_simulated_plant(plant: str) -> None:
-    """Independent of the shooting: play the move into the plant integrator of gaze_sim."""
+    """Independent of the phase-plane solve: play the move into the plant integrator of gaze_sim."""
     model = PLANTS[plant]
     start, target = math.radians(20), math.radians(-15)
     move = minimum_time_move(model, TORQUE_CONSTANT, MAX_CURRENT, start, target)
@@ -148,3 +151,75 @@ def test_the_achievable_settle_time_is_band_entry_on_the_grid_after_the_delay(am
     assert entry < achievable - sample_time <= entry + sample_time
     # What the issue calls the honest bound: a few per cent below the rest-to-rest one.
     assert 0.97 < achievable / minimum_time(model, 0.51, 10.0, start, goal) < 1.0
+
+
+def _random_move(rng: random.Random) -> tuple[AxisModel, float, float, float, float, float]:
+    """A plant of any plausible size (weak motors and strong springs too) and a step within +-1.5 rad."""
+    model = AxisModel(10 ** rng.uniform(-3.0, -0.5), rng.uniform(0.0, 0.5), rng.uniform(0.0, 2.0),
+                      rng.uniform(0.0, 0.5), rng.uniform(-1.0, 1.0))
+    external_torque = rng.choice([0.0, rng.uniform(-2.0, 2.0)])
+    return (model, rng.uniform(0.1, 1.0), rng.uniform(1.0, 15.0), rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5),
+            external_torque)
+
+
+def _played(model: AxisModel, torque_constant: float, max_current: float, start: float, switch_time: float,
+            direction: float, external_torque: float) -> tuple[float, float]:
+    """Where and when the move switched at `switch_time` stops, integrated forwards (independent of the solver)."""
+
+    def dynamics(sign: float) -> object:
+        def f(_t: float, y: np.ndarray) -> list[float]:
+            torque = axis_torque(model, torque_constant, sign * max_current, y[0], y[1], direction, external_torque)
+            return [y[1], torque / model.inertia]
+        return f
+
+    def stops(_t: float, y: np.ndarray) -> float:
+        return float(y[1] * direction)
+
+    stops.terminal = True  # type: ignore[attr-defined]
+    run_up = solve_ivp(dynamics(direction), (0.0, switch_time), [start, 0.0], method="DOP853", rtol=1e-12,
+                       atol=1e-14)
+    braking = solve_ivp(dynamics(-direction), (0.0, 60.0), run_up.y[:, -1], method="DOP853", rtol=1e-12,
+                        atol=1e-14, events=stops)
+    return float(braking.y_events[0][0][0]), switch_time + float(braking.t_events[0][0])
+
+
+def test_random_moves_stop_on_their_target_or_are_refused() -> None:
+    """The crossing of the two arcs is the switch: played forwards, the move stops on the target at its duration.
+
+    Where no one-switch move exists (full counter-current cannot stop or hold the axis on the way) it is
+    refused; the shooting solver this replaced returned a wrong number there (a duration of 0, or a
+    switch at 1e-9 s). Against that solver (bisection to 1e-9 s) the durations agreed to 6e-10 s.
+    """
+    rng, refused = random.Random(9), 0
+    for _ in range(80):
+        model, torque_constant, max_current, start, target, external_torque = _random_move(rng)
+        try:
+            move = minimum_time_move(model, torque_constant, max_current, start, target,
+                                     external_torque=external_torque)
+        except UnreachableTargetError:
+            refused += 1
+            continue
+        direction = math.copysign(1.0, target - start)
+        stop, duration = _played(model, torque_constant, max_current, start, move.switch_time, direction,
+                                 external_torque)
+        assert duration == pytest.approx(move.duration, abs=1e-9)
+        assert stop == pytest.approx(target, abs=1e-8 * max(1.0, abs(move.peak_velocity)))
+        assert move.peak_velocity * direction > 0.0
+    assert 0 < refused < 40
+
+
+def test_a_counter_current_too_weak_to_stop_on_the_target_is_refused() -> None:
+    """An external torque pushing on past the target beyond k_m I_max: no stop there."""
+    with pytest.raises(UnreachableTargetError, match="cannot stop the axis on"):
+        minimum_time(PLANTS["3c"], TORQUE_CONSTANT, MAX_CURRENT, 0.0, 0.3, external_torque=-6.0)
+
+
+def test_a_counter_current_too_weak_to_hold_the_axis_on_the_way_is_refused() -> None:
+    """Spring and unbalance pull towards the target harder than full counter-current holds, short of it.
+
+    Run back from the target, the braking arc comes to rest at -0.865 rad: braking there needs the axis
+    moving already, and every one-switch move overshoots.
+    """
+    pulled = AxisModel(0.03, 0.02, spring=1.0, coulomb_friction=0.3, unbalance_torque=-0.36)
+    with pytest.raises(UnreachableTargetError, match=r"cannot hold the axis at -0\.865"):
+        minimum_time(pulled, 0.76, 1.0, -1.3, -0.77)
