@@ -18,6 +18,7 @@ import math
 import random
 from collections import deque
 from dataclasses import dataclass, replace
+from functools import cached_property
 from typing import TypedDict, Unpack
 
 from gaze_sim.plant import AxisPlant, PlantParameters
@@ -34,7 +35,7 @@ class AxisConfig:
     lower_limit: float  # [rad]
     upper_limit: float  # [rad]
 
-    @property
+    @cached_property  # read twice a sample by SimulatedAxis
     def encoder_resolution(self) -> float:
         """One encoder count [rad]."""
         return 2.0 * math.pi / self.encoder_counts

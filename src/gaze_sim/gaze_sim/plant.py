@@ -50,22 +50,22 @@ PLANT_RANGES = {
 }
 
 
-def _acceleration(p: PlantParameters, position: float, velocity: float, current: float, direction: float) -> float:
-    # While moving, sgn(phi_d) is held at `direction` for the whole sub-step: the step is cut
-    # where the velocity crosses zero, so the sign never changes inside one.
-    return axis_torque(p, p.torque_constant, current, position, velocity, direction, p.external_torque) / p.inertia
-
-
 def _rk4(
-    p: PlantParameters, position: float, velocity: float, current: float, direction: float, h: float
+    p: PlantParameters, position: float, velocity: float, current: float, direction: float, h: float, k1v: float
 ) -> tuple[float, float]:
-    k1x, k1v = velocity, _acceleration(p, position, velocity, current, direction)
+    """One RK4 step of (5) from (position, velocity), whose acceleration k1v the caller has already.
+
+    While moving, sgn(phi_d) is held at `direction` for the whole step: the step is cut where the
+    velocity crosses zero, so the sign never changes inside one.
+    """
+    km, external, inertia = p.torque_constant, p.external_torque, p.inertia
+    k1x = velocity
     k2x = velocity + 0.5 * h * k1v
-    k2v = _acceleration(p, position + 0.5 * h * k1x, k2x, current, direction)
+    k2v = axis_torque(p, km, current, position + 0.5 * h * k1x, k2x, direction, external) / inertia
     k3x = velocity + 0.5 * h * k2v
-    k3v = _acceleration(p, position + 0.5 * h * k2x, k3x, current, direction)
+    k3v = axis_torque(p, km, current, position + 0.5 * h * k2x, k3x, direction, external) / inertia
     k4x = velocity + h * k3v
-    k4v = _acceleration(p, position + h * k3x, k4x, current, direction)
+    k4v = axis_torque(p, km, current, position + h * k3x, k4x, direction, external) / inertia
     return (
         position + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x),
         velocity + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v),
@@ -112,22 +112,25 @@ class AxisPlant:
             direction = math.copysign(1.0, torque)
         else:
             direction = math.copysign(1.0, self.velocity)
-        position, velocity = _rk4(p, self.position, self.velocity, current, direction, h)
+        # The acceleration at the start, once for the step and every trial step of the bisection.
+        k1v = axis_torque(p, p.torque_constant, current, self.position, self.velocity, direction,
+                          p.external_torque) / p.inertia
+        position, velocity = _rk4(p, self.position, self.velocity, current, direction, h, k1v)
         if velocity * direction > 0.0:
             self.position, self.velocity = position, velocity
             return 0.0
-        crossing = self._zero_crossing(current, direction, h)
-        self.position, _ = _rk4(p, self.position, self.velocity, current, direction, crossing)
+        crossing = self._zero_crossing(current, direction, h, k1v)
+        self.position, _ = _rk4(p, self.position, self.velocity, current, direction, crossing, k1v)
         self.velocity = 0.0
         return h - crossing
 
-    def _zero_crossing(self, current: float, direction: float, h: float) -> float:
+    def _zero_crossing(self, current: float, direction: float, h: float, k1v: float) -> float:
         """Time within (0, h] at which the velocity reaches zero, by bisection on the RK4 step."""
         p = self.parameters
         low, high = 0.0, h
         for _ in range(_BISECTION_STEPS):
             middle = 0.5 * (low + high)
-            _, velocity = _rk4(p, self.position, self.velocity, current, direction, middle)
+            _, velocity = _rk4(p, self.position, self.velocity, current, direction, middle, k1v)
             if velocity * direction > _REST_VELOCITY:
                 low = middle
             else:
