@@ -42,6 +42,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 from enum import Enum
+from typing import NamedTuple
 
 import numpy as np
 
@@ -164,11 +165,13 @@ class _EquationWindow:
 
     The sum is the one a loop over the equations from zero gives, bit for bit: one reduction of the
     rows in order instead of a numpy addition per equation (a window of 8 to 31, every sample).
+    Each regressor is written twice, `size` rows apart, so that the window is always one slice.
     """
 
     def __init__(self, size: int, width: int) -> None:
         self._outputs: deque[float] = deque(maxlen=size)
-        self._regressors = np.zeros((size, width))
+        self._size = size
+        self._regressors = np.zeros((2 * size, width))
         self._next = 0  # the row the next equation goes to: once the window is full, the oldest
 
     def __len__(self) -> int:
@@ -177,8 +180,8 @@ class _EquationWindow:
     def append(self, equation: RegressionSample) -> None:
         """The newest equation; past `size` the oldest goes."""
         self._outputs.append(equation.output)
-        self._regressors[self._next] = equation.regressor
-        self._next = (self._next + 1) % len(self._regressors)
+        self._regressors[self._next] = self._regressors[self._next + self._size] = equation.regressor
+        self._next = (self._next + 1) % self._size
 
     def clear(self) -> None:
         """No equation any more."""
@@ -187,13 +190,12 @@ class _EquationWindow:
 
     def summed(self) -> RegressionSample:
         """The sum of the equations (all `size` of them: call it on a full window)."""
-        rows = np.concatenate((self._regressors[self._next:], self._regressors[:self._next]))  # oldest first
+        rows = self._regressors[self._next:self._next + self._size]  # oldest first
         return RegressionSample(output=sum(self._outputs), regressor=np.add.reduce(rows, axis=0, initial=0.0))
 
 
-@dataclass(frozen=True)
-class _Sample:
-    index: int
+class _Sample(NamedTuple):  # not a frozen dataclass: one per sample, and a tuple is built 3x faster
+    k: int  # the sample index
     position: float
     applied_current: float
 
@@ -215,6 +217,8 @@ class ParameterEstimator:
         self._residuals_seen = 0
         self._outliers_in_row = 0
         self._converged = False
+        # The estimates of samples that did not update, by status, until the next update (immutable: shared).
+        self._unchanged: dict[EstimatorStatus, ParameterEstimate] = {}
 
     @property
     def model(self) -> AxisModel:
@@ -236,16 +240,17 @@ class ParameterEstimator:
             return self._estimate(EstimatorStatus.RLS_REJECTED, result)
         self._parameters = per_inertia_from_model(result.model, torque_constant=self.config.rls.torque_constant)
         self._converged = result.converged
+        self._unchanged.clear()
         return self._estimate(EstimatorStatus.UPDATED, result)
 
     def _record(self, index: int, position: float, applied_current: float) -> EstimatorStatus | None:
         """Add the sample to the history and, while (7) holds, its equation; None if it did."""
-        if self._history and index == self._history[-1].index:
+        if self._history and index == self._history[-1].k:
             return EstimatorStatus.REPEATED_SAMPLE
         if not (math.isfinite(position) and math.isfinite(applied_current)):
             self._restart()
             return EstimatorStatus.INVALID_INPUT
-        if self._history and index != self._history[-1].index + 1:
+        if self._history and index != self._history[-1].k + 1:
             self._restart()  # a gap, or the driver's counter restarted
         self._history.append(_Sample(index, position, applied_current))
         if len(self._history) < _WINDOW:
@@ -293,4 +298,9 @@ class ParameterEstimator:
         return first * second > 0.0 and min(abs(first), abs(second)) >= min_travel
 
     def _estimate(self, status: EstimatorStatus, rls: RlsOutput | None = None) -> ParameterEstimate:
-        return ParameterEstimate(model=self._rls.model, status=status, converged=self._converged, rls=rls)
+        if rls is not None:
+            return ParameterEstimate(model=self._rls.model, status=status, converged=self._converged, rls=rls)
+        known = self._unchanged.get(status)
+        if known is None:
+            known = self._unchanged[status] = ParameterEstimate(self._rls.model, status, self._converged, None)
+        return known

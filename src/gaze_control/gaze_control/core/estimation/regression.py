@@ -118,7 +118,7 @@ def per_inertia_from_model(model: AxisModel, *, torque_constant: float) -> np.nd
 def model_from_per_inertia(parameters: np.ndarray, *, torque_constant: float) -> AxisModel:
     """The physical parameters of p = (d/J, c/J, k_m/J, tau_c/J, tau_u/J), with k_m known."""
     inertia = torque_constant / float(parameters[2])
-    d_over_j, c_over_j, _, tau_c_over_j, tau_u_over_j = (float(v) for v in parameters)
+    d_over_j, c_over_j, _, tau_c_over_j, tau_u_over_j = parameters.tolist()
     return AxisModel(
         inertia=inertia,
         viscous_friction=d_over_j * inertia,

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import astuple, dataclass, fields
 from enum import Enum
+from typing import NamedTuple
 
 import numpy as np
 
@@ -183,8 +184,7 @@ class RlsOutput:
         return self.status is RlsStatus.UPDATED
 
 
-@dataclass(frozen=True)
-class _Step:
+class _Step(NamedTuple):  # not a frozen dataclass: built at every update, and a tuple is built 3x faster
     """A candidate update, committed only when all of it is finite."""
 
     parameters: np.ndarray
