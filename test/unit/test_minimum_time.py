@@ -188,7 +188,7 @@ def test_random_moves_stop_on_their_target_or_are_refused() -> None:
 
     Where no one-switch move exists (full counter-current cannot stop or hold the axis on the way) it is
     refused; the shooting solver this replaced returned a wrong number there (a duration of 0, or a
-    switch at 1e-9 s). Against that solver (bisection to 1e-9 s) the durations agreed to 6e-10 s.
+    switch at 1e-9 s). Against that solver (bisection to 1e-9 s) the durations agreed to 5e-10 s.
     """
     rng, refused = random.Random(9), 0
     for _ in range(80):
@@ -217,9 +217,9 @@ def test_a_counter_current_too_weak_to_stop_on_the_target_is_refused() -> None:
 def test_a_counter_current_too_weak_to_hold_the_axis_on_the_way_is_refused() -> None:
     """Spring and unbalance pull towards the target harder than full counter-current holds, short of it.
 
-    Run back from the target, the braking arc comes to rest at -0.865 rad: braking there needs the axis
-    moving already, and every one-switch move overshoots.
+    Run back from the target, the braking arc comes to rest at -0.865 rad, short of the start: braking
+    there needs the axis moving already, and every one-switch move overshoots.
     """
     pulled = AxisModel(0.03, 0.02, spring=1.0, coulomb_friction=0.3, unbalance_torque=-0.36)
-    with pytest.raises(UnreachableTargetError, match=r"cannot hold the axis at -0\.865"):
+    with pytest.raises(UnreachableTargetError, match="cannot hold the axis on the way from -1.3 rad"):
         minimum_time(pulled, 0.76, 1.0, -1.3, -0.77)

@@ -6,17 +6,20 @@ target, then full current against it until the axis stops exactly on the target.
 is found in the phase plane (phi, phi_dot): the run-up is integrated forwards from rest at the
 start, the braking arc backwards in time from rest on the target, and the switch is where the
 two curves cross (two integrations, instead of one braking integration per trial switch time).
+The arcs are integrated by DOP853 (scipy's coefficients and step control, rtol 1e-10) written out
+for the two states in plain floats: scipy's solve_ivp spends ten times its arithmetic on numpy
+calls for so small a system, and this runs at every saccade start.
 """
 
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numpy as np
-from scipy.integrate import OdeSolution, solve_ivp
-from scipy.optimize import OptimizeResult, brentq
+from scipy.integrate._ivp import dop853_coefficients as _dop853
+from scipy.optimize import brentq
 
 from gaze_control.core.model import AxisModel, axis_torque
 from gaze_msgs_py.errors import GazeError
@@ -36,7 +39,18 @@ _TIME_HORIZON = 60.0  # [s], only ends an integration that would otherwise never
 _CROSSING_TOLERANCE = 1e-14  # [s], of the last Newton step in switch time plus braking time
 _NEWTON_ITERATIONS = 30
 
-_Dynamics = Callable[[float, np.ndarray], list[float]]
+# DOP853 (Hairer, Norsett & Wanner; scipy.integrate.DOP853): per stage the nonzero (stage, a) of
+# its row of A, the weights B and the two error estimators; the system is autonomous, C is unused.
+_STAGE_ROWS: list[list[tuple[int, float]]] = [[(j, a) for j, a in enumerate(_dop853.A[s, :s].tolist()) if a != 0.0]
+               for s in range(1, _dop853.N_STAGES)]
+_WEIGHTS: list[tuple[int, float]] = [(j, b) for j, b in enumerate(_dop853.B.tolist()) if b != 0.0]
+_ERROR_3: list[tuple[int, float]] = [(j, e) for j, e in enumerate(_dop853.E3.tolist()) if e != 0.0]
+_ERROR_5: list[tuple[int, float]] = [(j, e) for j, e in enumerate(_dop853.E5.tolist()) if e != 0.0]
+_ERROR_EXPONENT = -1.0 / 8.0  # the error estimator is of order 7
+_SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0
+_MIN_STEP = 1e-15  # [s]: an arc whose steps shrink below it (non-finite dynamics) ends there, unreached
+
+_Derivative = Callable[[float, float], tuple[float, float]]  # (phi, phi_dot) -> d/dt (phi, phi_dot)
 
 
 class UnreachableTargetError(GazeError, ValueError):
@@ -103,10 +117,10 @@ def band_entry_time(
     move, direction = arcs.move, math.copysign(1.0, target - start)
     edge = target - direction * band
     braking_time = move.duration - move.switch_time
-    if (float(arcs.braking(braking_time)[0]) - edge) * direction >= 0.0:  # in the band at the switch
-        return float(brentq(lambda t: float(arcs.run_up(t)[0]) - edge, 0.0, move.switch_time, xtol=1e-12))
+    if (arcs.braking.state(braking_time)[0] - edge) * direction >= 0.0:  # in the band at the switch
+        return float(brentq(lambda t: arcs.run_up.state(t)[0] - edge, 0.0, move.switch_time, xtol=1e-12))
     # The braking arc runs backwards from the stop: its time is the time left to the end of the move.
-    return move.duration - float(brentq(lambda s: float(arcs.braking(s)[0]) - edge, 0.0, braking_time, xtol=1e-12))
+    return move.duration - float(brentq(lambda s: arcs.braking.state(s)[0] - edge, 0.0, braking_time, xtol=1e-12))
 
 
 def achievable_settle_time(
@@ -132,18 +146,6 @@ def achievable_settle_time(
     return (delay_samples + math.ceil(entry / sample_time - 1e-9)) * sample_time
 
 
-def _axis_dynamics(
-    model: AxisModel, torque_constant: float, max_current: float, direction: float, external_torque: float
-) -> Callable[[float, np.ndarray, float], list[float]]:
-    """(5) moving in `direction` (the Coulomb sign) under sign * max_current: d/dt (phi, phi_dot)."""
-
-    def dynamics(_t: float, y: np.ndarray, sign: float) -> list[float]:
-        torque = axis_torque(model, torque_constant, sign * max_current, y[0], y[1], direction, external_torque)
-        return [y[1], torque / model.inertia]
-
-    return dynamics
-
-
 def _check_inputs(
     model: AxisModel, torque_constant: float, max_current: float, start: float, target: float, external_torque: float
 ) -> None:
@@ -157,13 +159,14 @@ def _check_inputs(
             raise ValueError(f"{name} must be finite, got {value}")
 
 
+
 @dataclass(frozen=True)
 class _Arcs:
     """The move and its two arcs: the run-up in time from the start, the braking arc in time back from the stop."""
 
     move: MinimumTimeMove
-    run_up: OdeSolution  # (phi, phi_dot) at t [s] after the start
-    braking: OdeSolution  # (phi, phi_dot) at s [s] before the stop
+    run_up: _Arc  # (phi, phi_dot) at t [s] after the start
+    braking: _Arc  # (phi, phi_dot) at s [s] before the stop
 
 
 def _bang_bang(
@@ -173,66 +176,153 @@ def _bang_bang(
 
     The run-up from rest at the start under full current and the braking arc run backwards in time
     from rest on the target under full counter-current: the switch is where the two curves cross
-    in (phi, phi_dot). One integration each, then a Newton solve of the crossing on their dense outputs.
+    in (phi, phi_dot). One integration each, then a Newton solve of where they cross.
     """
     _check_inputs(model, torque_constant, max_current, start, target, external_torque)
     direction = math.copysign(1.0, target - start)
-    dynamics = _axis_dynamics(model, torque_constant, max_current, direction, external_torque)
+    inertia = model.inertia
 
-    def run_up_dynamics(t: float, y: np.ndarray) -> list[float]:
-        return dynamics(t, y, direction)
+    def run_up_derivative(position: float, velocity: float) -> tuple[float, float]:
+        torque = axis_torque(model, torque_constant, direction * max_current, position, velocity, direction,
+                             external_torque)
+        return velocity, torque / inertia
 
-    def backward_braking_dynamics(t: float, y: np.ndarray) -> list[float]:
-        velocity, acceleration = dynamics(t, y, -direction)
-        return [-velocity, -acceleration]
+    def backward_braking_derivative(position: float, velocity: float) -> tuple[float, float]:
+        torque = axis_torque(model, torque_constant, -direction * max_current, position, velocity, direction,
+                             external_torque)
+        return -velocity, -torque / inertia
 
-    if run_up_dynamics(0.0, np.array([start, 0.0]))[1] * direction <= 0.0:
+    if run_up_derivative(start, 0.0)[1] * direction <= 0.0:
         raise UnreachableTargetError(f"full current cannot break the axis away from {start} rad towards {target} rad")
-    if backward_braking_dynamics(0.0, np.array([target, 0.0]))[1] * direction <= 0.0:
+    if backward_braking_derivative(target, 0.0)[1] * direction <= 0.0:
         raise UnreachableTargetError(f"full counter-current cannot stop the axis on {target} rad")
-    run_up = _integrate(run_up_dynamics, start, target, direction)
-    if run_up.t_events[0].size == 0:
+    run_up = _Arc(run_up_derivative, start, target, direction)
+    if not run_up.reached:
         raise UnreachableTargetError(f"full current cannot move the axis from {start} rad to {target} rad")
-    braking = _integrate(backward_braking_dynamics, target, start, direction)
-    if braking.t_events[0].size == 0:
+    braking = _Arc(backward_braking_derivative, target, start, direction)
+    if not braking.reached:
         raise UnreachableTargetError(
-            f"full counter-current cannot hold the axis at {float(braking.y[0][-1])} rad, on the way from {start} rad"
-            f" to {target} rad: no one-switch move")
-    switch_time, braking_time = _crossing(run_up, braking, run_up_dynamics, backward_braking_dynamics)
-    peak_velocity = float(run_up.sol(switch_time)[1])
-    return _Arcs(MinimumTimeMove(switch_time + braking_time, switch_time, peak_velocity), run_up.sol, braking.sol)
+            f"full counter-current cannot hold the axis on the way from {start} rad to {target} rad (braked back"
+            " from the target, it comes to rest short of the start): no one-switch move")
+    switch_time, braking_time = _crossing(run_up, braking)
+    peak_velocity = run_up.state(switch_time)[1]
+    return _Arcs(MinimumTimeMove(switch_time + braking_time, switch_time, peak_velocity), run_up, braking)
 
 
-def _integrate(dynamics: _Dynamics, position: float, end: float, direction: float) -> OptimizeResult:
-    """From rest at `position` until `end` is passed (event 0) or the axis stops again (event 1), dense.
+class _Arc:
+    """One arc of the move, from rest at `position` until it passes `end` or comes to rest again.
 
-    `direction` is the sign of phi_dot along the arc (backwards in time it runs away from `direction`).
+    `direction` is the sign of phi_dot along it (backwards in time it runs away from `direction`).
+    Keeps each accepted step's start; the state at any time is one step from the last start before it.
     """
-    way = math.copysign(1.0, end - position)
 
-    def passes_end(_t: float, y: np.ndarray) -> float:
-        return float((y[0] - end) * way)
+    def __init__(self, derivative: _Derivative, position: float, end: float, direction: float) -> None:
+        self._derivative = derivative
+        self.times: list[float] = []
+        self.positions: list[float] = []
+        self.velocities: list[float] = []
+        self._slopes: list[tuple[float, float]] = []
+        self.reached = self._integrate(position, end, direction)
 
-    def stops(_t: float, y: np.ndarray) -> float:
-        return float(y[1] * direction)
+    def _integrate(self, position: float, end: float, direction: float) -> bool:
+        """Step until `end` is passed (True) or phi_dot stops (False); the last point is past the end."""
+        way = math.copysign(1.0, end - position)
+        t, x, v = 0.0, position, 0.0
+        slope = self._derivative(x, v)
+        h = _initial_step(self._derivative, x, v, slope)
+        rejected = False
+        while t < _TIME_HORIZON:
+            x_new, v_new, kx, kv = _dop853_step(self._derivative, x, v, slope, h)
+            error = _error_norm(x, v, x_new, v_new, kx, kv, h)
+            if not error < 1.0:  # NaN too
+                h *= max(_MIN_FACTOR, _SAFETY * error**_ERROR_EXPONENT) if math.isfinite(error) else _MIN_FACTOR
+                rejected = True
+                if h < _MIN_STEP:
+                    return False
+                continue
+            self._keep(t, x, v, slope)
+            factor = _MAX_FACTOR if error == 0.0 else min(_MAX_FACTOR, _SAFETY * error**_ERROR_EXPONENT)
+            t, x, v, slope = t + h, x_new, v_new, (kx[-1], kv[-1])
+            h *= min(1.0, factor) if rejected else factor
+            rejected = False
+            if v * direction <= 0.0:
+                return False
+            if (x - end) * way >= 0.0:
+                self._keep(t, x, v, slope)
+                return True
+        return False
 
-    passes_end.terminal = True  # type: ignore[attr-defined]
-    stops.terminal = True  # type: ignore[attr-defined]
-    stops.direction = -1.0  # type: ignore[attr-defined]  # the speed starts at 0: only a fall is a stop
-    return solve_ivp(
-        dynamics,
-        (0.0, _TIME_HORIZON),
-        [position, 0.0],
-        method="DOP853",
-        rtol=_RTOL,
-        atol=_ATOL,
-        dense_output=True,
-        events=(passes_end, stops),
-    )
+    def _keep(self, t: float, x: float, v: float, slope: tuple[float, float]) -> None:
+        self.times.append(t)
+        self.positions.append(x)
+        self.velocities.append(v)
+        self._slopes.append(slope)
+
+    def state(self, t: float) -> tuple[float, float]:
+        """(phi, phi_dot) at `t`, within the arc."""
+        i = max(bisect_right(self.times, t) - 1, 0)
+        if i == len(self.times) - 1 or t == self.times[i]:
+            return self.positions[i], self.velocities[i]
+        x, v, _, _ = _dop853_step(self._derivative, self.positions[i], self.velocities[i], self._slopes[i],
+                                  t - self.times[i])
+        return x, v
+
+    def slope(self, t: float) -> tuple[tuple[float, float], tuple[float, float]]:
+        """(phi, phi_dot) at `t` and its time derivative."""
+        x, v = self.state(t)
+        return (x, v), self._derivative(x, v)
 
 
-def _crossing(run_up: OptimizeResult, braking: OptimizeResult, run_up_dynamics: _Dynamics,
-              braking_dynamics: _Dynamics) -> tuple[float, float]:
+def _dop853_step(derivative: _Derivative, x: float, v: float, slope: tuple[float, float],
+                 h: float) -> tuple[float, float, list[float], list[float]]:
+    """One DOP853 step of size h from (x, v): the new state and the stages' derivatives (the last at it)."""
+    kx, kv = [slope[0]], [slope[1]]
+    for row in _STAGE_ROWS:
+        sx = sv = 0.0
+        for j, a in row:
+            sx += a * kx[j]
+            sv += a * kv[j]
+        dx, dv = derivative(x + h * sx, v + h * sv)
+        kx.append(dx)
+        kv.append(dv)
+    sx = sv = 0.0
+    for j, b in _WEIGHTS:
+        sx += b * kx[j]
+        sv += b * kv[j]
+    x_new, v_new = x + h * sx, v + h * sv
+    dx, dv = derivative(x_new, v_new)
+    kx.append(dx)
+    kv.append(dv)
+    return x_new, v_new, kx, kv
+
+
+def _error_norm(x: float, v: float, x_new: float, v_new: float, kx: list[float], kv: list[float], h: float) -> float:
+    """The error norm of the step, scipy's DOP853 one: < 1 accepts it."""
+    scale_x = _ATOL + max(abs(x), abs(x_new)) * _RTOL
+    scale_v = _ATOL + max(abs(v), abs(v_new)) * _RTOL
+    e5x = sum(e * kx[j] for j, e in _ERROR_5) / scale_x
+    e5v = sum(e * kv[j] for j, e in _ERROR_5) / scale_v
+    e3x = sum(e * kx[j] for j, e in _ERROR_3) / scale_x
+    e3v = sum(e * kv[j] for j, e in _ERROR_3) / scale_v
+    err5, err3 = e5x * e5x + e5v * e5v, e3x * e3x + e3v * e3v
+    if err5 == 0.0 and err3 == 0.0:
+        return 0.0
+    return abs(h) * err5 / math.sqrt((err5 + 0.01 * err3) * 2.0)
+
+
+def _initial_step(derivative: _Derivative, x: float, v: float, slope: tuple[float, float]) -> float:
+    """The first step from (x, v), scipy's select_initial_step (Hairer, Norsett & Wanner II.4)."""
+    scale_x, scale_v = _ATOL + abs(x) * _RTOL, _ATOL + abs(v) * _RTOL
+    d0 = math.hypot(x / scale_x, v / scale_v) / math.sqrt(2.0)
+    d1 = math.hypot(slope[0] / scale_x, slope[1] / scale_v) / math.sqrt(2.0)
+    h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
+    dx, dv = derivative(x + h0 * slope[0], v + h0 * slope[1])
+    d2 = math.hypot((dx - slope[0]) / scale_x, (dv - slope[1]) / scale_v) / math.sqrt(2.0) / h0
+    h1 = max(1e-6, h0 * 1e-3) if max(d1, d2) <= 1e-15 else (0.01 / max(d1, d2)) ** (1.0 / 8.0)
+    return min(100.0 * h0, h1, _TIME_HORIZON)
+
+
+def _crossing(run_up: _Arc, braking: _Arc) -> tuple[float, float]:
     """(t, s) with run_up(t) = braking(s): the switch time and the braking time [s].
 
     Both arcs span the way from the start to the target with phi monotone, the run-up from below
@@ -240,32 +330,48 @@ def _crossing(run_up: OptimizeResult, braking: OptimizeResult, run_up_dynamics: 
     once. The first guess is the crossing of the polygons through their integration steps.
     """
     t, s = _polygon_crossing(run_up, braking)
+    t_end, s_end = run_up.times[-1], braking.times[-1]
     for _ in range(_NEWTON_ITERATIONS):
-        (p_a, v_a), (p_b, v_b) = run_up.sol(t), braking.sol(s)
-        a_a = run_up_dynamics(t, np.array([p_a, v_a]))[1]
-        a_b = braking_dynamics(s, np.array([p_b, v_b]))[1]
+        (p_a, v_a), (_, a_a) = run_up.slope(t)
+        (p_b, v_b), (_, a_b) = braking.slope(s)
         # d/dt run_up = (v_a, a_a), d/ds braking = (-v_b, a_b): Newton on run_up(t) - braking(s) = 0.
         determinant = -v_a * a_b - v_b * a_a
         r_p, r_v = p_a - p_b, v_a - v_b
         dt = -(-a_b * r_p - v_b * r_v) / determinant
         ds = -(v_a * r_v - a_a * r_p) / determinant
-        t = min(max(t + dt, 0.0), float(run_up.t[-1]))
-        s = min(max(s + ds, 0.0), float(braking.t[-1]))
+        t = min(max(t + dt, 0.0), t_end)
+        s = min(max(s + ds, 0.0), s_end)
         if abs(dt) + abs(ds) <= _CROSSING_TOLERANCE:
-            return float(t), float(s)
+            return t, s
     raise RuntimeError(f"the run-up and the braking arc did not meet in {_NEWTON_ITERATIONS} Newton steps")
 
 
-def _polygon_crossing(run_up: OptimizeResult, braking: OptimizeResult) -> tuple[float, float]:
+def _polygon_crossing(run_up: _Arc, braking: _Arc) -> tuple[float, float]:
     """Where the polygons through the arcs' integration steps cross: (t, s), a guess of _crossing."""
-    direction = math.copysign(1.0, run_up.y[0][-1] - run_up.y[0][0])
+    direction = math.copysign(1.0, run_up.positions[-1] - run_up.positions[0])
     # Both as phi_dot over phi increasing along the move; the braking arc runs back from the target.
-    x_a, x_b = run_up.y[0] * direction, braking.y[0][::-1] * direction
-    v_b_at_a = np.interp(x_a, x_b, braking.y[1][::-1] * direction)
-    gap = run_up.y[1] * direction - v_b_at_a  # < 0 at the start, > 0 at the target
-    i = int(np.argmax(gap > 0.0))
-    fraction = gap[i - 1] / (gap[i - 1] - gap[i])
-    t = run_up.t[i - 1] + fraction * (run_up.t[i] - run_up.t[i - 1])
-    x = x_a[i - 1] + fraction * (x_a[i] - x_a[i - 1])
-    s = np.interp(x, x_b, braking.t[::-1])
-    return float(t), float(s)
+    x_b = [p * direction for p in reversed(braking.positions)]
+    v_b = [v * direction for v in reversed(braking.velocities)]
+    s_b = list(reversed(braking.times))
+    previous: tuple[float, float, float] | None = None
+    for t, p, v in zip(run_up.times, run_up.positions, run_up.velocities, strict=True):
+        x = p * direction
+        gap = v * direction - _interpolate(x, x_b, v_b)  # < 0 at the start, > 0 at the target
+        if gap > 0.0 and previous is not None:
+            t0, x0, gap0 = previous
+            fraction = gap0 / (gap0 - gap)
+            crossing = x0 + fraction * (x - x0)
+            return t0 + fraction * (t - t0), _interpolate(crossing, x_b, s_b)
+        previous = (t, x, gap)
+    raise RuntimeError("the run-up does not pass above the braking arc")  # it ends on the target, moving
+
+
+def _interpolate(x: float, xs: list[float], ys: list[float]) -> float:
+    """The piecewise linear ys(xs) at x (xs increasing), constant beyond the ends."""
+    i = bisect_right(xs, x)
+    if i == 0:
+        return ys[0]
+    if i == len(xs):
+        return ys[-1]
+    w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+    return ys[i - 1] + w * (ys[i] - ys[i - 1])
