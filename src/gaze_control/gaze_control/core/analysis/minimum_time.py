@@ -49,6 +49,8 @@ _ERROR_5: list[tuple[int, float]] = [(j, e) for j, e in enumerate(_dop853.E5.tol
 _ERROR_EXPONENT = -1.0 / 8.0  # the error estimator is of order 7
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0
 _MIN_STEP = 1e-15  # [s]: an arc whose steps shrink below it (non-finite dynamics) ends there, unreached
+# Steps of one arc: ~10 for a saccade; a stiff model (J/d of microseconds) would take millions.
+_MAX_STEPS = 5000
 
 _Derivative = Callable[[float, float], tuple[float, float]]  # (phi, phi_dot) -> d/dt (phi, phi_dot)
 
@@ -231,7 +233,9 @@ class _Arc:
         slope = self._derivative(x, v)
         h = _initial_step(self._derivative, x, v, slope)
         rejected = False
-        while t < _TIME_HORIZON:
+        for _ in range(_MAX_STEPS):
+            if t >= _TIME_HORIZON:
+                return False
             x_new, v_new, kx, kv = _dop853_step(self._derivative, x, v, slope, h)
             error = _error_norm(x, v, x_new, v_new, kx, kv, h)
             if not error < 1.0:  # NaN too
@@ -250,7 +254,8 @@ class _Arc:
             if (x - end) * way >= 0.0:
                 self._keep(t, x, v, slope)
                 return True
-        return False
+        raise UnreachableTargetError(f"the arc from {position} rad takes more than {_MAX_STEPS} integration steps"
+                                     " (a stiff model)")
 
     def _keep(self, t: float, x: float, v: float, slope: tuple[float, float]) -> None:
         self.times.append(t)
@@ -343,7 +348,7 @@ def _crossing(run_up: _Arc, braking: _Arc) -> tuple[float, float]:
         s = min(max(s + ds, 0.0), s_end)
         if abs(dt) + abs(ds) <= _CROSSING_TOLERANCE:
             return t, s
-    raise RuntimeError(f"the run-up and the braking arc did not meet in {_NEWTON_ITERATIONS} Newton steps")
+    raise UnreachableTargetError(f"the run-up and the braking arc did not meet in {_NEWTON_ITERATIONS} Newton steps")
 
 
 def _polygon_crossing(run_up: _Arc, braking: _Arc) -> tuple[float, float]:
@@ -363,7 +368,7 @@ def _polygon_crossing(run_up: _Arc, braking: _Arc) -> tuple[float, float]:
             crossing = x0 + fraction * (x - x0)
             return t0 + fraction * (t - t0), _interpolate(crossing, x_b, s_b)
         previous = (t, x, gap)
-    raise RuntimeError("the run-up does not pass above the braking arc")  # it ends on the target, moving
+    raise UnreachableTargetError("the run-up does not pass above the braking arc")  # it ends on the target, moving
 
 
 def _interpolate(x: float, xs: list[float], ys: list[float]) -> float:
