@@ -11,7 +11,9 @@ import random
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from scipy.integrate._ivp import dop853_coefficients as scipy_table
 
+import gaze_control.core.analysis.minimum_time as module
 from gaze_control.core.analysis.minimum_time import (
     UnreachableTargetError,
     achievable_settle_time,
@@ -223,3 +225,19 @@ def test_a_counter_current_too_weak_to_hold_the_axis_on_the_way_is_refused() -> 
     pulled = AxisModel(0.03, 0.02, spring=1.0, coulomb_friction=0.3, unbalance_torque=-0.36)
     with pytest.raises(UnreachableTargetError, match="cannot hold the axis on the way from -1.3 rad"):
         minimum_time(pulled, 0.76, 1.0, -1.3, -0.77)
+
+
+def test_the_dop853_table_is_scipys() -> None:
+    """The coefficients written out in the module are those of scipy's DOP853, every digit."""
+    stages = scipy_table.N_STAGES
+    rows = [[0.0] * s for s in range(1, stages)]
+    for row, nonzero in zip(rows, module._STAGE_ROWS, strict=True):
+        for j, a in nonzero:
+            row[j] = a
+    assert rows == [scipy_table.A[s, :s].tolist() for s in range(1, stages)]
+    for nonzero, column in ((module._WEIGHTS, scipy_table.B), (module._ERROR_3, scipy_table.E3),
+                            (module._ERROR_5, scipy_table.E5)):
+        full = [0.0] * len(column)
+        for j, value in nonzero:
+            full[j] = value
+        assert full == column.tolist()

@@ -18,9 +18,6 @@ from bisect import bisect_right
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from scipy.integrate._ivp import dop853_coefficients as _dop853
-from scipy.optimize import brentq
-
 from gaze_control.core.model import AxisModel, axis_torque
 from gaze_msgs_py.errors import GazeError
 
@@ -38,14 +35,43 @@ _ATOL = 1e-12
 _TIME_HORIZON = 60.0  # [s], only ends an integration that would otherwise never stop
 _CROSSING_TOLERANCE = 1e-14  # [s], of the last Newton step in switch time plus braking time
 _NEWTON_ITERATIONS = 30
+_TIME_TOLERANCE = 1e-12  # [s], of when an arc passes a position (band_entry_time)
 
-# DOP853 (Hairer, Norsett & Wanner; scipy.integrate.DOP853): per stage the nonzero (stage, a) of
-# its row of A, the weights B and the two error estimators; the system is autonomous, C is unused.
-_STAGE_ROWS: list[list[tuple[int, float]]] = [[(j, a) for j, a in enumerate(_dop853.A[s, :s].tolist()) if a != 0.0]
-               for s in range(1, _dop853.N_STAGES)]
-_WEIGHTS: list[tuple[int, float]] = [(j, b) for j, b in enumerate(_dop853.B.tolist()) if b != 0.0]
-_ERROR_3: list[tuple[int, float]] = [(j, e) for j, e in enumerate(_dop853.E3.tolist()) if e != 0.0]
-_ERROR_5: list[tuple[int, float]] = [(j, e) for j, e in enumerate(_dop853.E5.tolist()) if e != 0.0]
+# DOP853 (Hairer, Norsett & Wanner; scipy.integrate.DOP853's table, checked against it by the tests): per
+# stage the nonzero (stage, a) of its row of A, the weights B and the two error estimators (whose
+# weight of the last stage is 0); the system is autonomous, C is unused. Not imported from scipy:
+# scipy.integrate took 0.4 s of each node process's start.
+_STAGE_ROWS: list[list[tuple[int, float]]] = [
+    [(0, 0.05260015195876773)],
+    [(0, 0.0197250569845379), (1, 0.0591751709536137)],
+    [(0, 0.02958758547680685), (2, 0.08876275643042054)],
+    [(0, 0.2413651341592667), (2, -0.8845494793282861), (3, 0.924834003261792)],
+    [(0, 0.037037037037037035), (3, 0.17082860872947386), (4, 0.12546768756682242)],
+    [(0, 0.037109375), (3, 0.17025221101954405), (4, 0.06021653898045596), (5, -0.017578125)],
+    [(0, 0.03709200011850479), (3, 0.17038392571223998), (4, 0.10726203044637328), (5, -0.015319437748624402),
+     (6, 0.008273789163814023)],
+    [(0, 0.6241109587160757), (3, -3.3608926294469414), (4, -0.868219346841726), (5, 27.59209969944671),
+     (6, 20.154067550477894), (7, -43.48988418106996)],
+    [(0, 0.47766253643826434), (3, -2.4881146199716677), (4, -0.590290826836843), (5, 21.230051448181193),
+     (6, 15.279233632882423), (7, -33.28821096898486), (8, -0.020331201708508627)],
+    [(0, -0.9371424300859873), (3, 5.186372428844064), (4, 1.0914373489967295), (5, -8.149787010746927),
+     (6, -18.52006565999696), (7, 22.739487099350505), (8, 2.4936055526796523), (9, -3.0467644718982196)],
+    [(0, 2.273310147516538), (3, -10.53449546673725), (4, -2.0008720582248625), (5, -17.9589318631188),
+     (6, 27.94888452941996), (7, -2.8589982771350235), (8, -8.87285693353063), (9, 12.360567175794303),
+     (10, 0.6433927460157636)],
+]
+_WEIGHTS: list[tuple[int, float]] = [
+    (0, 0.054293734116568765), (5, 4.450312892752409), (6, 1.8915178993145003), (7, -5.801203960010585),
+    (8, 0.3111643669578199), (9, -0.1521609496625161), (10, 0.20136540080403034), (11, 0.04471061572777259),
+]
+_ERROR_3: list[tuple[int, float]] = [
+    (0, -0.18980075407240762), (5, 4.450312892752409), (6, 1.8915178993145003), (7, -5.801203960010585),
+    (8, -0.4226823213237919), (9, -0.1521609496625161), (10, 0.20136540080403034), (11, 0.02265179219836082),
+]
+_ERROR_5: list[tuple[int, float]] = [
+    (0, 0.01312004499419488), (5, -1.2251564463762044), (6, -0.4957589496572502), (7, 1.6643771824549864),
+    (8, -0.35032884874997366), (9, 0.3341791187130175), (10, 0.08192320648511571), (11, -0.022355307863886294),
+]
 _ERROR_EXPONENT = -1.0 / 8.0  # the error estimator is of order 7
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0
 _MIN_STEP = 1e-15  # [s]: an arc whose steps shrink below it (non-finite dynamics) ends there, unreached
@@ -118,11 +144,10 @@ def band_entry_time(
     arcs = _bang_bang(model, torque_constant, max_current, start, target, external_torque)
     move, direction = arcs.move, math.copysign(1.0, target - start)
     edge = target - direction * band
-    braking_time = move.duration - move.switch_time
-    if (arcs.braking.state(braking_time)[0] - edge) * direction >= 0.0:  # in the band at the switch
-        return float(brentq(lambda t: arcs.run_up.state(t)[0] - edge, 0.0, move.switch_time, xtol=1e-12))
+    if (arcs.braking.state(move.duration - move.switch_time)[0] - edge) * direction >= 0.0:  # in the band at the switch
+        return arcs.run_up.time_at(edge)
     # The braking arc runs backwards from the stop: its time is the time left to the end of the move.
-    return move.duration - float(brentq(lambda s: arcs.braking.state(s)[0] - edge, 0.0, braking_time, xtol=1e-12))
+    return move.duration - arcs.braking.time_at(edge)
 
 
 def achievable_settle_time(
@@ -271,6 +296,21 @@ class _Arc:
         x, v, _, _ = _dop853_step(self._derivative, self.positions[i], self.velocities[i], self._slopes[i],
                                   t - self.times[i])
         return x, v
+
+    def time_at(self, position: float) -> float:
+        """When the arc passes `position` [s], to 1e-12 s (phi is monotone along it; clipped to its span)."""
+        way = math.copysign(1.0, self.positions[-1] - self.positions[0])
+        i = bisect_right([p * way for p in self.positions], position * way)
+        if i == 0 or i == len(self.times):
+            return self.times[min(i, len(self.times) - 1)]
+        low, high = self.times[i - 1], self.times[i]
+        while high - low > _TIME_TOLERANCE:
+            middle = 0.5 * (low + high)
+            if (self.state(middle)[0] - position) * way < 0.0:
+                low = middle
+            else:
+                high = middle
+        return 0.5 * (low + high)
 
     def slope(self, t: float) -> tuple[tuple[float, float], tuple[float, float]]:
         """(phi, phi_dot) at `t` and its time derivative."""
