@@ -66,7 +66,10 @@ class AxisModel:
 
     def is_valid(self) -> bool:
         """Finite, with a positive inertia: usable by the state estimator and the controllers."""
-        return all(map(math.isfinite, self.as_tuple())) and self.inertia > 0.0
+        # Spelt out rather than all(map(...)) over as_tuple(): several calls per sample, a third of the time.
+        isfinite = math.isfinite
+        return (isfinite(self.inertia) and isfinite(self.viscous_friction) and isfinite(self.spring)
+                and isfinite(self.coulomb_friction) and isfinite(self.unbalance_torque) and self.inertia > 0.0)
 
 
 class AxisParameters(Protocol):
