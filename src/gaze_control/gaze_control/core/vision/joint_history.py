@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from collections import deque
-
-import numpy as np
 
 from gaze_msgs_py.errors import GazeError
 
@@ -14,6 +13,10 @@ __all__ = ["JointHistory", "OutsideHistory"]
 
 class OutsideHistory(GazeError, ValueError):
     """A stamp before the oldest kept sample, or too far after the newest."""
+
+
+def _stamp(sample: tuple[int, float, float]) -> int:
+    return sample[0]
 
 
 class JointHistory:
@@ -56,9 +59,9 @@ class JointHistory:
         if stamp_ns < oldest:
             raise OutsideHistory(f"stamp {stamp_ns * 1e-9:.4f} s is before the oldest joint state kept "
                                  f"({oldest * 1e-9:.4f} s)")
-        stamps = np.fromiter((s[0] for s in self._samples), dtype=np.int64, count=len(self._samples))
-        index = int(np.searchsorted(stamps, stamp_ns, side="left"))
-        if stamps[index] == stamp_ns:
+        # Bisection on the deque itself (its stamps increase): not an array of all its stamps per call.
+        index = bisect_left(self._samples, stamp_ns, key=_stamp)
+        if self._samples[index][0] == stamp_ns:
             return self._samples[index][1], self._samples[index][2]
         (t0, pan0, tilt0), (t1, pan1, tilt1) = self._samples[index - 1], self._samples[index]
         w = (stamp_ns - t0) / (t1 - t0)
