@@ -206,6 +206,10 @@ def _bang_bang(
     in (phi, phi_dot). One integration each, then a Newton solve of where they cross.
     """
     _check_inputs(model, torque_constant, max_current, start, target, external_torque)
+    # Plain floats: numpy scalars (a model read from a bag, say) would make every step several times slower.
+    model = AxisModel.from_sequence(model.as_tuple())
+    torque_constant, max_current, start, target, external_torque = (
+        float(v) for v in (torque_constant, max_current, start, target, external_torque))
     direction = math.copysign(1.0, target - start)
     inertia = model.inertia
 
