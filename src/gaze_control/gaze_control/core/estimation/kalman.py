@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from enum import Enum
+from functools import cached_property
 
 import numpy as np
 
@@ -128,13 +129,13 @@ class KalmanConfig:
     def __post_init__(self) -> None:
         check_fields(self, KALMAN_RANGES)
 
-    @property
+    @cached_property  # read at every correction; the config is frozen
     def encoder_std(self) -> float:
         """Std of the encoder reading [rad]: one count / sqrt(12) of quantisation plus the noise."""
         count = 2.0 * math.pi / self.encoder_counts
         return math.sqrt(count**2 / 12.0 + self.position_noise**2)
 
-    @property
+    @cached_property
     def measurement_std(self) -> float:
         """Std of the position measurement the filter uses [rad]: the override, else the encoder's."""
         return self.measurement_noise if self.measurement_noise > 0.0 else self.encoder_std
