@@ -52,8 +52,8 @@ AXIS = [
     *DRIVE_LIMITS,
     RATE_LIMIT,
     *INITIAL_MODEL,
-    # The encoder's resolution only: its noise is the state estimator's business (it reads each count as an interval).
-    *(spec for spec in ENCODER if spec.name == "encoder_counts"),
+    # The encoder's resolution and noise: where a resting axis is held and refined (HybridConfig).
+    *ENCODER,
 ]
 
 SCHEMA = [
@@ -79,6 +79,7 @@ def hybrid_config(values: Mapping[str, Value], joint: str) -> HybridConfig:
         sample_time=float(values["sample_time"]),
         delay_samples=int(values["actuation_delay"]),
         encoder_counts=int(values[f"{joint}.encoder_counts"]),
+        position_noise=float(values[f"{joint}.position_noise"]),
         **{spec.name: float(values[spec.name]) for spec in TUNING},
     )
 

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 from enum import Enum, IntEnum
 from typing import NamedTuple
 
+from gaze_control.core.control.rest_refinement import RestRefinement
 from gaze_control.core.control.sliding_mode import (
     SwitchingGain,
     braking_switching_gain,
@@ -47,10 +48,11 @@ from gaze_control.core.control.sliding_mode import (
     terminal_line_reaching_acceleration,
 )
 from gaze_control.core.control.state_space import natural_frequency, state_space_current, state_space_gains
-from gaze_control.core.encoder import readable_span
+from gaze_control.core.encoder import ReadableSpan, readable_span
 from gaze_control.core.model import (
     DELAY_SAMPLES,
     ENCODER_COUNTS,
+    POSITION_NOISE,
     SAMPLE_TIME,
     AxisModel,
     axis_torque,
@@ -77,6 +79,16 @@ __all__ = [
     "Target",
     "predict_state",
 ]
+
+
+# The terminal hold's refinement of a resting axis (rest_refinement.RestRefinement): samples the
+# hold's damping gets to stop the axis, samples averaged per verdict, standard errors of the
+# verdict, pulses per target, and the speed beyond which the hold lets go, in handover speeds.
+_REST_SETTLE = 8
+_REST_WINDOW = 20
+_REST_CONFIDENCE = 2.5
+_REST_PULSES = 3
+_REST_SPEED_FACTOR = 3.0
 
 
 class ControllerConfigError(ParameterValueError):
@@ -141,6 +153,9 @@ class HybridConfig:
     # (core.analysis.saccade_metrics.SETTLE_BAND). The axis is aimed at the middle of the readings
     # within it (rest_aim), where position noise is least likely to show one outside.
     rest_tolerance: float = math.radians(0.05)
+    # Std of the encoder's position noise [rad], the driver's (hybrid): with noise, the terminal
+    # hold averages the readings of the resting axis and moves it to its aim (rest_refinement).
+    position_noise: float = 0.0
 
     def __post_init__(self) -> None:
         try:
@@ -176,6 +191,7 @@ HYBRID_RANGES = {
     "friction_braking_share": Range(0.0, 1.0),
     "encoder_counts": ENCODER_COUNTS,
     "rest_tolerance": Range(0.0, math.pi, "rad"),
+    "position_noise": POSITION_NOISE,
 }
 
 
@@ -420,6 +436,10 @@ class HybridController:
             math.inf if self._literal else cfg.handover_speed,
         )
         self._held_disturbance: float | None = None  # tau_d_hat [N m] of the terminal hold, None outside it
+        self._span: ReadableSpan | None = None  # the readings within rest_tolerance of a target at rest
+        self._refinement = RestRefinement(self._count, cfg.position_noise, settle=_REST_SETTLE, window=_REST_WINDOW,
+                                          confidence=_REST_CONFIDENCE, max_pulses=_REST_PULSES,
+                                          speed=_REST_SPEED_FACTOR * cfg.handover_speed)
         self._inertia_scale = cfg.pursuit_inertia_scale if self._literal else cfg.inner_inertia_scale
         self._last_usable_model: AxisModel | None = None
         self._reference = ReferenceCurve(cfg.sample_time, cfg.saccade_threshold)
@@ -428,6 +448,7 @@ class HybridController:
         """Forget the hysteresis state, the last usable model and the target's curve (e.g. after a camera swap)."""
         self._switch.saccade = False
         self._held_disturbance = None
+        self._refinement.stop()
         self._last_usable_model = None
         self._reference = ReferenceCurve(self.config.sample_time, self.config.saccade_threshold)
 
@@ -463,6 +484,7 @@ class HybridController:
         if not self._literal:
             self._reference.update(target)
             if target.rate == 0.0:  # at rest: where the encoder reads it best (class docstring)
+                self._span = readable_span(target.position, self._count, cfg.rest_tolerance)
                 target = Target(rest_aim(target.position, self._count, cfg.rest_tolerance))
         out = self._control(target, state, model_used, torque_constant, max_current, previous_commands)
         if not _finite(out.current, out.sliding_variable, out.gain.value):
@@ -493,22 +515,37 @@ class HybridController:
         if law is ActiveLaw.SACCADE:
             current = self._saccade_current(now, model, torque_constant, max_current, sliding)
         else:
-            current = self._pursuit_current(self._terminal_hold(now), model, torque_constant)
+            held, pulse = self._terminal_hold(now, model, torque_constant, max_current)
+            current = self._pursuit_current(held, model, torque_constant) + pulse
         if law is ActiveLaw.SACCADE:
             self._held_disturbance = None
         return _LawOutput(current, law, sliding, now.gain)
 
-    def _terminal_hold(self, now: _Situation) -> _Situation:
-        """Pursuit of a target at rest, within half a count of it and slow: e = 0, tau_d held (class docstring)."""
-        resting = (not self._literal and now.target.rate == 0.0 and abs(now.position_error) <= self._hold_error
-                   and abs(now.state.velocity) < self.config.handover_speed)
+    def _terminal_hold(self, now: _Situation, model: AxisModel, torque_constant: float,
+                       max_current: float) -> tuple[_Situation, float]:
+        """Pursuit of a target at rest, within half a count of it and slow: e = 0, tau_d held (class docstring).
+
+        With a noisy encoder the hold also refines where the axis rests (RestRefinement): the
+        situation the law acts on, and a pulse to add to its current [A].
+        """
+        aim, state = now.target.position, now.state
+        at_rest = not self._literal and now.target.rate == 0.0
+        span = self._span if at_rest and self._refinement.enabled else None
+        resting = at_rest and (
+            (abs(now.position_error) <= self._hold_error and abs(state.velocity) < self.config.handover_speed)
+            or (span is not None and self._refinement.holds(aim, span, state.position, state.velocity)))
         if not resting:
             self._held_disturbance = None
-            return now
+            self._refinement.stop()
+            return now, 0.0
         if self._held_disturbance is None:
-            self._held_disturbance = now.state.disturbance_torque
-        held = AxisState(now.target.position, now.state.velocity, self._held_disturbance)
-        return now._replace(state=held, position_error=0.0)
+            self._held_disturbance = state.disturbance_torque
+        pulse = 0.0
+        if span is not None:
+            pulse = self._refinement.step(aim, span, state.position, model, torque_constant,
+                                          self.config.sample_time, max_current)
+        velocity = 0.0 if span is not None and self._refinement.settled else state.velocity
+        return now._replace(state=AxisState(aim, velocity, self._held_disturbance), position_error=0.0), pulse
 
     def _situation(
         self,

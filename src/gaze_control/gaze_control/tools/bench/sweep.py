@@ -139,7 +139,7 @@ def with_encoder(setup: LoopSetup, counts: int, noise: float) -> LoopSetup:
     return replace(setup, axis=setup.axis.with_changes(encoder_counts=counts, position_noise=noise),
                    kalman=replace(setup.kalman, encoder_counts=counts, position_noise=noise),
                    estimator=replace(setup.estimator, encoder_counts=counts, position_noise=noise),
-                   controller=replace(setup.controller, encoder_counts=counts))
+                   controller=replace(setup.controller, encoder_counts=counts, position_noise=noise))
 
 
 def sweep_cell(setup: LoopSetup, bits: int, noise: float, seeds: int,
