@@ -82,12 +82,14 @@ __all__ = [
 
 
 # The terminal hold's refinement of a resting axis (rest_refinement.RestRefinement): samples the
-# hold's damping gets to stop the axis, samples averaged per verdict, standard errors of the
-# verdict, pulses per target, and the speed beyond which the hold lets go, in handover speeds.
-_REST_SETTLE = 8
-_REST_WINDOW = 20
-_REST_CONFIDENCE = 2.5
-_REST_PULSES = 3
+# hold's damping gets to stop the axis, samples between verdicts, standard errors of a verdict,
+# the share of the offset a pulse moves, pulses per target, and the speed beyond which the hold
+# lets go, in handover speeds.
+_REST_SETTLE = 6
+_REST_WINDOW = 5
+_REST_CONFIDENCE = 3.0
+_REST_SHARE = 0.7
+_REST_PULSES = 5
 _REST_SPEED_FACTOR = 3.0
 
 
@@ -438,7 +440,7 @@ class HybridController:
         self._held_disturbance: float | None = None  # tau_d_hat [N m] of the terminal hold, None outside it
         self._span: ReadableSpan | None = None  # the readings within rest_tolerance of a target at rest
         self._refinement = RestRefinement(self._count, cfg.position_noise, settle=_REST_SETTLE, window=_REST_WINDOW,
-                                          confidence=_REST_CONFIDENCE, max_pulses=_REST_PULSES,
+                                          confidence=_REST_CONFIDENCE, share=_REST_SHARE, max_pulses=_REST_PULSES,
                                           speed=_REST_SPEED_FACTOR * cfg.handover_speed)
         self._inertia_scale = cfg.pursuit_inertia_scale if self._literal else cfg.inner_inertia_scale
         self._last_usable_model: AxisModel | None = None

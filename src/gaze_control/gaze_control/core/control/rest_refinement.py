@@ -134,17 +134,20 @@ class RestRefinement:
 
     Fed every sample the hold holds (HybridController). For `settle` samples after the hold
     begins or a pulse was sent the hold's damping (or Coulomb friction, after a pulse) stops the
-    axis; then the estimates are averaged over `window` samples, with the hold's velocity taken
-    as 0 (a stuck axis: the filter's velocity is the readings' noise, which the law would answer
-    with currents beyond the stiction, and the axis would hunt); then `rest_offset` decides on a
-    pulse. At most `max_pulses` for one aim. While it runs the hold stays on as long as the
-    estimate stays within `reach` of the aim and slower than `speed` (or coasts after a pulse).
+    axis; then the estimates are averaged, with the hold's velocity taken as 0 (a stuck axis: the
+    filter's velocity is the readings' noise, which the law would answer with currents beyond
+    the stiction, and the axis would hunt), and every `window` samples `rest_offset` decides on a
+    pulse, to move `share` of the offset: the coast is as long as friction less the holding
+    current's error makes it (a tenth of tau_c off, a tenth farther), and a share converges
+    where the whole would swing across the aim. At most `max_pulses` for one aim. While it runs
+    the hold stays on as long as the estimate stays within the span and half a count of the aim
+    and slower than `speed` (or coasts after a pulse).
     """
 
     def __init__(self, count: float, noise: float, *, settle: int, window: int, confidence: float,
-                 max_pulses: int, speed: float) -> None:
+                 share: float, max_pulses: int, speed: float) -> None:
         self._count, self._noise = count, noise
-        self._settle, self._window, self._confidence = settle, window, confidence
+        self._settle, self._window, self._confidence, self._share = settle, window, confidence, share
         self._max_pulses, self._speed = max_pulses, speed
         self._aim: float | None = None  # of the hold running, None outside one
         self._settled = False  # the hold's first settling is over
@@ -195,7 +198,8 @@ class RestRefinement:
             return 0.0
         offset = rest_offset(aim + self._sum / self._samples, self._samples, span, self._count, self._noise,
                              self._confidence)
-        pulse = pulse_current(model, torque_constant, -offset, sample_time, max_current) if offset else None
+        move = -self._share * offset
+        pulse = pulse_current(model, torque_constant, move, sample_time, max_current) if offset else None
         if pulse is None:
             return 0.0  # averaged on: more samples, a finer verdict
         self._pulses += 1

@@ -67,7 +67,7 @@ def _run_file(directory: Path, run: Run, js_readers: int) -> Path:
     """This run's own settings, given last: the control mode, the simulator's start gate and end.
 
     And an encoder (--encoder-counts, --position-noise) for every node that declares one: the
-    driver, both estimators and the controller (the counts only).
+    driver, both estimators and the controller.
     """
     path = directory / f"run_{run.mode}.yaml"
     encoder = {name: value for name, value in (("encoder_counts", run.encoder_counts),
