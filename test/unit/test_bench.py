@@ -24,7 +24,7 @@ from gaze_control.tools.bench.baseline import (
 from gaze_control.tools.bench.loop import LoopSetup, loop_setup, run_loop
 from gaze_control.tools.bench.report import saccade_table
 from gaze_control.tools.bench.settings import HOLD
-from gaze_control.tools.bench.sweep import MAX_RATIO, fails, sweep_cell, sweep_table
+from gaze_control.tools.bench.sweep import MAX_RATIO, fails, sweep_cell, sweep_table, with_encoder
 from gaze_control.tools.bench.timing import median_after, timed_calls, timing, wake_penalty, wake_penalty_line
 from gaze_control.tools.experiments import DWELL, SaccadeReport
 from gaze_control.tools.experiments.plan import warm_up
@@ -106,6 +106,10 @@ def test_the_encoder_sweep_counts_what_fails_and_draws_the_noise_by_seed(setup_3
     assert [s.settle_ms for s in coarse.saccades[:2]] != [s.settle_ms for s in coarse.saccades[2:]]
     assert [s for _, s in coarse.failing] == [s for s in coarse.saccades if fails(s)]
     assert sweep_table([fine, coarse]).count("| head_3c |") == 2
+    # The encoder as the shared parameters give it: the driver, both estimators and the controller.
+    new = with_encoder(setup_3c, 2**13, 2e-4)
+    assert (new.axis.encoder_counts, new.controller.encoder_counts, new.kalman.encoder_counts) == (2**13,) * 3
+    assert (new.axis.position_noise, new.controller.position_noise, new.estimator.position_noise) == (2e-4,) * 3
 
 
 def test_the_estimated_sweep_runs_on_the_estimators_model_after_the_warm_up(setup_3c: LoopSetup) -> None:
