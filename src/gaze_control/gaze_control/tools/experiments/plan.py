@@ -41,7 +41,7 @@ class Run:
     measured_from: float  # [s] the experiment proper starts here
     swap_to: Path | None = None
     swap_time: float = 0.0
-    encoder_counts: int | None = None  # both joints' encoder, for the driver and the state estimator
+    encoder_counts: int | None = None  # both joints' encoder, for the driver, the estimators and the controller
     position_noise: float | None = None  # [rad], likewise
     torque_step: tuple[float, float] | None = None  # (sim time [s], pan's external torque [N m] from then)
     pursuit: Pursuit | None = None  # the pursuit experiment's sine
