@@ -47,7 +47,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--in-process", action="store_true", help="all nodes in this process")
     add_namespace_option(parser, "the head the experiment's suite runs as")
     parser.add_argument("--encoder-counts", type=int, metavar="N",
-                        help="every joint's encoder counts per revolution, for the driver, the estimators and the controller")
+                        help="every joint's encoder counts per revolution, for the driver, the estimators and "
+                        "the controller")
     parser.add_argument("--position-noise", type=float, metavar="RAD",
                         help="every joint's encoder noise std before quantisation [rad], likewise")
     parser.add_argument("--torque-step", metavar="TIME:NM",
