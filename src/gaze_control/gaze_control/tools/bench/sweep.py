@@ -91,17 +91,18 @@ reading rules the aim out sends a one-sample pulse sized on the model's Coulomb 
 (--estimated --seeds 4, both plants, load 2-4): 49 -> 46 of 1,296 (12 bits 25 -> 25, 13 bits 13 ->
 7, 14-20 bits 11 -> 14), quick judge 34 -> 28 of 144; variants, same sweep: verdicts on 20-sample
 windows, 2.5 standard errors, whole moves 44 (quick 26); every 5 samples, 3, whole moves 43 (26);
-0.7 of the offset (kept: whole moves swung across the aim in the unit test) 46 (28). In the suite
-(3c, 13 bits, 2e-4 rad, gaze_sim seeds 0-3, lockstep) 7 -> 5 of 24, each saccade as here to the
-ms; the bench's cases without encoder noise are unchanged to the digit (the refinement is off
-without it). The 14-20 bit changes are the 1.05-1.06x band entries of other seeds: a change in the
-hold moves every later saccade of a run (RLS, filter, noise draws), and those sit on the 1 ms
-margin. Enabled at 12 bits (0.13 q, the staircase ripples 0.23 q) it failed more (quick judge 12
-bits 19 -> 22): the hold's velocity taken as 0 let an axis still creeping within its count (the
-held tau_d off by nearly tau_c) run on, and one-count spans say nothing until a reading falls
-outside, which already fails. What fails at 13 bits now is the landing (the line law's reversal
-after an overshoot of 0.5 q reads outside on the near side: 1.13-1.16x) and far-side readings
-before the first verdict; at 12 bits the estimate at the landing, as above.
+0.7 of the offset (kept: whole moves swung across the aim in the unit test) 46 (28). The kept one
+settling 4 samples, verdicts every 3: quick 26. In the suite (3c, 13 bits, 2e-4 rad, gaze_sim
+seeds 0-3, lockstep) 7 -> 5 of 24, each saccade as here to the ms; the bench's cases without
+encoder noise are unchanged to the digit (the refinement is off without it). The 14-20 bit changes
+are the 1.05-1.06x band entries of other seeds: a change in the hold moves every later saccade of
+a run (RLS, filter, noise draws), and those sit on the 1 ms margin. Enabled at 12 bits (0.13 q,
+the staircase ripples 0.23 q) it failed more (quick judge 12 bits 19 -> 22): the hold's velocity
+taken as 0 let an axis still creeping within its count (the held tau_d off by nearly tau_c) run
+on, and one-count spans say nothing until a reading falls outside, which already fails. What fails
+at 13 bits now is the landing (the line law's reversal after an overshoot of 0.5 q reads outside
+on the near side: 1.13-1.16x) and far-side readings before the first verdict; at 12 bits the
+estimate at the landing, as above.
 """
 
 from __future__ import annotations
