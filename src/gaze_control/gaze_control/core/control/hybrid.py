@@ -486,7 +486,8 @@ class HybridController:
         if not self._literal:
             self._reference.update(target)
             if target.rate == 0.0:  # at rest: where the encoder reads it best (class docstring)
-                self._span = readable_span(target.position, self._count, cfg.rest_tolerance)
+                if self._refinement.enabled:
+                    self._span = readable_span(target.position, self._count, cfg.rest_tolerance)
                 target = Target(rest_aim(target.position, self._count, cfg.rest_tolerance))
         out = self._control(target, state, model_used, torque_constant, max_current, previous_commands)
         if not _finite(out.current, out.sliding_variable, out.gain.value):
