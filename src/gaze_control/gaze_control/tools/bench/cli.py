@@ -40,9 +40,18 @@ from gaze_control.tools.bench.cases import cases_section, run_cases
 from gaze_control.tools.bench.layouts import layout_runs, layout_section
 from gaze_control.tools.bench.loop import loop_setup
 from gaze_control.tools.bench.rates import driver_rates
-from gaze_control.tools.bench.report import _load, header, rate_section, saccade_section, timing_section
+from gaze_control.tools.bench.report import header, rate_section, saccade_section, timing_section
 from gaze_control.tools.bench.runs import run_experiments
-from gaze_control.tools.bench.settings import FULL, HOLD, JOINT, QUICK, Scale, default_plants, suite_params
+from gaze_control.tools.bench.settings import (
+    FULL,
+    HOLD,
+    JOINT,
+    QUICK,
+    Scale,
+    default_plants,
+    load_average,
+    suite_params,
+)
 from gaze_control.tools.bench.timing import core_timings, timer_overhead, wake_penalty_line
 from gaze_control.tools.experiments import DWELL, SaccadeReport
 from gaze_msgs_py.errors import GazeError
@@ -72,7 +81,7 @@ def bench(plants: Sequence[Path], scale: Scale, work: Path, *, keep: bool, cases
     print(header(scale, plants), flush=True)
     if cases == "only":
         print(cases_section(run_cases(plants[0], work / "cases")))
-        print(f"Load average at the end: {_load()}.")
+        print(f"Load average at the end: {load_average()}.")
         return
     setups = [loop_setup([suite_params(), plant]) for plant in plants]
     script = saccade_script(JOINT, scale.amplitudes, start=HOLD, dwell=DWELL)
@@ -91,10 +100,10 @@ def bench(plants: Sequence[Path], scale: Scale, work: Path, *, keep: bool, cases
     print(layout_section(layout_runs(scale.real_time_seconds, scale.lockstep_seconds, work / "layouts")))
     print(timing_section(timings, overhead, setups[0]))
     print(wake_penalty_line(setups[0], hybrid_loops[0]))
-    print(bound_call_line(setups[-1].axis, setups[-1].plant), f"Load average: {_load()}.\n")
+    print(bound_call_line(setups[-1].axis, setups[-1].plant), f"Load average: {load_average()}.\n")
     if cases == "all":
         print(cases_section(run_cases(plants[0], work / "cases")))
-    print(f"Load average at the end: {_load()}.")
+    print(f"Load average at the end: {load_average()}.")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -41,7 +41,7 @@ from sensor_msgs.msg import JointState
 from gaze_control.io.bags import BagRecorder, spin_until_quiet
 from gaze_control.io.target_script import TargetScheduler, TargetScript, TargetStep, sine_script
 from gaze_control.tools.bench.rates import bag_timing
-from gaze_control.tools.bench.settings import BenchError, suite_params
+from gaze_control.tools.bench.settings import BenchError, load_average, suite_params
 from gaze_control.tools.bringup import DEFAULT_PRIORITY
 from gaze_control.tools.config_files import config_file
 from gaze_control.tools.processes import child_environment
@@ -58,11 +58,6 @@ LAYOUTS = {"composed (default)": [], "single": ["--layout", "single"], "isolated
 AWAITED_READERS = 6
 # Real time: this process (recorder, diagnostics reader, target script) one below the loop's nodes.
 BENCH_PRIORITY = DEFAULT_PRIORITY - 1
-
-
-def load_average() -> str:
-    """The 1, 5 and 15 min load averages, as printed beside every wall-clock number."""
-    return ", ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
 def workload(seconds: float) -> TargetScript:

@@ -25,7 +25,8 @@ from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
 
-from gaze_control.tools.bench.layouts import LAYOUTS, RunResult, load_average, run_layout, table
+from gaze_control.tools.bench.layouts import LAYOUTS, RunResult, run_layout, table
+from gaze_control.tools.bench.settings import load_average
 from gaze_msgs_py.errors import GazeError
 
 _POLL_PERIOD = 0.25  # [s] between looks at the processes' CPU times

@@ -30,7 +30,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Int8MultiArray
 
-from gaze_control.tools.bench.layouts import load_average
+from gaze_control.tools.bench.settings import load_average
 from gaze_control.tools.processes import child_environment
 from gaze_msgs_py import contract
 from gaze_msgs_py.discovery import use_short_lease

@@ -15,7 +15,7 @@ import numpy as np
 from gaze_control.tools.bench.loop import LoopSetup
 from gaze_control.tools.bench.rates import Rate, _spread
 from gaze_control.tools.bench.runs import ExperimentResults
-from gaze_control.tools.bench.settings import JOINT, MICROSECONDS, QUICK, Scale, suite_params
+from gaze_control.tools.bench.settings import JOINT, MICROSECONDS, QUICK, Scale, load_average, suite_params
 from gaze_control.tools.bench.timing import Timing
 from gaze_control.tools.experiments import RunReport, SaccadeReport, markdown
 
@@ -28,10 +28,6 @@ def _cpu_model() -> str:
     return next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")), "unknown CPU")
 
 
-def _load() -> str:
-    return ", ".join(f"{v:.2f}" for v in os.getloadavg())
-
-
 def header(scale: Scale, plants: Sequence[Path]) -> str:
     """Machine, versions, plants, amplitudes and load average."""
     return "\n".join([
@@ -41,7 +37,7 @@ def header(scale: Scale, plants: Sequence[Path]) -> str:
         f"- Python {platform.python_version()}, numpy {np.__version__}, ruckig {version('ruckig')}",
         f"- plants: {', '.join(p.stem for p in plants)} (each after {suite_params().name}); joint {JOINT}; "
         f"A = {', '.join(f'{math.degrees(a):g}' for a in scale.amplitudes)} deg",
-        f"- load average (1, 5, 15 min) at the start: {_load()}. One run on shared cores: other work on the "
+        f"- load average (1, 5, 15 min) at the start: {load_average()}. One run on shared cores: other work on the "
         "machine shows in every wall-clock number below.",
         "",
     ])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +20,11 @@ MICROSECONDS = 1e6
 def suite_params() -> Path:
     """config/suite.yaml, the suite's tuning every plant file is read after."""
     return config_file("suite.yaml")
+
+
+def load_average() -> str:
+    """The 1, 5 and 15 min load averages, as printed beside every wall-clock number."""
+    return ", ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
 def default_plants() -> tuple[Path, ...]:

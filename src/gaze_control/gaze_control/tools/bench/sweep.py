@@ -116,8 +116,7 @@ from pathlib import Path
 from gaze_control.io.target_script import saccade_script
 from gaze_control.tools.bench.baseline import references, step_move
 from gaze_control.tools.bench.loop import LoopSetup, loop_setup, run_loop
-from gaze_control.tools.bench.report import _load
-from gaze_control.tools.bench.settings import AMPLITUDES, HOLD, JOINT, default_plants, suite_params
+from gaze_control.tools.bench.settings import AMPLITUDES, HOLD, JOINT, default_plants, load_average, suite_params
 from gaze_control.tools.experiments import DWELL, SaccadeReport
 from gaze_control.tools.experiments.plan import after_warm_up
 from gaze_control.tools.experiments.saccades import saccade_reports
@@ -234,7 +233,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--params", action="append", type=Path, metavar="FILE",
                         help="a plant's parameter file, read after config/suite.yaml (default: head_3c and head_5c)")
     options = parser.parse_args(argv)
-    print(f"Load average at the start: {_load()}.", flush=True)
+    print(f"Load average at the start: {load_average()}.", flush=True)
     print("Model: " + ("the parameter estimator's, after the warm-up (--estimated)." if options.estimated
                        else "the true plant's."), flush=True)
     print("State: " + ("the true position and velocity, the filter's tau_d (--true-state)." if options.true_state
@@ -249,7 +248,7 @@ def main(argv: Sequence[str] | None = None) -> None:
                 print(cell_row(cells[-1]), flush=True)
     print()
     print(sweep_table(cells))
-    print(f"Load average at the end: {_load()}.")
+    print(f"Load average at the end: {load_average()}.")
 
 
 if __name__ == "__main__":

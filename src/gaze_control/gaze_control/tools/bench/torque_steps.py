@@ -53,8 +53,7 @@ from pathlib import Path
 from gaze_control.io.target_script import TargetScript, saccade_script
 from gaze_control.tools.bench.baseline import references, step_move
 from gaze_control.tools.bench.loop import LoopSetup, loop_setup, run_loop
-from gaze_control.tools.bench.report import _load
-from gaze_control.tools.bench.settings import HOLD, JOINT, default_plants, suite_params
+from gaze_control.tools.bench.settings import HOLD, JOINT, default_plants, load_average, suite_params
 from gaze_control.tools.experiments import DWELL, SaccadeReport
 from gaze_control.tools.experiments.plan import after_warm_up
 from gaze_control.tools.experiments.saccades import saccade_reports
@@ -147,14 +146,14 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--params", action="append", type=Path, metavar="FILE",
                         help="a plant's parameter file, read after config/suite.yaml (default: head_3c and head_5c)")
     options = parser.parse_args(argv)
-    print(f"Load average at the start: {_load()}.", flush=True)
+    print(f"Load average at the start: {load_average()}.", flush=True)
     print(HEADER, flush=True)
     delays = list(range(0, options.until + 1, options.every))
     for plant in options.params or default_plants():
         setup = loop_setup([suite_params(), plant])
         scan = torque_scan(setup, options.torque, delays, math.radians(options.amplitude), options.estimated)
         print(scan_row(scan), flush=True)
-    print(f"Load average at the end: {_load()}.")
+    print(f"Load average at the end: {load_average()}.")
 
 
 if __name__ == "__main__":
