@@ -113,7 +113,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from gaze_control.io.target_script import saccade_script
+from gaze_control.io.target_script import TargetScript, saccade_script
 from gaze_control.tools.bench.baseline import references, step_move
 from gaze_control.tools.bench.loop import LoopSetup, loop_setup, run_loop
 from gaze_control.tools.bench.settings import AMPLITUDES, HOLD, JOINT, default_plants, load_average, suite_params
@@ -161,6 +161,13 @@ def with_encoder(setup: LoopSetup, counts: int, noise: float) -> LoopSetup:
                    controller=replace(setup.controller, encoder_counts=counts, position_noise=noise))
 
 
+def saccade_plan(amplitudes: Sequence[float], estimated: bool) -> tuple[TargetScript, float]:
+    """The saccades between -A and +A of each amplitude, and when they start [s]: after the warm-up if `estimated`."""
+    if estimated:
+        return after_warm_up(saccade_script(JOINT, amplitudes, start=0.0, dwell=DWELL))
+    return saccade_script(JOINT, amplitudes, start=HOLD, dwell=DWELL), 0.0
+
+
 def sweep_cell(setup: LoopSetup, bits: int, noise: float, seeds: int,
                amplitudes: Sequence[float] = AMPLITUDES, estimated: bool = False,
                true_state: bool = False) -> SweepCell:
@@ -169,8 +176,7 @@ def sweep_cell(setup: LoopSetup, bits: int, noise: float, seeds: int,
     `estimated`: on the parameter estimator's model after the experiments' warm-up (module docstring).
     `true_state`: the controller gets the true position and velocity (tools.bench.loop.run_loop).
     """
-    script, start = (after_warm_up(saccade_script(JOINT, amplitudes, start=0.0, dwell=DWELL)) if estimated
-                     else (saccade_script(JOINT, amplitudes, start=HOLD, dwell=DWELL), 0.0))
+    script, start = saccade_plan(amplitudes, estimated)
     cell_setup = with_encoder(setup, 2**bits, noise)
     targets = references(script, step_move, setup.sample_time)
     saccades: list[SaccadeReport] = []

@@ -50,12 +50,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from gaze_control.io.target_script import TargetScript, saccade_script
+from gaze_control.io.target_script import TargetScript
 from gaze_control.tools.bench.baseline import references, step_move
 from gaze_control.tools.bench.loop import LoopSetup, loop_setup, run_loop
-from gaze_control.tools.bench.settings import HOLD, JOINT, default_plants, load_average, suite_params
+from gaze_control.tools.bench.settings import JOINT, default_plants, load_average, suite_params
+from gaze_control.tools.bench.sweep import saccade_plan
 from gaze_control.tools.experiments import DWELL, SaccadeReport
-from gaze_control.tools.experiments.plan import after_warm_up
 from gaze_control.tools.experiments.saccades import saccade_reports
 
 # Issue 12, item 3: the most a torque step during a saccade, and a constant torque, may overshoot [deg].
@@ -85,8 +85,7 @@ class TorqueScan:
 
 def _script(amplitude: float, estimated: bool) -> tuple[TargetScript, float, float]:
     """The saccade script, when the experiment proper starts and when the -A -> +A target acts [s]."""
-    plain = saccade_script(JOINT, (amplitude,), start=0.0 if estimated else HOLD, dwell=DWELL)
-    script, start = after_warm_up(plain) if estimated else (plain, 0.0)
+    script, start = saccade_plan((amplitude,), estimated)
     upward = next(s.time for s in script.steps if s.time >= start and s.targets.get(JOINT, None) is not None
                   and s.targets[JOINT].position == amplitude)
     return script, start, upward
