@@ -124,6 +124,9 @@ RLS_RANGES = {
 }
 
 
+_MOST_PER_INERTIA = 1  # the row of _box_constraints that bounds k_m/J from above (J from below)
+
+
 def _box_constraints(bounds: ParameterBounds, torque_constant: float) -> tuple[np.ndarray, np.ndarray]:
     """The physical box as A p <= b: with J = k_m / p[2] > 0, low <= p_i J <= high is linear in p."""
     rows: list[np.ndarray] = []
@@ -311,13 +314,13 @@ class RecursiveLeastSquares:
         along the directions P correlates with the clipped one; the metric projection moves the
         correlated parameters consistently.
         """
-        rows, limits = self._constraints, self._limits
-        if cap is not None:
-            rows = np.vstack((rows, np.eye(len(PARAMETER_NAMES))[_INERTIA]))
-            limits = np.append(limits, cap)
-        if (rows @ parameters <= limits).all():
+        limits = self._limits
+        if cap is not None and cap < limits[_MOST_PER_INERTIA]:  # the cap tightens the box's bound on k_m/J
+            limits = limits.copy()
+            limits[_MOST_PER_INERTIA] = cap
+        if (self._constraints @ parameters <= limits).all():
             return parameters, model_from_per_inertia(parameters, torque_constant=self.config.torque_constant), False
-        projected = _metric_projection(parameters, covariance, rows, limits)
+        projected = _metric_projection(parameters, covariance, self._constraints, limits)
         # Round-off (or, in a degenerate case, no solution) leaves the last step to a clip.
         model = self.config.bounds.clip(model_from_per_inertia(projected, torque_constant=self.config.torque_constant))
         return per_inertia_from_model(model, torque_constant=self.config.torque_constant), model, True
