@@ -186,7 +186,6 @@ def _check_inputs(
             raise ValueError(f"{name} must be finite, got {value}")
 
 
-
 @dataclass(frozen=True)
 class _Arcs:
     """The move and its two arcs: the run-up in time from the start, the braking arc in time back from the stop."""
