@@ -25,7 +25,6 @@ from collections.abc import Sequence
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Int8MultiArray
@@ -34,7 +33,7 @@ from gaze_control.tools.bench.settings import load_average
 from gaze_control.tools.processes import child_environment
 from gaze_msgs_py import contract
 from gaze_msgs_py.discovery import use_short_lease
-from gaze_msgs_py.runtime import signal_on_parent_death
+from gaze_msgs_py.runtime import DEFAULT_EXECUTOR, make_executor, signal_on_parent_death
 
 NAMESPACE = "/gaze_plumbing_bench"
 _SAMPLES = {"pan": contract.JointSample(0.1, 1.5), "tilt": contract.JointSample(-0.2, -2.0)}
@@ -99,7 +98,7 @@ def remote_reader() -> None:
     node = Node("remote_reader", namespace=NAMESPACE)
     for name in (contract.JOINT_STATES, contract.CURRENT_COMMAND):
         node.create_subscription(JointState, name, lambda _data: None, contract.LOOP_QOS, raw=True)
-    executor = EventsExecutor()
+    executor = make_executor(DEFAULT_EXECUTOR)  # the suite's
     executor.add_node(node)
     executor.spin()
 
@@ -114,7 +113,7 @@ def run(ticks: int, remote: bool) -> tuple[float, float]:
         driver = _Driver(context, ticks)
         nodes = [driver, _Reader(context, "state_estimator", estimates=True), _Reader(context, "parameter_estimator"),
                  _Reader(context, "gaze_vision"), _Controller(context)]
-        executor = EventsExecutor(context=context)
+        executor = make_executor(DEFAULT_EXECUTOR, context)
         for node in nodes:
             executor.add_node(node)
         readers = 3 + (child is not None)
