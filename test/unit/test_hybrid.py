@@ -568,6 +568,28 @@ def test_a_target_at_rest_is_aimed_at_the_middle_of_the_readings_within_the_tole
     assert rest_aim(-math.radians(goal_deg), count, tolerance) == pytest.approx(-aim, abs=1e-15)
 
 
+@pytest.mark.parametrize(("distance_deg", "speed", "differs"), [
+    (0.09, 0.4, True),  # within the extra reach: braked on the terminal line
+    (0.2, 1.0, True),  # beyond it: the outer line, moved out to meet the longer terminal part
+    (0.07, 0.3, False),  # within the inner threshold once predicted over the delay: pursuit either way
+])
+def test_with_encoder_noise_the_terminal_line_reaches_five_sigma_farther(distance_deg: float, speed: float,
+                                                                         differs: bool) -> None:
+    """A reading shows the axis outside the band until it is a few sigma inside: those are braked harder too.
+
+    The braking of a noisy encoder's controller is that of a noise-free one whose
+    terminal_braking_distance is 5 sigma longer (2e-4 rad: 0.04 -> 0.097 deg).
+    """
+    noise, goal = 2e-4, math.radians(30.0)
+    noisy = HybridController(HybridConfig(position_noise=noise))
+    longer = HybridController(HybridConfig(terminal_braking_distance=math.radians(0.04) + 5.0 * noise))
+    state = AxisState(goal - math.radians(distance_deg), speed)
+    outputs = [step(c, Target(goal), state) for c in (noisy, longer, HybridController())]
+    assert not outputs[0].saturated
+    assert outputs[0].current == outputs[1].current
+    assert (outputs[0].current != outputs[2].current) is differs
+
+
 # ---------------------------------------------------------------- a torque step
 
 

@@ -91,6 +91,9 @@ _REST_CONFIDENCE = 3.0
 _REST_SHARE = 0.7
 _REST_PULSES = 5
 _REST_SPEED_FACTOR = 3.0
+# How far [position-noise sigmas] beyond terminal_braking_distance the terminal line reaches with a
+# noisy encoder (HybridController._terminal_distance).
+_TERMINAL_NOISE_REACH = 5.0
 
 
 class ControllerConfigError(ParameterValueError):
@@ -443,6 +446,11 @@ class HybridController:
                                           confidence=_REST_CONFIDENCE, share=_REST_SHARE, max_pulses=_REST_PULSES,
                                           speed=_REST_SPEED_FACTOR * cfg.handover_speed)
         self._inertia_scale = cfg.pursuit_inertia_scale if self._literal else cfg.inner_inertia_scale
+        # A noisy reading can still show the axis outside the band until it is a few sigma inside it,
+        # so the band entry is the approach's last band + a few sigma, and braking those at the
+        # terminal rate too brings it forward: 2e-4 rad (0.0115 deg) of noise, 0.04 -> 0.097 deg,
+        # fails at 14-20 bits 51 -> 36 of 672 (sweep.py); without noise the line is unchanged.
+        self._terminal_distance = cfg.terminal_braking_distance + _TERMINAL_NOISE_REACH * cfg.position_noise
         self._last_usable_model: AxisModel | None = None
         self._reference = ReferenceCurve(cfg.sample_time, cfg.saccade_threshold)
 
@@ -608,7 +616,7 @@ class HybridController:
         sample_time = cfg.sample_time
         terminal_alpha = now.gain.value * cfg.terminal_braking_safety_factor / cfg.braking_safety_factor
         acceleration = terminal_line_reaching_acceleration(
-            now.gain.value, terminal_alpha, cfg.terminal_braking_distance, now.position_error, now.line_velocity,
+            now.gain.value, terminal_alpha, self._terminal_distance, now.position_error, now.line_velocity,
             sample_time)
         return _current_for_acceleration(model, torque_constant, now.state, acceleration, sample_time)
 
