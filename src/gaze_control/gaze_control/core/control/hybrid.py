@@ -143,7 +143,8 @@ class HybridConfig:
     # 13-bit 30 deg saccade into the next count (test_hybrid); a 1 N m step late in the braking
     # overshoots 0.116 deg at worst over the step's time on 3c (0.114 before, 0.081 at 120 ms).
     terminal_braking_safety_factor: float = 0.95
-    terminal_braking_distance: float = math.radians(0.04)  # [rad]
+    # [rad]; with encoder noise the terminal part reaches 5 sigma farther (HybridController).
+    terminal_braking_distance: float = math.radians(0.04)
     min_switching_gain_fraction: float = 0.05  # floor of alpha, as a fraction of 2 K / J_hat
     damping: float = 1.2  # zeta of (20), (21)
     pursuit_inertia_scale: float = 0.3  # lambda of (21) [s/sqrt(kg m^2)] (paper, state_space)

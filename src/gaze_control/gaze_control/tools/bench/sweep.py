@@ -103,6 +103,23 @@ on, and one-count spans say nothing until a reading falls outside, which already
 at 13 bits now is the landing (the line law's reversal after an overshoot of 0.5 q reads outside
 on the near side: 1.13-1.16x) and far-side readings before the first verdict; at 12 bits the
 estimate at the landing, as above.
+The terminal line's noise reach (ctrl13, control.hybrid, kept): with noise sigma the terminal
+braking reaches 5 sigma beyond terminal_braking_distance (2e-4 rad: 0.04 -> 0.097 deg), since a
+reading shows the axis outside the band until it is a few sigma inside it; the 14-20 bit fails
+were that, one noisy reading 1-2 ms before the band entry (3c seed 1 30+ at 17 bits: the axis
+0.036 deg inside the band, read 0.057 deg out). 8 seeds, both plants, 14-20 bits: 2e-4 rad 51 ->
+37 of 672 (reach 3 / 7 sigma: 37 / 35; the terminal distance itself 0.1 / 0.15 deg whatever the
+noise 36 / 39), 1e-4 rad 8 -> 1; 12-13 bits as before within the seeds' spread (2e-4 rad 57 -> 56
+of 192). --estimated --seeds 4, both plants (load 2.5-4.4): 46 -> 36 of 1,296 (12 bits 25 -> 27,
+13 bits 7 -> 4, 14-20 bits 14 -> 5, noise-free 0 -> 0, bit-for-bit as before), quick judge 28 ->
+25 of 144. The 12-bit fails, classified (2e-4 rad, seeds 0-3, 19 of 48 before): all are an axis
+at rest too far from the middle of a one-count span (10 and 30 deg; first rest 0.17-0.37 q off,
+one 0.115 q), where at 0.13 q of noise 0.1 q off already reads outside within the dwell 4 times
+in 10: the landing must be within about 0.07 q, and the filter's position error on the final
+approach has sd 0.21 q (0.15 q faster than 0.3 rad/s; lag-10 autocorrelation 0.4; true model and
+a tenth of the process noise 0.15 q); given the true state the quick judge fails 6 of 144. A
+count's flips, not its mean, place a slow axis: what is left wants a quantisation-aware update
+in the filter at the landing (the reading's likelihood as rest_refinement.reading_moments has it).
 """
 
 from __future__ import annotations
