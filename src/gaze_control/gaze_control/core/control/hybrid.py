@@ -91,6 +91,9 @@ _REST_CONFIDENCE = 3.0
 _REST_SHARE = 0.7
 _REST_PULSES = 5
 _REST_SPEED_FACTOR = 3.0
+# How far [position-noise sigmas] beyond terminal_braking_distance the terminal line reaches with a
+# noisy encoder (HybridController._terminal_distance).
+_TERMINAL_NOISE_REACH = 5.0
 
 
 class ControllerConfigError(ParameterValueError):
@@ -140,7 +143,8 @@ class HybridConfig:
     # 13-bit 30 deg saccade into the next count (test_hybrid); a 1 N m step late in the braking
     # overshoots 0.116 deg at worst over the step's time on 3c (0.114 before, 0.081 at 120 ms).
     terminal_braking_safety_factor: float = 0.95
-    terminal_braking_distance: float = math.radians(0.04)  # [rad]
+    # [rad]; with encoder noise the terminal part reaches 5 sigma farther (HybridController).
+    terminal_braking_distance: float = math.radians(0.04)
     min_switching_gain_fraction: float = 0.05  # floor of alpha, as a fraction of 2 K / J_hat
     damping: float = 1.2  # zeta of (20), (21)
     pursuit_inertia_scale: float = 0.3  # lambda of (21) [s/sqrt(kg m^2)] (paper, state_space)
@@ -443,6 +447,11 @@ class HybridController:
                                           confidence=_REST_CONFIDENCE, share=_REST_SHARE, max_pulses=_REST_PULSES,
                                           speed=_REST_SPEED_FACTOR * cfg.handover_speed)
         self._inertia_scale = cfg.pursuit_inertia_scale if self._literal else cfg.inner_inertia_scale
+        # A noisy reading can still show the axis outside the band until it is a few sigma inside it,
+        # so the band entry is the approach's last band + a few sigma, and braking those at the
+        # terminal rate too brings it forward: 2e-4 rad (0.0115 deg) of noise, 0.04 -> 0.097 deg,
+        # fails at 14-20 bits 51 -> 36 of 672 (sweep.py); without noise the line is unchanged.
+        self._terminal_distance = cfg.terminal_braking_distance + _TERMINAL_NOISE_REACH * cfg.position_noise
         self._last_usable_model: AxisModel | None = None
         self._reference = ReferenceCurve(cfg.sample_time, cfg.saccade_threshold)
 
@@ -608,7 +617,7 @@ class HybridController:
         sample_time = cfg.sample_time
         terminal_alpha = now.gain.value * cfg.terminal_braking_safety_factor / cfg.braking_safety_factor
         acceleration = terminal_line_reaching_acceleration(
-            now.gain.value, terminal_alpha, cfg.terminal_braking_distance, now.position_error, now.line_velocity,
+            now.gain.value, terminal_alpha, self._terminal_distance, now.position_error, now.line_velocity,
             sample_time)
         return _current_for_acceleration(model, torque_constant, now.state, acceleration, sample_time)
 
