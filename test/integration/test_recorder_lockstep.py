@@ -31,6 +31,7 @@ from gaze_control.tools.suite_nodes import SUITE
 from gaze_msgs_py import contract
 from gaze_msgs_py.discovery import PROFILE_VARIABLES, PROFILES
 from gaze_msgs_py.runtime import make_executor
+from gaze_sim.node import RECORDER_WINDOW
 
 from conftest import CONFIG
 from rostest_helpers import interrupt, on_the_suite_domain, spin_until
@@ -119,7 +120,7 @@ def test_a_recorder_that_hears_the_controller_after_the_driver_still_gets_every_
         loop.stop()
         assert interrupt(recorder, log) == 0, log.read_text()
     output = log.read_text()
-    assert 0 < held_at < 20, output  # the driver held the loop within its few ticks of the recorder's window
+    assert 0 < held_at < RECORDER_WINDOW + 12, output  # the driver held the loop at the recorder's window
     assert "NO PUBLISHER" not in output and "LOST" not in output, output
     first = next(read_ros_messages(bag, [COMMANDS])).message
     assert contract.stamp_to_ns(first.header.stamp) == 0, output

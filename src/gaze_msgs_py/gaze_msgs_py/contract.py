@@ -80,6 +80,17 @@ LOOP_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+# Lockstep: the stamped loop topics' writers (joint_states, state_estimate, current_command) keep
+# more, so the simulator may run RECORDER_WINDOW ticks ahead of a recorder's acknowledgement
+# (gaze_sim.node) with every sample the recorder has not received still there to resend: a window
+# of 8 held the one-process loop 11 % of its wall time (2,931 holds in 30,000 ticks, load 2.5), one
+# of 64 none. Depth is not compared when readers match: only what the writer keeps changes.
+LOCKSTEP_LOOP_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=72,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 # Targets come from anyone (`ros2 topic pub` defaults included): a volatile reader matches them all.
 TARGET_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -183,6 +194,11 @@ def contract_name(name: str) -> str | None:
 def topic_type(name: str) -> type:
     """The message type of a contract topic (see contract_name); KeyError for a foreign topic."""
     return TOPIC_TYPES[_known(name)]
+
+
+def loop_writer_qos(lockstep: bool) -> QoSProfile:
+    """The QoS of a writer of a stamped loop topic (joint_states, state_estimate, current_command)."""
+    return LOCKSTEP_LOOP_QOS if lockstep else LOOP_QOS
 
 
 def topic_qos(name: str) -> QoSProfile:

@@ -74,9 +74,10 @@ _PACED_BEHIND = 3
 _MAX_TICKS_PER_WAKE = 2
 _MAX_BEHIND = 20
 # Lockstep: how far the loop may run ahead of a recorder's acknowledgement [ticks]. Below the
-# loop writers' history depth (10): every sample a recorder has not yet received is still there
-# for DDS to resend, so none is lost however long the recorder stalls.
-RECORDER_WINDOW = 8
+# loop writers' lockstep history depth (contract.LOCKSTEP_LOOP_QOS): every sample a recorder has
+# not yet received is still there for DDS to resend, so none is lost however long the recorder
+# stalls. Wide enough that a recorder's scheduling hiccups (a few ms) do not hold the loop.
+RECORDER_WINDOW = contract.LOCKSTEP_LOOP_QOS.depth - 8
 # A sample's timing is judged this many ticks after it went out (more than 1 + delay), so that a
 # command that came later than its deadline still counts in the latency percentiles.
 _JUDGE_LAG = 100
@@ -154,7 +155,8 @@ class GazeSim(Node):
 
         # In a tick group the first head's driver publishes the one /clock of all.
         self._clock_pub = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS) if owns_clock else None
-        self._state_pub = self.create_publisher(JointState, contract.JOINT_STATES, contract.LOOP_QOS)
+        self._state_pub = self.create_publisher(JointState, contract.JOINT_STATES,
+                                                contract.loop_writer_qos(self._lockstep))
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self._diagnostics = DiagnosticsOut(self._diag_pub, spread=not self._lockstep)
         self._status_names = {item: contract.status_name(self, item) for item in (*JOINTS, "driver")}

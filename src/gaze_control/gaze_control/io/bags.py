@@ -82,9 +82,10 @@ TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 # The recorder's readers keep all: DDS drops the oldest samples of a full keep-last reader, and
 # a recorder stalled by load (hundreds of ms, the lockstep loop at several kHz) overflowed 1000.
 _RECORD_DEPTH = 1000  # for the bag's metadata only: history is KEEP_ALL
-# The lockstep simulator runs at most 8 ticks ahead of a recorder's acknowledgement
-# (gaze_sim.node.RECORDER_WINDOW); acknowledging every 4 leaves it room to go on meanwhile.
-_ACK_EVERY = 4  # [samples]
+# The lockstep simulator runs at most 64 ticks ahead of a recorder's acknowledgement
+# (gaze_sim.node.RECORDER_WINDOW); acknowledging every 16 leaves it room to go on meanwhile, at
+# a quarter of the acknowledgements (each a message both processes handle).
+_ACK_EVERY = 16  # [samples]
 # How long [s, wall time] a lockstep recorder holds its acknowledgements for a stamped loop topic
 # without a matched publisher: below the simulator's stall_resync (5 s), past which it would stop
 # waiting for the recorder; above the 2.6 s a loaded isolated suite once took to match.

@@ -67,7 +67,8 @@ class GazeController(Node):
         self._models: Models = {}
         self._stopped = False
 
-        self._command_pub = self.create_publisher(JointState, contract.CURRENT_COMMAND, contract.LOOP_QOS)
+        self._command_pub = self.create_publisher(JointState, contract.CURRENT_COMMAND,
+                                                  contract.loop_writer_qos(bool(self._values["lockstep"])))
         self._mode_pub = self.create_publisher(Int8MultiArray, contract.CONTROLLER_MODE, contract.LOOP_QOS)
         self._mode_msgs: dict[tuple[int, ...], bytes] = {}  # one per combination of modes, serialized once
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)

@@ -62,7 +62,8 @@ class StateEstimatorNode(Node):
         self._estimates = EstimatesInput(self, self._report_input)
         self._last: dict[str, StateEstimate] = {}
         self._noise_warned: set[str] = set()
-        self._estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
+        self._estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE,
+                                                   contract.loop_writer_qos(bool(self._values["lockstep"])))
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self._diagnostics = DiagnosticsOut(self._diag_pub, spread=not bool(self._values["lockstep"]))
         self._status_names = {item: contract.status_name(self, item)
