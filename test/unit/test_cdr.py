@@ -177,3 +177,66 @@ def test_the_contract_builders_serialized_are_their_messages() -> None:
         (contract.state_estimate_message(0, estimates), contract.state_estimate_cdr(0, estimates)),
     ]:
         assert same(cdr.decode_joint_state(serialized, "t"), cdr.fields_of(built))  # the stamp included
+
+
+def _estimates(rng: random.Random) -> dict[str, tuple[float, ...]]:
+    """Estimates of every joint, each parameter in its range (the fault values are the test's own)."""
+    return {joint: tuple(rng.uniform(0.01, 0.5) for _ in contract.PARAMETERS) for joint in contract.JOINTS}
+
+
+def _outcome(parse: object, data: object) -> object:
+    try:
+        return parse(data)  # type: ignore[operator]
+    except InvalidMessage as error:
+        return f"InvalidMessage: {error}"
+
+
+def test_the_parameter_estimates_bytes_are_what_rclpy_serializes_and_read_back_as_rclpy_reads_them() -> None:
+    """Encoded: rclpy reads the same message (only padding differs, zeros here). Read: as the message object path."""
+    rng = random.Random(7)
+    for _ in range(50):
+        estimates = _estimates(rng)
+        msg = contract.parameter_estimates_message(estimates)
+        data = contract.parameter_estimates_cdr(estimates)
+        by_rclpy = deserialize_message(data, type(msg))
+        assert by_rclpy.layout == msg.layout and bits(by_rclpy.data) == bits(msg.data)
+        assert len(data) == len(serialize_message(msg))
+        # rclpy's bytes carry uninitialised padding: read all the same
+        assert contract.parse_parameter_estimates_cdr(serialize_message(msg)) == estimates
+        assert contract.parse_parameter_estimates_cdr(data) == contract.parse_parameter_estimates(msg) == estimates
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, 1e300, -1.0, 0.0])
+def test_refused_parameter_estimates_are_refused_alike_as_bytes_and_as_messages(value: float) -> None:
+    estimates = _estimates(random.Random(3))
+    estimates["tilt"] = (value, *estimates["tilt"][1:])
+    msg = contract.parameter_estimates_message(estimates)
+    expected = _outcome(contract.parse_parameter_estimates, msg)
+    assert str(expected).startswith("InvalidMessage") or value == 0.0 and isinstance(expected, dict)
+    assert _outcome(contract.parse_parameter_estimates_cdr, contract.parameter_estimates_cdr(estimates)) == expected
+    assert _outcome(contract.parse_parameter_estimates_cdr, serialize_message(msg)) == expected
+
+
+def test_foreign_layouts_and_garbage_as_parameter_estimates_are_refused_as_rclpy_reads_them() -> None:
+    """Another layout, other strides or data_offset, another length: rclpy reads them, the contract judges."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    estimates = _estimates(random.Random(5))
+    good = contract.parameter_estimates_message(estimates)
+    variants = [Float64MultiArray(data=[0.1] * 10), Float64MultiArray(layout=good.layout, data=[0.1] * 9)]
+    for change in ("stride", "data_offset", "label"):
+        variant = contract.parameter_estimates_message(estimates)
+        if change == "stride":
+            variant.layout.dim[0].stride = 7
+        elif change == "data_offset":
+            variant.layout.data_offset = 3
+        else:
+            variant.layout.dim = [MultiArrayDimension(label="joints", size=2, stride=10), variant.layout.dim[1]]
+        variants.append(variant)
+    for msg in variants:
+        assert _outcome(contract.parse_parameter_estimates_cdr, serialize_message(msg)) == _outcome(
+            contract.parse_parameter_estimates, msg)
+    data = contract.parameter_estimates_cdr(estimates)
+    for broken in (b"", data[:3], data[:60], b"\x00\x01\x00\x00" + b"\xff" * 12):
+        outcome = _outcome(contract.parse_parameter_estimates_cdr, broken)
+        assert str(outcome).startswith("InvalidMessage: parameter_estimates"), outcome

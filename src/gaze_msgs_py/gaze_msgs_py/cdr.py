@@ -1,4 +1,6 @@
-"""sensor_msgs/JointState as the bytes DDS carries (CDR, XCDR1), for the loop's raw subscriptions and publishers.
+"""sensor_msgs/JointState (and the parameter estimates' Float64MultiArray) as the bytes DDS carries (CDR, XCDR1).
+
+For the loop's raw subscriptions and publishers.
 
 rclpy's conversion between a message's C struct and its Python object is most of what a loop
 message costs in Python (profiled, composed lockstep: 8 % of the loop process in converting
@@ -240,3 +242,45 @@ def _layout(key: tuple[tuple[str, ...], int, int, int]) -> _Layout:
 def _string(text: str) -> bytes:
     data = text.encode("utf-8") + b"\x00"
     return _U32.pack(len(data)) + data
+
+
+# --- the parameter estimates' Float64MultiArray ---------------------------------------------------
+
+def _estimates_segments(dims: Sequence[tuple[str, int, int]], count: int) -> tuple[bytes, tuple[tuple[int, int], ...]]:
+    """The bytes before the data of a Float64MultiArray of these dims (data_offset 0, `count` values), zero padded.
+
+    With the spans of them that are not padding: Fast DDS leaves its padding uninitialised.
+    """
+    head, spans = bytearray(_CDR_LE + _U32.pack(len(dims))), []
+    start = 0
+    for label, size, stride in dims:
+        text = label.encode("utf-8") + b"\x00"
+        head += _U32.pack(len(text)) + text
+        padding = -(len(head) - _ORIGIN) % 4
+        spans.append((start, len(head)))
+        head += b"\x00" * padding
+        start = len(head)
+        head += struct.pack("<II", size, stride)
+    head += _U32.pack(0) + _U32.pack(count)  # data_offset, the data's count
+    spans.append((start, len(head)))
+    head += b"\x00" * (-(len(head) - _ORIGIN) % 8)
+    return bytes(head), tuple(spans)
+
+
+class FixedArray:
+    """Float64MultiArrays of one layout (dims, data_offset 0, `count` values): written and read in one struct call."""
+
+    def __init__(self, dims: Sequence[tuple[str, int, int]], count: int) -> None:
+        self._head, self._spans = _estimates_segments(dims, count)
+        self._values = struct.Struct(f"<{count}d")
+        self.size = len(self._head) + self._values.size
+
+    def encode(self, values: Sequence[float]) -> bytes:
+        """The serialized message of `values` (as many as the layout has), padding zeroed."""
+        return self._head + self._values.pack(*values)
+
+    def decode(self, data: bytes) -> tuple[float, ...] | None:
+        """The values, if `data` is a little-endian message of this layout (padding not looked at); else None."""
+        if len(data) != self.size or any(data[a:b] != self._head[a:b] for a, b in self._spans):
+            return None
+        return self._values.unpack_from(data, len(self._head))

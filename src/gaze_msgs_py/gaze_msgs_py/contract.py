@@ -25,12 +25,13 @@ from geometry_msgs.msg import PointStamped
 from rclpy.exceptions import InvalidNamespaceException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rclpy.validate_namespace import validate_namespace
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, Header, Int8MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from gaze_msgs_py.cdr import JointStateFields, encode_joint_state
+from gaze_msgs_py.cdr import FixedArray, JointStateFields, encode_joint_state
 from gaze_msgs_py.errors import InvalidMessage, InvalidName
 from gaze_msgs_py.wire import MODEL_RANGES, StateLike
 from gaze_msgs_py.wire import PARAMETERS as PARAMETERS  # re-exported: the wire order
@@ -657,8 +658,15 @@ def parse_state_estimate(msg: LoopMessage) -> dict[str, JointEstimate]:
 # PARAMETERS (from gaze_msgs_py.wire, ROS-free so the cores share it): the order of each joint's five values.
 
 
-def parameter_estimates_message(estimates: Mapping[str, Sequence[float]]) -> Float64MultiArray:
-    """All joints of the contract, in JOINTS order, each with PARAMETERS in order."""
+# The layout of a parameter_estimates message: (label, size, stride) of each dim.
+_ESTIMATES_DIMS = (("joint", len(JOINTS), len(JOINTS) * len(PARAMETERS)),
+                   ("parameter", len(PARAMETERS), len(PARAMETERS)))
+# Its serialized form (gaze_msgs_py.cdr): the loop's nodes publish and take the bytes, not a message object.
+_ESTIMATES_CDR = FixedArray(_ESTIMATES_DIMS, len(JOINTS) * len(PARAMETERS))
+
+
+def _estimates_data(estimates: Mapping[str, Sequence[float]]) -> list[float]:
+    """The values of a parameter_estimates message, JOINTS then PARAMETERS order; InvalidMessage if incomplete."""
     missing = [joint for joint in JOINTS if joint not in estimates]
     if missing:
         raise InvalidMessage(f"{PARAMETER_ESTIMATES}: estimates missing for joint(s) {missing}")
@@ -666,13 +674,34 @@ def parameter_estimates_message(estimates: Mapping[str, Sequence[float]]) -> Flo
     width = len(PARAMETERS)
     if len(data) != width * len(JOINTS):
         raise InvalidMessage(f"{PARAMETER_ESTIMATES}: each joint has {width} parameters {list(PARAMETERS)}")
-    layout = MultiArrayLayout(
-        dim=[
-            MultiArrayDimension(label="joint", size=len(JOINTS), stride=len(data)),
-            MultiArrayDimension(label="parameter", size=width, stride=width),
-        ]
-    )
-    return Float64MultiArray(layout=layout, data=data)
+    return data
+
+
+def parameter_estimates_message(estimates: Mapping[str, Sequence[float]]) -> Float64MultiArray:
+    """All joints of the contract, in JOINTS order, each with PARAMETERS in order."""
+    layout = MultiArrayLayout(dim=[MultiArrayDimension(label=label, size=size, stride=stride)
+                                   for label, size, stride in _ESTIMATES_DIMS])
+    return Float64MultiArray(layout=layout, data=_estimates_data(estimates))
+
+
+def parameter_estimates_cdr(estimates: Mapping[str, Sequence[float]]) -> bytes:
+    """parameter_estimates_message serialized (zero padding), for the loop's publisher: no conversion in rclpy."""
+    return _ESTIMATES_CDR.encode(_estimates_data(estimates))
+
+
+def parse_parameter_estimates_cdr(data: bytes) -> dict[str, tuple[float, ...]]:
+    """parse_parameter_estimates of a serialized message (as a raw subscription takes it); InvalidMessage likewise.
+
+    The loop's own layout is read in one unpack; any other (or another encapsulation) goes through rclpy.
+    """
+    values = _ESTIMATES_CDR.decode(data)
+    if values is not None:
+        return _estimates_by_joint(values)
+    try:
+        msg = deserialize_message(data, Float64MultiArray)
+    except Exception as error:  # rclpy raises RMWError, and others on garbage; all mean the same here
+        raise InvalidMessage(f"{PARAMETER_ESTIMATES}: not a serialized Float64MultiArray: {error}") from None
+    return parse_parameter_estimates(msg)
 
 
 def parse_parameter_estimates(msg: Float64MultiArray) -> dict[str, tuple[float, ...]]:
@@ -683,7 +712,13 @@ def parse_parameter_estimates(msg: Float64MultiArray) -> dict[str, tuple[float, 
         raise InvalidMessage(
             f"{PARAMETER_ESTIMATES}: layout.dim is {dims}, expected [('joint', {len(JOINTS)}), ('parameter', {width})]"
         )
-    data = _check_array(msg.data, "data", width * len(JOINTS), PARAMETER_ESTIMATES, optional=False)
+    return _estimates_by_joint(msg.data)
+
+
+def _estimates_by_joint(values: Sequence[float]) -> dict[str, tuple[float, ...]]:
+    """A parameter_estimates message's data by joint, each value finite and in its MODEL_RANGES; else InvalidMessage."""
+    width = len(PARAMETERS)
+    data = _check_array(values, "data", width * len(JOINTS), PARAMETER_ESTIMATES, optional=False)
     # Finite is not enough: a model of 1e300 inertia, taken as usable, drove the head at full current.
     for index, value in enumerate(data):
         joint, name = JOINTS[index // width], PARAMETERS[index % width]

@@ -24,7 +24,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, Int8MultiArray
+from std_msgs.msg import Int8MultiArray
 
 from gaze_control.core.control.hybrid import ActiveLaw, ControlOutput, HybridController, Target
 from gaze_control.core.model import AxisModel
@@ -130,7 +130,7 @@ class GazeController(Node):
         self._report_event(DiagnosticStatus.WARN, f"gaze target refused: {error}")
         self._events.target("target_refused", (self._input.gate.newest or 0) * self._sample_ns, str(error))
 
-    def _on_estimates(self, msg: Float64MultiArray) -> None:
+    def _on_estimates(self, msg: bytes) -> None:
         # A refused message counts all the same (pairing by order); the core falls back on its last usable model.
         self._pairing.add(self._estimates.models(msg))
         self._drain()

@@ -73,10 +73,10 @@ def _nan_models() -> dict[str, AxisModel]:
     return {joint: AxisModel.from_sequence((math.nan,) * len(contract.PARAMETERS)) for joint in JOINTS}
 
 
-def parse_estimates_or_nan(msg: Float64MultiArray, logger: RcutilsLogger) -> dict[str, AxisModel]:
-    """The model of each joint from a parameter_estimates message; NaN models (logged) if it is refused."""
+def parse_estimates_or_nan(data: bytes, logger: RcutilsLogger) -> dict[str, AxisModel]:
+    """The model of each joint from a serialized parameter_estimates message; NaN models (logged) if it is refused."""
     try:
-        estimates = contract.parse_parameter_estimates(msg)
+        estimates = contract.parse_parameter_estimates_cdr(data)
     except InvalidMessage as error:
         logger.warning(f"parameter estimates refused: {error}")
         return _nan_models()
@@ -175,21 +175,24 @@ class EstimatesInput:
         self.publishers = Publishers(node, contract.PARAMETER_ESTIMATES)
         self._refusals = Refusals(node, contract.PARAMETER_ESTIMATES, report, lambda: {"foreign": self.foreign})
 
-    def subscribe(self, callback: Callable[[Float64MultiArray], None]) -> Subscription:
-        """The node's subscription to the topic (loop QoS), counting the publishers it is matched with."""
+    def subscribe(self, callback: Callable[[bytes], None]) -> Subscription:
+        """The node's raw subscription to the topic (loop QoS), counting the publishers it is matched with.
+
+        The callback gets the serialized message: its `models`.
+        """
         return self._node.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, callback,
-                                              contract.LOOP_QOS, event_callbacks=self.publishers.callbacks())
+                                              contract.LOOP_QOS, raw=True, event_callbacks=self.publishers.callbacks())
 
     @property
     def foreign(self) -> int:
         """Messages refused because a node besides the loop's publishes the topic."""
         return self.publishers.refused
 
-    def models(self, msg: Float64MultiArray) -> dict[str, AxisModel]:
-        """The model of each joint from a message; NaN models if it is refused."""
+    def models(self, data: bytes) -> dict[str, AxisModel]:
+        """The model of each joint from a serialized message; NaN models if it is refused."""
         if self.publishers.shared(self._refusals, "parameter estimates", "unknown whose they are"):
             return _nan_models()
-        return parse_estimates_or_nan(msg, self._node.get_logger())
+        return parse_estimates_or_nan(data, self._node.get_logger())
 
 
 class LoopInput:

@@ -161,7 +161,7 @@ class ParameterEstimatorNode(Node):
         So a sample lost on the way (a flooded reader) cannot shift the pairing for good.
         """
         while self._published <= period_index:
-            self._estimates_pub.publish(contract.parameter_estimates_message(
+            self._estimates_pub.publish(contract.parameter_estimates_cdr(
                 {joint: self._estimators[joint].model.as_tuple() for joint in JOINTS}))
             self._published += 1
 

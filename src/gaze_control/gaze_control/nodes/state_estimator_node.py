@@ -18,7 +18,6 @@ from typing import Unpack
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 
 from gaze_control.core.estimation.kalman import KalmanFilter, KalmanStatus, StateEstimate
 from gaze_control.core.model import AxisModel
@@ -82,7 +81,7 @@ class StateEstimatorNode(Node):
             if any(name.startswith(f"{joint}.") and ".initial." not in name for name in changed):
                 self._filters[joint] = self._new_filter(joint)
 
-    def _on_estimates(self, msg: Float64MultiArray) -> None:
+    def _on_estimates(self, msg: bytes) -> None:
         # A refused message counts all the same: the pairing is by order, and the filter refuses bad models.
         self._pairing.add(self._estimates.models(msg))
         self._drain()
