@@ -28,6 +28,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import rclpy
@@ -49,7 +50,13 @@ from gaze_msgs_py import contract
 from gaze_msgs_py.contract import GazeTarget
 from gaze_msgs_py.errors import GazeError
 from gaze_msgs_py.loop_timing import LoopTiming, TimingCounters
-from gaze_msgs_py.runtime import make_executor, request_normal_scheduling, request_realtime_priority
+from gaze_msgs_py.runtime import (
+    loop_cpus,
+    make_executor,
+    request_cpus,
+    request_normal_scheduling,
+    request_realtime_priority,
+)
 
 DRIVER_STATUS = f"{contract.status_prefix(contract.DEFAULT_NAMESPACE, 'gaze_sim')}: driver"
 LAYOUTS = {"composed (default)": [], "single": ["--layout", "single"], "isolated": ["--isolated"]}
@@ -58,6 +65,8 @@ LAYOUTS = {"composed (default)": [], "single": ["--layout", "single"], "isolated
 AWAITED_READERS = 6
 # Real time: this process (recorder, diagnostics reader, target script) one below the loop's nodes.
 BENCH_PRIORITY = DEFAULT_PRIORITY - 1
+# Lockstep: the bring-up's CPU and this recorder's (bench_scheduling), as this process started.
+LOCKSTEP_PLACEMENT = (loop_cpus(True), loop_cpus(False))
 
 
 def workload(seconds: float) -> TargetScript:
@@ -180,20 +189,38 @@ def bench_scheduling(lockstep: bool) -> Iterator[str]:
     """Real time: this process SCHED_FIFO at BENCH_PRIORITY for the run (its rclpy threads started inside too).
 
     Lockstep stays at normal scheduling: the recorder holds that loop back, it cannot lose samples.
+    It runs off the loop's CPU instead, where a bring-up puts the work beside the loop
+    (runtime.loop_cpus), and the bring-up starts on the loop's (_bringup): left to the scheduler,
+    the recorder's threads, woken by each sample, ran on the loop's core and preempted it (single
+    layout, 20 s, load 2-3, alternated: 1,292 and 1,246 ticks/s against 2,375 and 2,352 so placed).
     """
     granted = request_realtime_priority(0 if lockstep else BENCH_PRIORITY)
+    cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else set()
+    placed = request_cpus(LOCKSTEP_PLACEMENT[1]) if lockstep else "any CPU"
     try:
-        yield granted
+        yield f"{granted} on {placed}"
     finally:
         request_normal_scheduling()
+        if lockstep and cpus:
+            os.sched_setaffinity(0, cpus)
 
 
 def _bringup(layout: Sequence[str], lockstep: bool, log: Path, extra_params: Sequence[Path]) -> subprocess.Popen:
     params = [a for p in (suite_params(), config_file("head_3c.yaml"), *extra_params) for a in ("--params", str(p))]
     argv = [sys.executable, "-m", "gaze_control.tools.bringup", *params, *layout, *(["--lockstep"] if lockstep else [])]
     # At normal scheduling whatever this process's: in real time the bring-up chooses its own and its nodes'.
+    # Lockstep: on the loop's CPU, off this recorder's (bench_scheduling); a layout that places its
+    # processes itself (Suite._pinned) places them all the same.
+    preexec = partial(_start_child, LOCKSTEP_PLACEMENT[0] if lockstep else ())
     return subprocess.Popen(argv, stdout=log.open("w"), stderr=subprocess.STDOUT, env=child_environment(),
-                            preexec_fn=request_normal_scheduling)
+                            preexec_fn=preexec)
+
+
+def _start_child(cpus: Sequence[int]) -> None:
+    """Between fork and exec of the bring-up: normal scheduling, on `cpus` (any where empty)."""
+    request_normal_scheduling()
+    if cpus:
+        os.sched_setaffinity(0, cpus)
 
 
 def _spin_until(executor: Executor, done: Callable[[], bool], process: subprocess.Popen, timeout: float,
