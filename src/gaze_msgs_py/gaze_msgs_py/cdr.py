@@ -271,8 +271,16 @@ class FixedArray:
     """Float64MultiArrays of one layout (dims, data_offset 0, `count` values): written and read in one struct call."""
 
     def __init__(self, dims: Sequence[tuple[str, int, int]], count: int) -> None:
-        self._head, self._spans = _estimates_segments(dims, count)
+        self._head, spans = _estimates_segments(dims, count)
         self._values = struct.Struct(f"<{count}d")
+        # Read: the head's bytes but its padding ("x"), then the values, in one unpack.
+        formats, end = ["<"], 0
+        for start, stop in spans:
+            formats.append(f"{start - end}x{stop - start}s")
+            end = stop
+        formats.append(f"{len(self._head) - end}x{count}d")
+        self._read = struct.Struct("".join(formats))
+        self._fixed = tuple(self._head[start:stop] for start, stop in spans)
         self.size = len(self._head) + self._values.size
 
     def encode(self, values: Sequence[float]) -> bytes:
@@ -281,6 +289,8 @@ class FixedArray:
 
     def decode(self, data: bytes) -> tuple[float, ...] | None:
         """The values, if `data` is a little-endian message of this layout (padding not looked at); else None."""
-        if len(data) != self.size or any(data[a:b] != self._head[a:b] for a, b in self._spans):
+        if len(data) != self.size:
             return None
-        return self._values.unpack_from(data, len(self._head))
+        fields = self._read.unpack(data)
+        fixed = len(self._fixed)
+        return fields[fixed:] if fields[:fixed] == self._fixed else None

@@ -390,7 +390,11 @@ class StampGate:
                 self._newest = max(self._last.values(), default=None)
         last = self._last
         if self._newest is None or index > self._newest:
-            fresh = frozenset(joints)  # later than every joint's last: the loop's every sample
+            # Later than every joint's last: the loop's every sample, whose verdict is one of a few.
+            if clock_index is not None:  # no jump to confirm either (the clock bounds it)
+                self._unconfirmed_jump = None
+                return _taken(tuple(joints))
+            fresh = frozenset(joints)
         else:
             fresh = frozenset(j for j in joints if index > last.get(j, index - 1))
         if not fresh:
@@ -404,6 +408,19 @@ class StampGate:
                 return Admission(frozenset(), "future")
         self._unconfirmed_jump = None
         return Admission(fresh)
+
+
+def _taken(joints: tuple[str, ...]) -> Admission:
+    """The verdict that takes `joints` (immutable: the same object for every sample of them)."""
+    verdict = _TAKEN.get(joints)
+    if verdict is None:
+        verdict = Admission(frozenset(joints))
+        if len(_TAKEN) < 64:  # the loop's few joint lists; a flood of odd ones is not kept
+            _TAKEN[joints] = verdict
+    return verdict
+
+
+_TAKEN: dict[tuple[str, ...], Admission] = {}
 
 
 # --- joint states (driver -> estimators) -------------------------------------------------------
