@@ -24,7 +24,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, Int8MultiArray
+from std_msgs.msg import Int8MultiArray
 
 from gaze_control.core.control.hybrid import ActiveLaw, ControlOutput, HybridController, Target
 from gaze_control.core.model import AxisModel
@@ -67,7 +67,8 @@ class GazeController(Node):
         self._models: Models = {}
         self._stopped = False
 
-        self._command_pub = self.create_publisher(JointState, contract.CURRENT_COMMAND, contract.LOOP_QOS)
+        self._command_pub = self.create_publisher(JointState, contract.CURRENT_COMMAND,
+                                                  contract.loop_writer_qos(bool(self._values["lockstep"])))
         self._mode_pub = self.create_publisher(Int8MultiArray, contract.CONTROLLER_MODE, contract.LOOP_QOS)
         self._mode_msgs: dict[tuple[int, ...], bytes] = {}  # one per combination of modes, serialized once
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
@@ -129,7 +130,7 @@ class GazeController(Node):
         self._report_event(DiagnosticStatus.WARN, f"gaze target refused: {error}")
         self._events.target("target_refused", (self._input.gate.newest or 0) * self._sample_ns, str(error))
 
-    def _on_estimates(self, msg: Float64MultiArray) -> None:
+    def _on_estimates(self, msg: bytes) -> None:
         # A refused message counts all the same (pairing by order); the core falls back on its last usable model.
         self._pairing.add(self._estimates.models(msg))
         self._drain()

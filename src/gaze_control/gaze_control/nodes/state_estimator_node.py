@@ -18,7 +18,6 @@ from typing import Unpack
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 
 from gaze_control.core.estimation.kalman import KalmanFilter, KalmanStatus, StateEstimate
 from gaze_control.core.model import AxisModel
@@ -62,7 +61,8 @@ class StateEstimatorNode(Node):
         self._estimates = EstimatesInput(self, self._report_input)
         self._last: dict[str, StateEstimate] = {}
         self._noise_warned: set[str] = set()
-        self._estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
+        self._estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE,
+                                                   contract.loop_writer_qos(bool(self._values["lockstep"])))
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self._diagnostics = DiagnosticsOut(self._diag_pub, spread=not bool(self._values["lockstep"]))
         self._status_names = {item: contract.status_name(self, item)
@@ -81,7 +81,7 @@ class StateEstimatorNode(Node):
             if any(name.startswith(f"{joint}.") and ".initial." not in name for name in changed):
                 self._filters[joint] = self._new_filter(joint)
 
-    def _on_estimates(self, msg: Float64MultiArray) -> None:
+    def _on_estimates(self, msg: bytes) -> None:
         # A refused message counts all the same: the pairing is by order, and the filter refuses bad models.
         self._pairing.add(self._estimates.models(msg))
         self._drain()
