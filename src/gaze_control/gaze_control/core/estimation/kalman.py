@@ -31,6 +31,9 @@ tau_d's variance raised by (g k_m delta_u)^2 at each change of u_bar (a relative
 error g, i.e. J_hat off, jumps tau_d where the current switches) g = 0.02 / 0.05: 35 / 50;
 coulomb_speed_threshold 0.005 / 0.02 / 0.15 / 0.3 / 1 rad/s: 43 / 36 / 33 / 34 / 37. For torque
 steps (item 3), a CUSUM on the innovations inflating tau_d's variance: tools.bench.torque_steps.
+
+Torque steps: a step of tau_d is declared by a likelihood-ratio test on the innovations of a second
+filter with smaller process noise (step_detection.py), and both filters are told its size at once.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from functools import cached_property
 
 import numpy as np
 
+from gaze_control.core.estimation.step_detection import Correction, StepDetector, TorqueStep
 from gaze_control.core.model import (
     ENCODER_COUNTS,
     POSITION_NOISE,
@@ -125,6 +129,16 @@ class KalmanConfig:
     initial_velocity_std: float = 1.0  # [rad/s]
     initial_disturbance_std: float = 1.0  # [N m]
     initial_disturbance_rate_std: float = 10.0  # [N m/s]
+    # Torque steps (step_detection.py): the GLR statistic that declares a step of tau_d (0: no
+    # test), the candidate onsets, the largest std of its size that is declared, the samples
+    # after one before the next, and the test filter's noise densities (as torque_noise and
+    # disturbance_noise). 12: a 1 N m step in the braking declared 2-3 samples after it, at 17 bits.
+    step_threshold: float = 12.0
+    step_window: int = 4  # [samples]
+    step_max_std: float = 0.5  # [N m]
+    step_blanking: int = 10  # [samples]
+    test_torque_noise: float = 0.005  # [N m/sqrt(Hz)]
+    test_disturbance_noise: float = 1.0  # [N m/s^2/sqrt(Hz)]
 
     def __post_init__(self) -> None:
         check_fields(self, KALMAN_RANGES)
@@ -139,6 +153,11 @@ class KalmanConfig:
     def measurement_std(self) -> float:
         """Std of the position measurement the filter uses [rad]: the override, else the encoder's."""
         return self.measurement_noise if self.measurement_noise > 0.0 else self.encoder_std
+
+    def test_filter(self) -> KalmanConfig:
+        """The config of the filter whose innovations the step test reads: smaller noise, no test of its own."""
+        return replace(self, torque_noise=self.test_torque_noise, disturbance_noise=self.test_disturbance_noise,
+                       step_threshold=0.0)
 
 
 # The range of each field of KalmanConfig; the state estimator node's schema takes its ranges from here.
@@ -158,6 +177,12 @@ KALMAN_RANGES = {
     "initial_velocity_std": Range(0.0, None, "rad/s", low_open=True),
     "initial_disturbance_std": Range(0.0, None, "N m", low_open=True),
     "initial_disturbance_rate_std": Range(0.0, None, "N m/s", low_open=True),
+    "step_threshold": Range(0.0, 1e6, ""),  # 0: no step test
+    "step_window": Range(1, 1000, "samples", integer=True),
+    "step_max_std": Range(0.0, None, "N m", low_open=True),
+    "step_blanking": Range(0, 10**6, "samples", integer=True),
+    "test_torque_noise": Range(1e-9, 1e3, "N m/sqrt(Hz)"),
+    "test_disturbance_noise": Range(1e-9, 1e6, "N m/s^2/sqrt(Hz)"),
 }
 
 
@@ -283,6 +308,13 @@ class KalmanFilter:
         self._last_estimate = self._estimate(KalmanStatus.UNINITIALIZED)
         # A, B and Q of the model last used: estimates change slowly, most samples reuse them.
         self._discrete: _Discrete | None = None
+        self._correction: Correction | None = None  # of the present sample, for the step test
+        self._test_filter = (KalmanFilter(config.test_filter(), sample_time=sample_time)
+                             if config.step_threshold > 0.0 else None)
+        self._steps = StepDetector(config.step_threshold, config.step_window, config.step_max_std,
+                                   config.step_blanking)
+        self.last_step: TorqueStep | None = None  # the last step of tau_d declared
+        self.detected_steps = 0
 
     @property
     def innovation_ratio(self) -> float:
@@ -307,9 +339,36 @@ class KalmanFilter:
         current = self._current if self._invalid_current else applied_current
         gap = 0 if self._last_index is None else index - self._last_index - 1
         self._last_index = index
-        self._last_estimate = self._advance(gap, position, current)
+        self._correction = None
+        estimate = self._advance(gap, position, current)
         self._current = current
-        return self._last_estimate
+        if self._test_filter is not None:
+            estimate = self._test_for_step(estimate, self._test_filter.step(index, position, applied_current, model))
+        self._last_estimate = estimate
+        return estimate
+
+    def _test_for_step(self, estimate: StateEstimate, tested: StateEstimate) -> StateEstimate:
+        """The step test on a sample both filters corrected; a declared step corrects both (step_detection)."""
+        test_filter = self._test_filter
+        assert test_filter is not None
+        if self._correction is None or test_filter._correction is None or estimate.predictions != 1:
+            self._steps.reset()  # a gap, an outlier or a restart: the signatures no longer hold
+            return estimate
+        step = self._steps.update(test_filter._correction, self._correction)
+        if step is None:
+            return estimate
+        test_filter._add_step(step.size, step.variance, step.test_error)
+        self._add_step(step.size, step.variance, step.estimate_error)
+        self.last_step = step
+        self.detected_steps += 1
+        return self._estimate(estimate.status, estimate.innovation, estimate.normalized_innovation,
+                              estimate.predictions)
+
+    def _add_step(self, size: float, variance: float, error: tuple[float, ...]) -> None:
+        """The step's effect on the state and its uncertainty: x += mu e, P += var(mu) e e'."""
+        self._state = [x + size * e for x, e in zip(self._state, error, strict=True)]
+        direction = np.array(error)
+        self._covariance = _triangle(_matrix(self._covariance) + variance * np.outer(direction, direction))
 
     def _accept_model(self, model: AxisModel) -> bool:
         if not model.is_valid():
@@ -448,6 +507,8 @@ class KalmanFilter:
         p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = self._covariance
         s = innovation_variance
         k0, k1, k2, k3 = p00 / s, p01 / s, p02 / s, p03 / s
+        assert self._discrete is not None
+        self._correction = Correction(self._discrete.a_rows, self.sample_time, (k0, k1, k2, k3), innovation, s)
         x0, x1, x2, x3 = self._state
         self._state = [x0 + k0 * innovation, x1 + k1 * innovation, x2 + k2 * innovation, x3 + k3 * innovation]
         self._covariance = (p00 - k0 * p00, p01 - k0 * p01, p02 - k0 * p02, p03 - k0 * p03,

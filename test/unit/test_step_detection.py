@@ -1,0 +1,132 @@
+"""The test for steps of tau_d (core.estimation.step_detection) alone and in the Kalman filter."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from gaze_control.core.estimation.kalman import KalmanConfig, KalmanFilter, StateEstimate, discrete_model
+from gaze_control.core.estimation.step_detection import Correction, StepDetector
+from gaze_control.core.model import AxisModel
+from gaze_control.tools.true_plant import true_model
+from gaze_msgs_py.errors import ParameterValueError
+from gaze_sim.axis import SimulatedAxis
+
+from estimation_helpers import pan_axis, saccade_command
+
+SAMPLE_TIME = 1e-3
+MODEL_3C = AxisModel(0.026, 0.05, 0.2, 0.15, 0.1)
+
+
+def constant_correction(innovation: float) -> Correction:
+    """A filter's sample on the 3c model with a fixed gain and S, measuring `innovation`."""
+    a, _ = discrete_model(MODEL_3C, torque_constant=0.51, sample_time=SAMPLE_TIME)
+    return Correction((*a[0, :3].tolist(), *a[1].tolist()), SAMPLE_TIME, (0.4, 60.0, 300.0, 2000.0), innovation,
+                      (2e-5) ** 2)
+
+
+def signature(samples: int) -> list[float]:
+    """rho_1 .. rho_n of a unit step under constant_correction, by the recursion written out with numpy."""
+    a, _ = discrete_model(MODEL_3C, torque_constant=0.51, sample_time=SAMPLE_TIME)
+    gain = np.array(constant_correction(0.0).gain)
+    error, rhos = np.array([0.0, 0.0, 1.0, 0.0]), []
+    for _ in range(samples):
+        error = a @ error
+        rhos.append(float(error[0]))
+        error = error - gain * error[0]
+    return rhos
+
+
+def test_a_noise_free_step_is_declared_with_its_size_and_onset() -> None:
+    detector = StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10)
+    size, onset = -0.8, 5  # the step follows the correction of sample 5
+    rhos = signature(4)
+    declared = []
+    for k in range(12):
+        innovation = size * rhos[k - onset - 1] if onset < k <= onset + 4 else 0.0
+        step = detector.update(constant_correction(innovation), constant_correction(0.0))
+        if step is not None:
+            declared.append((k, step))
+    assert len(declared) == 1
+    k, step = declared[0]
+    assert k - onset == step.age <= 4
+    assert step.size == pytest.approx(size, rel=1e-9)
+    assert step.statistic > 12.0 and step.variance <= 0.5**2
+
+
+def test_the_test_reads_the_test_filters_innovations_and_stays_quiet_without_a_step() -> None:
+    detector = StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10)
+    rhos = signature(4)
+    big = [constant_correction(-0.8 * rho) for rho in rhos]
+    assert all(detector.update(constant_correction(0.0), c) is None for c in [constant_correction(0.0), *big])
+    detector.reset()
+    steps = [detector.update(c, constant_correction(0.0)) for c in [constant_correction(0.0), *big]]
+    assert any(s is not None for s in steps)
+
+
+def test_after_a_step_the_blanking_holds_the_next_one_back() -> None:
+    detector = StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10)
+    rhos = signature(4)
+    declared = []
+    for k in range(40):
+        phase = k % 15  # a step every 15 samples, each seen 4 samples, always the same innovations
+        innovation = -0.8 * rhos[phase - 1] if 1 <= phase <= 4 else 0.0
+        if detector.update(constant_correction(innovation), constant_correction(0.0)) is not None:
+            declared.append(k)
+    assert len(declared) == 3 and all(later - earlier >= 10 for earlier, later in zip(declared, declared[1:]))
+
+
+@dataclass(frozen=True)
+class Run:
+    estimates: list[StateEstimate]
+    steps: list[int]  # samples at which the filter declared a step
+    last_step_size: float | None
+
+
+def run(config: KalmanConfig, seconds: float, torque_step: tuple[int, float] | None = None,
+        plant: str = "3c") -> Run:
+    """The filter on the true model of a simulated axis doing saccades, an external torque from a sample on."""
+    axis_config = pan_axis(plant)
+    axis = SimulatedAxis(axis_config, sample_time=SAMPLE_TIME, delay_samples=1)
+    kalman, applied, estimates, steps = KalmanFilter(config, sample_time=SAMPLE_TIME), 0.0, [], []
+    model = true_model(axis_config.plant)
+    for k in range(round(seconds / SAMPLE_TIME)):
+        if torque_step is not None and k == torque_step[0]:
+            pushed = axis_config.plant.with_changes(external_torque=torque_step[1])
+            axis.reconfigure(axis_config.with_changes(plant=pushed))
+        declared = kalman.detected_steps
+        estimates.append(kalman.step(k, axis.measure(), applied, model))
+        if kalman.detected_steps > declared:
+            steps.append(k)
+        applied = axis.advance(saccade_command(axis, k * SAMPLE_TIME))
+    return Run(estimates, steps, None if kalman.last_step is None else kalman.last_step.size)
+
+
+def test_without_a_step_the_filter_declares_none_and_estimates_as_without_the_test() -> None:
+    tested = run(KalmanConfig(torque_constant=0.51), 1.5)
+    assert tested.steps == []
+    assert tested.estimates == run(KalmanConfig(torque_constant=0.51, step_threshold=0.0), 1.5).estimates
+
+
+@pytest.mark.parametrize("torque", [-1.0, 1.0])
+def test_a_step_during_a_saccade_is_declared_within_three_samples_and_known_at_once(torque: float) -> None:
+    at = 1275  # in the braking of the fifth saccade (+12 -> -20 deg from 1.2 s, braking from 1.25 s)
+    tested = run(KalmanConfig(torque_constant=0.51), 1.3, (at, torque))
+    untested = run(KalmanConfig(torque_constant=0.51, step_threshold=0.0), 1.3, (at, torque))
+    assert tested.steps and at < tested.steps[0] <= at + 3
+    first = tested.steps[0]
+    assert tested.last_step_size is not None and math.copysign(1.0, tested.last_step_size) == math.copysign(1.0, torque)
+    # tau_d right after the declaration: most of the step, where the filter alone has a fraction of it.
+    assert abs(tested.estimates[first].disturbance_torque - torque) <= 0.5
+    assert abs(untested.estimates[first].disturbance_torque - torque) >= 0.8
+
+
+def test_the_step_fields_are_checked() -> None:
+    with pytest.raises(ParameterValueError, match="^step_window = "):
+        KalmanConfig(torque_constant=0.51, step_window=0)
+    with pytest.raises(ParameterValueError, match="^step_max_std = "):
+        KalmanConfig(torque_constant=0.51, step_max_std=0.0)
+    assert KalmanConfig(torque_constant=0.51).test_filter().step_threshold == 0.0
