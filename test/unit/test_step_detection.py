@@ -40,6 +40,11 @@ def signature(samples: int) -> list[float]:
     return rhos
 
 
+def both(innovation: float, own: float | None = None) -> tuple[Correction, Correction]:
+    """The test filter's and the corrected filter's sample; the latter measures `own` (default: the same)."""
+    return constant_correction(innovation), constant_correction(innovation if own is None else own)
+
+
 def test_a_noise_free_step_is_declared_with_its_size_and_onset() -> None:
     detector = StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10)
     size, onset = -0.8, 5  # the step follows the correction of sample 5
@@ -47,36 +52,49 @@ def test_a_noise_free_step_is_declared_with_its_size_and_onset() -> None:
     declared = []
     for k in range(12):
         innovation = size * rhos[k - onset - 1] if onset < k <= onset + 4 else 0.0
-        step = detector.update(constant_correction(innovation), constant_correction(0.0))
+        step = detector.update(*both(innovation))
         if step is not None:
             declared.append((k, step))
     assert len(declared) == 1
     k, step = declared[0]
     assert k - onset == step.age <= 4
-    assert step.size == pytest.approx(size, rel=1e-9)
+    assert step.size == pytest.approx(size, rel=1e-9) and step.estimate_size == pytest.approx(size, rel=1e-9)
     assert step.statistic > 12.0 and step.variance <= 0.5**2
 
 
-def test_the_test_reads_the_test_filters_innovations_and_stays_quiet_without_a_step() -> None:
-    detector = StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10)
+def test_the_test_filter_must_see_the_step_and_the_corrected_one_agree() -> None:
     rhos = signature(4)
-    big = [constant_correction(-0.8 * rho) for rho in rhos]
-    assert all(detector.update(constant_correction(0.0), c) is None for c in [constant_correction(0.0), *big])
-    detector.reset()
-    steps = [detector.update(c, constant_correction(0.0)) for c in [constant_correction(0.0), *big]]
-    assert any(s is not None for s in steps)
+    seen = [both(-0.8 * rho) for rho in rhos]
+    only_the_corrected = [(constant_correction(0.0), estimate) for _, estimate in seen]
+    opposite = [both(-0.8 * rho, own=0.1 * rho) for rho in rhos]
+    for samples, declares in ((seen, True), (only_the_corrected, False), (opposite, False)):
+        detector = StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10)
+        steps = [detector.update(*pair) for pair in [both(0.0), *samples]]
+        assert any(s is not None for s in steps) == declares
+
+
+def steps_declared(detector: StepDetector, sizes: dict[int, float], samples: int) -> list[tuple[int, float]]:
+    """Noise-free steps of sizes[k] from sample k on (each seen 4 samples); the (k, size) declared."""
+    rhos, declared = signature(4), []
+    for k in range(samples):
+        innovation = sum(size * rhos[k - at - 1] for at, size in sizes.items() if at < k <= at + 4)
+        step = detector.update(*both(innovation))
+        if step is not None:
+            declared.append((k, step.size))
+    return declared
 
 
 def test_after_a_step_the_blanking_holds_the_next_one_back() -> None:
     detector = StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10)
-    rhos = signature(4)
-    declared = []
-    for k in range(40):
-        phase = k % 15  # a step every 15 samples, each seen 4 samples, always the same innovations
-        innovation = -0.8 * rhos[phase - 1] if 1 <= phase <= 4 else 0.0
-        if detector.update(constant_correction(innovation), constant_correction(0.0)) is not None:
-            declared.append(k)
-    assert len(declared) == 3 and all(later - earlier >= 10 for earlier, later in zip(declared, declared[1:]))
+    declared = [k for k, _ in steps_declared(detector, {0: -0.8, 5: 0.8, 20: 0.8}, 30)]
+    assert declared == [3, 23]  # the one at 5 came within the blanking of the first
+
+
+def test_a_step_of_the_same_sign_soon_after_one_is_not_declared() -> None:
+    detector = StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10, repeat_window=100)
+    declared = steps_declared(detector, {0: -0.8, 20: -0.8, 40: 0.8, 200: 0.8}, 220)
+    assert [k for k, _ in declared] == [3, 43, 203]  # the one at 20 repeated the first
+    assert [math.copysign(1.0, size) for _, size in declared] == [-1.0, 1.0, 1.0]
 
 
 @dataclass(frozen=True)

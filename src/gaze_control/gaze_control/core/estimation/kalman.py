@@ -131,12 +131,14 @@ class KalmanConfig:
     initial_disturbance_rate_std: float = 10.0  # [N m/s]
     # Torque steps (step_detection.py): the GLR statistic that declares a step of tau_d (0: no
     # test), the candidate onsets, the largest std of its size that is declared, the samples
-    # after one before the next, and the test filter's noise densities (as torque_noise and
+    # after one before the next, those after one in which another of the same sign is taken
+    # for a model error, and the test filter's noise densities (as torque_noise and
     # disturbance_noise). 12: a 1 N m step in the braking declared 2-3 samples after it, at 17 bits.
     step_threshold: float = 12.0
     step_window: int = 4  # [samples]
     step_max_std: float = 0.5  # [N m]
     step_blanking: int = 10  # [samples]
+    step_repeat_window: int = 100  # [samples] after a step in which one of the same sign is a model error
     test_torque_noise: float = 0.005  # [N m/sqrt(Hz)]
     test_disturbance_noise: float = 1.0  # [N m/s^2/sqrt(Hz)]
 
@@ -181,6 +183,7 @@ KALMAN_RANGES = {
     "step_window": Range(1, 1000, "samples", integer=True),
     "step_max_std": Range(0.0, None, "N m", low_open=True),
     "step_blanking": Range(0, 10**6, "samples", integer=True),
+    "step_repeat_window": Range(0, 10**6, "samples", integer=True),
     "test_torque_noise": Range(1e-9, 1e3, "N m/sqrt(Hz)"),
     "test_disturbance_noise": Range(1e-9, 1e6, "N m/s^2/sqrt(Hz)"),
 }
@@ -312,7 +315,7 @@ class KalmanFilter:
         self._test_filter = (KalmanFilter(config.test_filter(), sample_time=sample_time)
                              if config.step_threshold > 0.0 else None)
         self._steps = StepDetector(config.step_threshold, config.step_window, config.step_max_std,
-                                   config.step_blanking)
+                                   config.step_blanking, config.step_repeat_window)
         self.last_step: TorqueStep | None = None  # the last step of tau_d declared
         self.detected_steps = 0
 

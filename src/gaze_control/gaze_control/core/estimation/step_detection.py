@@ -24,7 +24,15 @@ The test reads the innovations of a second filter with smaller process noise (th
 not those of the filter it corrects: at 17 bits the suite's filter predicts a reading to 0.74
 counts, the test filter to 0.47, which is what lets a 1 N m step show within two samples (its
 effect on the readings is 0.4 and then 1.6 counts). Both filters run on the same samples; the
-signature of each is tracked with its own gains, and both are corrected.
+signature of each is tracked with its own gains, and both are corrected. A step is declared only
+if the corrected filter's own innovations point the same way (c of the same sign).
+
+A model error looks like a step too: an inertia estimate off by g gives a torque g k_m I that
+appears when the current does (after a camera swap to half the inertia, 5 N m at full current).
+The test filter follows it more slowly than the suite's filter, so it declares it again and again
+in the same direction; within `repeat_window` samples of a step, one of the same sign is taken
+for that and not declared (measured on the swap to 0.5x: the first saccade after it 3.3x the
+bound without this rule, 1.25x with it, 1.20x with no test at all).
 """
 
 from __future__ import annotations
@@ -60,26 +68,28 @@ def _propagate(error: Vector, correction: Correction) -> tuple[Vector, float]:
     return (rho - k0 * rho, predicted1 - k1 * rho, predicted2 - k2 * rho, e3 - k3 * rho), rho
 
 
-@dataclass
+@dataclass(slots=True)
 class _Onset:
-    """One candidate theta: the error per unit step in the test filter and in the corrected one, and c, E."""
+    """One candidate theta: the error per unit step in the test filter and in the corrected one; c, E and l."""
 
     test_error: Vector = _UNIT_STEP
     estimate_error: Vector = _UNIT_STEP
     correlation: float = 0.0  # c [1/(N m)]
     energy: float = 0.0  # E [1/(N m)^2]
+    statistic: float = 0.0  # l = c^2 / E
+    estimate_correlation: float = 0.0  # c and E of the corrected filter's own innovations
+    estimate_energy: float = 0.0
 
     def add(self, test: Correction, estimate: Correction) -> None:
         """One more sample of both filters."""
         self.test_error, rho = _propagate(self.test_error, test)
         self.correlation += rho * test.innovation / test.innovation_variance
         self.energy += rho * rho / test.innovation_variance
-        self.estimate_error, _ = _propagate(self.estimate_error, estimate)
-
-    @property
-    def statistic(self) -> float:
-        """The statistic l = c^2 / E (0 before any sample)."""
-        return self.correlation**2 / self.energy if self.energy > 0.0 else 0.0
+        if self.energy > 0.0:
+            self.statistic = self.correlation * self.correlation / self.energy
+        self.estimate_error, rho = _propagate(self.estimate_error, estimate)
+        self.estimate_correlation += rho * estimate.innovation / estimate.innovation_variance
+        self.estimate_energy += rho * rho / estimate.innovation_variance
 
 
 @dataclass(frozen=True)
@@ -92,6 +102,8 @@ class TorqueStep:
     age: int  # samples since theta
     test_error: Vector  # e_k|k per unit step of the test filter
     estimate_error: Vector  # e_k|k per unit step of the corrected filter
+    estimate_size: float  # mu from the corrected filter's own innovations
+    estimate_statistic: float  # l from them
 
 
 @dataclass
@@ -102,8 +114,11 @@ class StepDetector:
     window: int  # candidate onsets [samples]
     max_std: float  # [N m] of mu, at most, to declare
     blanking: int  # samples after a step before the next may be declared
+    repeat_window: int = 0  # samples after a step in which one of the same sign is not declared
     _onsets: list[_Onset] = field(default_factory=list)
     _quiet: int = 0  # samples left of the blanking
+    _since: int = 0  # samples since the last step
+    _last_sign: float = 0.0  # of the last step's size
 
     def reset(self) -> None:
         """Forget the candidates: a sample either filter did not correct breaks their signatures."""
@@ -118,19 +133,32 @@ class StepDetector:
             if onset.energy >= min_energy and (best is None or onset.statistic > best[1].statistic):
                 best = age, onset
         self._quiet = max(0, self._quiet - 1)
+        self._since += 1
         step = None
-        if best is not None and best[1].statistic > self.threshold and self._quiet == 0:
+        if best is not None and best[1].statistic > self.threshold and self._quiet == 0 and self._agrees(best[1]):
             step = _declared(*best)
             self._onsets.clear()
             self._quiet = self.blanking
+            if step is not None and self._since <= self.repeat_window and step.size * self._last_sign > 0.0:
+                step = None  # the same again: a model error the filter cannot follow, not a step
+            elif step is not None:
+                self._since, self._last_sign = 0, math.copysign(1.0, step.size)
         self._onsets.append(_Onset())
         del self._onsets[:-self.window]
         return step
 
 
+    @staticmethod
+    def _agrees(onset: _Onset) -> bool:
+        """Whether the corrected filter's own innovations point to a step of the same sign."""
+        return onset.estimate_correlation * onset.correlation > 0.0
+
+
 def _declared(age: int, onset: _Onset) -> TorqueStep | None:
     """The step of a candidate beyond the threshold; None if not finite (a degenerate S)."""
+    own = onset.estimate_correlation
     step = TorqueStep(onset.correlation / onset.energy, 1.0 / onset.energy, onset.statistic, age,
-                      onset.test_error, onset.estimate_error)
+                      onset.test_error, onset.estimate_error, own / onset.estimate_energy,
+                      own * own / onset.estimate_energy)
     finite = all(math.isfinite(v) for v in (step.size, step.variance, *step.test_error, *step.estimate_error))
     return step if finite else None
