@@ -142,14 +142,15 @@ class StateEstimatorNode(Node):
 
 
     def _noise_status(self, joint: str) -> Status:
-        """What measurement noise the filter uses, and whether the innovations agree with it."""
+        """The measurement noise the filter uses, whether the innovations agree, the torque steps declared."""
         kalman = self._filters[joint]
         config, ratio, gated = kalman.config, kalman.innovation_ratio, kalman.gated_share
         source = "measurement_noise (override)" if config.measurement_noise > 0.0 else (
             f"encoder: {config.encoder_counts} counts, position_noise {config.position_noise:.3g} rad")
         values = {"measurement_std": f"{config.measurement_std:.4g}", "source": source,
                   "encoder_std": f"{config.encoder_std:.4g}", "innovation_ratio": f"{ratio:.3g}",
-                  "gated_share": f"{gated:.3g}"}
+                  "gated_share": f"{gated:.3g}", "torque_steps": str(kalman.detected_steps),
+                  "last_torque_step": "" if kalman.last_step is None else f"{kalman.last_step.size:.3g}"}
         limit = float(self._values[f"{joint}.innovation_warning_ratio"])
         if ratio > limit or gated > _GATED_SHARE_WARNING:
             if joint not in self._noise_warned:
