@@ -70,26 +70,20 @@ def _propagate(error: Vector, correction: Correction) -> tuple[Vector, float]:
 
 @dataclass(slots=True)
 class _Onset:
-    """One candidate theta: the error per unit step in the test filter and in the corrected one; c, E and l."""
+    """One candidate theta: the test filter's error per unit step, c, E and l."""
 
-    test_error: Vector = _UNIT_STEP
-    estimate_error: Vector = _UNIT_STEP
+    error: Vector = _UNIT_STEP
     correlation: float = 0.0  # c [1/(N m)]
     energy: float = 0.0  # E [1/(N m)^2]
     statistic: float = 0.0  # l = c^2 / E
-    estimate_correlation: float = 0.0  # c and E of the corrected filter's own innovations
-    estimate_energy: float = 0.0
 
-    def add(self, test: Correction, estimate: Correction) -> None:
-        """One more sample of both filters."""
-        self.test_error, rho = _propagate(self.test_error, test)
+    def add(self, test: Correction) -> None:
+        """One more sample of the test filter."""
+        self.error, rho = _propagate(self.error, test)
         self.correlation += rho * test.innovation / test.innovation_variance
         self.energy += rho * rho / test.innovation_variance
         if self.energy > 0.0:
             self.statistic = self.correlation * self.correlation / self.energy
-        self.estimate_error, rho = _propagate(self.estimate_error, estimate)
-        self.estimate_correlation += rho * estimate.innovation / estimate.innovation_variance
-        self.estimate_energy += rho * rho / estimate.innovation_variance
 
 
 @dataclass(frozen=True)
@@ -116,6 +110,9 @@ class StepDetector:
     blanking: int  # samples after a step before the next may be declared
     repeat_window: int = 0  # samples after a step in which one of the same sign is not declared
     _onsets: list[_Onset] = field(default_factory=list)
+    # The corrected filter's last `window` samples: its signature is needed only for a step
+    # about to be declared, so it is computed then (half the cost of every sample).
+    _history: list[Correction] = field(default_factory=list)
     _quiet: int = 0  # samples left of the blanking
     _since: int = 0  # samples since the last step
     _last_sign: float = 0.0  # of the last step's size
@@ -123,42 +120,48 @@ class StepDetector:
     def reset(self) -> None:
         """Forget the candidates: a sample either filter did not correct breaks their signatures."""
         self._onsets.clear()
+        self._history.clear()
 
     def update(self, test: Correction, estimate: Correction) -> TorqueStep | None:
         """One corrected sample of both filters; the step declared at it, if any."""
+        self._history.append(estimate)
+        del self._history[:-self.window]
         min_energy = 1.0 / self.max_std**2
         best: tuple[int, _Onset] | None = None
         for age, onset in zip(range(len(self._onsets), 0, -1), self._onsets, strict=True):
-            onset.add(test, estimate)
+            onset.add(test)
             if onset.energy >= min_energy and (best is None or onset.statistic > best[1].statistic):
                 best = age, onset
         self._quiet = max(0, self._quiet - 1)
         self._since += 1
         step = None
-        if best is not None and best[1].statistic > self.threshold and self._quiet == 0 and self._agrees(best[1]):
-            step = _declared(*best)
+        if best is not None and best[1].statistic > self.threshold and self._quiet == 0:
+            step = self._declared(*best)
+        if step is not None:
             self._onsets.clear()
             self._quiet = self.blanking
-            if step is not None and self._since <= self.repeat_window and step.size * self._last_sign > 0.0:
+            if self._since <= self.repeat_window and step.size * self._last_sign > 0.0:
                 step = None  # the same again: a model error the filter cannot follow, not a step
-            elif step is not None:
+            else:
                 self._since, self._last_sign = 0, math.copysign(1.0, step.size)
         self._onsets.append(_Onset())
         del self._onsets[:-self.window]
         return step
 
+    def _declared(self, age: int, onset: _Onset) -> TorqueStep | None:
+        """The step of a candidate beyond the threshold, if the corrected filter agrees and it is finite.
 
-    @staticmethod
-    def _agrees(onset: _Onset) -> bool:
-        """Whether the corrected filter's own innovations point to a step of the same sign."""
-        return onset.estimate_correlation * onset.correlation > 0.0
-
-
-def _declared(age: int, onset: _Onset) -> TorqueStep | None:
-    """The step of a candidate beyond the threshold; None if not finite (a degenerate S)."""
-    own = onset.estimate_correlation
-    step = TorqueStep(onset.correlation / onset.energy, 1.0 / onset.energy, onset.statistic, age,
-                      onset.test_error, onset.estimate_error, own / onset.estimate_energy,
-                      own * own / onset.estimate_energy)
-    finite = all(math.isfinite(v) for v in (step.size, step.variance, *step.test_error, *step.estimate_error))
-    return step if finite else None
+        Agrees: its own innovations point the same way (c of the same sign). Finite: a degenerate S
+        could make it not.
+        """
+        error, own, own_energy = _UNIT_STEP, 0.0, 0.0
+        for estimate in self._history[-age:]:
+            error, rho = _propagate(error, estimate)
+            own += rho * estimate.innovation / estimate.innovation_variance
+            own_energy += rho * rho / estimate.innovation_variance
+        if not own * onset.correlation > 0.0:
+            return None
+        step = TorqueStep(onset.correlation / onset.energy, 1.0 / onset.energy, onset.statistic, age, onset.error,
+                          error, own / own_energy, own * own / own_energy)
+        finite = all(math.isfinite(v) for v in (step.size, step.variance, *step.test_error, *step.estimate_error))
+        return step if finite else None

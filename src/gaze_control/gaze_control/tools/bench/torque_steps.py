@@ -47,14 +47,14 @@ reaches -10 A there); a step at 126 ms: 0.031 / 0.078 / 0.078, where one sample 
 readings is 0.4 counts after one sample and 1.6 after two, against innovations of 0.74 counts
 std in the suite's filter: it cannot tell the step from noise in time. Hence the Kalman filter's
 step test (core.estimation.step_detection), on a second filter predicting to 0.47 counts: with
-it (main after 7ec1a7f, every ms, load 2.5) 3c 0.097 deg at 132 ms, 0 of 261 beyond 0.1 deg (at
+it (ctrl12 at 7ec1a7f, every ms, load 2.5) 3c 0.097 deg at 132 ms, 0 of 261 beyond 0.1 deg (at
 120 ms 0.031); 5c 0.081 at 181 ms (0.061 at 175 without), 0 of 261; constant 0.004 / 0.004. Steps
 after the saccade, while the axis holds, overshoot 0.020-0.023 on 3c (0.050 without). Measured
 against it on the 3c subset 100-160 ms every 2 ms (worst; beyond 0.1): threshold 9 0.105 (1),
 16 0.097 (0); step_window 3 / 6 0.097 (0); blanking 5 0.108 (6 of 31); test torque noise 0.01
 0.094 (0) but 0.081 at 120 ms; the test off near rest (|phi_dot_hat| < 0.5 / 0.2 rad/s) 0.108
-(1), with worst ratios of 1.38x; requiring l >= 1 / 3 from the suite's filter's own innovations
-0.116 (5), and the test without it then declares 1-2 samples later. The overshoot at a step time
+(1), with worst ratios of 1.38x; requiring also l >= 1 / 3 of the suite's filter's own innovations
+(not only their sign) 0.116 (5): it holds declarations back a sample. The overshoot at a step time
 moves by 0.02-0.04 deg with anything that changes the warm-up (the estimator's path to its
 model): compare whole scans, not single step times.
 """
