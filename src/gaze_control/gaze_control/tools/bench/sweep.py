@@ -120,6 +120,16 @@ approach has sd 0.21 q (0.15 q faster than 0.3 rad/s; lag-10 autocorrelation 0.4
 a tenth of the process noise 0.15 q); given the true state the quick judge fails 6 of 144. A
 count's flips, not its mean, place a slow axis: what is left wants a quantisation-aware update
 in the filter at the landing (the reading's likelihood as rest_refinement.reading_moments has it).
+Tried (ctrl14, not kept): a fit over the last 24 readings of a slow axis (at most 3 q a sample) of
+a position and a velocity offset of the model's predicted path, with that exact likelihood, a
+Gaussian prior and four Newton steps, on encoders under 0.3 q of noise: quick judge 25 -> 31 of
+144 (--true-state 3), the position sd in the loop 0.18 -> 0.27 q, about 90 us a sample. The model's
+path through the stop is stick-slip (Coulomb friction while the filter's friction sign is still 0,
+one-sample +-10 A pulses, sticking) and departs from the true one by 0.21 q (median) over the
+window with the true model too; given the true path's shape the fit reached 0.13 q over 24 samples
+(the filter 0.145) and 0.10 over 48. A third (acceleration) offset, windows of 8-16, tau_d held or
+zeroed, friction by the free velocity's sign: 0.18-0.36 q. So the readings of the last few dozen
+samples cannot place the axis within 0.05-0.07 q without a stick-slip path model.
 """
 
 from __future__ import annotations
