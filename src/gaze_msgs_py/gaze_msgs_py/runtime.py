@@ -113,12 +113,12 @@ def make_executor(kind: str, context: Context | None = None) -> Executor:
 def clock_ns(node: Node) -> int:
     """`node.get_clock().now().nanoseconds`, without building a Time (a loop node reads it every sample).
 
-    Measured here: 0.95 us against 3.1 us for `now()` (its Time object's checks and handle), four
-    reads a tick in the suite. The clock's handle is held while it is read, as `now()` holds it.
+    Measured here: 1.0 us against 3.1 us for `now()`, five reads a tick in the suite. Unlike `now()`
+    it does not hold the handle (`with handle`, 0.45 us a read): that only guards against
+    `destroy_when_not_in_use()`, which nothing calls on a node's clock (rclpy 7.1.6 never destroys
+    it; the node keeps it, and the reference read here keeps it alive).
     """
-    handle = node.get_clock().handle
-    with handle:
-        return handle.get_now().nanoseconds
+    return node.get_clock().handle.get_now().nanoseconds
 
 
 def stop_node(node: Node) -> None:
