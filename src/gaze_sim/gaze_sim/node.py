@@ -313,7 +313,7 @@ class GazeSim(Node):
         for joint, current in currents.items():
             self._commands[joint] = _Command(current, sample)
         self._answered_tick = self._tick
-        self._held_for_recorder = bool(self._recorders_behind())
+        self._held_for_recorder = self._waits_for_recorders()
         if not self._held_for_recorder:
             self._lockstep_advance()
 
@@ -346,9 +346,19 @@ class GazeSim(Node):
         if self._recorded_ns.get(name) == _DROPPED:
             self.get_logger().info(f"recorder {name} acknowledges again: the loop waits for it again")
         self._recorded_ns[name] = stamp
-        if self._held_for_recorder and not self._recorders_behind():
+        if self._held_for_recorder and not self._waits_for_recorders():
             self._held_for_recorder = False
             self._lockstep_advance()
+
+    def _waits_for_recorders(self) -> bool:
+        """Whether `_recorders_behind` names any: every tick asks, without building the list."""
+        if not self._recorders_matched:
+            return False
+        due_ns = (self._tick + 1 - RECORDER_WINDOW) * self._sample_ns
+        recorded = self._recorded_ns
+        if len(recorded) < self._recorders_matched and due_ns > _NOT_HEARD:
+            return True
+        return bool(recorded) and min(recorded.values()) < due_ns
 
     def _recorders_behind(self) -> list[str]:
         """The recorders that have not written every sample up to RECORDER_WINDOW ticks before the next."""
