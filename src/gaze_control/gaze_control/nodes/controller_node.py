@@ -60,7 +60,7 @@ class GazeController(Node):
         self._targets: TargetBook | None = None  # from the first state estimate: hold where the head is
         # Before the first state: kept and applied in order, as many as the book itself takes (the oldest go).
         self._early_targets: deque[cdr.JointStateFields] = deque(maxlen=contract.MAX_PENDING_TARGETS)
-        self._pending: deque[tuple[int, dict[str, contract.JointEstimate]]] = deque()
+        self._pending: deque[tuple[int, Mapping[str, contract.JointEstimate]]] = deque()  # (sample index, states)
         self._input = LoopInput(self, contract.STATE_ESTIMATE, self._sample_ns, self._report_event)
         self._estimates = EstimatesInput(self, self._report_event)
         self._last: dict[str, ControlOutput] = {}
@@ -70,7 +70,7 @@ class GazeController(Node):
         self._command_pub = self.create_publisher(JointState, contract.CURRENT_COMMAND,
                                                   contract.loop_writer_qos(bool(self._values["lockstep"])))
         self._mode_pub = self.create_publisher(Int8MultiArray, contract.CONTROLLER_MODE, contract.LOOP_QOS)
-        self._mode_msgs: dict[tuple[int, ...], bytes] = {}  # one per combination of modes, serialized once
+        self._mode_msgs: dict[tuple[ActiveLaw, ...], bytes] = {}  # one per combination of modes, serialized once
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self._diagnostics = DiagnosticsOut(self._diag_pub, spread=not bool(self._values["lockstep"]))
         self._status_names = {item: contract.status_name(self, item) for item in (*JOINTS, "event")}
@@ -151,9 +151,10 @@ class GazeController(Node):
         if self._targets is None:
             self._start_targets(states)
         assert self._targets is not None
-        for joint in states.keys() - self._targets.held:  # a joint's first estimate: hold it there
-            self._targets.hold(joint, GazeTarget(states[joint].position))
-        self._pending.append((index * self._sample_ns, states))
+        if len(self._targets.held) < len(JOINTS):  # a joint's first estimate: hold it there
+            for joint in states.keys() - self._targets.held:
+                self._targets.hold(joint, GazeTarget(states[joint].position))
+        self._pending.append((index, states))
         self._drain()
 
     def _start_targets(self, states: Mapping[str, contract.JointEstimate]) -> None:
@@ -168,51 +169,60 @@ class GazeController(Node):
 
     def _drain(self) -> None:
         while self._pending and not self._stopped:
-            stamp, states = self._pending[0]
-            models = self._pairing.for_sample(contract.sample_index(stamp, self._sample_ns))
+            index, states = self._pending[0]
+            models = self._pairing.for_sample(index)
             if models is None and self._pairing.lockstep:
                 return  # lockstep: wait for this sample's estimates
             self._pending.popleft()
             self._models = models or {joint: initial_model(self._values, joint) for joint in JOINTS}
-            self._control(stamp, states)
+            self._control(index, states)
 
-    def _control(self, stamp: int, states: Mapping[str, contract.JointEstimate]) -> None:
+    def _control(self, index: int, states: Mapping[str, contract.JointEstimate]) -> None:
         assert self._targets is not None
+        stamp = index * self._sample_ns
         targets = self._targets.at(stamp)
         age = clock_ns(self) - stamp
         stale = age > self._state_timeout_ns
         currents: dict[str, float] = {}
+        last, flagged = self._last, False
         for joint, state in states.items():
             target = targets[joint]
             torque_constant, max_current = self._drives[joint]
-            output = self._controllers[joint].step(
+            in_flight = self._in_flight[joint]
+            last[joint] = output = self._controllers[joint].step(
                 Target(target.position, target.rate, self._targets.age_ns(joint, stamp) * 1e-9),
                 state, self._models[joint],
                 torque_constant=torque_constant,
                 max_current=max_current,
-                previous_commands=tuple(self._in_flight[joint]),
+                previous_commands=tuple(in_flight),
             )
-            self._last[joint] = output
             currents[joint] = current = 0.0 if stale else output.current
-            self._in_flight[joint].append(current)
+            in_flight.append(current)
+            flagged = flagged or output.fallback or output.stale_model
         self._command_pub.publish(contract.current_command_cdr(stamp, currents))
         self._diagnostics.step()
-        if len(self._last) == len(JOINTS):  # the mode message carries every joint
-            self._mode_pub.publish(self._mode_message(tuple(int(self._last[j].mode) for j in JOINTS)))
+        if len(last) == len(JOINTS):  # the mode message carries every joint
+            self._mode_pub.publish(self._mode_message(tuple([last[j].mode for j in JOINTS])))
         if len(states) == len(JOINTS):  # gaze events judge whole samples (the joints are JOINTS, each once)
-            self._events.sample(stamp, targets, states, self._last, self._models, self._values)
-        events = [f"{j}: {flag}" for j, o in self._last.items() if o.fallback or o.stale_model  # rarely either
+            self._events.sample(stamp, targets, states, last, self._models, self._values)
+        if flagged or stale or index % self._diagnostics_every == 0:
+            self._publish_diagnostics(stamp, self._event_text(stale, age))
+
+    def _event_text(self, stale: bool, age: int) -> str:
+        """What went wrong at the sample: fallbacks, stale models (by joint), a stale state estimate; "" if nothing."""
+        events = [f"{j}: {flag}" for j, o in self._last.items() if o.fallback or o.stale_model
                   for flag in ("fallback", "stale_model") if getattr(o, flag)]
         if stale:
             events.append(f"state estimate {age * 1e-9:.3f} s old: 0 A")
-        if events or contract.sample_index(stamp, self._sample_ns) % self._diagnostics_every == 0:
-            self._publish_diagnostics(stamp, "; ".join(events))
+        return "; ".join(events)
 
-    def _mode_message(self, modes: tuple[int, ...]) -> bytes:
+    def _mode_message(self, modes: tuple[ActiveLaw, ...]) -> bytes:
         """The controller_mode message of these modes (JOINTS order), serialized: published without a conversion."""
-        if modes not in self._mode_msgs:
-            self._mode_msgs[modes] = serialize_message(contract.controller_mode_message(dict(zip(JOINTS, modes))))
-        return self._mode_msgs[modes]
+        message = self._mode_msgs.get(modes)
+        if message is None:
+            message = serialize_message(contract.controller_mode_message(dict(zip(JOINTS, map(int, modes)))))
+            self._mode_msgs[modes] = message
+        return message
 
     def _check_state_age(self) -> None:
         """No state estimate for state_timeout: command 0 A (the driver's own timeout backs this up)."""

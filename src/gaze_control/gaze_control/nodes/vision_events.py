@@ -106,8 +106,9 @@ class GazeEventPublisher:
         for event in self._detector.step(stamp_ns, samples, bound):
             self._publish(event)
         for joint, output in outputs.items():
-            self._controller_fault(stamp_ns, joint, output.fallback,
-                                   "controller inputs unusable (state estimate or model): 0 A")
+            if output.fallback or joint in self._faulty:  # else nothing to report or clear
+                self._controller_fault(stamp_ns, joint, output.fallback,
+                                       "controller inputs unusable (state estimate or model): 0 A")
         settled = self._detector.settled
         if settled != self._settled:
             self._settled = settled

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from gaze_control.core.analysis.saccade_metrics import SETTLE_BAND
 from gaze_msgs_py.errors import ParameterValueError
@@ -70,9 +71,8 @@ class GazeEvent:
     values: Mapping[str, float | str] = field(default_factory=dict)
 
 
-@dataclass(frozen=True)
-class JointSample:
-    """What the controller had for one joint at one sample."""
+class JointSample(NamedTuple):
+    """What the controller had for one joint at one sample (a tuple: one a joint is built every sample)."""
 
     target_position: float  # phi_ref [rad]
     target_rate: float  # phi_dot_ref [rad/s]
@@ -122,7 +122,9 @@ class _JointDetector:
                                     f"{self.joint}: target moves at {math.degrees(s.target_rate):.2f} deg/s",
                                     {"rate": s.target_rate, "position": s.target_position}))
         self.moving_target = moving
-        events += self._limits(stamp_ns, s)
+        limit = self._limit(stamp_ns, s)
+        if limit is not None:
+            events.append(limit)
         return events
 
     def _start(self, stamp_ns: int, s: JointSample, minimum_time: MinimumTime) -> GazeEvent:
@@ -155,20 +157,18 @@ class _JointDetector:
                           {"settle_time": settle_time, "overshoot": saccade.overshoot, "to": saccade.goal,
                            "reported_at": stamp_ns * 1e-9})]
 
-    def _limits(self, stamp_ns: int, s: JointSample) -> list[GazeEvent]:
+    def _limit(self, stamp_ns: int, s: JointSample) -> GazeEvent | None:
         margin = self.config.limit_margin
         near = s.position <= s.lower_limit + margin or s.position >= s.upper_limit - margin
-        inside = s.lower_limit + 2 * margin < s.position < s.upper_limit - 2 * margin
-        events = []
         if near and not self.at_limit:
-            limit = s.lower_limit if s.position <= s.lower_limit + margin else s.upper_limit
-            events.append(GazeEvent(LIMIT_REACHED, stamp_ns, self.joint,
-                                    f"{self.joint} at {math.degrees(s.position):.2f} deg, limit "
-                                    f"{math.degrees(limit):.2f} deg", {"position": s.position, "limit": limit}))
             self.at_limit = True
-        elif inside:
+            limit = s.lower_limit if s.position <= s.lower_limit + margin else s.upper_limit
+            return GazeEvent(LIMIT_REACHED, stamp_ns, self.joint,
+                             f"{self.joint} at {math.degrees(s.position):.2f} deg, limit "
+                             f"{math.degrees(limit):.2f} deg", {"position": s.position, "limit": limit})
+        if s.lower_limit + 2 * margin < s.position < s.upper_limit - 2 * margin:  # left it: the next counts
             self.at_limit = False
-        return events
+        return None
 
 
 class GazeEventDetector:
