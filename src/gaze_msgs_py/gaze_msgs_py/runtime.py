@@ -28,6 +28,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.experimental import EventsExecutor
 from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
@@ -119,6 +120,16 @@ def clock_ns(node: Node) -> int:
     it; the node keeps it, and the reference read here keeps it alive).
     """
     return node.get_clock().handle.get_now().nanoseconds
+
+
+def raw_publish(publisher: Publisher) -> Callable[[bytes], None]:
+    """`publisher.publish` of a serialized message, without its per-call hold of the handle and type checks.
+
+    Measured here: 0.6 against 1.2 us a message (four a tick in the loop). Only for a publisher used
+    on the executor's thread, which is also where it is destroyed (the hold guards a destruction from
+    another thread); once destroyed, a call raises RCLError ("publisher pointer is invalid").
+    """
+    return publisher.handle.publish_raw
 
 
 def stop_node(node: Node) -> None:

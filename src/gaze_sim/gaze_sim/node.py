@@ -57,7 +57,7 @@ from gaze_msgs_py.errors import GazeError, InvalidMessage
 from gaze_msgs_py.loop_timing import TimingCounters, TimingTally
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
-from gaze_msgs_py.runtime import ThrottledWarning, run_nodes
+from gaze_msgs_py.runtime import ThrottledWarning, raw_publish, run_nodes
 from gaze_msgs_py.side_work import DiagnosticsOut, Status, StatusSource
 from gaze_sim.axis import SimulatedAxis
 from gaze_sim.schema import NODE_NAME, SCHEMA, axis_config, cross_check
@@ -157,6 +157,7 @@ class GazeSim(Node):
         self._clock_pub = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS) if owns_clock else None
         self._state_pub = self.create_publisher(JointState, contract.JOINT_STATES,
                                                 contract.loop_writer_qos(self._lockstep))
+        self._publish_state = raw_publish(self._state_pub)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self._diagnostics = DiagnosticsOut(self._diag_pub, spread=not self._lockstep)
         self._status_names = {item: contract.status_name(self, item) for item in (*JOINTS, "driver")}
@@ -487,7 +488,7 @@ class GazeSim(Node):
         }
         if self._clock_pub is not None and self._tick % self._clock_every == 0:
             self._clock_pub.publish(contract.clock_message(stamp))
-        self._state_pub.publish(contract.joint_states_cdr(stamp, samples))
+        self._publish_state(contract.joint_states_cdr(stamp, samples))
         if self._answered_tick >= 0:  # before any controller answers there is nothing to time
             self._published_ns[self._tick] = time.monotonic_ns()
             self._judge(self._tick - _JUDGE_LAG)

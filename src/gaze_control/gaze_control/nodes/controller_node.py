@@ -38,7 +38,7 @@ from gaze_msgs_py.errors import InvalidMessage
 from gaze_msgs_py.lockstep import EstimatesPairing
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
-from gaze_msgs_py.runtime import clock_ns, run_nodes
+from gaze_msgs_py.runtime import clock_ns, raw_publish, run_nodes
 from gaze_msgs_py.side_work import DiagnosticsOut, Status
 
 Models = dict[str, AxisModel]
@@ -70,6 +70,7 @@ class GazeController(Node):
         self._command_pub = self.create_publisher(JointState, contract.CURRENT_COMMAND,
                                                   contract.loop_writer_qos(bool(self._values["lockstep"])))
         self._mode_pub = self.create_publisher(Int8MultiArray, contract.CONTROLLER_MODE, contract.LOOP_QOS)
+        self._publish_command, self._publish_mode = raw_publish(self._command_pub), raw_publish(self._mode_pub)
         self._mode_msgs: dict[tuple[ActiveLaw, ...], bytes] = {}  # one per combination of modes, serialized once
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self._diagnostics = DiagnosticsOut(self._diag_pub, spread=not bool(self._values["lockstep"]))
@@ -143,7 +144,7 @@ class GazeController(Node):
             self._input.invalid_message(error)
             return
         index = contract.sample_index(fields.stamp_ns, self._sample_ns)
-        taken = self._input.admit(index, list(states))
+        taken = self._input.admit(index, tuple(states))
         if not taken:
             return
         if len(taken) < len(states):
@@ -199,10 +200,10 @@ class GazeController(Node):
             currents[joint] = current = 0.0 if stale else output.current
             in_flight.append(current)
             flagged = flagged or output.fallback or output.stale_model
-        self._command_pub.publish(contract.current_command_cdr(stamp, currents))
+        self._publish_command(contract.current_command_cdr(stamp, currents))
         self._diagnostics.step()
         if len(last) == len(JOINTS):  # the mode message carries every joint
-            self._mode_pub.publish(self._mode_message(tuple([last[j].mode for j in JOINTS])))
+            self._publish_mode(self._mode_message(tuple([last[j].mode for j in JOINTS])))
         if len(states) == len(JOINTS):  # gaze events judge whole samples (the joints are JOINTS, each once)
             self._events.sample(stamp, targets, states, last, self._models, self._values)
         if flagged or stale or index % self._diagnostics_every == 0:

@@ -246,7 +246,7 @@ class LoopInput:
         While more than one publisher is matched on the topic, every message is refused (the
         module's docstring: no message says whose it is), with an ERROR naming the others.
         """
-        if self._publishers.shared(self._refusals, f"sample {index}"):
+        if self._publishers.count > 1 and self._publishers.shared(self._refusals, f"sample {index}"):  # text: rarely
             return frozenset()
         verdict = self.gate.admit(index, joints, self.clock_index())
         if verdict.refused:

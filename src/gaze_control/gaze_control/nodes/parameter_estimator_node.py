@@ -131,7 +131,7 @@ class ParameterEstimatorNode(Node):
             return
         index, samples = parsed
         newest = self._input.gate.newest
-        taken = self._input.admit(index, list(samples))
+        taken = self._input.admit(index, tuple(samples))
         if not taken:
             return
         first_of_sample = newest is None or index > newest  # a sample's estimates go out once

@@ -33,7 +33,7 @@ from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.lockstep import EstimatesPairing
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
-from gaze_msgs_py.runtime import run_nodes
+from gaze_msgs_py.runtime import raw_publish, run_nodes
 from gaze_msgs_py.side_work import DiagnosticsOut, Status
 
 NODE_NAME = "state_estimator"
@@ -63,6 +63,7 @@ class StateEstimatorNode(Node):
         self._noise_warned: set[str] = set()
         self._estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE,
                                                    contract.loop_writer_qos(bool(self._values["lockstep"])))
+        self._publish_estimate = raw_publish(self._estimate_pub)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)
         self._diagnostics = DiagnosticsOut(self._diag_pub, spread=not bool(self._values["lockstep"]))
         self._status_names = {item: contract.status_name(self, item)
@@ -91,7 +92,7 @@ class StateEstimatorNode(Node):
         if parsed is None:
             return
         index, samples = parsed
-        taken = self._input.admit(index, list(samples))
+        taken = self._input.admit(index, tuple(samples))
         if not taken:
             return
         if len(taken) < len(samples):
@@ -113,7 +114,7 @@ class StateEstimatorNode(Node):
             self._last[joint] = self._filters[joint].step(index, sample.position, sample.applied_current,
                                                           models[joint])
         # This sample's joints only (a StateEstimate reads as a contract.JointEstimate).
-        self._estimate_pub.publish(contract.state_estimate_cdr(index * self._sample_ns, {
+        self._publish_estimate(contract.state_estimate_cdr(index * self._sample_ns, {
             joint: self._last[joint] for joint in samples}))
         self._diagnostics.step()
         unusual = [f"{joint}: {e.status.value}" for joint, e in self._last.items()
