@@ -17,7 +17,7 @@ import bisect
 import math
 from collections.abc import KeysView, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, TypeAlias, TypeVar
+from typing import TYPE_CHECKING, NamedTuple, TypeAlias, TypeVar
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -425,9 +425,11 @@ _TAKEN: dict[tuple[str, ...], Admission] = {}
 
 # --- joint states (driver -> estimators) -------------------------------------------------------
 
-@dataclass(frozen=True)
-class JointSample:
-    """One joint of one sample: the measured position and the current applied up to it."""
+class JointSample(NamedTuple):
+    """One joint of one sample: the measured position and the current applied up to it.
+
+    A tuple, as JointEstimate: a frozen dataclass took 0.1-0.2 us more to build, six of them a tick.
+    """
 
     position: float  # [rad]
     applied_current: float  # [A], over the interval ending at this sample
@@ -614,7 +616,9 @@ class TargetBook:
         while self._pending and self._pending[0][0] <= stamp_ns:
             start, targets = self._pending.pop(0)
             self._held.update({j: (t, start or stamp_ns) for j, t in targets.items()})
-        return {joint: self._ramp(joint, target, since, stamp_ns) for joint, (target, since) in self._held.items()}
+        # A target at rest holds as it is (most samples): no call for it.
+        return {joint: target if target.rate == 0.0 or since is None else self._ramp(joint, target, since, stamp_ns)
+                for joint, (target, since) in self._held.items()}
 
     def age_ns(self, joint: str, stamp_ns: int) -> int:
         """How long before the sample stamped `stamp_ns` the joint's held target holds from [ns].
@@ -625,9 +629,7 @@ class TargetBook:
         since = self._held[joint][1] if joint in self._held else None
         return 0 if since is None else stamp_ns - since
 
-    def _ramp(self, joint: str, target: GazeTarget, since: int | None, stamp_ns: int) -> GazeTarget:
-        if target.rate == 0.0 or since is None:
-            return target
+    def _ramp(self, joint: str, target: GazeTarget, since: int, stamp_ns: int) -> GazeTarget:
         lower, upper = self._limits[joint]
         position = ramp_position(target.position, target.rate, stamp_ns - since)
         if not lower <= position <= upper:
@@ -637,9 +639,8 @@ class TargetBook:
 
 # --- state estimate (state estimator -> controller) ---------------------------------------------
 
-@dataclass(frozen=True)
-class JointEstimate:
-    """One joint of the state estimate: position, velocity and disturbance torque."""
+class JointEstimate(NamedTuple):
+    """One joint of the state estimate: position, velocity and disturbance torque (a tuple: JointSample)."""
 
     position: float  # [rad]
     velocity: float  # [rad/s]
