@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gaze_control.core.estimation.kalman import KalmanConfig, KalmanFilter, StateEstimate, discrete_model
-from gaze_control.core.estimation.step_detection import Correction, StepDetector
+from gaze_control.core.estimation.step_detection import Correction, Signature, StepDetector, signature
 from gaze_control.core.model import AxisModel
 from gaze_control.tools.true_plant import true_model
 from gaze_msgs_py.errors import ParameterValueError
@@ -28,7 +28,7 @@ def constant_correction(innovation: float) -> Correction:
                       (2e-5) ** 2)
 
 
-def signature(samples: int) -> list[float]:
+def unit_step(samples: int) -> list[float]:
     """rho_1 .. rho_n of a unit step under constant_correction, by the recursion written out with numpy."""
     a, _ = discrete_model(MODEL_3C, torque_constant=0.51, sample_time=SAMPLE_TIME)
     gain = np.array(constant_correction(0.0).gain)
@@ -40,15 +40,25 @@ def signature(samples: int) -> list[float]:
     return rhos
 
 
-def both(innovation: float, own: float | None = None) -> tuple[Correction, Correction]:
-    """The test filter's and the corrected filter's sample; the latter measures `own` (default: the same)."""
-    return constant_correction(innovation), constant_correction(innovation if own is None else own)
+def both(innovation: float, own: float | None = None) -> tuple[float, Signature, Correction]:
+    """The test filter's nu and Signature, the corrected filter's sample (measuring `own`, default: the same)."""
+    c = constant_correction(0.0)
+    return (innovation, signature(c.a_rows, SAMPLE_TIME, c.gain, c.innovation_variance, 4),
+            constant_correction(innovation if own is None else own))
+
+
+def test_the_signature_is_the_recursion_written_out() -> None:
+    c = constant_correction(0.0)
+    test = signature(c.a_rows, SAMPLE_TIME, c.gain, c.innovation_variance, 4)
+    rhos = unit_step(4)
+    assert [w * c.innovation_variance for w in test.weights] == pytest.approx(rhos, rel=1e-12)
+    assert test.energies[-1] == pytest.approx(sum(r * r for r in rhos) / c.innovation_variance, rel=1e-12)
 
 
 def test_a_noise_free_step_is_declared_with_its_size_and_onset() -> None:
     detector = StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10)
     size, onset = -0.8, 5  # the step follows the correction of sample 5
-    rhos = signature(4)
+    rhos = unit_step(4)
     declared = []
     for k in range(12):
         innovation = size * rhos[k - onset - 1] if onset < k <= onset + 4 else 0.0
@@ -63,9 +73,9 @@ def test_a_noise_free_step_is_declared_with_its_size_and_onset() -> None:
 
 
 def test_the_test_filter_must_see_the_step_and_the_corrected_one_agree() -> None:
-    rhos = signature(4)
+    rhos = unit_step(4)
     seen = [both(-0.8 * rho) for rho in rhos]
-    only_the_corrected = [(constant_correction(0.0), estimate) for _, estimate in seen]
+    only_the_corrected = [(0.0, test, estimate) for _, test, estimate in seen]
     opposite = [both(-0.8 * rho, own=0.1 * rho) for rho in rhos]
     for samples, declares in ((seen, True), (only_the_corrected, False), (opposite, False)):
         detector = StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10)
@@ -75,7 +85,7 @@ def test_the_test_filter_must_see_the_step_and_the_corrected_one_agree() -> None
 
 def steps_declared(detector: StepDetector, sizes: dict[int, float], samples: int) -> list[tuple[int, float]]:
     """Noise-free steps of sizes[k] from sample k on (each seen 4 samples); the (k, size) declared."""
-    rhos, declared = signature(4), []
+    rhos, declared = unit_step(4), []
     for k in range(samples):
         innovation = sum(size * rhos[k - at - 1] for at, size in sizes.items() if at < k <= at + 4)
         step = detector.update(*both(innovation))

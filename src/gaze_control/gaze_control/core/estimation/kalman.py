@@ -34,6 +34,10 @@ steps (item 3), a CUSUM on the innovations inflating tau_d's variance: tools.ben
 
 Torque steps: a step of tau_d is declared by a likelihood-ratio test on the innovations of a second
 filter with smaller process noise (step_detection.py), and both filters are told its size at once.
+That filter (_TestFilter) runs at its steady-state gain, solved once per model (re-solved when the
+model moved by more than _RESOLVE_TOLERANCE), on this filter's A, B and input: it costs a few
+multiply-adds a sample. After a sample this filter did not correct (a gap, an outlier, a restart)
+and during the blanking after a step it follows this filter's state, and the test waits.
 """
 
 from __future__ import annotations
@@ -44,8 +48,9 @@ from enum import Enum
 from functools import cached_property
 
 import numpy as np
+import scipy.linalg
 
-from gaze_control.core.estimation.step_detection import Correction, StepDetector, TorqueStep
+from gaze_control.core.estimation.step_detection import Correction, Signature, StepDetector, TorqueStep, signature
 from gaze_control.core.model import (
     ENCODER_COUNTS,
     POSITION_NOISE,
@@ -64,10 +69,15 @@ __all__ = [
     "InnovationPower",
     "KalmanFilter",
     "discrete_model",
+    "process_noise",
+    "steady_state_gain",
     "feedforward_current",
 ]
 
 _STATES = 4  # phi, phi_dot, tau_d, tau_d_dot of (13); C = (1, 0, 0, 0) of (14)
+# The test filter's gain is re-solved when J, d T or c T moved by more than this relative to J
+# since it was solved (the entries of A's velocity row, relative to 1).
+_RESOLVE_TOLERANCE = 1e-3
 # P as its upper triangle, row by row: P00 P01 P02 P03 P11 P12 P13 P22 P23 P33.
 _UPPER = np.triu_indices(_STATES)
 Triangle = tuple[float, ...]  # 10 entries
@@ -254,6 +264,82 @@ def _ramp_noise(density: float, sample_time: float) -> np.ndarray:
     return density**2 * np.array([[t**3 / 3.0, t**2 / 2.0], [t**2 / 2.0, t]])
 
 
+def process_noise(config: KalmanConfig, inertia: float, sample_time: float) -> np.ndarray:
+    """Q of (15): the torque noise on (phi, phi_dot), the disturbance noise on (tau_d, tau_d_dot)."""
+    noise = np.zeros((_STATES, _STATES))
+    noise[:2, :2] = _ramp_noise(config.torque_noise / inertia, sample_time)
+    noise[2:, 2:] = _ramp_noise(config.disturbance_noise, sample_time)
+    return noise
+
+
+def steady_state_gain(a: np.ndarray, q: np.ndarray, measurement_variance: float) -> tuple[np.ndarray, float]:
+    """K and S of the filter of constant A, Q and R on C = (1, 0, 0, 0): from the Riccati equation's solution."""
+    c = np.array([[1.0, 0.0, 0.0, 0.0]])
+    predicted = scipy.linalg.solve_discrete_are(a.T, c.T, q, np.array([[measurement_variance]]))
+    s = float(predicted[0, 0]) + measurement_variance
+    return predicted[:, 0] / s, s
+
+
+class _TestFilter:
+    """The filter whose innovations the step test reads, at its steady-state gain (module docstring).
+
+    It predicts with the corrected filter's A, B and input u_bar, so that only the gain differs.
+    """
+
+    def __init__(self, config: KalmanConfig, sample_time: float) -> None:
+        self.config = config.test_filter()
+        self.sample_time = sample_time
+        self.state = [0.0] * _STATES
+        self.signature: Signature | None = None
+        self._gain = (0.0,) * _STATES
+        self._gate = 0.0  # [rad] on the innovation
+        self._solved_for: AxisModel | None = None
+        self._discrete: _Discrete | None = None  # last seen: most samples reuse it
+
+    def follow(self, state: list[float]) -> None:
+        """Take the corrected filter's state."""
+        self.state = list(state)
+
+    def advance(self, discrete: _Discrete, current: float, position: float) -> float | None:
+        """Predict x = A x + B u_bar, nu = phi - C x, x += K nu; nu, or None for an outlier (beyond the gate)."""
+        if discrete is not self._discrete:
+            self._discrete = discrete
+            if self._moved(discrete.model):
+                self._solve(discrete)
+        a00, a01, a02, a10, a11, a12, a13 = discrete.a_rows
+        b0, b1 = discrete.b_rows
+        x0, x1, x2, x3 = self.state
+        predicted0 = a00 * x0 + a01 * x1 + a02 * x2 + b0 * current
+        innovation = position - predicted0
+        if not abs(innovation) <= self._gate:
+            return None
+        k0, k1, k2, k3 = self._gain
+        predicted2 = x2 + self.sample_time * x3
+        self.state = [predicted0 + k0 * innovation,
+                      a10 * x0 + a11 * x1 + a12 * x2 + a13 * x3 + b1 * current + k1 * innovation,
+                      predicted2 + k2 * innovation,
+                      x3 + k3 * innovation]
+        return innovation
+
+    def _moved(self, model: AxisModel) -> bool:
+        solved = self._solved_for
+        if solved is None:
+            return True
+        t, inertia = self.sample_time, solved.inertia
+        return (abs(model.inertia - inertia) > _RESOLVE_TOLERANCE * inertia
+                or abs(model.viscous_friction - solved.viscous_friction) * t > _RESOLVE_TOLERANCE * inertia
+                or abs(model.spring - solved.spring) * t > _RESOLVE_TOLERANCE * inertia)
+
+    def _solve(self, discrete: _Discrete) -> None:
+        cfg = self.config
+        gain, s = steady_state_gain(discrete.a, process_noise(cfg, discrete.model.inertia, self.sample_time),
+                                    cfg.measurement_std**2)
+        self._gain = (float(gain[0]), float(gain[1]), float(gain[2]), float(gain[3]))
+        self._gate = cfg.innovation_gate * math.sqrt(s)
+        self.signature = signature(discrete.a_rows, self.sample_time, self._gain, s, cfg.step_window)
+        self._solved_for = discrete.model
+
+
 class InnovationPower:
     """Exponential averages of the squared innovation and of its variance expected by the filter.
 
@@ -312,8 +398,8 @@ class KalmanFilter:
         # A, B and Q of the model last used: estimates change slowly, most samples reuse them.
         self._discrete: _Discrete | None = None
         self._correction: Correction | None = None  # of the present sample, for the step test
-        self._test_filter = (KalmanFilter(config.test_filter(), sample_time=sample_time)
-                             if config.step_threshold > 0.0 else None)
+        self._input = 0.0  # u_bar of the last prediction, for the test filter
+        self._test_filter = _TestFilter(config, sample_time) if config.step_threshold > 0.0 else None
         self._steps = StepDetector(config.step_threshold, config.step_window, config.step_max_std,
                                    config.step_blanking, config.step_repeat_window)
         self.last_step: TorqueStep | None = None  # the last step of tau_d declared
@@ -346,21 +432,31 @@ class KalmanFilter:
         estimate = self._advance(gap, position, current)
         self._current = current
         if self._test_filter is not None:
-            estimate = self._test_for_step(estimate, self._test_filter.step(index, position, applied_current, model))
+            estimate = self._test_for_step(estimate, self._test_filter, position)
         self._last_estimate = estimate
         return estimate
 
-    def _test_for_step(self, estimate: StateEstimate, tested: StateEstimate) -> StateEstimate:
-        """The step test on a sample both filters corrected; a declared step corrects both (step_detection)."""
-        test_filter = self._test_filter
-        assert test_filter is not None
-        if self._correction is None or test_filter._correction is None or estimate.predictions != 1:
-            self._steps.reset()  # a gap, an outlier or a restart: the signatures no longer hold
+    def _test_for_step(self, estimate: StateEstimate, test_filter: _TestFilter, position: float) -> StateEstimate:
+        """The step test on a sample this filter corrected; a declared step corrects it (step_detection)."""
+        steps = self._steps
+        if self._correction is None or estimate.predictions != 1:
+            steps.restart()  # a gap, an outlier or a restart: the signatures no longer hold
+            test_filter.follow(self._state)
             return estimate
-        step = self._steps.update(test_filter._correction, self._correction)
+        if steps.quiet:
+            steps.hold()
+            test_filter.follow(self._state)
+            return estimate
+        assert self._discrete is not None
+        innovation = test_filter.advance(self._discrete, self._input, position)
+        if innovation is None:
+            steps.restart()
+            test_filter.follow(self._state)
+            return estimate
+        assert test_filter.signature is not None
+        step = steps.update(innovation, test_filter.signature, self._correction)
         if step is None:
             return estimate
-        test_filter._add_step(step.size, step.variance, step.test_error)
         self._add_step(step.size, step.variance, step.estimate_error)
         self.last_step = step
         self.detected_steps += 1
@@ -439,6 +535,7 @@ class KalmanFilter:
         x0, x1, x2, x3 = self._state
         u = current - feedforward_current(model, position=x0, velocity=x1, torque_constant=cfg.torque_constant,
                                           speed_threshold=cfg.coulomb_speed_threshold)
+        self._input = u
         state = [a00 * x0 + a01 * x1 + a02 * x2 + b0 * u,
                  a10 * x0 + a11 * x1 + a12 * x2 + a13 * x3 + b1 * u,
                  x2 + t * x3,
@@ -473,16 +570,11 @@ class KalmanFilter:
         """A, B of (16) and the process noise for `model`, computed once per distinct model."""
         if self._discrete is None or (self._discrete.model is not model and self._discrete.model != model):
             a, b = discrete_model(model, torque_constant=self.config.torque_constant, sample_time=self.sample_time)
-            q = self._process_noise(model)
+            q = process_noise(self.config, model.inertia, self.sample_time)
             self._discrete = _Discrete(model, a, b, (*a[0, :3].tolist(), *a[1].tolist()), tuple(b[:2].tolist()),
                                        tuple(q[[0, 0, 1, 2, 2, 3], [0, 1, 1, 2, 3, 3]].tolist()))
         return self._discrete
 
-    def _process_noise(self, model: AxisModel) -> np.ndarray:
-        noise = np.zeros((_STATES, _STATES))
-        noise[:2, :2] = _ramp_noise(self.config.torque_noise / model.inertia, self.sample_time)
-        noise[2:, 2:] = _ramp_noise(self.config.disturbance_noise, self.sample_time)
-        return noise
 
     def _correct(self, position: float, *, predictions: int) -> StateEstimate:
         innovation = position - self._state[0]

@@ -23,9 +23,12 @@ before the next.
 The test reads the innovations of a second filter with smaller process noise (the test filter),
 not those of the filter it corrects: at 17 bits the suite's filter predicts a reading to 0.74
 counts, the test filter to 0.47, which is what lets a 1 N m step show within two samples (its
-effect on the readings is 0.4 and then 1.6 counts). Both filters run on the same samples; the
-signature of each is tracked with its own gains, and both are corrected. A step is declared only
-if the corrected filter's own innovations point the same way (c of the same sign).
+effect on the readings is 0.4 and then 1.6 counts). The test filter runs at its steady-state gain
+(kalman._TestFilter): its S and the signature rho_j, e_j|j of a step j samples old are then
+constants (Signature), and the test is a few multiply-adds over its last `window` innovations
+per sample. The corrected filter's signature is tracked with its own gains, from its last
+`window` corrections, only for a step about to be declared; both filters are corrected. A step
+is declared only if the corrected filter's own innovations point the same way (c of the same sign).
 
 A model error looks like a step too: an inertia estimate off by g gives a torque g k_m I that
 appears when the current does (after a camera swap to half the inertia, 5 N m at full current).
@@ -38,10 +41,13 @@ bound without this rule, 1.25x with it, 1.20x with no test at all).
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
+from functools import cached_property
+from itertools import islice
 from typing import NamedTuple
 
-__all__ = ["Correction", "StepDetector", "TorqueStep"]
+__all__ = ["Correction", "Signature", "StepDetector", "TorqueStep", "signature"]
 
 Vector = tuple[float, float, float, float]
 _UNIT_STEP: Vector = (0.0, 0.0, 1.0, 0.0)  # tau_d off by one, phi, phi_dot and tau_d_dot right
@@ -68,22 +74,32 @@ def _propagate(error: Vector, correction: Correction) -> tuple[Vector, float]:
     return (rho - k0 * rho, predicted1 - k1 * rho, predicted2 - k2 * rho, e3 - k3 * rho), rho
 
 
-@dataclass(slots=True)
-class _Onset:
-    """One candidate theta: the test filter's error per unit step, c, E and l."""
+@dataclass(frozen=True)
+class Signature:
+    """A filter at a constant gain: a unit step's rho_j / S and e_j|j after j = 1 .. window samples."""
 
-    error: Vector = _UNIT_STEP
-    correlation: float = 0.0  # c [1/(N m)]
-    energy: float = 0.0  # E [1/(N m)^2]
-    statistic: float = 0.0  # l = c^2 / E
+    weights: tuple[float, ...]  # rho_j / S [1/(rad N m)]
+    energies: tuple[float, ...]  # E of a step j samples old: sum of rho_i^2 / S, i <= j [1/(N m)^2]
+    errors: tuple[Vector, ...]  # e_j|j
 
-    def add(self, test: Correction) -> None:
-        """One more sample of the test filter."""
-        self.error, rho = _propagate(self.error, test)
-        self.correlation += rho * test.innovation / test.innovation_variance
-        self.energy += rho * rho / test.innovation_variance
-        if self.energy > 0.0:
-            self.statistic = self.correlation * self.correlation / self.energy
+    @cached_property
+    def inverse_energies(self) -> tuple[float, ...]:
+        """1 / E per age: the variance of mu, and l = c^2 / E as a product."""
+        return tuple(1.0 / energy for energy in self.energies)
+
+
+def signature(a_rows: tuple[float, ...], sample_time: float, gain: Vector, innovation_variance: float,
+              window: int) -> Signature:
+    """The Signature of a filter of constant A (its rows, T), K and S, over `window` samples."""
+    correction = Correction(a_rows, sample_time, gain, 0.0, innovation_variance)
+    error, weights, energies, errors, energy = _UNIT_STEP, [], [], [], 0.0
+    for _ in range(window):
+        error, rho = _propagate(error, correction)
+        energy += rho * rho / innovation_variance
+        weights.append(rho / innovation_variance)
+        energies.append(energy)
+        errors.append(error)
+    return Signature(tuple(weights), tuple(energies), tuple(errors))
 
 
 @dataclass(frozen=True)
@@ -109,59 +125,85 @@ class StepDetector:
     max_std: float  # [N m] of mu, at most, to declare
     blanking: int  # samples after a step before the next may be declared
     repeat_window: int = 0  # samples after a step in which one of the same sign is not declared
-    _onsets: list[_Onset] = field(default_factory=list)
+    # c of the candidates since the last reset or step, the youngest first (age 1, 2, ..).
+    _correlations: list[float] = field(default_factory=list)
     # The corrected filter's last `window` samples: its signature is needed only for a step
-    # about to be declared, so it is computed then (half the cost of every sample).
-    _history: list[Correction] = field(default_factory=list)
+    # about to be declared, so it is computed then.
+    _history: deque[Correction] = field(default_factory=deque)
     _quiet: int = 0  # samples left of the blanking
     _since: int = 0  # samples since the last step
     _last_sign: float = 0.0  # of the last step's size
 
+    @property
+    def quiet(self) -> bool:
+        """Within the blanking: no step may be declared."""
+        return self._quiet > 0
+
     def reset(self) -> None:
         """Forget the candidates: a sample either filter did not correct breaks their signatures."""
-        self._onsets.clear()
+        self._correlations = []
         self._history.clear()
 
-    def update(self, test: Correction, estimate: Correction) -> TorqueStep | None:
-        """One corrected sample of both filters; the step declared at it, if any."""
-        self._history.append(estimate)
-        del self._history[:-self.window]
-        min_energy = 1.0 / self.max_std**2
-        best: tuple[int, _Onset] | None = None
-        for age, onset in zip(range(len(self._onsets), 0, -1), self._onsets, strict=True):
-            onset.add(test)
-            if onset.energy >= min_energy and (best is None or onset.statistic > best[1].statistic):
-                best = age, onset
+    def hold(self) -> None:
+        """A sample of the blanking that is not tested (the test filter is being re-synchronised)."""
         self._quiet = max(0, self._quiet - 1)
         self._since += 1
-        step = None
-        if best is not None and best[1].statistic > self.threshold and self._quiet == 0:
-            step = self._declared(*best)
-        if step is not None:
-            self._onsets.clear()
-            self._quiet = self.blanking
-            if self._since <= self.repeat_window and step.size * self._last_sign > 0.0:
-                step = None  # the same again: a model error the filter cannot follow, not a step
-            else:
-                self._since, self._last_sign = 0, math.copysign(1.0, step.size)
-        self._onsets.append(_Onset())
-        del self._onsets[:-self.window]
+        self.reset()
+
+    def restart(self) -> None:
+        """Forget the candidates and blank the test for `blanking` samples (after a gap or a restart)."""
+        self.reset()
+        self._quiet = max(self._quiet, self.blanking)
+
+    def update(self, innovation: float, test: Signature, estimate: Correction) -> TorqueStep | None:
+        """One corrected sample: the test filter's nu and Signature, the corrected filter's sample; the step."""
+        history = self._history
+        history.append(estimate)
+        if len(history) > self.window:
+            history.popleft()
+        # c of the candidate `age` samples old: that of age - 1 at the last sample plus rho_age nu / S.
+        correlations = [w * innovation + c for w, c in zip(test.weights[:self.window], (0.0, *self._correlations),
+                                                             strict=False)]
+        self._correlations = correlations
+        if self._quiet:
+            self._quiet -= 1
+        self._since += 1
+        if self._quiet:
+            return None
+        energies, inverse_energies = test.energies, test.inverse_energies
+        min_energy = 1.0 / self.max_std**2
+        best_age, best_statistic = 0, self.threshold
+        for age, correlation in enumerate(correlations, 1):
+            statistic = correlation * correlation * inverse_energies[age - 1]
+            if statistic > best_statistic and energies[age - 1] >= min_energy:
+                best_age, best_statistic = age, statistic
+        if best_age == 0:
+            return None
+        step = self._declared(best_age, correlations[best_age - 1], test)
+        if step is None:
+            return None
+        self.reset()
+        self._quiet = self.blanking
+        if self._since <= self.repeat_window and step.size * self._last_sign > 0.0:
+            return None  # the same again: a model error the filter cannot follow, not a step
+        self._since, self._last_sign = 0, math.copysign(1.0, step.size)
         return step
 
-    def _declared(self, age: int, onset: _Onset) -> TorqueStep | None:
+    def _declared(self, age: int, correlation: float, test: Signature) -> TorqueStep | None:
         """The step of a candidate beyond the threshold, if the corrected filter agrees and it is finite.
 
         Agrees: its own innovations point the same way (c of the same sign). Finite: a degenerate S
         could make it not.
         """
         error, own, own_energy = _UNIT_STEP, 0.0, 0.0
-        for estimate in self._history[-age:]:
+        for estimate in islice(self._history, len(self._history) - age, None):
             error, rho = _propagate(error, estimate)
             own += rho * estimate.innovation / estimate.innovation_variance
             own_energy += rho * rho / estimate.innovation_variance
-        if not own * onset.correlation > 0.0:
+        if not own * correlation > 0.0:
             return None
-        step = TorqueStep(onset.correlation / onset.energy, 1.0 / onset.energy, onset.statistic, age, onset.error,
-                          error, own / own_energy, own * own / own_energy)
+        variance = test.inverse_energies[age - 1]
+        step = TorqueStep(correlation * variance, variance, correlation * correlation * variance, age,
+                          test.errors[age - 1], error, own / own_energy, own * own / own_energy)
         finite = all(math.isfinite(v) for v in (step.size, step.variance, *step.test_error, *step.estimate_error))
         return step if finite else None
