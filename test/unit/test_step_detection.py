@@ -40,19 +40,17 @@ def unit_step(samples: int) -> list[float]:
     return rhos
 
 
-def both(innovation: float, own: float | None = None) -> tuple[float, Signature, Correction]:
-    """The test filter's nu and Signature, the corrected filter's sample (measuring `own`, default: the same)."""
+def both(innovation: float, own: float | None = None) -> tuple[float, float, Signature, Correction]:
+    """The test filter's nu, S and Signature, the corrected filter's sample (measuring `own`, default: the same)."""
     c = constant_correction(0.0)
-    return (innovation, signature(c.a_rows, SAMPLE_TIME, c.gain, c.innovation_variance, 4),
+    return (innovation, c.innovation_variance, signature(c.a_rows, SAMPLE_TIME, c.gain, 4),
             constant_correction(innovation if own is None else own))
 
 
 def test_the_signature_is_the_recursion_written_out() -> None:
     c = constant_correction(0.0)
-    test = signature(c.a_rows, SAMPLE_TIME, c.gain, c.innovation_variance, 4)
-    rhos = unit_step(4)
-    assert [w * c.innovation_variance for w in test.weights] == pytest.approx(rhos, rel=1e-12)
-    assert test.energies[-1] == pytest.approx(sum(r * r for r in rhos) / c.innovation_variance, rel=1e-12)
+    test = signature(c.a_rows, SAMPLE_TIME, c.gain, 4)
+    assert list(test.rhos) == pytest.approx(unit_step(4), rel=1e-12)
 
 
 def test_a_noise_free_step_is_declared_with_its_size_and_onset() -> None:
@@ -75,7 +73,7 @@ def test_a_noise_free_step_is_declared_with_its_size_and_onset() -> None:
 def test_the_test_filter_must_see_the_step_and_the_corrected_one_agree() -> None:
     rhos = unit_step(4)
     seen = [both(-0.8 * rho) for rho in rhos]
-    only_the_corrected = [(0.0, test, estimate) for _, test, estimate in seen]
+    only_the_corrected = [(0.0, s, test, estimate) for _, s, test, estimate in seen]
     opposite = [both(-0.8 * rho, own=0.1 * rho) for rho in rhos]
     for samples, declares in ((seen, True), (only_the_corrected, False), (opposite, False)):
         detector = StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10)

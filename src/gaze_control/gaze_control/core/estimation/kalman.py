@@ -34,10 +34,10 @@ steps (item 3), a CUSUM on the innovations inflating tau_d's variance: tools.ben
 
 Torque steps: a step of tau_d is declared by a likelihood-ratio test on the innovations of a second
 filter with smaller process noise (step_detection.py), and both filters are told its size at once.
-That filter (_TestFilter) runs at its steady-state gain, solved once per model (re-solved when the
-model moved by more than _RESOLVE_TOLERANCE), on this filter's A, B and input: it costs a few
-multiply-adds a sample. After a sample this filter did not correct (a gap, an outlier, a restart)
-and during the blanking after a step it follows this filter's state, and the test waits.
+That filter (_TestFilter) runs at its steady-state gain once its gain converged to it (solved once
+per model, re-solved when the model moved by more than _RESOLVE_TOLERANCE), on this filter's A and
+B, in plain floats; as a full KalmanFilter only while its covariance is away from it (after its
+start, a gap, an outlier, a step).
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ from enum import Enum
 from functools import cached_property
 
 import numpy as np
-import scipy.linalg
+import scipy.linalg  # type: ignore[import-untyped]  # scipy ships no py.typed
 
 from gaze_control.core.estimation.step_detection import Correction, Signature, StepDetector, TorqueStep, signature
 from gaze_control.core.model import (
@@ -70,7 +70,7 @@ __all__ = [
     "KalmanFilter",
     "discrete_model",
     "process_noise",
-    "steady_state_gain",
+    "steady_state",
     "feedforward_current",
 ]
 
@@ -272,54 +272,114 @@ def process_noise(config: KalmanConfig, inertia: float, sample_time: float) -> n
     return noise
 
 
-def steady_state_gain(a: np.ndarray, q: np.ndarray, measurement_variance: float) -> tuple[np.ndarray, float]:
-    """K and S of the filter of constant A, Q and R on C = (1, 0, 0, 0): from the Riccati equation's solution."""
+def steady_state(a: np.ndarray, q: np.ndarray, measurement_variance: float) -> tuple[np.ndarray, float, np.ndarray]:
+    """K, S and the corrected P of the filter of constant A, Q and R on C = (1, 0, 0, 0) (Riccati equation)."""
     c = np.array([[1.0, 0.0, 0.0, 0.0]])
     predicted = scipy.linalg.solve_discrete_are(a.T, c.T, q, np.array([[measurement_variance]]))
     s = float(predicted[0, 0]) + measurement_variance
-    return predicted[:, 0] / s, s
+    gain = predicted[:, 0] / s
+    return gain, s, predicted - np.outer(gain, predicted[0])
 
 
 class _TestFilter:
-    """The filter whose innovations the step test reads, at its steady-state gain (module docstring).
+    """The filter whose innovations the step test reads (module docstring).
 
-    It predicts with the corrected filter's A, B and input u_bar, so that only the gain differs.
+    A KalmanFilter of the test noise (`full`) while its gain is away from the steady state (after
+    its start, a gap, an outlier, a step). Once within _RESOLVE_TOLERANCE of it, the same predict
+    and correct at the steady-state gain in plain floats (`steady`), until a sample that is not
+    plain (an outlier, a gap, a missing position, a step) hands the full filter back the state
+    with the steady-state covariance.
     """
 
     def __init__(self, config: KalmanConfig, sample_time: float) -> None:
-        self.config = config.test_filter()
+        self.full = KalmanFilter(config.test_filter(), sample_time=sample_time)
+        self.config = self.full.config
         self.sample_time = sample_time
-        self.state = [0.0] * _STATES
-        self.signature: Signature | None = None
+        self.steady = False
+        self.signature: Signature | Correction | None = None  # the steady state's, or the last correction's
+        self._steady_signature: Signature | None = None
+        self.innovation_variance = 0.0  # S of the last corrected sample
+        # The steady-state gain, S's gate and corrected covariance, for the model they were solved for.
         self._gain = (0.0,) * _STATES
         self._gate = 0.0  # [rad] on the innovation
+        self._posterior: Triangle = (0.0,) * 10
+        self._s = 0.0
         self._solved_for: AxisModel | None = None
-        self._discrete: _Discrete | None = None  # last seen: most samples reuse it
+        self._last_gain: tuple[float, ...] = (0.0,) * _STATES  # of the full filter, at its last correction
+        # While steady: the state, the last sample, its current and the model last seen.
+        self._state = [0.0] * _STATES
+        self._index = 0
+        self._current = 0.0
+        self._discrete: _Discrete | None = None
 
-    def follow(self, state: list[float]) -> None:
-        """Take the corrected filter's state."""
-        self.state = list(state)
+    def step(self, index: int, position: float, applied_current: float, model: AxisModel,
+             discrete: _Discrete | None, current: float) -> float | None:
+        """One sample (as KalmanFilter.step), `discrete` and `current` the corrected filter's; nu if corrected."""
+        if self.steady and discrete is not None and index == self._index + 1 and math.isfinite(position):
+            innovation = self._advance(discrete, current, position)
+            if innovation is not None:
+                self._index, self._current = index, current
+                self.innovation_variance = self._s
+                return innovation
+        return self._full_step(index, position, applied_current, model)
 
-    def advance(self, discrete: _Discrete, current: float, position: float) -> float | None:
-        """Predict x = A x + B u_bar, nu = phi - C x, x += K nu; nu, or None for an outlier (beyond the gate)."""
+    def add_step(self, size: float, variance: float, error: tuple[float, ...]) -> None:
+        """A declared step: to the full filter, whose covariance it changes."""
+        self._hand_over()
+        self.full._add_step(size, variance, error)
+
+    def _advance(self, discrete: _Discrete, current: float, position: float) -> float | None:
+        """Predict x = A x + B u_bar, nu = phi - C x, x += K nu at the steady-state gain; None for an outlier."""
         if discrete is not self._discrete:
             self._discrete = discrete
             if self._moved(discrete.model):
                 self._solve(discrete)
         a00, a01, a02, a10, a11, a12, a13 = discrete.a_rows
         b0, b1 = discrete.b_rows
-        x0, x1, x2, x3 = self.state
-        predicted0 = a00 * x0 + a01 * x1 + a02 * x2 + b0 * current
+        x0, x1, x2, x3 = self._state
+        cfg = self.config
+        u = current - feedforward_current(discrete.model, position=x0, velocity=x1, torque_constant=cfg.torque_constant,
+                                          speed_threshold=cfg.coulomb_speed_threshold)
+        predicted0 = a00 * x0 + a01 * x1 + a02 * x2 + b0 * u
         innovation = position - predicted0
         if not abs(innovation) <= self._gate:
             return None
         k0, k1, k2, k3 = self._gain
-        predicted2 = x2 + self.sample_time * x3
-        self.state = [predicted0 + k0 * innovation,
-                      a10 * x0 + a11 * x1 + a12 * x2 + a13 * x3 + b1 * current + k1 * innovation,
-                      predicted2 + k2 * innovation,
-                      x3 + k3 * innovation]
+        self._state = [predicted0 + k0 * innovation,
+                       a10 * x0 + a11 * x1 + a12 * x2 + a13 * x3 + b1 * u + k1 * innovation,
+                       x2 + self.sample_time * x3 + k2 * innovation,
+                       x3 + k3 * innovation]
         return innovation
+
+    def _full_step(self, index: int, position: float, applied_current: float, model: AxisModel) -> float | None:
+        self._hand_over()
+        full = self.full
+        full.step(index, position, applied_current, model)
+        correction = full._correction
+        if correction is None:
+            return None
+        self.innovation_variance = correction.innovation_variance
+        gain, last = correction.gain, self._last_gain
+        self.signature = correction
+        self._last_gain = gain
+        # Nearly converged (the gain moves by less than the tolerance in ten samples): compare with the steady state.
+        if all(abs(k - k_last) <= 0.1 * _RESOLVE_TOLERANCE * abs(k) for k, k_last in zip(gain, last, strict=True)):
+            assert full._discrete is not None
+            if self._moved(full._discrete.model):
+                self._solve(full._discrete)
+            if all(abs(k - k_steady) <= _RESOLVE_TOLERANCE * abs(k_steady)
+                   for k, k_steady in zip(gain, self._gain, strict=True)):
+                self.steady, self._state, self._index, self._current = True, list(full._state), index, full._current
+                self.signature = self._steady_signature
+        return correction.innovation
+
+    def _hand_over(self) -> None:
+        """The steady state to the full filter, with the steady-state covariance."""
+        if self.steady:
+            full = self.full
+            full._state, full._covariance = list(self._state), self._posterior
+            full._last_index, full._current, full._rejected_in_row = self._index, self._current, 0
+            self.steady = False
 
     def _moved(self, model: AxisModel) -> bool:
         solved = self._solved_for
@@ -332,11 +392,13 @@ class _TestFilter:
 
     def _solve(self, discrete: _Discrete) -> None:
         cfg = self.config
-        gain, s = steady_state_gain(discrete.a, process_noise(cfg, discrete.model.inertia, self.sample_time),
-                                    cfg.measurement_std**2)
+        gain, s, posterior = steady_state(discrete.a, process_noise(cfg, discrete.model.inertia, self.sample_time),
+                                          cfg.measurement_std**2)
         self._gain = (float(gain[0]), float(gain[1]), float(gain[2]), float(gain[3]))
-        self._gate = cfg.innovation_gate * math.sqrt(s)
-        self.signature = signature(discrete.a_rows, self.sample_time, self._gain, s, cfg.step_window)
+        self._s, self._gate, self._posterior = s, cfg.innovation_gate * math.sqrt(s), _triangle(posterior)
+        self._steady_signature = signature(discrete.a_rows, self.sample_time, self._gain, cfg.step_window)
+        if self.steady:
+            self.signature = self._steady_signature
         self._solved_for = discrete.model
 
 
@@ -398,7 +460,6 @@ class KalmanFilter:
         # A, B and Q of the model last used: estimates change slowly, most samples reuse them.
         self._discrete: _Discrete | None = None
         self._correction: Correction | None = None  # of the present sample, for the step test
-        self._input = 0.0  # u_bar of the last prediction, for the test filter
         self._test_filter = _TestFilter(config, sample_time) if config.step_threshold > 0.0 else None
         self._steps = StepDetector(config.step_threshold, config.step_window, config.step_max_std,
                                    config.step_blanking, config.step_repeat_window)
@@ -432,31 +493,23 @@ class KalmanFilter:
         estimate = self._advance(gap, position, current)
         self._current = current
         if self._test_filter is not None:
-            estimate = self._test_for_step(estimate, self._test_filter, position)
+            estimate = self._test_for_step(estimate, index, position, applied_current, model)
         self._last_estimate = estimate
         return estimate
 
-    def _test_for_step(self, estimate: StateEstimate, test_filter: _TestFilter, position: float) -> StateEstimate:
-        """The step test on a sample this filter corrected; a declared step corrects it (step_detection)."""
-        steps = self._steps
-        if self._correction is None or estimate.predictions != 1:
-            steps.restart()  # a gap, an outlier or a restart: the signatures no longer hold
-            test_filter.follow(self._state)
+    def _test_for_step(self, estimate: StateEstimate, index: int, position: float, applied_current: float,
+                       model: AxisModel) -> StateEstimate:
+        """The step test on a sample both filters corrected; a declared step corrects both (step_detection)."""
+        test_filter = self._test_filter
+        assert test_filter is not None
+        innovation = test_filter.step(index, position, applied_current, model, self._discrete, self._current)
+        if self._correction is None or innovation is None or test_filter.signature is None or estimate.predictions != 1:
+            self._steps.reset()  # a gap, an outlier or a restart: the signatures no longer hold
             return estimate
-        if steps.quiet:
-            steps.hold()
-            test_filter.follow(self._state)
-            return estimate
-        assert self._discrete is not None
-        innovation = test_filter.advance(self._discrete, self._input, position)
-        if innovation is None:
-            steps.restart()
-            test_filter.follow(self._state)
-            return estimate
-        assert test_filter.signature is not None
-        step = steps.update(innovation, test_filter.signature, self._correction)
+        step = self._steps.update(innovation, test_filter.innovation_variance, test_filter.signature, self._correction)
         if step is None:
             return estimate
+        test_filter.add_step(step.size, step.variance, step.test_error)
         self._add_step(step.size, step.variance, step.estimate_error)
         self.last_step = step
         self.detected_steps += 1
@@ -535,7 +588,6 @@ class KalmanFilter:
         x0, x1, x2, x3 = self._state
         u = current - feedforward_current(model, position=x0, velocity=x1, torque_constant=cfg.torque_constant,
                                           speed_threshold=cfg.coulomb_speed_threshold)
-        self._input = u
         state = [a00 * x0 + a01 * x1 + a02 * x2 + b0 * u,
                  a10 * x0 + a11 * x1 + a12 * x2 + a13 * x3 + b1 * u,
                  x2 + t * x3,

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from itertools import islice
@@ -76,30 +77,26 @@ def _propagate(error: Vector, correction: Correction) -> tuple[Vector, float]:
 
 @dataclass(frozen=True)
 class Signature:
-    """A filter at a constant gain: a unit step's rho_j / S and e_j|j after j = 1 .. window samples."""
+    """A filter at a constant gain: a unit step's rho_j and e_j|j after j = 1 .. window samples."""
 
-    weights: tuple[float, ...]  # rho_j / S [1/(rad N m)]
-    energies: tuple[float, ...]  # E of a step j samples old: sum of rho_i^2 / S, i <= j [1/(N m)^2]
+    rhos: tuple[float, ...]  # rho_j [rad/(N m)]
     errors: tuple[Vector, ...]  # e_j|j
 
     @cached_property
-    def inverse_energies(self) -> tuple[float, ...]:
-        """1 / E per age: the variance of mu, and l = c^2 / E as a product."""
-        return tuple(1.0 / energy for energy in self.energies)
+    def squares(self) -> tuple[float, ...]:
+        """rho_j^2."""
+        return tuple(rho * rho for rho in self.rhos)
 
 
-def signature(a_rows: tuple[float, ...], sample_time: float, gain: Vector, innovation_variance: float,
-              window: int) -> Signature:
-    """The Signature of a filter of constant A (its rows, T), K and S, over `window` samples."""
-    correction = Correction(a_rows, sample_time, gain, 0.0, innovation_variance)
-    error, weights, energies, errors, energy = _UNIT_STEP, [], [], [], 0.0
+def signature(a_rows: tuple[float, ...], sample_time: float, gain: Vector, window: int) -> Signature:
+    """The Signature of a filter of constant A (its rows, T) and K over `window` samples."""
+    correction = Correction(a_rows, sample_time, gain, 0.0, 1.0)
+    error, rhos, errors = _UNIT_STEP, [], []
     for _ in range(window):
         error, rho = _propagate(error, correction)
-        energy += rho * rho / innovation_variance
-        weights.append(rho / innovation_variance)
-        energies.append(energy)
+        rhos.append(rho)
         errors.append(error)
-    return Signature(tuple(weights), tuple(energies), tuple(errors))
+    return Signature(tuple(rhos), tuple(errors))
 
 
 @dataclass(frozen=True)
@@ -125,8 +122,11 @@ class StepDetector:
     max_std: float  # [N m] of mu, at most, to declare
     blanking: int  # samples after a step before the next may be declared
     repeat_window: int = 0  # samples after a step in which one of the same sign is not declared
-    # c of the candidates since the last reset or step, the youngest first (age 1, 2, ..).
-    _correlations: list[float] = field(default_factory=list)
+    # c and E of the candidates, the youngest first (age 1, 2, ..); None after a reset: the sample
+    # that follows it starts the first candidate.
+    _correlations: list[float] | None = None
+    _energies: list[float] = field(default_factory=list)
+    _errors: list[Vector] = field(default_factory=list)  # e_k|k of each, while the test filter's gain varies
     # The corrected filter's last `window` samples: its signature is needed only for a step
     # about to be declared, so it is computed then.
     _history: deque[Correction] = field(default_factory=deque)
@@ -134,62 +134,64 @@ class StepDetector:
     _since: int = 0  # samples since the last step
     _last_sign: float = 0.0  # of the last step's size
 
-    @property
-    def quiet(self) -> bool:
-        """Within the blanking: no step may be declared."""
-        return self._quiet > 0
-
     def reset(self) -> None:
         """Forget the candidates: a sample either filter did not correct breaks their signatures."""
-        self._correlations = []
+        self._correlations, self._errors = None, []
         self._history.clear()
 
-    def hold(self) -> None:
-        """A sample of the blanking that is not tested (the test filter is being re-synchronised)."""
-        self._quiet = max(0, self._quiet - 1)
-        self._since += 1
-        self.reset()
+    def update(self, innovation: float, innovation_variance: float, test: Signature | Correction,
+               estimate: Correction) -> TorqueStep | None:
+        """One corrected sample: the test filter's nu, S and gain, the corrected filter's sample; the step.
 
-    def restart(self) -> None:
-        """Forget the candidates and blank the test for `blanking` samples (after a gap or a restart)."""
-        self.reset()
-        self._quiet = max(self._quiet, self.blanking)
-
-    def update(self, innovation: float, test: Signature, estimate: Correction) -> TorqueStep | None:
-        """One corrected sample: the test filter's nu and Signature, the corrected filter's sample; the step."""
+        The test filter's gain: constant (its Signature; S may still vary), or this sample's
+        (a Correction), which propagates each candidate's error. The candidates are forgotten
+        whenever the gain stops being constant (a gap, an outlier, a step).
+        """
         history = self._history
         history.append(estimate)
         if len(history) > self.window:
             history.popleft()
-        # c of the candidate `age` samples old: that of age - 1 at the last sample plus rho_age nu / S.
-        correlations = [w * innovation + c for w, c in zip(test.weights[:self.window], (0.0, *self._correlations),
-                                                             strict=False)]
-        self._correlations = correlations
-        if self._quiet:
-            self._quiet -= 1
+        self._quiet = max(0, self._quiet - 1)
         self._since += 1
+        previous = self._correlations
+        if previous is None:
+            self._correlations, self._energies, self._errors = [], [], []
+            return None
+        # The candidate `age` samples old: c and E of age - 1 at the last sample, plus rho_age nu / S and rho_age^2 / S.
+        rhos: Sequence[float]
+        squares: Sequence[float]
+        errors: Sequence[Vector]
+        if isinstance(test, Correction):
+            propagated = [_propagate(error, test) for error in (_UNIT_STEP, *self._errors[:self.window - 1])]
+            errors = self._errors = [error for error, _ in propagated]
+            rhos = [rho for _, rho in propagated]
+            squares = [rho * rho for rho in rhos]
+        else:
+            rhos, squares, errors = test.rhos, test.squares, test.errors
+        scaled, inverse = innovation / innovation_variance, 1.0 / innovation_variance
+        correlations = [rho * scaled + c for rho, c in zip(rhos, (0.0, *previous), strict=False)]
+        energies = [square * inverse + e for square, e in zip(squares, (0.0, *self._energies), strict=False)]
+        self._correlations, self._energies = correlations, energies
         if self._quiet:
             return None
-        energies, inverse_energies = test.energies, test.inverse_energies
         min_energy = 1.0 / self.max_std**2
         best_age, best_statistic = 0, self.threshold
-        for age, correlation in enumerate(correlations, 1):
-            statistic = correlation * correlation * inverse_energies[age - 1]
-            if statistic > best_statistic and energies[age - 1] >= min_energy:
-                best_age, best_statistic = age, statistic
+        for age, (correlation, energy) in enumerate(zip(correlations, energies, strict=True), 1):
+            if energy >= min_energy and correlation * correlation > best_statistic * energy:
+                best_age, best_statistic = age, correlation * correlation / energy
         if best_age == 0:
             return None
-        step = self._declared(best_age, correlations[best_age - 1], test)
+        step = self._declared(best_age, correlations[best_age - 1], energies[best_age - 1], errors[best_age - 1])
         if step is None:
             return None
-        self.reset()
+        self._correlations, self._energies, self._errors = [], [], []
         self._quiet = self.blanking
         if self._since <= self.repeat_window and step.size * self._last_sign > 0.0:
             return None  # the same again: a model error the filter cannot follow, not a step
         self._since, self._last_sign = 0, math.copysign(1.0, step.size)
         return step
 
-    def _declared(self, age: int, correlation: float, test: Signature) -> TorqueStep | None:
+    def _declared(self, age: int, correlation: float, energy: float, test_error: Vector) -> TorqueStep | None:
         """The step of a candidate beyond the threshold, if the corrected filter agrees and it is finite.
 
         Agrees: its own innovations point the same way (c of the same sign). Finite: a degenerate S
@@ -202,8 +204,7 @@ class StepDetector:
             own_energy += rho * rho / estimate.innovation_variance
         if not own * correlation > 0.0:
             return None
-        variance = test.inverse_energies[age - 1]
-        step = TorqueStep(correlation * variance, variance, correlation * correlation * variance, age,
-                          test.errors[age - 1], error, own / own_energy, own * own / own_energy)
+        step = TorqueStep(correlation / energy, 1.0 / energy, correlation * correlation / energy, age, test_error,
+                          error, own / own_energy, own * own / own_energy)
         finite = all(math.isfinite(v) for v in (step.size, step.variance, *step.test_error, *step.estimate_error))
         return step if finite else None
