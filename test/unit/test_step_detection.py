@@ -8,7 +8,14 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from gaze_control.core.estimation.kalman import KalmanConfig, KalmanFilter, StateEstimate, discrete_model
+from gaze_control.core.estimation.kalman import (
+    KalmanConfig,
+    KalmanFilter,
+    StateEstimate,
+    discrete_model,
+    process_noise,
+    steady_state,
+)
 from gaze_control.core.estimation.step_detection import Correction, Signature, StepDetector, signature
 from gaze_control.core.model import AxisModel
 from gaze_control.tools.true_plant import true_model
@@ -156,3 +163,60 @@ def test_the_step_fields_are_checked() -> None:
     with pytest.raises(ParameterValueError, match="^step_max_std = "):
         KalmanConfig(torque_constant=0.51, step_max_std=0.0)
     assert KalmanConfig(torque_constant=0.51).test_filter().step_threshold == 0.0
+
+
+def test_the_detector_declares_the_same_with_a_constant_gain_given_per_sample() -> None:
+    sizes = {0: -0.8, 20: 0.8, 200: -0.8}
+    by_signature = steps_declared(StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10), sizes, 220)
+    rhos, by_correction = unit_step(4), []
+    detector = StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10)
+    for k in range(220):
+        innovation = sum(size * rhos[k - at - 1] for at, size in sizes.items() if at < k <= at + 4)
+        correction = constant_correction(innovation)
+        step = detector.update(innovation, correction.innovation_variance, correction, correction)
+        if step is not None:
+            by_correction.append((k, step.size))
+    assert len(by_signature) == 3
+    assert [k for k, _ in by_correction] == [k for k, _ in by_signature]
+    assert [s for _, s in by_correction] == pytest.approx([s for _, s in by_signature], rel=1e-12)
+
+
+def test_the_steady_state_is_the_riccati_recursion_converged() -> None:
+    config = KalmanConfig(torque_constant=0.51).test_filter()
+    a, _ = discrete_model(MODEL_3C, torque_constant=0.51, sample_time=SAMPLE_TIME)
+    q, r = process_noise(config, MODEL_3C.inertia, SAMPLE_TIME), config.measurement_std**2
+    gain, s, posterior = steady_state(a, q, r)
+    p = np.diag([r, 1.0, 1.0, 100.0])
+    for _ in range(3000):
+        p = a @ p @ a.T + q
+        k = p[:, 0] / (p[0, 0] + r)
+        s_iterated, p = p[0, 0] + r, p - np.outer(k, p[0])
+    np.testing.assert_allclose(gain, k, rtol=1e-6)
+    np.testing.assert_allclose(posterior, p, rtol=1e-6, atol=1e-12 * np.abs(p).max())
+    assert s == pytest.approx(s_iterated, rel=1e-6)
+
+
+def test_the_test_filter_runs_at_its_steady_state_and_estimates_as_the_full_filter_would() -> None:
+    """On the same samples as a KalmanFilter of the test filter's noise, sample 1000 missing."""
+    config = KalmanConfig(torque_constant=0.51)
+    axis_config = pan_axis("3c")
+    axis = SimulatedAxis(axis_config, sample_time=SAMPLE_TIME, delay_samples=1)
+    kalman = KalmanFilter(config, sample_time=SAMPLE_TIME)
+    reference = KalmanFilter(config.test_filter(), sample_time=SAMPLE_TIME)
+    model, applied, steady, worst = true_model(axis_config.plant), 0.0, {}, [0.0, 0.0]
+    test_filter = kalman._test_filter
+    assert test_filter is not None
+    for k in range(2500):
+        position = axis.measure()
+        if k != 1000:
+            kalman.step(k, position, applied, model)
+            expected = reference.step(k, position, applied, model)
+            steady[k] = test_filter.steady
+            if test_filter.steady:
+                worst[0] = max(worst[0], abs(test_filter._state[0] - expected.position))
+                worst[1] = max(worst[1], abs(test_filter._state[2] - expected.disturbance_torque))
+        applied = axis.advance(saccade_command(axis, k * SAMPLE_TIME))
+    assert kalman.detected_steps == 0
+    first = min(k for k, s in steady.items() if s)
+    assert 100 < first < 1000 and steady[999] and not steady[1001] and steady[2499]
+    assert worst[0] < 1e-4 * 2.2e-5 and worst[1] < 1e-4  # [rad]: of the innovation's std; [N m]

@@ -23,10 +23,12 @@ before the next.
 The test reads the innovations of a second filter with smaller process noise (the test filter),
 not those of the filter it corrects: at 17 bits the suite's filter predicts a reading to 0.74
 counts, the test filter to 0.47, which is what lets a 1 N m step show within two samples (its
-effect on the readings is 0.4 and then 1.6 counts). The test filter runs at its steady-state gain
-(kalman._TestFilter): its S and the signature rho_j, e_j|j of a step j samples old are then
-constants (Signature), and the test is a few multiply-adds over its last `window` innovations
-per sample. The corrected filter's signature is tracked with its own gains, from its last
+effect on the readings is 0.4 and then 1.6 counts). Mostly the test filter runs at its
+steady-state gain (kalman._TestFilter): its signature rho_j, e_j|j of a step j samples old is then
+a constant (Signature), and c and E of each candidate are one multiply-add each per sample (c of
+age j is that of age j - 1 a sample earlier plus rho_j nu / S). While its gain varies (after its
+start, a gap, an outlier, a step) each candidate's error is propagated with that sample's gain
+(a Correction). The corrected filter's signature is tracked with its own gains, from its last
 `window` corrections, only for a step about to be declared; both filters are corrected. A step
 is declared only if the corrected filter's own innovations point the same way (c of the same sign).
 
@@ -175,13 +177,12 @@ class StepDetector:
         if self._quiet:
             return None
         min_energy = 1.0 / self.max_std**2
-        best_age, best_statistic = 0, self.threshold
-        for age, (correlation, energy) in enumerate(zip(correlations, energies, strict=True), 1):
-            if energy >= min_energy and correlation * correlation > best_statistic * energy:
-                best_age, best_statistic = age, correlation * correlation / energy
-        if best_age == 0:
+        statistics = [c * c / e if e >= min_energy else 0.0 for c, e in zip(correlations, energies, strict=True)]
+        best = max(statistics)
+        if not best > self.threshold:
             return None
-        step = self._declared(best_age, correlations[best_age - 1], energies[best_age - 1], errors[best_age - 1])
+        age = statistics.index(best) + 1
+        step = self._declared(age, correlations[age - 1], energies[age - 1], errors[age - 1])
         if step is None:
             return None
         self._correlations, self._energies, self._errors = [], [], []
