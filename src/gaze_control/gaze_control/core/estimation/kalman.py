@@ -37,7 +37,8 @@ filter with smaller process noise (step_detection.py), and both filters are told
 That filter (_TestFilter) runs at its steady-state gain once its gain converged to it (solved once
 per model, re-solved when the model moved by more than _RESOLVE_TOLERANCE), on this filter's A and
 B, in plain floats; as a full KalmanFilter only while its covariance is away from it (after its
-start, a gap, an outlier, a step).
+start, a gap, an outlier, a step). The test's cost a sample: 12.6 us as two full filters, 6.2 us so
+(steady state, constant model, load 2); with a model changing every sample 42 / 12 us.
 """
 
 from __future__ import annotations
