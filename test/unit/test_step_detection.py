@@ -14,7 +14,6 @@ from gaze_control.core.estimation.kalman import (
     StateEstimate,
     discrete_model,
     process_noise,
-    steady_state,
 )
 from gaze_control.core.estimation.step_detection import Correction, Signature, StepDetector, signature
 from gaze_control.core.model import AxisModel
@@ -181,21 +180,6 @@ def test_the_detector_declares_the_same_with_a_constant_gain_given_per_sample() 
     assert [s for _, s in by_correction] == pytest.approx([s for _, s in by_signature], rel=1e-12)
 
 
-def test_the_steady_state_is_the_riccati_recursion_converged() -> None:
-    config = KalmanConfig(torque_constant=0.51).test_filter()
-    a, _ = discrete_model(MODEL_3C, torque_constant=0.51, sample_time=SAMPLE_TIME)
-    q, r = process_noise(config, MODEL_3C.inertia, SAMPLE_TIME), config.measurement_std**2
-    gain, s, posterior = steady_state(a, q, r)
-    p = np.diag([r, 1.0, 1.0, 100.0])
-    for _ in range(3000):
-        p = a @ p @ a.T + q
-        k = p[:, 0] / (p[0, 0] + r)
-        s_iterated, p = p[0, 0] + r, p - np.outer(k, p[0])
-    np.testing.assert_allclose(gain, k, rtol=1e-6)
-    np.testing.assert_allclose(posterior, p, rtol=1e-6, atol=1e-12 * np.abs(p).max())
-    assert s == pytest.approx(s_iterated, rel=1e-6)
-
-
 def test_the_test_filter_runs_at_its_steady_state_and_estimates_as_the_full_filter_would() -> None:
     """On the same samples as a KalmanFilter of the test filter's noise, sample 1000 missing."""
     config = KalmanConfig(torque_constant=0.51)
@@ -220,3 +204,13 @@ def test_the_test_filter_runs_at_its_steady_state_and_estimates_as_the_full_filt
     first = min(k for k, s in steady.items() if s)
     assert 100 < first < 1000 and steady[999] and not steady[1001] and steady[2499]
     assert worst[0] < 1e-4 * 2.2e-5 and worst[1] < 1e-4  # [rad]: of the innovation's std; [N m]
+    # Its gain: the Riccati recursion's, converged, to 1e-3.
+    a, _ = discrete_model(model, torque_constant=0.51, sample_time=SAMPLE_TIME)
+    test_config = config.test_filter()
+    q, r = process_noise(test_config, model.inertia, SAMPLE_TIME), test_config.measurement_std**2
+    p = np.diag([r, 1.0, 1.0, 100.0])
+    for _ in range(3000):
+        p = a @ p @ a.T + q
+        gain = p[:, 0] / (p[0, 0] + r)
+        p = p - np.outer(gain, p[0])
+    np.testing.assert_allclose(test_filter._gain, gain, rtol=1e-3)

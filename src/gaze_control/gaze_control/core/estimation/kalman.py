@@ -34,11 +34,10 @@ steps (item 3), a CUSUM on the innovations inflating tau_d's variance: tools.ben
 
 Torque steps: a step of tau_d is declared by a likelihood-ratio test on the innovations of a second
 filter with smaller process noise (step_detection.py), and both filters are told its size at once.
-That filter (_TestFilter) runs at its steady-state gain once its gain converged to it (solved once
-per model, re-solved when the model moved by more than _RESOLVE_TOLERANCE), on this filter's A and
-B, in plain floats; as a full KalmanFilter only while its covariance is away from it (after its
-start, a gap, an outlier, a step). The test's cost a sample: 12.6 us as two full filters, 6.2 us so
-(steady state, constant model, load 2); with a model changing every sample 42 / 12 us.
+That filter (_TestFilter) runs as a full KalmanFilter until its gain converged, then at that gain
+in plain floats on this filter's A and B, until a sample that is not plain (a gap, an outlier, a
+step, the model moved by more than _RESOLVE_TOLERANCE) hands it back. The test's cost a sample:
+12.6 us as two full filters, 6.2 us so (steady state, load 2).
 """
 
 from __future__ import annotations
@@ -49,7 +48,6 @@ from enum import Enum
 from functools import cached_property
 
 import numpy as np
-import scipy.linalg  # type: ignore[import-untyped]  # scipy ships no py.typed
 
 from gaze_control.core.estimation.step_detection import Correction, Signature, StepDetector, TorqueStep, signature
 from gaze_control.core.model import (
@@ -71,13 +69,16 @@ __all__ = [
     "KalmanFilter",
     "discrete_model",
     "process_noise",
-    "steady_state",
     "feedforward_current",
 ]
 
 _STATES = 4  # phi, phi_dot, tau_d, tau_d_dot of (13); C = (1, 0, 0, 0) of (14)
-# The test filter's gain is re-solved when J, d T or c T moved by more than this relative to J
-# since it was solved (the entries of A's velocity row, relative to 1).
+# The test filter's gain is taken as converged when no entry moved by more than this share in a
+# sample: its Riccati recursion converges by about 2 % a sample on the reference plants, so the gain
+# is then within 1e-3 of its steady state (test_step_detection).
+_CONVERGED = 2e-5
+# It leaves the steady state when J, d T or c T moved by more than this relative to J since then
+# (the entries of A's velocity row, relative to 1).
 _RESOLVE_TOLERANCE = 1e-3
 # P as its upper triangle, row by row: P00 P01 P02 P03 P11 P12 P13 P22 P23 P33.
 _UPPER = np.triu_indices(_STATES)
@@ -273,23 +274,13 @@ def process_noise(config: KalmanConfig, inertia: float, sample_time: float) -> n
     return noise
 
 
-def steady_state(a: np.ndarray, q: np.ndarray, measurement_variance: float) -> tuple[np.ndarray, float, np.ndarray]:
-    """K, S and the corrected P of the filter of constant A, Q and R on C = (1, 0, 0, 0) (Riccati equation)."""
-    c = np.array([[1.0, 0.0, 0.0, 0.0]])
-    predicted = scipy.linalg.solve_discrete_are(a.T, c.T, q, np.array([[measurement_variance]]))
-    s = float(predicted[0, 0]) + measurement_variance
-    gain = predicted[:, 0] / s
-    return gain, s, predicted - np.outer(gain, predicted[0])
-
-
 class _TestFilter:
     """The filter whose innovations the step test reads (module docstring).
 
-    A KalmanFilter of the test noise (`full`) while its gain is away from the steady state (after
-    its start, a gap, an outlier, a step). Once within _RESOLVE_TOLERANCE of it, the same predict
-    and correct at the steady-state gain in plain floats (`steady`), until a sample that is not
-    plain (an outlier, a gap, a missing position, a step) hands the full filter back the state
-    with the steady-state covariance.
+    A KalmanFilter of the test noise (`full`) while its gain varies (after its start, a gap, an
+    outlier, a step, a change of the model). Once converged, the same predict and correct at that
+    gain in plain floats (`steady`), until a sample that is not plain hands the full filter back
+    the state with the covariance it had converged to.
     """
 
     def __init__(self, config: KalmanConfig, sample_time: float) -> None:
@@ -298,10 +289,9 @@ class _TestFilter:
         self.sample_time = sample_time
         self.steady = False
         self.signature: Signature | Correction | None = None  # the steady state's, or the last correction's
-        self._steady_signature: Signature | None = None
         self.innovation_variance = 0.0  # S of the last corrected sample
-        # The steady-state gain, S's gate and corrected covariance, for the model they were solved for.
-        self._gain = (0.0,) * _STATES
+        # The steady-state gain, S, its gate and the corrected covariance, and the model they are of.
+        self._gain: tuple[float, ...] = (0.0,) * _STATES
         self._gate = 0.0  # [rad] on the innovation
         self._posterior: Triangle = (0.0,) * 10
         self._s = 0.0
@@ -317,6 +307,11 @@ class _TestFilter:
              discrete: _Discrete | None, current: float) -> float | None:
         """One sample (as KalmanFilter.step), `discrete` and `current` the corrected filter's; nu if corrected."""
         if self.steady and discrete is not None and index == self._index + 1 and math.isfinite(position):
+            if discrete is not self._discrete:
+                self._discrete = discrete
+                if self._moved(discrete.model):  # the full filter converges to the new steady state
+                    self._full_step(index, position, applied_current, model)
+                    return None  # the gain no longer constant: the candidates are forgotten
             innovation = self._advance(discrete, current, position)
             if innovation is not None:
                 self._index, self._current = index, current
@@ -331,10 +326,6 @@ class _TestFilter:
 
     def _advance(self, discrete: _Discrete, current: float, position: float) -> float | None:
         """Predict x = A x + B u_bar, nu = phi - C x, x += K nu at the steady-state gain; None for an outlier."""
-        if discrete is not self._discrete:
-            self._discrete = discrete
-            if self._moved(discrete.model):
-                self._solve(discrete)
         a00, a01, a02, a10, a11, a12, a13 = discrete.a_rows
         b0, b1 = discrete.b_rows
         x0, x1, x2, x3 = self._state
@@ -363,15 +354,13 @@ class _TestFilter:
         gain, last = correction.gain, self._last_gain
         self.signature = correction
         self._last_gain = gain
-        # Nearly converged (the gain moves by less than the tolerance in ten samples): compare with the steady state.
-        if all(abs(k - k_last) <= 0.1 * _RESOLVE_TOLERANCE * abs(k) for k, k_last in zip(gain, last, strict=True)):
+        if all(abs(k - k_last) <= _CONVERGED * abs(k) for k, k_last in zip(gain, last, strict=True)):
             assert full._discrete is not None
-            if self._moved(full._discrete.model):
-                self._solve(full._discrete)
-            if all(abs(k - k_steady) <= _RESOLVE_TOLERANCE * abs(k_steady)
-                   for k, k_steady in zip(gain, self._gain, strict=True)):
-                self.steady, self._state, self._index, self._current = True, list(full._state), index, full._current
-                self.signature = self._steady_signature
+            cfg, s = self.config, correction.innovation_variance
+            self._gain, self._posterior, self._solved_for = gain, full._covariance, full._discrete.model
+            self._s, self._gate = s, cfg.innovation_gate * math.sqrt(s)
+            self.signature = signature(correction.a_rows, self.sample_time, gain, cfg.step_window)
+            self.steady, self._state, self._index, self._current = True, list(full._state), index, full._current
         return correction.innovation
 
     def _hand_over(self) -> None:
@@ -390,17 +379,6 @@ class _TestFilter:
         return (abs(model.inertia - inertia) > _RESOLVE_TOLERANCE * inertia
                 or abs(model.viscous_friction - solved.viscous_friction) * t > _RESOLVE_TOLERANCE * inertia
                 or abs(model.spring - solved.spring) * t > _RESOLVE_TOLERANCE * inertia)
-
-    def _solve(self, discrete: _Discrete) -> None:
-        cfg = self.config
-        gain, s, posterior = steady_state(discrete.a, process_noise(cfg, discrete.model.inertia, self.sample_time),
-                                          cfg.measurement_std**2)
-        self._gain = (float(gain[0]), float(gain[1]), float(gain[2]), float(gain[3]))
-        self._s, self._gate, self._posterior = s, cfg.innovation_gate * math.sqrt(s), _triangle(posterior)
-        self._steady_signature = signature(discrete.a_rows, self.sample_time, self._gain, cfg.step_window)
-        if self.steady:
-            self.signature = self._steady_signature
-        self._solved_for = discrete.model
 
 
 class InnovationPower:
