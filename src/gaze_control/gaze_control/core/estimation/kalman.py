@@ -37,7 +37,7 @@ filter with smaller process noise (step_detection.py), and both filters are told
 That filter (_TestFilter) runs as a full KalmanFilter until its gain converged, then at that gain
 in plain floats on this filter's A and B, until a sample that is not plain (a gap, an outlier, a
 step, the model moved by more than _RESOLVE_TOLERANCE) hands it back. The test's cost a sample:
-12.6 us as two full filters, 6.2 us so (steady state, load 2).
+12.6 us as two full filters, 6.4 us so (steady state, load 2-3).
 """
 
 from __future__ import annotations

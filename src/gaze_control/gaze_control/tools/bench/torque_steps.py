@@ -57,12 +57,12 @@ against it on the 3c subset 100-160 ms every 2 ms (worst; beyond 0.1): threshold
 (not only their sign) 0.116 (5): it holds declarations back a sample. The overshoot at a step time
 moves by 0.02-0.04 deg with anything that changes the warm-up (the estimator's path to its
 model): compare whole scans, not single step times.
-The test filter at its steady-state gain (ctrl15; KalmanFilter.step's extra cost of the test 12.6 ->
-6.2 us a sample, load 2): with its full filter through the transients, as before, the same scans
-(3c 0.0970 deg at 132 ms, 0 of 261, 0.0311 at 120 ms; 5c 0.0641 at 184 ms, 0 of 261; constant
-0.0037 / 0.0009; load 0.5-2.8). Tried: the steady state from the start, the test filter taking the
-suite's filter's state after a gap, an outlier or a step and the test blanked meanwhile: 3c 0.127
-deg at 130 ms, 8 of 261 beyond 0.1 (the warm-up's declarations moved a sample; 5c 0.078, 0 of 261).
+The test filter at its converged gain (ctrl15; KalmanFilter.step's extra cost of the test 12.6 ->
+6.4 us a sample, load 2-3): with its full filter through the transients, as before, 3c 0.0970 deg
+at 132 ms, 0 of 261, 0.0311 at 120 ms (as main); 5c 0.0586 at 186 ms, 0 of 261; constant 0.0037 /
+0.0009; load 0.5-5.5. Tried: the steady state from the start, the test filter taking the suite's
+filter's state after a gap, an outlier or a step and the test blanked meanwhile: 3c 0.127 deg at
+130 ms, 8 of 261 beyond 0.1 (the warm-up's declarations moved a sample; 5c 0.078, 0 of 261).
 """
 
 from __future__ import annotations
