@@ -8,8 +8,14 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from gaze_control.core.estimation.kalman import KalmanConfig, KalmanFilter, StateEstimate, discrete_model
-from gaze_control.core.estimation.step_detection import Correction, StepDetector
+from gaze_control.core.estimation.kalman import (
+    KalmanConfig,
+    KalmanFilter,
+    StateEstimate,
+    discrete_model,
+    process_noise,
+)
+from gaze_control.core.estimation.step_detection import Correction, Signature, StepDetector, signature
 from gaze_control.core.model import AxisModel
 from gaze_control.tools.true_plant import true_model
 from gaze_msgs_py.errors import ParameterValueError
@@ -28,7 +34,7 @@ def constant_correction(innovation: float) -> Correction:
                       (2e-5) ** 2)
 
 
-def signature(samples: int) -> list[float]:
+def unit_step(samples: int) -> list[float]:
     """rho_1 .. rho_n of a unit step under constant_correction, by the recursion written out with numpy."""
     a, _ = discrete_model(MODEL_3C, torque_constant=0.51, sample_time=SAMPLE_TIME)
     gain = np.array(constant_correction(0.0).gain)
@@ -40,15 +46,23 @@ def signature(samples: int) -> list[float]:
     return rhos
 
 
-def both(innovation: float, own: float | None = None) -> tuple[Correction, Correction]:
-    """The test filter's and the corrected filter's sample; the latter measures `own` (default: the same)."""
-    return constant_correction(innovation), constant_correction(innovation if own is None else own)
+def both(innovation: float, own: float | None = None) -> tuple[float, float, Signature, Correction]:
+    """The test filter's nu, S and Signature, the corrected filter's sample (measuring `own`, default: the same)."""
+    c = constant_correction(0.0)
+    return (innovation, c.innovation_variance, signature(c.a_rows, SAMPLE_TIME, c.gain, 4),
+            constant_correction(innovation if own is None else own))
+
+
+def test_the_signature_is_the_recursion_written_out() -> None:
+    c = constant_correction(0.0)
+    test = signature(c.a_rows, SAMPLE_TIME, c.gain, 4)
+    assert list(test.rhos) == pytest.approx(unit_step(4), rel=1e-12)
 
 
 def test_a_noise_free_step_is_declared_with_its_size_and_onset() -> None:
     detector = StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10)
     size, onset = -0.8, 5  # the step follows the correction of sample 5
-    rhos = signature(4)
+    rhos = unit_step(4)
     declared = []
     for k in range(12):
         innovation = size * rhos[k - onset - 1] if onset < k <= onset + 4 else 0.0
@@ -63,9 +77,9 @@ def test_a_noise_free_step_is_declared_with_its_size_and_onset() -> None:
 
 
 def test_the_test_filter_must_see_the_step_and_the_corrected_one_agree() -> None:
-    rhos = signature(4)
+    rhos = unit_step(4)
     seen = [both(-0.8 * rho) for rho in rhos]
-    only_the_corrected = [(constant_correction(0.0), estimate) for _, estimate in seen]
+    only_the_corrected = [(0.0, s, test, estimate) for _, s, test, estimate in seen]
     opposite = [both(-0.8 * rho, own=0.1 * rho) for rho in rhos]
     for samples, declares in ((seen, True), (only_the_corrected, False), (opposite, False)):
         detector = StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10)
@@ -75,7 +89,7 @@ def test_the_test_filter_must_see_the_step_and_the_corrected_one_agree() -> None
 
 def steps_declared(detector: StepDetector, sizes: dict[int, float], samples: int) -> list[tuple[int, float]]:
     """Noise-free steps of sizes[k] from sample k on (each seen 4 samples); the (k, size) declared."""
-    rhos, declared = signature(4), []
+    rhos, declared = unit_step(4), []
     for k in range(samples):
         innovation = sum(size * rhos[k - at - 1] for at, size in sizes.items() if at < k <= at + 4)
         step = detector.update(*both(innovation))
@@ -148,3 +162,55 @@ def test_the_step_fields_are_checked() -> None:
     with pytest.raises(ParameterValueError, match="^step_max_std = "):
         KalmanConfig(torque_constant=0.51, step_max_std=0.0)
     assert KalmanConfig(torque_constant=0.51).test_filter().step_threshold == 0.0
+
+
+def test_the_detector_declares_the_same_with_a_constant_gain_given_per_sample() -> None:
+    sizes = {0: -0.8, 20: 0.8, 200: -0.8}
+    by_signature = steps_declared(StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10), sizes, 220)
+    rhos, by_correction = unit_step(4), []
+    detector = StepDetector(threshold=12.0, window=4, max_std=0.5, blanking=10)
+    for k in range(220):
+        innovation = sum(size * rhos[k - at - 1] for at, size in sizes.items() if at < k <= at + 4)
+        correction = constant_correction(innovation)
+        step = detector.update(innovation, correction.innovation_variance, correction, correction)
+        if step is not None:
+            by_correction.append((k, step.size))
+    assert len(by_signature) == 3
+    assert [k for k, _ in by_correction] == [k for k, _ in by_signature]
+    assert [s for _, s in by_correction] == pytest.approx([s for _, s in by_signature], rel=1e-12)
+
+
+def test_the_test_filter_runs_at_its_steady_state_and_estimates_as_the_full_filter_would() -> None:
+    """On the same samples as a KalmanFilter of the test filter's noise, sample 1000 missing."""
+    config = KalmanConfig(torque_constant=0.51)
+    axis_config = pan_axis("3c")
+    axis = SimulatedAxis(axis_config, sample_time=SAMPLE_TIME, delay_samples=1)
+    kalman = KalmanFilter(config, sample_time=SAMPLE_TIME)
+    reference = KalmanFilter(config.test_filter(), sample_time=SAMPLE_TIME)
+    model, applied, steady, worst = true_model(axis_config.plant), 0.0, {}, [0.0, 0.0]
+    test_filter = kalman._test_filter
+    assert test_filter is not None
+    for k in range(2500):
+        position = axis.measure()
+        if k != 1000:
+            kalman.step(k, position, applied, model)
+            expected = reference.step(k, position, applied, model)
+            steady[k] = test_filter.steady
+            if test_filter.steady:
+                worst[0] = max(worst[0], abs(test_filter._state[0] - expected.position))
+                worst[1] = max(worst[1], abs(test_filter._state[2] - expected.disturbance_torque))
+        applied = axis.advance(saccade_command(axis, k * SAMPLE_TIME))
+    assert kalman.detected_steps == 0
+    first = min(k for k, s in steady.items() if s)
+    assert 100 < first < 1000 and steady[999] and not steady[1001] and steady[2499]
+    assert worst[0] < 1e-4 * 2.2e-5 and worst[1] < 1e-4  # [rad]: of the innovation's std; [N m]
+    # Its gain: the Riccati recursion's, converged, to 1e-3.
+    a, _ = discrete_model(model, torque_constant=0.51, sample_time=SAMPLE_TIME)
+    test_config = config.test_filter()
+    q, r = process_noise(test_config, model.inertia, SAMPLE_TIME), test_config.measurement_std**2
+    p = np.diag([r, 1.0, 1.0, 100.0])
+    for _ in range(3000):
+        p = a @ p @ a.T + q
+        gain = p[:, 0] / (p[0, 0] + r)
+        p = p - np.outer(gain, p[0])
+    np.testing.assert_allclose(test_filter._gain, gain, rtol=1e-3)

@@ -34,6 +34,10 @@ steps (item 3), a CUSUM on the innovations inflating tau_d's variance: tools.ben
 
 Torque steps: a step of tau_d is declared by a likelihood-ratio test on the innovations of a second
 filter with smaller process noise (step_detection.py), and both filters are told its size at once.
+That filter (_TestFilter) runs as a full KalmanFilter until its gain converged, then at that gain
+in plain floats on this filter's A and B, until a sample that is not plain (a gap, an outlier, a
+step, the model moved by more than _RESOLVE_TOLERANCE) hands it back. The test's cost a sample:
+12.6 us as two full filters, 6.4 us so (steady state, load 2-3).
 """
 
 from __future__ import annotations
@@ -45,7 +49,7 @@ from functools import cached_property
 
 import numpy as np
 
-from gaze_control.core.estimation.step_detection import Correction, StepDetector, TorqueStep
+from gaze_control.core.estimation.step_detection import Correction, Signature, StepDetector, TorqueStep, signature
 from gaze_control.core.model import (
     ENCODER_COUNTS,
     POSITION_NOISE,
@@ -64,10 +68,18 @@ __all__ = [
     "InnovationPower",
     "KalmanFilter",
     "discrete_model",
+    "process_noise",
     "feedforward_current",
 ]
 
 _STATES = 4  # phi, phi_dot, tau_d, tau_d_dot of (13); C = (1, 0, 0, 0) of (14)
+# The test filter's gain is taken as converged when no entry moved by more than this share in a
+# sample: its Riccati recursion converges by about 2 % a sample on the reference plants, so the gain
+# is then within 1e-3 of its steady state (test_step_detection).
+_CONVERGED = 2e-5
+# It leaves the steady state when J, d T or c T moved by more than this relative to J since then
+# (the entries of A's velocity row, relative to 1).
+_RESOLVE_TOLERANCE = 1e-3
 # P as its upper triangle, row by row: P00 P01 P02 P03 P11 P12 P13 P22 P23 P33.
 _UPPER = np.triu_indices(_STATES)
 Triangle = tuple[float, ...]  # 10 entries
@@ -254,6 +266,121 @@ def _ramp_noise(density: float, sample_time: float) -> np.ndarray:
     return density**2 * np.array([[t**3 / 3.0, t**2 / 2.0], [t**2 / 2.0, t]])
 
 
+def process_noise(config: KalmanConfig, inertia: float, sample_time: float) -> np.ndarray:
+    """Q of (15): the torque noise on (phi, phi_dot), the disturbance noise on (tau_d, tau_d_dot)."""
+    noise = np.zeros((_STATES, _STATES))
+    noise[:2, :2] = _ramp_noise(config.torque_noise / inertia, sample_time)
+    noise[2:, 2:] = _ramp_noise(config.disturbance_noise, sample_time)
+    return noise
+
+
+class _TestFilter:
+    """The filter whose innovations the step test reads (module docstring).
+
+    A KalmanFilter of the test noise (`full`) while its gain varies (after its start, a gap, an
+    outlier, a step, a change of the model). Once converged, the same predict and correct at that
+    gain in plain floats (`steady`), until a sample that is not plain hands the full filter back
+    the state with the covariance it had converged to.
+    """
+
+    def __init__(self, config: KalmanConfig, sample_time: float) -> None:
+        self.full = KalmanFilter(config.test_filter(), sample_time=sample_time)
+        self.config = self.full.config
+        self.sample_time = sample_time
+        self.steady = False
+        self.signature: Signature | Correction | None = None  # the steady state's, or the last correction's
+        self.innovation_variance = 0.0  # S of the last corrected sample
+        # The steady-state gain, S, its gate and the corrected covariance, and the model they are of.
+        self._gain: tuple[float, ...] = (0.0,) * _STATES
+        self._gate = 0.0  # [rad] on the innovation
+        self._posterior: Triangle = (0.0,) * 10
+        self._s = 0.0
+        self._solved_for: AxisModel | None = None
+        self._last_gain: tuple[float, ...] = (0.0,) * _STATES  # of the full filter, at its last correction
+        # While steady: the state, the last sample, its current and the model last seen.
+        self._state = [0.0] * _STATES
+        self._index = 0
+        self._current = 0.0
+        self._discrete: _Discrete | None = None
+
+    def step(self, index: int, position: float, applied_current: float, model: AxisModel,
+             discrete: _Discrete | None, current: float) -> float | None:
+        """One sample (as KalmanFilter.step), `discrete` and `current` the corrected filter's; nu if corrected."""
+        if self.steady and discrete is not None and index == self._index + 1 and math.isfinite(position):
+            if discrete is not self._discrete:
+                self._discrete = discrete
+                if self._moved(discrete.model):  # the full filter converges to the new steady state
+                    self._full_step(index, position, applied_current, model)
+                    return None  # the gain no longer constant: the candidates are forgotten
+            innovation = self._advance(discrete, current, position)
+            if innovation is not None:
+                self._index, self._current = index, current
+                self.innovation_variance = self._s
+                return innovation
+        return self._full_step(index, position, applied_current, model)
+
+    def add_step(self, size: float, variance: float, error: tuple[float, ...]) -> None:
+        """A declared step: to the full filter, whose covariance it changes."""
+        self._hand_over()
+        self.full._add_step(size, variance, error)
+
+    def _advance(self, discrete: _Discrete, current: float, position: float) -> float | None:
+        """Predict x = A x + B u_bar, nu = phi - C x, x += K nu at the steady-state gain; None for an outlier."""
+        a00, a01, a02, a10, a11, a12, a13 = discrete.a_rows
+        b0, b1 = discrete.b_rows
+        x0, x1, x2, x3 = self._state
+        cfg = self.config
+        u = current - feedforward_current(discrete.model, position=x0, velocity=x1, torque_constant=cfg.torque_constant,
+                                          speed_threshold=cfg.coulomb_speed_threshold)
+        predicted0 = a00 * x0 + a01 * x1 + a02 * x2 + b0 * u
+        innovation = position - predicted0
+        if not abs(innovation) <= self._gate:
+            return None
+        k0, k1, k2, k3 = self._gain
+        self._state = [predicted0 + k0 * innovation,
+                       a10 * x0 + a11 * x1 + a12 * x2 + a13 * x3 + b1 * u + k1 * innovation,
+                       x2 + self.sample_time * x3 + k2 * innovation,
+                       x3 + k3 * innovation]
+        return innovation
+
+    def _full_step(self, index: int, position: float, applied_current: float, model: AxisModel) -> float | None:
+        self._hand_over()
+        full = self.full
+        full.step(index, position, applied_current, model)
+        correction = full._correction
+        if correction is None:
+            return None
+        self.innovation_variance = correction.innovation_variance
+        gain, last = correction.gain, self._last_gain
+        self.signature = correction
+        self._last_gain = gain
+        if all(abs(k - k_last) <= _CONVERGED * abs(k) for k, k_last in zip(gain, last, strict=True)):
+            assert full._discrete is not None
+            cfg, s = self.config, correction.innovation_variance
+            self._gain, self._posterior, self._solved_for = gain, full._covariance, full._discrete.model
+            self._s, self._gate = s, cfg.innovation_gate * math.sqrt(s)
+            self.signature = signature(correction.a_rows, self.sample_time, gain, cfg.step_window)
+            self.steady, self._state, self._index, self._current = True, list(full._state), index, full._current
+        return correction.innovation
+
+    def _hand_over(self) -> None:
+        """The steady state to the full filter, with the steady-state covariance."""
+        if self.steady:
+            full = self.full
+            full._state, full._covariance = list(self._state), self._posterior
+            full._last_index, full._current, full._rejected_in_row = self._index, self._current, 0
+            self.steady = False
+
+    def _moved(self, model: AxisModel) -> bool:
+        solved = self._solved_for
+        if solved is None:
+            return True
+        t, inertia = self.sample_time, solved.inertia
+        return (abs(model.inertia - inertia) > _RESOLVE_TOLERANCE * inertia
+                or abs(model.viscous_friction - solved.viscous_friction) * t > _RESOLVE_TOLERANCE * inertia
+                or abs(model.spring - solved.spring) * t > _RESOLVE_TOLERANCE * inertia)
+
+
 class InnovationPower:
     """Exponential averages of the squared innovation and of its variance expected by the filter.
 
@@ -312,8 +439,7 @@ class KalmanFilter:
         # A, B and Q of the model last used: estimates change slowly, most samples reuse them.
         self._discrete: _Discrete | None = None
         self._correction: Correction | None = None  # of the present sample, for the step test
-        self._test_filter = (KalmanFilter(config.test_filter(), sample_time=sample_time)
-                             if config.step_threshold > 0.0 else None)
+        self._test_filter = _TestFilter(config, sample_time) if config.step_threshold > 0.0 else None
         self._steps = StepDetector(config.step_threshold, config.step_window, config.step_max_std,
                                    config.step_blanking, config.step_repeat_window)
         self.last_step: TorqueStep | None = None  # the last step of tau_d declared
@@ -346,21 +472,23 @@ class KalmanFilter:
         estimate = self._advance(gap, position, current)
         self._current = current
         if self._test_filter is not None:
-            estimate = self._test_for_step(estimate, self._test_filter.step(index, position, applied_current, model))
+            estimate = self._test_for_step(estimate, index, position, applied_current, model)
         self._last_estimate = estimate
         return estimate
 
-    def _test_for_step(self, estimate: StateEstimate, tested: StateEstimate) -> StateEstimate:
+    def _test_for_step(self, estimate: StateEstimate, index: int, position: float, applied_current: float,
+                       model: AxisModel) -> StateEstimate:
         """The step test on a sample both filters corrected; a declared step corrects both (step_detection)."""
         test_filter = self._test_filter
         assert test_filter is not None
-        if self._correction is None or test_filter._correction is None or estimate.predictions != 1:
+        innovation = test_filter.step(index, position, applied_current, model, self._discrete, self._current)
+        if self._correction is None or innovation is None or test_filter.signature is None or estimate.predictions != 1:
             self._steps.reset()  # a gap, an outlier or a restart: the signatures no longer hold
             return estimate
-        step = self._steps.update(test_filter._correction, self._correction)
+        step = self._steps.update(innovation, test_filter.innovation_variance, test_filter.signature, self._correction)
         if step is None:
             return estimate
-        test_filter._add_step(step.size, step.variance, step.test_error)
+        test_filter.add_step(step.size, step.variance, step.test_error)
         self._add_step(step.size, step.variance, step.estimate_error)
         self.last_step = step
         self.detected_steps += 1
@@ -473,16 +601,11 @@ class KalmanFilter:
         """A, B of (16) and the process noise for `model`, computed once per distinct model."""
         if self._discrete is None or (self._discrete.model is not model and self._discrete.model != model):
             a, b = discrete_model(model, torque_constant=self.config.torque_constant, sample_time=self.sample_time)
-            q = self._process_noise(model)
+            q = process_noise(self.config, model.inertia, self.sample_time)
             self._discrete = _Discrete(model, a, b, (*a[0, :3].tolist(), *a[1].tolist()), tuple(b[:2].tolist()),
                                        tuple(q[[0, 0, 1, 2, 2, 3], [0, 1, 1, 2, 3, 3]].tolist()))
         return self._discrete
 
-    def _process_noise(self, model: AxisModel) -> np.ndarray:
-        noise = np.zeros((_STATES, _STATES))
-        noise[:2, :2] = _ramp_noise(self.config.torque_noise / model.inertia, self.sample_time)
-        noise[2:, 2:] = _ramp_noise(self.config.disturbance_noise, self.sample_time)
-        return noise
 
     def _correct(self, position: float, *, predictions: int) -> StateEstimate:
         innovation = position - self._state[0]

@@ -23,9 +23,14 @@ before the next.
 The test reads the innovations of a second filter with smaller process noise (the test filter),
 not those of the filter it corrects: at 17 bits the suite's filter predicts a reading to 0.74
 counts, the test filter to 0.47, which is what lets a 1 N m step show within two samples (its
-effect on the readings is 0.4 and then 1.6 counts). Both filters run on the same samples; the
-signature of each is tracked with its own gains, and both are corrected. A step is declared only
-if the corrected filter's own innovations point the same way (c of the same sign).
+effect on the readings is 0.4 and then 1.6 counts). Mostly the test filter runs at its
+steady-state gain (kalman._TestFilter): its signature rho_j, e_j|j of a step j samples old is then
+a constant (Signature), and c and E of each candidate are one multiply-add each per sample (c of
+age j is that of age j - 1 a sample earlier plus rho_j nu / S). While its gain varies (after its
+start, a gap, an outlier, a step) each candidate's error is propagated with that sample's gain
+(a Correction). The corrected filter's signature is tracked with its own gains, from its last
+`window` corrections, only for a step about to be declared; both filters are corrected. A step
+is declared only if the corrected filter's own innovations point the same way (c of the same sign).
 
 A model error looks like a step too: an inertia estimate off by g gives a torque g k_m I that
 appears when the current does (after a camera swap to half the inertia, 5 N m at full current).
@@ -38,10 +43,14 @@ bound without this rule, 1.25x with it, 1.20x with no test at all).
 from __future__ import annotations
 
 import math
+from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
+from itertools import islice
 from typing import NamedTuple
 
-__all__ = ["Correction", "StepDetector", "TorqueStep"]
+__all__ = ["Correction", "Signature", "StepDetector", "TorqueStep", "signature"]
 
 Vector = tuple[float, float, float, float]
 _UNIT_STEP: Vector = (0.0, 0.0, 1.0, 0.0)  # tau_d off by one, phi, phi_dot and tau_d_dot right
@@ -68,22 +77,28 @@ def _propagate(error: Vector, correction: Correction) -> tuple[Vector, float]:
     return (rho - k0 * rho, predicted1 - k1 * rho, predicted2 - k2 * rho, e3 - k3 * rho), rho
 
 
-@dataclass(slots=True)
-class _Onset:
-    """One candidate theta: the test filter's error per unit step, c, E and l."""
+@dataclass(frozen=True)
+class Signature:
+    """A filter at a constant gain: a unit step's rho_j and e_j|j after j = 1 .. window samples."""
 
-    error: Vector = _UNIT_STEP
-    correlation: float = 0.0  # c [1/(N m)]
-    energy: float = 0.0  # E [1/(N m)^2]
-    statistic: float = 0.0  # l = c^2 / E
+    rhos: tuple[float, ...]  # rho_j [rad/(N m)]
+    errors: tuple[Vector, ...]  # e_j|j
 
-    def add(self, test: Correction) -> None:
-        """One more sample of the test filter."""
-        self.error, rho = _propagate(self.error, test)
-        self.correlation += rho * test.innovation / test.innovation_variance
-        self.energy += rho * rho / test.innovation_variance
-        if self.energy > 0.0:
-            self.statistic = self.correlation * self.correlation / self.energy
+    @cached_property
+    def squares(self) -> tuple[float, ...]:
+        """rho_j^2."""
+        return tuple(rho * rho for rho in self.rhos)
+
+
+def signature(a_rows: tuple[float, ...], sample_time: float, gain: Vector, window: int) -> Signature:
+    """The Signature of a filter of constant A (its rows, T) and K over `window` samples."""
+    correction = Correction(a_rows, sample_time, gain, 0.0, 1.0)
+    error, rhos, errors = _UNIT_STEP, [], []
+    for _ in range(window):
+        error, rho = _propagate(error, correction)
+        rhos.append(rho)
+        errors.append(error)
+    return Signature(tuple(rhos), tuple(errors))
 
 
 @dataclass(frozen=True)
@@ -109,59 +124,88 @@ class StepDetector:
     max_std: float  # [N m] of mu, at most, to declare
     blanking: int  # samples after a step before the next may be declared
     repeat_window: int = 0  # samples after a step in which one of the same sign is not declared
-    _onsets: list[_Onset] = field(default_factory=list)
+    # c and E of the candidates, the youngest first (age 1, 2, ..); None after a reset: the sample
+    # that follows it starts the first candidate.
+    _correlations: list[float] | None = None
+    _energies: list[float] = field(default_factory=list)
+    _errors: list[Vector] = field(default_factory=list)  # e_k|k of each, while the test filter's gain varies
     # The corrected filter's last `window` samples: its signature is needed only for a step
-    # about to be declared, so it is computed then (half the cost of every sample).
-    _history: list[Correction] = field(default_factory=list)
+    # about to be declared, so it is computed then.
+    _history: deque[Correction] = field(default_factory=deque)
     _quiet: int = 0  # samples left of the blanking
     _since: int = 0  # samples since the last step
     _last_sign: float = 0.0  # of the last step's size
 
     def reset(self) -> None:
         """Forget the candidates: a sample either filter did not correct breaks their signatures."""
-        self._onsets.clear()
+        self._correlations, self._errors = None, []
         self._history.clear()
 
-    def update(self, test: Correction, estimate: Correction) -> TorqueStep | None:
-        """One corrected sample of both filters; the step declared at it, if any."""
-        self._history.append(estimate)
-        del self._history[:-self.window]
-        min_energy = 1.0 / self.max_std**2
-        best: tuple[int, _Onset] | None = None
-        for age, onset in zip(range(len(self._onsets), 0, -1), self._onsets, strict=True):
-            onset.add(test)
-            if onset.energy >= min_energy and (best is None or onset.statistic > best[1].statistic):
-                best = age, onset
+    def update(self, innovation: float, innovation_variance: float, test: Signature | Correction,
+               estimate: Correction) -> TorqueStep | None:
+        """One corrected sample: the test filter's nu, S and gain, the corrected filter's sample; the step.
+
+        The test filter's gain: constant (its Signature; S may still vary), or this sample's
+        (a Correction), which propagates each candidate's error. The candidates are forgotten
+        whenever the gain stops being constant (a gap, an outlier, a step).
+        """
+        history = self._history
+        history.append(estimate)
+        if len(history) > self.window:
+            history.popleft()
         self._quiet = max(0, self._quiet - 1)
         self._since += 1
-        step = None
-        if best is not None and best[1].statistic > self.threshold and self._quiet == 0:
-            step = self._declared(*best)
-        if step is not None:
-            self._onsets.clear()
-            self._quiet = self.blanking
-            if self._since <= self.repeat_window and step.size * self._last_sign > 0.0:
-                step = None  # the same again: a model error the filter cannot follow, not a step
-            else:
-                self._since, self._last_sign = 0, math.copysign(1.0, step.size)
-        self._onsets.append(_Onset())
-        del self._onsets[:-self.window]
+        previous = self._correlations
+        if previous is None:
+            self._correlations, self._energies, self._errors = [], [], []
+            return None
+        # The candidate `age` samples old: c and E of age - 1 at the last sample, plus rho_age nu / S and rho_age^2 / S.
+        rhos: Sequence[float]
+        squares: Sequence[float]
+        errors: Sequence[Vector]
+        if isinstance(test, Correction):
+            propagated = [_propagate(error, test) for error in (_UNIT_STEP, *self._errors[:self.window - 1])]
+            errors = self._errors = [error for error, _ in propagated]
+            rhos = [rho for _, rho in propagated]
+            squares = [rho * rho for rho in rhos]
+        else:
+            rhos, squares, errors = test.rhos, test.squares, test.errors
+        scaled, inverse = innovation / innovation_variance, 1.0 / innovation_variance
+        correlations = [rho * scaled + c for rho, c in zip(rhos, (0.0, *previous), strict=False)]
+        energies = [square * inverse + e for square, e in zip(squares, (0.0, *self._energies), strict=False)]
+        self._correlations, self._energies = correlations, energies
+        if self._quiet:
+            return None
+        min_energy = 1.0 / self.max_std**2
+        statistics = [c * c / e if e >= min_energy else 0.0 for c, e in zip(correlations, energies, strict=True)]
+        best = max(statistics)
+        if not best > self.threshold:
+            return None
+        age = statistics.index(best) + 1
+        step = self._declared(age, correlations[age - 1], energies[age - 1], errors[age - 1])
+        if step is None:
+            return None
+        self._correlations, self._energies, self._errors = [], [], []
+        self._quiet = self.blanking
+        if self._since <= self.repeat_window and step.size * self._last_sign > 0.0:
+            return None  # the same again: a model error the filter cannot follow, not a step
+        self._since, self._last_sign = 0, math.copysign(1.0, step.size)
         return step
 
-    def _declared(self, age: int, onset: _Onset) -> TorqueStep | None:
+    def _declared(self, age: int, correlation: float, energy: float, test_error: Vector) -> TorqueStep | None:
         """The step of a candidate beyond the threshold, if the corrected filter agrees and it is finite.
 
         Agrees: its own innovations point the same way (c of the same sign). Finite: a degenerate S
         could make it not.
         """
         error, own, own_energy = _UNIT_STEP, 0.0, 0.0
-        for estimate in self._history[-age:]:
+        for estimate in islice(self._history, len(self._history) - age, None):
             error, rho = _propagate(error, estimate)
             own += rho * estimate.innovation / estimate.innovation_variance
             own_energy += rho * rho / estimate.innovation_variance
-        if not own * onset.correlation > 0.0:
+        if not own * correlation > 0.0:
             return None
-        step = TorqueStep(onset.correlation / onset.energy, 1.0 / onset.energy, onset.statistic, age, onset.error,
+        step = TorqueStep(correlation / energy, 1.0 / energy, correlation * correlation / energy, age, test_error,
                           error, own / own_energy, own * own / own_energy)
         finite = all(math.isfinite(v) for v in (step.size, step.variance, *step.test_error, *step.estimate_error))
         return step if finite else None
