@@ -24,6 +24,7 @@ from gaze_sim.axis import SimulatedAxis
 from estimation_helpers import pan_axis, saccade_command
 
 SAMPLE_TIME = 1e-3
+TESTED = 12.0  # the step test on (step_threshold; off by default)
 MODEL_3C = AxisModel(0.026, 0.05, 0.2, 0.15, 0.1)
 
 
@@ -138,7 +139,7 @@ def run(config: KalmanConfig, seconds: float, torque_step: tuple[int, float] | N
 
 
 def test_without_a_step_the_filter_declares_none_and_estimates_as_without_the_test() -> None:
-    tested = run(KalmanConfig(torque_constant=0.51), 1.5)
+    tested = run(KalmanConfig(torque_constant=0.51, step_threshold=TESTED), 1.5)
     assert tested.steps == []
     assert tested.estimates == run(KalmanConfig(torque_constant=0.51, step_threshold=0.0), 1.5).estimates
 
@@ -146,7 +147,7 @@ def test_without_a_step_the_filter_declares_none_and_estimates_as_without_the_te
 @pytest.mark.parametrize("torque", [-1.0, 1.0])
 def test_a_step_during_a_saccade_is_declared_within_three_samples_and_known_at_once(torque: float) -> None:
     at = 1275  # in the braking of the fifth saccade (+12 -> -20 deg from 1.2 s, braking from 1.25 s)
-    tested = run(KalmanConfig(torque_constant=0.51), 1.3, (at, torque))
+    tested = run(KalmanConfig(torque_constant=0.51, step_threshold=TESTED), 1.3, (at, torque))
     untested = run(KalmanConfig(torque_constant=0.51, step_threshold=0.0), 1.3, (at, torque))
     assert tested.steps and at < tested.steps[0] <= at + 3
     first = tested.steps[0]
@@ -161,7 +162,8 @@ def test_the_step_fields_are_checked() -> None:
         KalmanConfig(torque_constant=0.51, step_window=0)
     with pytest.raises(ParameterValueError, match="^step_max_std = "):
         KalmanConfig(torque_constant=0.51, step_max_std=0.0)
-    assert KalmanConfig(torque_constant=0.51).test_filter().step_threshold == 0.0
+    assert KalmanConfig(torque_constant=0.51, step_threshold=TESTED).test_filter().step_threshold == 0.0
+    assert KalmanConfig(torque_constant=0.51).step_threshold == 0.0  # off by default (kalman.py)
 
 
 def test_the_detector_declares_the_same_with_a_constant_gain_given_per_sample() -> None:
@@ -182,7 +184,7 @@ def test_the_detector_declares_the_same_with_a_constant_gain_given_per_sample() 
 
 def test_the_test_filter_runs_at_its_steady_state_and_estimates_as_the_full_filter_would() -> None:
     """On the same samples as a KalmanFilter of the test filter's noise, sample 1000 missing."""
-    config = KalmanConfig(torque_constant=0.51)
+    config = KalmanConfig(torque_constant=0.51, step_threshold=TESTED)
     axis_config = pan_axis("3c")
     axis = SimulatedAxis(axis_config, sample_time=SAMPLE_TIME, delay_samples=1)
     kalman = KalmanFilter(config, sample_time=SAMPLE_TIME)
