@@ -287,6 +287,7 @@ class _TestFilter:
 
     def __init__(self, config: KalmanConfig, sample_time: float) -> None:
         self.full = KalmanFilter(config.test_filter(), sample_time=sample_time)
+        self.full._keeps_corrections = True  # its corrections are what the test reads
         self.config = self.full.config
         self.sample_time = sample_time
         self.steady = False
@@ -442,6 +443,9 @@ class KalmanFilter:
         self._discrete: _Discrete | None = None
         self._correction: Correction | None = None  # of the present sample, for the step test
         self._test_filter = _TestFilter(config, sample_time) if config.step_threshold > 0.0 else None
+        # Whether _update keeps its Correction: only the step test reads it (this filter's and the
+        # test filter's own full filter, _TestFilter), so without one a sample builds none.
+        self._keeps_corrections = self._test_filter is not None
         self._steps = StepDetector(config.step_threshold, config.step_window, config.step_max_std,
                                    config.step_blanking, config.step_repeat_window)
         self.last_step: TorqueStep | None = None  # the last step of tau_d declared
@@ -608,7 +612,6 @@ class KalmanFilter:
                                        tuple(q[[0, 0, 1, 2, 2, 3], [0, 1, 1, 2, 3, 3]].tolist()))
         return self._discrete
 
-
     def _correct(self, position: float, *, predictions: int) -> StateEstimate:
         innovation = position - self._state[0]
         innovation_variance = self._covariance[0] + self.config.measurement_std**2
@@ -635,8 +638,9 @@ class KalmanFilter:
         p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = self._covariance
         s = innovation_variance
         k0, k1, k2, k3 = p00 / s, p01 / s, p02 / s, p03 / s
-        assert self._discrete is not None
-        self._correction = Correction(self._discrete.a_rows, self.sample_time, (k0, k1, k2, k3), innovation, s)
+        if self._keeps_corrections:
+            assert self._discrete is not None
+            self._correction = Correction(self._discrete.a_rows, self.sample_time, (k0, k1, k2, k3), innovation, s)
         x0, x1, x2, x3 = self._state
         self._state = [x0 + k0 * innovation, x1 + k1 * innovation, x2 + k2 * innovation, x3 + k3 * innovation]
         self._covariance = (p00 - k0 * p00, p01 - k0 * p01, p02 - k0 * p02, p03 - k0 * p03,
