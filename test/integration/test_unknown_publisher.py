@@ -8,6 +8,7 @@ estimate would jump by a radian.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -18,6 +19,7 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -153,6 +155,30 @@ def test_a_second_publisher_of_parameter_estimates_is_refused_by_the_controller_
     named = "/head/intruder besides the loop's /head/parameter_estimator"
     spin_until(bench.executor, lambda: any(named in m for m in bench.errors("head/gaze_controller: event")),
                what="an ERROR naming the intruder")
+    assert bench.tested._estimates.foreign == 1
+
+
+def test_the_first_message_of_a_new_publisher_of_parameter_estimates_is_refused(controller_bench: Bench) -> None:
+    """Refused by the middleware's count, before the executor has run the late matched event.
+
+    Fast DDS delivers a transient-local writer's history as it matches it, and the executor
+    takes a ready message before it runs a ready event: the events' count still says 1 then.
+    Here the executor is not spun between the match and the message, so it always does.
+    """
+    bench = controller_bench
+    estimates = bench.peers["parameter_estimator"].create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES,
+                                                                    contract.LOOP_QOS)
+    bench.matched(estimates)
+    spin_until(bench.executor, lambda: bench.tested._estimates.publishers.count == 1, what="the controller matched")
+    bench.intruder.create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES, contract.LOOP_QOS)  # node-held
+    deadline = time.monotonic() + 20.0
+    while bench.tested._estimates.matched() < 2:  # matched by the middleware's threads: nothing spins
+        assert time.monotonic() < deadline, "the intruder matched by the controller's subscription within 20 s"
+        time.sleep(0.005)
+    assert bench.tested._estimates.publishers.count == 1  # the event is not run yet
+    message = contract.parameter_estimates_message({j: tuple(10 * v for v in MODEL) for j in JOINTS})
+    models = bench.tested._estimates.models(serialize_message(message))
+    assert all(math.isnan(v) for model in models.values() for v in model.as_tuple())
     assert bench.tested._estimates.foreign == 1
 
 

@@ -24,7 +24,7 @@ from gaze_sim.axis import SimulatedAxis
 from estimation_helpers import pan_axis, saccade_command
 
 SAMPLE_TIME = 1e-3
-TESTED = 12.0  # the step test on (step_threshold; off by default)
+TESTED = 12.0  # the step test on (step_threshold, as by default)
 MODEL_3C = AxisModel(0.026, 0.05, 0.2, 0.15, 0.1)
 
 
@@ -163,7 +163,7 @@ def test_the_step_fields_are_checked() -> None:
     with pytest.raises(ParameterValueError, match="^step_max_std = "):
         KalmanConfig(torque_constant=0.51, step_max_std=0.0)
     assert KalmanConfig(torque_constant=0.51, step_threshold=TESTED).test_filter().step_threshold == 0.0
-    assert KalmanConfig(torque_constant=0.51).step_threshold == 0.0  # off by default (kalman.py)
+    assert KalmanConfig(torque_constant=0.51).step_threshold == TESTED  # on by default (kalman.py)
 
 
 def test_the_detector_declares_the_same_with_a_constant_gain_given_per_sample() -> None:

@@ -12,8 +12,17 @@ Each loop input has one publisher in the suite (LOOP_PUBLISHERS, in the node's n
 stand-in or a replay alone takes its place. While another publisher is matched besides it, every
 message of the topic is refused and counted ("foreign"), and an ERROR names the nodes the graph
 shows: rclpy 7.1.6's message info carries no publisher gid (source_timestamp, received_timestamp
-and the two sequence numbers only), so no message says whose it is. The matched events keep the
-count for free; the graph is read only while a message is refused, at most every report period.
+and the two sequence numbers only), so no message says whose it is. The graph is read only while a
+message is refused, at most every report period.
+
+Which count decides: the matched events keep one for free, but late. Fast DDS matches a writer on
+its discovery thread and delivers the writer's transient-local history at once, and the executor
+runs a ready subscription before a ready event: the first message of a new publisher is taken
+while the event's count still says 1 (make faults, "parameter_estimates plausible": 4 of 6 runs).
+For a loop sample that is one sample, which the stamp gate and the filter's outlier gate bound,
+and the next are refused. A parameter estimates message is a model the cores keep until the next
+usable one, so it is judged by the subscription's matched count as the middleware has it when the
+message is taken (get_publisher_count, 2.7 us; one message in estimates_period samples).
 """
 
 from __future__ import annotations
@@ -90,8 +99,7 @@ class Publishers:
         self._node = node
         self.topic = node.resolve_topic_name(topic)  # in the node's namespace, remaps included
         self.expected = _full_name(node.get_namespace(), LOOP_PUBLISHERS[topic])
-        # Kept by the subscription's matched events (a graph query per message cost 6 us, three a tick):
-        # a publisher is matched before any of its messages is delivered, so none slips through.
+        # Kept by the subscription's matched events, for free but late (the module's docstring).
         self.count = 0
         self.refused = 0  # messages refused while a node besides the loop's published the topic too (shared)
 
@@ -102,13 +110,12 @@ class Publishers:
     def _matched(self, info: QoSSubscriptionMatchedInfo) -> None:
         self.count = info.current_count
 
-    def shared(self, refusals: Refusals, subject: str, unknown: str = "unknown whose it is") -> bool:
-        """Whether more than one publisher is matched, so that a message must be refused (no message says whose it is).
+    def shared(self, count: int, refusals: Refusals, subject: str, unknown: str = "unknown whose it is") -> bool:
+        """Whether `count` publishers matched mean that a message must be refused (no message says whose it is).
 
         Then it is counted (`refused`) and an ERROR naming them is reported through `refusals`:
         "<subject>: N publishers on the topic, ...".
         """
-        count = self.count
         if count <= 1:
             return False
         self.refused += 1
@@ -174,14 +181,21 @@ class EstimatesInput:
         self._node = node
         self.publishers = Publishers(node, contract.PARAMETER_ESTIMATES)
         self._refusals = Refusals(node, contract.PARAMETER_ESTIMATES, report, lambda: {"foreign": self.foreign})
+        self._subscription: Subscription | None = None
 
     def subscribe(self, callback: Callable[[bytes], None]) -> Subscription:
         """The node's raw subscription to the topic (loop QoS), counting the publishers it is matched with.
 
         The callback gets the serialized message: its `models`.
         """
-        return self._node.create_subscription(Float64MultiArray, contract.PARAMETER_ESTIMATES, callback,
-                                              contract.LOOP_QOS, raw=True, event_callbacks=self.publishers.callbacks())
+        self._subscription = self._node.create_subscription(
+            Float64MultiArray, contract.PARAMETER_ESTIMATES, callback, contract.LOOP_QOS, raw=True,
+            event_callbacks=self.publishers.callbacks())
+        return self._subscription
+
+    def matched(self) -> int:
+        """The publishers matched as the middleware counts them now (not the events' late count)."""
+        return self._subscription.get_publisher_count() if self._subscription is not None else 0
 
     @property
     def foreign(self) -> int:
@@ -190,7 +204,7 @@ class EstimatesInput:
 
     def models(self, data: bytes) -> dict[str, AxisModel]:
         """The model of each joint from a serialized message; NaN models if it is refused."""
-        if self.publishers.shared(self._refusals, "parameter estimates", "unknown whose they are"):
+        if self.publishers.shared(self.matched(), self._refusals, "parameter estimates", "unknown whose they are"):
             return _nan_models()
         return parse_estimates_or_nan(data, self._node.get_logger())
 
@@ -246,7 +260,8 @@ class LoopInput:
         While more than one publisher is matched on the topic, every message is refused (the
         module's docstring: no message says whose it is), with an ERROR naming the others.
         """
-        if self._publishers.count > 1 and self._publishers.shared(self._refusals, f"sample {index}"):  # text: rarely
+        count = self._publishers.count
+        if count > 1 and self._publishers.shared(count, self._refusals, f"sample {index}"):  # text: rarely
             return frozenset()
         verdict = self.gate.admit(index, joints, self.clock_index())
         if verdict.refused:

@@ -1367,6 +1367,15 @@ def _calm(result: Result) -> bool:
     return result.past_target_deg <= 2.0 and result.past_limit_deg == 0.0
 
 
+def _undisturbed(result: Result) -> bool:
+    """The hold went on as before: at most 3 A (its own spikes: 1.2-1.7 A, _hold_before), within 0.02 deg.
+
+    Where every message is refused, the cores keep the model they had: a first foreign model
+    taken (node_inputs: the late matched count) reached 10 A, 0.04-36 deg.
+    """
+    return result.peak_current is not None and result.peak_current <= 3.0 and result.past_target_deg <= 0.02
+
+
 def _second_driver_named(result: Result) -> bool:
     """Calm (_calm), and the driver said in an ERROR that another node publishes its joint states."""
     return _calm(result) and any("another driver publishes" in error for error in result.errors)
@@ -1482,9 +1491,9 @@ def _cases() -> list[Case]:
                       _named_besides("gaze_controller")))
     cases.append(Case("parameter_estimates plausible", "a second publisher sends plausible parameter estimates (ten "
                       "times a head's model), 10 Hz for 1 s", "refused; the controller's and the state estimator's "
-                      "ERRORs name a publisher besides the loop's; the head stays calm",
+                      "ERRORs name a publisher besides the loop's; the hold goes on undisturbed",
                       _flood(contract.PARAMETER_ESTIMATES, _plausible(contract.PARAMETER_ESTIMATES), 1.0, 10.0),
-                      _named_besides("gaze_controller", "state_estimator")))
+                      lambda r: _named_besides("gaze_controller", "state_estimator")(r) and _undisturbed(r)))
     cases.append(Case("state_estimate every kind", f"state estimates of every kind of bad ({', '.join(_KINDS)}, "
                       "in turn), 1 kHz for 1 s", "refused (or the joint taken alone); the head stays calm; "
                       "the loop goes on", _flood(contract.STATE_ESTIMATE, _every_kind(

@@ -146,9 +146,7 @@ class KalmanConfig:
     # after one before the next, those after one in which another of the same sign is taken
     # for a model error, and the test filter's noise densities (as torque_noise and
     # disturbance_noise). 12: a 1 N m step in the braking declared 2-3 samples after it, at 17 bits.
-    # Off by default: with it on, a second publisher of plausible parameter estimates (make faults)
-    # drove a holding head 22-36 deg off in 4 of 15 runs (0 of 13 with it off, at most 1.97 deg).
-    step_threshold: float = 0.0
+    step_threshold: float = 12.0
     step_window: int = 4  # [samples]
     step_max_std: float = 0.5  # [N m]
     step_blanking: int = 10  # [samples]
