@@ -149,7 +149,7 @@ def test_a_second_publisher_of_parameter_estimates_is_refused_by_the_controller_
     intruder = bench.intruder.create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES, contract.LOOP_QOS)
     bench.matched(estimates)
     bench.matched(intruder)
-    spin_until(bench.executor, lambda: bench.tested._estimates.publishers.count == 2,
+    spin_until(bench.executor, lambda: bench.tested._estimates.publishers.count() == 2,
                what="the controller matched twice")
     intruder.publish(contract.parameter_estimates_message({j: tuple(10 * v for v in MODEL) for j in JOINTS}))
     named = "/head/intruder besides the loop's /head/parameter_estimator"
@@ -159,27 +159,80 @@ def test_a_second_publisher_of_parameter_estimates_is_refused_by_the_controller_
 
 
 def test_the_first_message_of_a_new_publisher_of_parameter_estimates_is_refused(controller_bench: Bench) -> None:
-    """Refused by the middleware's count, before the executor has run the late matched event.
+    """Refused by the middleware's count, before the executor could run a matched event.
 
     Fast DDS delivers a transient-local writer's history as it matches it, and the executor
-    takes a ready message before it runs a ready event: the events' count still says 1 then.
-    Here the executor is not spun between the match and the message, so it always does.
+    takes a ready message before it runs a ready event: a count kept by the events would still
+    say 1 then. Here the executor is not spun between the match and the message, so it always would.
     """
     bench = controller_bench
     estimates = bench.peers["parameter_estimator"].create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES,
                                                                     contract.LOOP_QOS)
     bench.matched(estimates)
-    spin_until(bench.executor, lambda: bench.tested._estimates.publishers.count == 1, what="the controller matched")
     bench.intruder.create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES, contract.LOOP_QOS)  # node-held
     deadline = time.monotonic() + 20.0
-    while bench.tested._estimates.matched() < 2:  # matched by the middleware's threads: nothing spins
+    while bench.tested._estimates.publishers.count() < 2:  # matched by the middleware's threads: nothing spins
         assert time.monotonic() < deadline, "the intruder matched by the controller's subscription within 20 s"
         time.sleep(0.005)
-    assert bench.tested._estimates.publishers.count == 1  # the event is not run yet
     message = contract.parameter_estimates_message({j: tuple(10 * v for v in MODEL) for j in JOINTS})
     models = bench.tested._estimates.models(serialize_message(message))
     assert all(math.isnan(v) for model in models.values() for v in model.as_tuple())
     assert bench.tested._estimates.foreign == 1
+
+
+def test_the_model_taken_last_before_a_second_publisher_shows_is_given_up(controller_bench: Bench) -> None:
+    """A newcomer's first message may come before the middleware counts it: while shared, the one before is used."""
+    bench = controller_bench
+    estimates = bench.peers["parameter_estimator"].create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES,
+                                                                    contract.LOOP_QOS)
+    bench.matched(estimates)
+    own, wrong = ({j: tuple(scale * v for v in MODEL) for j in JOINTS} for scale in (1, 2))
+    taken = bench.tested._estimates.models
+    assert taken(serialize_message(contract.parameter_estimates_message(own)))["pan"].as_tuple() == MODEL
+    assert taken(serialize_message(contract.parameter_estimates_message(wrong)))["pan"].inertia == 2 * MODEL[0]
+    bench.intruder.create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES, contract.LOOP_QOS)  # node-held
+    deadline = time.monotonic() + 20.0
+    while bench.tested._estimates.publishers.count() < 2:  # matched by the middleware's threads: nothing spins
+        assert time.monotonic() < deadline, "the intruder matched by the controller's subscription within 20 s"
+        time.sleep(0.005)
+    for _ in range(3):  # every message refused meanwhile, the model before the wrong one used
+        models = taken(serialize_message(contract.parameter_estimates_message(own)))
+        assert all(model.as_tuple() == MODEL for model in models.values())
+    assert bench.tested._estimates.foreign == 3
+
+
+def test_a_model_that_jumps_is_taken_only_when_the_next_message_agrees(controller_bench: Bench) -> None:
+    bench = controller_bench
+    estimates = bench.peers["parameter_estimator"].create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES,
+                                                                    contract.LOOP_QOS)
+    bench.matched(estimates)
+
+    def inertia(scale: float) -> float:
+        message = contract.parameter_estimates_message({j: tuple(scale * v for v in MODEL) for j in JOINTS})
+        return bench.tested._estimates.models(serialize_message(message))["pan"].inertia
+
+    assert inertia(1.0) == MODEL[0]
+    assert inertia(3.9) == 3.9 * MODEL[0]  # within MAX_INERTIA_JUMP of the one in use
+    assert inertia(1.0) == MODEL[0]
+    assert math.isnan(inertia(10.0))  # held back: the one in use stays
+    assert inertia(1.0) == MODEL[0]  # the next did not agree
+    assert math.isnan(inertia(0.1))
+    assert inertia(0.1) == 0.1 * MODEL[0]  # it did: a real jump (a respawned estimator's guesses, say)
+    assert bench.tested._estimates.jumped == 2
+
+
+def test_the_first_sample_of_a_new_publisher_of_state_estimates_is_refused(controller_bench: Bench) -> None:
+    """As the parameter estimates above: the count is the middleware's when the sample is taken."""
+    bench = controller_bench
+    states = bench.peers["state_estimator"].create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
+    bench.matched(states)
+    bench.intruder.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)  # node-held
+    deadline = time.monotonic() + 20.0
+    while bench.tested._input.publishers < 2:  # matched by the middleware's threads: nothing spins
+        assert time.monotonic() < deadline, "the intruder matched by the controller's subscription within 20 s"
+        time.sleep(0.005)
+    assert bench.tested._input.admit(0, JOINTS) == frozenset()
+    assert bench.tested._input.foreign == 1
 
 
 def _states(k: int, position: float, current: float) -> JointState:

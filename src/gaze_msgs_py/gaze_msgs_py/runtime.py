@@ -30,6 +30,7 @@ from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
 
@@ -130,6 +131,18 @@ def raw_publish(publisher: Publisher) -> Callable[[bytes], None]:
     another thread); once destroyed, a call raises RCLError ("publisher pointer is invalid").
     """
     return publisher.handle.publish_raw
+
+
+def matched_publishers(subscription: Subscription) -> Callable[[], int]:
+    """The publishers matched with `subscription` now, as the middleware counts them (0.6 us a call here).
+
+    Not the matched events' count: Fast DDS matches a writer on its discovery thread and sends a
+    transient-local writer's history at once, and an executor runs a ready subscription before a
+    ready event, so a new publisher's first message is taken while that count still says one
+    (make faults, the plausible parameter estimates: 4 of 6 runs). Without the handle's hold
+    (2.7 us a call), as in `raw_publish`: only for the subscription's own callbacks.
+    """
+    return subscription.handle.get_publisher_count
 
 
 def stop_node(node: Node) -> None:

@@ -57,7 +57,7 @@ from gaze_msgs_py.errors import GazeError, InvalidMessage
 from gaze_msgs_py.loop_timing import TimingCounters, TimingTally
 from gaze_msgs_py.node_options import NodeOptions, in_head_namespace
 from gaze_msgs_py.parameters import Value, declare_schema
-from gaze_msgs_py.runtime import ThrottledWarning, raw_publish, run_nodes
+from gaze_msgs_py.runtime import ThrottledWarning, matched_publishers, raw_publish, run_nodes
 from gaze_msgs_py.side_work import DiagnosticsOut, Status, StatusSource
 from gaze_sim.axis import SimulatedAxis
 from gaze_sim.schema import NODE_NAME, SCHEMA, axis_config, cross_check
@@ -140,7 +140,6 @@ class GazeSim(Node):
         self._stopped = False
         self._schedule_ns = 0  # real time: the monotonic time tick 0 was due (moved on by a resync)
         self._dropped_ticks = 0  # real time: ticks given up by resyncs of the schedule
-        self._command_publishers = 0  # matched on current_command (the subscription's matched events)
         self._last_advance_wall = time.monotonic()
         self._started_wall = time.monotonic()  # for driver_check_time and the wait for the readers
         self._start_wait_reported = -1.0  # [s] after _started_wall: the last report of that wait
@@ -162,8 +161,8 @@ class GazeSim(Node):
         self._diagnostics = DiagnosticsOut(self._diag_pub, spread=not self._lockstep)
         self._status_names = {item: contract.status_name(self, item) for item in (*JOINTS, "driver")}
         commands = self.create_subscription(
-            JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS, raw=True,
-            event_callbacks=SubscriptionEventCallbacks(matched=self._commanders_matched))
+            JointState, contract.CURRENT_COMMAND, self._on_command, contract.LOOP_QOS, raw=True)
+        self._command_publishers = matched_publishers(commands)
         # The names as resolved in this node's namespace, remaps included: for the graph and the messages.
         self._states_topic, self._command_topic = self._state_pub.topic_name, commands.topic_name
         self._wait_for = int(values["wait_for_subscribers"])
@@ -259,9 +258,6 @@ class GazeSim(Node):
         return all(due_sample in self._queued[joint] or self._commands[joint].sample == due_sample
                    for joint in self._axes)
 
-    def _commanders_matched(self, info: QoSSubscriptionMatchedInfo) -> None:
-        self._command_publishers = info.current_count
-
     # --- time ---------------------------------------------------------------------------------
 
     @property
@@ -284,7 +280,7 @@ class GazeSim(Node):
     def _on_command(self, msg: bytes) -> None:
         if self._stopped or self._start_timer is not None:
             return  # not started: no tick is waiting for a command
-        if not self._commanders and self._command_publishers > 1:
+        if not self._commanders and self._command_publishers() > 1:
             self._check_graph()  # a second commander, discovered before its first command: hold 0 A now
         try:
             fields = cdr.decode_joint_state(msg, contract.CURRENT_COMMAND)

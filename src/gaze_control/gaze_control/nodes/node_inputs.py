@@ -15,24 +15,18 @@ shows: rclpy 7.1.6's message info carries no publisher gid (source_timestamp, re
 and the two sequence numbers only), so no message says whose it is. The graph is read only while a
 message is refused, at most every report period.
 
-Which count decides: the matched events keep one for free, but late. Fast DDS matches a writer on
-its discovery thread and delivers the writer's transient-local history at once, and the executor
-runs a ready subscription before a ready event: the first message of a new publisher is taken
-while the event's count still says 1 (make faults, "parameter_estimates plausible": 4 of 6 runs).
-For a loop sample that is one sample, which the stamp gate and the filter's outlier gate bound,
-and the next are refused. A parameter estimates message is a model the cores keep until the next
-usable one, so it is judged by the subscription's matched count as the middleware has it when the
-message is taken (get_publisher_count, 2.7 us; one message in estimates_period samples).
+Who is matched is asked of the middleware per message (gaze_msgs_py.runtime.matched_publishers):
+the subscription's matched events come late, after the first message of a new publisher.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from rclpy.event_handler import QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks
 from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.node import Node
 from rclpy.subscription import Subscription
@@ -43,7 +37,7 @@ from gaze_control.core.model import AxisModel
 from gaze_msgs_py import cdr, contract
 from gaze_msgs_py.contract import JOINTS
 from gaze_msgs_py.errors import InvalidMessage
-from gaze_msgs_py.runtime import clock_ns
+from gaze_msgs_py.runtime import clock_ns, matched_publishers
 
 # The suite's node that publishes each loop input (in the subscriber's namespace).
 LOOP_PUBLISHERS = {contract.JOINT_STATES: "gaze_sim", contract.STATE_ESTIMATE: "state_estimator",
@@ -99,23 +93,21 @@ class Publishers:
         self._node = node
         self.topic = node.resolve_topic_name(topic)  # in the node's namespace, remaps included
         self.expected = _full_name(node.get_namespace(), LOOP_PUBLISHERS[topic])
-        # Kept by the subscription's matched events, for free but late (the module's docstring).
-        self.count = 0
+        self.count: Callable[[], int] = lambda: 0  # the publishers matched now (watch)
         self.refused = 0  # messages refused while a node besides the loop's published the topic too (shared)
 
-    def callbacks(self) -> SubscriptionEventCallbacks:
-        """The event callbacks of the topic's subscription that keep `count`."""
-        return SubscriptionEventCallbacks(matched=self._matched)
+    def watch(self, subscription: Subscription) -> Subscription:
+        """Count the publishers matched with the topic's `subscription`."""
+        self.count = matched_publishers(subscription)
+        return subscription
 
-    def _matched(self, info: QoSSubscriptionMatchedInfo) -> None:
-        self.count = info.current_count
-
-    def shared(self, count: int, refusals: Refusals, subject: str, unknown: str = "unknown whose it is") -> bool:
-        """Whether `count` publishers matched mean that a message must be refused (no message says whose it is).
+    def shared(self, refusals: Refusals, subject: str, unknown: str = "unknown whose it is") -> bool:
+        """Whether more than one publisher is matched, so that a message must be refused (no message says whose it is).
 
         Then it is counted (`refused`) and an ERROR naming them is reported through `refusals`:
         "<subject>: N publishers on the topic, ...".
         """
+        count = self.count()
         if count <= 1:
             return False
         self.refused += 1
@@ -170,32 +162,40 @@ class Refusals:
         self._report(level, text)
 
 
+# A message whose inertia is this many times (or a this-th of) the one in use waits for the next to
+# agree. The RLS's own steps are smaller: 15 % in 10 ms after a covariance reset, 2.5x at most in
+# one message from a parameter estimator respawned (from its initial guesses) after a camera swap.
+MAX_INERTIA_JUMP = 4.0
+
+
 class EstimatesInput:
     """A node's intake of /head/parameter_estimates: NaN models for a refused message (pairing by order).
 
     While a publisher besides the loop's is matched, each message is refused (counted, an ERROR
-    naming the others): the cores keep their last usable model meanwhile.
+    naming the others), and the model before the one taken last is used meanwhile: the last may be
+    the newcomer's first, delivered as it matched, before even the middleware's count said so
+    (make faults, "parameter_estimates plausible": 1 of about 30 runs with that count, 20.9 deg).
+    Nor is a model used that jumps by MAX_INERTIA_JUMP from the one in use, until the next message
+    jumps as well: until the count says so, such a newcomer's model drove the head at 10 A.
+    Losing one of the loop's own estimates costs nothing: they move slowly.
     """
 
     def __init__(self, node: Node, report: Report) -> None:
         self._node = node
         self.publishers = Publishers(node, contract.PARAMETER_ESTIMATES)
-        self._refusals = Refusals(node, contract.PARAMETER_ESTIMATES, report, lambda: {"foreign": self.foreign})
-        self._subscription: Subscription | None = None
+        self._refusals = Refusals(node, contract.PARAMETER_ESTIMATES, report,
+                                  lambda: {"foreign": self.foreign, "jumped": self.jumped})
+        self._taken: deque[dict[str, AxisModel]] = deque(maxlen=2)  # the last two usable messages' models
+        self._jumped_last = False  # the last message jumped from the model in use
+        self.jumped = 0  # messages held back for a jump
 
     def subscribe(self, callback: Callable[[bytes], None]) -> Subscription:
         """The node's raw subscription to the topic (loop QoS), counting the publishers it is matched with.
 
         The callback gets the serialized message: its `models`.
         """
-        self._subscription = self._node.create_subscription(
-            Float64MultiArray, contract.PARAMETER_ESTIMATES, callback, contract.LOOP_QOS, raw=True,
-            event_callbacks=self.publishers.callbacks())
-        return self._subscription
-
-    def matched(self) -> int:
-        """The publishers matched as the middleware counts them now (not the events' late count)."""
-        return self._subscription.get_publisher_count() if self._subscription is not None else 0
+        return self.publishers.watch(self._node.create_subscription(
+            Float64MultiArray, contract.PARAMETER_ESTIMATES, callback, contract.LOOP_QOS, raw=True))
 
     @property
     def foreign(self) -> int:
@@ -203,10 +203,33 @@ class EstimatesInput:
         return self.publishers.refused
 
     def models(self, data: bytes) -> dict[str, AxisModel]:
-        """The model of each joint from a serialized message; NaN models if it is refused."""
-        if self.publishers.shared(self.matched(), self._refusals, "parameter estimates", "unknown whose they are"):
+        """The model of each joint from a serialized message; NaN models if it is refused.
+
+        Refused because the topic is shared: the models before the last taken (NaN without them).
+        """
+        if self.publishers.shared(self._refusals, "parameter estimates", "unknown whose they are"):
+            return self._taken[0] if len(self._taken) == 2 else _nan_models()
+        models = parse_estimates_or_nan(data, self._node.get_logger())
+        if any(math.isnan(model.inertia) for model in models.values()):
+            return models
+        jump = self._jump(models)
+        if jump and not self._jumped_last:
+            self._jumped_last = True
+            self.jumped += 1
+            self._refusals.report(lambda: f"parameter estimates: {jump}: taken if the next message agrees")
             return _nan_models()
-        return parse_estimates_or_nan(data, self._node.get_logger())
+        self._jumped_last = False
+        self._taken.append(models)
+        return models
+
+    def _jump(self, models: Mapping[str, AxisModel]) -> str:
+        """What jumps by MAX_INERTIA_JUMP from the model in use ("" if nothing)."""
+        if not self._taken:
+            return ""
+        used = self._taken[-1]
+        return ", ".join(f"{joint}.inertia {model.inertia:.4g} against {used[joint].inertia:.4g} kg m^2 in use"
+                         for joint, model in models.items() if joint in used
+                         and not 1.0 / MAX_INERTIA_JUMP <= model.inertia / used[joint].inertia <= MAX_INERTIA_JUMP)
 
 
 class LoopInput:
@@ -229,15 +252,15 @@ class LoopInput:
     @property
     def publishers(self) -> int:
         """The publishers matched on the topic."""
-        return self._publishers.count
+        return self._publishers.count()
 
     def subscribe(self, callback: Callable[[bytes], None]) -> Subscription:
         """The node's raw subscription to the topic (JointState, loop QoS), counting the publishers it is matched with.
 
         The callback gets the serialized message: `decode` it.
         """
-        return self._node.create_subscription(JointState, self._name, callback, contract.LOOP_QOS, raw=True,
-                                              event_callbacks=self._publishers.callbacks())
+        return self._publishers.watch(
+            self._node.create_subscription(JointState, self._name, callback, contract.LOOP_QOS, raw=True))
 
     @property
     def foreign(self) -> int:
@@ -260,8 +283,7 @@ class LoopInput:
         While more than one publisher is matched on the topic, every message is refused (the
         module's docstring: no message says whose it is), with an ERROR naming the others.
         """
-        count = self._publishers.count
-        if count > 1 and self._publishers.shared(count, self._refusals, f"sample {index}"):  # text: rarely
+        if self._publishers.shared(self._refusals, f"sample {index}"):
             return frozenset()
         verdict = self.gate.admit(index, joints, self.clock_index())
         if verdict.refused:
