@@ -47,7 +47,12 @@ from gaze_control.core.control.sliding_mode import (
     switching_gain,
     terminal_line_reaching_acceleration,
 )
-from gaze_control.core.control.state_space import natural_frequency, state_space_current, state_space_gains
+from gaze_control.core.control.state_space import (
+    StateSpaceGains,
+    natural_frequency,
+    state_space_current,
+    state_space_gains,
+)
 from gaze_control.core.encoder import ReadableSpan, readable_span
 from gaze_control.core.model import (
     DELAY_SAMPLES,
@@ -201,8 +206,9 @@ HYBRID_RANGES = {
 }
 
 
-@dataclass(frozen=True)
-class Target:
+# Target, AxisState and ControlOutput are tuples, not frozen dataclasses: several are built a joint
+# every sample, and a tuple is built 3x faster (1.4 against 4-5 us for ten fields, loaded machine).
+class Target(NamedTuple):
     """The gaze target of one axis at one sample."""
 
     position: float  # phi_ref [rad]
@@ -212,8 +218,7 @@ class Target:
     age: float = 0.0
 
 
-@dataclass(frozen=True)
-class AxisState:
+class AxisState(NamedTuple):
     """State (estimate) of one axis at one sample instant."""
 
     position: float  # phi_hat [rad]
@@ -221,8 +226,7 @@ class AxisState:
     disturbance_torque: float = 0.0  # tau_d_hat of (12) [N m]
 
 
-@dataclass(frozen=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     """One sample's command and what produced it."""
 
     current: float  # command [A], within [-max_current, max_current], never NaN
@@ -308,7 +312,7 @@ def _soft_sign(value: float, width: float) -> float:
 
 
 def _finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
+    return all(map(math.isfinite, values))  # no generator: three calls a sample
 
 
 def _usable(model: AxisModel) -> AxisModel | None:
@@ -454,6 +458,9 @@ class HybridController:
         self._terminal_distance = cfg.terminal_braking_distance + _TERMINAL_NOISE_REACH * cfg.position_noise
         self._last_usable_model: AxisModel | None = None
         self._reference = ReferenceCurve(cfg.sample_time, cfg.saccade_threshold)
+        self._gains: tuple[AxisModel, float, StateSpaceGains] | None = None  # the pursuit gains of the last model
+        # The last target at rest: its position, the readable span and the aim there (rest_aim).
+        self._rest: tuple[float, ReadableSpan | None, Target] | None = None
 
     def reset(self) -> None:
         """Forget the hysteresis state, the last usable model and the target's curve (e.g. after a camera swap)."""
@@ -495,9 +502,14 @@ class HybridController:
         if not self._literal:
             self._reference.update(target)
             if target.rate == 0.0:  # at rest: where the encoder reads it best (class docstring)
+                rest = self._rest
+                if rest is None or rest[0] != target.position:  # a target holds for many samples
+                    rest = self._rest = (target.position, readable_span(target.position, self._count,
+                                                                        cfg.rest_tolerance),
+                                         Target(rest_aim(target.position, self._count, cfg.rest_tolerance)))
                 if self._refinement.enabled:
-                    self._span = readable_span(target.position, self._count, cfg.rest_tolerance)
-                target = Target(rest_aim(target.position, self._count, cfg.rest_tolerance))
+                    self._span = rest[1]
+                target = rest[2]
         out = self._control(target, state, model_used, torque_constant, max_current, previous_commands)
         if not _finite(out.current, out.sliding_variable, out.gain.value):
             return _safe_output(self._switch.saccade)
@@ -621,10 +633,21 @@ class HybridController:
             sample_time)
         return _current_for_acceleration(model, torque_constant, now.state, acceleration, sample_time)
 
+    def _pursuit_gains(self, model: AxisModel, torque_constant: float) -> StateSpaceGains:
+        """(18), (20), (21) for `model`: computed once per model object (a model holds for estimates_period samples)."""
+        cached = self._gains
+        if cached is not None and cached[0] is model and cached[1] == torque_constant:
+            return cached[2]
+        damping = self.config.damping
+        omega = natural_frequency(model.inertia, self._inertia_scale, damping)  # (21)
+        gains = state_space_gains(model, torque_constant, omega, damping)  # (18), (20)
+        self._gains = (model, torque_constant, gains)
+        return gains
+
     def _pursuit_current(self, now: _Situation, model: AxisModel, torque_constant: float) -> float:
         cfg = self.config
-        omega = natural_frequency(model.inertia, self._inertia_scale, cfg.damping)  # (21)
-        gains = state_space_gains(model, torque_constant, omega, cfg.damping)  # (18), (20)
+        gains = self._pursuit_gains(model, torque_constant)
+        omega = gains.natural_frequency
         if self._literal:
             coulomb_direction = _soft_sign(now.state.velocity, 0.0)  # sgn(phi_dot_hat) of (19)
         else:

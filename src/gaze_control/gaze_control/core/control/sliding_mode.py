@@ -12,7 +12,7 @@ brake along the line rather than chatter about it. Angles in rad, currents in A.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from gaze_control.core.model import AxisModel
 
@@ -27,8 +27,7 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class SwitchingGain:
+class SwitchingGain(NamedTuple):  # not a frozen dataclass: one a joint every sample, and a tuple is built 3x faster
     """The switching gain alpha and whether its floor was hit."""
 
     value: float  # alpha [rad/s^2]

@@ -1,13 +1,14 @@
 """State-space control of one axis, eqs. (17)-(21) of the paper (ROS-free); I_ff (9) is core.model's.
 
-Pure functions of the latest estimates: the gains are recomputed every sample, so a camera swap
-that changes J_hat changes the loop at once. Currents in A, angles in rad, SI throughout.
+Pure functions of the latest estimates: the controller computes the gains for every new model
+estimate (hybrid.HybridController), so a camera swap that changes J_hat changes the loop with it.
+Currents in A, angles in rad, SI throughout.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from gaze_control.core.model import AxisModel
 
@@ -19,8 +20,7 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class StateSpaceGains:
+class StateSpaceGains(NamedTuple):  # a tuple: built a joint every pursuit sample
     """The gains of the state-space law (18)-(21) for one model estimate."""
 
     natural_frequency: float  # omega_0 [rad/s]

@@ -46,6 +46,7 @@ import math
 from dataclasses import dataclass, replace
 from enum import Enum
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 
@@ -213,8 +214,7 @@ class KalmanStatus(Enum):
     UNINITIALIZED = "uninitialized"  # no valid position and model yet: the state is all zeros
 
 
-@dataclass(frozen=True)
-class StateEstimate:
+class StateEstimate(NamedTuple):  # not a frozen dataclass: two a sample, and a tuple is built 3x faster
     """The filter's estimate after one sample, with its diagnostics."""
 
     position: float  # phi_hat [rad]
@@ -466,7 +466,8 @@ class KalmanFilter:
         """One driver sample: index k, phi_k [rad], current over (t_{k-1}, t_k] [A], model estimate."""
         if self._last_index is not None and index <= self._last_index:
             status = KalmanStatus.REPEATED_SAMPLE if index == self._last_index else KalmanStatus.OUT_OF_ORDER
-            return replace(self._last_estimate, status=status, innovation=0.0, normalized_innovation=0.0, predictions=0)
+            return self._last_estimate._replace(status=status, innovation=0.0, normalized_innovation=0.0,
+                                                predictions=0)
         self._invalid_model = not self._accept_model(model)
         self._invalid_current = not math.isfinite(applied_current)
         current = self._current if self._invalid_current else applied_current
