@@ -513,16 +513,10 @@ class HybridController:
         out = self._control(target, state, model_used, torque_constant, max_current, previous_commands)
         if not _finite(out.current, out.sliding_variable, out.gain.value):
             return _safe_output(self._switch.saccade)
-        return ControlOutput(
-            current=max(-max_current, min(max_current, out.current)),
-            mode=out.law,
-            sliding_variable=out.sliding_variable,
-            alpha=out.gain.value,
-            saturated=abs(out.current) > max_current,
-            alpha_clamped=out.gain.clamped,
-            stale_model=stale,
-            fallback=False,
-        )
+        # In field order (current, mode, sliding_variable, alpha, saturated, alpha_clamped, stale_model,
+        # fallback), not by keyword: a NamedTuple's keywords take about three times as long.
+        return ControlOutput(max(-max_current, min(max_current, out.current)), out.law, out.sliding_variable,
+                             out.gain.value, abs(out.current) > max_current, out.gain.clamped, stale, False)
 
     def _control(
         self,
@@ -569,7 +563,9 @@ class HybridController:
             pulse = self._refinement.step(aim, span, state.position, model, torque_constant,
                                           self.config.sample_time, max_current)
         velocity = 0.0 if span is not None and self._refinement.settled else state.velocity
-        return now._replace(state=AxisState(aim, velocity, self._held_disturbance), position_error=0.0), pulse
+        held = _Situation(AxisState(aim, velocity, self._held_disturbance), now.target, 0.0, now.line_velocity,
+                          now.gain, now.acceleration)  # not _replace: 2-3x as long
+        return held, pulse
 
     def _situation(
         self,

@@ -651,15 +651,6 @@ class KalmanFilter:
         self, status: KalmanStatus, innovation: float = 0.0, normalized: float = 0.0, predictions: int = 0
     ) -> StateEstimate:
         position, velocity, disturbance, disturbance_rate = self._state
-        return StateEstimate(
-            position=position,
-            velocity=velocity,
-            disturbance_torque=disturbance,
-            disturbance_torque_rate=disturbance_rate,
-            status=status,
-            innovation=innovation,
-            normalized_innovation=normalized,
-            predictions=predictions,
-            invalid_current=self._invalid_current,
-            invalid_model=self._invalid_model,
-        )
+        # In field order, not by keyword: a NamedTuple's keywords took 4.1 against 1.5 us (two a sample).
+        return StateEstimate(position, velocity, disturbance, disturbance_rate, status, innovation, normalized,
+                             predictions, self._invalid_current, self._invalid_model)

@@ -191,7 +191,7 @@ class _EquationWindow:
     def summed(self) -> RegressionSample:
         """The sum of the equations (all `size` of them: call it on a full window)."""
         rows = self._regressors[self._next:self._next + self._size]  # oldest first
-        return RegressionSample(output=sum(self._outputs), regressor=np.add.reduce(rows, axis=0, initial=0.0))
+        return RegressionSample(sum(self._outputs), np.add.reduce(rows, axis=0, initial=0.0))
 
 
 class _Sample(NamedTuple):  # not a frozen dataclass: one per sample, and a tuple is built 3x faster

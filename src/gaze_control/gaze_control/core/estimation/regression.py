@@ -27,7 +27,7 @@ constraint set (rls.py).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -43,8 +43,7 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class RegressionSample:
+class RegressionSample(NamedTuple):  # a tuple, not a frozen dataclass: one every moving sample
     """One equation y = regressor . p of the per-inertia form of (7)."""
 
     output: float  # second difference of the position over T^2 [rad/s^2]
@@ -72,7 +71,7 @@ def regression_sample(
             -math.cos(before),
         ]
     )
-    return RegressionSample(output=output, regressor=regressor)
+    return RegressionSample(output, regressor)
 
 
 def theta_from_model(model: AxisModel, *, torque_constant: float, sample_time: float) -> np.ndarray:
