@@ -83,11 +83,13 @@ class LoopRecord:
     states: list[StateEstimate]
     in_flight: list[tuple[float, ...]]  # the commands sent but not yet acting at k [A]
     commands: list[float]  # computed at k [A]
+    true_positions: list[float]  # the axis' position at t_k [rad], what the encoder read
 
     def add(self, measured: float, applied: float, target: Target, state: StateEstimate,
-            in_flight: tuple[float, ...], command: float) -> None:
+            in_flight: tuple[float, ...], command: float, true_position: float) -> None:
         """Append sample k."""
         self.measured.append(measured)
+        self.true_positions.append(true_position)
         self.applied.append(applied)
         self.targets.append(target)
         self.states.append(state)
@@ -117,11 +119,11 @@ def run_loop(setup: LoopSetup, control: HybridConfig, references: Sequence[Targe
     estimator = ParameterEstimator(setup.estimator, sample_time=setup.sample_time) if estimated else None
     model, plant = setup.model, setup.axis.plant
     in_flight: deque[float] = deque([0.0] * control.delay_samples, maxlen=control.delay_samples)
-    record = LoopRecord([], [], [], [], [], [])
+    record = LoopRecord([], [], [], [], [], [], [])
     for k, target in enumerate(references):
         if torque_step is not None and k == torque_step[0]:
             axis.reconfigure(setup.axis.with_changes(plant=replace(setup.axis.plant, external_torque=torque_step[1])))
-        measured, applied = axis.measure(), axis.applied_current
+        measured, applied, true_position = axis.measure(), axis.applied_current, axis.position
         if estimator is not None:
             estimator.update(k, measured, applied)
             if k % setup.estimates_period == 0:
@@ -133,5 +135,5 @@ def run_loop(setup: LoopSetup, control: HybridConfig, references: Sequence[Targe
                                  max_current=setup.axis.max_current, previous_commands=sent)
         axis.advance(output.current)
         in_flight.append(output.current)
-        record.add(measured, applied, target, state, sent, output.current)
+        record.add(measured, applied, target, state, sent, output.current, true_position)
     return record

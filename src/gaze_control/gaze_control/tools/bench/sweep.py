@@ -130,6 +130,24 @@ window with the true model too; given the true path's shape the fit reached 0.13
 (the filter 0.145) and 0.10 over 48. A third (acceleration) offset, windows of 8-16, tau_d held or
 zeroed, friction by the free velocity's sign: 0.18-0.36 q. So the readings of the last few dozen
 samples cannot place the axis within 0.05-0.07 q without a stick-slip path model.
+How much any estimator could (ctrl16, tools.bench.landing_bound, core.analysis.landing_bound): the
+Cramer-Rao bound on the rest position from the readings of the true-state landing's last 40 / 80
+samples, the path known but for a position and velocity offset, is 0.10 / 0.065 q at 12 bits with
+2e-4 rad (0.19-0.21 / 0.11 q with an acceleration offset too), and a landing spread that much fails
+16-19 % of the saccades: item 1 is out of reach there for any estimator on this approach (1e-4 rad:
+0 %, the filter is what fails). The filter on the final approach (12 bits, 2e-4 rad, seeds 0-3, both
+plants, 10 and 30 deg): position error sd 0.12-0.16 q and velocity error sd 0.018 q a sample from 6
+counts out to rest, the axis resting 0.18 q rms from the middle (true state: 0.014 q); the 13-14
+bit fails are braking errors of the same filter (14 bits, 3c seed 1, +30: the filter 0.56 q behind
+at 1 q out, the axis 1.24 q past the aim, a far reading 16 ms later). Tried (ctrl16, not kept; 12
+bits, 2e-4 rad, seeds 0-3, both plants: 19 of 48 fail, 0.18 q rms at rest on 10 and 30 deg): a
+reading one count from the last taken as the boundary between them plus half the predicted move
+(variance move^2 / 12 + sigma^2) when the move is under a count 26 (0.24 q), and a flip against the
+motion as the boundary 28 (0.25 q): a flip the noise delays (2 sigma past the boundary, the old
+count read) is then taken as the axis at it, 0.5 q off; the truncated-Gaussian update (the reading
+as its count's interval, convolved with the noise; moment-matched ADF on every reading) on the
+present law 19 (0.18 q), quick judge 26 of 144 (25); the saccade law's current low-passed while
+unsaturated (half the step to the law's current each sample) 26 (0.22 q).
 """
 
 from __future__ import annotations
