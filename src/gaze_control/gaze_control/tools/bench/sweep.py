@@ -148,6 +148,18 @@ count read) is then taken as the axis at it, 0.5 q off; the truncated-Gaussian u
 as its count's interval, convolved with the noise; moment-matched ADF on every reading) on the
 present law 19 (0.18 q), quick judge 26 of 144 (25); the saccade law's current low-passed while
 unsaturated (half the step to the law's current each sample) 26 (0.22 q).
+What keeps the filter from the bound is the model error its process noise must cover (ctrl16, same
+cells, 8 seeds: 44 of 96 fail, 0.19 q rms at rest on 10 and 30 deg): on the true model 36 (0.19 q);
+on the true model with torque_noise / disturbance_noise 0.005 / 1 instead of 0.02 / 5 20 (0.11 q),
+0.002 / 0.2 17 (0.09 q), near the bound; on the estimator's model that Q fails more, 0.005 / 1 49
+(0.21 q), 0.002 / 0.2 62 (0.37 q). The estimates compensate each other (J_hat 1-2 % high at 12
+bits, tau_c_hat swinging 0-0.38 N m for 0.15 / 0.20): at 0.005 / 1 the true model with the
+estimated J 27 (0.15 q), with the estimated tau_c 43 (0.25 q), the estimated model with the true J
+67 (0.30 q), with the true tau_c 60 (0.33 q). The Q a quarter (torque) and a fifth (disturbance)
+only below 3 / 1.5 rad/s (the final approach), the estimator's model: 53 / 54 (0.23 / 0.21 q).
+So a landing near the bound wants a model good to about J's estimate error at the final
+approach's currents (a torque-gain error state in the filter, or an RLS that places tau_c at 12
+bits), then a process noise a quarter of today's.
 """
 
 from __future__ import annotations
