@@ -72,6 +72,24 @@ class Bench:
         spin_until(self.executor, lambda: publisher.get_subscription_count() >= count,
                    what=f"{count} subscriber(s) of {publisher.topic_name}")
 
+    def loop_estimates(self) -> Publisher:
+        """The loop's parameter estimates publisher (the stand-in's), matched."""
+        estimates = self.peers["parameter_estimator"].create_publisher(Float64MultiArray,
+                                                                       contract.PARAMETER_ESTIMATES, contract.LOOP_QOS)
+        self.matched(estimates)
+        return estimates
+
+    def intrude_unspun(self, kind: type, topic: str, count: Callable[[], int]) -> None:
+        """An intruder publishing `topic`, waited for until `count()` (the middleware's) is 2, without spinning.
+
+        The middleware matches on its own threads; no matched event of the node under test can run.
+        """
+        self.intruder.create_publisher(kind, topic, contract.LOOP_QOS)  # the node keeps it
+        deadline = time.monotonic() + 20.0
+        while count() < 2:
+            assert time.monotonic() < deadline, f"the intruder on {topic} matched by the node under test within 20 s"
+            time.sleep(0.005)
+
     def answered(self, sample: int) -> JointState:
         """Spin until the node under test published for `sample`; its message."""
         spin_until(self.executor, lambda: any(k == sample for k, _ in self.out), what=f"the answer to sample {sample}")
@@ -166,14 +184,8 @@ def test_the_first_message_of_a_new_publisher_of_parameter_estimates_is_refused(
     say 1 then. Here the executor is not spun between the match and the message, so it always would.
     """
     bench = controller_bench
-    estimates = bench.peers["parameter_estimator"].create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES,
-                                                                    contract.LOOP_QOS)
-    bench.matched(estimates)
-    bench.intruder.create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES, contract.LOOP_QOS)  # node-held
-    deadline = time.monotonic() + 20.0
-    while bench.tested._estimates.publishers.count() < 2:  # matched by the middleware's threads: nothing spins
-        assert time.monotonic() < deadline, "the intruder matched by the controller's subscription within 20 s"
-        time.sleep(0.005)
+    bench.loop_estimates()
+    bench.intrude_unspun(Float64MultiArray, contract.PARAMETER_ESTIMATES, bench.tested._estimates.publishers.count)
     message = contract.parameter_estimates_message({j: tuple(10 * v for v in MODEL) for j in JOINTS})
     models = bench.tested._estimates.models(serialize_message(message))
     assert all(math.isnan(v) for model in models.values() for v in model.as_tuple())
@@ -183,18 +195,12 @@ def test_the_first_message_of_a_new_publisher_of_parameter_estimates_is_refused(
 def test_the_model_taken_last_before_a_second_publisher_shows_is_given_up(controller_bench: Bench) -> None:
     """A newcomer's first message may come before the middleware counts it: while shared, the one before is used."""
     bench = controller_bench
-    estimates = bench.peers["parameter_estimator"].create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES,
-                                                                    contract.LOOP_QOS)
-    bench.matched(estimates)
+    bench.loop_estimates()
     own, wrong = ({j: tuple(scale * v for v in MODEL) for j in JOINTS} for scale in (1, 2))
     taken = bench.tested._estimates.models
     assert taken(serialize_message(contract.parameter_estimates_message(own)))["pan"].as_tuple() == MODEL
     assert taken(serialize_message(contract.parameter_estimates_message(wrong)))["pan"].inertia == 2 * MODEL[0]
-    bench.intruder.create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES, contract.LOOP_QOS)  # node-held
-    deadline = time.monotonic() + 20.0
-    while bench.tested._estimates.publishers.count() < 2:  # matched by the middleware's threads: nothing spins
-        assert time.monotonic() < deadline, "the intruder matched by the controller's subscription within 20 s"
-        time.sleep(0.005)
+    bench.intrude_unspun(Float64MultiArray, contract.PARAMETER_ESTIMATES, bench.tested._estimates.publishers.count)
     for _ in range(3):  # every message refused meanwhile, the model before the wrong one used
         models = taken(serialize_message(contract.parameter_estimates_message(own)))
         assert all(model.as_tuple() == MODEL for model in models.values())
@@ -203,9 +209,7 @@ def test_the_model_taken_last_before_a_second_publisher_shows_is_given_up(contro
 
 def test_a_model_that_jumps_is_taken_only_when_the_next_message_agrees(controller_bench: Bench) -> None:
     bench = controller_bench
-    estimates = bench.peers["parameter_estimator"].create_publisher(Float64MultiArray, contract.PARAMETER_ESTIMATES,
-                                                                    contract.LOOP_QOS)
-    bench.matched(estimates)
+    bench.loop_estimates()
 
     def inertia(scale: float) -> float:
         message = contract.parameter_estimates_message({j: tuple(scale * v for v in MODEL) for j in JOINTS})
@@ -226,11 +230,7 @@ def test_the_first_sample_of_a_new_publisher_of_state_estimates_is_refused(contr
     bench = controller_bench
     states = bench.peers["state_estimator"].create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)
     bench.matched(states)
-    bench.intruder.create_publisher(JointState, contract.STATE_ESTIMATE, contract.LOOP_QOS)  # node-held
-    deadline = time.monotonic() + 20.0
-    while bench.tested._input.publishers < 2:  # matched by the middleware's threads: nothing spins
-        assert time.monotonic() < deadline, "the intruder matched by the controller's subscription within 20 s"
-        time.sleep(0.005)
+    bench.intrude_unspun(JointState, contract.STATE_ESTIMATE, lambda: bench.tested._input.publishers)
     assert bench.tested._input.admit(0, JOINTS) == frozenset()
     assert bench.tested._input.foreign == 1
 
