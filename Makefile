@@ -20,8 +20,14 @@ $(STAMP): requirements.txt $(foreach p,$(PACKAGES),$(p)/setup.py)
 demo: $(STAMP)
 	$(VPY) -m gaze_control.tools.demo
 
+# The tests on TEST_WORKERS processes (pytest-xdist; each test claims its own ROS domain), then
+# those marked `alone` (judged on real-time timing) one at a time; the status is the first failure's.
+TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(VPY) -m pytest -q test
+	status=0; \
+	$(VPY) -m pytest -q -n $(TEST_WORKERS) --dist worksteal -m "not alone" test || status=1; \
+	$(VPY) -m pytest -q -m alone test || status=1; \
+	exit $$status
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src test

@@ -105,6 +105,7 @@ def test_bringup_steers_the_head_to_a_target_and_stops_cleanly_on_ctrl_c(
         assert "stopped gaze_head (0)" in text
 
 
+@pytest.mark.alone  # "no overrun fault in a quiet run": not beside another test's loop
 def test_the_default_real_time_bringup_reaches_a_target_from_another_process_without_overrun(
         ros_context, child_env, tmp_path) -> None:  # noqa: ANN001
     process, log = start_bringup(tmp_path, child_env, "--params", str(CONFIG / "suite.yaml"))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import faulthandler
 import math
 import signal
 import subprocess
@@ -60,6 +61,21 @@ def test_a_sigterm_ends_the_run_at_the_next_spin_once() -> None:
         faults.Harness._spin(harness, lambda: None)  # type: ignore[arg-type]
     assert stop.value.code == 128 + signal.SIGTERM
     faults.Harness._spin(harness, lambda: None)  # type: ignore[arg-type]  # the stop on the way out spins on
+    faulthandler.cancel_dump_traceback_later()  # the watchdog it armed would end this test run
+
+
+def test_a_way_out_that_stalls_after_a_sigterm_is_ended_with_every_threads_stack() -> None:
+    # Once a run sat idle for 5 min after a `timeout`'s SIGTERM; now the C watchdog ends it.
+    stalls = ("import os, signal, time\n"
+              "from gaze_control.tools import faults\n"
+              "faults._TERMINATE_GRACE = 0.5\n"
+              "signal.signal(signal.SIGTERM, faults._on_terminate)\n"
+              "os.kill(os.getpid(), signal.SIGTERM)\n"
+              "time.sleep(60)\n")  # a stall that never reaches the harness's next spin
+    result = subprocess.run([sys.executable, "-c", stalls], capture_output=True, text=True, timeout=30)
+    assert result.returncode == 1, result.stderr
+    assert "Timeout (0:00:00.500000)!" in result.stderr  # faulthandler's report
+    assert 'File "<string>", line 6 in <module>' in result.stderr  # where it stalled: the sleep
 
 
 def test_the_supervisor_wakes_when_a_child_ends_and_names_it() -> None:

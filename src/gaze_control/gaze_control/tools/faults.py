@@ -24,6 +24,7 @@ code is 1 when a case broke its rule. --quick runs the cases `make test` runs to
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import fcntl
 import math
 import os
@@ -71,7 +72,7 @@ from gaze_control.tools.processes import child_environment
 from gaze_msgs_py import contract, vision_contract
 from gaze_msgs_py.contract import JOINTS, GazeTarget
 from gaze_msgs_py.errors import InvalidMessage
-from gaze_msgs_py.runtime import make_executor, request_normal_scheduling
+from gaze_msgs_py.runtime import make_executor, request_normal_scheduling, signal_on_parent_death
 from gaze_sim.schema import load_values
 
 REPO = Path(__file__).resolve().parents[4]
@@ -140,6 +141,12 @@ def interrupt(process: subprocess.Popen[bytes], timeout: float) -> None:
             process.wait()
 
 
+def _end_with_us() -> None:
+    """A bring-up's `preexec_fn`: normal scheduling, and SIGINT (its orderly stop) should this tool end first."""
+    request_normal_scheduling()
+    signal_on_parent_death(signal.SIGINT)
+
+
 # Each child as gaze-bringup prints it: "name (pid N)" or "name [nodes] (pid N)", and when started
 # again "started name again (pid N)" (its death reads "name exited with code C, pid N").
 _PID = re.compile(r"started (\w+) again \(pid (\d+)\)|(\w+)(?: \[[^\]]*\])? \(pid (\d+)\)")
@@ -155,7 +162,7 @@ class Bringup:
         with self.log.open("w") as out:
             # Not at the monitor's priority (monitor_priority): the nodes choose their own.
             self.process = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=child_environment(),
-                                            preexec_fn=request_normal_scheduling)
+                                            preexec_fn=_end_with_us)
 
     def text(self) -> str:
         """What the bring-up printed so far."""
@@ -229,7 +236,7 @@ class Record:
                 "--priority", str(RECORDER_PRIORITY), "--topics", *(contract.topic(name) for name in _TICKED)]
         with self.log.open("w") as out:
             self.process = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=child_environment(),
-                                            preexec_fn=request_normal_scheduling)
+                                            preexec_fn=_end_with_us)
 
     def recording(self) -> bool:
         """Whether it has opened its bag and listens."""
@@ -1753,14 +1760,21 @@ def _merged(old: str, new: str) -> str:
 
 
 _TERMINATED: list[int] = []  # a SIGTERM that came and is not yet acted on
+# How long the way out after a SIGTERM may take: a bring-up's stop (interrupt: up to 30 s) and the
+# case's teardown. Once, a run sat idle 5 min after a `timeout`'s SIGTERM, where is not known.
+_TERMINATE_GRACE = 60.0  # s
 
 
 def _on_terminate(signum: int, frame: object) -> None:
     """SIGTERM unwinds like Ctrl-C at the harness's next spin, so that the case's suite is stopped on the way out.
 
     Not raised here: raised in a callback inside rclpy's events executor, a SystemExit was
-    swallowed there (a `timeout 90` ran on for 12 minutes).
+    swallowed there (a `timeout 90` ran on for 12 minutes). Should the way out stall, faulthandler's
+    C watchdog (it needs no GIL, which a DDS deadlock may hold) prints every thread's stack and ends
+    the process after _TERMINATE_GRACE; the bring-ups it started get SIGINT then (_end_with_us).
     """
+    if not _TERMINATED:
+        faulthandler.dump_traceback_later(_TERMINATE_GRACE, exit=True)
     _TERMINATED.append(signum)
 
 
