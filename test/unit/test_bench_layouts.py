@@ -51,6 +51,6 @@ def run(late: int, ticks: int, lacks: int) -> RunResult:
 
 
 def test_a_bag_that_lacks_samples_says_so_and_many_lacking_give_no_late_rate() -> None:
-    assert _bag_late(run(12, 60_000, 0)) == "12 of 60000 (0.0002)"
-    assert _bag_late(run(12, 60_000, 5)) == "12 of 60000 (0.0002), bag lacks 5 samples"
+    assert _bag_late(run(12, 60_000, 0)) == "12 of 60000 (0.02 %)"
+    assert _bag_late(run(12, 60_000, 5)) == "12 of 60000 (0.02 %), bag lacks 5 samples"
     assert _bag_late(run(9_000, 16_000, 44_000)) == "bag lacks 44000 samples: no late rate"

@@ -295,6 +295,11 @@ def _ms(value: float) -> str:
     return f"{value * 1e3:.2f}"
 
 
+def _percent(share: float) -> str:
+    """A share as the issue states its targets (at most 0.1 % late)."""
+    return f"{100.0 * share:.2f} %"
+
+
 # A bag lacking more of its samples than this (of the ticks it judged) gives no late rate.
 LACKING_LIMIT = 0.001
 
@@ -304,7 +309,7 @@ def _bag_late(run: RunResult) -> str:
 
     A few lost bound the rate (at most that many of the late are the recorder's); many make it meaningless.
     """
-    counted = f"{run.bag.late} of {run.bag.ticks} ({run.bag.late_rate:.4f})"
+    counted = f"{run.bag.late} of {run.bag.ticks} ({_percent(run.bag.late_rate)})"
     if not run.bag_lacks:
         return counted
     if run.bag_lacks > LACKING_LIMIT * max(run.bag.ticks, 1):
@@ -322,7 +327,7 @@ def table(results: Sequence[RunResult]) -> str:
         b, d = r.bag, r.driver.timing
         lines.append(
             f"| {r.layout} | {r.mode} | {b.ticks_per_second:.0f} / {d.ticks_per_second:.0f} | {_bag_late(r)} | "
-            f"{d.late} of {d.ticks} ({d.late_rate:.4f}) | "
+            f"{d.late} of {d.ticks} ({_percent(d.late_rate)}) | "
             f"{_ms(b.latency_p50)} / {_ms(b.latency_p99)} / {_ms(b.latency_max)}; "
             f"{_ms(d.latency_p50)} / {_ms(d.latency_p99)} / {_ms(d.latency_max)} | "
             f"{r.driver.get('overrun_fault')} | {r.driver.get('dropped_ticks')} | {_ms(r.driver.cpu_per_tick)} | "
