@@ -123,6 +123,29 @@ def test_the_default_real_time_bringup_reaches_a_target_from_another_process_wit
     assert "stopped gaze_head (0)" in text
 
 
+def test_cpus_kept_awake_get_a_sched_idle_busy_process_each_that_ends_with_the_bringup(
+        ros_context, child_env, tmp_path) -> None:  # noqa: ANN001
+    process, log = start_bringup(tmp_path, child_env, "--params", str(CONFIG / "suite.yaml"), "--keep-cpus-awake")
+    try:
+        line = wait_for_log(log, r"keeping CPUs ([\d, ]+) awake .*: pids ([\d, ]+)\)", process)
+        cpus, pids = ([int(n) for n in group.split(", ")] for group in line.groups())
+        assert cpus == sorted(os.sched_getaffinity(0)) and len(pids) == len(cpus)
+        for cpu, pid in zip(cpus, pids, strict=True):
+            assert os.sched_getscheduler(pid) == os.SCHED_IDLE and os.sched_getaffinity(pid) == {cpu}
+        steer_head(ros_context, 0.1)  # the loop runs beside them
+    finally:
+        assert interrupt(process, log) == 0, log.read_text()
+    assert not any(alive(pid) for pid in pids)
+    assert "stopped gaze_head (0), gaze_head_aux (0)" in log.read_text()
+
+
+def test_cpus_are_kept_awake_in_real_time_only() -> None:
+    result = subprocess.run([*BRINGUP, "--lockstep", "--keep-cpus-awake"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "--keep-cpus-awake: real time only, with child processes (not with --lockstep or --in-process)" \
+        in result.stderr
+
+
 def test_the_isolated_layout_starts_one_process_per_node_and_stops_cleanly(
         ros_context, child_env, tmp_path) -> None:  # noqa: ANN001
     process, log = start_bringup(tmp_path, child_env, "--params", str(CONFIG / "suite.yaml"), "--isolated")

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import math
+import os
+import time
+from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-from gaze_control.tools.bench.layouts import DRIVER_STATUS, DriverView, RunResult, _bag_late
+from gaze_control.tools.bench.layouts import DRIVER_STATUS, DriverView, RunResult, _bag_late, node_processes_cpu
+from gaze_control.tools.processes import keep_cpus_awake
 from gaze_msgs_py import contract
 from gaze_msgs_py.loop_timing import LoopTiming, TimingTally
 
@@ -54,3 +58,25 @@ def test_a_bag_that_lacks_samples_says_so_and_many_lacking_give_no_late_rate() -
     assert _bag_late(run(12, 60_000, 0)) == "12 of 60000 (0.02 %)"
     assert _bag_late(run(12, 60_000, 5)) == "12 of 60000 (0.02 %), bag lacks 5 samples"
     assert _bag_late(run(9_000, 16_000, 44_000)) == "bag lacks 44000 samples: no late rate"
+
+
+def test_the_node_processes_cpu_leaves_out_the_busy_processes_that_keep_cpus_awake() -> None:
+    # They burn whatever the nodes leave: counted, the CPU per tick read 1.55 ms instead of 1.0.
+    cpu = sorted(os.sched_getaffinity(0))[0]
+    before = node_processes_cpu(os.getpid())
+    (awake,) = keep_cpus_awake([cpu])
+    try:
+        deadline = time.monotonic() + 30.0
+        while _cpu_seconds(awake.process.pid) < 0.3:  # it has run a while, whatever the load
+            assert time.monotonic() < deadline, "the busy process got no 0.3 s of CPU in 30 s"
+            time.sleep(0.05)
+        assert os.sched_getscheduler(awake.process.pid) == os.SCHED_IDLE
+        assert node_processes_cpu(os.getpid()) - before < 0.1
+    finally:
+        awake.process.kill()
+        awake.process.wait()
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")

@@ -2,7 +2,7 @@
 
     gaze-bringup --params config/head_3c.yaml [--params more.yaml ...] [--lockstep] [--respawn]
                  [--layout composed|single|isolated | --isolated | --in-process] [--namespace left_head]
-                 [--without-driver]
+                 [--without-driver] [--keep-cpus-awake]
 
 Where the nodes run (each stays its own node, with its name and `--ros-args --params-file FILE
 ...`, later files overriding earlier ones):
@@ -37,7 +37,8 @@ with the bring-up however it ends (SIGKILL included). Every node runs in the hea
 so several heads share a ROS domain. Where a driver already publishes the joint states of this
 namespace on this ROS domain, the bring-up refuses to start a second one; another namespace's
 driver is another head. `--without-driver` leaves the driver out: it runs elsewhere, e.g. several
-heads' drivers on one lockstep clock (`python -m gaze_sim.heads`).
+heads' drivers on one lockstep clock (`python -m gaze_sim.heads`). `--keep-cpus-awake` (real
+time) keeps every CPU from idling with a busy SCHED_IDLE process on each (processes.keep_cpus_awake).
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ from gaze_control.tools.processes import (
     Child,
     exit_description,
     first_exited,
+    keep_cpus_awake,
     start_child,
     stop_children,
     wait_for_exit,
@@ -272,11 +274,20 @@ class StopSignals:
                  "(the driver last)\n".encode())
 
 
-def supervise(suite: Suite, respawn: bool = False, signals: StopSignals | None = None) -> int:
-    """Start the suite's processes and watch them until one dies (for good) or we are stopped; the exit status."""
+def supervise(suite: Suite, respawn: bool = False, signals: StopSignals | None = None,
+              awake_cpus: Sequence[int] = ()) -> int:
+    """Start the suite's processes and watch them until one dies (for good) or we are stopped; the exit status.
+
+    `awake_cpus`: CPUs kept from idling meanwhile (processes.keep_cpus_awake).
+    """
     signals = signals or StopSignals()
     status = 0
+    awake: list[Child] = []
     try:  # one try from the first child on: a stop during the start stops those started
+        if awake_cpus:
+            awake = keep_cpus_awake(awake_cpus)
+            print(f"gaze-bringup: keeping CPUs {', '.join(map(str, awake_cpus))} awake (a SCHED_IDLE busy process "
+                  f"on each: pids {', '.join(str(child.process.pid) for child in awake)})", flush=True)
         suite.start()
         mode = "lockstep" if suite.lockstep else "real time"
         print(f"gaze-bringup: started {suite.describe()} ({mode}, layout {suite.layout}) in namespace "
@@ -306,6 +317,9 @@ def supervise(suite: Suite, respawn: bool = False, signals: StopSignals | None =
     finally:
         signals.stopping = True
         codes = suite.stop()
+        for child in awake:
+            child.process.kill()
+            child.process.wait()
     print("gaze-bringup: stopped " + ", ".join(f"{n} ({c})" for n, c in codes.items()), flush=True)
     return status
 
@@ -345,9 +359,15 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--realtime-priority", type=fifo_priority, default=DEFAULT_PRIORITY, metavar="N",
                         help=f"real time only: SCHED_FIFO priority of the node processes where permitted (default "
                         f"{DEFAULT_PRIORITY}; 0: normal scheduling). Lockstep always runs with normal scheduling")
+    parser.add_argument("--keep-cpus-awake", action="store_true",
+                        help="real time only: a busy process at SCHED_IDLE on each CPU, so that none idles (on a "
+                        "virtual machine an idle CPU halts, and the loop woken there starts late); it yields to "
+                        "every other task, but the CPUs read 100 %% busy")
     parser.add_argument("--cpus", default="", metavar="N,...",
                         help="with --in-process: run on these CPUs only (a container's, given by its bring-up)")
     options = parser.parse_args(argv)
+    if options.keep_cpus_awake and (options.lockstep or options.in_process):
+        parser.error("--keep-cpus-awake: real time only, with child processes (not with --lockstep or --in-process)")
     for path in options.params:
         if not path.is_file():
             parser.error(f"--params {path}: no such file")
@@ -392,7 +412,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         refused = _look_for_a_driver(entries, params, options.namespace)
         return refused if refused is not None else supervise(
             Suite(params, options.lockstep, options.executor, entries, layout=options.layout, priority=priority,
-                  namespace=options.namespace), options.respawn, signals)
+                  namespace=options.namespace), options.respawn, signals,
+            awake_cpus=sorted(os.sched_getaffinity(0)) if options.keep_cpus_awake else ())
     except KeyboardInterrupt:  # supervise lets none out once it starts a child
         print("gaze-bringup: stopped before starting any node", flush=True)
         return 0

@@ -11,6 +11,7 @@ import time
 from collections.abc import Mapping, Sequence
 from contextlib import suppress
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 from gaze_msgs_py.discovery import use_short_lease
@@ -76,6 +77,31 @@ def start_child(name: str, argv: Sequence[str], env: Mapping[str, str] | None = 
     process = subprocess.Popen(list(argv), env=environment, start_new_session=True,
                                preexec_fn=lambda: _in_child(supervisor, start_priority))
     return Child(name, process)
+
+
+# What keeps a CPU awake: a busy loop, at SCHED_IDLE (it runs only when nothing else on its CPU wants to).
+_BUSY_LOOP = "while True:\n    pass\n"
+
+
+def keep_cpus_awake(cpus: Sequence[int]) -> list[Child]:
+    """A busy SCHED_IDLE process on each of `cpus`, dying with us: none of those CPUs ever idles.
+
+    On a virtual machine an idle CPU halts (an exit to the hypervisor) and a 1 kHz loop woken
+    there starts late and with cold caches; every other task, of any policy, preempts these at once.
+    """
+    supervisor = os.getpid()
+    return [Child(f"awake-cpu{cpu}", subprocess.Popen(
+        [sys.executable, "-S", "-c", _BUSY_LOOP], env=child_environment(), start_new_session=True,
+        preexec_fn=partial(_awake_child, supervisor, cpu))) for cpu in cpus]
+
+
+def _awake_child(supervisor: int, cpu: int) -> None:
+    """In the forked child of keep_cpus_awake: die with the supervisor, on `cpu` only, at SCHED_IDLE."""
+    signal_on_parent_death(signal.SIGKILL)
+    if os.getppid() != supervisor:
+        os._exit(1)
+    os.sched_setaffinity(0, {cpu})
+    os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
 
 
 def _in_child(supervisor: int, start_priority: int) -> None:

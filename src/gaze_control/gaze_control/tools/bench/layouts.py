@@ -160,11 +160,16 @@ class CommanderGate:
 
 
 def node_processes_cpu(bringup: int) -> float:
-    """CPU time [s] the node processes of a bring-up (its children) have used so far; NaN without /proc."""
+    """CPU time [s] the node processes of a bring-up (its children) have used so far; NaN without /proc.
+
+    Not its SCHED_IDLE children (`--keep-cpus-awake`): they only burn what the others leave.
+    """
     total = 0
     try:
         children = Path(f"/proc/{bringup}/task/{bringup}/children").read_text().split()
         for child in children:
+            if os.sched_getscheduler(int(child)) == os.SCHED_IDLE:
+                continue
             fields = Path(f"/proc/{child}/stat").read_text().rpartition(")")[2].split()
             total += int(fields[11]) + int(fields[12])  # utime, stime [clock ticks]
     except (OSError, IndexError, ValueError):
@@ -337,9 +342,11 @@ def table(results: Sequence[RunResult]) -> str:
 
 def layout_runs(seconds: float, lockstep_seconds: float, work: Path,
                 layouts: dict[str, list[str]] | None = None) -> list[RunResult]:
-    """Every layout in real time for `seconds`, then in lockstep for `lockstep_seconds` of sim time."""
+    """Every layout in real time for `seconds`, then in lockstep for `lockstep_seconds` of sim time (0: none)."""
     layouts = LAYOUTS if layouts is None else layouts
     results = [run_layout(name, args, seconds, work) for name, args in layouts.items()]
+    if lockstep_seconds <= 0.0:
+        return results
     return results + [run_layout(name, args, lockstep_seconds, work, lockstep=True) for name, args in layouts.items()]
 
 
@@ -363,7 +370,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m gaze_control.tools.bench.layouts",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="sim time (about wall time) of each real-time run")
-    parser.add_argument("--lockstep-seconds", type=float, default=10.0, help="sim time of each lockstep run")
+    parser.add_argument("--lockstep-seconds", type=float, default=10.0,
+                        help="sim time of each lockstep run (0: no lockstep runs)")
     parser.add_argument("--layout", action="append", metavar="NAME=ARGS",
                         help="a layout as NAME=bring-up args (repeat); default: " + ", ".join(LAYOUTS))
     parser.add_argument("--out", type=Path, help="keep the bags here")
