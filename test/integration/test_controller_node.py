@@ -233,3 +233,18 @@ def test_state_estimates_are_refused_while_a_second_node_publishes_them(ros_cont
         loop.sample(2)  # one publisher again: the loop goes on
     finally:
         loop.close()
+
+
+def test_in_lockstep_the_loop_topics_writers_keep_the_recorder_window(ros_context) -> None:  # noqa: ANN001
+    # controller_mode is not stamped, so no recorder acknowledges it: with a history of 10 a recorder
+    # slowed by a parallel test lost 43 of its 2,000 samples while the loop ran up to its window ahead.
+    for lockstep, depth in ((True, contract.LOCKSTEP_LOOP_QOS.depth), (False, contract.LOOP_QOS.depth)):
+        controller = GazeController(context=ros_context,
+                                    cli_args=["--ros-args", "--params-file", str(CONFIG / "suite.yaml")],
+                                    parameter_overrides=[Parameter("lockstep", value=lockstep)])
+        try:
+            depths = {p.topic_name: p.qos_profile.depth for p in controller.publishers}
+            assert depths[f"{contract.DEFAULT_NAMESPACE}/{contract.CURRENT_COMMAND}"] == depth
+            assert depths[f"{contract.DEFAULT_NAMESPACE}/{contract.CONTROLLER_MODE}"] == depth
+        finally:
+            controller.destroy_node()

@@ -164,17 +164,19 @@ def _record(bag: Path, env: dict[str, str], *options: str) -> tuple[subprocess.P
 
 def test_the_recorder_acknowledges_nothing_until_it_has_heard_a_publisher_of_each_stamped_topic(
         ros_context: Context, child_env: dict[str, str], tmp_path: Path) -> None:
-    """Joint states written and no publisher of current_command: no acknowledgement (for 1 s of its 4).
+    """Joint states written and no publisher of current_command: no acknowledgement (for 1 s of its 30).
 
     A command publisher appears: its samples come, and with them the acknowledgement of both topics.
+    The match timeout is 30 s, not the default 4: the new publisher's discovery took over 3 s at
+    times (a discovery message repaired at Fast DDS's heartbeat), and the recorder gave up on it.
     """
     stand_ins = StandIns(ros_context)
-    recorder, log = _record(tmp_path / "bag", child_env)
+    recorder, log = _record(tmp_path / "bag", child_env, "--match-timeout", "30")
     try:
         spin_until(stand_ins.executor, lambda: stand_ins.states.get_subscription_count() > 0, timeout=30.0,
                    what="the recorder's joint_states reader")
         stand_ins.publish(stand_ins.states, _states, range(8))
-        # Absent by design for MATCH_TIMEOUT (4 s); before the fix the acknowledgement came within milliseconds.
+        # Absent by design for the match timeout; before the fix the acknowledgement came within milliseconds.
         waited = stand_ins.node.get_clock().now()
         while (stand_ins.node.get_clock().now() - waited).nanoseconds < 1e9 and not stand_ins.acks:
             stand_ins.executor.spin_once(timeout_sec=0.05)

@@ -12,6 +12,7 @@ from rclpy.executors import Executor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from gaze_msgs_py import contract
 from gaze_msgs_py.loop_timing import TimingCounters
 from gaze_msgs_py.parameters import Value
 from gaze_msgs_py.runtime import make_executor
@@ -367,3 +368,14 @@ def test_real_time_ticks_a_few_behind_the_schedule_wait_for_their_commands_and_m
         assert sim.tick == before + 5
     finally:
         tear_down(sim, commander, spinner)
+
+
+def test_in_lockstep_the_clock_writer_keeps_the_recorder_window(ros_context: Context) -> None:
+    # A recorder slowed by a parallel test lost 4 of 200 clocks with a history of 1: the loop ran
+    # up to RECORDER_WINDOW ticks ahead of its acknowledgement, several clock periods.
+    for lockstep, depth in ((True, contract.LOCKSTEP_LOOP_QOS.depth), (False, contract.CLOCK_QOS.depth)):
+        sim = GazeSim(context=ros_context, cli_args=PARAMS, parameter_overrides=[Parameter("lockstep", value=lockstep)])
+        try:
+            assert {p.topic_name: p.qos_profile.depth for p in sim.publishers}[contract.CLOCK] == depth
+        finally:
+            sim.destroy_node()

@@ -100,6 +100,10 @@ TARGET_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
+# Lockstep: the driver's clock writer keeps as much as the loop's writers, for a recorder behind by
+# up to the simulator's window (a slowed recorder lost 4 of 200 clocks with a depth of 1).
+LOCKSTEP_CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_LOOP_QOS.depth,
+                                reliability=ReliabilityPolicy.RELIABLE)
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
 # Events come in bursts (a saccade of both joints); a volatile reader matches `ros2 topic echo`.
 EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -198,8 +202,17 @@ def topic_type(name: str) -> type:
 
 
 def loop_writer_qos(lockstep: bool) -> QoSProfile:
-    """The QoS of a writer of a stamped loop topic (joint_states, state_estimate, current_command)."""
+    """The QoS of a writer of a loop topic (joint_states, state_estimate, current_command, controller_mode).
+
+    controller_mode is not stamped, so no recorder acknowledges it, but in lockstep its samples
+    are as many as the stamped ones': with LOOP_QOS's 10 a slowed recorder lost 43 of 2,000.
+    """
     return LOCKSTEP_LOOP_QOS if lockstep else LOOP_QOS
+
+
+def clock_writer_qos(lockstep: bool) -> QoSProfile:
+    """The QoS of the driver's /clock writer (LOCKSTEP_CLOCK_QOS in lockstep)."""
+    return LOCKSTEP_CLOCK_QOS if lockstep else CLOCK_QOS
 
 
 def topic_qos(name: str) -> QoSProfile:

@@ -153,7 +153,8 @@ class GazeSim(Node):
         self._warn_late = ThrottledWarning(self.get_logger())
 
         # In a tick group the first head's driver publishes the one /clock of all.
-        self._clock_pub = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS) if owns_clock else None
+        self._clock_pub = self.create_publisher(Clock, contract.CLOCK, contract.clock_writer_qos(self._lockstep)) \
+            if owns_clock else None
         self._state_pub = self.create_publisher(JointState, contract.JOINT_STATES,
                                                 contract.loop_writer_qos(self._lockstep))
         self._publish_state = raw_publish(self._state_pub)
