@@ -9,7 +9,14 @@ from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-from gaze_control.tools.bench.layouts import DRIVER_STATUS, DriverView, RunResult, _bag_late, node_processes_cpu
+from gaze_control.tools.bench.layouts import (
+    DRIVER_STATUS,
+    DriverView,
+    RunResult,
+    _bag_late,
+    cpu_seconds,
+    node_processes_cpu,
+)
 from gaze_control.tools.processes import keep_cpus_awake
 from gaze_msgs_py import contract
 from gaze_msgs_py.loop_timing import LoopTiming, TimingTally
@@ -67,7 +74,7 @@ def test_the_node_processes_cpu_leaves_out_the_busy_processes_that_keep_cpus_awa
     (awake,) = keep_cpus_awake([cpu])
     try:
         deadline = time.monotonic() + 30.0
-        while _cpu_seconds(awake.process.pid) < 0.3:  # it has run a while, whatever the load
+        while cpu_seconds(Path(f"/proc/{awake.process.pid}/stat")) < 0.3:  # it has run a while, whatever the load
             assert time.monotonic() < deadline, "the busy process got no 0.3 s of CPU in 30 s"
             time.sleep(0.05)
         assert os.sched_getscheduler(awake.process.pid) == os.SCHED_IDLE
@@ -75,8 +82,3 @@ def test_the_node_processes_cpu_leaves_out_the_busy_processes_that_keep_cpus_awa
     finally:
         awake.process.kill()
         awake.process.wait()
-
-
-def _cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")

@@ -159,22 +159,26 @@ class CommanderGate:
         self._probe = self._gate = None
 
 
+def cpu_seconds(stat: Path) -> float:
+    """The CPU time [s] (user and system) of a process or thread so far, from its /proc `stat` file."""
+    fields = stat.read_text().rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime [clock ticks]
+
+
 def node_processes_cpu(bringup: int) -> float:
     """CPU time [s] the node processes of a bring-up (its children) have used so far; NaN without /proc.
 
     Not its SCHED_IDLE children (`--keep-cpus-awake`): they only burn what the others leave.
     """
-    total = 0
+    total = 0.0
     try:
         children = Path(f"/proc/{bringup}/task/{bringup}/children").read_text().split()
         for child in children:
-            if os.sched_getscheduler(int(child)) == os.SCHED_IDLE:
-                continue
-            fields = Path(f"/proc/{child}/stat").read_text().rpartition(")")[2].split()
-            total += int(fields[11]) + int(fields[12])  # utime, stime [clock ticks]
+            if os.sched_getscheduler(int(child)) != os.SCHED_IDLE:
+                total += cpu_seconds(Path(f"/proc/{child}/stat"))
     except (OSError, IndexError, ValueError):
         return math.nan
-    return total / os.sysconf("SC_CLK_TCK")
+    return total
 
 
 @dataclass

@@ -25,7 +25,7 @@ from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
 
-from gaze_control.tools.bench.layouts import LAYOUTS, RunResult, run_layout, table
+from gaze_control.tools.bench.layouts import LAYOUTS, RunResult, cpu_seconds, run_layout, table
 from gaze_control.tools.bench.settings import load_average
 from gaze_msgs_py.errors import GazeError
 
@@ -67,7 +67,6 @@ def _thread_kind(comm: str) -> str:
 def snapshot(own: int) -> Snapshot:
     """The CPU time so far of each (process, thread kind) below this process, now."""
     totals: dict[tuple[str, str], float] = defaultdict(float)
-    clock_tick = os.sysconf("SC_CLK_TCK")
     for pid in _descendants(own):
         try:
             label = _label(pid, own)
@@ -75,8 +74,7 @@ def snapshot(own: int) -> Snapshot:
                 continue  # the supervisor: asleep while the suite runs
             for task in Path(f"/proc/{pid}/task").iterdir():
                 comm = (task / "comm").read_text().strip()
-                fields = (task / "stat").read_text().rpartition(")")[2].split()
-                totals[(label, _thread_kind(comm))] += (int(fields[11]) + int(fields[12])) / clock_tick
+                totals[(label, _thread_kind(comm))] += cpu_seconds(task / "stat")
         except (OSError, IndexError, ValueError):
             continue  # ended meanwhile
     return time.monotonic(), dict(totals)
