@@ -67,10 +67,9 @@ class GazeController(Node):
         self._models: Models = {}
         self._stopped = False
 
-        self._command_pub = self.create_publisher(JointState, contract.CURRENT_COMMAND,
-                                                  contract.loop_writer_qos(bool(self._values["lockstep"])))
-        self._mode_pub = self.create_publisher(Int8MultiArray, contract.CONTROLLER_MODE,
-                                               contract.loop_writer_qos(bool(self._values["lockstep"])))
+        writer_qos = contract.loop_writer_qos(bool(self._values["lockstep"]))
+        self._command_pub = self.create_publisher(JointState, contract.CURRENT_COMMAND, writer_qos)
+        self._mode_pub = self.create_publisher(Int8MultiArray, contract.CONTROLLER_MODE, writer_qos)
         self._publish_command, self._publish_mode = raw_publish(self._command_pub), raw_publish(self._mode_pub)
         self._mode_msgs: dict[tuple[ActiveLaw, ...], bytes] = {}  # one per combination of modes, serialized once
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.DIAGNOSTICS_QOS)

@@ -142,7 +142,10 @@ def interrupt(process: subprocess.Popen[bytes], timeout: float) -> None:
 
 
 def _end_with_us() -> None:
-    """A bring-up's `preexec_fn`: normal scheduling, and SIGINT (its orderly stop) should this tool end first."""
+    """A bring-up's or recorder's `preexec_fn`: normal scheduling, and SIGINT should this tool end first.
+
+    SIGINT is their orderly stop: the head at 0 A, the bag closed.
+    """
     request_normal_scheduling()
     signal_on_parent_death(signal.SIGINT)
 
@@ -1771,7 +1774,7 @@ def _on_terminate(signum: int, frame: object) -> None:
     Not raised here: raised in a callback inside rclpy's events executor, a SystemExit was
     swallowed there (a `timeout 90` ran on for 12 minutes). Should the way out stall, faulthandler's
     C watchdog (it needs no GIL, which a DDS deadlock may hold) prints every thread's stack and ends
-    the process after _TERMINATE_GRACE; the bring-ups it started get SIGINT then (_end_with_us).
+    the process after _TERMINATE_GRACE; the bring-ups and recorders it started get SIGINT then (_end_with_us).
     """
     if not _TERMINATED:
         faulthandler.dump_traceback_later(_TERMINATE_GRACE, exit=True)

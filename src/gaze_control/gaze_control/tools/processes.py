@@ -15,7 +15,7 @@ from functools import partial
 from pathlib import Path
 
 from gaze_msgs_py.discovery import use_short_lease
-from gaze_msgs_py.runtime import SUPERVISOR_ENV, request_normal_scheduling, signal_on_parent_death
+from gaze_msgs_py.runtime import ORPHANED_SIGNAL, SUPERVISOR_ENV, request_normal_scheduling, signal_on_parent_death
 
 # The ROS wheels re-exec Python with these set; a child must bootstrap its own environment.
 _WHEELS_MARKER = "_ROS_WHEELS_BOOTSTRAP_COMPLETE"
@@ -97,23 +97,26 @@ def keep_cpus_awake(cpus: Sequence[int]) -> list[Child]:
 
 def _awake_child(supervisor: int, cpu: int) -> None:
     """In the forked child of keep_cpus_awake: die with the supervisor, on `cpu` only, at SCHED_IDLE."""
-    signal_on_parent_death(signal.SIGKILL)
-    if os.getppid() != supervisor:
-        os._exit(1)
+    _die_with(supervisor, signal.SIGKILL)
     os.sched_setaffinity(0, {cpu})
     os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
 
 
 def _in_child(supervisor: int, start_priority: int) -> None:
     """In the forked child: die with the supervisor from the start, also while still importing."""
-    signal_on_parent_death()
-    if os.getppid() != supervisor:  # it died between fork and prctl
-        os._exit(1)
+    _die_with(supervisor, ORPHANED_SIGNAL)
     if start_priority:
         with suppress(PermissionError):  # not permitted: normal scheduling, as without start_priority
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(start_priority))
             return
     request_normal_scheduling()
+
+
+def _die_with(supervisor: int, signum: int) -> None:
+    """In a forked child: `signum` when the supervisor ends; ended now if it already has (between fork and prctl)."""
+    signal_on_parent_death(signum)
+    if os.getppid() != supervisor:
+        os._exit(1)
 
 
 def stop_children(children: Sequence[Child], timeout: float = 10.0) -> dict[str, int]:
