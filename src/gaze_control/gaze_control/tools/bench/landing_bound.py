@@ -39,7 +39,7 @@ from gaze_control.io.target_script import TargetScript
 from gaze_control.tools.bench.baseline import references, step_move
 from gaze_control.tools.bench.loop import LoopRecord, LoopSetup, loop_setup, run_loop
 from gaze_control.tools.bench.settings import AMPLITUDES, JOINT, default_plants, load_average, suite_params
-from gaze_control.tools.bench.sweep import MAX_RATIO, _bits, saccade_plan, with_encoder
+from gaze_control.tools.bench.sweep import MAX_RATIO, bit_range, saccade_plan, with_encoder
 from gaze_control.tools.experiments import DWELL, SaccadeReport
 from gaze_control.tools.experiments.saccades import saccade_reports
 
@@ -106,7 +106,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     """Print the bounds per plant, encoder and noise level."""
     parser = argparse.ArgumentParser(prog="python -m gaze_control.tools.bench.landing_bound",
                                      description=__doc__.splitlines()[0])
-    parser.add_argument("--bits", type=_bits, default=_bits("12-13"), help="encoder bits, LOW-HIGH (default 12-13)")
+    parser.add_argument("--bits", type=bit_range, default=bit_range("12-13"),
+                        help="encoder bits, LOW-HIGH (default 12-13)")
     parser.add_argument("--noise", type=lambda t: [float(v) for v in t.split(",")], default=[1e-4, 2e-4],
                         help="position noise levels [rad], > 0, comma-separated (default 1e-4,2e-4)")
     parser.add_argument("--seeds", type=int, default=2, help="driver noise seeds per cell (default 2)")

@@ -275,7 +275,8 @@ def sweep_table(cells: Sequence[SweepCell]) -> str:
     return "\n".join(lines)
 
 
-def _bits(text: str) -> list[int]:
+def bit_range(text: str) -> list[int]:
+    """Encoder bits from a command line's LOW-HIGH (or one number), both ends included."""
     low, _, high = text.partition("-")
     return list(range(int(low), int(high or low) + 1))
 
@@ -284,7 +285,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     """Run the sweep and print its table."""
     parser = argparse.ArgumentParser(prog="python -m gaze_control.tools.bench.sweep",
                                      description=__doc__.splitlines()[0])
-    parser.add_argument("--bits", type=_bits, default=_bits("12-20"), help="encoder bits, LOW-HIGH (default 12-20)")
+    parser.add_argument("--bits", type=bit_range, default=bit_range("12-20"),
+                        help="encoder bits, LOW-HIGH (default 12-20)")
     parser.add_argument("--noise", type=lambda t: [float(v) for v in t.split(",")], default=[0.0, 1e-4, 2e-4],
                         help="position noise levels [rad], comma-separated (default 0,1e-4,2e-4)")
     parser.add_argument("--seeds", type=int, default=8, help="driver noise seeds per cell (default 8)")
